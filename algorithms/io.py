@@ -1,0 +1,326 @@
+"""File formats of shared/CONVENTIONS.md with validation: camera.json, rig.json, measurements.
+
+Every reader raises :class:`algorithms.errors.BadInput` with a one-line message naming the file,
+line and field, and what was expected. Every writer writes to a temporary name and renames, so a
+file is either complete or absent.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from .errors import BadInput
+from .frames import is_rotation
+
+
+# --------------------------------------------------------------------------- atomic writes
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def write_json(path: str | os.PathLike, obj: Any) -> None:
+    """Atomically write ``obj`` as indented JSON (NaN refused)."""
+    atomic_write_text(path, json.dumps(obj, indent=2, allow_nan=False) + "\n")
+
+
+def write_jsonl(path: str | os.PathLike, records: Iterable[Any]) -> None:
+    """Atomically write one compact JSON object per line."""
+    atomic_write_text(path, "".join(json.dumps(r, allow_nan=False) + "\n" for r in records))
+
+
+# --------------------------------------------------------------------------- field checks
+def _reject_constant(token: str) -> float:
+    raise ValueError(f"non-finite number {token}")
+
+
+def _loads(text: str, file: str, line: int | None) -> Any:
+    try:
+        return json.loads(text, parse_constant=_reject_constant)
+    except ValueError as exc:  # json.JSONDecodeError is a ValueError
+        raise BadInput(f"malformed JSON ({exc})", file=file, line=line) from None
+
+
+def _number(value: Any, file: str, line: int | None, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise BadInput(f"expected a number, got {type(value).__name__}", file=file, line=line,
+                       field=name)
+    if not math.isfinite(value):
+        raise BadInput("expected a finite number", file=file, line=line, field=name)
+    return float(value)
+
+
+def _vector(value: Any, n: int, file: str, line: int | None, name: str) -> np.ndarray:
+    if not isinstance(value, list) or len(value) != n:
+        raise BadInput(f"expected a list of {n} numbers", file=file, line=line, field=name)
+    return np.array([_number(v, file, line, f"{name}[{i}]") for i, v in enumerate(value)])
+
+
+def _require(obj: dict, key: str, file: str, line: int | None, prefix: str = "") -> Any:
+    if not isinstance(obj, dict):
+        raise BadInput("expected a JSON object", file=file, line=line, field=prefix.rstrip(".") or None)
+    if key not in obj:
+        raise BadInput("missing", file=file, line=line, field=prefix + key)
+    return obj[key]
+
+
+# --------------------------------------------------------------------------- camera and rig
+@dataclass(frozen=True)
+class Camera:
+    """Pinhole intrinsics in px with OpenCV distortion (k1, k2, p1, p2, k3)."""
+
+    width: int = 752
+    height: int = 480
+    fx: float = 651.13
+    fy: float = 651.13
+    cx: float = 375.5
+    cy: float = 239.5
+    distortion: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        if self.width <= 0 or self.height <= 0:
+            raise BadInput(f"image size must be positive, got {self.width} x {self.height}",
+                           field="width/height")
+        if not (self.fx > 0 and self.fy > 0):
+            raise BadInput("focal lengths must be positive", field="fx/fy")
+
+    @property
+    def K(self) -> np.ndarray:
+        """3x3 camera matrix."""
+        return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
+
+    @property
+    def has_distortion(self) -> bool:
+        return any(d != 0.0 for d in self.distortion)
+
+    def to_dict(self) -> dict:
+        return {"width": self.width, "height": self.height, "fx": self.fx, "fy": self.fy,
+                "cx": self.cx, "cy": self.cy, "distortion": list(self.distortion)}
+
+    @classmethod
+    def from_dict(cls, d: Any, file: str = "<camera>", line: int | None = None,
+                  prefix: str = "") -> "Camera":
+        vals = {}
+        for key in ("width", "height"):
+            v = _number(_require(d, key, file, line, prefix), file, line, prefix + key)
+            if v != int(v) or v <= 0:
+                raise BadInput("expected a positive integer", file=file, line=line, field=prefix + key)
+            vals[key] = int(v)
+        for key in ("fx", "fy", "cx", "cy"):
+            vals[key] = _number(_require(d, key, file, line, prefix), file, line, prefix + key)
+        for key in ("fx", "fy"):
+            if vals[key] <= 0:
+                raise BadInput("expected a positive focal length in px", file=file, line=line,
+                               field=prefix + key)
+        dist = d.get("distortion", [0, 0, 0, 0, 0])
+        if not isinstance(dist, list) or len(dist) not in (4, 5, 8):
+            raise BadInput("expected a list of 4, 5 or 8 OpenCV distortion coefficients",
+                           file=file, line=line, field=prefix + "distortion")
+        dist = [_number(v, file, line, f"{prefix}distortion[{i}]") for i, v in enumerate(dist)]
+        dist = (dist + [0.0] * 5)[:5]
+        return cls(distortion=tuple(dist), **vals)
+
+
+def read_camera(path: str | os.PathLike) -> Camera:
+    file = str(path)
+    return Camera.from_dict(_loads(_read_text(file), file, None), file)
+
+
+@dataclass(frozen=True, eq=False)
+class Rig:
+    """Camera and n lasers: positions r (n, 3) in m and unit directions l (n, 3), camera frame."""
+
+    camera: Camera
+    r: np.ndarray
+    l: np.ndarray
+
+    def __post_init__(self):
+        r = np.array(self.r, dtype=float).reshape(-1, 3)
+        l = np.array(self.l, dtype=float).reshape(-1, 3)
+        if r.shape != l.shape:
+            raise BadInput(f"r and l must have the same shape, got {r.shape} and {l.shape}",
+                           field="lasers")
+        norms = np.linalg.norm(l, axis=1)
+        if np.any(norms <= 0):
+            raise BadInput("laser direction l must be nonzero", field="lasers.l")
+        l = l / norms[:, None]
+        r.setflags(write=False)
+        l.setflags(write=False)
+        object.__setattr__(self, "r", r)
+        object.__setattr__(self, "l", l)
+
+    @property
+    def n(self) -> int:
+        return self.r.shape[0]
+
+    def to_dict(self) -> dict:
+        return {"camera": self.camera.to_dict(),
+                "lasers": [{"r": ri.tolist(), "l": li.tolist()} for ri, li in zip(self.r, self.l)]}
+
+
+def rig_from_dict(d: Any, file: str = "<rig>") -> Rig:
+    """Validate a parsed rig.json object and build a :class:`Rig`."""
+    cam = Camera.from_dict(_require(d, "camera", file, None), file, None, "camera.")
+    lasers = _require(d, "lasers", file, None)
+    if not isinstance(lasers, list) or not lasers:
+        raise BadInput("expected a non-empty list of lasers", file=file, field="lasers")
+    r, l = [], []
+    for j, las in enumerate(lasers):
+        r.append(_vector(_require(las, "r", file, None, f"lasers[{j}]."), 3, file, None,
+                         f"lasers[{j}].r"))
+        lj = _vector(_require(las, "l", file, None, f"lasers[{j}]."), 3, file, None,
+                     f"lasers[{j}].l")
+        nl = np.linalg.norm(lj)
+        if abs(nl - 1.0) > 1e-3:
+            raise BadInput(f"expected a unit direction, |l| = {nl:.4g}", file=file,
+                           field=f"lasers[{j}].l")
+        l.append(lj)
+    return Rig(cam, np.array(r), np.array(l))
+
+
+def read_rig(path: str | os.PathLike) -> Rig:
+    file = str(path)
+    return rig_from_dict(_loads(_read_text(file), file, None), file)
+
+
+def write_rig(path: str | os.PathLike, rig: Rig) -> None:
+    write_json(path, rig.to_dict())
+
+
+# --------------------------------------------------------------------------- measurements
+@dataclass(frozen=True, eq=False)
+class MeasurementFrame:
+    """One frame of detected dots (shared/CONVENTIONS.md, measurements JSON Lines).
+
+    Attributes
+    ----------
+    frame : frame index.
+    R : (3, 3) body-to-world attitude of the frame.
+    uv : (k, 2) dot pixel coordinates, OpenCV convention, px.
+    laser : (k,) int laser index per dot, -1 where the detector does not know (``null``).
+    h, p3 : truth carried by calibration frames (m, unit (3,)), else None.
+    extra : the record's other keys, kept so that tools can pass them through.
+    """
+
+    frame: int
+    R: np.ndarray
+    uv: np.ndarray
+    laser: np.ndarray
+    h: float | None = None
+    p3: np.ndarray | None = None
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def labelled(self) -> bool:
+        return bool(np.all(self.laser >= 0))
+
+    def to_dict(self) -> dict:
+        d = dict(self.extra)
+        d.update({"frame": int(self.frame), "R": np.asarray(self.R).tolist(),
+                  "dots": [{"u": float(u), "v": float(v), "laser": (int(j) if j >= 0 else None)}
+                           for (u, v), j in zip(self.uv, self.laser)]})
+        if self.h is not None:
+            d["h"] = float(self.h)
+        if self.p3 is not None:
+            d["p3"] = np.asarray(self.p3).tolist()
+        return d
+
+
+def _read_text(file: str) -> str:
+    try:
+        with open(file, "r", encoding="utf-8") as fh:
+            return fh.read()
+    except FileNotFoundError:
+        raise BadInput("no such file", file=file) from None
+    except IsADirectoryError:
+        raise BadInput("is a directory, expected a file", file=file) from None
+    except UnicodeDecodeError:
+        raise BadInput("not UTF-8 text", file=file) from None
+    except OSError as exc:
+        raise BadInput(f"cannot read ({exc.strerror})", file=file) from None
+
+
+def measurement_from_dict(rec: Any, file: str, line: int, n_lasers: int | None = None,
+                          require_truth: bool = False) -> MeasurementFrame:
+    """Validate one parsed measurements record (see :class:`MeasurementFrame`)."""
+    if not isinstance(rec, dict):
+        raise BadInput("expected a JSON object per line", file=file, line=line)
+    fr = _number(_require(rec, "frame", file, line), file, line, "frame")
+    if fr != int(fr):
+        raise BadInput("expected an integer", file=file, line=line, field="frame")
+    Rl = _require(rec, "R", file, line)
+    if not (isinstance(Rl, list) and len(Rl) == 3):
+        raise BadInput("expected a 3x3 list of lists", file=file, line=line, field="R")
+    R = np.array([_vector(row, 3, file, line, f"R[{i}]") for i, row in enumerate(Rl)])
+    if not is_rotation(R, tol=1e-4):
+        raise BadInput("expected a rotation matrix (R^T R = I, det R = +1 within 1e-4)",
+                       file=file, line=line, field="R")
+    dots = _require(rec, "dots", file, line)
+    if not isinstance(dots, list):
+        raise BadInput("expected a list of dots", file=file, line=line, field="dots")
+    uv = np.zeros((len(dots), 2))
+    lab = np.full(len(dots), -1, dtype=int)
+    for k, dot in enumerate(dots):
+        pre = f"dots[{k}]."
+        uv[k, 0] = _number(_require(dot, "u", file, line, pre), file, line, pre + "u")
+        uv[k, 1] = _number(_require(dot, "v", file, line, pre), file, line, pre + "v")
+        j = dot.get("laser")
+        if j is not None:
+            jf = _number(j, file, line, pre + "laser")
+            if jf != int(jf) or jf < 0 or (n_lasers is not None and jf >= n_lasers):
+                rng = f"0..{n_lasers - 1}" if n_lasers is not None else ">= 0"
+                raise BadInput(f"expected a laser index in {rng} or null", file=file, line=line,
+                               field=pre + "laser")
+            lab[k] = int(jf)
+    h = p3 = None
+    if "h" in rec or require_truth:
+        h = _number(_require(rec, "h", file, line), file, line, "h")
+        if h <= 0:
+            raise BadInput("expected a positive altitude in m", file=file, line=line, field="h")
+    if "p3" in rec or require_truth:
+        p3 = _vector(_require(rec, "p3", file, line), 3, file, line, "p3")
+        if abs(np.linalg.norm(p3) - 1.0) > 1e-3:
+            raise BadInput("expected a unit normal", file=file, line=line, field="p3")
+    known = {"frame", "R", "dots", "h", "p3"}
+    extra = {k: v for k, v in rec.items() if k not in known}
+    return MeasurementFrame(int(fr), R, uv, lab, h, p3, extra)
+
+
+def read_measurements(path: str | os.PathLike, n_lasers: int | None = None,
+                      require_truth: bool = False) -> list[MeasurementFrame]:
+    """Read a measurements JSON Lines file; blank lines are skipped; an empty file is bad input."""
+    file = str(path)
+    text = _read_text(file)
+    frames = []
+    for i, raw in enumerate(text.splitlines(), start=1):
+        if not raw.strip():
+            continue
+        frames.append(measurement_from_dict(_loads(raw, file, i), file, i, n_lasers, require_truth))
+    if not frames:
+        raise BadInput("empty file, expected one JSON object per line", file=file)
+    return frames
+
+
+def write_measurements(path: str | os.PathLike, frames: Sequence[MeasurementFrame]) -> None:
+    write_jsonl(path, (f.to_dict() for f in frames))

@@ -1,0 +1,56 @@
+#!/usr/bin/env python3
+"""One-step set-up and run on a fresh machine with only Python 3.
+
+    python3 scripts/dev.py demo     # create .venv/, install laserbench, run `laserbench demo`
+    python3 scripts/dev.py test     # create .venv/, install laserbench[test], run the test suite
+
+Any further arguments go to `laserbench demo` or to pytest. The install is skipped when
+pyproject.toml has not changed since the last one (a stamp file in .venv/).
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import subprocess
+import sys
+import venv
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+VENV = ROOT / ".venv"
+BIN = VENV / ("Scripts" if os.name == "nt" else "bin")
+PY = BIN / "python"
+
+
+def ensure_env() -> None:
+    if not PY.exists():
+        print(f"creating {VENV}", file=sys.stderr)
+        venv.EnvBuilder(with_pip=True).create(VENV)
+    stamp = VENV / ".laserbench-installed"
+    want = hashlib.sha256((ROOT / "pyproject.toml").read_bytes()).hexdigest()
+    if stamp.exists() and stamp.read_text() == want:
+        return
+    print("installing laserbench and its dependencies into .venv/ (first run only)", file=sys.stderr)
+    pip = [str(PY), "-m", "pip", "--disable-pip-version-check", "-q"]
+    subprocess.check_call(pip + ["install", "--upgrade", "pip"])
+    subprocess.check_call(pip + ["install", "-e", f"{ROOT}[test]"])
+    stamp.write_text(want)
+
+
+def main(argv: list[str]) -> int:
+    if not argv or argv[0] not in ("demo", "test", "run"):
+        print(__doc__, file=sys.stderr)
+        return 2
+    ensure_env()
+    what, rest = argv[0], argv[1:]
+    if what == "demo":
+        cmd = [str(BIN / "laserbench"), "demo"] + rest
+    elif what == "run":
+        cmd = [str(BIN / "laserbench")] + rest
+    else:
+        cmd = [str(PY), "-m", "pytest", "-q"] + rest
+    return subprocess.call(cmd, cwd=ROOT)
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

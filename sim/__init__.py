@@ -1,0 +1,1 @@
+"""The simulator: scene description, Mitsuba rendering, sensor model, flight, datasets, CLI."""
