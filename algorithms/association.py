@@ -1,0 +1,210 @@
+"""Dot-to-laser association with outlier rejection (Sec. III.B output -> Sec. III.C input).
+
+Detectors report bright blobs without saying which laser made them (``"laser": null``), and some
+blobs are not laser dots at all (sun glints, reflections), while some dots are missing (off the
+image, occluded, too dim). Two facts make association well posed for a calibrated rig:
+
+1. Laser j's dot lies on the image of its beam r_j + s l_j (s > 0), a fixed curve in the image
+   whatever h, p3 and R are (:func:`algorithms.geometry.ray_line_distance`). A blob further than
+   ``line_gate_px`` from every beam image cannot be a dot. A blob near beam j, triangulated with
+   that beam, is a candidate 3-D ground point.
+2. All dots of all frames lie on one plane. A plane hypothesis predicts every laser's dot in every
+   frame exactly through the forward model, Eqs. (13)-(16).
+
+So: candidates (blob, laser) from the line gate; RANSAC over planes through three candidate points
+of different lasers (rotated to world axes with each frame's R); each hypothesis is scored by how
+many predicted dots have a blob within ``score_gate_px``; the best one is refined (assign, refit
+the plane to the assigned points by SVD, repeat) and the final assignment in every frame is a
+min-cost matching (Hungarian, ``scipy.optimize.linear_sum_assignment``) between predicted dots and
+blobs, gated at ``gate_px``. Blobs left unmatched are rejected.
+
+Labels that are already known are kept: such a blob may only be matched with its own laser.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from .errors import NoAnswer
+from .geometry import predict_dots, ray_line_distance
+from .io import MeasurementFrame, Rig
+
+
+@dataclass(frozen=True, eq=False)
+class Association:
+    """Result of :func:`associate`.
+
+    Attributes
+    ----------
+    frames : the input frames with ``laser`` filled in and rejected blobs removed.
+    rejected : number of blobs dropped (no laser fits them).
+    start : (h, p3) of the refined plane hypothesis, m and unit (3,), a start for the estimator.
+    inlier_fraction : share of predicted on-image dots that found a blob.
+    """
+
+    frames: list[MeasurementFrame]
+    rejected: int
+    start: tuple[float, np.ndarray]
+    inlier_fraction: float
+
+
+def _plane_from_three(P: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """Planes through point triples P (H, 3, 3): (h (H,), p3 (H, 3)), invalid ones masked out."""
+    n = np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0])
+    nn = np.linalg.norm(n, axis=1)
+    area = nn / 2
+    ok = area > 1e-6  # m^2: a degenerate (near collinear) triple says nothing about the normal
+    n = n / np.where(nn > 0, nn, 1.0)[:, None]
+    n *= np.sign(np.where(n[:, 2] == 0, 1.0, n[:, 2]))[:, None]
+    d = np.einsum("hi,hi->h", n, P[:, 0])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        h = d / n[:, 2]
+    ok &= (n[:, 2] > 0.3) & (h > 0) & np.isfinite(h)  # inclination < ~72 deg, plane below Q
+    return h[ok], n[ok]
+
+
+def _predict_all(rig: Rig, h: np.ndarray, p3: np.ndarray, R: np.ndarray):
+    """Predicted dots of plane hypotheses: uv (H, m, n, 2), valid (H, m, n)."""
+    Hn, m, n = len(h), len(R), rig.n
+    N = m * n
+    Rd = np.tile(np.repeat(R, n, axis=0), (Hn, 1, 1))
+    r, l = np.tile(rig.r, (Hn * m, 1)), np.tile(rig.l, (Hn * m, 1))
+    p = predict_dots(rig.camera, np.repeat(h, N), np.repeat(p3, N, axis=0), Rd, r, l)
+    return p.uv.reshape(Hn, m, n, 2), p.valid.reshape(Hn, m, n)
+
+
+def associate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3,
+              line_gate_px: float | None = None, score_gate_px: float = 6.0,
+              gate_px: float | None = None, hypotheses: int = 100, seed: int = 0
+              ) -> Association:
+    """Assign the blobs of ``frames`` to the lasers of ``rig`` (see the module docstring).
+
+    Parameters
+    ----------
+    frames : measurement frames; dots with ``laser == -1`` are unlabelled.
+    rig : calibrated rig.
+    sigma_px : pixel noise, px; sets the default gates.
+    line_gate_px : distance of a candidate blob from a beam's image, px (default max(2, 6 sigma)).
+    score_gate_px : a predicted dot counts as found within this distance when scoring hypotheses.
+    gate_px : final matching gate, px (default max(1.5, 6 sigma)).
+    hypotheses : RANSAC plane hypotheses.
+    seed : seed of the hypothesis sampling.
+
+    Raises
+    ------
+    NoAnswer : fewer than three candidate blobs, or no plane explains at least three of them.
+    """
+    line_gate = line_gate_px if line_gate_px is not None else max(2.0, 6.0 * sigma_px)
+    gate = gate_px if gate_px is not None else max(1.5, 6.0 * sigma_px)
+    rng = np.random.default_rng(seed)
+    R = np.stack([f.R for f in frames])
+    m, n = len(frames), rig.n
+
+    # ---- candidates (frame, blob, laser) near a beam image, as world-aligned 3-D points
+    cand_f, cand_k, cand_j, cand_P = [], [], [], []
+    Xworld = []  # per frame (k, n, 3): blob k triangulated with beam j, world axes
+    for i, f in enumerate(frames):
+        if len(f.uv) == 0:
+            Xworld.append(np.zeros((0, n, 3)))
+            continue
+        dist, X = ray_line_distance(rig, f.uv)  # (k, n)
+        Xworld.append(X @ f.R.T)
+        ok = dist <= line_gate
+        known = f.laser >= 0
+        ok[known] = False
+        ok[np.flatnonzero(known), f.laser[known]] = np.isfinite(dist[known, f.laser[known]])
+        kk, jj = np.nonzero(ok)
+        cand_f.append(np.full(len(kk), i))
+        cand_k.append(kk)
+        cand_j.append(jj)
+        cand_P.append(Xworld[i][kk, jj])
+    if not cand_f:
+        raise NoAnswer("no dots to associate")
+    cf, cj = np.concatenate(cand_f), np.concatenate(cand_j)
+    cP = np.concatenate(cand_P)
+    if len(cf) < 3:
+        raise NoAnswer(f"too few dots near any laser's beam: {len(cf)} candidate(s), need 3")
+
+    # ---- RANSAC over planes through three candidates of distinct lasers
+    trip = rng.integers(0, len(cf), (hypotheses * 3, 3))
+    distinct = (cj[trip[:, 0]] != cj[trip[:, 1]]) & (cj[trip[:, 0]] != cj[trip[:, 2]]) \
+        & (cj[trip[:, 1]] != cj[trip[:, 2]])
+    trip = trip[distinct][:hypotheses]
+    if len(trip) == 0:  # every candidate on one or two beams: allow any triple
+        trip = rng.integers(0, len(cf), (hypotheses, 3))
+    h_hyp, p_hyp = _plane_from_three(cP[trip])
+    if len(h_hyp) == 0:
+        raise NoAnswer("no plane through the candidate dots")
+    # blobs padded to (m, kmax, 2) so that scoring is one array operation
+    kmax = max(len(f.uv) for f in frames)
+    uv_pad = np.full((m, kmax, 2), 1e9)
+    for i, f in enumerate(frames):
+        uv_pad[i, :len(f.uv)] = f.uv
+
+    def score(h, p3):
+        uvp, valid = _predict_all(rig, h, p3, R)  # (H, m, n, 2)
+        d2 = np.min(np.sum((uvp[:, :, :, None, :] - uv_pad[None, :, None]) ** 2, -1), -1)
+        return np.sum((d2 <= score_gate_px**2) & valid, axis=(1, 2))
+
+    s = score(h_hyp, p_hyp)
+    best = int(np.argmax(s))
+    h, p3 = float(h_hyp[best]), p_hyp[best]
+
+    # ---- refine: assign with a shrinking gate, refit by SVD on the triangulated points
+    from .estimation import fit_plane
+
+    labels = None
+    for g in (score_gate_px, 0.5 * (score_gate_px + gate), gate, gate):
+        labels, matched_P, n_pred, n_found = _assign(frames, Xworld, rig, h, p3, R, g)
+        fit = fit_plane(matched_P) if len(matched_P) >= 3 else None
+        if fit is None:
+            break
+        h, p3 = fit
+    labels, _, n_pred, n_found = _assign(frames, Xworld, rig, h, p3, R, gate)
+    out, rejected = [], 0
+    for f, lab in zip(frames, labels):
+        keep = lab >= 0
+        rejected += int((~keep).sum())
+        out.append(MeasurementFrame(f.frame, f.R, f.uv[keep], lab[keep], f.h, f.p3, f.extra))
+    if n_found < 3:
+        raise NoAnswer(f"no plane explains the dots: {n_found} of {n_pred} predicted dots found")
+    return Association(out, rejected, (h, p3), n_found / max(n_pred, 1))
+
+
+def _assign(frames, Xworld, rig, h, p3, R, gate):
+    """Hungarian matching of predicted dots and blobs in every frame, gated at ``gate`` px.
+
+    Returns per-frame labels (-1: rejected), the world-aligned triangulated points of the
+    matches, the number of predicted on-image dots and of matched ones.
+    """
+    m, n = len(frames), rig.n
+    pred = predict_dots(rig.camera, h, p3, np.repeat(R, n, axis=0), np.tile(rig.r, (m, 1)),
+                        np.tile(rig.l, (m, 1)))
+    uvp, valid = pred.uv.reshape(m, n, 2), pred.valid.reshape(m, n)
+    labels, pts = [], []
+    n_found = 0
+    big = 1e6
+    for i, f in enumerate(frames):
+        lab = np.full(len(f.uv), -1)
+        if len(f.uv):
+            d = np.linalg.norm(f.uv[:, None, :] - uvp[i][None], axis=-1)  # (k, n)
+            d[:, ~valid[i]] = big
+            known = f.laser >= 0
+            if known.any():
+                mask = np.ones_like(d, bool)
+                mask[known] = False
+                mask[np.flatnonzero(known), f.laser[known]] = True
+                d[~mask] = big
+            cost = np.where(d <= gate, d * d, big)
+            rows, cols = linear_sum_assignment(cost)
+            good = cost[rows, cols] < big
+            lab[rows[good]] = cols[good]
+            if good.any():
+                pts.append(Xworld[i][rows[good], cols[good]])
+            n_found += int(good.sum())
+        labels.append(lab)
+    P = np.concatenate(pts) if pts else np.zeros((0, 3))
+    return labels, P, int(valid.sum()), n_found
