@@ -1,0 +1,472 @@
+"""Laser-dot detectors: the paper's global threshold and the methods that rescue it (Sec. III.B).
+
+Every detector has one signature::
+
+    detect(image, *, method="threshold", image_off=None, params=None) -> Detections
+
+``image`` is an 8-bit monochrome frame, shape (H, W), dtype uint8, in DN (0..255); ``image_off``
+is the same scene with the lasers off (the ``difference`` method needs it, the others ignore it).
+Pixel coordinates follow shared/CONVENTIONS.md: (u, v), u right, v down, pixel centres at
+integers. Detectors never know which laser made a dot: association with lasers and the
+rejection of spurious blobs that survive gating belong to :mod:`algorithms.association`.
+
+Methods
+-------
+``threshold``
+    The paper's routine exactly (Sec. III.B): global brightness threshold ``T`` -> binary image
+    (pixel > T) -> ``cv2.findContours`` -> centroid of each contour from ``cv2.moments``. No
+    gating: every contour is a dot. ``params.path="components"`` swaps the contour step for
+    ``cv2.connectedComponentsWithStats`` (centroid of the binary blob's pixels; the same blobs,
+    about twice as fast; see scripts/bench_detection.py).
+``weighted``
+    Same global threshold for the seeds, then each blob is grown down to a lower level
+    (hysteresis) so that its shoulder counts, and its centre is the intensity-weighted centroid of
+    ``I - B`` (B the local background). Blobs are gated by area, elongation and peak.
+``adaptive``
+    Local threshold: seeds where ``I - B > T`` with ``B`` a robust local background (median of
+    8 x 8 cell means), so a bright floor or a lighting gradient no longer floods the binary image;
+    ``T`` defaults to ``k_sigma`` times the robust (MAD) spread of ``I - B``. Weighted centroids
+    and gating as above.
+``difference``
+    Lasers modulated: one frame with and one without. Seeds where ``D = I_on - I_off > T``,
+    ``T`` by default ``k_sigma`` times the MAD spread of ``D`` (shot and read noise of the
+    background only, because the scene cancels). Weighted centroids of ``D`` and gating. Where the
+    background alone saturates the sensor both frames read 255 and ``D = 0``: no method recovers
+    a dot under a saturated background; that limit is physical, not a tuning problem.
+
+Saturated dots and blooming
+---------------------------
+A saturated spot reads a flat plateau at 255 DN; its true peak is unknown. The weighted
+centroid then gives every plateau pixel the same weight ``255 - B`` and every shoulder pixel
+its measured ``I - B``: the centre is the centroid of the saturated region plus its shoulder.
+For a spot symmetric about its centre (any radially symmetric beam profile, clipped or not) that
+centroid is unbiased, because the clipped weights are themselves symmetric. Charge that blooms
+out of a saturated core into neighbouring pixels spreads the plateau symmetrically in a
+symmetric spot and leaves the centroid where it was; a blooming streak along columns
+(asymmetric) makes the blob elongated, which the elongation gate rejects rather than letting it
+bias the estimate. Each detection carries ``saturated`` (any pixel at or above
+``params.saturation`` DN) so a user can lower exposure or gain.
+
+Band-pass operation
+-------------------
+A narrow optical band-pass filter around the laser line is a property of the rendered frames
+(the renderer's ``--bandpass-fwhm-nm``): the detectors only see a darker background. The
+defaults below suit both cases; :data:`BANDPASS_PARAMS` are the settings for a filtered camera
+(the background is a few DN, so a low threshold already isolates the dots).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Callable
+
+import cv2
+import numpy as np
+
+from .errors import BadInput
+
+#: Method names accepted by :func:`detect`, in the order the CLI lists them.
+METHODS = ("threshold", "weighted", "adaptive", "difference")
+
+#: 1.4826 * MAD is the standard deviation of a normal distribution.
+_MAD_TO_SIGMA = 1.4826
+
+
+# --------------------------------------------------------------------------- data types
+@dataclass(frozen=True)
+class DetectorParams:
+    """Settings of the detectors (all intensities in DN of the 8-bit frame, areas in px).
+
+    Attributes
+    ----------
+    threshold : global brightness threshold T for ``threshold`` and ``weighted`` (pixel > T is
+        on, as ``cv2.threshold(..., THRESH_BINARY)``); for ``adaptive`` and ``difference`` the
+        level above the local background / off frame, ``None`` for ``k_sigma`` x the robust noise.
+    k_sigma : multiple of the MAD noise estimate used when ``threshold`` is ``None``.
+    min_threshold : floor of the automatic threshold in DN (a noise-free synthetic frame has
+        MAD = 0; a threshold of 0 would seed on every quantisation step).
+    grow : hysteresis level as a fraction of the seed threshold above the background: a blob
+        is extended over connected pixels with ``I - B > grow * (T - B)`` (``weighted``) or
+        ``signal > grow * T`` (``adaptive``, ``difference``), never below 3 sigma of the noise.
+    min_area, max_area : area gate in px (blob pixels at the hysteresis level).
+    max_elongation : gate on sqrt(lambda_max / lambda_min) of the blob's pixel covariance (a
+        round dot is 1; a blooming streak or an edge of a bright texture is long).
+    min_peak : gate on the blob's peak signal above the background in DN.
+    saturation : DN at or above which a pixel counts as saturated.
+    path : ``"contours"`` (the paper: cv2.findContours + cv2.moments) or ``"components"``
+        (cv2.connectedComponentsWithStats), for the ``threshold`` method only.
+    cell : background cell size in px for ``weighted`` / ``adaptive`` (the local background is
+        the median over ``window`` x ``window`` cells of the cell means).
+    window : odd number of cells of the background median.
+    """
+
+    threshold: float | None = 200.0
+    k_sigma: float = 6.0
+    min_threshold: float = 8.0
+    grow: float = 0.3
+    min_area: int = 2
+    max_area: int = 600
+    max_elongation: float = 3.0
+    min_peak: float = 0.0
+    saturation: int = 255
+    path: str = "contours"
+    cell: int = 8
+    window: int = 5
+
+    def __post_init__(self):
+        if self.threshold is not None and not (0.0 <= float(self.threshold) < 255.0):
+            raise BadInput(f"expected a threshold in [0, 255) DN, got {self.threshold}",
+                           field="threshold")
+        if not self.k_sigma > 0:
+            raise BadInput(f"expected k_sigma > 0, got {self.k_sigma}", field="k_sigma")
+        if not 0.0 < self.grow <= 1.0:
+            raise BadInput(f"expected grow in (0, 1], got {self.grow}", field="grow")
+        if not 1 <= self.min_area <= self.max_area:
+            raise BadInput(f"expected 1 <= min_area <= max_area, got {self.min_area}, "
+                           f"{self.max_area}", field="min_area/max_area")
+        if not self.max_elongation >= 1.0:
+            raise BadInput(f"expected max_elongation >= 1, got {self.max_elongation}",
+                           field="max_elongation")
+        if self.path not in ("contours", "components"):
+            raise BadInput(f"expected path 'contours' or 'components', got {self.path!r}",
+                           field="path")
+        if self.cell < 1 or self.window < 1 or self.window % 2 == 0:
+            raise BadInput("expected cell >= 1 and an odd window >= 1", field="cell/window")
+
+
+#: Defaults per method: the paper's fixed threshold, the same for the weighted detector, and
+#: automatic (k sigma) thresholds for the local and differencing detectors.
+DEFAULT_PARAMS = {
+    "threshold": DetectorParams(threshold=200.0, min_area=1, max_area=10**9,
+                                max_elongation=1e9),
+    "weighted": DetectorParams(threshold=200.0, grow=0.1),
+    "adaptive": DetectorParams(threshold=None),
+    "difference": DetectorParams(threshold=None),
+}
+
+#: Settings for frames taken through a narrow band-pass filter at the laser line: the
+#: background sits at a few DN, so a low fixed threshold isolates the dots.
+BANDPASS_PARAMS = {
+    "threshold": replace(DEFAULT_PARAMS["threshold"], threshold=60.0),
+    "weighted": replace(DEFAULT_PARAMS["weighted"], threshold=60.0),
+    "adaptive": DEFAULT_PARAMS["adaptive"],
+    "difference": DEFAULT_PARAMS["difference"],
+}
+
+
+@dataclass(frozen=True, eq=False)
+class Detections:
+    """Dots found in one frame (laser unknown: association is the estimator's job).
+
+    Attributes
+    ----------
+    uv : (k, 2) float, dot centres in px (OpenCV convention).
+    area : (k,) int, blob area in px.
+    peak : (k,) float, brightest raw pixel of the blob in DN (the on frame for ``difference``).
+    signal : (k,) float, summed signal above the background (or off frame) in DN px; 0 for
+        the ``threshold`` method, which measures none.
+    saturated : (k,) bool, any pixel of the blob at or above ``params.saturation``.
+    elongation : (k,) float, sqrt of the ratio of the blob's pixel-covariance eigenvalues (>= 1).
+    n_candidates : blobs before gating.
+    threshold : the threshold actually used in DN (automatic ones resolved).
+    method : detector name.
+    """
+
+    uv: np.ndarray
+    area: np.ndarray
+    peak: np.ndarray
+    signal: np.ndarray
+    saturated: np.ndarray
+    elongation: np.ndarray
+    n_candidates: int
+    threshold: float
+    method: str
+
+    @property
+    def n(self) -> int:
+        return int(self.uv.shape[0])
+
+    @property
+    def n_rejected(self) -> int:
+        return self.n_candidates - self.n
+
+    @property
+    def laser(self) -> np.ndarray:
+        """(k,) int, all -1: detectors do not know which laser made a dot."""
+        return np.full(self.n, -1, dtype=int)
+
+
+def _empty(method: str, threshold: float, n_candidates: int = 0) -> Detections:
+    z = np.zeros(0)
+    return Detections(np.zeros((0, 2)), np.zeros(0, dtype=int), z, z, np.zeros(0, dtype=bool),
+                      z, n_candidates, float(threshold), method)
+
+
+# --------------------------------------------------------------------------- input checks
+def check_image(image, name: str = "image") -> np.ndarray:
+    """Return ``image`` as a C-contiguous (H, W) uint8 array or raise :class:`BadInput`."""
+    a = np.asarray(image)
+    if a.ndim == 3 and a.shape[2] == 1:
+        a = a[:, :, 0]
+    if a.ndim != 2:
+        raise BadInput(f"expected a 2-D monochrome frame, got shape {a.shape}", field=name)
+    if a.dtype != np.uint8:
+        raise BadInput(f"expected an 8-bit frame (uint8), got {a.dtype}", field=name)
+    if a.shape[0] < 3 or a.shape[1] < 3:
+        raise BadInput(f"frame too small: {a.shape}", field=name)
+    return np.ascontiguousarray(a)
+
+
+# --------------------------------------------------------------------------- noise, background
+def robust_sigma(x: np.ndarray, clip: float = 4.0, iterations: int = 3) -> float:
+    """Standard deviation of the bulk of ``x``: sigma-clipped, started from 1.4826 MAD.
+
+    The MAD alone is biased low on 8-bit data (a noise of 2 DN quantises to MAD = 1 DN, i.e.
+    1.48 DN); the clipped standard deviation of the values within ``clip`` sigma of the median
+    includes the quantisation variance 1/12 DN^2 and is not moved by the few dot pixels.
+
+    Parameters
+    ----------
+    x : array of any shape (DN). Dots cover a tiny fraction of a frame.
+    clip : half-width of the window kept at each iteration, in sigma.
+    iterations : clipping passes after the MAD start.
+    """
+    x = np.asarray(x, dtype=np.float32).ravel()
+    med = float(np.median(x))
+    sigma = max(_MAD_TO_SIGMA * float(np.median(np.abs(x - med))), 0.5)
+    for _ in range(iterations):
+        kept = x[np.abs(x - med) <= clip * sigma]
+        if kept.size < 2:
+            break
+        med = float(kept.mean())
+        sigma = max(float(kept.std()), 1e-6)
+    return sigma
+
+
+def local_background(image: np.ndarray, cell: int = 8, window: int = 5) -> np.ndarray:
+    """Robust local background B (H, W) float32 in DN: median of ``window`` x ``window`` cell means.
+
+    The frame is averaged over ``cell`` x ``cell`` cells (cv2.INTER_AREA), median-filtered over
+    ``window`` cells and interpolated back. A dot covers at most a few cells of the window, so the
+    median ignores it; a lighting gradient or coarse texture is followed.
+    """
+    H, W = image.shape
+    h, w = max(1, H // cell), max(1, W // cell)
+    small = cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA)
+    if window > 1 and min(h, w) >= window:
+        small = cv2.medianBlur(small, window)
+    return cv2.resize(small, (W, H), interpolation=cv2.INTER_LINEAR).astype(np.float32)
+
+
+# --------------------------------------------------------------------------- blob statistics
+def _covariance_elongation(n, sx, sy, sxx, syy, sxy) -> np.ndarray:
+    """sqrt(lambda_max / lambda_min) of each blob's pixel covariance (pixels as unit squares)."""
+    n = np.maximum(n, 1.0)
+    mx, my = sx / n, sy / n
+    cxx = sxx / n - mx * mx + 1.0 / 12.0  # a unit-square pixel has variance 1/12 per axis
+    cyy = syy / n - my * my + 1.0 / 12.0
+    cxy = sxy / n - mx * my
+    tr, det = cxx + cyy, cxx * cyy - cxy * cxy
+    disc = np.sqrt(np.maximum(tr * tr / 4.0 - det, 0.0))
+    lmax, lmin = tr / 2.0 + disc, np.maximum(tr / 2.0 - disc, 1e-12)
+    return np.sqrt(lmax / lmin)
+
+
+def _weighted_blobs(signal: np.ndarray, seed: np.ndarray, low: np.ndarray, raw: np.ndarray,
+                    params: DetectorParams, method: str, threshold: float) -> Detections:
+    """Hysteresis blobs and their intensity-weighted centroids, gated.
+
+    Parameters
+    ----------
+    signal : (H, W) float32, DN above the background (or off frame); the centroid weight is
+        ``max(signal, 0)``.
+    seed : (H, W) bool, pixels above the seed threshold.
+    low : (H, W) bool, pixels above the hysteresis level (a superset of ``seed``).
+    raw : (H, W) uint8, the frame whose values give ``peak`` and ``saturated``.
+    """
+    low8 = low.view(np.uint8) if low.dtype == np.bool_ else low.astype(np.uint8)
+    nlab, labels = cv2.connectedComponents(low8, connectivity=8, ltype=cv2.CV_32S)
+    if nlab <= 1:
+        return _empty(method, threshold)
+    pts = cv2.findNonZero(low8).reshape(-1, 2)  # (m, 2) int32 (x, y) of every blob pixel
+    x, y = pts[:, 0], pts[:, 1]
+    lab = labels[y, x]
+    seeds = np.bincount(lab, seed[y, x], minlength=nlab)
+    w = np.maximum(signal[y, x], 0.0).astype(np.float64)
+    xf, yf = x.astype(np.float64), y.astype(np.float64)
+    area = np.bincount(lab, minlength=nlab).astype(float)
+    m00 = np.bincount(lab, w, nlab)
+    m10 = np.bincount(lab, w * xf, nlab)
+    m01 = np.bincount(lab, w * yf, nlab)
+    sx, sy = np.bincount(lab, xf, nlab), np.bincount(lab, yf, nlab)
+    sxx, syy = np.bincount(lab, xf * xf, nlab), np.bincount(lab, yf * yf, nlab)
+    sxy = np.bincount(lab, xf * yf, nlab)
+    rv = raw[y, x]
+    nsat = np.bincount(lab, rv >= params.saturation, nlab)
+    # per-blob maxima through one sort by (label, value)
+    order = np.lexsort((rv, lab))
+    last = np.searchsorted(lab[order], np.arange(nlab), side="right") - 1
+    peak_raw = np.where(area > 0, rv[order][np.clip(last, 0, None)], 0).astype(float)
+    sv = signal[y, x]
+    order_s = np.lexsort((sv, lab))
+    last_s = np.searchsorted(lab[order_s], np.arange(nlab), side="right") - 1
+    peak_sig = np.where(area > 0, sv[order_s][np.clip(last_s, 0, None)], 0).astype(float)
+
+    cand = np.arange(1, nlab)[seeds[1:] > 0]  # components reached from a seed
+    elong = _covariance_elongation(area, sx, sy, sxx, syy, sxy)
+    keep = cand[(area[cand] >= params.min_area) & (area[cand] <= params.max_area)
+                & (elong[cand] <= params.max_elongation) & (peak_sig[cand] >= params.min_peak)
+                & (m00[cand] > 0)]
+    uv = np.column_stack([m10[keep] / m00[keep], m01[keep] / m00[keep]])
+    return Detections(uv, area[keep].astype(int), peak_raw[keep], m00[keep], nsat[keep] > 0,
+                      elong[keep], int(cand.size), float(threshold), method)
+
+
+def _hysteresis_level(threshold: float, noise: float, grow: float) -> float:
+    return max(grow * threshold, 3.0 * noise, 0.5)
+
+
+# --------------------------------------------------------------------------- the detectors
+def detect_threshold(image: np.ndarray, *, image_off=None, params: DetectorParams | None = None
+                     ) -> Detections:
+    """The paper's detector (Sec. III.B): global threshold, binary image, contours, centroids.
+
+    Binary ``b = image > T`` (cv2.threshold, THRESH_BINARY). With ``params.path="contours"``
+    each external contour of ``b`` (cv2.findContours) is one dot at its centroid
+    ``(m10/m00, m01/m00)`` from cv2.moments of the contour polygon; contours of zero area (one
+    pixel, or a line one pixel wide) take the mean of their points. With ``"components"`` the
+    blobs are the 8-connected components of ``b`` and the centroid is that of their pixels.
+    No gating: every blob is reported (that is what the paper did).
+    """
+    params = params or DEFAULT_PARAMS["threshold"]
+    image = check_image(image)
+    T = 200.0 if params.threshold is None else float(params.threshold)
+    _, binary = cv2.threshold(image, T, 255, cv2.THRESH_BINARY)
+    if params.path == "components":
+        n, labels, stats, cents = cv2.connectedComponentsWithStats(binary, connectivity=8,
+                                                                    ltype=cv2.CV_32S)
+        if n <= 1:
+            return _empty("threshold", T)
+        uv = cents[1:].astype(float)
+        area = stats[1:, cv2.CC_STAT_AREA].astype(int)
+        boxes = stats[1:, :4]
+    else:
+        contours, _ = cv2.findContours(binary, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        if not contours:
+            return _empty("threshold", T)
+        uv = np.empty((len(contours), 2))
+        area = np.empty(len(contours), dtype=int)
+        boxes = np.empty((len(contours), 4), dtype=int)
+        for k, c in enumerate(contours):  # one iteration per blob, as in the paper's C code
+            m = cv2.moments(c)
+            if m["m00"] > 0:
+                uv[k] = m["m10"] / m["m00"], m["m01"] / m["m00"]
+            else:
+                uv[k] = c[:, 0, :].mean(axis=0)
+            boxes[k] = cv2.boundingRect(c)
+            x, y, w, h = boxes[k]
+            area[k] = cv2.countNonZero(binary[y:y + h, x:x + w])  # blob pixels in its box
+    peak = np.array([image[y:y + h, x:x + w].max() for x, y, w, h in boxes], dtype=float)
+    k = uv.shape[0]
+    return Detections(uv, area, peak, np.zeros(k), peak >= params.saturation, np.ones(k), k, T,
+                      "threshold")
+
+
+def detect_weighted(image: np.ndarray, *, image_off=None, params: DetectorParams | None = None
+                    ) -> Detections:
+    """Global threshold seeds, hysteresis growth, intensity-weighted centroids of ``I - B``, gating.
+
+    ``B`` is :func:`local_background`; a blob is grown from its seeds (``I > T``) over the
+    connected pixels with ``I - B > grow (T - B)`` so that the shoulder of the spot counts.
+    """
+    params = params or DEFAULT_PARAMS["weighted"]
+    image = check_image(image)
+    T = 200.0 if params.threshold is None else float(params.threshold)
+    seed = image > T
+    if not seed.any():
+        return _empty("weighted", T)
+    B = local_background(image, params.cell, params.window)
+    signal = image.astype(np.float32) - B
+    noise = robust_sigma(signal[::4, ::4])
+    low = signal > np.maximum(params.grow * (T - B), _hysteresis_level(0.0, noise, 1.0))
+    return _weighted_blobs(signal, seed, low | seed, image, params, "weighted", T)
+
+
+def detect_adaptive(image: np.ndarray, *, image_off=None, params: DetectorParams | None = None
+                    ) -> Detections:
+    """Local threshold: seeds where ``I - B > T`` (B the robust local background), weighted centroids."""
+    params = params or DEFAULT_PARAMS["adaptive"]
+    image = check_image(image)
+    B = local_background(image, params.cell, params.window)
+    signal = image.astype(np.float32) - B
+    noise = robust_sigma(signal[::2, ::2])
+    T = (max(params.k_sigma * noise, params.min_threshold) if params.threshold is None
+         else float(params.threshold))
+    seed = signal > T
+    if not seed.any():
+        return _empty("adaptive", T)
+    low = signal > _hysteresis_level(T, noise, params.grow)
+    return _weighted_blobs(signal, seed, low | seed, image, params, "adaptive", T)
+
+
+def detect_difference(image: np.ndarray, *, image_off=None, params: DetectorParams | None = None
+                      ) -> Detections:
+    """Laser-on minus laser-off: seeds where ``D = I_on - I_off > T``, weighted centroids of D.
+
+    ``T`` defaults to ``k_sigma`` x 1.4826 MAD(D), the noise of the difference of two frames.
+    """
+    params = params or DEFAULT_PARAMS["difference"]
+    image = check_image(image)
+    if image_off is None:
+        raise BadInput("the difference method needs the laser-off frame", field="image_off")
+    off = check_image(image_off, "image_off")
+    if off.shape != image.shape:
+        raise BadInput(f"laser-off frame has shape {off.shape}, laser-on frame {image.shape}",
+                       field="image_off")
+    D = cv2.subtract(image.astype(np.int16), off.astype(np.int16)).astype(np.float32)
+    noise = robust_sigma(D[::2, ::2])
+    T = (max(params.k_sigma * noise, params.min_threshold) if params.threshold is None
+         else float(params.threshold))
+    seed = D > T
+    if not seed.any():
+        return _empty("difference", T)
+    low = D > _hysteresis_level(T, noise, params.grow)
+    return _weighted_blobs(D, seed, low | seed, image, params, "difference", T)
+
+
+DETECTORS: dict[str, Callable[..., Detections]] = {
+    "threshold": detect_threshold,
+    "weighted": detect_weighted,
+    "adaptive": detect_adaptive,
+    "difference": detect_difference,
+}
+
+
+def default_params(method: str, *, bandpass: bool = False, **overrides) -> DetectorParams:
+    """The default :class:`DetectorParams` of ``method`` (band-pass variant), with overrides."""
+    if method not in DETECTORS:
+        raise BadInput(f"unknown method {method!r}, expected one of {', '.join(METHODS)}",
+                       field="method")
+    base = (BANDPASS_PARAMS if bandpass else DEFAULT_PARAMS)[method]
+    return replace(base, **overrides) if overrides else base
+
+
+def detect(image: np.ndarray, *, method: str = "threshold", image_off=None,
+           params: DetectorParams | None = None) -> Detections:
+    """Find laser dots in ``image`` with the named detector (see the module docstring).
+
+    Parameters
+    ----------
+    image : (H, W) uint8, the frame (lasers on), DN.
+    method : one of :data:`METHODS`.
+    image_off : (H, W) uint8, the same scene with the lasers off (``difference`` only).
+    params : settings; ``None`` for :func:`default_params` of the method.
+
+    Returns
+    -------
+    Detections : dot centres (k, 2) in px and per-dot statistics; lasers unknown.
+    """
+    if method not in DETECTORS:
+        raise BadInput(f"unknown method {method!r}, expected one of {', '.join(METHODS)}",
+                       field="method")
+    return DETECTORS[method](image, image_off=image_off,
+                             params=params if params is not None else default_params(method))
