@@ -51,15 +51,39 @@ def write_jsonl(path: str | os.PathLike, records: Iterable[Any]) -> None:
 
 
 # --------------------------------------------------------------------------- field checks
-def _reject_constant(token: str) -> float:
-    raise ValueError(f"non-finite number {token}")
+class _NonFinite:
+    """Placeholder for a NaN / Infinity token, so that the error can name its field."""
+
+    def __init__(self, token: str):
+        self.token = token
+
+
+def _find_non_finite(obj: Any, path: str = "") -> tuple[str, str] | None:
+    if isinstance(obj, _NonFinite):
+        return path, obj.token
+    if isinstance(obj, dict):
+        items = ((f"{path}.{k}" if path else str(k), v) for k, v in obj.items())
+    elif isinstance(obj, list):
+        items = ((f"{path}[{i}]", v) for i, v in enumerate(obj))
+    else:
+        return None
+    for p, v in items:
+        hit = _find_non_finite(v, p)
+        if hit is not None:
+            return hit
+    return None
 
 
 def _loads(text: str, file: str, line: int | None) -> Any:
     try:
-        return json.loads(text, parse_constant=_reject_constant)
+        obj = json.loads(text, parse_constant=_NonFinite)
     except ValueError as exc:  # json.JSONDecodeError is a ValueError
         raise BadInput(f"malformed JSON ({exc})", file=file, line=line) from None
+    hit = _find_non_finite(obj)
+    if hit is not None:
+        raise BadInput(f"expected a finite number, got {hit[1]}", file=file, line=line,
+                       field=hit[0] or None)
+    return obj
 
 
 def _number(value: Any, file: str, line: int | None, name: str) -> float:
