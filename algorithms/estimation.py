@@ -61,19 +61,15 @@ class LabelledDots:
     @classmethod
     def from_frames(cls, frames: Sequence[MeasurementFrame]) -> "LabelledDots":
         """The labelled dots of ``frames`` (dots with ``laser == -1`` are left out)."""
-        Rs, uvs, labs, fis = [], [], [], []
-        for i, f in enumerate(frames):
-            keep = f.laser >= 0
-            k = int(keep.sum())
-            if k:
-                Rs.append(np.broadcast_to(f.R, (k, 3, 3)))
-                uvs.append(f.uv[keep])
-                labs.append(f.laser[keep])
-                fis.append(np.full(k, i))
-        if not labs:
+        if not frames:
             return cls(np.zeros((0, 3, 3)), np.zeros((0, 2)), np.zeros(0, int), np.zeros(0, int))
-        return cls(np.concatenate(Rs), np.concatenate(uvs), np.concatenate(labs),
-                   np.concatenate(fis))
+        counts = np.array([len(f.laser) for f in frames])
+        lab = np.concatenate([f.laser for f in frames]).astype(int)
+        uv = np.concatenate([f.uv for f in frames]).reshape(-1, 2)
+        fi = np.repeat(np.arange(len(frames)), counts)
+        keep = lab >= 0
+        R = np.stack([f.R for f in frames])[fi[keep]]
+        return cls(R, uv[keep], lab[keep], fi[keep])
 
     def subset(self, keep: np.ndarray) -> "LabelledDots":
         return LabelledDots(self.R[keep], self.uv[keep], self.laser[keep], self.frame[keep])
@@ -195,14 +191,22 @@ class _Solve:
     converged: bool
 
 
-def _residuals(rig: Rig, h, p3, R, r, l, uv, jac):
-    pred = predict_dots(rig.camera, h, p3, R, r, l, jac=jac)
-    res = uv - pred.uv
-    return pred, res
+def _residuals(rig: Rig, h, p3, r, l, Rr, Rl, uv, jac):
+    pred = predict_dots(rig.camera, h, p3, None, r, l, jac=jac, Rr=Rr, Rl=Rl)
+    return pred, uv - pred.uv
+
+
+def _jacobian(pred, B: np.ndarray) -> np.ndarray:
+    """(2N, 3) d(u, v)/d(h, t) with t the tangent-plane coordinates of p3 along B."""
+    N = len(pred.uv)
+    J = np.empty((N, 2, 3))
+    J[:, :, 0] = pred.duv_dh
+    J[:, :, 1:] = pred.duv_dp3 @ B
+    return J.reshape(-1, 3)
 
 
 def solve(rig: Rig, dots: LabelledDots, h0: float, p30: np.ndarray, sigma_px: float = 0.3,
-          max_iter: int = 50, tol: float = 1e-10) -> _Solve:
+          max_iter: int = 50, tol: float = 1e-9) -> _Solve:
     """Levenberg-Marquardt-damped Gauss-Newton, Eq. (27), on (h, p3) in the tangent plane.
 
     Parameters
@@ -210,26 +214,29 @@ def solve(rig: Rig, dots: LabelledDots, h0: float, p30: np.ndarray, sigma_px: fl
     dots : labelled dots (N >= 3).
     h0, p30 : start, m and unit (3,).
     sigma_px : pixel noise; W = I / sigma^2.
-    tol : stop when |dh| / h and |dt| (rad) of an accepted step both fall below it.
+    tol : stop when |dh| / h and |dt| (rad) of an accepted step both fall below it, or when
+        the step is below 1e-3 standard deviations (dx^T H^T W H dx < 1e-6).
     """
     r, l = rig.r[dots.laser], rig.l[dots.laser]
-    R, uv = dots.R, dots.uv
+    uv = dots.uv
+    Rr = np.einsum("nij,nj->ni", dots.R, r)  # fixed over the iteration
+    Rl = np.einsum("nij,nj->ni", dots.R, l)
     w = 1.0 / sigma_px**2
     h, p3 = float(h0), np.asarray(p30, float) / np.linalg.norm(p30)
-    pred, res = _residuals(rig, h, p3, R, r, l, uv, True)
+    pred, res = _residuals(rig, h, p3, r, l, Rr, Rl, uv, True)
     if not np.all(pred.front):
         # start outside the model's domain (dot behind a laser): level ground at the median depth
         h, p3 = float(np.median(pred.rho[:, 2])) if np.any(pred.front) else 1.0, np.array([0, 0, 1.0])
-        pred, res = _residuals(rig, h, p3, R, r, l, uv, True)
+        pred, res = _residuals(rig, h, p3, r, l, Rr, Rl, uv, True)
         if not np.all(pred.front):
             raise NoAnswer("no plane start puts every dot ahead of its laser")
     cost = 0.5 * w * float(np.sum(res * res))
-    lam = 1e-3
+    lam = 1e-5
     converged = False
     it = 0
     for it in range(1, max_iter + 1):
         B = tangent_basis(p3)
-        J = np.concatenate([pred.duv_dh[..., None], pred.duv_dp3 @ B], -1).reshape(-1, 3)
+        J = _jacobian(pred, B)
         A = w * (J.T @ J)
         g = w * (J.T @ res.reshape(-1))
         step_ok = False
@@ -244,7 +251,7 @@ def solve(rig: Rig, dots: LabelledDots, h0: float, p30: np.ndarray, sigma_px: fl
             p3_new = p3 + B @ dx[1:]
             p3_new /= np.linalg.norm(p3_new)
             if h_new > 0 and p3_new[2] > 0:
-                pred_new, res_new = _residuals(rig, h_new, p3_new, R, r, l, uv, True)
+                pred_new, res_new = _residuals(rig, h_new, p3_new, r, l, Rr, Rl, uv, True)
                 if np.all(pred_new.front):
                     cost_new = 0.5 * w * float(np.sum(res_new * res_new))
                     if cost_new <= cost:
@@ -252,10 +259,18 @@ def solve(rig: Rig, dots: LabelledDots, h0: float, p30: np.ndarray, sigma_px: fl
                         break
             lam *= 4.0
         if not step_ok:
-            # no descent direction left: we are at a minimum to machine precision
-            converged = bool(np.linalg.norm(g) * 1e-6 < 1.0 or cost == 0.0)
+            # No damped step lowers the cost: a minimum to rounding error, provided the full
+            # Gauss-Newton step there is statistically negligible (< 0.1 standard deviation).
+            try:
+                dx0 = np.linalg.solve(A, g)
+                converged = bool(dx0 @ A @ dx0 < 1e-2)
+            except np.linalg.LinAlgError:
+                converged = False
             break
-        small = abs(dx[0]) < tol * max(h, 1e-3) and np.linalg.norm(dx[1:]) < tol
+        # stop when the step is negligible against the estimate's own spread (dx^T A dx is
+        # its squared length in standard deviations), or below ``tol`` in absolute terms
+        small = (float(dx @ A @ dx) < 1e-6
+                 or (abs(dx[0]) < tol * max(h, 1e-3) and np.linalg.norm(dx[1:]) < tol))
         rel = (cost - cost_new) <= 1e-15 * max(cost, 1e-300)
         h, p3, pred, res, cost = h_new, p3_new, pred_new, res_new, cost_new
         lam = max(lam / 3.0, 1e-12)
@@ -263,7 +278,7 @@ def solve(rig: Rig, dots: LabelledDots, h0: float, p30: np.ndarray, sigma_px: fl
             converged = True
             break
     B = tangent_basis(p3)
-    J = np.concatenate([pred.duv_dh[..., None], pred.duv_dp3 @ B], -1).reshape(-1, 3)
+    J = _jacobian(pred, B)
     return _Solve(h, p3, w * (J.T @ J), B, res, it, converged)
 
 
@@ -321,14 +336,18 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
     keep = np.ones(dots.n, bool)
     iterations = 0
     for _ in range(10):
+        solved_keep = keep
         sub = dots.subset(keep)
         if sub.n < 3:
             raise NoAnswer(f"too few dots after rejecting outliers: {sub.n} left, need at least 3")
         sol = solve(rig, sub, h, p3, sigma_px, max_iter)
         iterations += sol.iterations
         h, p3 = sol.h, sol.p3
-        pred = predict_dots(rig.camera, h, p3, dots.R, rig.r[dots.laser], rig.l[dots.laser])
-        res_all = np.where(pred.front[:, None], dots.uv - pred.uv, np.nan)
+        if keep.all():
+            res_all = sol.res
+        else:
+            pred = predict_dots(rig.camera, h, p3, dots.R, rig.r[dots.laser], rig.l[dots.laser])
+            res_all = np.where(pred.front[:, None], dots.uv - pred.uv, np.nan)
         d2 = np.sum(res_all**2, -1) / sigma_px**2
         new_keep = np.nan_to_num(d2, nan=np.inf) <= gate_sigma**2
         if new_keep.sum() < 3:
@@ -336,6 +355,7 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
         if np.array_equal(new_keep, keep):
             break
         keep = new_keep
+    keep = solved_keep  # the set the last solve used
     if not sol.converged:
         raise NoAnswer(f"Gauss-Newton did not converge in {max_iter} iterations")
     if not _information_ok(sol.info, h):
@@ -378,7 +398,7 @@ def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3
     n_dots = sum(len(f.laser) for f in frames)
     if n_dots < 3:
         raise NoAnswer(f"too few dots: {n_dots} in {len(frames)} frame(s), need at least 3")
-    if all(f.labelled for f in frames):
+    if all(np.all(f.laser >= 0) for f in frames):
         return estimate_labelled(rig, LabelledDots.from_frames(frames), sigma_px, gate_sigma,
                                  max_iter)
     from .association import associate

@@ -59,21 +59,28 @@ def project(camera: Camera, X: np.ndarray, jac: bool = False):
         yd = y * rad + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
     else:
         xd, yd = x, y
-    uv = np.stack([camera.cx + camera.fx * xd, camera.cy + camera.fy * yd], -1)
+    uv = np.empty(X.shape[:-1] + (2,))
+    uv[..., 0] = camera.cx + camera.fx * xd
+    uv[..., 1] = camera.cy + camera.fy * yd
     if not jac:
         return uv
     # d(x, y)/dX of the perspective division
-    zero = np.zeros_like(z)
-    dn = np.stack([np.stack([iz, zero, -x * iz], -1), np.stack([zero, iz, -y * iz], -1)], -2)
+    dn = np.zeros(X.shape[:-1] + (2, 3))
+    dn[..., 0, 0] = iz
+    dn[..., 0, 2] = -x * iz
+    dn[..., 1, 1] = iz
+    dn[..., 1, 2] = -y * iz
     if camera.has_distortion:
         drad = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)  # d rad / d r2
-        dxd_dx = rad + 2.0 * x * x * drad + 2.0 * p1 * y + 6.0 * p2 * x
-        dxd_dy = 2.0 * x * y * drad + 2.0 * p1 * x + 2.0 * p2 * y
-        dyd_dx = 2.0 * x * y * drad + 2.0 * p1 * x + 2.0 * p2 * y
-        dyd_dy = rad + 2.0 * y * y * drad + 6.0 * p1 * y + 2.0 * p2 * x
-        D = np.stack([np.stack([dxd_dx, dxd_dy], -1), np.stack([dyd_dx, dyd_dy], -1)], -2)
+        D = np.empty(X.shape[:-1] + (2, 2))
+        D[..., 0, 0] = rad + 2.0 * x * x * drad + 2.0 * p1 * y + 6.0 * p2 * x
+        D[..., 0, 1] = 2.0 * x * y * drad + 2.0 * p1 * x + 2.0 * p2 * y
+        D[..., 1, 0] = D[..., 0, 1]
+        D[..., 1, 1] = rad + 2.0 * y * y * drad + 6.0 * p1 * y + 2.0 * p2 * x
         dn = D @ dn
-    return uv, dn * np.array([camera.fx, camera.fy])[:, None]
+    dn[..., 0, :] *= camera.fx
+    dn[..., 1, :] *= camera.fy
+    return uv, dn
 
 
 def undistort_normalized(camera: Camera, uv: np.ndarray, iterations: int = 20) -> np.ndarray:
@@ -141,8 +148,9 @@ class DotPrediction:
     duv_dl: np.ndarray | None = None
 
 
-def predict_dots(camera: Camera, h: float, p3: np.ndarray, R: np.ndarray, r: np.ndarray,
-                 l: np.ndarray, jac: bool = False, jac_rig: bool = False) -> DotPrediction:
+def predict_dots(camera: Camera, h: float, p3: np.ndarray, R: np.ndarray | None, r: np.ndarray,
+                 l: np.ndarray, jac: bool = False, jac_rig: bool = False,
+                 Rr: np.ndarray | None = None, Rl: np.ndarray | None = None) -> DotPrediction:
     """Forward model of Eqs. (13)-(16) for N dots, each with its own attitude and laser.
 
     Parameters
@@ -150,10 +158,13 @@ def predict_dots(camera: Camera, h: float, p3: np.ndarray, R: np.ndarray, r: np.
     camera : intrinsics.
     h : altitude of the camera above the plane along e3, m; scalar, or (N,) one plane per dot.
     p3 : (3,) unit downward ground normal, world frame; or (N, 3) one per dot.
-    R : (N, 3, 3) body-to-world attitude of each dot's frame.
+    R : (N, 3, 3) body-to-world attitude of each dot's frame (may be None when ``Rr`` and ``Rl``
+        are given and ``jac_rig`` is False).
     r, l : (N, 3) laser position (m) and unit direction of each dot's laser, camera frame.
     jac : return d(u, v)/dh and d(u, v)/dp3.
     jac_rig : return d(u, v)/dr and d(u, v)/dl.
+    Rr, Rl : (N, 3) optional precomputed R r and R l (world axes); an iterative solver whose
+        attitudes and rig are fixed passes them to skip two (N, 3, 3) products per call.
 
     Returns
     -------
@@ -161,12 +172,17 @@ def predict_dots(camera: Camera, h: float, p3: np.ndarray, R: np.ndarray, r: np.
     """
     p3 = np.asarray(p3, float)
     h = np.asarray(h, float) if np.ndim(h) else float(h)
+    if Rr is None:
+        Rr = np.einsum("nij,nj->ni", R, r)
+    if Rl is None:
+        Rl = np.einsum("nij,nj->ni", R, l)
+    # Eq. (16): alpha = l^T R^T p3 = (R l).p3, beta = h p3^T e3 - r^T R^T p3
     if p3.ndim == 1:
-        q = np.einsum("nji,j->ni", R, p3)  # R^T p3, (N, 3)
+        alpha = Rl @ p3
+        beta = h * p3[2] - Rr @ p3
     else:
-        q = np.einsum("nji,nj->ni", R, p3)
-    alpha = np.einsum("ni,ni->n", l, q)  # Eq. (16)
-    beta = h * p3[..., 2] - np.einsum("ni,ni->n", r, q)
+        alpha = np.einsum("ni,ni->n", Rl, p3)
+        beta = h * p3[:, 2] - np.einsum("ni,ni->n", Rr, p3)
     with np.errstate(divide="ignore", invalid="ignore"):
         s = beta / alpha
     rho = r + s[:, None] * l  # Eq. (13)
@@ -177,20 +193,22 @@ def predict_dots(camera: Camera, h: float, p3: np.ndarray, R: np.ndarray, r: np.
         return DotPrediction(uv, rho, s, front & on_image(camera, uv), front)
     uv, P = project(camera, rho_safe, jac=True)  # P = d uv / d rho, (N, 2, 3)
     valid = front & on_image(camera, uv)
-    ia = np.where(valid, 1.0 / np.where(alpha == 0, 1.0, alpha), 0.0)
+    ia = np.where(front, 1.0 / np.where(alpha == 0, 1.0, alpha), 0.0)
     Pl = np.einsum("nij,nj->ni", P, l)  # d uv / d s
     out = {}
     if jac:
         # d rho/dh = (p3_3/alpha) l ;  d s/dp3 = (d beta - s d alpha)/alpha,
         # d alpha/dp3 = R l,  d beta/dp3 = h e3 - R r.
         out["duv_dh"] = Pl * (p3[..., 2] * ia)[:, None]
-        Rl = np.einsum("nij,nj->ni", R, l)
-        Rr = np.einsum("nij,nj->ni", R, r)
         ds_dp3 = (-Rr - s[:, None] * Rl) * ia[:, None]
         ds_dp3[:, 2] += h * ia
         out["duv_dp3"] = Pl[:, :, None] * ds_dp3[:, None, :]
     if jac_rig:
-        # d rho/dr = I - l q^T/alpha ;  d rho/dl = s I - s l q^T/alpha.
+        # d rho/dr = I - l q^T/alpha ;  d rho/dl = s I - s l q^T/alpha,  q = R^T p3.
+        if p3.ndim == 1:
+            q = np.einsum("nji,j->ni", R, p3)
+        else:
+            q = np.einsum("nji,nj->ni", R, p3)
         qa = q * ia[:, None]
         out["duv_dr"] = P - Pl[:, :, None] * qa[:, None, :]
         out["duv_dl"] = s[:, None, None] * out["duv_dr"]

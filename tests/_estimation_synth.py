@@ -49,7 +49,8 @@ def make_frames(rig: Rig, h: float, theta: float, phi: float, R: np.ndarray,
                 with_truth: bool = False) -> list[MeasurementFrame]:
     """Measurement frames of the visible dots, with optional noise, dropouts and spurious blobs.
 
-    Dots are shuffled within each frame when unlabelled, so order carries no label.
+    Dots are shuffled within each frame when unlabelled, so order carries no label; the true
+    laser of every dot (-1: spurious) is kept in ``extra["true_laser"]``.
     """
     p3 = p3_from_angles(theta, phi)
     uv, vis = true_dots(rig, h, p3, R)
@@ -66,9 +67,11 @@ def make_frames(rig: Rig, h: float, theta: float, phi: float, R: np.ndarray,
             extra = rng.uniform([0, 0], [rig.camera.width - 1, rig.camera.height - 1], (spurious, 2))
             pts = np.vstack([pts, extra])
             lab = np.concatenate([lab, np.full(spurious, -1)])
+        truth = lab.copy()
         if not labelled:
             order = rng.permutation(len(lab))
-            pts, lab = pts[order], np.full(len(lab), -1)
+            pts, truth, lab = pts[order], truth[order], np.full(len(lab), -1)
         frames.append(MeasurementFrame(i, R[i], pts, lab.astype(int),
-                                       h if with_truth else None, p3 if with_truth else None))
+                                       h if with_truth else None, p3 if with_truth else None,
+                                       {"true_laser": truth.tolist()}))
     return frames
