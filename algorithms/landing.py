@@ -1,0 +1,423 @@
+"""Hybrid landing trajectory of Sec. IV.B, its design solver and the landing table.
+
+Conventions: e3 points down (shared/CONVENTIONS.md). The paper's numerical example hovers at
+x_H = [0, 0, 0.7]; with e3 down that hover point is x_H = [0, 0, -0.7].
+
+The manoeuvre
+-------------
+* Position mode for 0 <= t < t_S: track x_d(t) of Eq. (38) from x_H (at rest) to the switching
+  point x_S with velocity v_S, heading b1d = b1c of Eq. (39), controller Eqs. (31)-(36).
+* Attitude mode for t >= t_S: R_d = [b1c, p3 x b1c, p3] of Eq. (40), Omega_d = 0, constant
+  total thrust f, controller Eqs. (28)-(30).
+
+Where the paper is silent
+-------------------------
+* At theta = 0, e3 x p3 = 0 and Eq. (39) is undefined; we use the horizontal heading given by
+  the caller (``b1_fallback``, default e1; the CLI passes the azimuth's limit direction
+  [-sin phi, cos phi, 0], the limit of Eq. (39) as theta -> 0 at fixed phi).
+* The paper starts from R(0) = I (Eq. 37), i.e. it picks the world frame with e1 = b1c. We keep
+  the world frame and start from the level attitude with b1 = b1c, [b1c, e3 x b1c, e3]; the
+  hover controller of sim/flight.py holds that heading before the landing starts.
+* The vehicle has landing gear ``gear_depth`` below the centre of mass, so the design targets the
+  centre of mass at rest on the plane, ``x_T = x_L - gear_depth p3``, rather than x_L itself
+  (the paper's x(t_L) = x_L is the case gear_depth = 0).
+
+The solver
+----------
+Following the paper's heuristic, x_S is placed on the line from x_H to x_T at
+``switch_distance`` from x_T (plus an optional horizontal ``switch_offset`` along the uphill
+direction n_h; the paper moved x_S by 15 cm for 30 deg), v_S = w n_h is horizontal, and the two
+unknowns (w, f) solve the two equations ``n_h . (x(t_L) - x_T) = 0`` and
+``e3 . (x(t_L) - x_T) = 0`` (the plane normal to b1c) by Newton's method on the simulated
+closed loop, the Jacobian by finite differences computed in the same batched simulation. The
+start is the ballistic solution that assumes R = R_d from t_S on. Then t_S is lowered in steps
+of ``t_S_step`` (longer attitude phase) until Psi(t_L) <= psi_max, re-solving (w, f) each time.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .control import (Gains, Integrals, TrajectoryPoint, attitude_control, attitude_error_psi,
+                      position_control, update_integrals)
+from .dynamics import NO_DISTURBANCE, Disturbance, State, Vehicle, apply_rotor_limits, step
+from .errors import BadInput, NoAnswer
+from .frames import E3, angles_from_p3
+
+POSITION, ATTITUDE, CONTACT = 0, 1, 2
+MODE_NAMES = ("position", "attitude", "contact")
+
+
+# --------------------------------------------------------------------------- Eqs. (38)-(40)
+def b1c_from_p3(p3: np.ndarray, b1_fallback=(1.0, 0.0, 0.0)) -> np.ndarray:
+    """Heading b1c = e3 x p3 / |e3 x p3| of Eq. (39), (3,); ``b1_fallback`` (made horizontal and
+    unit) when the ground is level to within 1e-9 rad."""
+    p3 = np.asarray(p3, float)
+    c = np.cross(E3, p3)
+    n = np.linalg.norm(c)
+    if n > 1e-9:
+        return c / n
+    b = np.asarray(b1_fallback, float) - np.dot(b1_fallback, E3) * E3
+    nb = np.linalg.norm(b)
+    if nb < 1e-9:
+        raise ValueError("b1_fallback must have a horizontal component")
+    return b / nb
+
+
+def desired_attitude(p3: np.ndarray, b1c: np.ndarray) -> np.ndarray:
+    """R_d = [b1c, p3 x b1c, p3] of Eq. (40), (3, 3); b1c must be orthogonal to p3."""
+    p3 = np.asarray(p3, float) / np.linalg.norm(p3)
+    return np.stack([b1c, np.cross(p3, b1c), p3], -1)
+
+
+def level_attitude(b1c: np.ndarray) -> np.ndarray:
+    """Level attitude [b1c, e3 x b1c, e3] (3, 3) with heading b1c (horizontal)."""
+    return np.stack([b1c, np.cross(E3, b1c), E3], -1)
+
+
+def eq38(t, x_H, x_S, v_S, t_S) -> TrajectoryPoint:
+    """Eq. (38) and its derivatives up to snap at times t (...) for batched boundary values.
+
+    x_d = (v_S t_S + 3 (x_H - x_S)) (t/t_S)^4 - (v_S t_S + 4 (x_H - x_S)) (t/t_S)^3 + x_H,
+    which has x_d(0) = x_H, v_d(0) = a_d(0) = 0, x_d(t_S) = x_S, v_d(t_S) = v_S. For t >= t_S
+    it holds x_S (only position mode, t < t_S, uses it); t_S = inf is a hover at x_H.
+    """
+    t_S = np.asarray(t_S, float)[..., None]
+    x_H, x_S, v_S = (np.asarray(a, float) for a in (x_H, x_S, v_S))
+    hover = np.isinf(t_S)
+    tS = np.where(hover, 1.0, t_S)
+    a = np.where(hover, 0.0, v_S * tS + 3.0 * (x_H - x_S))
+    b = np.where(hover, 0.0, v_S * tS + 4.0 * (x_H - x_S))
+    t = np.minimum(np.asarray(t, float)[..., None], tS)
+    s = t / tS
+    x = a * s**4 - b * s**3 + x_H
+    v = (4 * a * s**3 - 3 * b * s**2) / tS
+    acc = (12 * a * s**2 - 6 * b * s) / tS**2
+    jerk = (24 * a * s - 6 * b) / tS**3
+    snap = 24 * a / tS**4 * np.ones_like(s)
+    after = t >= tS
+    if np.any(after):  # hold x_S at rest after the switch
+        v, acc, jerk, snap = (np.where(after, 0.0, q) for q in (v, acc, jerk, snap))
+    return TrajectoryPoint(x, v, acc, jerk, snap)
+
+
+# --------------------------------------------------------------------------- closed loop
+@dataclass(frozen=True)
+class HybridPlan:
+    """A hybrid command (batch ``...``): Eq. (38) to t_S, then R_d with constant thrust f.
+
+    x_H, x_S, v_S, b1d : (..., 3); t_S, f : (...); R_d : (..., 3, 3). t_S = inf is a hover.
+    """
+
+    x_H: np.ndarray
+    x_S: np.ndarray
+    v_S: np.ndarray
+    t_S: np.ndarray
+    R_d: np.ndarray
+    f: np.ndarray
+    b1d: np.ndarray
+
+    @staticmethod
+    def hover(x_H, b1d, vehicle: Vehicle) -> "HybridPlan":
+        x_H = np.asarray(x_H, float)
+        return HybridPlan(x_H, x_H, np.zeros(3), np.array(np.inf), level_attitude(
+            np.asarray(b1d, float)), np.array(vehicle.m * vehicle.g), np.asarray(b1d, float))
+
+
+@dataclass(frozen=True)
+class FlightLog:
+    """Time series of a simulated flight, row k at time t[k] (batch ``...`` after the time axis).
+
+    t (N,) s; x, v (N, ..., 3); R (N, ..., 3, 3); W (N, ..., 3) rad/s; f (N, ...) N and
+    M (N, ..., 3) N m as applied over [t_k, t_k + dt); mode (N, ...) 0/1/2 = position/attitude/
+    contact; Psi (N, ...) attitude error of the tracked command; x_d, v_d (N, ..., 3) the
+    position command (equal to x_S after t_S); R_d (N, ..., 3, 3) attitude command.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    v: np.ndarray
+    R: np.ndarray
+    W: np.ndarray
+    f: np.ndarray
+    M: np.ndarray
+    mode: np.ndarray
+    Psi: np.ndarray
+    x_d: np.ndarray
+    v_d: np.ndarray
+    R_d: np.ndarray
+
+    def state(self, k: int) -> State:
+        return State(self.x[k], self.v[k], self.R[k], self.W[k])
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """End of a closed-loop run: the final state and controller memory, the log, and why it ended
+    (``stopped`` is True when the ``stop`` predicate fired)."""
+
+    state: State
+    integrals: Integrals
+    log: FlightLog | None
+    t_end: float
+    stopped: bool
+
+
+Observer = Callable[[float, State], State]
+StopFn = Callable[[float, State], bool]
+
+
+def simulate(plan: HybridPlan, state0: State, t_end: float, vehicle: Vehicle, gains: Gains,
+             dt: float = 1e-3, disturbance: Disturbance = NO_DISTURBANCE,
+             integrals0: Integrals | None = None, observe: Observer | None = None,
+             stop: StopFn | None = None, record: bool = True) -> SimResult:
+    """Fly the hybrid plan from ``state0`` at t = 0 to ``t_end`` with a 1/dt Hz controller.
+
+    Each period: the controller sees ``observe(t, state)`` (default: the true state), computes
+    (f, M), the rotor limits are applied, and Eqs. (1)-(4) advance by one RKMK4 step
+    (:func:`algorithms.dynamics.step`) under the true ``disturbance``. ``stop(t, state)`` is
+    checked after each step; when it returns True the run ends there.
+    """
+    n = int(round(t_end / dt))
+    batch = state0.x.shape[:-1]
+    integ = integrals0 if integrals0 is not None else Integrals.zeros(batch)
+    t_S = np.broadcast_to(np.asarray(plan.t_S, float), batch)
+    R_d = np.broadcast_to(plan.R_d, batch + (3, 3))
+    if record:
+        logs = {k: np.empty((n + 1,) + batch + sh) for k, sh in
+                [("x", (3,)), ("v", (3,)), ("R", (3, 3)), ("W", (3,)), ("f", ()), ("M", (3,)),
+                 ("Psi", ()), ("x_d", (3,)), ("v_d", (3,)), ("R_d", (3, 3))]}
+        logs["mode"] = np.empty((n + 1,) + batch, dtype=np.int8)
+    # The position command of every period at once (vectorised over time).
+    times = np.arange(n + 1) * dt
+    xd_all = eq38(times.reshape((-1,) + (1,) * len(batch)), plan.x_H, plan.x_S, plan.v_S,
+                  plan.t_S)
+    xd_all = TrajectoryPoint(*(np.broadcast_to(q, (n + 1,) + batch + (3,)) for q in
+                               (xd_all.x, xd_all.v, xd_all.a, xd_all.j, xd_all.s)))
+    s = state0
+    stopped = False
+    k = 0
+    for k in range(n + 1):
+        t = times[k]
+        meas = observe(t, s) if observe is not None else s
+        att = t >= t_S - 1e-12
+        xd = TrajectoryPoint(xd_all.x[k], xd_all.v[k], xd_all.a[k], xd_all.j[k], xd_all.s[k])
+        if np.all(att):
+            cmd = attitude_control(meas.R, meas.W, R_d, integ.e_I, plan.f, vehicle, gains)
+            new_integ = update_integrals(integ, dt, gains, cmd.e_R, cmd.e_W)
+        else:
+            cmd, e_x, e_v = position_control(meas.x, meas.v, meas.R, meas.W, xd, plan.b1d, integ,
+                                             vehicle, gains)
+            new_integ = update_integrals(integ, dt, gains, cmd.e_R, cmd.e_W, e_x, e_v)
+            if np.any(att):  # mixed batch: members past their switch use the attitude mode
+                acmd = attitude_control(meas.R, meas.W, R_d, integ.e_I, plan.f, vehicle, gains)
+                ainteg = update_integrals(integ, dt, gains, acmd.e_R, acmd.e_W)
+                a1, a2 = att[..., None], att[..., None, None]
+                cmd = type(cmd)(np.where(att, acmd.f, cmd.f), np.where(a1, acmd.M, cmd.M),
+                                np.where(a2, acmd.R_d, cmd.R_d), np.where(a1, acmd.W_d, cmd.W_d),
+                                np.where(a1, acmd.dW_d, cmd.dW_d), np.where(a1, acmd.e_R, cmd.e_R),
+                                np.where(a1, acmd.e_W, cmd.e_W), np.where(att, acmd.Psi, cmd.Psi))
+                new_integ = Integrals(np.where(a1, ainteg.e_i, new_integ.e_i),
+                                      np.where(a1, ainteg.e_I, new_integ.e_I))
+        f_app, M_app, _ = apply_rotor_limits(cmd.f, cmd.M, vehicle)
+        if record:
+            for key, val in (("x", s.x), ("v", s.v), ("R", s.R), ("W", s.W), ("f", f_app),
+                             ("M", M_app), ("Psi", cmd.Psi), ("x_d", xd.x), ("v_d", xd.v),
+                             ("R_d", cmd.R_d)):
+                logs[key][k] = val
+            logs["mode"][k] = np.where(att, ATTITUDE, POSITION)
+        if k == n:
+            break
+        s = step(s, f_app, M_app, vehicle, dt, disturbance)
+        integ = new_integ
+        if stop is not None and stop((k + 1) * dt, s):
+            stopped = True
+            k += 1
+            break
+    log = None
+    if record:
+        if stopped:  # the last row is the state at the stop; its inputs are those held into it
+            for key, val in (("x", s.x), ("v", s.v), ("R", s.R), ("W", s.W)):
+                logs[key][k] = val
+            for key in ("f", "M", "Psi", "x_d", "v_d", "R_d", "mode"):
+                logs[key][k] = logs[key][k - 1]
+        m = k + 1
+        log = FlightLog(np.arange(m) * dt, *(logs[key][:m] for key in
+                        ("x", "v", "R", "W", "f", "M", "mode", "Psi", "x_d", "v_d", "R_d")))
+    return SimResult(s, integ, log, k * dt, stopped)
+
+
+# --------------------------------------------------------------------------- design
+@dataclass(frozen=True)
+class DesignParams:
+    """Knobs of the heuristic design (Sec. IV.B).
+
+    t_S, t_L : s, initial switching time and landing time (Sec. IV.C: 2.0 and 2.3).
+    switch_distance : m, distance of x_S from the rest point x_T along the line to x_H.
+    switch_offset : m, extra horizontal shift of x_S along the uphill direction n_h (the paper's
+        fix for the 30 deg slide moved x_S by 15 cm; negative = downhill).
+    psi_max : attitude error Psi at t_L below which t_S is accepted.
+    t_S_step, t_S_min : s, decrement of t_S and its lower bound.
+    tol : m, Newton tolerance on the two in-plane components of x(t_L) - x_T.
+    max_newton : Newton iterations per t_S.
+    dt : s, control and integration period.
+    """
+
+    t_S: float = 2.0
+    t_L: float = 2.3
+    switch_distance: float = 0.25
+    switch_offset: float = 0.0
+    psi_max: float = 0.01
+    t_S_step: float = 0.05
+    t_S_min: float = 1.0
+    tol: float = 1e-4
+    max_newton: int = 15
+    dt: float = 1e-3
+
+    def __post_init__(self):
+        if not (0 < self.t_S < self.t_L):
+            raise BadInput(f"need 0 < t_S < t_L, got t_S={self.t_S}, t_L={self.t_L}", field="t_S")
+        if not self.switch_distance > 0:
+            raise BadInput("must be positive", field="switch_distance")
+        if not (0 < self.dt <= 0.01):
+            raise BadInput("must be in (0, 0.01] s", field="dt")
+
+
+@dataclass(frozen=True)
+class LandingDesign:
+    """A designed landing (world frame, e3 down). Arrays are (3,) unless noted.
+
+    p3 : ground normal the design assumes; x_H, x_L : hover and landing points (m);
+    x_T : centre-of-mass target at rest, x_L - gear_depth p3; b1c : heading, Eq. (39);
+    n_h : horizontal uphill direction b1c x e3; R_d (3, 3) : Eq. (40); x_S (m), v_S (m/s) :
+    switching point and velocity; f : N, attitude-mode thrust; t_S, t_L : s;
+    psi_tL : Psi at t_L of the design simulation; residual_m : |x(t_L) - x_T| in the plane
+    normal to b1c; newton_iterations : total over all t_S tried.
+    """
+
+    p3: np.ndarray
+    x_H: np.ndarray
+    x_L: np.ndarray
+    x_T: np.ndarray
+    b1c: np.ndarray
+    n_h: np.ndarray
+    R_d: np.ndarray
+    x_S: np.ndarray
+    v_S: np.ndarray
+    f: float
+    t_S: float
+    t_L: float
+    psi_tL: float
+    residual_m: float
+    newton_iterations: int
+
+    def plan(self) -> HybridPlan:
+        return HybridPlan(self.x_H, self.x_S, self.v_S, np.array(self.t_S), self.R_d,
+                          np.array(self.f), self.b1c)
+
+    def initial_state(self) -> State:
+        """Eq. (37): at rest at x_H, level, heading b1c."""
+        return State.hover(self.x_H, level_attitude(self.b1c))
+
+    def summary(self) -> dict:
+        return {"x_S": self.x_S.tolist(), "v_S": self.v_S.tolist(), "f": self.f,
+                "t_S": self.t_S, "t_L": self.t_L, "p3": self.p3.tolist(),
+                "x_H": self.x_H.tolist(), "x_L": self.x_L.tolist(), "x_T": self.x_T.tolist(),
+                "b1c": self.b1c.tolist(), "psi_tL": self.psi_tL, "residual_m": self.residual_m}
+
+
+def _check_vec(name, v) -> np.ndarray:
+    v = np.asarray(v, float)
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise BadInput("expected 3 finite numbers", field=name)
+    return v
+
+
+def _geometry(p3, x_H, x_L, vehicle, b1_fallback):
+    p3 = _check_vec("p3", p3)
+    n = np.linalg.norm(p3)
+    if not 0.5 < n < 2:
+        raise BadInput(f"expected a unit normal, got norm {n:.3g}", field="p3")
+    p3 = p3 / n
+    if p3[2] <= 0.5:  # steeper than 60 deg, or pointing up
+        theta = math.degrees(math.acos(np.clip(p3[2], -1, 1)))
+        raise BadInput(f"inclination {theta:.1f} deg outside 0..60 deg", field="p3")
+    x_H, x_L = _check_vec("x_H", x_H), _check_vec("x_L", x_L)
+    b1c = b1c_from_p3(p3, b1_fallback)
+    n_h = np.cross(b1c, E3)
+    x_T = x_L - vehicle.gear_depth * p3
+    if np.dot(x_T - x_H, E3) <= 0:
+        raise BadInput("the hover point must be above the landing point", field="x_H")
+    return p3, x_H, x_L, x_T, b1c, n_h
+
+
+def switching_point(x_H, x_T, n_h, params: DesignParams) -> np.ndarray:
+    """x_S on the line x_T -> x_H at ``switch_distance`` from x_T, shifted by ``switch_offset``
+    along the horizontal uphill direction n_h (m)."""
+    line = (x_H - x_T) / np.linalg.norm(x_H - x_T)
+    return x_T + params.switch_distance * line + params.switch_offset * n_h
+
+
+def _ballistic_guess(p3, x_S, x_T, n_h, vehicle, dT):
+    """(w, f) if the vehicle flew with R = R_d exactly from t_S: a = g e3 - f p3/m."""
+    drop = float(np.dot(x_T - x_S, E3))
+    f = vehicle.m * (vehicle.g - 2.0 * drop / dT**2) / p3[2]
+    # horizontal: n_h.(x_T - x_S) = w dT - 0.5 (f/m) (n_h . p3) dT^2
+    w = (float(np.dot(n_h, x_T - x_S)) + 0.5 * f / vehicle.m * float(np.dot(n_h, p3)) * dT**2) / dT
+    return w, f
+
+
+def design(p3, x_H, x_L, vehicle: Vehicle = Vehicle(), gains: Gains = Gains(),
+           params: DesignParams = DesignParams(), b1_fallback=(1.0, 0.0, 0.0),
+           guess: tuple[float, float] | None = None) -> LandingDesign:
+    """Design the hybrid landing for ground normal p3 (3,), hover point x_H and landing point x_L.
+
+    Raises
+    ------
+    BadInput for impossible geometry; NoAnswer when Newton does not converge or no t_S >= t_S_min
+    brings Psi(t_L) below psi_max.
+    """
+    p3, x_H, x_L, x_T, b1c, n_h = _geometry(p3, x_H, x_L, vehicle, b1_fallback)
+    R_d = desired_attitude(p3, b1c)
+    x_S = switching_point(x_H, x_T, n_h, params)
+    state0 = State.hover(np.broadcast_to(x_H, (3, 3)), level_attitude(b1c), batch=(3,))
+    t_S = params.t_S
+    total_iter = 0
+    p = None
+    while True:
+        dT = params.t_L - t_S
+        if p is None:
+            p = np.array(guess if guess is not None else
+                         _ballistic_guess(p3, x_S, x_T, n_h, vehicle, dT), float)
+        h = np.array([1e-4, 1e-4])
+        for it in range(params.max_newton):
+            total_iter += 1
+            w = np.array([p[0], p[0] + h[0], p[0]])
+            f = np.array([p[1], p[1], p[1] + h[1]])
+            plan = HybridPlan(x_H, x_S, w[:, None] * n_h, np.full(3, t_S), R_d, f, b1c)
+            res = simulate(plan, state0, params.t_L, vehicle, gains, params.dt, record=False)
+            e = res.state.x - x_T
+            r = np.stack([e @ n_h, e @ E3], -1)  # (3, 2)
+            J = np.stack([(r[1] - r[0]) / h[0], (r[2] - r[0]) / h[1]], -1)
+            if np.linalg.norm(r[0]) < params.tol:
+                break
+            try:
+                p = p - np.linalg.solve(J, r[0])
+            except np.linalg.LinAlgError:
+                raise NoAnswer("singular Jacobian in the landing design") from None
+        else:
+            raise NoAnswer(f"landing design did not converge at t_S={t_S:.2f} s "
+                           f"(residual {np.linalg.norm(r[0]):.3g} m)")
+        psi = float(attitude_error_psi(R_d, res.state.R[0]))
+        if psi <= params.psi_max:
+            break
+        if t_S - params.t_S_step < params.t_S_min - 1e-12:
+            raise NoAnswer(f"attitude error Psi(t_L)={psi:.3g} above {params.psi_max} for every "
+                           f"t_S >= {params.t_S_min} s")
+        t_S = round(t_S - params.t_S_step, 10)
+    return LandingDesign(p3, x_H, x_L, x_T, b1c, n_h, R_d, x_S, p[0] * n_h, float(p[1]),
+                         float(t_S), params.t_L, psi, float(np.linalg.norm(r[0])), total_iter)
