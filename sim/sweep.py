@@ -1,0 +1,289 @@
+"""Detector stress tests: where each method's working window ends.
+
+A sweep renders each (lighting, scene) case once and scores every (method, threshold) on the same
+frames, so the cost is the renders, not the grid. For each case and detector it measures
+
+- recall: share of the visible true dots (ray-cast truth in the renderer's labels) that have a
+  detection within ``radius_px`` (one-to-one, Hungarian matching on distance);
+- spurious blobs per frame: detections matched to no true dot;
+- centroid error: distance of matched detections from the truth, px (RMS and max);
+- the estimate: each frame's detections go to :func:`algorithms.estimation.estimate` with the
+  laser unknown, so association and the rejection of spurious blobs run exactly as on the vehicle;
+  altitude error |h_est - h| / h and normal error angle(p3_est, p3), per frame against that
+  frame's truth; frames with no answer (exit 3 of the estimator) are counted.
+
+``within_paper`` is the share of frames whose estimate is within the paper's experimental
+accuracy (Sec. V.B): |e_h| <= 2.1 % of h and e_p <= 2.2 deg; a case *meets the paper* when every
+frame is.
+
+The truth is used here, for scoring, and never by the detector or the estimator.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from algorithms.detection import DetectorParams, default_params, detect
+from algorithms.errors import BadInput, NoAnswer
+from algorithms.frames import normal_angle_between
+from algorithms.io import MeasurementFrame, Rig, atomic_write_bytes, atomic_write_text
+
+#: The paper's experimental accuracy (Sec. V.B): max |e_h| 1.6 cm, about 2.1 %; max e_p 2.2 deg.
+PAPER_ALT_ERR = 0.021
+PAPER_NORMAL_ERR_DEG = 2.2
+
+
+# --------------------------------------------------------------------------- one rendered case
+@dataclass(frozen=True, eq=False)
+class CaseFrames:
+    """The frames of one (lighting, scene) case and their truth.
+
+    Attributes
+    ----------
+    params : the case's scene parameters (they become columns of the table).
+    rig : the rig the frames were rendered with (what the estimator is given).
+    on : m frames (H, W) uint8, lasers on, DN.
+    off : m laser-off frames (H, W) uint8, or None.
+    R : (m, 3, 3) body-to-world attitude of each frame.
+    uv_true : (m, n, 2) true projected dot of each laser, px (ray-cast).
+    visible : (m, n) bool, the dot is on the image and not occluded.
+    h : (m,) true altitude of each frame, m.
+    p3 : (m, 3) true downward ground normal of each frame (the plane under Q).
+    info : renderer facts worth a column (exposure_s, gain, background DN, ...).
+    """
+
+    params: dict
+    rig: Rig
+    on: tuple
+    off: tuple | None
+    R: np.ndarray
+    uv_true: np.ndarray
+    visible: np.ndarray
+    h: np.ndarray
+    p3: np.ndarray
+    info: dict = field(default_factory=dict)
+
+    @property
+    def m(self) -> int:
+        return len(self.on)
+
+
+@dataclass(frozen=True)
+class Score:
+    """How one detector did on one case (see the module docstring for each quantity)."""
+
+    frames: int
+    visible_dots: int
+    recall: float
+    spurious_per_frame: float
+    centroid_rms_px: float
+    centroid_max_px: float
+    saturated_fraction: float
+    answered: float
+    alt_err_pct_median: float
+    alt_err_pct_max: float
+    normal_err_deg_median: float
+    normal_err_deg_max: float
+    within_paper: float
+    meets_paper: bool
+
+
+def match_dots(uv_det: np.ndarray, uv_true: np.ndarray, visible: np.ndarray,
+               radius_px: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One-to-one matching of detections to visible true dots within ``radius_px``.
+
+    Parameters
+    ----------
+    uv_det : (k, 2) detections, px.
+    uv_true : (n, 2) true dots, px.
+    visible : (n,) bool.
+    radius_px : largest accepted distance, px.
+
+    Returns
+    -------
+    det_idx, true_idx : (q,) int indices of matched pairs (minimum total distance).
+    dist : (q,) their distances, px.
+    """
+    from scipy.optimize import linear_sum_assignment
+
+    vis = np.flatnonzero(visible)
+    if len(uv_det) == 0 or vis.size == 0:
+        e = np.zeros(0, dtype=int)
+        return e, e, np.zeros(0)
+    d = np.linalg.norm(uv_det[:, None, :] - uv_true[vis][None, :, :], axis=2)
+    # only detections near some true dot can match; the rest are spurious (keeps a flooded
+    # frame's thousands of blobs out of the assignment)
+    near = np.flatnonzero(d.min(axis=1) <= radius_px)
+    if near.size == 0:
+        e = np.zeros(0, dtype=int)
+        return e, e, np.zeros(0)
+    dn = d[near]
+    cost = np.where(dn <= radius_px, dn, 1e6)
+    ri, ci = linear_sum_assignment(cost)
+    ok = cost[ri, ci] <= radius_px
+    return near[ri[ok]], vis[ci[ok]], dn[ri[ok], ci[ok]]
+
+
+def score(case: CaseFrames, method: str, params: DetectorParams, *, radius_px: float = 3.0,
+          sigma_px: float = 0.3, max_blobs: int = 400, seed: int = 0) -> Score:
+    """Detect, match and estimate every frame of ``case`` with one detector.
+
+    ``max_blobs``: a frame with more detections than this is not sent to the estimator (a
+    flooded binary image; the vehicle would drop it too) and counts as no answer.
+    """
+    from algorithms.estimation import estimate
+
+    n_vis = n_found = n_spur = n_sat = n_det = 0
+    errs: list[np.ndarray] = []
+    e_h, e_p = [], []
+    answered = 0
+    for i in range(case.m):
+        det = detect(case.on[i], method=method, params=params,
+                     image_off=None if case.off is None else case.off[i])
+        di, ti, dist = match_dots(det.uv, case.uv_true[i], case.visible[i], radius_px)
+        n_vis += int(case.visible[i].sum())
+        n_found += di.size
+        n_spur += det.n - di.size
+        n_det += det.n
+        n_sat += int(det.saturated.sum())
+        errs.append(dist)
+        if det.n < 3 or det.n > max_blobs:
+            continue
+        frame = MeasurementFrame(i, case.R[i], det.uv, det.laser)
+        try:
+            est = estimate([frame], case.rig, sigma_px=sigma_px, seed=seed)
+        except NoAnswer:
+            continue
+        answered += 1
+        e_h.append(abs(est.h - case.h[i]) / case.h[i])
+        e_p.append(math.degrees(float(normal_angle_between(est.p3, case.p3[i]))))
+    err = np.concatenate(errs) if errs else np.zeros(0)
+    m = case.m
+    nan = float("nan")
+    eh, ep = np.array(e_h), np.array(e_p)
+    good = int(np.sum((eh <= PAPER_ALT_ERR) & (ep <= PAPER_NORMAL_ERR_DEG)))
+    return Score(
+        frames=m, visible_dots=n_vis,
+        recall=n_found / n_vis if n_vis else nan,
+        spurious_per_frame=n_spur / m if m else nan,
+        centroid_rms_px=float(np.sqrt(np.mean(err ** 2))) if err.size else nan,
+        centroid_max_px=float(err.max()) if err.size else nan,
+        saturated_fraction=n_sat / n_det if n_det else 0.0,
+        answered=answered / m if m else nan,
+        alt_err_pct_median=100 * float(np.median(eh)) if eh.size else nan,
+        alt_err_pct_max=100 * float(eh.max()) if eh.size else nan,
+        normal_err_deg_median=float(np.median(ep)) if ep.size else nan,
+        normal_err_deg_max=float(ep.max()) if ep.size else nan,
+        within_paper=good / m if m else nan,
+        meets_paper=bool(m > 0 and good == m))
+
+
+def detector_grid(methods: Sequence[str], thresholds: Sequence[float | None], *,
+                  bandpass: bool = False) -> list[tuple[str, float | None, DetectorParams]]:
+    """(method, threshold, params) of every detector setting of a sweep.
+
+    ``threshold=None`` (automatic k-sigma) is only meaningful for ``adaptive`` and
+    ``difference``; for ``threshold`` and ``weighted`` it is skipped.
+    """
+    out = []
+    for m in methods:
+        for t in thresholds:
+            if t is None and m in ("threshold", "weighted"):
+                continue
+            out.append((m, t, default_params(m, bandpass=bandpass, threshold=t)))
+    return out
+
+
+def score_rows(case: CaseFrames, grid, **kw) -> list[dict]:
+    """One table row per detector setting of ``grid`` on ``case``."""
+    rows = []
+    for method, t, params in grid:
+        s = score(case, method, params, **kw)
+        row = dict(case.params)
+        row.update(case.info)
+        row.update({"method": method, "threshold": "auto" if t is None else float(t)})
+        row.update(asdict(s))
+        rows.append(row)
+    return rows
+
+
+# --------------------------------------------------------------------------- outputs
+def write_csv(path: str | Path, rows: Sequence[dict]) -> None:
+    """Write ``rows`` (dicts with the same keys) atomically as CSV; floats to 6 significant digits."""
+    if not rows:
+        raise BadInput("nothing to write: the sweep produced no rows", file=str(path))
+    cols = list(rows[0])
+    for r in rows[1:]:
+        cols += [k for k in r if k not in cols]
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    atomic_write_text(path, buf.getvalue())
+
+
+def heatmap(rows: Sequence[dict], method: str, path: str | Path, *, x: str = "lux",
+            title: str | None = None) -> None:
+    """PNG heat map of one method: threshold (rows) x ``x`` (columns, e.g. illuminance).
+
+    Colour: fraction of frames whose estimate meets the paper's accuracy (answered and within
+    2.1 % / 2.2 deg; all frames of the cell's cases). Text in each cell: recall / spurious
+    blobs per frame. Cells over several cases (other sweep axes) are averaged.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sel = [r for r in rows if r["method"] == method]
+    if not sel:
+        raise BadInput(f"no rows for method {method!r}", field="method")
+    xs = sorted({r[x] for r in sel})
+    ts = sorted({r["threshold"] for r in sel}, key=lambda t: (t == "auto", t if t != "auto" else 0))
+    ok = np.full((len(ts), len(xs)), np.nan)
+    rec = np.full_like(ok, np.nan)
+    spur = np.full_like(ok, np.nan)
+    for i, t in enumerate(ts):
+        for j, xv in enumerate(xs):
+            cell = [r for r in sel if r["threshold"] == t and r[x] == xv]
+            if not cell:
+                continue
+            ok[i, j] = float(np.mean([r["within_paper"] for r in cell]))
+            rec[i, j] = float(np.nanmean([r["recall"] for r in cell]))
+            spur[i, j] = float(np.nanmean([r["spurious_per_frame"] for r in cell]))
+    fig, ax = plt.subplots(figsize=(1.1 * len(xs) + 2.5, 0.45 * len(ts) + 1.8))
+    im = ax.imshow(ok, cmap="RdYlGn", vmin=0, vmax=1, aspect="auto", origin="lower")
+    for i in range(len(ts)):
+        for j in range(len(xs)):
+            if np.isfinite(rec[i, j]):
+                s = spur[i, j]
+                st = f"{s:.0f}" if s >= 10 else f"{s:.1f}"
+                ax.text(j, i, f"{rec[i, j]:.2f}\n{st}", ha="center", va="center", fontsize=7)
+    ax.set_xticks(range(len(xs)), [_fmt(v) for v in xs], rotation=0, fontsize=8)
+    ax.set_yticks(range(len(ts)), [_fmt(t) for t in ts], fontsize=8)
+    ax.set_xlabel({"lux": "illuminance on the ground (lux)"}.get(x, x))
+    ax.set_ylabel("threshold (DN)" if method in ("threshold", "weighted")
+                  else "threshold above background (DN)")
+    ax.set_title(title or f"{method}: share of frames meeting the paper's accuracy\n"
+                 "(cell text: recall / spurious blobs per frame)", fontsize=9)
+    fig.colorbar(im, ax=ax, fraction=0.04, pad=0.02)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        if v >= 1000:
+            return f"{v / 1000:g}k"
+        return f"{v:g}"
+    return str(v)

@@ -1,0 +1,101 @@
+"""Sweep scoring on synthetic cases: spots placed where the lasers hit a plane (ray-plane
+intersection coded here, not the estimator's forward model), then detected and estimated."""
+import itertools
+
+import cv2
+import numpy as np
+import pytest
+
+from algorithms.detection import default_params
+from algorithms.frames import p3_from_angles, rotation_from_rpy
+from algorithms.rigs import default_rig
+from sim.spots import make_frame
+from sim.sweep import CaseFrames, detector_grid, heatmap, match_dots, score, score_rows, write_csv
+
+
+def ray_plane_dots(rig, h, p3, R):
+    """(n, 2) pixel of each laser's hit on the plane {x : p3.(x - h e3) = 0}, camera at origin."""
+    Rr, Rl = rig.r @ R.T, rig.l @ R.T
+    s = (h * p3[2] - Rr @ p3) / (Rl @ p3)  # distance along each beam to the plane
+    rho = rig.r + s[:, None] * rig.l  # hit point, camera frame
+    c = rig.camera
+    return np.column_stack([c.cx + c.fx * rho[:, 0] / rho[:, 2], c.cy + c.fy * rho[:, 1] / rho[:, 2]])
+
+
+def synthetic_case(rng, m=3, h=1.0, incl_deg=20.0, peak=230.0, background=25.0, contrast=0.2):
+    rig = default_rig()
+    p3 = p3_from_angles(np.deg2rad(incl_deg), 0.3)
+    on, off, Rs, uvs = [], [], [], []
+    for i in range(m):
+        R = rotation_from_rpy(*np.deg2rad(rng.normal(0, 1.0, 3)))
+        uv = ray_plane_dots(rig, h, p3, R)
+        f = make_frame(rng, uv, peak_dn=peak, background_dn=background, contrast=contrast)
+        on.append(f.on), off.append(f.off), Rs.append(R), uvs.append(uv)
+    uv = np.array(uvs)
+    vis = (uv[..., 0] > 2) & (uv[..., 0] < 749) & (uv[..., 1] > 2) & (uv[..., 1] < 477)
+    return CaseFrames({"lux": 500.0, "preset": "synthetic"}, rig, tuple(on), tuple(off),
+                      np.array(Rs), uv, vis, np.full(m, h), np.tile(p3, (m, 1)))
+
+
+def test_match_dots_is_the_brute_force_optimum(np_rng):
+    for _ in range(20):
+        det = np_rng.uniform(0, 10, (5, 2))
+        true = np_rng.uniform(0, 10, (4, 2))
+        vis = np_rng.random(4) > 0.2
+        di, ti, dist = match_dots(det, true, vis, radius_px=3.0)
+        # brute force: every injective assignment of visible truth to detections within radius
+        best = (0, 0.0)
+        vt = np.flatnonzero(vis)
+        for k in range(len(vt), -1, -1):
+            for sub in itertools.combinations(vt, k):
+                for perm in itertools.permutations(range(5), k):
+                    d = [np.linalg.norm(det[p] - true[t]) for p, t in zip(perm, sub)]
+                    if all(x <= 3.0 for x in d):
+                        cand = (k, -sum(d))
+                        best = max(best, cand)
+            if best[0] == k and k > 0:
+                break
+        assert di.size == best[0]
+        if di.size:
+            assert -dist.sum() == pytest.approx(best[1])
+        assert np.all(vis[ti])
+
+
+def test_indoor_case_meets_the_paper_with_the_paper_detector(np_rng):
+    case = synthetic_case(np_rng)
+    s = score(case, "threshold", default_params("threshold", threshold=120))
+    assert s.recall == 1.0 and s.spurious_per_frame == 0.0
+    assert s.centroid_max_px < 0.5  # binary centroids: half a pixel
+    assert s.answered == 1.0 and s.meets_paper
+    assert s.alt_err_pct_max < 2.1 and s.normal_err_deg_max < 2.2
+
+
+def test_flooded_case_gives_no_answer(np_rng):
+    case = synthetic_case(np_rng, peak=40.0, background=215.0, contrast=0.05)
+    s = score(case, "threshold", default_params("threshold", threshold=200))
+    assert s.answered == 0.0 and not s.meets_paper and s.within_paper == 0.0
+
+
+def test_difference_rescues_the_bright_floor(np_rng):
+    case = synthetic_case(np_rng, peak=70.0, background=170.0, contrast=0.1)
+    s = score(case, "difference", default_params("difference"))
+    assert s.recall == 1.0 and s.spurious_per_frame == 0.0 and s.meets_paper
+
+
+def test_detector_grid_skips_auto_for_global_thresholds():
+    g = detector_grid(["threshold", "difference"], [None, 100.0])
+    assert [(m, t) for m, t, _ in g] == [("threshold", 100.0), ("difference", None),
+                                         ("difference", 100.0)]
+
+
+def test_table_and_heatmap_are_written(tmp_path, np_rng):
+    case = synthetic_case(np_rng, m=1, peak=150.0)  # brightest pixel ~180 DN
+    rows = score_rows(case, detector_grid(["threshold"], [60.0, 230.0]))
+    write_csv(tmp_path / "t.csv", rows)
+    lines = (tmp_path / "t.csv").read_text().splitlines()
+    assert len(lines) == 3 and lines[0].startswith("lux,preset,method,threshold,frames")
+    heatmap(rows, "threshold", tmp_path / "h.png")
+    img = cv2.imread(str(tmp_path / "h.png"))
+    assert img is not None and img.shape[0] > 100
+    # threshold 60 works (green cell), 230 is above every dot's peak (red cell)
+    assert rows[0]["within_paper"] == 1.0 and rows[1]["answered"] == 0.0
