@@ -356,11 +356,11 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
             break
         keep = new_keep
     keep = solved_keep  # the set the last solve used
-    if not sol.converged:
-        raise NoAnswer(f"Gauss-Newton did not converge in {max_iter} iterations")
     if not _information_ok(sol.info, h):
         raise NoAnswer(f"unobservable geometry: the {int(keep.sum())} dot(s) do not determine "
                        "the altitude and both inclination angles")
+    if not sol.converged:
+        raise NoAnswer(f"Gauss-Newton did not converge in {max_iter} iterations")
     cov_t = np.linalg.inv(sol.info)
     theta, phi = angles_from_p3(p3)
     theta, phi = float(theta), float(phi)
