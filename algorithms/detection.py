@@ -258,6 +258,20 @@ def local_background(image: np.ndarray, cell: int = 8, window: int = 5) -> np.nd
 
 
 # --------------------------------------------------------------------------- blob statistics
+def _label(binary: np.ndarray, stats: bool):
+    """8-connected components of a 0/255 (or 0/1) uint8 image.
+
+    16-bit labels are about three times faster than 32-bit ones in OpenCV; a frame with 65535 or
+    more blobs (a flooded or noise-speckled binary image) overflows them and is labelled again
+    with 32-bit labels.
+    """
+    fn = cv2.connectedComponentsWithStats if stats else cv2.connectedComponents
+    try:
+        return fn(binary, connectivity=8, ltype=cv2.CV_16U)
+    except cv2.error:
+        return fn(binary, connectivity=8, ltype=cv2.CV_32S)
+
+
 def _covariance_elongation(n, sx, sy, sxx, syy, sxy) -> np.ndarray:
     """sqrt(lambda_max / lambda_min) of each blob's pixel covariance (pixels as unit squares)."""
     n = np.maximum(n, 1.0)
@@ -284,12 +298,12 @@ def _weighted_blobs(signal: np.ndarray, seed: np.ndarray, low: np.ndarray, raw: 
     raw : (H, W) uint8, the frame whose values give ``peak`` and ``saturated``.
     """
     low8 = low.view(np.uint8) if low.dtype == np.bool_ else low.astype(np.uint8)
-    nlab, labels = cv2.connectedComponents(low8, connectivity=8, ltype=cv2.CV_32S)
+    nlab, labels = _label(low8, stats=False)
     if nlab <= 1:
         return _empty(method, threshold)
     pts = cv2.findNonZero(low8).reshape(-1, 2)  # (m, 2) int32 (x, y) of every blob pixel
     x, y = pts[:, 0], pts[:, 1]
-    lab = labels[y, x]
+    lab = labels[y, x].astype(np.intp)
     seeds = np.bincount(lab, seed[y, x], minlength=nlab)
     w = np.maximum(signal[y, x], 0.0).astype(np.float64)
     xf, yf = x.astype(np.float64), y.astype(np.float64)
@@ -342,8 +356,7 @@ def detect_threshold(image: np.ndarray, *, image_off=None, params: DetectorParam
     T = 200.0 if params.threshold is None else float(params.threshold)
     _, binary = cv2.threshold(image, T, 255, cv2.THRESH_BINARY)
     if params.path == "components":
-        n, labels, stats, cents = cv2.connectedComponentsWithStats(binary, connectivity=8,
-                                                                    ltype=cv2.CV_32S)
+        n, labels, stats, cents = _label(binary, stats=True)
         if n <= 1:
             return _empty("threshold", T)
         uv = cents[1:].astype(float)
