@@ -1,0 +1,98 @@
+#!/usr/bin/env python3
+"""Why sun defeats the threshold: the laser line against the ambient spectrum through QE and filter.
+
+    .venv/bin/python scripts/sunlight_budget.py [--png docs/img/sun_spectrum.png]
+
+Uses the renderer's own spectra and band weights (sim.spectra, sim.sensor.group_weights) and the
+default scene's laser, sensor and concrete reflectance. Prints, for each lighting preset and
+band-pass filter, the electron radiance of sunlit/skylit level concrete and of a laser dot at
+1 m (the laser's power spread evenly over its spot, diameter = exit diameter + divergence x
+range, Lambertian), and their ratio: the dot's contrast over the floor before blur and noise.
+This is a back-of-the-envelope check of what the rendered frames show (docs/sunlight.md
+compares it with the peak and floor DN measured in rendered frames).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from sim import spectra  # noqa: E402
+from sim.scene import BandPass, Scene, lighting_preset  # noqa: E402
+from sim.sensor import group_weights, spectral_weight  # noqa: E402
+
+
+def budget(preset: str, fwhm_nm: float | None, range_m: float = 1.0, material="concrete",
+           scene: Scene | None = None) -> dict:
+    """Electron radiances (e-/(s m^2 sr), per unit albedo) of the floor and of a laser dot."""
+    sc = scene or Scene()
+    light = lighting_preset(preset)
+    filt = BandPass(centre_nm=sc.laser.wavelength_nm, fwhm_nm=fwhm_nm)
+    gw = group_weights(light, sc.laser, sc.sensor, filt, [material])
+    k_sun, k_sky, k_las = gw.k[material]
+    cos_sun = math.sin(math.radians(light.sun_elevation_deg))  # level floor
+    L_floor = k_sun * gw.sun_e * cos_sun / math.pi + k_sky * gw.sky_e
+    radius = 0.5 * (sc.laser.exit_diameter_m + sc.laser.divergence_mrad * 1e-3 * range_m)
+    L_dot = k_las * sc.laser.power_w * gw.laser_e_per_j / (math.pi * math.pi * radius ** 2)
+    return {"preset": preset, "filter_fwhm_nm": "none" if fwhm_nm is None else fwhm_nm,
+            "lux": light.diffuse_lux + light.sun_lux * cos_sun,
+            "floor_e": L_floor, "dot_e": L_dot, "dot_over_floor": L_dot / L_floor if L_floor else math.inf}
+
+
+def plot(path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sc = Scene()
+    wl = spectra.WAVELENGTHS_NM
+    qe = spectra.quantum_efficiency(sc.sensor.qe, wl)
+    sun = spectra.source_shape("sun", wl)
+    sky = spectra.source_shape("sky", wl)
+    led = spectra.source_shape("led", wl)
+    fig, ax = plt.subplots(figsize=(7.5, 3.8))
+    for y, lab in ((sun, "sun (direct)"), (sky, "sky"), (led, "white LED (indoor)")):
+        e = spectra.scale_to_lux(y, 1.0, wl) * qe * spectra.photons_per_joule(wl)
+        ax.plot(wl, e / e.max(), label=f"{lab} x QE (electrons, normalised)")
+    ax.plot(wl, qe / qe.max(), "k:", label="sensor QE (normalised)")
+    for fwhm, st in ((40.0, "--"), (10.0, "-")):
+        t = BandPass(centre_nm=sc.laser.wavelength_nm, fwhm_nm=fwhm).transmission(wl)
+        ax.plot(wl, t, "m" + st, lw=1, label=f"band-pass {fwhm:g} nm FWHM")
+    ax.axvline(sc.laser.wavelength_nm, color="r", lw=2, label=f"laser {sc.laser.wavelength_nm:g} nm")
+    ax.set_xlim(350, 1100)
+    ax.set_xlabel("wavelength (nm)")
+    ax.set_ylabel("relative")
+    ax.legend(fontsize=7, loc="upper right")
+    ax.set_title("Where the sensor's electrons come from: ambient spectra through QE, "
+                 "and the laser line", fontsize=9)
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--png", default=None, help="also plot the spectra here")
+    args = ap.parse_args(argv)
+    print("| lighting | filter FWHM (nm) | ground lux | floor e-/(s m^2 sr) | dot e-/(s m^2 sr) "
+          "| dot / floor |")
+    print("|---|---|---|---|---|---|")
+    for preset in ("indoor", "overcast", "shade", "sun"):
+        for fwhm in (None, 40.0, 10.0):
+            b = budget(preset, fwhm)
+            print(f"| {preset} | {b['filter_fwhm_nm']} | {b['lux']:.0f} | {b['floor_e']:.3g} | "
+                  f"{b['dot_e']:.3g} | {b['dot_over_floor']:.3g} |")
+    if args.png:
+        plot(args.png)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
