@@ -162,6 +162,10 @@ class Camera:
             raise BadInput("expected a list of 4, 5 or 8 OpenCV distortion coefficients",
                            file=file, line=line, field=prefix + "distortion")
         dist = [_number(v, file, line, f"{prefix}distortion[{i}]") for i, v in enumerate(dist)]
+        if any(v != 0.0 for v in dist[5:]):  # k4..k6 of the rational model would be dropped
+            raise BadInput("the rational distortion terms k4, k5, k6 are not supported; "
+                           "expected them to be 0", file=file, line=line,
+                           field=prefix + "distortion")
         dist = (dist + [0.0] * 5)[:5]
         return cls(distortion=tuple(dist), **vals)
 

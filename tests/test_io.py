@@ -1,0 +1,140 @@
+"""Validation of the file formats in algorithms/io.py (shared/CONVENTIONS.md)."""
+import json
+import os
+
+import numpy as np
+import pytest
+
+from algorithms.errors import BadInput
+from algorithms.io import (Camera, MeasurementFrame, read_camera, read_measurements, read_rig,
+                           write_json, write_measurements, write_rig)
+from algorithms.rigs import default_rig
+
+R_OK = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]
+
+
+def _jsonl(tmp_path, *records, name="m.jsonl"):
+    p = tmp_path / name
+    p.write_text("".join((r if isinstance(r, str) else json.dumps(r)) + "\n" for r in records))
+    return p
+
+
+def test_measurements_round_trip(tmp_path, np_rng):
+    frames = [MeasurementFrame(i, np.eye(3), np_rng.uniform(0, 400, (3, 2)), np.array([0, -1, 2]),
+                               0.9, np.array([0, 0, 1.0]), {"note": "x"}) for i in range(3)]
+    write_measurements(tmp_path / "m.jsonl", frames)
+    back = read_measurements(tmp_path / "m.jsonl")
+    assert all(np.array_equal(a.uv, b.uv) and np.array_equal(a.laser, b.laser)
+               for a, b in zip(frames, back))
+    assert back[0].h == 0.9 and back[0].extra == {"note": "x"}
+
+
+def test_rig_round_trip(tmp_path):
+    rig = default_rig()
+    write_rig(tmp_path / "rig.json", rig)
+    back = read_rig(tmp_path / "rig.json")
+    assert np.array_equal(back.r, rig.r) and np.allclose(back.l, rig.l, atol=1e-15)
+    assert back.camera == rig.camera
+
+
+def test_blank_lines_are_skipped_and_lines_counted(tmp_path):
+    p = _jsonl(tmp_path, {"frame": 0, "R": R_OK, "dots": []}, "",
+               {"frame": 1, "R": R_OK, "dots": [{"u": 1, "v": 2}]}, "{")
+    with pytest.raises(BadInput, match=r"m\.jsonl:4: malformed JSON"):
+        read_measurements(p)
+
+
+def test_missing_key_names_field(tmp_path):
+    p = _jsonl(tmp_path, {"frame": 0, "R": R_OK, "dots": [{"u": 1}]})
+    with pytest.raises(BadInput, match=r"m\.jsonl:1: field 'dots\[0\]\.v': missing"):
+        read_measurements(p)
+
+
+def test_non_finite_token_names_field(tmp_path):
+    p = _jsonl(tmp_path, '{"frame": 0, "R": [[1,0,0],[0,NaN,0],[0,0,1]], "dots": []}')
+    with pytest.raises(BadInput, match=r"m\.jsonl:1: field 'R\[1\]\[1\]': expected a finite"):
+        read_measurements(p)
+
+
+def test_huge_number_is_not_finite(tmp_path):
+    p = _jsonl(tmp_path, '{"frame": 0, "R": [[1,0,0],[0,1,0],[0,0,1]], "dots": [{"u": 1e400, "v": 0}]}')
+    with pytest.raises(BadInput, match=r"field 'dots\[0\]\.u': expected a finite number"):
+        read_measurements(p)
+
+
+def test_reflection_is_not_a_rotation(tmp_path):
+    p = _jsonl(tmp_path, {"frame": 0, "R": [[1, 0, 0], [0, 1, 0], [0, 0, -1]], "dots": []})
+    with pytest.raises(BadInput, match=r"field 'R': expected a rotation matrix"):
+        read_measurements(p)
+
+
+def test_wrong_shape_R(tmp_path):
+    p = _jsonl(tmp_path, {"frame": 0, "R": [[1, 0], [0, 1]], "dots": []})
+    with pytest.raises(BadInput, match=r"field 'R'"):
+        read_measurements(p)
+
+
+def test_laser_index_checked_against_rig(tmp_path):
+    p = _jsonl(tmp_path, {"frame": 0, "R": R_OK, "dots": [{"u": 1, "v": 2, "laser": 8}]})
+    with pytest.raises(BadInput, match=r"field 'dots\[0\]\.laser': expected a laser index in 0\.\.7"):
+        read_measurements(p, n_lasers=8)
+
+
+def test_truth_required_for_calibration(tmp_path):
+    p = _jsonl(tmp_path, {"frame": 0, "R": R_OK, "dots": [], "h": 1.0})
+    with pytest.raises(BadInput, match=r"field 'p3': missing"):
+        read_measurements(p, require_truth=True)
+
+
+def test_non_unit_normal(tmp_path):
+    p = _jsonl(tmp_path, {"frame": 0, "R": R_OK, "dots": [], "h": 1.0, "p3": [0, 0, 2]})
+    with pytest.raises(BadInput, match=r"field 'p3': expected a unit normal"):
+        read_measurements(p)
+
+
+def test_negative_altitude(tmp_path):
+    p = _jsonl(tmp_path, {"frame": 0, "R": R_OK, "dots": [], "h": -1.0, "p3": [0, 0, 1]})
+    with pytest.raises(BadInput, match=r"field 'h': expected a positive altitude"):
+        read_measurements(p)
+
+
+def test_empty_and_missing_files(tmp_path):
+    (tmp_path / "e.jsonl").write_text("\n\n")
+    with pytest.raises(BadInput, match="empty file"):
+        read_measurements(tmp_path / "e.jsonl")
+    with pytest.raises(BadInput, match="no such file"):
+        read_measurements(tmp_path / "absent.jsonl")
+    with pytest.raises(BadInput, match="is a directory"):
+        read_measurements(tmp_path)
+
+
+def test_rig_non_unit_direction(tmp_path):
+    d = default_rig().to_dict()
+    d["lasers"][3]["l"] = [0, 0, 2]
+    write_json(tmp_path / "r.json", d)
+    with pytest.raises(BadInput, match=r"field 'lasers\[3\]\.l': expected a unit direction"):
+        read_rig(tmp_path / "r.json")
+
+
+def test_camera_focal_length_must_be_positive(tmp_path):
+    d = Camera().to_dict()
+    d["fx"] = 0
+    write_json(tmp_path / "c.json", d)
+    with pytest.raises(BadInput, match=r"field 'fx': expected a positive focal length"):
+        read_camera(tmp_path / "c.json")
+
+
+def test_rational_distortion_terms_refused(tmp_path):
+    d = Camera().to_dict()
+    d["distortion"] = [0.1, 0, 0, 0, 0, 0.01, 0, 0]
+    write_json(tmp_path / "c.json", d)
+    with pytest.raises(BadInput, match="k4, k5, k6 are not supported"):
+        read_camera(tmp_path / "c.json")
+
+
+def test_atomic_write_leaves_no_temporary(tmp_path):
+    write_json(tmp_path / "a.json", {"x": 1})
+    with pytest.raises(ValueError):
+        write_json(tmp_path / "a.json", {"x": float("nan")})  # refused before anything is written
+    assert json.loads((tmp_path / "a.json").read_text()) == {"x": 1}
+    assert os.listdir(tmp_path) == ["a.json"]
