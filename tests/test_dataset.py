@@ -1,0 +1,164 @@
+"""laserbench dataset: spec validation, seeds, determinism across workers, kill and resume."""
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from algorithms.errors import BadInput
+from sim.dataset import (PARAMETERS, load_spec, params_digest, sequence_seed, spec_from_dict)
+
+from _dataset_helpers import ROOT, laserbench, reference_dataset, tree_digest, write_spec
+
+
+# --------------------------------------------------------------------------- the spec
+def test_grid_expands_to_the_cartesian_product():
+    grid = {"inclination_deg": [0.0, 10.0, 30.0], "altitude": [0.5, 1.0],
+            "lighting": ["indoor", "sun"]}
+    spec = spec_from_dict({"seed": 1, "frames_per_sequence": 2, "grid": grid})
+    got = {tuple(sorted(s.param_dict.items())) for s in spec.sequences}
+    want = {tuple(sorted(zip(grid, combo))) for combo in itertools.product(*grid.values())}
+    assert got == want and len(spec.sequences) == 12
+
+
+def test_random_draws_stay_in_their_ranges_and_repeat_for_a_seed():
+    raw = {"seed": 5, "frames_per_sequence": 1,
+           "random": {"count": 200, "inclination_deg": [5.0, 30.0], "spp": [1, 4],
+                      "lighting": ["indoor", "shade"], "altitude": {"choice": [0.7, 1.2]}}}
+    a, b = spec_from_dict(raw), spec_from_dict(raw)
+    p = [s.param_dict for s in a.sequences]
+    incl = np.array([d["inclination_deg"] for d in p])
+    assert np.all((incl >= 5.0) & (incl <= 30.0))
+    assert {d["spp"] for d in p} == {1, 2, 3, 4}
+    assert {d["lighting"] for d in p} == {"indoor", "shade"}
+    assert {d["altitude"] for d in p} == {0.7, 1.2}
+    # 200 uniform draws on [5, 30]: the mean is within 4 standard errors of 17.5
+    assert abs(incl.mean() - 17.5) < 4 * 25 / np.sqrt(12 * 200)
+    assert [s.seed for s in a.sequences] == [s.seed for s in b.sequences]
+
+
+def test_sequence_seed_is_a_function_of_spec_seed_and_params_only():
+    params = {"inclination_deg": 20.0, "altitude": 1.0, "lighting": "indoor"}
+    shuffled = dict(reversed(list(params.items())))
+    assert sequence_seed(3, params) == sequence_seed(3, shuffled)
+    assert sequence_seed(3, params) != sequence_seed(4, params)
+    assert sequence_seed(3, params) != sequence_seed(3, {**params, "altitude": 1.0 + 1e-9})
+    # the same sequence gets the same seed whatever else the spec holds or in which order
+    s1 = spec_from_dict({"seed": 3, "frames_per_sequence": 1,
+                         "grid": {"inclination_deg": [20.0, 10.0], "altitude": [1.0],
+                                  "lighting": ["indoor"]}})
+    s2 = spec_from_dict({"seed": 3, "frames_per_sequence": 9,
+                         "grid": {"inclination_deg": [5.0, 20.0], "altitude": [1.0],
+                                  "lighting": ["indoor"]}})
+    seed1 = {s.param_dict["inclination_deg"]: s.seed for s in s1.sequences}
+    seed2 = {s.param_dict["inclination_deg"]: s.seed for s in s2.sequences}
+    assert seed1[20.0] == seed2[20.0] == sequence_seed(3, params)
+    assert s1.sequences[0].name.endswith(params_digest(params)[:8])
+
+
+@pytest.mark.parametrize("text, field", [
+    ("frames_per_sequence = 1\n[grid]\naltitude = [1.0]\n", "seed"),
+    ("seed = 1\nframes_per_sequence = 0\n[grid]\naltitude = [1.0]\n", "frames_per_sequence"),
+    ("seed = 1\nframes_per_sequence = 1\n[grid]\naltitud = [1.0]\n", "grid.altitud"),
+    ("seed = 1\nframes_per_sequence = 1\n[grid]\nlighting = ['moon']\n", "grid.lighting"),
+    ("seed = 1\nframes_per_sequence = 1\n[grid]\naltitude = []\n", "grid.altitude"),
+    ("seed = 1\nframes_per_sequence = 1\n[grid]\ninclination_deg = [95.0]\n", "grid.inclination_deg"),
+    ("seed = 1\nframes_per_sequence = 1\n[random]\naltitude = [1.0, 2.0]\n", "random.count"),
+    ("seed = 1\nframes_per_sequence = 1\n[random]\ncount = 2\naltitude = [2.0, 1.0]\n",
+     "random.altitude"),
+    ("seed = 1\nframes_per_sequence = 1\n[scene]\nspp = 1.5\n[grid]\naltitude = [1.0]\n",
+     "scene.spp"),
+    ("seed = 1\nframes_per_sequence = 1\n", "grid"),
+    ("seed = 1\nframes_per_sequence = 1\nworkers = 2\n[grid]\naltitude = [1.0]\n", "workers"),
+])
+def test_bad_spec_names_file_and_key(tmp_path, text, field):
+    path = write_spec(tmp_path, text)
+    with pytest.raises(BadInput, match=rf"{path}: field '{field}'"):
+        load_spec(path)
+
+
+def test_malformed_toml_exits_2_with_one_line(tmp_path):
+    path = write_spec(tmp_path, "seed = = 1\n")
+    res = laserbench("dataset", str(path), "--out", str(tmp_path / "out"))
+    assert res.returncode == 2
+    assert res.stderr.count("\n") == 1 and f"{path}: malformed TOML" in res.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_parameters_are_the_renderers_scene_keys():
+    # every key a spec may set must be one the render adapter maps onto the renderer's scene
+    from sim.dataset import scene_for
+    for key, p in PARAMETERS.items():
+        value = {"float": p.lo if p.lo is not None else 1.0, "int": p.lo or 1, "bool": True,
+                 "str": (p.choices or ("x",))[0]}[p.kind]
+        scene_for({key: value})
+
+
+# --------------------------------------------------------------------------- real renders
+@pytest.mark.render
+def test_bytes_do_not_depend_on_worker_count(tmp_path_factory, tmp_path):
+    ref = reference_dataset(tmp_path_factory)
+    spec = write_spec(tmp_path)
+    res = laserbench("dataset", str(spec), "--out", str(tmp_path / "w2"), "--workers", "2",
+                     "--quiet")
+    assert res.returncode == 0, res.stderr
+    a, b = tree_digest(ref), tree_digest(tmp_path / "w2")
+    assert a == b
+    index = [json.loads(x) for x in (ref / "index.jsonl").read_text().splitlines()]
+    assert len(index) == 3 and all((ref / r["name"] / "labels.jsonl").exists() for r in index)
+
+
+@pytest.mark.render
+def test_sigkill_then_resume_gives_the_uninterrupted_bytes(tmp_path_factory, tmp_path):
+    ref = reference_dataset(tmp_path_factory)
+    spec = write_spec(tmp_path)
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "sim.cli", "dataset", str(spec), "--out", str(out),
+           "--workers", "1", "--quiet"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    try:  # kill once the first sequence is committed and the next one is being rendered
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and proc.poll() is None:
+            done = [p for p in out.glob("seq*") if p.is_dir()] if out.exists() else []
+            tmps = list(out.glob(".tmp-*")) if out.exists() else []
+            if done and tmps:
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, "the run finished before it could be killed"
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert not (out / "index.jsonl").exists()
+    assert json.loads((out / "manifest.json").read_text())["complete"] is False
+    partial = [p.name for p in out.glob("seq*")]
+    assert 1 <= len(partial) < 3
+    # without --resume the folder is refused, untouched
+    res = laserbench("dataset", str(spec), "--out", str(out), "--quiet")
+    assert res.returncode == 2 and "--resume" in res.stderr
+    res = laserbench("dataset", str(spec), "--out", str(out), "--resume", "--quiet", "--json")
+    assert res.returncode == 0, res.stderr
+    report = json.loads(res.stdout)
+    assert report["skipped"] == len(partial) and report["rendered"] == 3 - len(partial)
+    assert tree_digest(out) == tree_digest(ref)
+
+
+@pytest.mark.render
+def test_resume_refuses_a_folder_of_another_spec(tmp_path_factory, tmp_path):
+    ref = reference_dataset(tmp_path_factory)
+    other = write_spec(tmp_path, (Path(tmp_path_factory.getbasetemp()) / "dataset_reference"
+                                  / "spec.toml").read_text().replace("seed = 11", "seed = 12"))
+    before = tree_digest(ref)
+    res = laserbench("dataset", str(other), "--out", str(ref), "--resume")
+    assert res.returncode == 2 and "different spec" in res.stderr
+    assert tree_digest(ref) == before
