@@ -1,0 +1,493 @@
+"""The Mitsuba 3 backend: the only module that imports mitsuba and drjit.
+
+Three light groups in one render. Light transport is linear and the reflectance is separable
+(:mod:`sim.textures`), so the renderer runs Mitsuba's RGB variant with its three channels used
+as three independent light groups, each already spectrally weighted by :mod:`sim.sensor`:
+
+- channel 0, **sun**: a ``directional`` emitter of electron irradiance ``X_sun``;
+- channel 1, **sky / room light**: uniform radiance from every direction (``X_sky``), evaluated
+  by the integrator with cosine-weighted BSDF sampling and an occlusion test (a ``constant``
+  environment; no Mitsuba ``sunsky``, which the band weighting could not use);
+- channel 2, **lasers**: one ``spot`` emitter per laser.
+
+Surfaces are ``diffuse`` with a bitmap whose channels are ``a(x) k_g`` (the texture's map times
+the material's band-weighted reflectance for group g). The integrator (``laser_direct``) is
+direct illumination that evaluates *every* delta light (sun and all eight lasers) with a shadow
+ray instead of picking one at random, so the dots carry no light-selection noise; it ignores
+interreflections (floor to board), a few per cent of the ambient level.
+
+The laser beam: a Gaussian of 1/e^2 half-angle alpha_w = divergence/2 from a virtual apex
+``z0 = (exit_diameter/2) / tan(alpha_w)`` behind the exit (so the beam has the exit diameter at
+the aperture). Mitsuba's spot falloff works in float32 angles, far too coarse for a milliradian
+cone, so the spot's cutoff is set to 4 alpha_w with a flat falloff and the Gaussian profile is
+carried by the spot's ``texture`` (indexed by tan of the angle, which float32 resolves).
+``I(alpha) = I0 exp(-2 alpha^2 / alpha_w^2)`` with I0 set so that the integral over the solid
+angle is the laser power.
+
+Camera: ``to_world = [R diag(-1, -1, 1) | Q]`` (Mitsuba's camera has +x left, +y up),
+``fov = 2 atan(W / (2 f))`` on the x axis, box pixel filter and principal-point offsets
+``((W - 1)/2 - cx)/W``, ``((H - 1)/2 - cy)/H`` put a point at the OpenCV (u, v) of
+shared/CONVENTIONS.md (checked by tests/test_render.py). fx != fy and lens distortion go through
+an ideal square-pixel render camera and a remap (:class:`sim.sensor.RenderCamera`).
+"""
+from __future__ import annotations
+
+import math
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import llvm
+
+llvm.configure()
+import drjit as dr  # noqa: E402
+import mitsuba as mi  # noqa: E402
+
+from algorithms.io import Camera  # noqa: E402
+
+from .meshes import Part, scene_parts  # noqa: E402
+from .pose import Pose  # noqa: E402
+from .scene import Scene  # noqa: E402
+from .sensor import (AutoExposure, Exposure, GroupWeights, blur, camera_equation_factor,  # noqa: E402
+                     expose, group_weights, render_camera_for)
+from .truth import FrameTruth, TruthCaster  # noqa: E402
+
+#: Electron radiances are multiplied by this before they reach Mitsuba's float32 (and divided
+#: after), keeping the values near 1.
+RENDER_SCALE = 1e-18
+#: Spot cutoff in units of the beam's 1/e^2 half-angle; exp(-2 * 16) is below float32 noise.
+CUTOFF_IN_ALPHA_W = 4.0
+#: Texels across the spot's Gaussian profile texture.
+PROFILE_TEXELS = 129
+
+_VARIANT: str | None = None
+
+
+def select_variant(wanted: str = "llvm_ad_rgb") -> str:
+    """Set Mitsuba's variant; without LLVM fall back to ``scalar_rgb`` with a one-line warning."""
+    global _VARIANT
+    if _VARIANT is not None and (_VARIANT == wanted or _VARIANT == "scalar_rgb"):
+        mi.set_variant(_VARIANT)
+        return _VARIANT
+    try:
+        mi.set_variant(wanted)
+        _VARIANT = wanted
+    except Exception as exc:  # no usable libLLVM: the scalar variant always exists
+        print(f"laserbench: warning: Mitsuba variant {wanted} unavailable ({exc}); using "
+              f"scalar_rgb (slow)", file=sys.stderr)
+        mi.set_variant("scalar_rgb")
+        _VARIANT = "scalar_rgb"
+    _register_integrator()
+    return _VARIANT
+
+
+def _register_integrator() -> None:
+    class LaserDirect(mi.SamplingIntegrator):
+        """Direct light of every delta emitter plus uniform sky radiance ``sky`` (RGB)."""
+
+        def __init__(self, props):
+            super().__init__(props)
+            self.sky = mi.Color3f(0.0, props.get("sky", 0.0), 0.0)
+            self.has_sky = props.get("sky", 0.0) > 0
+
+        def sample(self, scene, sampler, ray, medium=None, active=True):
+            si = scene.ray_intersect(ray, active)
+            valid = si.is_valid()
+            bsdf = si.bsdf(ray)
+            ctx = mi.BSDFContext()
+            result = mi.Color3f(0.0)
+            for emitter in scene.emitters():  # all delta lights, each with a shadow ray
+                ds, weight = emitter.sample_direction(si, mi.Point2f(0.5), valid)
+                lit = valid & (dr.max(weight) > 0)
+                occluded = scene.ray_test(si.spawn_ray_to(ds.p), lit)
+                f = bsdf.eval(ctx, si, si.to_local(ds.d), lit)
+                result += dr.select(lit & ~occluded, f * weight, 0.0)
+            if self.has_sky:
+                bs, bsdf_weight = bsdf.sample(ctx, si, sampler.next_1d(), sampler.next_2d(), valid)
+                escaped = valid & ~scene.ray_test(si.spawn_ray(si.to_world(bs.wo)), valid)
+                result += dr.select(escaped, bsdf_weight * self.sky, 0.0)
+            return result, valid, []
+
+    mi.register_integrator("laser_direct", lambda props: LaserDirect(props))
+
+
+# --------------------------------------------------------------------------- scene pieces
+def _write_ply(path: Path, part: Part) -> None:
+    """Binary little-endian PLY with positions and texture coordinates (u, v)."""
+    v = part.vertices.astype("<f4")
+    uv = part.uv.astype("<f4")
+    header = (f"ply\nformat binary_little_endian 1.0\nelement vertex {len(v)}\n"
+              "property float x\nproperty float y\nproperty float z\n"
+              "property float u\nproperty float v\n"
+              f"element face {len(part.faces)}\nproperty list uchar int vertex_indices\n"
+              "end_header\n").encode()
+    vert = np.hstack([v, uv]).astype("<f4").tobytes()
+    faces = np.zeros(len(part.faces), dtype=[("n", "u1"), ("i", "<i4", 3)])
+    faces["n"] = 3
+    faces["i"] = part.faces
+    path.write_bytes(header + vert + faces.tobytes())
+
+
+def laser_profile(alpha_w: float) -> tuple[np.ndarray, float, float]:
+    """Gaussian spot texture and its normalisation.
+
+    Returns
+    -------
+    tex : (N, N) profile exp(-2 alpha^2 / alpha_w^2) sampled over tan-of-angle in
+        [-tan(cutoff), tan(cutoff)] on both axes (Mitsuba's spot uv mapping).
+    cutoff : cone half-angle in rad.
+    solid_angle : integral of the profile over the solid angle, sr (so I0 = P / solid_angle).
+    """
+    cutoff = CUTOFF_IN_ALPHA_W * alpha_w
+    t = math.tan(cutoff) * np.linspace(-1.0, 1.0, PROFILE_TEXELS)
+    tx, ty = np.meshgrid(t, t)
+    alpha = np.arctan(np.hypot(tx, ty))
+    tex = np.exp(-2.0 * (alpha / alpha_w) ** 2)
+    # solid angle: dOmega = dtx dty / (1 + tx^2 + ty^2)^(3/2), on a finer grid than the texture
+    tf = math.tan(cutoff) * np.linspace(-1.0, 1.0, 801)
+    fx, fy = np.meshgrid(tf, tf)
+    af = np.arctan(np.hypot(fx, fy))
+    prof = np.where(af < cutoff, np.exp(-2.0 * (af / alpha_w) ** 2), 0.0)
+    dA = (tf[1] - tf[0]) ** 2
+    solid = float(np.sum(prof / (1.0 + fx**2 + fy**2) ** 1.5) * dA)
+    return tex.astype(np.float32), cutoff, solid
+
+
+def _frame_matrix(z_axis: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    """4x4 to_world with local +z along ``z_axis`` (any roll) and origin ``origin``."""
+    z = z_axis / np.linalg.norm(z_axis)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    M = np.eye(4)
+    M[:3, 0], M[:3, 1], M[:3, 2], M[:3, 3] = x, y, z, origin
+    return M
+
+
+def camera_to_world(pose: Pose) -> np.ndarray:
+    """4x4 Mitsuba camera to_world [R diag(-1, -1, 1) | Q] of ``pose``."""
+    M = np.eye(4)
+    M[:3, :3] = np.asarray(pose.R) @ np.diag([-1.0, -1.0, 1.0])
+    M[:3, 3] = pose.position
+    return M
+
+
+def sensor_dict(cam: Camera, spp: int, to_world: np.ndarray) -> dict:
+    """Mitsuba perspective sensor reproducing the pinhole ``cam`` (square pixels) at ``to_world``."""
+    W, H = cam.width, cam.height
+    power_of_4 = spp >= 1 and (spp & (spp - 1)) == 0 and int(math.log2(spp)) % 2 == 0
+    return {
+        "type": "perspective",
+        "fov_axis": "x",
+        "fov": math.degrees(2.0 * math.atan(W / (2.0 * cam.fx))),
+        "principal_point_offset_x": ((W - 1) / 2.0 - cam.cx) / W,
+        "principal_point_offset_y": ((H - 1) / 2.0 - cam.cy) / H,
+        "near_clip": 1e-3,
+        "far_clip": 1e4,
+        "to_world": mi.ScalarTransform4f(to_world.tolist()),
+        "film": {"type": "hdrfilm", "width": W, "height": H, "rfilter": {"type": "box"},
+                 "pixel_format": "rgb", "component_format": "float32"},
+        "sampler": {"type": "ldsampler" if power_of_4 else "independent", "sample_count": spp},
+    }
+
+
+# --------------------------------------------------------------------------- results
+@dataclass(frozen=True, eq=False)
+class Passes:
+    """Linear light of one exposure on the real camera's pixels, per light group.
+
+    Each (H, W) float32 is the scene's electron radiance in e-/(s m^2 sr): the band-weighted
+    radiance the pixel sees (:mod:`sim.sensor`). ``rate`` (H, W) is the pixel's electron rate
+    in e-/s after the camera equation and the blur, of the groups that were on.
+    """
+
+    sun: np.ndarray
+    sky: np.ndarray
+    laser: np.ndarray
+    rate: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class RenderedFrame:
+    """One exposure: the 8-bit image, its linear passes, the sensor read-out and the truth."""
+
+    image: np.ndarray
+    passes: Passes
+    exposure: Exposure
+    truth: FrameTruth
+    pose: Pose
+    lasers_on: bool
+
+    @property
+    def image_u8(self) -> np.ndarray:
+        return self.image
+
+
+class FrameRenderer:
+    """Renders frames of one :class:`~sim.scene.Scene` at any pose.
+
+    Parameters
+    ----------
+    scene : the scene; its meshes, textures, lights and sensor are built once here.
+    variant : Mitsuba variant (default ``scene.render.variant``; falls back to ``scalar_rgb``).
+
+    Use :meth:`passes` for linear light, :meth:`render` for a sensor read-out.
+    """
+
+    def __init__(self, scene: Scene, variant: str | None = None):
+        self.scene = scene
+        self.variant = select_variant(variant or scene.render.variant)
+        self.parts = scene_parts(scene)
+        self.caster = TruthCaster(self.parts, scene.rig, scene.platform)
+        self.render_camera = render_camera_for(scene.camera)
+        materials = sorted({p.texture.material for p in self.parts})
+        self.weights: GroupWeights = group_weights(scene.lighting, scene.laser, scene.sensor,
+                                                   scene.filter, materials)
+        self.factor = camera_equation_factor(scene.camera, scene.optics, scene.sensor)
+        las = scene.laser
+        self.alpha_w = las.divergence_mrad * 1e-3 / 2.0
+        self.apex_back_m = (las.exit_diameter_m / 2.0) / math.tan(self.alpha_w)
+        self._tmp = tempfile.TemporaryDirectory(prefix="laserbench-mesh-")
+        self._build()
+
+    # ---------------------------------------------------------------- building
+    def _bitmap(self, part: Part) -> dict:
+        k = np.array(self.weights.k[part.texture.material], dtype=np.float32)
+        data = part.texture.a[..., None] * k[None, None, :]
+        return {"type": "bitmap", "bitmap": mi.Bitmap(np.ascontiguousarray(data, np.float32)),
+                "raw": True, "filter_type": "bilinear", "wrap_mode": "repeat"}
+
+    def _build(self) -> None:
+        sc, w = self.scene, self.weights
+        d: dict = {"type": "scene",
+                   "integrator": {"type": "laser_direct", "sky": w.sky_e * RENDER_SCALE}}
+        if self.variant == "scalar_rgb":  # Python integrators are too slow per sample in scalar
+            d["integrator"] = {"type": "direct", "emitter_samples": 4 * (sc.rig.n + 2),
+                               "bsdf_samples": 4}
+            if w.sky_e > 0:
+                d["sky"] = {"type": "constant",
+                            "radiance": {"type": "rgb", "value": [0.0, w.sky_e * RENDER_SCALE, 0.0]}}
+        for part in self.parts:
+            path = Path(self._tmp.name) / f"{part.name}.ply"
+            _write_ply(path, part)
+            d[part.name] = {"type": "ply", "filename": str(path), "face_normals": True,
+                            "bsdf": {"type": "twosided",
+                                     "bsdf": {"type": "diffuse", "reflectance": self._bitmap(part)}}}
+        if w.sun_e > 0:
+            d["sun"] = {"type": "directional", "direction": sc.lighting.sun_direction.tolist(),
+                        "irradiance": {"type": "rgb", "value": [w.sun_e * RENDER_SCALE, 0.0, 0.0]}}
+        tex, cutoff, solid = laser_profile(self.alpha_w)
+        self.laser_i0 = sc.laser.power_w / solid  # W/sr on the beam axis
+        i0_e = self.laser_i0 * w.laser_e_per_j * RENDER_SCALE
+        self.has_lasers = i0_e > 0
+        if self.has_lasers:
+            tex3 = np.repeat(tex[..., None], 3, axis=2)
+            for j in range(sc.rig.n):
+                d[f"laser{j}"] = {
+                    "type": "spot", "to_world": mi.ScalarTransform4f(np.eye(4).tolist()),
+                    "intensity": {"type": "rgb", "value": [0.0, 0.0, i0_e]},
+                    "cutoff_angle": math.degrees(cutoff), "beam_width": math.degrees(cutoff) * 0.999,
+                    "texture": {"type": "bitmap", "bitmap": mi.Bitmap(tex3), "raw": True,
+                                "filter_type": "bilinear", "wrap_mode": "clamp"}}
+        self._mi_scene = mi.load_dict(d)
+        self._params = mi.traverse(self._mi_scene)
+        rc = self.render_camera.camera
+        self._sensor = mi.load_dict(sensor_dict(rc, sc.render.spp, np.eye(4)))
+        self._sensor_params = mi.traverse(self._sensor)
+
+    def _set_pose(self, pose: Pose) -> None:
+        self._sensor_params["to_world"] = mi.ScalarTransform4f(camera_to_world(pose).tolist())
+        self._sensor_params.update()
+        if self.has_lasers:
+            R, Q = np.asarray(pose.R), np.asarray(pose.position)
+            rig = self.scene.rig
+            for j in range(rig.n):
+                d = R @ rig.l[j]
+                apex = Q + R @ rig.r[j] - self.apex_back_m * d
+                self._params[f"laser{j}.to_world"] = mi.ScalarTransform4f(
+                    _frame_matrix(d, apex).tolist())
+            self._params.update()
+
+    # ---------------------------------------------------------------- rendering
+    def passes(self, pose: Pose, seed: int, lasers_on: bool = True) -> Passes:
+        """Linear passes at ``pose``; ``seed`` (uint32) seeds Mitsuba's sampler."""
+        self._set_pose(pose)
+        img = mi.render(self._mi_scene, sensor=self._sensor, spp=self.scene.render.spp,
+                        seed=int(seed) & 0xFFFFFFFF)
+        arr = self.render_camera.remap(np.array(img, dtype=np.float32))
+        arr = arr / np.float32(RENDER_SCALE)
+        sun, sky, laser = arr[..., 0], arr[..., 1], arr[..., 2]
+        radiance = sun + sky + (laser if lasers_on else 0.0)
+        rate = blur(radiance * self.factor, self.scene.optics.blur_sigma_px)
+        return Passes(sun, sky, laser, rate.astype(np.float32))
+
+    def render(self, pose: Pose, seed: int, rng: np.random.Generator,
+               auto: AutoExposure | None = None, lasers_on: bool = True) -> RenderedFrame:
+        """Render and read out one exposure.
+
+        Parameters
+        ----------
+        pose : camera pose.
+        seed : Mitsuba sampler seed.
+        rng : generator of the sensor noise.
+        auto : exposure controller carried across frames (a fresh one when None, settled on
+            this frame first); it is updated with this frame's mean level.
+        lasers_on : False renders the next exposure's "lasers off" image.
+        """
+        p = self.passes(pose, seed, lasers_on)
+        if auto is None:
+            auto = AutoExposure(self.scene.sensor)
+            auto.settle(p.rate)
+        exp = expose(p.rate, auto.exposure_s, auto.gain, self.scene.sensor, rng)
+        auto.update(float(exp.dn.mean()))
+        return RenderedFrame(exp.dn, p, exp, self.caster.frame(pose), pose, lasers_on)
+
+    def truth(self, pose: Pose) -> FrameTruth:
+        """Ray-cast ground truth at ``pose`` (no rendering)."""
+        return self.caster.frame(pose)
+
+
+# --------------------------------------------------------------------------- sequences on disk
+def _frame_seeds(seed: int, k: int, on: bool) -> tuple[int, np.random.Generator]:
+    """Mitsuba sampler seed and sensor-noise generator of exposure k (on or off)."""
+    ss = np.random.SeedSequence([int(seed), 1, int(k), int(on)])
+    mi_seed, noise = ss.spawn(2)
+    return int(mi_seed.generate_state(1)[0]), np.random.default_rng(noise)
+
+
+def _png_bytes(image: np.ndarray) -> bytes:
+    import cv2
+
+    ok, buf = cv2.imencode(".png", image)
+    if not ok:
+        raise RuntimeError("PNG encoding failed")
+    return buf.tobytes()
+
+
+def _exr_bytes(channels: dict[str, np.ndarray]) -> bytes:
+    import OpenEXR
+
+    with tempfile.TemporaryDirectory(prefix="laserbench-exr-") as tmp:
+        path = Path(tmp) / "passes.exr"
+        header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+        OpenEXR.File(header, {k: np.ascontiguousarray(v, np.float32) for k, v in channels.items()}
+                     ).write(str(path))
+        return path.read_bytes()
+
+
+def versions() -> dict:
+    """Versions of the packages that decide a rendered frame."""
+    import importlib.metadata as md
+
+    import cv2
+    import trimesh
+
+    out = {"python": sys.version.split()[0], "mitsuba": mi.__version__, "drjit": dr.__version__,
+           "numpy": np.__version__, "opencv": cv2.__version__, "trimesh": trimesh.__version__}
+    try:
+        out["laserbench"] = md.version("laserbench")
+    except md.PackageNotFoundError:
+        out["laserbench"] = "unknown"
+    return out
+
+
+def frame_record(k: int, frame: RenderedFrame, image: str, off: RenderedFrame | None = None,
+                 image_off: str | None = None) -> dict:
+    """labels.jsonl record of frame ``k`` (shared/CONVENTIONS.md plus truth)."""
+    t = frame.truth
+    rec = {"frame": k, "image": image, "R": np.asarray(t.R).tolist(),
+           "position": np.asarray(t.position).tolist(), "h": t.h, "p3": np.asarray(t.p3).tolist(),
+           "dots": [d.to_dict() for d in t.dots], "time_s": frame.pose.time_s,
+           "exposure_s": frame.exposure.exposure_s, "gain": frame.exposure.gain}
+    if off is not None:
+        rec["image_off"] = image_off
+        rec["off"] = {"R": np.asarray(off.truth.R).tolist(),
+                      "position": np.asarray(off.truth.position).tolist(),
+                      "time_s": off.pose.time_s, "exposure_s": off.exposure.exposure_s,
+                      "gain": off.exposure.gain}
+    return rec
+
+
+def render_sequence(scene: Scene, frames: int, seed: int, out_dir: str | Path, *,
+                    exr: bool = False, laser_off: bool = False, progress=None,
+                    renderer: FrameRenderer | None = None) -> dict:
+    """Render ``frames`` hover frames of ``scene`` into ``out_dir`` (``laserbench render``).
+
+    Writes ``frames/000000.png`` (8-bit mono), ``labels.jsonl``, ``rig.json``, ``camera.json``,
+    ``manifest.json``; with ``exr`` also ``exr/000000.exr`` (channels ``sun``, ``sky``,
+    ``laser`` in e-/(s m^2 sr) and ``rate`` in e-/s); with ``laser_off`` each frame k is followed
+    half a frame period later by an exposure with the lasers off (``frames/000000_off.png``,
+    ``image_off`` in the label). Every file is written atomically; the same seed gives the same
+    bytes.
+
+    Parameters
+    ----------
+    scene : the scene.
+    frames : number of frames (>= 1).
+    seed : the run's seed (poses, sampler, sensor noise derive from it).
+    out_dir : output folder (created).
+    progress : optional wrapper of the frame iterator (e.g. a progress bar).
+    renderer : an existing :class:`FrameRenderer` of ``scene`` to reuse.
+
+    Returns
+    -------
+    Summary dict (frames, seconds, frames per second, variant, out_dir).
+    """
+    import time
+
+    from algorithms.io import atomic_write_bytes, write_json, write_jsonl, write_rig
+
+    from .pose import hover_poses
+
+    if frames < 1:
+        from algorithms.errors import BadInput
+
+        raise BadInput(f"expected at least one frame, got {frames}", field="frames")
+    out = Path(out_dir)
+    fr = renderer or FrameRenderer(scene)
+    rate = scene.hover.frame_rate_hz
+    poses = hover_poses(scene, 2 * frames, np.random.default_rng([int(seed), 0]), 2.0 * rate)
+    auto = AutoExposure(scene.sensor)
+    records = []
+    t0 = time.perf_counter()
+    ks = range(frames)
+    for k in (progress(ks) if progress else ks):
+        mseed, rng = _frame_seeds(seed, k, True)
+        p = fr.passes(poses[2 * k], mseed, True)
+        if k == 0:
+            auto.settle(p.rate)
+        exp = expose(p.rate, auto.exposure_s, auto.gain, scene.sensor, rng)
+        auto.update(float(exp.dn.mean()))
+        on = RenderedFrame(exp.dn, p, exp, fr.truth(poses[2 * k]), poses[2 * k], True)
+        name = f"frames/{k:06d}.png"
+        atomic_write_bytes(out / name, _png_bytes(on.image))
+        off = off_name = None
+        if laser_off:
+            mseed, rng = _frame_seeds(seed, k, False)
+            po = fr.passes(poses[2 * k + 1], mseed, False)
+            expo = expose(po.rate, auto.exposure_s, auto.gain, scene.sensor, rng)
+            auto.update(float(expo.dn.mean()))
+            off = RenderedFrame(expo.dn, po, expo, fr.truth(poses[2 * k + 1]), poses[2 * k + 1],
+                                False)
+            off_name = f"frames/{k:06d}_off.png"
+            atomic_write_bytes(out / off_name, _png_bytes(off.image))
+        if exr:
+            atomic_write_bytes(out / f"exr/{k:06d}.exr", _exr_bytes(
+                {"sun": p.sun, "sky": p.sky, "laser": p.laser, "rate": p.rate}))
+        records.append(frame_record(k, on, name, off, off_name))
+    seconds = time.perf_counter() - t0
+    write_jsonl(out / "labels.jsonl", records)
+    write_rig(out / "rig.json", scene.rig)
+    write_json(out / "camera.json", scene.camera.to_dict())
+    write_json(out / "manifest.json", {
+        "scene": scene.to_dict(), "seed": int(seed), "frames": int(frames),
+        "laser_off_frames": bool(laser_off), "exr": bool(exr), "variant": fr.variant,
+        "versions": versions(),
+        "units": {"exr.sun/sky/laser": "electron radiance e-/(s m^2 sr)", "exr.rate": "e-/s",
+                  "position": "m", "h": "m", "exposure_s": "s"}})
+    return {"frames": frames, "seconds": seconds, "fps": frames * (2 if laser_off else 1) / seconds,
+            "variant": fr.variant, "out_dir": str(out)}

@@ -1,0 +1,252 @@
+"""Radiometry and the camera: spectral band weights, lens, sensor noise, ADC and auto exposure.
+
+Pure numpy. The chain, per pixel:
+
+1. Spectral weighting (why the renderer works in "electron radiance"). A sensor pixel turns
+   spectral irradiance E_lambda into electrons at the rate
+   ``integral E_lambda A QE(lambda) T_f(lambda) lambda/(h c) dlambda``. Light transport is
+   linear and reflectance is separable (``rho = a(x) s(lambda)``, :mod:`sim.textures`), so each
+   light group g (sun, sky/room light, laser) can be rendered once with a scalar emitter
+   strength ``X_g = integral S_g(lambda) w(lambda) dlambda`` and a scalar reflectance
+   ``a(x) k_g`` with ``k_g = integral S_g s w / integral S_g w``, where
+   ``w = QE T_f lambda / (h c)`` (electrons per joule). The laser is a line: ``w(650 nm)``
+   and ``s(650 nm)``. The rendered value is the *electron radiance* L_e in e-/(s m^2 sr).
+2. Camera equation (image irradiance of a distant Lambertian scene, e.g. Szeliski Eq. 2.98):
+   ``E = pi L T cos^4(alpha) / (4 N^2)``; pixel electron rate ``= E A_pix``.
+3. Optional Gaussian blur (point-spread function).
+4. Exposure: ``e = Poisson((rate + dark) t)`` clipped at the full well, plus Gaussian read
+   noise, times the conversion gain ``g = gain * DN_max / full_well`` (DN per electron), plus
+   the black level, rounded and clipped to [0, DN_max].
+
+Photon transfer: the variance of a flat field in DN is ``g * (mean - black) + (g sigma_r)^2 +
+1/12`` (shot noise, read noise, quantisation), the line the tests check.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from algorithms.io import Camera
+
+from . import spectra
+from .scene import LaserSpec, LightingSpec, OpticsSpec, SensorSpec
+from .spectra import WAVELENGTHS_NM, BandPass, integrate, photons_per_joule
+
+
+# --------------------------------------------------------------------------- band weights
+@dataclass(frozen=True)
+class GroupWeights:
+    """Per light group: emitter strength and per-material band-weighted reflectance.
+
+    Attributes
+    ----------
+    sun_e : electron irradiance of the direct sun on a surface facing it, e-/(s m^2)
+        (``integral E_perp,lambda w dlambda``).
+    sky_e : electron radiance of the uniform diffuse light, e-/(s m^2 sr).
+    laser_e_per_j : electrons per joule of laser light reaching the pixel, 1/J
+        (``QE(lambda_L) T_f(lambda_L) lambda_L/(h c)``).
+    k : material -> (k_sun, k_sky, k_laser), band-weighted reflectance of the spectral shape.
+    """
+
+    sun_e: float
+    sky_e: float
+    laser_e_per_j: float
+    k: dict
+
+
+def spectral_weight(sensor: SensorSpec, filt: BandPass,
+                    wl: np.ndarray = WAVELENGTHS_NM) -> np.ndarray:
+    """w(lambda) = QE T_f lambda/(h c): electrons per joule of light reaching the pixel, (n,)."""
+    return spectra.quantum_efficiency(sensor.qe, wl) * filt.transmission(wl) * photons_per_joule(wl)
+
+
+def group_weights(lighting: LightingSpec, laser: LaserSpec, sensor: SensorSpec, filt: BandPass,
+                  materials: list[str]) -> GroupWeights:
+    """Band weights of the sun, sky and laser groups for ``materials`` (see module docstring)."""
+    wl = WAVELENGTHS_NM
+    w = spectral_weight(sensor, filt, wl)
+    e_sun = spectra.scale_to_lux(spectra.source_shape(lighting.sun_spectrum, wl), 1.0, wl)
+    e_sky = spectra.scale_to_lux(spectra.source_shape(lighting.diffuse_spectrum, wl), 1.0, wl)
+    sun_e = lighting.sun_lux * float(integrate(e_sun * w, wl))
+    sky_e = lighting.diffuse_lux * float(integrate(e_sky * w, wl)) / math.pi  # L = E / pi
+    lam = np.array([laser.wavelength_nm])
+    laser_w = float(spectral_weight(sensor, filt, lam)[0])
+    k = {}
+    for m in materials:
+        s = spectra.reflectance_shape(m, wl)
+        k_sun = float(integrate(e_sun * s * w, wl) / integrate(e_sun * w, wl))
+        k_sky = float(integrate(e_sky * s * w, wl) / integrate(e_sky * w, wl))
+        k_las = float(spectra.reflectance_shape(m, lam)[0])
+        k[m] = (k_sun, k_sky, k_las)
+    return GroupWeights(sun_e, sky_e, laser_w, k)
+
+
+# --------------------------------------------------------------------------- lens
+def off_axis_cos(camera: Camera) -> np.ndarray:
+    """(H, W) cosine of the angle between each pixel's chief ray and the optical axis."""
+    u = np.arange(camera.width, dtype=float)[None, :]
+    v = np.arange(camera.height, dtype=float)[:, None]
+    xn, yn = (u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy
+    if camera.has_distortion:
+        pts = np.stack(np.broadcast_arrays(u, v), -1).reshape(-1, 1, 2)
+        und = cv2.undistortPointsIter(pts, camera.K, np.array(camera.distortion), None, None,
+                                      (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10))
+        xn, yn = und[:, 0, 0].reshape(camera.height, camera.width), \
+            und[:, 0, 1].reshape(camera.height, camera.width)
+    return 1.0 / np.sqrt(1.0 + xn**2 + yn**2)
+
+
+def camera_equation_factor(camera: Camera, optics: OpticsSpec, sensor: SensorSpec) -> np.ndarray:
+    """(H, W) factor turning scene (electron) radiance into the pixel's rate: pi T cos^4 A/(4 N^2).
+
+    Units: m^2 sr (radiance in e-/(s m^2 sr) times this gives e-/s).
+    """
+    base = math.pi * optics.transmission * sensor.pixel_area_m2 / (4.0 * optics.f_number**2)
+    if not optics.vignetting:
+        return np.full((camera.height, camera.width), base)
+    return base * off_axis_cos(camera) ** 4
+
+
+def blur(image: np.ndarray, sigma_px: float) -> np.ndarray:
+    """Gaussian point-spread function of std ``sigma_px`` (reflected borders); (H, W)."""
+    if sigma_px <= 0:
+        return image
+    return cv2.GaussianBlur(image, (0, 0), sigmaX=sigma_px, sigmaY=sigma_px,
+                            borderType=cv2.BORDER_REFLECT)
+
+
+# --------------------------------------------------------------------------- sensor readout
+def conversion_gain(sensor: SensorSpec, gain: float) -> float:
+    """DN per electron at analog ``gain``: gain * DN_max / full_well."""
+    return gain * sensor.dn_max / sensor.full_well_e
+
+
+def expected_dn(rate_e_s: np.ndarray, exposure_s: float, gain: float, sensor: SensorSpec
+                ) -> np.ndarray:
+    """Noise-free DN (float) of an electron-rate image, with full-well and DN clipping."""
+    e = np.minimum((rate_e_s + sensor.dark_current_e_s) * exposure_s, sensor.full_well_e)
+    dn = sensor.black_level_dn + e * conversion_gain(sensor, gain)
+    return np.clip(dn, 0.0, sensor.dn_max)
+
+
+@dataclass(frozen=True, eq=False)
+class Exposure:
+    """One read-out frame.
+
+    Attributes
+    ----------
+    dn : (H, W) uint8 (8 bits) or uint16 image.
+    electrons : (H, W) float32 collected electrons after the full-well clip, before read noise.
+    exposure_s, gain : the exposure time (s) and analog gain used.
+    """
+
+    dn: np.ndarray
+    electrons: np.ndarray
+    exposure_s: float
+    gain: float
+
+
+def expose(rate_e_s: np.ndarray, exposure_s: float, gain: float, sensor: SensorSpec,
+           rng: np.random.Generator) -> Exposure:
+    """Read out one exposure of the electron-rate image ``rate_e_s`` (H, W) in e-/s.
+
+    Shot noise is Poisson in the collected electrons (signal and dark current), read noise is
+    Gaussian of ``sensor.read_noise_e`` electrons, the charge saturates at the full well and
+    the DN at ``2**bits - 1``.
+    """
+    mean_e = (np.asarray(rate_e_s, dtype=float) + sensor.dark_current_e_s) * exposure_s
+    collected = np.minimum(rng.poisson(np.maximum(mean_e, 0.0)).astype(float), sensor.full_well_e)
+    read = collected + sensor.read_noise_e * rng.standard_normal(collected.shape)
+    dn = sensor.black_level_dn + read * conversion_gain(sensor, gain)
+    dn = np.clip(np.rint(dn), 0, sensor.dn_max)
+    dtype = np.uint8 if sensor.bits == 8 else np.uint16
+    return Exposure(dn.astype(dtype), collected.astype(np.float32), exposure_s, gain)
+
+
+class AutoExposure:
+    """A camera's auto exposure: steer the mean DN toward ``auto_target_dn``.
+
+    After each frame the product exposure x gain is multiplied by ``(target / mean)^damping``;
+    the exposure takes it up to ``exposure_max_s``, the analog gain the rest up to ``max_gain``.
+    Saturated frames (mean near DN_max) are pulled down hard, as real controllers do. With
+    ``sensor.exposure_s`` set, the exposure is fixed and the controller does nothing.
+    """
+
+    def __init__(self, sensor: SensorSpec, damping: float = 0.7):
+        self.sensor = sensor
+        self.damping = damping
+        self.fixed = sensor.exposure_s is not None
+        self.exposure_s = sensor.exposure_s if self.fixed else min(4e-3, sensor.exposure_max_s)
+        self.gain = sensor.gain
+
+    def _set_product(self, product: float) -> None:
+        s = self.sensor
+        product = float(np.clip(product, s.exposure_min_s * s.gain, s.exposure_max_s * s.max_gain))
+        self.exposure_s = float(np.clip(product / s.gain, s.exposure_min_s, s.exposure_max_s))
+        self.gain = float(np.clip(product / self.exposure_s, s.gain, s.max_gain))
+
+    def update(self, mean_dn: float) -> None:
+        """Adjust for the next frame from this frame's mean level ``mean_dn``."""
+        if self.fixed:
+            return
+        s = self.sensor
+        signal = max(mean_dn - s.black_level_dn, 0.5)
+        ratio = (s.auto_target_dn - s.black_level_dn) / signal
+        if mean_dn >= 0.98 * s.dn_max:
+            ratio = min(ratio, 0.25)
+        self._set_product(self.exposure_s * self.gain * ratio ** self.damping)
+
+    def settle(self, rate_e_s: np.ndarray, iterations: int = 30) -> None:
+        """Converge on a scene before the first recorded frame (the camera was already running)."""
+        if self.fixed:
+            return
+        for _ in range(iterations):
+            self.update(float(expected_dn(rate_e_s, self.exposure_s, self.gain, self.sensor).mean()))
+
+
+# --------------------------------------------------------------------------- lens distortion
+@dataclass(frozen=True, eq=False)
+class RenderCamera:
+    """The ideal square-pixel pinhole camera the renderer uses, and the remap to the real one.
+
+    When the real camera has fx == fy and no distortion, the render camera *is* the real camera
+    and ``map_x`` is None. Otherwise the render camera has focal length f = max(fx, fy), a size
+    covering the real camera's field, and ``map_x``, ``map_y`` (H, W) float32 give, for each
+    real (distorted) pixel, the render-camera pixel it sees (for ``cv2.remap``).
+    """
+
+    camera: Camera
+    map_x: np.ndarray | None = None
+    map_y: np.ndarray | None = None
+
+    def remap(self, image: np.ndarray) -> np.ndarray:
+        """Resample a render-camera image (H_r, W_r[, C]) onto the real camera's pixels."""
+        if self.map_x is None:
+            return image
+        return cv2.remap(image, self.map_x, self.map_y, cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_REPLICATE)
+
+
+def render_camera_for(camera: Camera) -> RenderCamera:
+    """The :class:`RenderCamera` of ``camera`` (identity when square pixels, no distortion)."""
+    if camera.fx == camera.fy and not camera.has_distortion:
+        return RenderCamera(camera)
+    u = np.arange(camera.width, dtype=np.float64)
+    v = np.arange(camera.height, dtype=np.float64)
+    uu, vv = np.meshgrid(u, v)
+    pts = np.stack([uu, vv], -1).reshape(-1, 1, 2)
+    und = cv2.undistortPointsIter(pts, camera.K, np.array(camera.distortion), None, None,
+                                  (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10))
+    xn = und[:, 0, 0].reshape(camera.height, camera.width)
+    yn = und[:, 0, 1].reshape(camera.height, camera.width)
+    f = max(camera.fx, camera.fy)
+    margin = 2.0
+    cx = margin - f * xn.min()
+    cy = margin - f * yn.min()
+    width = int(math.ceil(cx + f * xn.max() + margin)) + 1
+    height = int(math.ceil(cy + f * yn.max() + margin)) + 1
+    rc = Camera(width=width, height=height, fx=f, fy=f, cx=cx, cy=cy)
+    return RenderCamera(rc, (cx + f * xn).astype(np.float32), (cy + f * yn).astype(np.float32))
