@@ -29,7 +29,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from .errors import NoAnswer
-from .geometry import predict_dots, ray_line_distance
+from .geometry import fit_plane, predict_dots, ray_line_distance
 from .io import MeasurementFrame, Rig
 
 
@@ -154,8 +154,6 @@ def associate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.
     h, p3 = float(h_hyp[best]), p_hyp[best]
 
     # ---- refine: assign with a shrinking gate, refit by SVD on the triangulated points
-    from .estimation import fit_plane
-
     labels = None
     for g in (score_gate_px, 0.5 * (score_gate_px + gate), gate, gate):
         labels, matched_P, n_pred, n_found = _assign(frames, Xworld, rig, h, p3, R, g)

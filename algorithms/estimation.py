@@ -30,7 +30,7 @@ import numpy as np
 
 from .errors import NoAnswer
 from .frames import angles_from_p3
-from .geometry import predict_dots, triangulate
+from .geometry import fit_plane, predict_dots, triangulate
 from .io import MeasurementFrame, Rig
 
 #: 2-dof chi-square gate at a false-rejection rate of 1e-4: sqrt(-2 ln 1e-4) sigma.
@@ -136,31 +136,6 @@ def tangent_basis(p3: np.ndarray) -> np.ndarray:
     b1 = np.array([1.0, 0.0, 0.0]) - p3[0] * p3
     b1 /= np.linalg.norm(b1)
     return np.column_stack([b1, np.cross(p3, b1)])
-
-
-def fit_plane(points_world: np.ndarray) -> tuple[float, np.ndarray] | None:
-    """Plane through world-aligned points (k, 3) (relative to Q), by SVD.
-
-    Returns (h, p3) with p3 pointing down (p3_3 > 0) and h = p3 . c / p3_3, or None when the
-    points do not span a plane below the camera (fewer than 3, collinear, or the plane is not
-    crossed by e3 below Q).
-    """
-    P = np.asarray(points_world, float)
-    if len(P) < 3:
-        return None
-    c = P.mean(0)
-    _, sv, Vt = np.linalg.svd(P - c, full_matrices=False)
-    if sv[1] < 1e-6 * max(sv[0], 1e-12):
-        return None
-    p3 = Vt[2]
-    if p3[2] < 0:
-        p3 = -p3
-    if p3[2] < 1e-3:
-        return None
-    h = float(p3 @ c / p3[2])
-    if not (h > 0 and np.isfinite(h)):
-        return None
-    return h, p3
 
 
 def initial_guess(rig: Rig, dots: LabelledDots) -> tuple[float, np.ndarray]:

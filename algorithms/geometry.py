@@ -324,6 +324,31 @@ def triangulate(rig: Rig, uv: np.ndarray, laser: np.ndarray) -> np.ndarray:
     return 0.5 * (t[:, None] * d + r + s[:, None] * l)
 
 
+def fit_plane(points_world: np.ndarray) -> tuple[float, np.ndarray] | None:
+    """Plane through world-aligned points (k, 3) (relative to Q), by SVD.
+
+    Returns (h, p3) with p3 pointing down (p3_3 > 0) and h = p3 . c / p3_3, or None when the
+    points do not span a plane below the camera (fewer than 3, collinear, or the plane is not
+    crossed by e3 below Q).
+    """
+    P = np.asarray(points_world, float)
+    if len(P) < 3:
+        return None
+    c = P.mean(0)
+    _, sv, Vt = np.linalg.svd(P - c, full_matrices=False)
+    if sv[1] < 1e-6 * max(sv[0], 1e-12):
+        return None
+    p3 = Vt[2]
+    if p3[2] < 0:
+        p3 = -p3
+    if p3[2] < 1e-3:
+        return None
+    h = float(p3 @ c / p3[2])
+    if not (h > 0 and np.isfinite(h)):
+        return None
+    return h, p3
+
+
 # --------------------------------------------------------------------------- Eqs. (20)-(21)
 def l_from_angles(delta: np.ndarray, eps: np.ndarray) -> np.ndarray:
     """Unit laser direction of Eq. (20): rotations delta about c2 and eps about c1; (..., 3)."""

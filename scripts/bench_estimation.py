@@ -1,0 +1,158 @@
+#!/usr/bin/env python3
+"""Benchmark of the estimation core against scipy.optimize.least_squares (same process, same data).
+
+    .venv/bin/python scripts/bench_estimation.py [--out bench_estimation.csv] [--repeats 200]
+
+Rows:
+- estimate: h, p3 from 100 frames x 8 lasers (labelled, sigma 0.3 px), closed-form start
+  included; beside it least_squares over the paper's x = (h, theta, phi) with a 2-point
+  finite-difference Jacobian, started from the same closed-form start (start time not counted).
+- estimate, unlabelled: 40 frames, 20 % dots missing, 2 spurious blobs per frame (association
+  included); no scipy counterpart.
+- calibrate: Theta (Eq. 21, 24 parameters) from 800 frames from "nominal offsets, lasers parallel
+  to the optical axis"; beside it least_squares over Theta with a finite-difference Jacobian.
+Times are medians of repeated runs; "difference" compares the two answers.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import scipy
+from scipy.optimize import least_squares
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))
+
+from _estimation_synth import make_frames, random_attitudes  # noqa: E402  (test data maker)
+from algorithms.calibration import calibrate, nominal_rig  # noqa: E402
+from algorithms.estimation import LabelledDots, estimate, initial_guess  # noqa: E402
+from algorithms.frames import angles_from_p3, normal_angle_between, p3_from_angles  # noqa: E402
+from algorithms.geometry import PaperRigModel, predict_dots  # noqa: E402
+from algorithms.rigs import default_rig  # noqa: E402
+
+
+def median_time(fn, repeats: int) -> float:
+    fn()  # warm up
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts))
+
+
+def bench_estimate(repeats: int, rng: np.random.Generator) -> dict:
+    rig = default_rig()
+    x_true = np.array([1.0, np.deg2rad(20.0), np.deg2rad(50.0)])
+    frames = make_frames(rig, *x_true, random_attitudes(rng, 100), rng, 0.3)
+    ours = estimate(frames, rig)
+    t_ours = median_time(lambda: estimate(frames, rig), repeats)
+
+    dots = LabelledDots.from_frames(frames)
+    r, l = rig.r[dots.laser], rig.l[dots.laser]
+
+    def residual(x):
+        return (dots.uv - predict_dots(rig.camera, x[0], p3_from_angles(x[1], x[2]), dots.R, r,
+                                       l).uv).ravel() / 0.3
+
+    h0, p30 = initial_guess(rig, dots)
+    x0 = np.array([h0, *map(float, angles_from_p3(p30))])
+    fit = least_squares(residual, x0, jac="2-point", method="trf", x_scale="jac",
+                        xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    t_sp = median_time(lambda: least_squares(residual, x0, jac="2-point", method="trf",
+                                             x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12),
+                       max(5, repeats // 10))
+    dn = normal_angle_between(ours.p3, p3_from_angles(fit.x[1], fit.x[2]))
+    return {"task": "estimate 100 frames x 8 lasers", "ours_ms": 1e3 * t_ours,
+            "scipy_ms": 1e3 * t_sp, "speedup": t_sp / t_ours, "target_ms": 2.0,
+            "difference": f"|dh| {abs(ours.h - fit.x[0]):.1e} m, normal {dn:.1e} rad",
+            "error_vs_truth": f"h {abs(ours.h - x_true[0]) / x_true[0] * 100:.3f} %, normal "
+                              f"{np.rad2deg(normal_angle_between(ours.p3, p3_from_angles(*x_true[1:]))):.3f} deg"}
+
+
+def bench_unlabelled(repeats: int, rng: np.random.Generator) -> dict:
+    rig = default_rig()
+    x_true = np.array([1.0, np.deg2rad(20.0), np.deg2rad(50.0)])
+    frames = make_frames(rig, *x_true, random_attitudes(rng, 40), rng, 0.3, labelled=False,
+                         missing=0.2, spurious=2)
+    ours = estimate(frames, rig)
+    t = median_time(lambda: estimate(frames, rig), max(5, repeats // 10))
+    return {"task": "estimate 40 frames unlabelled (+assoc.)", "ours_ms": 1e3 * t,
+            "scipy_ms": float("nan"), "speedup": float("nan"), "target_ms": float("nan"),
+            "difference": f"{ours.dots_rejected} rejected of {ours.dots_used + ours.dots_rejected}",
+            "error_vs_truth": f"h {abs(ours.h - 1.0) * 100:.3f} %, normal "
+                              f"{np.rad2deg(normal_angle_between(ours.p3, p3_from_angles(*x_true[1:]))):.3f} deg"}
+
+
+def bench_calibrate(repeats: int, rng: np.random.Generator) -> dict:
+    rig = default_rig()
+    frames = []
+    for _ in range(800):
+        h = rng.uniform(0.6, 2.0)
+        th, ph = np.deg2rad(rng.uniform(0, 30)), rng.uniform(-np.pi, np.pi)
+        frames += make_frames(rig, h, th, ph, random_attitudes(rng, 1, 5.0), rng, 0.3,
+                              with_truth=True)
+    init = nominal_rig(rig)
+    ours = calibrate(frames, init)
+    t_ours = median_time(lambda: calibrate(frames, init), max(3, repeats // 20))
+
+    mdl = PaperRigModel.from_rig(init)
+    Rs = np.concatenate([np.broadcast_to(f.R, (len(f.laser), 3, 3)) for f in frames])
+    uv = np.concatenate([f.uv for f in frames])
+    lab = np.concatenate([f.laser for f in frames])
+    hs = np.concatenate([np.full(len(f.laser), f.h) for f in frames])
+    p3s = np.concatenate([np.broadcast_to(f.p3, (len(f.laser), 3)) for f in frames])
+
+    def residual(theta):
+        rr, ll = mdl.rl(mdl.local_from_theta(theta))
+        return (uv - predict_dots(rig.camera, hs, p3s, Rs, rr[lab], ll[lab]).uv).ravel() / 0.3
+
+    th0 = mdl.theta(init)
+    kw = dict(jac="2-point", method="trf", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    fit = least_squares(residual, th0, **kw)
+    t_sp = median_time(lambda: least_squares(residual, th0, **kw), 3)
+    rig_sp = mdl.rig(fit.x)
+    return {"task": "calibrate 800 frames (24 params)", "ours_ms": 1e3 * t_ours,
+            "scipy_ms": 1e3 * t_sp, "speedup": t_sp / t_ours, "target_ms": 1000.0,
+            "difference": f"|dr| {np.abs(ours.rig.r - rig_sp.r).max():.1e} m, "
+                          f"|dl| {np.abs(ours.rig.l - rig_sp.l).max():.1e}",
+            "error_vs_truth": f"|dr| {np.abs(ours.rig.r - rig.r).max() * 1e3:.3f} mm, "
+                              f"|dl| {np.rad2deg(np.abs(ours.rig.l - rig.l).max()):.4f} deg"}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", default=str(Path(__file__).with_suffix(".csv")),
+                    help="CSV to write (default: next to this script)")
+    ap.add_argument("--repeats", type=int, default=200, help="timed runs of the fast rows")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    rng = np.random.default_rng(args.seed)
+    rows = [bench_estimate(args.repeats, rng), bench_unlabelled(args.repeats, rng),
+            bench_calibrate(args.repeats, rng)]
+    head = f"{'task':40s} {'ours ms':>9s} {'scipy ms':>9s} {'ratio':>7s} {'target':>7s}  difference / error vs truth"
+    print(f"# numpy {np.__version__}, scipy {scipy.__version__}, python {platform.python_version()}, "
+          f"{platform.machine()}, {os.cpu_count()} cpu(s); medians of repeated runs")
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        print(f"{r['task']:40s} {r['ours_ms']:9.3f} {r['scipy_ms']:9.2f} {r['speedup']:7.1f} "
+              f"{r['target_ms']:7.0f}  {r['difference']}; {r['error_vs_truth']}")
+    with open(args.out, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    print(f"wrote {args.out}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
