@@ -287,3 +287,218 @@ def _fmt(v: Any) -> str:
             return f"{v / 1000:g}k"
         return f"{v:g}"
     return str(v)
+
+
+# --------------------------------------------------------------------------- rendering cases
+#: Scene axes of a sweep that need their own render (the others are read-outs of the same light).
+GEOMETRY_AXES = ("lighting", "texture", "altitude_m", "inclination_deg", "bandpass_fwhm_nm")
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """Axes of a sweep; every combination is a case (``None`` = the scene's own value).
+
+    Attributes
+    ----------
+    lighting : lighting presets (sim.scene.PRESETS).
+    lux : illuminance on level ground, lux; the preset's sun and sky are scaled together to it
+        (None: the preset's own). Read-outs of one render: no extra rendering.
+    texture : platform textures.
+    altitude_m, inclination_deg : hover altitude (m) and platform inclination (deg).
+    bandpass_fwhm_nm : optical band-pass filter FWHM at the laser line, nm (None: no filter).
+    exposure_s : fixed exposure, s (None: the camera's auto exposure). Read-outs.
+    methods, thresholds : detector settings scored on every case (threshold None: automatic).
+    frames : frames (hover poses) per case.
+    seed : seed of the poses, the renderer's sampler and the sensor noise.
+    spp : samples per pixel (None: the scene's).
+    """
+
+    lighting: tuple = ("sun",)
+    lux: tuple = (None,)
+    texture: tuple = ("concrete",)
+    altitude_m: tuple = (1.0,)
+    inclination_deg: tuple = (20.0,)
+    bandpass_fwhm_nm: tuple = (None,)
+    exposure_s: tuple = (None,)
+    methods: tuple = ("threshold", "weighted", "adaptive", "difference")
+    thresholds: tuple = (None, 20.0, 40.0, 60.0, 80.0, 100.0, 120.0, 140.0, 160.0, 180.0,
+                         200.0, 220.0, 240.0)
+    frames: int = 2
+    seed: int = 0
+    spp: int | None = None
+
+    def geometry_cases(self) -> list[dict]:
+        """One dict of :data:`GEOMETRY_AXES` values per render."""
+        import itertools
+
+        axes = [getattr(self, a) for a in GEOMETRY_AXES]
+        return [dict(zip(GEOMETRY_AXES, combo)) for combo in itertools.product(*axes)]
+
+    @property
+    def n_cases(self) -> int:
+        return len(self.geometry_cases()) * len(self.lux) * len(self.exposure_s)
+
+
+def _seed_of(*parts) -> int:
+    import hashlib
+    import json
+
+    blob = json.dumps(parts, sort_keys=True, default=str).encode()
+    return int.from_bytes(hashlib.sha256(blob).digest()[:4], "little")
+
+
+def scene_for(geom: dict, spp: int | None = None, base=None):
+    """The :class:`sim.scene.Scene` of one geometry case (the default scene with overrides)."""
+    from sim.scene import Scene, with_overrides
+
+    return with_overrides(base or Scene(), lighting=geom["lighting"], texture=geom["texture"],
+                          altitude_m=geom["altitude_m"], inclination_deg=geom["inclination_deg"],
+                          bandpass_fwhm_nm=geom["bandpass_fwhm_nm"], spp=spp)
+
+
+def ground_lux(lighting) -> float:
+    """Illuminance on level ground of a :class:`sim.scene.LightingSpec`, lux (sky + direct sun)."""
+    return lighting.diffuse_lux + lighting.sun_lux * math.sin(math.radians(lighting.sun_elevation_deg))
+
+
+@dataclass(frozen=True, eq=False)
+class RenderedLight:
+    """Linear passes of every pose of one geometry case, rendered once.
+
+    ``renderer`` is the :class:`sim.render.FrameRenderer`; ``passes`` and ``truth`` one per pose.
+    """
+
+    scene: Any
+    renderer: Any
+    poses: list
+    passes: list
+    truth: list
+
+
+def render_light(geom: dict, frames: int, seed: int, spp: int | None = None) -> RenderedLight:
+    """Render the sun, sky and laser passes of ``frames`` hover poses of one geometry case."""
+    from sim.pose import hover_poses
+    from sim.render import FrameRenderer
+
+    scene = scene_for(geom, spp)
+    renderer = FrameRenderer(scene)
+    s = _seed_of("poses", seed, geom)
+    poses = hover_poses(scene, frames, np.random.default_rng(s))
+    passes = [renderer.passes(p, seed=(s + k) & 0xFFFFFFFF, lasers_on=True)
+              for k, p in enumerate(poses)]
+    return RenderedLight(scene, renderer, poses, passes, [renderer.truth(p) for p in poses])
+
+
+def read_out(light: RenderedLight, lux: float | None, exposure_s: float | None, seed: int,
+             params: dict) -> CaseFrames:
+    """Sensor read-outs (laser on and laser off) of rendered light at ``lux`` and ``exposure_s``.
+
+    The sun and sky passes scale linearly with illuminance (same spectra, same geometry), so a
+    different ``lux`` is a read-out of the same render. The exposure controller (or the fixed
+    exposure) runs over the frames in order as in :meth:`sim.render.FrameRenderer.render`; the
+    laser-off frame of each pair uses the laser-on frame's exposure and gain.
+    """
+    from dataclasses import replace
+
+    from sim.sensor import AutoExposure, blur, expose
+
+    scene, r = light.scene, light.renderer
+    nominal = ground_lux(scene.lighting)
+    if lux is None:
+        scale = 1.0
+    elif nominal <= 0:
+        raise BadInput(f"lighting preset {scene.lighting.preset!r} has no light to scale to "
+                       f"{lux} lux", field="lux")
+    else:
+        scale = float(lux) / nominal
+    sensor = scene.sensor if exposure_s is None else replace(scene.sensor, exposure_s=float(exposure_s))
+    auto = AutoExposure(sensor)
+    rng = np.random.default_rng(_seed_of("noise", seed, params))
+    sigma = scene.optics.blur_sigma_px
+    on, off, exps, gains = [], [], [], []
+    for k, p in enumerate(light.passes):
+        ambient = scale * (p.sun + p.sky)
+        rate_on = blur((ambient + p.laser) * r.factor, sigma)
+        rate_off = blur(ambient * r.factor, sigma)
+        if k == 0:
+            auto.settle(rate_on)
+        e_on = expose(rate_on, auto.exposure_s, auto.gain, sensor, rng)
+        e_off = expose(rate_off, auto.exposure_s, auto.gain, sensor, rng)
+        auto.update(float(e_on.dn.mean()))
+        on.append(e_on.dn)
+        off.append(e_off.dn)
+        exps.append(e_on.exposure_s)
+        gains.append(e_on.gain)
+    tr = light.truth
+    uv = np.array([[d.uv for d in t.dots] for t in tr], dtype=float)
+    vis = np.array([[bool(d.visible) for d in t.dots] for t in tr])
+    uv = np.where(np.isfinite(uv), uv, -1e6)
+    info = {"exposure_s": float(np.mean(exps)), "gain": float(np.mean(gains)),
+            "floor_dn": float(np.median([np.median(o) for o in off]))}
+    return CaseFrames(params, scene.rig, tuple(on), tuple(off),
+                      np.array([np.asarray(t.R) for t in tr]), uv, vis,
+                      np.array([t.h for t in tr]), np.array([np.asarray(t.p3) for t in tr]), info)
+
+
+def run_geometry(spec: SweepSpec, geom: dict) -> list[dict]:
+    """All rows of one geometry case: one render, then every (lux, exposure) read-out x detector."""
+    light = render_light(geom, spec.frames, spec.seed, spec.spp)
+    nominal = ground_lux(light.scene.lighting)
+    rows = []
+    for lux in spec.lux:
+        for exp in spec.exposure_s:
+            params = dict(geom)
+            params["bandpass_fwhm_nm"] = "none" if geom["bandpass_fwhm_nm"] is None else geom["bandpass_fwhm_nm"]
+            params["lux"] = float(nominal if lux is None else lux)
+            params["exposure"] = "auto" if exp is None else float(exp)
+            case = read_out(light, lux, exp, spec.seed, params)
+            grid = detector_grid(spec.methods, spec.thresholds,
+                                 bandpass=geom["bandpass_fwhm_nm"] is not None)
+            rows += score_rows(case, grid)
+    return rows
+
+
+def _worker(job):
+    spec, geom = job
+    return run_geometry(spec, geom)
+
+
+def run_sweep(spec: SweepSpec, workers: int = 1, quiet: bool = False) -> list[dict]:
+    """Every row of the sweep, in the order of :meth:`SweepSpec.geometry_cases` (any ``workers``).
+
+    Workers are separate processes (spawned: Mitsuba's LLVM state does not survive a fork), one
+    geometry case each; rows do not depend on the number of workers.
+    """
+    from sim.commands._common import progress
+
+    geoms = spec.geometry_cases()
+    jobs = [(spec, g) for g in geoms]
+    if workers <= 1 or len(jobs) == 1:
+        results = [_worker(j) for j in progress(jobs, desc="sweep", quiet=quiet)]
+    else:
+        import multiprocessing as mp
+
+        with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
+            results = list(progress(pool.imap(_worker, jobs), total=len(jobs), desc="sweep",
+                                    quiet=quiet))
+    return [row for rs in results for row in rs]
+
+
+def write_heatmaps(rows: Sequence[dict], folder: str | Path, prefix: str = "sweep") -> list[Path]:
+    """One heat map (threshold x illuminance) per method and band-pass filter; their paths."""
+    folder = Path(folder)
+    out = []
+    filters = sorted({str(r["bandpass_fwhm_nm"]) for r in rows})
+    for method in dict.fromkeys(r["method"] for r in rows):
+        for f in filters:
+            sel = [r for r in rows if r["method"] == method and str(r["bandpass_fwhm_nm"]) == f]
+            if not sel:
+                continue
+            tag = "" if len(filters) == 1 else ("_nofilter" if f == "none" else f"_bp{f.replace('.0', '')}nm")
+            path = folder / f"{prefix}_{method}{tag}.png"
+            lights = ", ".join(sorted({str(r["lighting"]) for r in sel}))
+            title = (f"{method}, {lights}" + ("" if f == "none" else f", {f} nm band-pass")
+                     + ": share of frames meeting the paper\n(cell: recall / spurious blobs per frame)")
+            heatmap(sel, method, path, title=title)
+            out.append(path)
+    return out
