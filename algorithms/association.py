@@ -89,7 +89,8 @@ def associate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.
     sigma_px : pixel noise, px; sets the default gates.
     line_gate_px : distance of a candidate blob from a beam's image, px (default max(2, 6 sigma)).
     score_gate_px : a predicted dot counts as found within this distance when scoring hypotheses.
-    gate_px : final matching gate, px (default max(1.5, 6 sigma)).
+    gate_px : smallest final matching gate, px (default max(1.5, 6 sigma)); widened to 6 times
+        the robust spread of the matches when the data are noisier than ``sigma_px``.
     hypotheses : RANSAC plane hypotheses.
     seed : seed of the hypothesis sampling.
 
@@ -153,15 +154,18 @@ def associate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.
     best = int(np.argmax(s))
     h, p3 = float(h_hyp[best]), p_hyp[best]
 
-    # ---- refine: assign with a shrinking gate, refit by SVD on the triangulated points
-    labels = None
-    for g in (score_gate_px, 0.5 * (score_gate_px + gate), gate, gate):
-        labels, matched_P, n_pred, n_found = _assign(frames, Xworld, rig, h, p3, R, g)
+    # ---- refine: assign, refit by SVD on the triangulated points, shrink the gate to
+    # max(gate, 6 x the robust spread of the matches), so noisier data than sigma keeps its dots
+    g = score_gate_px
+    for _ in range(4):
+        labels, matched_P, n_pred, n_found, dist = _assign(frames, Xworld, rig, h, p3, R, g)
         fit = fit_plane(matched_P) if len(matched_P) >= 3 else None
         if fit is None:
             break
         h, p3 = fit
-    labels, _, n_pred, n_found = _assign(frames, Xworld, rig, h, p3, R, gate)
+        spread = float(np.median(dist)) / np.sqrt(2.0 * np.log(2.0))  # per-axis sigma, px
+        g = min(score_gate_px, max(gate, 6.0 * spread))
+    labels, _, n_pred, n_found, _ = _assign(frames, Xworld, rig, h, p3, R, g)
     out, rejected = [], 0
     for f, lab in zip(frames, labels):
         keep = lab >= 0
@@ -176,13 +180,14 @@ def _assign(frames, Xworld, rig, h, p3, R, gate):
     """Hungarian matching of predicted dots and blobs in every frame, gated at ``gate`` px.
 
     Returns per-frame labels (-1: rejected), the world-aligned triangulated points of the
-    matches, the number of predicted on-image dots and of matched ones.
+    matches, the number of predicted on-image dots and of matched ones, and the matches'
+    distances (px).
     """
     m, n = len(frames), rig.n
     pred = predict_dots(rig.camera, h, p3, np.repeat(R, n, axis=0), np.tile(rig.r, (m, 1)),
                         np.tile(rig.l, (m, 1)))
     uvp, valid = pred.uv.reshape(m, n, 2), pred.valid.reshape(m, n)
-    labels, pts = [], []
+    labels, pts, dists = [], [], []
     n_found = 0
     big = 1e6
     for i, f in enumerate(frames):
@@ -202,7 +207,9 @@ def _assign(frames, Xworld, rig, h, p3, R, gate):
             lab[rows[good]] = cols[good]
             if good.any():
                 pts.append(Xworld[i][rows[good], cols[good]])
+                dists.append(d[rows[good], cols[good]])
             n_found += int(good.sum())
         labels.append(lab)
     P = np.concatenate(pts) if pts else np.zeros((0, 3))
-    return labels, P, int(valid.sum()), n_found
+    D = np.concatenate(dists) if dists else np.zeros(0)
+    return labels, P, int(valid.sum()), n_found, D

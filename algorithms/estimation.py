@@ -17,9 +17,13 @@ Start. No guess is needed: each labelled dot is triangulated as the closest poin
 ray and its laser beam, the points are rotated to world axes with R, and a plane is fitted by SVD;
 its normal (pointing down) is p3 and h follows from p3 . c = h p3_3 for the centroid c.
 
-Robustness. After convergence, dots whose residual exceeds ``gate_sigma`` sigma are dropped and
-the fit repeated from the current estimate (a chi-square gate with 2 degrees of freedom), until
-the set of kept dots no longer changes.
+Robustness. After convergence, dots whose residual exceeds the gate are dropped and the fit
+repeated from the current estimate, until the set of kept dots no longer changes. The gate is
+``gate_sigma`` sigma (a chi-square gate with 2 degrees of freedom), with sigma replaced by the
+robust spread of the residuals (median-based) while that is larger: a fit pulled by gross outliers first drops only the
+grossest, and data noisier than the stated sigma is not thrown away wholesale. If fewer than half
+of the dots survive, no plane fits them (NoAnswer). The covariance uses the stated sigma; an
+``rms_px`` well above ``sigma_px`` says the stated sigma is too small.
 """
 from __future__ import annotations
 
@@ -28,7 +32,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .errors import NoAnswer
+from .errors import BadInput, NoAnswer
 from .frames import angles_from_p3
 from .geometry import fit_plane, predict_dots, triangulate
 from .io import MeasurementFrame, Rig
@@ -151,7 +155,7 @@ def initial_guess(rig: Rig, dots: LabelledDots) -> tuple[float, np.ndarray]:
         return fit
     h = float(np.median(Pw[:, 2]))
     if not h > 0:
-        raise NoAnswer("the dots do not lie below the camera: no plane to start from")
+        raise NoAnswer("no plane fits the dots: they do not lie below the camera")
     return h, np.array([0.0, 0.0, 1.0])
 
 
@@ -257,6 +261,11 @@ def solve(rig: Rig, dots: LabelledDots, h0: float, p30: np.ndarray, sigma_px: fl
     return _Solve(h, p3, w * (J.T @ J), B, res, it, converged)
 
 
+def sol_rms(sol: "_Solve") -> float:
+    """RMS of the residual components of a solve, px."""
+    return float(np.sqrt(np.mean(sol.res**2)))
+
+
 def _information_ok(info: np.ndarray, h: float) -> bool:
     """The geometry is observable: (H^T W H) is well conditioned once h is scaled to 1."""
     S = np.diag([h, 1.0, 1.0])
@@ -301,16 +310,21 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
 
     Raises
     ------
-    NoAnswer : fewer than 3 dots, unobservable geometry, or no convergence.
+    NoAnswer : fewer than 3 dots, unobservable geometry, no convergence, or fewer than half of
+        the dots (or 3) within the gate (no plane fits them).
+    BadInput : a laser index beyond the rig.
     """
     if not sigma_px > 0:
         raise ValueError("sigma_px must be positive")
     if dots.n < 3:
         raise NoAnswer(f"too few dots: {dots.n} labelled dot(s), need at least 3")
+    if dots.laser.max() >= rig.n:
+        raise BadInput(f"laser index {int(dots.laser.max())} but the rig has {rig.n} lasers",
+                       field="laser")
     h, p3 = start if start is not None else initial_guess(rig, dots)
     keep = np.ones(dots.n, bool)
     iterations = 0
-    for _ in range(10):
+    for _ in range(20):
         solved_keep = keep
         sub = dots.subset(keep)
         if sub.n < 3:
@@ -323,14 +337,20 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
         else:
             pred = predict_dots(rig.camera, h, p3, dots.R, rig.r[dots.laser], rig.l[dots.laser])
             res_all = np.where(pred.front[:, None], dots.uv - pred.uv, np.nan)
-        d2 = np.sum(res_all**2, -1) / sigma_px**2
-        new_keep = np.nan_to_num(d2, nan=np.inf) <= gate_sigma**2
+        d = np.sqrt(np.nan_to_num(np.sum(res_all**2, -1), nan=np.inf)) / sigma_px
+        # Annealed gate: a fit pulled by gross outliers has a wide robust spread, so only the
+        # grossest go first; the gate shrinks to gate_sigma as the fit recovers.
+        spread = np.median(d[keep]) / np.sqrt(2.0 * np.log(2.0))  # per-axis, from the 2-D median
+        new_keep = d <= gate_sigma * max(1.0, spread)
         if new_keep.sum() < 3:
             break
         if np.array_equal(new_keep, keep):
             break
         keep = new_keep
     keep = solved_keep  # the set the last solve used
+    if keep.sum() < max(3, 0.5 * dots.n):
+        raise NoAnswer(f"no plane fits the dots: rms {sol_rms(sol):.3g} px, "
+                       f"{int(keep.sum())} of {dots.n} dots within the gate")
     if not _information_ok(sol.info, h):
         raise NoAnswer(f"unobservable geometry: the {int(keep.sum())} dot(s) do not determine "
                        "the altitude and both inclination angles")

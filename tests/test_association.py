@@ -86,3 +86,15 @@ def test_same_seed_same_labels(np_rng):
                          labelled=False, spurious=2)
     a, b = associate(frames, rig, seed=3), associate(frames, rig, seed=3)
     assert all(np.array_equal(x.laser, y.laser) for x, y in zip(a.frames, b.frames))
+
+
+def test_noisier_than_stated_sigma_keeps_true_dots(np_rng):
+    # 1 px centroid noise while the caller states 0.3 px: the gate widens with the spread
+    rig = default_rig()
+    frames = make_frames(rig, 1.0, 0.3, 0.5, random_attitudes(np_rng, 40), np_rng, 1.0,
+                         labelled=False, missing=0.2, spurious=2)
+    a = associate(frames, rig, sigma_px=0.3)
+    wrong, kept = _label_errors(frames, a)
+    n_true = sum(int(np.sum(np.array(f.extra["true_laser"]) >= 0)) for f in frames)
+    assert wrong <= 0.01 * n_true  # a 1 px dot may rarely fall outside a 6-sigma gate
+    assert kept <= 2  # the widened gate (~6 px) lets a uniform blob in with p ~ 2e-3

@@ -30,6 +30,7 @@ def test_paper_model_recovers_rig_from_nominal_guess(np_rng):
     assert cal.rms_px < 1e-8
 
 
+@pytest.mark.long
 def test_noisy_calibration_errors_match_reported_sigma(np_rng):
     rig = default_rig()
     m = 800 if LONG else 300

@@ -69,6 +69,7 @@ def test_covariance_equals_paper_H_over_x(np_rng):
     assert np.allclose(est.covariance, P, rtol=1e-6, atol=0)
 
 
+@pytest.mark.long
 def test_monte_carlo_spread_matches_reported_covariance(np_rng):
     rig = default_rig()
     sigma = 0.3
@@ -105,6 +106,7 @@ def _accuracy_cases(rng, n_cases, labelled):
     return worst
 
 
+@pytest.mark.long
 @pytest.mark.parametrize("labelled", [True, False])
 def test_accuracy_statement(np_rng, labelled):
     # 40 frames, 8 lasers, 0.3 px, 3 deg jitter, h 0.5-1.6 m, theta <= 35 deg; unlabelled with
@@ -169,3 +171,11 @@ def test_estimate_labelled_rejects_nonpositive_sigma(np_rng):
     dots = LabelledDots.from_frames(make_frames(rig, 1.0, 0.0, 0.0, random_attitudes(np_rng, 2)))
     with pytest.raises(ValueError, match="sigma_px must be positive"):
         estimate_labelled(rig, dots, sigma_px=0.0)
+
+
+def test_garbage_labels_are_no_answer(np_rng):
+    rig = default_rig()
+    frames = make_frames(rig, 1.0, 0.3, 0.3, random_attitudes(np_rng, 20), np_rng, 0.3)
+    shuffled = [MeasurementFrame(f.frame, f.R, f.uv, np_rng.permutation(f.laser)) for f in frames]
+    with pytest.raises(NoAnswer, match="no plane fits the dots"):
+        estimate(shuffled, rig)
