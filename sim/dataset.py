@@ -429,9 +429,21 @@ def render_sequence(params: Mapping[str, Any], seed: int, frames: int, out_dir: 
     (``frames/000000.png``, ``labels.jsonl``, ``rig.json``, ``camera.json``,
     ``manifest.json``).
     """
-    from sim.render_api import render_to_folder  # noqa: F401  (wired in when the renderer lands)
+    from sim.render import render_sequence as render_frames
 
-    render_to_folder(dict(params), seed=seed, frames=frames, out_dir=out_dir)
+    render_frames(scene_for(params, default_scene()), frames, seed, out_dir,
+                  laser_off=bool(params.get("laser_off_frames", False)))
+
+
+def default_scene():
+    """The scene ``laserbench render`` starts from (scenes/default.toml), with its source
+    recorded relative to the repository so that the bytes do not depend on the checkout's path."""
+    from dataclasses import replace
+
+    from sim.scene import SCENES_DIR, load_scene
+
+    path = SCENES_DIR / "default.toml"
+    return replace(load_scene(path), source=f"{SCENES_DIR.name}/{path.name}")
 
 
 def run_task(task: SequenceTask) -> TaskResult:

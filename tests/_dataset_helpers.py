@@ -18,7 +18,7 @@ frames_per_sequence = 2
 name = "test_small"
 
 [scene]
-spp = 1
+spp = 4
 lighting = "indoor"
 texture = "plywood"
 
