@@ -363,30 +363,37 @@ def ground_lux(lighting) -> float:
 
 @dataclass(frozen=True, eq=False)
 class RenderedLight:
-    """Linear passes of every pose of one geometry case, rendered once.
+    """Linear passes of every exposure of one geometry case, rendered once.
 
-    ``renderer`` is the :class:`sim.render.FrameRenderer`; ``passes`` and ``truth`` one per pose.
+    As ``laserbench render --laser-off-frames`` does, exposure k (lasers on) is followed half a
+    frame period later by an exposure with the lasers off, at the pose the vehicle has drifted
+    to by then: ``passes_on[k]`` at ``poses[2k]``, ``passes_off[k]`` at ``poses[2k + 1]``.
+    ``truth[k]`` is the ray-cast truth of the laser-on pose.
     """
 
     scene: Any
     renderer: Any
     poses: list
-    passes: list
+    passes_on: list
+    passes_off: list
     truth: list
 
 
 def render_light(geom: dict, frames: int, seed: int, spp: int | None = None) -> RenderedLight:
-    """Render the sun, sky and laser passes of ``frames`` hover poses of one geometry case."""
+    """Render the sun, sky and laser passes of ``frames`` on/off exposure pairs of one case."""
     from sim.pose import hover_poses
     from sim.render import FrameRenderer
 
     scene = scene_for(geom, spp)
     renderer = FrameRenderer(scene)
     s = _seed_of("poses", seed, geom)
-    poses = hover_poses(scene, frames, np.random.default_rng(s))
-    passes = [renderer.passes(p, seed=(s + k) & 0xFFFFFFFF, lasers_on=True)
-              for k, p in enumerate(poses)]
-    return RenderedLight(scene, renderer, poses, passes, [renderer.truth(p) for p in poses])
+    poses = hover_poses(scene, 2 * frames, np.random.default_rng(s),
+                        2.0 * scene.hover.frame_rate_hz)
+    seeds = [(s + k) & 0xFFFFFFFF for k in range(2 * frames)]
+    on = [renderer.passes(poses[2 * k], seeds[2 * k], True) for k in range(frames)]
+    off = [renderer.passes(poses[2 * k + 1], seeds[2 * k + 1], False) for k in range(frames)]
+    return RenderedLight(scene, renderer, poses, on, off,
+                         [renderer.truth(poses[2 * k]) for k in range(frames)])
 
 
 def read_out(light: RenderedLight, lux: float | None, exposure_s: float | None, seed: int,
@@ -394,9 +401,10 @@ def read_out(light: RenderedLight, lux: float | None, exposure_s: float | None, 
     """Sensor read-outs (laser on and laser off) of rendered light at ``lux`` and ``exposure_s``.
 
     The sun and sky passes scale linearly with illuminance (same spectra, same geometry), so a
-    different ``lux`` is a read-out of the same render. The exposure controller (or the fixed
-    exposure) runs over the frames in order as in :meth:`sim.render.FrameRenderer.render`; the
-    laser-off frame of each pair uses the laser-on frame's exposure and gain.
+    different ``lux`` is a read-out of the same render: electron rate ``blur((s (L_sun + L_sky)
+    + L_laser) F)`` with F the camera-equation factor, as in
+    :meth:`sim.render.FrameRenderer.passes`. The exposure controller (or the fixed exposure) runs
+    over the exposures in order (on, off, on, off, ...) as in :func:`sim.render.render_sequence`.
     """
     from dataclasses import replace
 
@@ -416,15 +424,15 @@ def read_out(light: RenderedLight, lux: float | None, exposure_s: float | None, 
     rng = np.random.default_rng(_seed_of("noise", seed, params))
     sigma = scene.optics.blur_sigma_px
     on, off, exps, gains = [], [], [], []
-    for k, p in enumerate(light.passes):
-        ambient = scale * (p.sun + p.sky)
-        rate_on = blur((ambient + p.laser) * r.factor, sigma)
-        rate_off = blur(ambient * r.factor, sigma)
+    for k, (p, q) in enumerate(zip(light.passes_on, light.passes_off)):
+        rate_on = blur((scale * (p.sun + p.sky) + p.laser) * r.factor, sigma)
+        rate_off = blur(scale * (q.sun + q.sky) * r.factor, sigma)
         if k == 0:
             auto.settle(rate_on)
         e_on = expose(rate_on, auto.exposure_s, auto.gain, sensor, rng)
-        e_off = expose(rate_off, auto.exposure_s, auto.gain, sensor, rng)
         auto.update(float(e_on.dn.mean()))
+        e_off = expose(rate_off, auto.exposure_s, auto.gain, sensor, rng)
+        auto.update(float(e_off.dn.mean()))
         on.append(e_on.dn)
         off.append(e_off.dn)
         exps.append(e_on.exposure_s)
