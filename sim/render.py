@@ -491,3 +491,17 @@ def render_sequence(scene: Scene, frames: int, seed: int, out_dir: str | Path, *
                   "position": "m", "h": "m", "exposure_s": "s"}})
     return {"frames": frames, "seconds": seconds, "fps": frames * (2 if laser_off else 1) / seconds,
             "variant": fr.variant, "out_dir": str(out)}
+
+
+def cie_y_reference(wavelengths_nm: np.ndarray) -> np.ndarray:
+    """Mitsuba's own CIE 1931 y-bar at ``wavelengths_nm`` (a cross-check of our V(lambda) table).
+
+    Evaluated in the ``scalar_spectral`` variant, then the previous variant is restored.
+    """
+    previous = mi.variant()
+    mi.set_variant("scalar_spectral")
+    try:
+        return np.array([float(mi.cie1931_y(float(w))) for w in np.ravel(wavelengths_nm)])
+    finally:
+        if previous:
+            mi.set_variant(previous)

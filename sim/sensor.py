@@ -91,11 +91,7 @@ def off_axis_cos(camera: Camera) -> np.ndarray:
     v = np.arange(camera.height, dtype=float)[:, None]
     xn, yn = (u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy
     if camera.has_distortion:
-        pts = np.stack(np.broadcast_arrays(u, v), -1).reshape(-1, 1, 2)
-        und = cv2.undistortPointsIter(pts, camera.K, np.array(camera.distortion), None, None,
-                                      (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10))
-        xn, yn = und[:, 0, 0].reshape(camera.height, camera.width), \
-            und[:, 0, 1].reshape(camera.height, camera.width)
+        xn, yn = undistort_normalized(camera, *np.broadcast_arrays(u, v))
     return 1.0 / np.sqrt(1.0 + xn**2 + yn**2)
 
 
@@ -208,6 +204,36 @@ class AutoExposure:
 
 
 # --------------------------------------------------------------------------- lens distortion
+def distort_normalized(camera: Camera, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """OpenCV's radial-tangential model (k1, k2, p1, p2, k3) on normalised coordinates."""
+    k1, k2, p1, p2, k3 = camera.distortion
+    r2 = x * x + y * y
+    radial = 1 + k1 * r2 + k2 * r2**2 + k3 * r2**3
+    xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+    return xd, yd
+
+
+def undistort_normalized(camera: Camera, u: np.ndarray, v: np.ndarray, iterations: int = 100
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    """Undistorted normalised coordinates of distorted pixels (u, v): inverse of the OpenCV model
+    by fixed-point iteration (OpenCV's own scheme), run until converged to 1e-12."""
+    xd, yd = (np.asarray(u, float) - camera.cx) / camera.fx, (np.asarray(v, float) - camera.cy) / camera.fy
+    k1, k2, p1, p2, k3 = camera.distortion
+    x, y = xd.copy(), yd.copy()
+    for _ in range(iterations):
+        r2 = x * x + y * y
+        radial = 1 + k1 * r2 + k2 * r2**2 + k3 * r2**3
+        dx = 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+        dy = p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+        x_new, y_new = (xd - dx) / radial, (yd - dy) / radial
+        step = max(float(np.max(np.abs(x_new - x))), float(np.max(np.abs(y_new - y))))
+        x, y = x_new, y_new
+        if step < 1e-12:
+            break
+    return x, y
+
+
 @dataclass(frozen=True, eq=False)
 class RenderCamera:
     """The ideal square-pixel pinhole camera the renderer uses, and the remap to the real one.
@@ -234,14 +260,8 @@ def render_camera_for(camera: Camera) -> RenderCamera:
     """The :class:`RenderCamera` of ``camera`` (identity when square pixels, no distortion)."""
     if camera.fx == camera.fy and not camera.has_distortion:
         return RenderCamera(camera)
-    u = np.arange(camera.width, dtype=np.float64)
-    v = np.arange(camera.height, dtype=np.float64)
-    uu, vv = np.meshgrid(u, v)
-    pts = np.stack([uu, vv], -1).reshape(-1, 1, 2)
-    und = cv2.undistortPointsIter(pts, camera.K, np.array(camera.distortion), None, None,
-                                  (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10))
-    xn = und[:, 0, 0].reshape(camera.height, camera.width)
-    yn = und[:, 0, 1].reshape(camera.height, camera.width)
+    uu, vv = np.meshgrid(np.arange(camera.width, dtype=float), np.arange(camera.height, dtype=float))
+    xn, yn = undistort_normalized(camera, uu, vv)
     f = max(camera.fx, camera.fy)
     margin = 2.0
     cx = margin - f * xn.min()

@@ -1,0 +1,158 @@
+"""Mitsuba backend: pixel placement against ray-cast truth, laser power, the camera equation."""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from algorithms.io import Camera, Rig
+from algorithms.rigs import default_rig
+from sim import spectra
+from sim.pose import Pose, hover_poses, nominal_position
+from sim.scene import LaserSpec, OpticsSpec, PlatformSpec, Scene, SensorSpec, lighting_preset
+
+pytestmark = pytest.mark.render
+
+render = pytest.importorskip("sim.render")
+
+
+def _centroid(img: np.ndarray, uv: np.ndarray, half: int) -> np.ndarray:
+    """Intensity-weighted centroid (u, v) of ``img`` in a (2 half + 1)^2 window around ``uv``."""
+    u0, v0 = int(round(uv[0])), int(round(uv[1]))
+    win = img[v0 - half:v0 + half + 1, u0 - half:u0 + half + 1].astype(float)
+    vv, uu = np.mgrid[v0 - half:v0 + half + 1, u0 - half:u0 + half + 1]
+    return np.array([np.sum(win * uu), np.sum(win * vv)]) / np.sum(win)
+
+
+def _one_laser_scene(camera: Camera, l=(0.005, -0.003, 1.0), **kw) -> Scene:
+    l = np.array(l) / np.linalg.norm(l)
+    rig = Rig(camera, np.array([[0.003, 0.002, 0.0]]), l[None])
+    return Scene(rig=rig, lighting=lighting_preset("dark"),
+                 platform=PlatformSpec(texture="uniform", size_m=(4.0, 4.0)),
+                 optics=OpticsSpec(vignetting=False, blur_sigma_px=0.0), **kw)
+
+
+@pytest.mark.parametrize("cam", [
+    Camera(width=96, height=64, fx=1500.0, fy=1500.0, cx=40.3, cy=35.8),
+    Camera(width=96, height=64, fx=1500.0, fy=1500.0, cx=55.5, cy=25.2),
+])
+def test_dot_centroid_lands_on_projected_hit_point(cam):
+    """Principal-point offset and camera placement: the laser pass's dot centroid equals the
+    pinhole projection of the ray-cast hit point (0.01 px; 64 spp leaves about 0.002 px of noise)."""
+    scene = replace(_one_laser_scene(cam), render=replace(Scene().render, spp=64))
+    fr = render.FrameRenderer(scene)
+    pose = Pose(np.eye(3), nominal_position(scene))
+    truth = fr.truth(pose).dots[0]
+    assert truth.visible and truth.surface == "platform"
+    img = fr.passes(pose, seed=3).laser
+    c = _centroid(img, truth.uv, 12)
+    assert np.linalg.norm(c - truth.uv) < 0.01
+
+
+def test_dot_centroid_with_distortion_and_unequal_focal_lengths():
+    """The remap path (fx != fy, OpenCV distortion) keeps the dot on its projected truth
+    (0.1 px: bilinear resampling of a dot a few pixels wide)."""
+    cam = Camera(width=96, height=64, fx=1500.0, fy=1450.0, cx=50.0, cy=30.0,
+                 distortion=(-0.3, 0.1, 0.001, -0.002, 0.0))
+    scene = replace(_one_laser_scene(cam, l=(0.008, 0.006, 1.0)),
+                    render=replace(Scene().render, spp=64))
+    fr = render.FrameRenderer(scene)
+    pose = Pose(np.eye(3), nominal_position(scene))
+    truth = fr.truth(pose).dots[0]
+    img = fr.passes(pose, seed=4).laser
+    c = _centroid(img, truth.uv, 12)
+    assert np.linalg.norm(c - truth.uv) < 0.1
+
+
+def test_laser_power_is_conserved_on_the_platform():
+    """Sum of the dot's electron radiance times the pixel footprint (z/f)^2 equals
+    rho(650) P w(650) / pi, the radiant intensity integral of a Lambertian spot (2 %: pixel
+    integration of the Gaussian tails)."""
+    cam = Camera(width=64, height=64, fx=1500.0, fy=1500.0, cx=31.5, cy=31.5)
+    scene = replace(_one_laser_scene(cam, l=(0.0, 0.0, 1.0)),
+                    render=replace(Scene().render, spp=16))
+    scene = replace(scene, rig=Rig(cam, np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]])))
+    fr = render.FrameRenderer(scene)
+    pose = Pose(np.eye(3), nominal_position(scene))
+    img = fr.passes(pose, seed=1).laser
+    z = scene.hover.altitude_m
+    total = float(img.sum()) * (z / cam.fx) ** 2
+    w650 = float(spectra.quantum_efficiency("mt9v022_mono", np.array([650.0]))[0]
+                 * spectra.photons_per_joule(650.0))
+    expected = 1.0 * scene.laser.power_w * w650 / math.pi  # uniform texture: rho = 1
+    assert total == pytest.approx(expected, rel=0.02)
+
+
+def _closed_form_dn(scene: Scene, lux_diffuse: float, rho: float) -> float:
+    """DN of a level Lambertian board of reflectance rho under a uniform hemisphere of
+    illuminance lux_diffuse, from the camera equation, integrated here independently."""
+    wl = np.linspace(350, 1100, 3001)
+    S = spectra.source_shape(scene.lighting.diffuse_spectrum, wl)
+    V = np.interp(wl, *np.loadtxt(spectra.SPECTRA_DIR / "cie_photopic_v.csv", delimiter=",",
+                                  comments="#").T, left=0, right=0)
+    E = lux_diffuse * S / (683.0 * np.trapezoid(S * V, wl))  # W / (m^2 nm)
+    L = rho * E / math.pi
+    qe = np.interp(wl, *np.loadtxt(spectra.SPECTRA_DIR / "qe_mt9v022_mono.csv", delimiter=",",
+                                   comments="#").T, left=0, right=0)
+    n_photons = wl * 1e-9 / (6.62607015e-34 * 299792458.0)
+    o, s = scene.optics, scene.sensor
+    rate = np.trapezoid(math.pi * L * o.transmission / (4 * o.f_number**2) * qe * n_photons,
+                        wl) * s.pixel_area_m2
+    e = (rate + s.dark_current_e_s) * s.exposure_s
+    return e * s.gain * 255.0 / s.full_well_e
+
+
+def test_uniform_board_mean_level_matches_camera_equation():
+    """Mean DN of a uniformly lit white Lambertian board = closed-form camera equation (5 %)."""
+    cam = Camera(width=80, height=60, fx=120.0, fy=120.0, cx=39.5, cy=29.5)
+    rig = Rig(cam, np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]]))
+    scene = Scene(rig=rig, lighting=lighting_preset("indoor"),
+                  platform=PlatformSpec(texture="uniform", size_m=(8.0, 8.0), height_m=2.0),
+                  laser=LaserSpec(power_w=0.0),
+                  optics=OpticsSpec(vignetting=False, blur_sigma_px=0.0),
+                  sensor=SensorSpec(exposure_s=0.004, read_noise_e=5.0))
+    scene = replace(scene, hover=replace(scene.hover, attitude_jitter_deg=0.0))
+    fr = render.FrameRenderer(scene)
+    pose = Pose(np.eye(3), nominal_position(scene))
+    from sim.sensor import AutoExposure
+    frame = fr.render(pose, 5, np.random.default_rng(0), AutoExposure(scene.sensor))
+    expected = _closed_form_dn(scene, 500.0, 1.0)
+    assert 40 < expected < 250  # the test means something only away from the clips
+    assert frame.image.mean() == pytest.approx(expected, rel=0.05)
+
+
+def test_indoor_dot_centroids_within_0p3_px_of_truth_at_1m():
+    """Full default scene indoors at h = 1 m: centroids of the 8-bit dots (above half the
+    local maximum) are within 0.3 px of the ray-cast truth."""
+    scene = Scene()
+    fr = render.FrameRenderer(scene)
+    poses = hover_poses(scene, 2, np.random.default_rng(7))
+    errs = []
+    for k, pose in enumerate(poses):
+        frame = fr.render(pose, k, np.random.default_rng(k))
+        img = frame.image.astype(float)
+        for d in frame.truth.dots:
+            assert d.visible
+            u0, v0 = np.rint(d.uv).astype(int)
+            win = img[v0 - 7:v0 + 8, u0 - 7:u0 + 8]
+            bg = np.median(win)
+            w = np.clip(win - bg, 0, None)
+            w[w < 0.5 * w.max()] = 0
+            vv, uu = np.mgrid[v0 - 7:v0 + 8, u0 - 7:u0 + 8]
+            c = np.array([np.sum(w * uu), np.sum(w * vv)]) / w.sum()
+            errs.append(np.linalg.norm(c - d.uv))
+    assert max(errs) < 0.3
+
+
+def test_laser_off_pass_has_no_dots():
+    """With the lasers off the rate image at the dots is the background's (no laser light)."""
+    scene = Scene()
+    fr = render.FrameRenderer(scene)
+    pose = hover_poses(scene, 1, np.random.default_rng(1))[0]
+    on, off = fr.passes(pose, 1, True), fr.passes(pose, 1, False)
+    for d in fr.truth(pose).dots:
+        u, v = np.rint(d.uv).astype(int)
+        assert on.rate[v, u] > 5 * off.rate[v, u]
+        assert off.rate[v, u] < 3 * np.median(off.rate[v - 10:v + 11, u - 10:u + 11])

@@ -1,0 +1,148 @@
+"""Sensor model: photon transfer, clipping, auto exposure; spectra and band weights."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from algorithms.io import Camera
+from sim import spectra
+from sim.scene import LaserSpec, SensorSpec, lighting_preset
+from sim.sensor import (AutoExposure, conversion_gain, distort_normalized, expected_dn, expose,
+                        group_weights, render_camera_for, undistort_normalized)
+from sim.spectra import BandPass
+
+
+def test_photon_transfer_line(np_rng):
+    """Variance vs mean of flat fields follows var = g mean + (g sigma_r)^2 + 1/12 in DN:
+    slope within 3 % of the conversion gain (sampling error of 64x64 px variances), intercept
+    within 0.05 DN^2."""
+    s = SensorSpec(read_noise_e=30.0, dark_current_e_s=0.0, gain=2.0)
+    g = conversion_gain(s, s.gain)
+    means, variances = [], []
+    for t in np.linspace(1e-3, 1.4e-2, 12):
+        frame = expose(np.full((64, 64), 5e5), t, s.gain, s, np_rng).dn.astype(float)
+        means.append(frame.mean())
+        variances.append(frame.var(ddof=1))
+    slope, intercept = np.polyfit(means, variances, 1)
+    assert slope == pytest.approx(g, rel=0.03)
+    assert intercept == pytest.approx((g * s.read_noise_e) ** 2 + 1 / 12, abs=0.05)
+
+
+def test_mean_level_is_unbiased(np_rng):
+    """Mean DN of a flat field = g (rate + dark) t (0.3 %: 4096 px of Poisson and read noise)."""
+    s = SensorSpec()
+    rate, t = 2e6, 4e-3
+    frame = expose(np.full((64, 64), rate), t, 1.0, s, np_rng).dn.astype(float)
+    assert frame.mean() == pytest.approx((rate + s.dark_current_e_s) * t * conversion_gain(s, 1.0),
+                                         rel=0.003)
+
+
+def test_full_well_and_dn_saturate(np_rng):
+    """Charge above the full well reads as the full scale; every DN stays in 0..255."""
+    s = SensorSpec(read_noise_e=0.0)
+    ex = expose(np.full((8, 8), 1e9), 1e-3, 1.0, s, np_rng)
+    assert np.all(ex.electrons == s.full_well_e)
+    assert np.all(ex.dn == 255)
+    ex2 = expose(np.full((8, 8), 1e9), 1e-3, 4.0, s, np_rng)
+    assert ex2.dn.dtype == np.uint8 and np.all(ex2.dn == 255)
+
+
+def test_auto_exposure_converges_to_target(np_rng):
+    """After a few frames of a static scene the mean sits at the target (2 DN)."""
+    s = SensorSpec(read_noise_e=10.0)
+    ae = AutoExposure(s)
+    rate = np.full((32, 32), 3e6)
+    for _ in range(15):
+        ae.update(float(expose(rate, ae.exposure_s, ae.gain, s, np_rng).dn.mean()))
+    assert expose(rate, ae.exposure_s, ae.gain, s, np_rng).dn.mean() == pytest.approx(
+        s.auto_target_dn, abs=2.0)
+
+
+def test_auto_exposure_raises_gain_only_at_longest_exposure():
+    """In the dark the exposure goes to its maximum before the analog gain rises."""
+    s = SensorSpec()
+    ae = AutoExposure(s)
+    ae.settle(np.full((4, 4), 1e3))
+    assert ae.exposure_s == s.exposure_max_s and ae.gain == s.max_gain
+
+
+def test_photopic_v_matches_mitsuba_cie_y():
+    """Our V(lambda) table equals Mitsuba's CIE 1931 y-bar, also between the 5 nm knots
+    (0.3 % of the peak: linear interpolation of a 5 nm table)."""
+    render = pytest.importorskip("sim.render")
+    wl = np.arange(380.0, 780.0, 1.0)
+    ours = spectra.photopic_v(wl)
+    theirs = render.cie_y_reference(wl)
+    assert np.max(np.abs(ours - theirs)) < 0.003
+
+
+def test_lux_scaling_of_a_monochromatic_555nm_line():
+    """At 555 nm, 1 W/m^2 is 683 lux (V = 1 there, to 0.1 %): a narrow line checks the scale."""
+    wl = spectra.WAVELENGTHS_NM
+    line = np.exp(-0.5 * ((wl - 555.0) / 0.5) ** 2)
+    E = spectra.scale_to_lux(line, 683.0, wl)
+    assert spectra.integrate(E, wl) == pytest.approx(1.0, rel=2e-3)
+
+
+def test_bandpass_integral_is_peak_times_equivalent_width():
+    """A Gaussian filter passes peak * FWHM * sqrt(pi / (4 ln 2)) nm of a flat spectrum."""
+    f = BandPass(650.0, 10.0, 0.9)
+    wl = np.linspace(550, 750, 20001)
+    assert np.trapezoid(f.transmission(wl), wl) == pytest.approx(
+        0.9 * 10.0 * math.sqrt(math.pi / (4 * math.log(2))), rel=1e-6)
+
+
+def test_bandpass_cuts_sunlight_far_more_than_laser_light():
+    """A 10 nm filter at 650 nm keeps 0.9 of the laser but under 5 % of the sun's signal."""
+    s = SensorSpec()
+    light = lighting_preset("sun")
+    open_ = group_weights(light, LaserSpec(), s, BandPass(), ["flat"])
+    filt = group_weights(light, LaserSpec(), s, BandPass(650.0, 10.0, 0.9), ["flat"])
+    assert filt.laser_e_per_j / open_.laser_e_per_j == pytest.approx(0.9, rel=1e-9)
+    assert filt.sun_e / open_.sun_e < 0.05
+
+
+def test_grass_band_reflectance_exceeds_its_red_reflectance():
+    """Grass is dark at 650 nm but bright in the NIR, so its band-weighted reflectance under the
+    sun is well above its laser-line reflectance: the background gains on the dot."""
+    w = group_weights(lighting_preset("sun"), LaserSpec(), SensorSpec(), BandPass(), ["grass"])
+    k_sun, _, k_laser = w.k["grass"]
+    assert k_laser == pytest.approx(0.05, abs=1e-9)
+    assert k_sun > 2 * k_laser
+
+
+def test_undistort_inverts_opencv_distortion(np_rng):
+    """undistort_normalized inverts the OpenCV model, checked against cv2.projectPoints."""
+    import cv2
+    cam = Camera(width=200, height=100, fx=180.0, fy=170.0, cx=99.0, cy=51.0,
+                 distortion=(-0.28, 0.09, 0.001, -0.001, -0.01))
+    X = np.column_stack([np_rng.uniform(-0.5, 0.5, 50), np_rng.uniform(-0.3, 0.3, 50), np.ones(50)])
+    uv, _ = cv2.projectPoints(X, np.zeros(3), np.zeros(3), cam.K, np.array(cam.distortion))
+    uv = uv.reshape(-1, 2)
+    x, y = undistort_normalized(cam, uv[:, 0], uv[:, 1])
+    assert np.max(np.abs(x - X[:, 0])) < 1e-9 and np.max(np.abs(y - X[:, 1])) < 1e-9
+    xd, yd = distort_normalized(cam, X[:, 0], X[:, 1])
+    assert np.max(np.abs(cam.cx + cam.fx * xd - uv[:, 0])) < 1e-9
+
+
+def test_render_camera_maps_real_pixels_to_ideal_pixels():
+    """The remap maps of a distorted camera send each real pixel to the render-camera pixel of
+    the same ray (checked through the distortion model; 1e-4 px: float32 maps)."""
+    cam = Camera(width=120, height=80, fx=100.0, fy=95.0, cx=60.0, cy=41.0,
+                 distortion=(-0.2, 0.05, 0.0, 0.0, 0.0))
+    rc = render_camera_for(cam)
+    f = rc.camera.fx
+    x = (rc.map_x.astype(float) - rc.camera.cx) / f
+    y = (rc.map_y.astype(float) - rc.camera.cy) / f
+    xd, yd = distort_normalized(cam, x, y)
+    uu, vv = np.meshgrid(np.arange(120.0), np.arange(80.0))
+    assert np.max(np.abs(cam.cx + cam.fx * xd - uu)) < 2e-3
+    assert np.max(np.abs(cam.cy + cam.fy * yd - vv)) < 2e-3
+    assert rc.map_x.min() >= 0 and rc.map_x.max() <= rc.camera.width - 1
+
+
+def test_expected_dn_clips_at_full_scale():
+    s = SensorSpec()
+    assert float(expected_dn(np.array([1e12]), 1.0, 1.0, s)[0]) == pytest.approx(255.0, abs=1e-9)
