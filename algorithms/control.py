@@ -9,8 +9,10 @@ How Omega_c and its derivative are computed (position mode, Eq. 33)
 differentiate ``A`` twice *analytically* along the closed loop:
 
 * ``dA/dt = -kx ev - kv dev/dt - ki sat'(ei) dei/dt + m xd'''`` with ``dev/dt = g e3 - f R e3/m
-  - xd''`` from the model Eq. (2) (the unknown Delta_x is left out, as it is unknown) and
-  ``dei/dt = ev + c1 ex`` (Eq. 32);
+  + Delta_x_hat/m - xd''`` from the model Eq. (2) and ``dei/dt = ev + c1 ex`` (Eq. 32).
+  Delta_x is unknown; by default its estimate is the integral term's force ``ki sat(ei)``, which
+  equals Delta_x at the closed loop's equilibrium (with 0 instead, Omega_c is biased whenever a
+  constant force acts and the vehicle settles with a steady attitude error);
 * ``d2A/dt2`` likewise, using ``d/dt (f R e3) = f' R e3 + f R hat(Omega) e3`` and the snap
   ``xd''''``; ``f' = -(A' . R e3 + A . R hat(Omega) e3)`` from Eq. (35).
 
@@ -53,12 +55,12 @@ class Gains:
     kx: float = 19.5
     kv: float = 8.8
     ki: float = 4.0
-    c1: float = 1.0
+    c1: float = 4.0
     sigma: float = 1.0
     kR: float = 2.2
     kW: float = 0.2
-    kI: float = 0.3
-    c2: float = 1.0
+    kI: float = 0.1
+    c2: float = 10.0
 
     def __post_init__(self):
         for name, value in self.__dict__.items():
@@ -164,7 +166,8 @@ def unit_vector_derivatives(q, dq, ddq):
 
 
 def position_control(x, v, R, W, xd: TrajectoryPoint, b1d, integrals: Integrals,
-                     vehicle: Vehicle, gains: Gains) -> tuple[Command, np.ndarray, np.ndarray]:
+                     vehicle: Vehicle, gains: Gains, delta_x_hat=None
+                     ) -> tuple[Command, np.ndarray, np.ndarray]:
     """Position-tracking mode, Eqs. (31)-(36).
 
     Parameters
@@ -173,6 +176,8 @@ def position_control(x, v, R, W, xd: TrajectoryPoint, b1d, integrals: Integrals,
     xd : desired position and derivatives up to snap.
     b1d : (..., 3) desired heading direction (need not be orthogonal to b3c; it is projected).
     integrals : the controller's e_i and e_I.
+    delta_x_hat : (..., 3) N, estimate of Delta_x used only in the derivatives of b3c; default
+        the integral term ki sat_sigma(e_i).
 
     Returns
     -------
@@ -189,8 +194,9 @@ def position_control(x, v, R, W, xd: TrajectoryPoint, b1d, integrals: Integrals,
     A = -kx * e_x - kv * e_v - ki * sat - m * g * E3 + m * xd.a          # Eq. (34)
     b3 = R[..., :, 2]
     f = -_dot(A, b3)                                                     # Eq. (35)
-    # First derivative of A along the model (Delta_x unknown, left out).
-    dev = g * E3 - f * b3 / m - xd.a
+    # First derivative of A along the model, Delta_x replaced by its estimate.
+    dx_hat = ki * sat if delta_x_hat is None else np.asarray(delta_x_hat, float)
+    dev = g * E3 + (dx_hat - f * b3) / m - xd.a
     dei = e_v + c1 * e_x
     dA = -kx * e_v - kv * dev - ki * dsat * dei + m * xd.j
     W_x_e3 = np.stack([W[..., 1], -W[..., 0], np.zeros(W.shape[:-1])], -1)

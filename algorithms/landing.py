@@ -35,9 +35,8 @@ of ``t_S_step`` (longer attitude phase) until Psi(t_L) <= psi_max, re-solving (w
 """
 from __future__ import annotations
 
-import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from typing import Callable, Sequence
 
 import numpy as np
@@ -89,7 +88,7 @@ def eq38(t, x_H, x_S, v_S, t_S) -> TrajectoryPoint:
     t_S = np.asarray(t_S, float)[..., None]
     x_H, x_S, v_S = (np.asarray(a, float) for a in (x_H, x_S, v_S))
     hover = np.isinf(t_S)
-    tS = np.where(hover, 1.0, t_S)
+    tS = np.where(hover | (t_S <= 0), 1.0, t_S)  # t_S <= 0: attitude mode from the start
     a = np.where(hover, 0.0, v_S * tS + 3.0 * (x_H - x_S))
     b = np.where(hover, 0.0, v_S * tS + 4.0 * (x_H - x_S))
     t = np.minimum(np.asarray(t, float)[..., None], tS)
@@ -421,3 +420,99 @@ def design(p3, x_H, x_L, vehicle: Vehicle = Vehicle(), gains: Gains = Gains(),
         t_S = round(t_S - params.t_S_step, 10)
     return LandingDesign(p3, x_H, x_L, x_T, b1c, n_h, R_d, x_S, p[0] * n_h, float(p[1]),
                          float(t_S), params.t_L, psi, float(np.linalg.norm(r[0])), total_iter)
+
+
+# --------------------------------------------------------------------------- landing table
+TABLE_COLUMNS = ("inclination_deg", "x_S_uphill_m", "x_S_height_m", "v_S_uphill_mps", "f_N",
+                 "t_S_s", "t_L_s", "psi_tL", "residual_m")
+
+
+@dataclass(frozen=True)
+class LandingTable:
+    """Designs tabulated over inclination (Sec. VI), relative to the landing point x_L.
+
+    For each inclination theta (deg): x_S = x_L + x_S_uphill n_h - x_S_height e3,
+    v_S = v_S_uphill n_h, f (N), t_S and t_L (s), and the design's Psi(t_L) and residual (m).
+    Valid for the vehicle, gains, design parameters and hover height it was made with; the
+    azimuth enters only through b1c and n_h, so one table serves every azimuth.
+    """
+
+    hover_height_m: float
+    rows: np.ndarray                 # (n, len(TABLE_COLUMNS)), sorted by inclination
+    vehicle: Vehicle
+    params: DesignParams
+
+    def column(self, name: str) -> np.ndarray:
+        return self.rows[:, TABLE_COLUMNS.index(name)]
+
+    def lookup(self, p3, x_H, x_L, b1_fallback=(1.0, 0.0, 0.0)) -> LandingDesign:
+        """Design for ground normal p3 by linear interpolation in inclination (no simulation).
+
+        Raises BadInput when the inclination lies outside the table.
+        """
+        p3, x_H, x_L, x_T, b1c, n_h = _geometry(p3, x_H, x_L, self.vehicle, b1_fallback)
+        th = math.degrees(float(angles_from_p3(p3)[0]))
+        lo, hi = self.column("inclination_deg")[[0, -1]]
+        if not (lo - 1e-9 <= th <= hi + 1e-9):
+            raise BadInput(f"inclination {th:.2f} deg outside the table's {lo:g}..{hi:g} deg",
+                           field="p3")
+        val = {c: float(np.interp(th, self.column("inclination_deg"), self.column(c)))
+               for c in TABLE_COLUMNS}
+        x_S = x_L + val["x_S_uphill_m"] * n_h - val["x_S_height_m"] * E3
+        return LandingDesign(p3, x_H, x_L, x_T, b1c, n_h, desired_attitude(p3, b1c), x_S,
+                             val["v_S_uphill_mps"] * n_h, val["f_N"], val["t_S_s"],
+                             val["t_L_s"], val["psi_tL"], val["residual_m"], 0)
+
+    def to_dict(self) -> dict:
+        return {"kind": "laserbench landing table", "frame": "world e3 down; x_S relative to "
+                "x_L; uphill = n_h = b1c x e3; height = altitude above x_L",
+                "hover_height_m": self.hover_height_m, "vehicle": asdict(self.vehicle),
+                "params": asdict(self.params), "columns": list(TABLE_COLUMNS),
+                "rows": [[float(v) for v in r] for r in self.rows]}
+
+    @staticmethod
+    def from_dict(obj: dict, file: str = "<table>") -> "LandingTable":
+        try:
+            cols = obj["columns"]
+            rows = np.asarray(obj["rows"], float)
+            if list(cols) != list(TABLE_COLUMNS):
+                raise BadInput(f"expected columns {list(TABLE_COLUMNS)}", file=file,
+                               field="columns")
+            if rows.ndim != 2 or rows.shape[1] != len(TABLE_COLUMNS) or len(rows) < 1 \
+                    or not np.all(np.isfinite(rows)):
+                raise BadInput("expected a non-empty list of rows of finite numbers", file=file,
+                               field="rows")
+            if np.any(np.diff(rows[:, 0]) <= 0):
+                raise BadInput("inclinations must increase", file=file, field="rows")
+            return LandingTable(float(obj["hover_height_m"]), rows, Vehicle(**obj["vehicle"]),
+                                DesignParams(**obj["params"]))
+        except KeyError as exc:
+            raise BadInput("missing key", file=file, field=str(exc.args[0])) from None
+        except (TypeError, ValueError) as exc:
+            if isinstance(exc, BadInput):
+                raise
+            raise BadInput(f"malformed table ({exc})", file=file) from None
+
+
+def landing_table(inclinations_deg: Sequence[float], vehicle: Vehicle = Vehicle(),
+                  gains: Gains = Gains(), params: DesignParams = DesignParams(),
+                  hover_height_m: float = 0.7, progress: Callable | None = None
+                  ) -> LandingTable:
+    """Design a landing for each inclination (azimuth 0, x_L = 0) and tabulate it.
+
+    Each design starts Newton from the previous inclination's solution. ``progress`` wraps the
+    iterable (e.g. a progress bar).
+    """
+    th = np.sort(np.asarray(inclinations_deg, float))
+    rows, guess = [], None
+    it = progress(list(th)) if progress is not None else th
+    x_L = np.zeros(3)
+    x_H = np.array([0.0, 0.0, -hover_height_m])
+    for t in it:
+        p3 = np.array([math.sin(math.radians(t)), 0.0, math.cos(math.radians(t))])
+        d = design(p3, x_H, x_L, vehicle, gains, params, guess=guess)
+        guess = (float(d.v_S @ d.n_h), d.f)
+        rel = d.x_S - x_L
+        rows.append([t, rel @ d.n_h, -rel @ E3, d.v_S @ d.n_h, d.f, d.t_S, d.t_L, d.psi_tL,
+                     d.residual_m])
+    return LandingTable(float(hover_height_m), np.array(rows), vehicle, params)

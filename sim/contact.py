@@ -109,7 +109,8 @@ class Touchdown:
                 "tilt_error_deg": self.tilt_error_deg, "velocity": self.v.tolist(),
                 "normal_velocity": self.normal_velocity,
                 "tangential_velocity": self.tangential_velocity,
-                "impulse_ratio": self.impulse_ratio, "mu": self.mu, "slid": self.slid,
+                "impulse_ratio": self.impulse_ratio if np.isfinite(self.impulse_ratio) else None,
+                "mu": self.mu, "slid": self.slid,
                 "slide_distance_m": self.slide_distance_m, "x_rest": self.x_rest.tolist(),
                 "reason": self.reason}
 
