@@ -13,7 +13,8 @@ image, occluded, too dim). Two facts make association well posed for a calibrate
 
 So: candidates (blob, laser) from the line gate; RANSAC over planes through three candidate points
 of different lasers (rotated to world axes with each frame's R); each hypothesis is scored by how
-many predicted dots have a blob within ``score_gate_px``; the best one is refined (assign, refit
+many predicted dots have a blob within ``score_gate_px`` (on a sample of 10 frames, then the
+best five on all frames); the best one is refined (assign, refit
 the plane to the assigned points by SVD, repeat) and the final assignment in every frame is a
 min-cost matching (Hungarian, ``scipy.optimize.linear_sum_assignment``) between predicted dots and
 blobs, gated at ``gate_px``. Blobs left unmatched are rejected.
@@ -145,13 +146,18 @@ def associate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.
     for i, f in enumerate(frames):
         uv_pad[i, :len(f.uv)] = f.uv
 
-    def score(h, p3):
-        uvp, valid = _predict_all(rig, h, p3, R)  # (H, m, n, 2)
-        d2 = np.min(np.sum((uvp[:, :, :, None, :] - uv_pad[None, :, None]) ** 2, -1), -1)
+    def score(h, p3, sel):
+        uvp, valid = _predict_all(rig, h, p3, R[sel])  # (H, m', n, 2)
+        diff = uvp[:, :, :, None, :] - uv_pad[None, sel, None]
+        d2 = np.min(np.einsum("hmnkc,hmnkc->hmnk", diff, diff), -1)
         return np.sum((d2 <= score_gate_px**2) & valid, axis=(1, 2))
 
-    s = score(h_hyp, p_hyp)
-    best = int(np.argmax(s))
+    # rank every hypothesis on a sample of frames, then the best few on all of them
+    sel = np.sort(rng.choice(m, size=min(m, 10), replace=False))
+    s = score(h_hyp, p_hyp, sel)
+    top = np.argsort(-s, kind="stable")[:5]
+    s_top = score(h_hyp[top], p_hyp[top], np.arange(m))
+    best = int(top[int(np.argmax(s_top))])
     h, p3 = float(h_hyp[best]), p_hyp[best]
 
     # ---- refine: assign, refit by SVD on the triangulated points, shrink the gate to

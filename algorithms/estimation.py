@@ -390,10 +390,10 @@ def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3
     ------
     NoAnswer : too few dots, unobservable geometry, no convergence or no consistent association.
     """
-    n_dots = sum(len(f.laser) for f in frames)
-    if n_dots < 3:
-        raise NoAnswer(f"too few dots: {n_dots} in {len(frames)} frame(s), need at least 3")
-    if all(np.all(f.laser >= 0) for f in frames):
+    labels = np.concatenate([f.laser for f in frames]) if frames else np.zeros(0, int)
+    if len(labels) < 3:
+        raise NoAnswer(f"too few dots: {len(labels)} in {len(frames)} frame(s), need at least 3")
+    if np.all(labels >= 0):
         return estimate_labelled(rig, LabelledDots.from_frames(frames), sigma_px, gate_sigma,
                                  max_iter)
     from .association import associate

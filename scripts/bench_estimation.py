@@ -2,6 +2,7 @@
 """Benchmark of the estimation core against scipy.optimize.least_squares (same process, same data).
 
     .venv/bin/python scripts/bench_estimation.py [--out bench_estimation.csv] [--repeats 200]
+        [--accuracy N]
 
 Rows:
 - estimate: h, p3 from 100 frames x 8 lasers (labelled, sigma 0.3 px), closed-form start
@@ -128,12 +129,38 @@ def bench_calibrate(repeats: int, rng: np.random.Generator) -> dict:
                               f"|dl| {np.rad2deg(np.abs(ours.rig.l - rig.l).max()):.4f} deg"}
 
 
+def accuracy(cases: int, rng: np.random.Generator) -> list[dict]:
+    """The issue's accuracy statement: 40 frames, 8 lasers, sigma 0.3 px, 3 deg attitude jitter,
+    h 0.5-1.6 m, theta 0-35 deg; labelled, and unlabelled with 20 % missing + 2 blobs/frame."""
+    rig = default_rig()
+    out = []
+    for name, kw in (("labelled", {}),
+                     ("unlabelled, 20% missing, 2 spurious/frame",
+                      dict(labelled=False, missing=0.2, spurious=2))):
+        eh, en = [], []
+        for _ in range(cases):
+            h = rng.uniform(0.5, 1.6)
+            th, ph = np.deg2rad(rng.uniform(0, 35)), rng.uniform(-np.pi, np.pi)
+            frames = make_frames(rig, h, th, ph, random_attitudes(rng, 40, 3.0), rng, 0.3, **kw)
+            e = estimate(frames, rig)
+            eh.append(abs(e.h - h) / h * 100)
+            en.append(np.rad2deg(normal_angle_between(e.p3, p3_from_angles(th, ph))))
+        eh, en = np.array(eh), np.array(en)
+        out.append({"case": name, "cases": cases, "h_err_pct_median": np.median(eh),
+                    "h_err_pct_p95": np.percentile(eh, 95), "h_err_pct_max": eh.max(),
+                    "normal_err_deg_median": np.median(en),
+                    "normal_err_deg_p95": np.percentile(en, 95), "normal_err_deg_max": en.max()})
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default=str(Path(__file__).with_suffix(".csv")),
                     help="CSV to write (default: next to this script)")
     ap.add_argument("--repeats", type=int, default=200, help="timed runs of the fast rows")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--accuracy", type=int, default=0, metavar="N",
+                    help="also run the accuracy statement over N random cases per row")
     args = ap.parse_args(argv)
     rng = np.random.default_rng(args.seed)
     rows = [bench_estimate(args.repeats, rng), bench_unlabelled(args.repeats, rng),
@@ -151,6 +178,21 @@ def main(argv=None) -> int:
         w.writeheader()
         w.writerows(rows)
     print(f"wrote {args.out}", file=sys.stderr)
+    if args.accuracy:
+        acc = accuracy(args.accuracy, rng)
+        print()
+        print(f"{'accuracy (40 frames, 0.3 px)':44s} {'|dh|/h %: median':>16s} {'p95':>7s} "
+              f"{'max':>7s}   {'normal deg: median':>18s} {'p95':>7s} {'max':>7s}")
+        for a in acc:
+            print(f"{a['case']:44s} {a['h_err_pct_median']:16.4f} {a['h_err_pct_p95']:7.4f} "
+                  f"{a['h_err_pct_max']:7.4f}   {a['normal_err_deg_median']:18.4f} "
+                  f"{a['normal_err_deg_p95']:7.4f} {a['normal_err_deg_max']:7.4f}")
+        acc_out = str(Path(args.out).with_name(Path(args.out).stem + "_accuracy.csv"))
+        with open(acc_out, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(acc[0]))
+            w.writeheader()
+            w.writerows(acc)
+        print(f"wrote {acc_out}", file=sys.stderr)
     return 0
 
 
