@@ -50,9 +50,9 @@ bias the estimate. Each detection carries ``saturated`` (any pixel at or above
 Band-pass operation
 -------------------
 A narrow optical band-pass filter around the laser line is a property of the rendered frames
-(the renderer's ``--bandpass-fwhm-nm``): the detectors only see a darker background. The
-defaults below suit both cases; :data:`BANDPASS_PARAMS` are the settings for a filtered camera
-(the background is a few DN, so a low threshold already isolates the dots).
+(the renderer's ``--bandpass-fwhm-nm``): the detectors see the same auto-exposed floor and much
+brighter (saturated) dots. :data:`BANDPASS_PARAMS` are the settings for a filtered camera
+(threshold just below saturation); docs/sunlight.md gives the numbers.
 """
 from __future__ import annotations
 
@@ -143,11 +143,14 @@ DEFAULT_PARAMS = {
     "difference": DetectorParams(threshold=None),
 }
 
-#: Settings for frames taken through a narrow band-pass filter at the laser line: the
-#: background sits at a few DN, so a low fixed threshold isolates the dots.
+#: Settings for frames taken through a narrow band-pass filter at the laser line. An auto-exposed
+#: camera still puts the floor at its target level (about 100 DN, concrete texture reaching
+#: ~160 DN), but the filter makes every dot saturate (dot/floor radiance ~30 in full sun through
+#: 10 nm, scripts/sunlight_budget.py), so a threshold just below saturation isolates the dots
+#: and no texture can reach it.
 BANDPASS_PARAMS = {
-    "threshold": replace(DEFAULT_PARAMS["threshold"], threshold=60.0),
-    "weighted": replace(DEFAULT_PARAMS["weighted"], threshold=60.0),
+    "threshold": replace(DEFAULT_PARAMS["threshold"], threshold=240.0),
+    "weighted": replace(DEFAULT_PARAMS["weighted"], threshold=240.0),
     "adaptive": DEFAULT_PARAMS["adaptive"],
     "difference": DEFAULT_PARAMS["difference"],
 }
