@@ -508,3 +508,29 @@ class GeneralRigModel(RigModel):
 
 
 RIG_MODELS = {"paper": PaperRigModel, "general": GeneralRigModel}
+
+
+def predict_theta(model: RigModel, theta: np.ndarray, h: float, p3: np.ndarray, R: np.ndarray,
+                  jac: bool = False):
+    """Forward model as a function of the rig parameters Theta (Eq. (18) with x known).
+
+    Parameters
+    ----------
+    model : rig parameterisation (:class:`PaperRigModel` or :class:`GeneralRigModel`).
+    theta : (P,) Theta in the model's order.
+    h, p3 : plane (m, unit (3,)).
+    R : (m, 3, 3) attitudes.
+
+    Returns
+    -------
+    uv : (m, n, 2) px; valid : (m, n); and with ``jac`` H = d(u, v)/dTheta (m, n, 2, P), the
+    H of Eqs. (22)-(23) (px/rad for angles, px/m for offsets).
+    """
+    rig = model.rig(theta)
+    pred = predict_grid(rig, h, p3, R, jac_rig=jac)
+    if not jac:
+        return pred.uv, pred.valid
+    Jr, Jl = model.jacobian(theta)
+    H = (np.einsum("mnij,njp->mnip", pred.duv_dr, Jr)
+         + np.einsum("mnij,njp->mnip", pred.duv_dl, Jl))
+    return pred.uv, pred.valid, H

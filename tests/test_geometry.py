@@ -10,7 +10,8 @@ import pytest
 from _estimation_synth import random_attitudes, true_dots
 from algorithms.frames import p3_from_angles
 from algorithms.geometry import (GeneralRigModel, PaperRigModel, angles_from_l, l_from_angles,
-                                 predict_dots, predict_grid, predict_x, project, ray_image_line,
+                                 predict_dots, predict_grid, predict_theta, predict_x,
+                                 project, ray_image_line,
                                  ray_line_distance, triangulate, undistort_normalized)
 from algorithms.io import Camera, Rig
 from algorithms.rigs import default_rig
@@ -98,16 +99,13 @@ def test_rig_jacobian_matches_finite_differences(np_rng, model, distorted):
     h, p3 = 1.3, p3_from_angles(np.deg2rad(15), -0.4)
     mdl = model.from_rig(rig)
     th = mdl.theta(rig)
-    Jr, Jl = mdl.jacobian(th)
-    pred = predict_grid(rig, h, p3, R, jac_rig=True)
-    J = (np.einsum("mnij,njp->mnip", pred.duv_dr, Jr)
-         + np.einsum("mnij,njp->mnip", pred.duv_dl, Jl))
+    _, _, J = predict_theta(mdl, th, h, p3, R, jac=True)
     Jn = np.zeros_like(J)
     for p in range(len(th)):
         d = np.zeros(len(th))
         d[p] = 1e-7
-        Jn[..., p] = (predict_grid(mdl.rig(th + d), h, p3, R).uv
-                      - predict_grid(mdl.rig(th - d), h, p3, R).uv) / 2e-7
+        Jn[..., p] = (predict_theta(mdl, th + d, h, p3, R)[0]
+                      - predict_theta(mdl, th - d, h, p3, R)[0]) / 2e-7
     assert np.abs(J - Jn).max() < 1e-5 * np.abs(Jn).max()  # central differences
 
 
