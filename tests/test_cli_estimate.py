@@ -183,3 +183,17 @@ def test_calibrate_missing_truth(capsys, files):
     (files / "noh.jsonl").write_text("".join(lines))
     err = _bad(capsys, files, *_cal(files, "noh.jsonl"))
     assert "noh.jsonl:4:" in err and "field 'h'" in err
+
+
+def test_calibrate_general_model_text(capsys, files):
+    rc, out, _ = _run(capsys, *_cal(files, out="gen.json"), "--model", "general")
+    assert rc == 0 and "general model" in out
+    got = read_rig(files / "gen.json")
+    assert np.abs(got.l - default_rig().l).max() < 2e-3
+
+
+def test_estimate_help_lists_options(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["estimate", "--help"])
+    assert exc.value.code == 0
+    assert "--sigma-px" in capsys.readouterr().out
