@@ -326,7 +326,7 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
     iterations = 0
     for _ in range(20):
         solved_keep = keep
-        sub = dots.subset(keep)
+        sub = dots if keep.all() else dots.subset(keep)
         if sub.n < 3:
             raise NoAnswer(f"too few dots after rejecting outliers: {sub.n} left, need at least 3")
         sol = solve(rig, sub, h, p3, sigma_px, max_iter)
