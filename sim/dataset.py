@@ -6,6 +6,8 @@ Spec (TOML, see docs/datasets.md)::
     seed = 7                      # spec seed (int >= 0)
     frames_per_sequence = 4       # frames rendered per sequence (int >= 1)
     name = "ci_small"             # optional label, copied to the manifest
+    scene_file = "my_scene.toml"  # optional base scene (default scenes/default.toml)
+    rig_file = "as_built.json"    # optional rig the frames are rendered with
 
     [scene]                       # optional: fixed scene parameters of every sequence
     spp = 4
@@ -20,6 +22,9 @@ Spec (TOML, see docs/datasets.md)::
     count = 6
     inclination_deg = [5, 30]     # two numbers: uniform range [lo, hi]
     lighting = ["indoor", "shade"]  # strings (or {choice = [...]}): uniform choice
+
+Paths are relative to the spec file; the manifest records them as written with the SHA-256 of
+each file, and ``--resume`` refuses a folder whose inputs changed.
 
 A sequence is a dict of scene parameters (``[scene]`` updated by one grid point or one draw).
 Keys and their values are checked here against :data:`PARAMETERS` so that a typo is reported
@@ -123,7 +128,8 @@ PARAMETERS: dict[str, Parameter] = {
     "spp": Parameter("int", 1, 4096, doc="samples per pixel"),
 }
 
-_TOP_KEYS = {"seed", "frames_per_sequence", "name", "scene", "grid", "random"}
+_TOP_KEYS = {"seed", "frames_per_sequence", "name", "scene_file", "rig_file", "scene", "grid",
+             "random"}
 
 
 def _check_value(key: str, value: Any, file: str, where: str) -> Any:
@@ -190,6 +196,8 @@ class DatasetSpec:
     sequences : the expanded sequences.
     source : canonical JSON of the spec as read (what the manifest records).
     file : where it came from (for messages).
+    inputs : the files the spec names, ``(key, path as written, absolute path)``: the base
+        scene TOML (``scene_file``) and the rig the frames are rendered with (``rig_file``).
     """
 
     seed: int
@@ -198,6 +206,15 @@ class DatasetSpec:
     sequences: tuple[Sequence, ...]
     source: str
     file: str = "<spec>"
+    inputs: tuple[tuple[str, str, str], ...] = ()
+
+    def input_path(self, key: str) -> str | None:
+        return next((a for k, _, a in self.inputs if k == key), None)
+
+    def input_digests(self) -> dict[str, dict[str, str]]:
+        """{key: {path (as written), sha256}} of the named input files."""
+        return {k: {"path": w, "sha256": hashlib.sha256(Path(a).read_bytes()).hexdigest()}
+                for k, w, a in self.inputs}
 
     @property
     def total_frames(self) -> int:
@@ -324,9 +341,24 @@ def spec_from_dict(raw: Mapping[str, Any], file: str = "<spec>") -> DatasetSpec:
         params = dict(sorted({**base, **pt}.items()))
         name_i = f"seq{i:04d}-{params_digest(params)[:8]}"
         seqs.append(Sequence(i, name_i, tuple(params.items()), sequence_seed(raw["seed"], params)))
+    inputs = []
+    for key in ("scene_file", "rig_file"):
+        if key not in raw:
+            continue
+        written = raw[key]
+        if not isinstance(written, str) or not written:
+            raise BadInput("expected a file name", file=file, field=key)
+        path = Path(written)
+        if not path.is_absolute():
+            path = Path(file).resolve().parent / path
+        if not path.is_file():
+            raise BadInput(f"no such file {path}", file=file, field=key)
+        inputs.append((key, written, str(path)))
     source = canonical_json({k: raw[k] for k in sorted(raw)})
-    return DatasetSpec(int(raw["seed"]), int(raw["frames_per_sequence"]), name, tuple(seqs),
-                       source, file)
+    spec = DatasetSpec(int(raw["seed"]), int(raw["frames_per_sequence"]), name, tuple(seqs),
+                       source, file, tuple(inputs))
+    base_scene(spec)  # a bad scene or rig file is bad input before anything renders
+    return spec
 
 
 def load_spec(path: str | os.PathLike) -> DatasetSpec:
@@ -369,11 +401,15 @@ class SequenceTask:
     sequence : the sequence.
     frames : number of frames.
     root : the dataset folder (absolute path).
+    scene_file, rig_file : ``(path as written, absolute path)`` of the spec's base scene and
+        rig, or None for the renderer's defaults.
     """
 
     sequence: Sequence
     frames: int
     root: str
+    scene_file: tuple[str, str] | None = None
+    rig_file: tuple[str, str] | None = None
 
 
 @dataclass(frozen=True)
@@ -392,13 +428,14 @@ def scene_for(params: Mapping[str, Any], base=None):
     Parameters
     ----------
     params : keys of :data:`PARAMETERS` (``laser_off_frames`` is a render option, not scene).
-    base : scene the parameters modify (default: the renderer's defaults, the paper's rig).
+    base : scene the parameters modify (default: :func:`load_base_scene`, i.e.
+        scenes/default.toml with the paper's rig).
     """
     from dataclasses import replace
 
-    from sim.scene import Scene, with_overrides
+    from sim.scene import with_overrides
 
-    scene = base if base is not None else Scene()
+    scene = base if base is not None else load_base_scene()
     scene = with_overrides(scene, inclination_deg=params.get("inclination_deg"),
                            azimuth_deg=params.get("azimuth_deg"),
                            altitude_m=params.get("altitude"), lighting=params.get("lighting"),
@@ -421,29 +458,63 @@ def scene_for(params: Mapping[str, Any], base=None):
     return replace(scene, **changes) if changes else scene
 
 
-def render_sequence(params: Mapping[str, Any], seed: int, frames: int, out_dir: Path) -> None:
+def render_sequence(params: Mapping[str, Any], seed: int, frames: int, out_dir: Path,
+                    scene_file: tuple[str, str] | None = None,
+                    rig_file: tuple[str, str] | None = None) -> None:
     """The one adapter between datasets and the renderer (`laserbench render` as a function).
 
-    Renders ``frames`` frames of the scene ``params`` (keys of :data:`PARAMETERS`) with ``seed``
-    into the empty folder ``out_dir``, laid out like ``laserbench render`` output
-    (``frames/000000.png``, ``labels.jsonl``, ``rig.json``, ``camera.json``,
-    ``manifest.json``).
+    Renders ``frames`` frames of the scene ``params`` (keys of :data:`PARAMETERS`) on top of
+    the base scene (``scene_file``, default scenes/default.toml) and rig (``rig_file``, default
+    the scene's) with ``seed`` into the empty folder ``out_dir``, laid out like
+    ``laserbench render`` output (``frames/000000.png``, ``labels.jsonl``, ``rig.json``,
+    ``camera.json``, ``manifest.json``).
     """
     from sim.render import render_sequence as render_frames
 
-    render_frames(scene_for(params, default_scene()), frames, seed, out_dir,
+    base = load_base_scene(scene_file, rig_file)
+    render_frames(scene_for(params, base), frames, seed, out_dir,
                   laser_off=bool(params.get("laser_off_frames", False)))
 
 
-def default_scene():
-    """The scene ``laserbench render`` starts from (scenes/default.toml), with its source
-    recorded relative to the repository so that the bytes do not depend on the checkout's path."""
+def load_base_scene(scene_file: tuple[str, str] | None = None,
+                    rig_file: tuple[str, str] | None = None):
+    """The scene sequences start from: ``scene_file`` or the one ``laserbench render`` starts
+    from (scenes/default.toml), with ``rig_file``'s rig. Its ``source`` is the path as written
+    in the spec (or relative to the repository), so that the bytes do not depend on where the
+    files sit."""
     from dataclasses import replace
 
+    from algorithms.io import read_rig
     from sim.scene import SCENES_DIR, load_scene
 
-    path = SCENES_DIR / "default.toml"
-    return replace(load_scene(path), source=f"{SCENES_DIR.name}/{path.name}")
+    if scene_file is None:
+        path = SCENES_DIR / "default.toml"
+        scene = replace(load_scene(path), source=f"{SCENES_DIR.name}/{path.name}")
+    else:
+        scene = replace(load_scene(scene_file[1]), source=scene_file[0])
+    if rig_file is not None:
+        scene = replace(scene, rig=read_rig(rig_file[1]))
+    return scene
+
+
+def default_scene():
+    """The renderer's default scene (scenes/default.toml) as datasets use it."""
+    return load_base_scene()
+
+
+def _input_pairs(spec: "DatasetSpec") -> tuple[tuple[str, str] | None, tuple[str, str] | None]:
+    pairs = {k: (w, a) for k, w, a in spec.inputs}
+    return pairs.get("scene_file"), pairs.get("rig_file")
+
+
+def base_scene(spec: "DatasetSpec"):
+    """The base scene of ``spec`` (BadInput naming the spec's key when a file is bad)."""
+    scene_file, rig_file = _input_pairs(spec)
+    try:
+        return load_base_scene(scene_file, rig_file)
+    except BadInput as exc:
+        key = "rig_file" if rig_file and rig_file[1] in str(exc) else "scene_file"
+        raise BadInput(str(exc), file=spec.file, field=key) from None
 
 
 def run_task(task: SequenceTask) -> TaskResult:
@@ -460,7 +531,8 @@ def run_task(task: SequenceTask) -> TaskResult:
         shutil.rmtree(tmp)
     tmp.mkdir(parents=True)
     try:
-        render_sequence(seq.param_dict, seq.seed, task.frames, tmp)
+        render_sequence(seq.param_dict, seq.seed, task.frames, tmp, task.scene_file,
+                        task.rig_file)
         write_json(tmp / SEQUENCE_FILE, sequence_record(seq, task.frames))
         _fsync_tree(tmp)
         try:
@@ -525,7 +597,8 @@ def manifest(spec: DatasetSpec, complete: bool) -> dict[str, Any]:
     """The dataset manifest: spec, versions, sequences (no timestamps: the bytes are a function
     of the spec and the versions)."""
     return {"format": DATASET_FORMAT, "name": spec.name, "complete": complete,
-            "spec": json.loads(spec.source), "versions": versions(),
+            "spec": json.loads(spec.source), "inputs": spec.input_digests(),
+            "versions": versions(),
             "frames_per_sequence": spec.frames_per_sequence,
             "sequences": [s.name for s in spec.sequences]}
 
@@ -547,6 +620,9 @@ def _check_root(spec: DatasetSpec, root: Path, resume: bool) -> None:
     if old.get("spec") != json.loads(spec.source):
         raise BadInput("the dataset in this folder was made from a different spec",
                        file=str(mpath), field="spec")
+    if old.get("inputs", {}) != spec.input_digests():
+        raise BadInput("the dataset in this folder was made from a different scene or rig "
+                       "file (their SHA-256 differ)", file=str(mpath), field="inputs")
     if not resume:
         raise BadInput("a dataset of this spec already exists here; pass --resume to finish "
                        "it or choose another folder", file=str(root))
@@ -586,7 +662,8 @@ def pending_tasks(spec: DatasetSpec, root: Path) -> tuple[list[SequenceTask], in
         if (root / seq.name / SEQUENCE_FILE).exists():
             done += 1
         else:
-            todo.append(SequenceTask(seq, spec.frames_per_sequence, str(root.resolve())))
+            todo.append(SequenceTask(seq, spec.frames_per_sequence, str(root.resolve()),
+                                     *_input_pairs(spec)))
     return todo, done
 
 

@@ -162,3 +162,37 @@ def test_resume_refuses_a_folder_of_another_spec(tmp_path_factory, tmp_path):
     res = laserbench("dataset", str(other), "--out", str(ref), "--resume")
     assert res.returncode == 2 and "different spec" in res.stderr
     assert tree_digest(ref) == before
+
+
+def test_rig_file_is_the_rig_the_sequences_render_with(tmp_path):
+    import hashlib
+
+    from algorithms.io import Rig, read_rig, write_rig
+    from algorithms.rigs import default_rig
+    from sim.dataset import base_scene
+
+    rig = default_rig()
+    as_built = Rig(rig.camera, rig.r + np.array([0.0, 0.0, 0.002]), rig.l)  # mounts 2 mm lower
+    write_rig(tmp_path / "as_built.json", as_built)
+    path = write_spec(tmp_path, 'seed = 1\nframes_per_sequence = 1\nrig_file = "as_built.json"\n'
+                      '[grid]\naltitude = [1.0]\n')
+    spec = load_spec(path)
+    scene = base_scene(spec)
+    np.testing.assert_array_equal(scene.rig.r, read_rig(tmp_path / "as_built.json").r)
+    digest = hashlib.sha256((tmp_path / "as_built.json").read_bytes()).hexdigest()
+    assert spec.input_digests() == {"rig_file": {"path": "as_built.json", "sha256": digest}}
+
+
+def test_missing_rig_file_names_the_key(tmp_path):
+    path = write_spec(tmp_path, 'seed = 1\nframes_per_sequence = 1\nrig_file = "nope.json"\n'
+                      '[grid]\naltitude = [1.0]\n')
+    with pytest.raises(BadInput, match=rf"{path}: field 'rig_file': no such file"):
+        load_spec(path)
+
+
+def test_malformed_scene_file_names_the_key(tmp_path):
+    (tmp_path / "scene.toml").write_text("[platform]\ninclination_deg = 'steep'\n")
+    path = write_spec(tmp_path, 'seed = 1\nframes_per_sequence = 1\nscene_file = "scene.toml"\n'
+                      '[grid]\naltitude = [1.0]\n')
+    with pytest.raises(BadInput, match=r"field 'scene_file'.*platform.inclination_deg"):
+        load_spec(path)

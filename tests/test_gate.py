@@ -134,3 +134,20 @@ def test_index_naming_a_missing_sequence_exits_2(tmp_path):
     res = laserbench("gate", str(tmp_path))
     assert res.returncode == 2
     assert f"{tmp_path / 'index.jsonl'}:1: field 'name'" in res.stderr
+
+
+@pytest.mark.render
+def test_ci_small_dataset_passes_the_gate(tmp_path):
+    """The project's own CI gate: scenes/datasets/ci_small.toml, the paper's bounds."""
+    from _dataset_helpers import ROOT
+
+    out = tmp_path / "ci_small"
+    res = laserbench("dataset", str(ROOT / "scenes" / "datasets" / "ci_small.toml"), "--out",
+                     str(out), "--workers", "2", "--quiet")
+    assert res.returncode == 0, res.stderr[-2000:]
+    res, report, cases = _gate(out, tmp_path, "--min-recall", "0.9", "--expect-fail",
+                               "lighting=sun")
+    assert res.returncode == 0, res.stdout
+    indoor = [s for s in report["sequences"] if s["params"]["lighting"] == "indoor"]
+    assert len(indoor) == 2 and all(s["status"] == "pass" for s in indoor)
+    assert len(cases) == 4

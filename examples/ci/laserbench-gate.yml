@@ -1,0 +1,66 @@
+# Example GitHub Actions workflow for a user's repository: render a small synthetic dataset with
+# laserbench and gate the repository's detector/estimator settings on the paper's accuracy.
+# Copy to .github/workflows/laserbench-gate.yml and adapt the spec, the method and the rig.
+#
+# What it does:
+#   1. installs laserbench (Mitsuba 3 with the LLVM backend; no GPU, no root needed);
+#   2. renders the dataset spec (cached between runs: the bytes are a function of the spec,
+#      its seed and the package versions, so the cache key is the spec file's hash);
+#   3. runs `laserbench gate`, which exits 1 when a sequence misses the accuracy bounds and
+#      writes JUnit XML that the test-report step shows per sequence (expected failures, e.g.
+#      direct sun for the paper's threshold detector, show as skipped with their numbers).
+name: laserbench accuracy gate
+
+on:
+  push:
+  pull_request:
+
+jobs:
+  gate:
+    runs-on: ubuntu-latest
+    timeout-minutes: 60
+    steps:
+      - uses: actions/checkout@v4
+
+      - uses: actions/setup-python@v5
+        with:
+          python-version: "3.11"
+          cache: pip
+
+      - name: Install laserbench
+        # pin the version you validated; add [ray] to render on a Ray cluster instead
+        run: python -m pip install "laserbench==0.1.0"
+
+      - name: Cache the rendered dataset
+        uses: actions/cache@v4
+        with:
+          path: build/dataset
+          key: laserbench-dataset-${{ hashFiles('ci/laserbench_dataset.toml') }}-0.1.0
+
+      - name: Render the dataset (resumes a cached or interrupted one)
+        run: >
+          laserbench dataset ci/laserbench_dataset.toml --out build/dataset
+          --workers 2 --resume --quiet
+
+      - name: Accuracy gate
+        run: >
+          laserbench gate build/dataset
+          --method threshold
+          --rig ci/rig_calibrated.json
+          --max-h-error-pct 2.1 --max-normal-error-deg 2.2 --min-recall 0.9
+          --expect-fail lighting=sun
+          --junit build/laserbench-gate.xml
+
+      - name: Publish the gate's JUnit report
+        if: always()
+        uses: mikepenz/action-junit-report@v4
+        with:
+          report_paths: build/laserbench-gate.xml
+          check_name: laserbench accuracy gate
+
+      - name: Keep the report
+        if: always()
+        uses: actions/upload-artifact@v4
+        with:
+          name: laserbench-gate
+          path: build/laserbench-gate.xml
