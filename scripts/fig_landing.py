@@ -48,7 +48,7 @@ def main() -> None:
     def tag(th, off):
         td = flown[th, off][1].touchdown
         return (f"{th} deg" + (f", x_S moved {abs(off) * 100:.0f} cm" if off else "")
-                + f": {'slid' if td.slid else 'rest'} (|v_t|/v_n={td.impulse_ratio:.2f})")
+                + f":\n{'slid' if td.slid else 'rest'} (|v_t|/v_n = {td.impulse_ratio:.2f})")
 
     snapshots_png(out / "landing_fig3.png",
                   [(flown[k][1].log, flown[k][0], tag(*k)) for k in
