@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Why sun defeats the threshold: the laser line against the ambient spectrum through QE and filter.
 
-    .venv/bin/python scripts/sunlight_budget.py [--png docs/img/sun_spectrum.png]
+    .venv/bin/python scripts/sunlight_budget.py [--png docs/img/sun_spectrum.png] [--rendered]
 
 Uses the renderer's own spectra and band weights (sim.spectra, sim.sensor.group_weights) and the
 default scene's laser, sensor and concrete reflectance. Prints, for each lighting preset and
@@ -44,6 +44,40 @@ def budget(preset: str, fwhm_nm: float | None, range_m: float = 1.0, material="c
             "floor_e": L_floor, "dot_e": L_dot, "dot_over_floor": L_dot / L_floor if L_floor else math.inf}
 
 
+def rendered(preset: str, fwhm_nm: float | None, frames: int = 2, seed: int = 0) -> dict:
+    """The same contrast measured in rendered frames (1 m over the 20 deg concrete platform).
+
+    From the linear passes: laser radiance at each visible dot's brightest pixel over the
+    ambient (sun + sky) radiance there; from the read-out (auto exposure): the dots' peak DN,
+    the floor's median DN and its 99.9th percentile (the brightest texture), the exposure.
+    """
+    from sim.sweep import read_out, render_light
+
+    g = dict(lighting=preset, texture="concrete", altitude_m=1.0, inclination_deg=20.0,
+             bandpass_fwhm_nm=fwhm_nm)
+    light = render_light(g, frames, seed)
+    case = read_out(light, None, None, seed, g)
+    ratios, peaks = [], []
+    for k, p in enumerate(light.passes_on):
+        amb = p.sun + p.sky
+        for (u, v), vis in zip(case.uv_true[k], case.visible[k]):
+            if not vis:
+                continue
+            u, v = int(round(u)), int(round(v))
+            win = (slice(max(v - 3, 0), v + 4), slice(max(u - 3, 0), u + 4))
+            j = np.unravel_index(np.argmax(p.laser[win]), p.laser[win].shape)
+            ratios.append(p.laser[win][j] / max(amb[win][j], 1e-30))
+            peaks.append(int(case.on[k][win].max()))
+    off = np.concatenate([o.ravel() for o in case.off])
+    return {"preset": preset, "filter_fwhm_nm": "none" if fwhm_nm is None else fwhm_nm,
+            "dot_over_floor_median": float(np.median(ratios)),
+            "dot_over_floor_min": float(np.min(ratios)),
+            "dot_peak_dn_min": int(np.min(peaks)), "dot_peak_dn_median": float(np.median(peaks)),
+            "saturated_dots": float(np.mean(np.array(peaks) >= 255)),
+            "floor_dn_median": float(np.median(off)), "floor_dn_p999": float(np.percentile(off, 99.9)),
+            "exposure_s": case.info["exposure_s"]}
+
+
 def plot(path: str) -> None:
     import matplotlib
 
@@ -80,6 +114,8 @@ def plot(path: str) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--png", default=None, help="also plot the spectra here")
+    ap.add_argument("--rendered", action="store_true",
+                    help="also measure the contrast in rendered frames (renders 16 exposures)")
     args = ap.parse_args(argv)
     print("| lighting | filter FWHM (nm) | ground lux | floor e-/(s m^2 sr) | dot e-/(s m^2 sr) "
           "| dot / floor |")
@@ -89,6 +125,18 @@ def main(argv=None) -> int:
             b = budget(preset, fwhm)
             print(f"| {preset} | {b['filter_fwhm_nm']} | {b['lux']:.0f} | {b['floor_e']:.3g} | "
                   f"{b['dot_e']:.3g} | {b['dot_over_floor']:.3g} |")
+    if args.rendered:
+        print()
+        print("| lighting | filter FWHM (nm) | dot/floor radiance at the dot peak (median, min) "
+              "| dot peak DN (min, median) | saturated dots | floor DN (median, 99.9 %) | exposure (s) |")
+        print("|---|---|---|---|---|---|---|")
+        for preset, fwhm in (("indoor", None), ("shade", None), ("sun", None), ("sun", 40.0),
+                             ("sun", 10.0)):
+            r = rendered(preset, fwhm)
+            print(f"| {preset} | {r['filter_fwhm_nm']} | {r['dot_over_floor_median']:.3g}, "
+                  f"{r['dot_over_floor_min']:.3g} | {r['dot_peak_dn_min']}, "
+                  f"{r['dot_peak_dn_median']:.0f} | {100 * r['saturated_dots']:.0f} % | "
+                  f"{r['floor_dn_median']:.0f}, {r['floor_dn_p999']:.0f} | {r['exposure_s']:.3g} |")
     if args.png:
         plot(args.png)
     return 0
