@@ -179,3 +179,20 @@ def test_garbage_labels_are_no_answer(np_rng):
     shuffled = [MeasurementFrame(f.frame, f.R, f.uv, np_rng.permutation(f.laser)) for f in frames]
     with pytest.raises(NoAnswer, match="no plane fits the dots"):
         estimate(shuffled, rig)
+
+
+@pytest.mark.long
+def test_monte_carlo_at_the_pole_matches_tangent_covariance(np_rng):
+    # level ground: phi is undefined, the tangent-plane covariance must still be right
+    rig = default_rig()
+    R = random_attitudes(np_rng, 40)
+    trials = 2000 if LONG else 400
+    ref = estimate(make_frames(rig, 1.0, 0.0, 0.0, R), rig)
+    B = ref.tangent_basis  # at p3 = e3
+    t = np.empty((trials, 3))
+    for k in range(trials):
+        e = estimate(make_frames(rig, 1.0, 0.0, 0.0, R, np_rng, 0.3), rig)
+        t[k] = [e.h, *(B.T @ e.p3)]
+    ratio = np.diag(np.cov(t.T)) / np.diag(ref.covariance_tangent)
+    # 400 trials: sample-variance spread sqrt(2/400) = 7 %; 20 % is ~3 sigma
+    assert np.all(np.abs(ratio - 1) < 0.2), ratio
