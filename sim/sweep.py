@@ -5,7 +5,8 @@ frames, so the cost is the renders, not the grid. For each case and detector it 
 
 - recall: share of the visible true dots (ray-cast truth in the renderer's labels) that have a
   detection within ``radius_px`` (one-to-one, Hungarian matching on distance);
-- spurious blobs per frame: detections matched to no true dot;
+- spurious blobs per frame: detections matched to no true dot (a blob at a laser dot the truth
+  calls not visible, e.g. a beam grazing the platform edge, counts as neither);
 - centroid error: distance of matched detections from the truth, px (RMS and max);
 - the estimate: each frame's detections go to :func:`algorithms.estimation.estimate` with the
   laser unknown, so association and the rejection of spurious blobs run exactly as on the vehicle;
@@ -149,7 +150,14 @@ def score(case: CaseFrames, method: str, params: DetectorParams, *, radius_px: f
         di, ti, dist = match_dots(det.uv, case.uv_true[i], case.visible[i], radius_px)
         n_vis += int(case.visible[i].sum())
         n_found += di.size
-        n_spur += det.n - di.size
+        # a blob at a dot the truth calls not visible (a beam grazing the platform's edge onto
+        # the floor behind it) is laser light, not a false detection: neither found nor spurious
+        rest = np.setdiff1d(np.arange(det.n), di)
+        hidden = case.uv_true[i][~case.visible[i]]
+        if rest.size and hidden.size:
+            near = np.linalg.norm(det.uv[rest][:, None] - hidden[None], axis=2).min(axis=1)
+            rest = rest[near > radius_px]
+        n_spur += rest.size
         n_det += det.n
         n_sat += int(det.saturated.sum())
         errs.append(dist)
