@@ -182,6 +182,24 @@ def associate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.
     return Association(out, rejected, (h, p3), n_found / max(n_pred, 1))
 
 
+def assign_to_plane(frames: Sequence[MeasurementFrame], rig: Rig, h: float, p3: np.ndarray,
+                    gate_px: float) -> Association:
+    """Label the blobs of ``frames`` with the dots a known plane (h, p3) predicts.
+
+    Per frame, a Hungarian matching of the predicted on-image dots and the blobs, gated at
+    ``gate_px``; known labels are kept as constraints; unmatched blobs are dropped. The
+    estimator calls it with its own (maximum-likelihood) plane to re-check the association.
+    """
+    R = np.stack([f.R for f in frames])
+    labels, _, n_pred, n_found, _ = _assign(frames, None, rig, h, p3, R, gate_px)
+    out, rejected = [], 0
+    for f, lab in zip(frames, labels):
+        keep = lab >= 0
+        rejected += int((~keep).sum())
+        out.append(MeasurementFrame(f.frame, f.R, f.uv[keep], lab[keep], f.h, f.p3, f.extra))
+    return Association(out, rejected, (float(h), np.asarray(p3, float)), n_found / max(n_pred, 1))
+
+
 def _assign(frames, Xworld, rig, h, p3, R, gate):
     """Hungarian matching of predicted dots and blobs in every frame, gated at ``gate`` px.
 
@@ -211,7 +229,7 @@ def _assign(frames, Xworld, rig, h, p3, R, gate):
             rows, cols = linear_sum_assignment(cost)
             good = cost[rows, cols] < big
             lab[rows[good]] = cols[good]
-            if good.any():
+            if good.any() and Xworld is not None:
                 pts.append(Xworld[i][rows[good], cols[good]])
                 dists.append(d[rows[good], cols[good]])
             n_found += int(good.sum())

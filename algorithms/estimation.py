@@ -396,9 +396,20 @@ def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3
     if np.all(labels >= 0):
         return estimate_labelled(rig, LabelledDots.from_frames(frames), sigma_px, gate_sigma,
                                  max_iter)
-    from .association import associate
+    from .association import assign_to_plane, associate
 
     assoc = associate(frames, rig, sigma_px=sigma_px, seed=seed)
-    dots = LabelledDots.from_frames(assoc.frames)
-    return estimate_labelled(rig, dots, sigma_px, gate_sigma, max_iter, start=assoc.start,
-                             rejected_before=assoc.rejected)
+    est = estimate_labelled(rig, LabelledDots.from_frames(assoc.frames), sigma_px, gate_sigma,
+                            max_iter, start=assoc.start, rejected_before=assoc.rejected)
+    # Re-check the association against the fitted plane, which predicts the dots better than
+    # the association's own SVD plane; refit if it finds more dots.
+    gate = max(1.5, 6.0 * sigma_px, 6.0 * est.rms_px)
+    again = assign_to_plane(frames, rig, est.h, est.p3, gate)
+    n_again = sum(len(f.laser) for f in again.frames)
+    if n_again > est.dots_used:
+        est2 = estimate_labelled(rig, LabelledDots.from_frames(again.frames), sigma_px,
+                                 gate_sigma, max_iter, start=(est.h, est.p3),
+                                 rejected_before=again.rejected)
+        if est2.dots_used > est.dots_used:
+            return est2
+    return est

@@ -196,3 +196,16 @@ def test_monte_carlo_at_the_pole_matches_tangent_covariance(np_rng):
     ratio = np.diag(np.cov(t.T)) / np.diag(ref.covariance_tangent)
     # 400 trials: sample-variance spread sqrt(2/400) = 7 %; 20 % is ~3 sigma
     assert np.all(np.abs(ratio - 1) < 0.2), ratio
+
+
+def test_noise_above_stated_sigma_keeps_the_dots(np_rng):
+    # 1.5 px centroid noise while 0.3 px is stated: gates widen with the residual spread, the
+    # 80 spurious blobs go, (nearly) every true dot stays, and rms_px reveals the real noise
+    rig = default_rig()
+    frames = make_frames(rig, 1.0, 0.3, 0.5, random_attitudes(np_rng, 40), np_rng, 1.5,
+                         labelled=False, missing=0.2, spurious=2)
+    n_true = sum(int(np.sum(np.array(f.extra["true_laser"]) >= 0)) for f in frames)
+    e = estimate(frames, rig, sigma_px=0.3)
+    assert e.dots_used >= n_true - 3 and e.dots_used <= n_true + 1
+    assert abs(e.rms_px - 1.5) < 0.2
+    assert abs(e.h - 1.0) < 0.005
