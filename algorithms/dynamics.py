@@ -252,6 +252,21 @@ def _exp(u: np.ndarray) -> np.ndarray:
     return _I3 + a * K + b * (K @ K)
 
 
+def _exp_e3(u: np.ndarray) -> np.ndarray:
+    """exp(hat u) e3 (..., 3) without forming the matrix: e3 + a u x e3 + b u x (u x e3)."""
+    u0, u1, u2 = u[..., 0], u[..., 1], u[..., 2]
+    th2 = u0 * u0 + u1 * u1 + u2 * u2
+    if (th2 < 1e-4).all():
+        a = 1.0 - th2 / 6.0 + th2 * th2 / 120.0
+        b = 0.5 - th2 / 24.0 + th2 * th2 / 720.0
+    else:
+        th = np.sqrt(th2)
+        a = np.sinc(th / np.pi)
+        b = 0.5 * np.sinc(th / (2 * np.pi)) ** 2
+    return np.stack([a * u1 + b * u0 * u2, b * u1 * u2 - a * u0, 1.0 - b * (u0 * u0 + u1 * u1)],
+                    -1)
+
+
 def derivatives(state: State, f: np.ndarray, M: np.ndarray, vehicle: Vehicle,
                 disturbance: Disturbance = NO_DISTURBANCE):
     """Right-hand sides of Eqs. (1)-(4).
@@ -310,7 +325,7 @@ def step(state: State, f: np.ndarray, M: np.ndarray, vehicle: Vehicle, dt: float
     R0 = state.R
 
     def F(v, u, W):
-        b3 = (R0 @ _exp(u)[..., :, 2:3])[..., 0]
+        b3 = (R0 @ _exp_e3(u)[..., None])[..., 0]
         v_dot = acc0 - f * b3 / m                                    # Eq. (2)
         W_dot = (M_tot - _cross(W, W @ J.T)) @ Jinv_T                # Eq. (4)
         return v, v_dot, _dexpinv_neg(u, W), W_dot                  # Eqs. (1), (3)

@@ -370,10 +370,38 @@ def _ballistic_guess(p3, x_S, x_T, n_h, vehicle, dT):
     return w, f
 
 
+def _newton(residuals, p0, tol, max_iter, what):
+    """Newton's method on a 2-vector p; ``residuals(P)`` maps 3 parameter sets (3, 2) to
+    residuals (3, 2) in one batched simulation: P[0] = p, P[1] and P[2] perturb one entry each
+    (forward differences, step 1e-4), so every iteration costs one simulation.
+
+    Returns (p, residual (2,), iterations, result of the last simulation)."""
+    p = np.asarray(p0, float)
+    h = 1e-4
+    for it in range(1, max_iter + 1):
+        P = np.stack([p, p + [h, 0.0], p + [0.0, h]])
+        r, res = residuals(P)
+        if np.linalg.norm(r[0]) < tol:
+            return p, r[0], it, res
+        J = np.stack([(r[1] - r[0]) / h, (r[2] - r[0]) / h], -1)
+        try:
+            p = p - np.linalg.solve(J, r[0])
+        except np.linalg.LinAlgError:
+            raise NoAnswer(f"singular Jacobian in the landing design ({what})") from None
+    raise NoAnswer(f"landing design did not converge ({what}; residual "
+                   f"{np.linalg.norm(r[0]):.3g} m)")
+
+
 def design(p3, x_H, x_L, vehicle: Vehicle = Vehicle(), gains: Gains = Gains(),
            params: DesignParams = DesignParams(), b1_fallback=(1.0, 0.0, 0.0),
            guess: tuple[float, float] | None = None) -> LandingDesign:
     """Design the hybrid landing for ground normal p3 (3,), hover point x_H and landing point x_L.
+
+    Three stages: (1) the ballistic (w, f); (2) Newton on the attitude phase alone (0.3 s of
+    simulation per iteration), started from the ideal switching state (x_S, v_S, level with
+    heading b1c, at rest in rotation); (3) Newton on the full closed loop from x_H, which
+    usually needs one or two simulations from there. ``guess`` (w, f) skips (1) and (2).
+    ``newton_iterations`` of the result counts the full simulations of stage (3).
 
     Raises
     ------
@@ -383,34 +411,41 @@ def design(p3, x_H, x_L, vehicle: Vehicle = Vehicle(), gains: Gains = Gains(),
     p3, x_H, x_L, x_T, b1c, n_h = _geometry(p3, x_H, x_L, vehicle, b1_fallback)
     R_d = desired_attitude(p3, b1c)
     x_S = switching_point(x_H, x_T, n_h, params)
-    state0 = State.hover(np.broadcast_to(x_H, (3, 3)), level_attitude(b1c), batch=(3,))
+    R_level = level_attitude(b1c)
+    state0 = State.hover(np.broadcast_to(x_H, (3, 3)), R_level, batch=(3,))
+
+    def miss(x):  # the two in-plane components of x(t_L) - x_T, (3, 2)
+        e = x - x_T
+        return np.stack([e @ n_h, e @ E3], -1)
+
+    def attitude_phase(dT):
+        def residuals(P):
+            s = State(np.broadcast_to(x_S, (3, 3)).copy(), P[:, :1] * n_h,
+                      np.broadcast_to(R_level, (3, 3, 3)).copy(), np.zeros((3, 3)))
+            plan = HybridPlan(x_S, x_S, np.zeros(3), np.zeros(3), R_d, P[:, 1], b1c)
+            res = simulate(plan, s, dT, vehicle, gains, params.dt, record=False)
+            return miss(res.state.x), res
+        return residuals
+
+    def full(t_S):
+        def residuals(P):
+            plan = HybridPlan(x_H, x_S, P[:, :1] * n_h, np.full(3, t_S), R_d, P[:, 1], b1c)
+            res = simulate(plan, state0, params.t_L, vehicle, gains, params.dt, record=False)
+            return miss(res.state.x), res
+        return residuals
+
     t_S = params.t_S
     total_iter = 0
-    p = None
+    p = None if guess is None else np.asarray(guess, float)
     while True:
         dT = params.t_L - t_S
         if p is None:
-            p = np.array(guess if guess is not None else
-                         _ballistic_guess(p3, x_S, x_T, n_h, vehicle, dT), float)
-        h = np.array([1e-4, 1e-4])
-        for it in range(params.max_newton):
-            total_iter += 1
-            w = np.array([p[0], p[0] + h[0], p[0]])
-            f = np.array([p[1], p[1], p[1] + h[1]])
-            plan = HybridPlan(x_H, x_S, w[:, None] * n_h, np.full(3, t_S), R_d, f, b1c)
-            res = simulate(plan, state0, params.t_L, vehicle, gains, params.dt, record=False)
-            e = res.state.x - x_T
-            r = np.stack([e @ n_h, e @ E3], -1)  # (3, 2)
-            J = np.stack([(r[1] - r[0]) / h[0], (r[2] - r[0]) / h[1]], -1)
-            if np.linalg.norm(r[0]) < params.tol:
-                break
-            try:
-                p = p - np.linalg.solve(J, r[0])
-            except np.linalg.LinAlgError:
-                raise NoAnswer("singular Jacobian in the landing design") from None
-        else:
-            raise NoAnswer(f"landing design did not converge at t_S={t_S:.2f} s "
-                           f"(residual {np.linalg.norm(r[0]):.3g} m)")
+            p0 = _ballistic_guess(p3, x_S, x_T, n_h, vehicle, dT)
+            p, _, _, _ = _newton(attitude_phase(dT), p0, params.tol, params.max_newton,
+                                 f"attitude phase, t_S={t_S:.2f} s")
+        p, r, it, res = _newton(full(t_S), p, params.tol, params.max_newton,
+                                f"t_S={t_S:.2f} s")
+        total_iter += it
         psi = float(attitude_error_psi(R_d, res.state.R[0]))
         if psi <= params.psi_max:
             break
@@ -418,8 +453,9 @@ def design(p3, x_H, x_L, vehicle: Vehicle = Vehicle(), gains: Gains = Gains(),
             raise NoAnswer(f"attitude error Psi(t_L)={psi:.3g} above {params.psi_max} for every "
                            f"t_S >= {params.t_S_min} s")
         t_S = round(t_S - params.t_S_step, 10)
+        p = None  # a new attitude-phase length: start over from the ballistic guess
     return LandingDesign(p3, x_H, x_L, x_T, b1c, n_h, R_d, x_S, p[0] * n_h, float(p[1]),
-                         float(t_S), params.t_L, psi, float(np.linalg.norm(r[0])), total_iter)
+                         float(t_S), params.t_L, psi, float(np.linalg.norm(r)), total_iter)
 
 
 # --------------------------------------------------------------------------- landing table
