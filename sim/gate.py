@@ -124,11 +124,15 @@ class Truth:
     h : (m,) per-frame altitude of the camera above the platform plane along e3, m.
     p3 : (m, 3) per-frame downward unit platform normal, world frame.
     visible_uv : list of m arrays (k_i, 2): true pixel positions of the visible dots, px.
+    visible_laser : list of m int arrays (k_i,): their laser indices.
+    visible_surface : list of m str arrays (k_i,): the surface each hit (``platform``, ...).
     """
 
     h: np.ndarray
     p3: np.ndarray
     visible_uv: list[np.ndarray]
+    visible_laser: list[np.ndarray]
+    visible_surface: list[np.ndarray]
 
     @property
     def h_v(self) -> float:
@@ -162,7 +166,7 @@ def read_truth(folder: str | os.PathLike) -> Truth:
                        file=file) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise BadInput(f"cannot read ({exc})", file=file) from None
-    hs, p3s, vis = [], [], []
+    hs, p3s, vis, labs, surfs = [], [], [], [], []
     for i, raw in enumerate(lines, start=1):
         if not raw.strip():
             continue
@@ -182,21 +186,28 @@ def read_truth(folder: str | os.PathLike) -> Truth:
         p3s.append([_num(v, file, i, f"p3[{k}]") for k, v in enumerate(p3)])
         if not isinstance(rec["dots"], list):
             raise BadInput("expected a list of dots", file=file, line=i, field="dots")
-        uv = []
+        uv, lab, surf = [], [], []
         for k, d in enumerate(rec["dots"]):
             if not isinstance(d, dict):
                 raise BadInput("expected a JSON object", file=file, line=i, field=f"dots[{k}]")
             if d.get("visible"):
                 uv.append([_num(d.get("u"), file, i, f"dots[{k}].u"),
                            _num(d.get("v"), file, i, f"dots[{k}].v")])
+                lab.append(int(_num(d.get("laser"), file, i, f"dots[{k}].laser")))
+                surf.append(str(d.get("surface")))
         vis.append(np.array(uv, dtype=float).reshape(-1, 2))
+        labs.append(np.array(lab, dtype=int))
+        surfs.append(np.array(surf, dtype=str))
     if not hs:
         raise BadInput("empty file, expected one JSON object per frame", file=file)
-    return Truth(np.array(hs), np.array(p3s), vis)
+    return Truth(np.array(hs), np.array(p3s), vis, labs, surfs)
 
 
 def match_dots(detected: np.ndarray, truth: np.ndarray, radius_px: float) -> tuple[int, int]:
     """Recovered true dots and spurious detections of one frame.
+
+    One-to-one matching within ``radius_px`` (:func:`sim.sweep.match_dots`, the same
+    implementation the detector sweep scores with).
 
     Parameters
     ----------
@@ -206,14 +217,14 @@ def match_dots(detected: np.ndarray, truth: np.ndarray, radius_px: float) -> tup
 
     Returns
     -------
-    (recovered, spurious) : true dots with a detection within ``radius_px``, and detections
-        with no true dot within ``radius_px``.
+    (recovered, spurious) : matched true dots, and detections matched to none.
     """
-    if len(detected) == 0 or len(truth) == 0:
-        return 0, len(detected)
-    d = np.linalg.norm(detected[:, None, :] - truth[None, :, :], axis=-1)  # (d, k)
-    near = d <= radius_px
-    return int(near.any(axis=0).sum()), int((~near.any(axis=1)).sum())
+    from sim.sweep import match_dots as one_to_one
+
+    det_idx, _, _ = one_to_one(np.asarray(detected, float).reshape(-1, 2),
+                               np.asarray(truth, float).reshape(-1, 2),
+                               np.ones(len(truth), bool), radius_px)
+    return len(det_idx), len(detected) - len(det_idx)
 
 
 # --------------------------------------------------------------------------- one sequence

@@ -23,8 +23,12 @@ def _gate(ref, tmp_path, *extra):
 
 # --------------------------------------------------------------------------- pure pieces
 def test_match_dots_agrees_with_brute_force(np_rng):
-    det = np_rng.uniform(0, 100, (40, 2))
-    tru = np_rng.uniform(0, 100, (25, 2))
+    # true dots on a 20 px grid (as laser dots, far apart compared with the radius), so that
+    # one-to-one matching and "some detection within the radius" coincide
+    g = np.arange(5) * 20.0
+    tru = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2) + np_rng.uniform(-1, 1, (25, 2))
+    det = np.vstack([tru[np_rng.permutation(25)[:15]] + np_rng.normal(0, 2.0, (15, 2)),
+                     tru[np_rng.permutation(25)[:10]] + 10.0])  # spurious: 14 px off
     got = match_dots(det, tru, 6.0)
     recovered = sum(any(np.hypot(*(d - t)) <= 6.0 for d in det) for t in tru)
     spurious = sum(not any(np.hypot(*(d - t)) <= 6.0 for t in tru) for d in det)
