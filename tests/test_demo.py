@@ -1,0 +1,32 @@
+"""The demo's embedded spec is a valid dataset spec, and the demo never overwrites a folder."""
+import pytest
+
+from algorithms.errors import BadInput
+from sim.cli import main
+from sim.dataset import load_spec
+from sim.demo import DEMO_SPEC, METHODS, run_demo
+
+
+def test_embedded_spec_is_a_valid_dataset_spec(tmp_path):
+    path = tmp_path / "demo.toml"
+    path.write_text(DEMO_SPEC)
+    spec = load_spec(path)
+    # 3 inclinations x 2 lightings, each with laser-off frames for the difference method
+    assert len(spec.sequences) == 6
+    assert all(s.params["laser_off_frames"] for s in spec.sequences)
+    assert {s.params["lighting"] for s in spec.sequences} == {"indoor", "sun"}
+    assert "difference" in METHODS and "threshold" in METHODS
+
+
+def test_refuses_a_folder_that_is_not_empty(tmp_path):
+    (tmp_path / "keep.txt").write_text("a user's file")
+    with pytest.raises(BadInput, match="not empty"):
+        run_demo(tmp_path)
+    assert (tmp_path / "keep.txt").read_text() == "a user's file"
+
+
+def test_cli_exit_code_2_on_a_non_empty_folder(tmp_path, capsys):
+    (tmp_path / "keep.txt").write_text("x")
+    assert main(["demo", "--out", str(tmp_path), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert str(tmp_path) in err and err.count("\n") == 1
