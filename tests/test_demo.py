@@ -13,8 +13,8 @@ def test_embedded_spec_is_a_valid_dataset_spec(tmp_path):
     spec = load_spec(path)
     # 3 inclinations x 2 lightings, each with laser-off frames for the difference method
     assert len(spec.sequences) == 6
-    assert all(s.params["laser_off_frames"] for s in spec.sequences)
-    assert {s.params["lighting"] for s in spec.sequences} == {"indoor", "sun"}
+    assert all(s.param_dict["laser_off_frames"] for s in spec.sequences)
+    assert {s.param_dict["lighting"] for s in spec.sequences} == {"indoor", "sun"}
     assert "difference" in METHODS and "threshold" in METHODS
 
 
