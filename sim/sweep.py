@@ -513,7 +513,7 @@ def write_heatmaps(rows: Sequence[dict], folder: str | Path, prefix: str = "swee
             tag = "" if len(filters) == 1 else ("_nofilter" if f == "none" else f"_bp{f.replace('.0', '')}nm")
             path = folder / f"{prefix}_{method}{tag}.png"
             lights = ", ".join(sorted({str(r["lighting"]) for r in sel}))
-            title = (f"{method}, {lights}" + ("" if f == "none" else f", {f} nm band-pass")
+            title = (f"{method}, {lights}" + ("" if f == "none" else f", {f.replace('.0', '')} nm band-pass")
                      + ": share of frames meeting the paper\n(cell: recall / spurious blobs per frame)")
             heatmap(sel, method, path, title=title)
             out.append(path)
