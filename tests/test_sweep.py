@@ -99,3 +99,44 @@ def test_table_and_heatmap_are_written(tmp_path, np_rng):
     assert img is not None and img.shape[0] > 100
     # threshold 60 works (green cell), 230 is above every dot's peak (red cell)
     assert rows[0]["within_paper"] == 1.0 and rows[1]["answered"] == 0.0
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--lux", "10,abc"], r"field '--lux': expected float values or nominal, got 'abc'"),
+    (["--lighting", "moon"], r"field '--lighting': unknown lighting preset 'moon'"),
+    (["--method", "sobel"], r"field '--method': unknown method 'sobel'"),
+    (["--threshold", "300"], r"field '--threshold': expected thresholds in \[0, 255\)"),
+    (["--bandpass", "-5"], r"field '--bandpass': expected a positive value"),
+    (["--texture", "marble"], r"field 'platform.texture': unknown texture"),
+])
+def test_sweep_cli_bad_input_is_exit_2_before_rendering(tmp_path, capsys, argv, match):
+    import re
+
+    from sim.cli import main
+
+    assert main(["sweep", "--out", str(tmp_path / "o"), "--quiet"] + argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert re.search(match, err) and "\n" not in err, err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.render
+def test_sweep_cli_writes_table_heatmaps_and_manifest(tmp_path, capsys):
+    import csv
+    import json
+
+    from sim.cli import main
+
+    out = tmp_path / "o"
+    assert main(["sweep", "--lighting", "indoor", "--lux", "nominal,2000", "--bandpass", "none",
+                 "--method", "threshold,difference", "--threshold", "auto,200", "--frames", "1",
+                 "--out", str(out), "--quiet", "--json"]) == 0
+    rows = list(csv.DictReader(open(out / "sweep.csv")))
+    # 2 read-outs x (threshold at 200; difference at auto and 200)
+    assert len(rows) == 6 and {r["lux"] for r in rows} == {"500", "2000"}
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["rows"] == 6 and "sweep_threshold.png" in man["outputs"]
+    assert cv2.imread(str(out / "sweep_difference.png")) is not None
+    # indoors at nominal light the paper's method at 200 DN meets the paper's accuracy
+    r = next(r for r in rows if r["method"] == "threshold" and r["lux"] == "500")
+    assert r["meets_paper"] == "True" and float(r["recall"]) == 1.0
