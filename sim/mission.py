@@ -81,7 +81,7 @@ class DisturbanceModel:
     gust_force_sigma_n: float = 0.1
     gust_moment_sigma_nm: float = 1e-3
     gust_tau_s: float = 0.5
-    gust_period_s: float = 0.02
+    gust_period_s: float = 0.05
 
     def __post_init__(self):
         Disturbance(self.delta_x, self.delta_R)  # validates the shapes

@@ -1,0 +1,56 @@
+"""Campaigns: per-mission seeds, the table, and reproducibility from the campaign seed."""
+from __future__ import annotations
+
+import csv
+
+import pytest
+
+from algorithms.errors import BadInput
+from sim.campaign import COLUMNS, CampaignSpec, mission_seed, run_campaign, table_csv
+
+
+def test_mission_seeds_are_distinct_and_fixed():
+    seeds = [mission_seed(7, i) for i in range(200)]
+    assert len(set(seeds)) == 200
+    assert seeds == [mission_seed(7, i) for i in range(200)]
+    assert mission_seed(8, 0) != mission_seed(7, 0)
+
+
+def test_campaign_missions_draw_the_scene_and_keep_pins():
+    spec = CampaignSpec(n=40, seed=1, method="adaptive", lighting="shade")
+    ms = spec.missions()
+    assert {m.lighting for m in ms} == {"shade"} and {m.method for m in ms} == {"adaptive"}
+    assert len({m.texture for m in ms}) >= 3        # 40 uniform draws over 5 textures
+    incl = [m.inclination_deg for m in ms]
+    assert 0 <= min(incl) and max(incl) <= 30 and max(incl) - min(incl) > 15
+    free = CampaignSpec(n=40, seed=1).missions()
+    assert len({m.lighting for m in free}) == 4
+
+
+def test_campaign_needs_a_positive_count():
+    with pytest.raises(BadInput, match="field '--campaign'"):
+        CampaignSpec(n=0)
+
+
+def test_table_leaves_missing_values_empty():
+    row = {c: None for c in COLUMNS}
+    row.update(index=0, seed=1, outcome="aborted", reason="no estimate: too few dots")
+    lines = table_csv([row]).splitlines()
+    assert lines[0].split(",") == list(COLUMNS)
+    rec = next(csv.DictReader(lines))
+    assert rec["outcome"] == "aborted" and rec["e_h_m"] == "" and rec["reason"].startswith("no")
+
+
+@pytest.mark.render
+def test_campaign_table_is_reproducible_from_its_seed(tmp_path):
+    fast = (("n_frames", 4), ("settle_s", 1.0), ("align_s", 1.5))
+    spec = CampaignSpec(n=2, seed=11, overrides=fast, write_frames=False)
+    a = run_campaign(spec, tmp_path / "a")
+    b = run_campaign(spec, tmp_path / "b")
+    ta = (tmp_path / "a" / "campaign.csv").read_bytes()
+    assert ta == (tmp_path / "b" / "campaign.csv").read_bytes()
+    rows = list(csv.DictReader(ta.decode().splitlines()))
+    assert [int(r["seed"]) for r in rows] == [mission_seed(11, 0), mission_seed(11, 1)]
+    assert all(r["outcome"] in ("landed", "slid", "aborted", "crashed") for r in rows)
+    assert (tmp_path / "a" / "campaign_outcomes.png").stat().st_size > 0
+    assert sum(a.counts().values()) == 2 == sum(b.counts().values())
