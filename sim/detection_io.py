@@ -1,6 +1,6 @@
 """Run a detector over a render or dataset output folder and make measurement frames.
 
-The folder holds ``labels.jsonl`` (one JSON object per frame, written by ``laserbench render``
+A render folder holds ``labels.jsonl`` (one JSON object per frame, written by ``laserbench render``
 or ``laserbench dataset``). This module reads from each record only what a vehicle would have:
 
 - ``frame``: the frame index;
@@ -8,7 +8,7 @@ or ``laserbench dataset``). This module reads from each record only what a vehic
 - ``image``: path of the 8-bit frame, relative to the folder;
 - ``image_off`` (optional): the laser-off frame of the same instant (modulated lasers).
 
-It never reads the truth (``h``, ``p3``, the lasers' projected dots): the detector must not see it.
+A dataset root holds one such folder per sequence (:func:`find_sequences`). It never reads the truth (``h``, ``p3``, the lasers' projected dots): the detector must not see it.
 """
 from __future__ import annotations
 
@@ -102,6 +102,22 @@ def read_frame_records(folder: str | os.PathLike) -> list[FrameRecord]:
     if not out:
         raise BadInput("empty file, expected one JSON object per frame", file=file)
     return out
+
+
+def find_sequences(folder: str | os.PathLike) -> list[Path]:
+    """The render folders under ``folder``: itself when it holds ``labels.jsonl`` (a
+    ``laserbench render`` output), else its sub-folders that do (a ``laserbench dataset`` root).
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise BadInput("no such directory", file=str(folder))
+    if (folder / LABELS).exists():
+        return [folder]
+    subs = sorted(p for p in folder.iterdir() if p.is_dir() and (p / LABELS).exists())
+    if not subs:
+        raise BadInput(f"no {LABELS} here or in any sub-folder (expected a render or dataset "
+                       "output folder)", file=str(folder))
+    return subs
 
 
 def load_frame(path: Path, labels_file: str, line: int, field: str) -> np.ndarray:

@@ -97,3 +97,25 @@ def test_bad_threshold_is_exit_2(tmp_path, np_rng, capsys):
     write_folder(tmp_path, np_rng, n=1, off=False)
     assert main(["detect", str(tmp_path), "--threshold", "400", "--quiet"]) == 2
     assert "threshold" in capsys.readouterr().err
+
+
+def test_dataset_root_gives_one_dots_file_per_sequence(tmp_path, np_rng, capsys):
+    truth = {}
+    for name in ("seq0000-aaaa", "seq0001-bbbb"):
+        (tmp_path / name).mkdir()
+        truth[name] = write_folder(tmp_path / name, np_rng, n=2, off=False)[1]
+    out = tmp_path / "dots"
+    assert main(["detect", str(tmp_path), "--threshold", "100", "--out", str(out), "--quiet",
+                 "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["sequences"] == 2 and s["frames"] == 4
+    for name, cs in truth.items():
+        frames = read_measurements(out / f"{name}.jsonl")
+        for f, c in zip(frames, cs):
+            err = np.min(np.linalg.norm(c[:, None] - f.uv[None], axis=2), axis=1)
+            assert np.all(err < 0.5)
+
+
+def test_folder_without_labels_is_exit_2(tmp_path, capsys):
+    assert main(["detect", str(tmp_path), "--quiet"]) == 2
+    assert "no labels.jsonl here or in any sub-folder" in capsys.readouterr().err

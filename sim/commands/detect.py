@@ -12,7 +12,8 @@ from pathlib import Path
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("detect", help="detect laser dots in rendered frames -> dots.jsonl",
                               description=__doc__.split("\n\n")[0])
-    p.add_argument("dir", help="render or dataset output folder (with labels.jsonl)")
+    p.add_argument("dir", help="render output folder (with labels.jsonl) or a dataset root "
+                                "(one such folder per sequence)")
     p.add_argument("--method", default="threshold",
                    choices=["threshold", "weighted", "adaptive", "difference"],
                    help="detector (default: threshold, the paper's)")
@@ -27,7 +28,9 @@ def add_parser(subparsers) -> None:
                    help="threshold method: cv2.findContours (the paper) or connected components")
     p.add_argument("--bandpass", action="store_true",
                    help="defaults for frames taken through a laser-line band-pass filter")
-    p.add_argument("--out", default=None, help="measurements JSONL (default: DIR/dots.jsonl)")
+    p.add_argument("--out", default=None,
+                   help="measurements JSONL (default: DIR/dots.jsonl); for a dataset root a "
+                        "folder receiving SEQUENCE.jsonl (default: each sequence's dots.jsonl)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=run)
@@ -38,7 +41,7 @@ def run(args) -> int:
     from algorithms.errors import BadInput
     from algorithms.io import write_measurements
     from sim.commands._common import print_json, progress
-    from sim.detection_io import detect_folder, measurement, read_frame_records
+    from sim.detection_io import detect_folder, find_sequences, measurement, read_frame_records
 
     over = {}
     if args.threshold is not None:
@@ -48,20 +51,41 @@ def run(args) -> int:
         if v is not None:
             over[key] = v
     params = default_params(args.method, bandpass=args.bandpass, **over)
-    n = len(read_frame_records(args.dir))  # validates labels.jsonl before any image is read
-    out = Path(args.out) if args.out else Path(args.dir) / "dots.jsonl"
-    if out.is_dir():
-        raise BadInput("is a directory, expected a file name", file=str(out), field="--out")
-    frames, counts, sat = [], [], 0
-    for rec, det in progress(detect_folder(args.dir, args.method, params), total=n,
-                             desc="detect", quiet=args.quiet):
-        frames.append(measurement(rec, det))
+    seqs = find_sequences(args.dir)
+    dataset = len(seqs) > 1 or seqs[0] != Path(args.dir)
+    # every labels file is validated before any image is read
+    n = sum(len(read_frame_records(s)) for s in seqs)
+    if dataset:
+        out_dir = Path(args.out) if args.out else None
+        if out_dir is not None and out_dir.exists() and not out_dir.is_dir():
+            raise BadInput("a dataset needs an output directory (one dots file per sequence)",
+                           file=str(out_dir), field="--out")
+        outs = [(out_dir / f"{s.name}.jsonl") if out_dir else s / "dots.jsonl" for s in seqs]
+    else:
+        out = Path(args.out) if args.out else seqs[0] / "dots.jsonl"
+        if out.is_dir():
+            raise BadInput("is a directory, expected a file name", file=str(out), field="--out")
+        outs = [out]
+
+    def frames_of_all():
+        for s in seqs:
+            for rec, det in detect_folder(s, args.method, params):
+                yield s, rec, det
+
+    per_seq = {s: [] for s in seqs}
+    counts, sat = [], 0
+    for s, rec, det in progress(frames_of_all(), total=n, desc="detect", quiet=args.quiet):
+        per_seq[s].append(measurement(rec, det))
         counts.append(det.n)
         sat += int(det.saturated.sum())
-    write_measurements(out, frames)  # atomic: nothing half-written on a bad frame
+    for s, o in zip(seqs, outs):  # written only once every frame was read: atomic, all or none
+        write_measurements(o, per_seq[s])
+    frames = [f for s in seqs for f in per_seq[s]]
+    out = outs[0] if not dataset else (Path(args.out) if args.out else Path(args.dir))
     summary = {"frames": len(frames), "dots": int(sum(counts)),
                "dots_per_frame_min": int(min(counts)), "dots_per_frame_max": int(max(counts)),
-               "saturated_dots": sat, "method": args.method, "out": str(out)}
+               "saturated_dots": sat, "method": args.method, "sequences": len(seqs),
+               "out": str(out)}
     if args.json:
         print_json(summary)
     else:
