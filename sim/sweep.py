@@ -132,11 +132,12 @@ def match_dots(uv_det: np.ndarray, uv_true: np.ndarray, visible: np.ndarray,
 
 
 def score(case: CaseFrames, method: str, params: DetectorParams, *, radius_px: float = 3.0,
-          sigma_px: float = 0.3, max_blobs: int = 400, seed: int = 0) -> Score:
+          sigma_px: float = 0.3, max_blobs: int | None = None, seed: int = 0) -> Score:
     """Detect, match and estimate every frame of ``case`` with one detector.
 
-    ``max_blobs``: a frame with more detections than this is not sent to the estimator (a
-    flooded binary image; the vehicle would drop it too) and counts as no answer.
+    ``max_blobs``: when given, a frame with more detections is not sent to the estimator and
+    counts as no answer (a vehicle could drop flooded frames so). By default every frame goes to
+    the estimator, which is what shows that a flooded frame can give a confidently wrong plane.
     """
     from algorithms.estimation import estimate
 
@@ -161,7 +162,7 @@ def score(case: CaseFrames, method: str, params: DetectorParams, *, radius_px: f
         n_det += det.n
         n_sat += int(det.saturated.sum())
         errs.append(dist)
-        if det.n < 3 or det.n > max_blobs:
+        if det.n < 3 or (max_blobs is not None and det.n > max_blobs):
             continue
         frame = MeasurementFrame(i, case.R[i], det.uv, det.laser)
         try:
