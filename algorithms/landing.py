@@ -370,6 +370,22 @@ def _ballistic_guess(p3, x_S, x_T, n_h, vehicle, dT):
     return w, f
 
 
+def _flat_switch_attitude(x_H, x_S, v_S, t_S, b1c, vehicle, gains):
+    """Attitude R_c (B, 3, 3) and angular velocity Omega_c (B, 3) that perfect tracking of
+    Eq. (38) would have just before t_S (zero errors: b3c from m (g e3 - x_d''), Eq. 34, and
+    Omega_c from Eq. 33 by the fixed point W = Omega_c(R_c, W))."""
+    B = v_S.shape[0]
+    xd = eq38(np.full(B, t_S * (1 - 1e-12)), x_H, x_S, v_S, np.full(B, t_S))
+    x = np.broadcast_to(x_S, (B, 3))
+    R = np.broadcast_to(level_attitude(b1c), (B, 3, 3))
+    W = np.zeros((B, 3))
+    zero = Integrals.zeros((B,))
+    for _ in range(3):
+        cmd, _, _ = position_control(x, v_S, R, W, xd, b1c, zero, vehicle, gains)
+        R, W = cmd.R_d, cmd.W_d
+    return R.copy(), W.copy()
+
+
 def _newton(residuals, p0, tol, max_iter, what):
     """Newton's method on a 2-vector p; ``residuals(P)`` maps 3 parameter sets (3, 2) to
     residuals (3, 2) in one batched simulation: P[0] = p, P[1] and P[2] perturb one entry each
@@ -398,8 +414,8 @@ def design(p3, x_H, x_L, vehicle: Vehicle = Vehicle(), gains: Gains = Gains(),
     """Design the hybrid landing for ground normal p3 (3,), hover point x_H and landing point x_L.
 
     Three stages: (1) the ballistic (w, f); (2) Newton on the attitude phase alone (0.3 s of
-    simulation per iteration), started from the ideal switching state (x_S, v_S, level with
-    heading b1c, at rest in rotation); (3) Newton on the full closed loop from x_H, which
+    simulation per iteration), started from the switching state of perfect tracking (x_S, v_S,
+    and R_c, Omega_c of Eq. (33) for x_d of Eq. (38) at t_S); (3) Newton on the full closed loop from x_H, which
     usually needs one or two simulations from there. ``guess`` (w, f) skips (1) and (2).
     ``newton_iterations`` of the result counts the full simulations of stage (3).
 
@@ -418,10 +434,10 @@ def design(p3, x_H, x_L, vehicle: Vehicle = Vehicle(), gains: Gains = Gains(),
         e = x - x_T
         return np.stack([e @ n_h, e @ E3], -1)
 
-    def attitude_phase(dT):
+    def attitude_phase(dT, t_S):
         def residuals(P):
-            s = State(np.broadcast_to(x_S, (3, 3)).copy(), P[:, :1] * n_h,
-                      np.broadcast_to(R_level, (3, 3, 3)).copy(), np.zeros((3, 3)))
+            R_S, W_S = _flat_switch_attitude(x_H, x_S, P[:, :1] * n_h, t_S, b1c, vehicle, gains)
+            s = State(np.broadcast_to(x_S, (3, 3)).copy(), P[:, :1] * n_h, R_S, W_S)
             plan = HybridPlan(x_S, x_S, np.zeros(3), np.zeros(3), R_d, P[:, 1], b1c)
             res = simulate(plan, s, dT, vehicle, gains, params.dt, record=False)
             return miss(res.state.x), res
@@ -441,7 +457,7 @@ def design(p3, x_H, x_L, vehicle: Vehicle = Vehicle(), gains: Gains = Gains(),
         dT = params.t_L - t_S
         if p is None:
             p0 = _ballistic_guess(p3, x_S, x_T, n_h, vehicle, dT)
-            p, _, _, _ = _newton(attitude_phase(dT), p0, params.tol, params.max_newton,
+            p, _, _, _ = _newton(attitude_phase(dT, t_S), p0, params.tol, params.max_newton,
                                  f"attitude phase, t_S={t_S:.2f} s")
         p, r, it, res = _newton(full(t_S), p, params.tol, params.max_newton,
                                 f"t_S={t_S:.2f} s")

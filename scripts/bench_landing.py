@@ -8,6 +8,8 @@ iterations, the residual and Psi(t_L). Table 2: integrators on the same 2 s open
 the 18 matrix entries with SVD re-orthonormalisation, and scipy's solve_ivp (DOP853, rtol 1e-9)
 on the 18 entries without projection; error against RKMK4 at 0.125 ms, the drift of R^T R from
 I, and steps (or RHS calls) per second. Table 3: closed-loop steps per second (batch 1 and 3).
+Times are CPU seconds of this process (time.process_time), steadier than wall time on a
+shared machine.
 """
 from __future__ import annotations
 
@@ -39,13 +41,13 @@ def main() -> None:
     veh, gains = Vehicle(), Gains()
     rows = []
     print("Table 1: design per inclination (x_H = [0, 0, -0.7] m with e3 down, t_S = 2, t_L = 2.3)")
-    print(f"{'theta_deg':>9} {'time_s':>8} {'newton':>6} {'residual_m':>11} {'psi_tL':>10} "
+    print(f"{'theta_deg':>9} {'cpu_s':>8} {'newton':>6} {'residual_m':>11} {'psi_tL':>10} "
           f"{'f_N':>7} {'vS_mps':>7}")
     for th in ([0, 15, 30] if args.quick else range(0, 36, 5)):
         p3 = np.array([math.sin(math.radians(th)), 0, math.cos(math.radians(th))])
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         d = design(p3, [0, 0, -0.7], [0, 0, 0], veh, gains)
-        el = time.perf_counter() - t0
+        el = time.process_time() - t0
         print(f"{th:9d} {el:8.2f} {d.newton_iterations:6d} {d.residual_m:11.2e} "
               f"{d.psi_tL:10.2e} {d.f:7.3f} {d.v_S @ d.n_h:7.3f}")
         rows.append(("design", th, el, d.newton_iterations, d.residual_m, d.psi_tL))
@@ -55,13 +57,13 @@ def main() -> None:
     f, M, T = 10.0, np.array([0.02, -0.01, 0.003]), 2.0
     ref = _open_loop(step, 1.25e-4, T, veh, f, M, s0)
     print("\nTable 2: integrators, 2 s open-loop tumble (|Omega| ~ 6 rad/s)")
-    print(f"{'method':>28} {'wall_s':>8} {'steps/s':>9} {'err_x_m':>9} {'err_R':>9} "
+    print(f"{'method':>28} {'cpu_s':>8} {'steps/s':>9} {'err_x_m':>9} {'err_R':>9} "
           f"{'|RtR-I|':>9}")
     for name, stepper in (("RKMK4 (Lie group), 1 ms", step),
                           ("RK4 + SVD re-orth., 1 ms", step_renormalised)):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         s = _open_loop(stepper, 1e-3, T, veh, f, M, s0)
-        el = time.perf_counter() - t0
+        el = time.process_time() - t0
         orth = np.abs(s.R.T @ s.R - np.eye(3)).max()
         ex, eR = np.abs(s.x - ref.x).max(), np.abs(s.R - ref.R).max()
         print(f"{name:>28} {el:8.3f} {T / 1e-3 / el:9.0f} {ex:9.1e} {eR:9.1e} {orth:9.1e}")
@@ -73,9 +75,9 @@ def main() -> None:
         return np.concatenate([dx, dv, dR.ravel(), dW])
 
     y0 = np.concatenate([s0.x, s0.v, s0.R.ravel(), s0.W])
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     sol = solve_ivp(rhs, (0, T), y0, method="DOP853", rtol=1e-9, atol=1e-12)
-    el = time.perf_counter() - t0
+    el = time.process_time() - t0
     R = sol.y[6:15, -1].reshape(3, 3)
     orth = np.abs(R.T @ R - np.eye(3)).max()
     ex, eR = np.abs(sol.y[0:3, -1] - ref.x).max(), np.abs(R - ref.R).max()
@@ -88,10 +90,10 @@ def main() -> None:
     for B in (1, 3):
         st = State.hover(np.broadcast_to(d.x_H, (B, 3)) if B > 1 else d.x_H,
                          level_attitude(d.b1c), batch=(B,) if B > 1 else ())
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         simulate(d.plan(), st, 2.3, veh, gains, record=False)
-        el = time.perf_counter() - t0
-        print(f"  batch {B}: {el:6.2f} s, {2300 / el:7.0f} steps/s, {B * 2300 / el:7.0f} "
+        el = time.process_time() - t0
+        print(f"  batch {B}: {el:6.2f} cpu s, {2300 / el:7.0f} steps/s, {B * 2300 / el:7.0f} "
               f"trajectory-steps/s")
         rows.append(("closed_loop", B, el, 2300 / el))
     if args.csv:

@@ -12,19 +12,7 @@ from algorithms.landing import (DesignParams, b1c_from_p3, desired_attitude, des
 from sim.contact import Plane
 from sim.flight import fly
 
-X_H = np.array([0.0, 0.0, -0.7])   # the paper's x_H = [0, 0, 0.7] with e3 down
-X_L = np.zeros(3)
-MU = 0.7
-_CACHE = {}
-
-
-def _flown(theta_deg, offset=0.0):
-    key = (theta_deg, offset)
-    if key not in _CACHE:
-        p3 = p3_from_angles(math.radians(theta_deg), 0.0)
-        d = design(p3, X_H, X_L, params=DesignParams(switch_offset=offset))
-        _CACHE[key] = d, fly(d, Vehicle(), Plane(X_L, p3), MU)
-    return _CACHE[key]
+from _landing_cache import MU, X_H, X_L, flown as _flown
 
 
 def test_eq38_meets_its_boundary_conditions_and_derivatives(np_rng):
