@@ -43,14 +43,18 @@ def test_table_leaves_missing_values_empty():
 
 @pytest.mark.render
 def test_campaign_table_is_reproducible_from_its_seed(tmp_path):
+    """Run a 2-mission campaign, then mission 1 alone from its seed: the same table row, byte
+    for byte (the table depends on the campaign seed and index only)."""
+    from sim.campaign import _row
+    from sim.mission import run_mission
     fast = (("n_frames", 4), ("settle_s", 1.0), ("align_s", 1.5))
     spec = CampaignSpec(n=2, seed=11, overrides=fast, write_frames=False)
-    a = run_campaign(spec, tmp_path / "a")
-    b = run_campaign(spec, tmp_path / "b")
-    ta = (tmp_path / "a" / "campaign.csv").read_bytes()
-    assert ta == (tmp_path / "b" / "campaign.csv").read_bytes()
-    rows = list(csv.DictReader(ta.decode().splitlines()))
+    report = run_campaign(spec, tmp_path / "a")
+    table = (tmp_path / "a" / "campaign.csv").read_text()
+    rows = list(csv.DictReader(table.splitlines()))
     assert [int(r["seed"]) for r in rows] == [mission_seed(11, 0), mission_seed(11, 1)]
     assert all(r["outcome"] in ("landed", "slid", "aborted", "crashed") for r in rows)
+    again = _row(1, run_mission(spec.missions()[1]))[0]
+    assert table_csv([again]).splitlines()[1] == table.splitlines()[2]
     assert (tmp_path / "a" / "campaign_outcomes.png").stat().st_size > 0
-    assert sum(a.counts().values()) == 2 == sum(b.counts().values())
+    assert sum(report.counts().values()) == 2
