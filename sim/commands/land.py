@@ -45,6 +45,7 @@ def _finite(name, value):
 
 def run(args) -> int:
     import json
+    import os
     from dataclasses import asdict
     from pathlib import Path
 
@@ -72,11 +73,21 @@ def run(args) -> int:
                           switch_offset=args.switch_offset_m)
     vehicle = Vehicle()
 
+    def writable_dir(path: Path) -> None:  # fail before the work, not after it
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise BadInput(f"cannot create the output folder ({exc.strerror})",
+                           file=str(path)) from None
+        if not os.access(path, os.W_OK):
+            raise BadInput("output folder is not writable", file=str(path))
+
     if args.table:
         if not args.out:
             raise BadInput("--table needs --out FILE", field="--out")
         if not 0 < args.table_step_deg <= 35:
             raise BadInput("must be in (0, 35]", field="--table-step-deg")
+        writable_dir(Path(args.out).parent if str(Path(args.out).parent) else Path("."))
         th = np.arange(0.0, 35.0 + 1e-9, args.table_step_deg)
         table = landing_table(th, vehicle, params=params, hover_height_m=args.hover_height_m,
                               progress=lambda it: progress(it, desc="landing table",
@@ -107,6 +118,8 @@ def run(args) -> int:
     x_L = np.zeros(3)
     x_H = np.array([0.0, 0.0, -args.hover_height_m])
     b1_fallback = (-math.sin(phi), math.cos(phi), 0.0)  # limit of Eq. (39) as theta -> 0
+    if args.out:
+        writable_dir(Path(args.out))
     if args.from_table:
         path = args.from_table
         try:
@@ -116,6 +129,7 @@ def run(args) -> int:
         except ValueError as exc:
             raise BadInput(f"malformed JSON ({exc})", file=path) from None
         table = LandingTable.from_dict(obj, file=path)
+        vehicle = table.vehicle  # fly the vehicle the table was made for
         d = table.lookup(p3, x_H, x_L, b1_fallback)
     else:
         d = design(p3, x_H, x_L, vehicle, params=params, b1_fallback=b1_fallback)
@@ -135,7 +149,6 @@ def run(args) -> int:
     }
     if args.out:
         out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
         atomic_write_text(out / "trajectory.csv", trajectory_csv(flight.log))
         tag = f"theta = {theta:g} deg, mu = {args.mu:g}: {'SLID' if td.slid else 'rest'}"
         snapshots_png(out / "landing_snapshots.png", [(flight.log, d, tag)], vehicle.d,
