@@ -30,8 +30,10 @@ direction n_h; the paper moved x_S by 15 cm for 30 deg), v_S = w n_h is horizont
 unknowns (w, f) solve the two equations ``n_h . (x(t_L) - x_T) = 0`` and
 ``e3 . (x(t_L) - x_T) = 0`` (the plane normal to b1c) by Newton's method on the simulated
 closed loop, the Jacobian by finite differences computed in the same batched simulation. The
-start is the ballistic solution that assumes R = R_d from t_S on. Then t_S is lowered in steps
-of ``t_S_step`` (longer attitude phase) until Psi(t_L) <= psi_max, re-solving (w, f) each time.
+start is the ballistic solution (R = R_d from t_S on), refined by Newton on the attitude phase
+alone from the switching state of perfect tracking; after that one full simulation from x_H
+usually meets the 0.1 mm tolerance. Then t_S is lowered in steps of ``t_S_step`` (longer
+attitude phase) until Psi(t_L) <= psi_max, re-solving (w, f) each time.
 """
 from __future__ import annotations
 
