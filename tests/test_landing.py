@@ -93,3 +93,16 @@ def test_design_rejects_impossible_geometry():
         design(E3, np.array([0, 0, 0.5]), X_L)
     with pytest.raises(BadInput, match="t_S < t_L"):
         DesignParams(t_S=2.5, t_L=2.3)
+
+
+def test_slow_attitude_loop_makes_the_solver_lower_t_S():
+    # The paper's last heuristic step: with a sluggish attitude loop Psi(t_L) stays large at
+    # t_S = 2 s, so the solver switches earlier until Psi(t_L) <= psi_max.
+    from algorithms.control import Gains
+    from algorithms.errors import NoAnswer
+    slow = Gains(kR=0.06, kW=0.03)
+    p3 = p3_from_angles(math.radians(30), 0.0)
+    with pytest.raises(NoAnswer, match="attitude error Psi"):
+        design(p3, X_H, X_L, gains=slow, params=DesignParams(t_S_min=2.0))
+    d = design(p3, X_H, X_L, gains=slow)
+    assert d.t_S < 2.0 and d.psi_tL <= 0.01 and d.residual_m < 1e-4
