@@ -41,8 +41,8 @@ def bench_tolerance(thetas=(10.0, 25.0), dhs=(-0.08, -0.04, -0.02, 0.02, 0.04, 0
                     dths=(-6.0, -3.0, -1.5, 1.5, 3.0, 6.0)) -> list[dict]:
     from algorithms.dynamics import Vehicle
     from algorithms.errors import NoAnswer
-    from algorithms.frames import E3, p3_from_angles
-    from algorithms.landing import DesignParams, design
+    from algorithms.frames import p3_from_angles
+    from algorithms.landing import design
     from sim.contact import Plane
     from sim.flight import fly
     from sim.mission import MissionSpec

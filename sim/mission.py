@@ -43,7 +43,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -319,7 +319,6 @@ class MissionResult:
     touchdown: object | None
     log: FlightLog
     phases: dict
-    frames: list
     dots_per_frame: list
     hover_jitter: dict
     timing: dict
@@ -568,7 +567,8 @@ def run_mission(spec: MissionSpec, out: str | Path | None = None,
         state, integ, pa, kg = hover_gusty(x_H, design.b1c, state, integ, t_sense_end,
                                            spec.align_s, gusts, kg, spec, vehicle, gains,
                                            observe, dt)
-        pieces_all.append((0.0, _concat(pa)))  # pieces carry absolute times
+        if pa:
+            pieces_all.append((0.0, _concat(pa)))  # pieces carry absolute times
         t_land0 = t_sense_end + spec.align_s
         phases["align"] = [t_sense_end, t_land0]
         lap("hover")
@@ -586,7 +586,7 @@ def run_mission(spec: MissionSpec, out: str | Path | None = None,
     log = _concat(pieces_all)
 
     result = MissionResult(spec, outcome, reason, truth, sensed, design, touchdown, log, phases,
-                           [], dots_per_frame, jitter, timing)
+                           dots_per_frame, jitter, timing)
     if out is not None:
         tell("write")
         write_mission(Path(out), result, renderer, images, meas, write_frames, pictures)

@@ -5,7 +5,6 @@ World e3 points down: every vertical axis shows altitude -e3.
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
@@ -53,7 +52,7 @@ def flight_png(path, res) -> None:
                        f"{res.outcome}: theta = {res.truth['theta_deg']:.1f} deg, "
                        f"est. {res.estimate.theta_deg:.1f} deg")
         s = np.linspace(-0.6, 0.6, 2)
-        ax[0].plot(s, _plane_trace(truth_p3, point, d.x_L, d.n_h, s), "-", color="C2", lw=1.2,
+        ax[0].plot(s, _plane_trace(truth_p3, point, d.x_L, d.n_h, s), "--", color="C2", lw=1.2,
                    label="true plane")
         ax[0].plot([], [], "k-", lw=2, label="estimated plane")
         ax[0].legend(fontsize=6, loc="upper left")
