@@ -51,6 +51,7 @@ from algorithms.io import Camera  # noqa: E402
 from .meshes import Part, scene_parts  # noqa: E402
 from .pose import Pose  # noqa: E402
 from .scene import Scene  # noqa: E402
+from .textures import prefilter  # noqa: E402
 from .sensor import (AutoExposure, Exposure, GroupWeights, blur, camera_equation_factor,  # noqa: E402
                      expose, group_weights, render_camera_for)
 from .truth import FrameTruth, TruthCaster  # noqa: E402
@@ -84,31 +85,63 @@ def select_variant(wanted: str = "llvm_ad_rgb") -> str:
     return _VARIANT
 
 
+def _lattice(k: int, n: int) -> tuple[float, float]:
+    """k-th of n points of a 2-D rank-1 lattice: Fibonacci when n is one, else the R2 sequence."""
+    fib = [1, 1, 2, 3, 5, 8, 13, 21, 34, 55, 89, 144]
+    if n in fib[2:]:
+        return (k / n, (k * fib[fib.index(n) - 1] % n) / n)
+    a1, a2 = 0.7548776662466927, 0.5698402909980532  # R2 (plastic number)
+    return ((k * a1) % 1.0, (k * a2) % 1.0)
+
+
 def _register_integrator() -> None:
     class LaserDirect(mi.SamplingIntegrator):
         """Direct light of every delta emitter plus uniform sky radiance ``sky`` (RGB)."""
 
         def __init__(self, props):
             super().__init__(props)
+            self.sky_samples = int(props.get("sky_samples", 4))
             self.sky = mi.Color3f(0.0, props.get("sky", 0.0), 0.0)
             self.has_sky = props.get("sky", 0.0) > 0
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
             si = scene.ray_intersect(ray, active)
             valid = si.is_valid()
-            bsdf = si.bsdf(ray)
-            ctx = mi.BSDFContext()
+            # every surface is two-sided Lambertian: look its albedo up once per sample and
+            # shade each light with albedo/pi |cos|, lit only from the viewer's side
+            albedo = si.bsdf(ray).eval_diffuse_reflectance(si, valid)
+            n = si.sh_frame.n
+            side = dr.sign(dr.dot(n, -ray.d))
             result = mi.Color3f(0.0)
             for emitter in scene.emitters():  # all delta lights, each with a shadow ray
                 ds, weight = emitter.sample_direction(si, mi.Point2f(0.5), valid)
-                lit = valid & (dr.max(weight) > 0)
+                cos_i = dr.dot(n, ds.d) * side
+                lit = valid & (cos_i > 0) & (dr.max(weight) > 0)
                 occluded = scene.ray_test(si.spawn_ray_to(ds.p), lit)
-                f = bsdf.eval(ctx, si, si.to_local(ds.d), lit)
-                result += dr.select(lit & ~occluded, f * weight, 0.0)
+                result += dr.select(lit & ~occluded, albedo * weight * (cos_i * dr.inv_pi), 0.0)
             if self.has_sky:
-                bs, bsdf_weight = bsdf.sample(ctx, si, sampler.next_1d(), sampler.next_2d(), valid)
-                escaped = valid & ~scene.ray_test(si.spawn_ray(si.to_world(bs.wo)), valid)
-                result += dr.select(escaped, bsdf_weight * self.sky, 0.0)
+                # Sky / room light of uniform radiance over the upper hemisphere; below the
+                # horizon is ground (no sky light). Visibility V = A - O with A = "above the
+                # horizon", whose cosine-weighted mean is known, (1 + cos tilt)/2, and O =
+                # "above but blocked", sampled: a control variate that leaves no noise on open
+                # surfaces. Rays: cosine-weighted on the viewer's side, the k-th shifting one
+                # random point along a rank-1 lattice (Fibonacci sizes, else R2) so that the rays
+                # of a sample are stratified (repeated next_2d calls of Mitsuba's
+                # low-discrepancy sampler return correlated points).
+                n_side = n * side
+                p_above = 0.5 * (1.0 - n_side.z)  # world up is -e3
+                base = sampler.next_2d(valid)
+                blocked = mi.Float(0.0)
+                for k in range(self.sky_samples):
+                    g = _lattice(k, self.sky_samples)
+                    u = base + mi.Point2f(g[0], g[1])
+                    local = mi.warp.square_to_cosine_hemisphere(u - dr.floor(u))
+                    d = si.sh_frame.to_world(local) * side
+                    above = valid & (d.z < 0.0)
+                    hit = scene.ray_test(si.spawn_ray(d), above)
+                    blocked += dr.select(above & hit, 1.0, 0.0)
+                vis = dr.maximum(p_above - blocked / self.sky_samples, 0.0)
+                result += dr.select(valid, albedo * self.sky * vis, 0.0)
             return result, valid, []
 
     mi.register_integrator("laser_direct", lambda props: LaserDirect(props))
@@ -179,7 +212,7 @@ def camera_to_world(pose: Pose) -> np.ndarray:
 def sensor_dict(cam: Camera, spp: int, to_world: np.ndarray) -> dict:
     """Mitsuba perspective sensor reproducing the pinhole ``cam`` (square pixels) at ``to_world``."""
     W, H = cam.width, cam.height
-    power_of_4 = spp >= 1 and (spp & (spp - 1)) == 0 and int(math.log2(spp)) % 2 == 0
+    power_of_4 = spp >= 4 and (spp & (spp - 1)) == 0 and int(math.log2(spp)) % 2 == 0
     return {
         "type": "perspective",
         "fov_axis": "x",
@@ -257,50 +290,95 @@ class FrameRenderer:
     # ---------------------------------------------------------------- building
     def _bitmap(self, part: Part) -> dict:
         k = np.array(self.weights.k[part.texture.material], dtype=np.float32)
-        data = part.texture.a[..., None] * k[None, None, :]
+        # prefilter to half a pixel's footprint at the nominal distance (in place of mip-maps)
+        depth = self.scene.hover.altitude_m + (self.scene.platform.height_m
+                                               if part.surface == "floor" else 0.0)
+        texel_m = part.texture.tile_m / part.texture.a.shape[1]
+        a = prefilter(part.texture.a, 0.5 * depth / self.scene.camera.fx / texel_m)
+        data = a[..., None] * k[None, None, :]
         return {"type": "bitmap", "bitmap": mi.Bitmap(np.ascontiguousarray(data, np.float32)),
                 "raw": True, "filter_type": "bilinear", "wrap_mode": "repeat"}
 
-    def _build(self) -> None:
+    def _scene_dict(self, ambient: bool, lasers: bool) -> dict:
+        """Mitsuba scene of the meshes with the ambient group and/or the lasers."""
         sc, w = self.scene, self.weights
-        d: dict = {"type": "scene",
-                   "integrator": {"type": "laser_direct", "sky": w.sky_e * RENDER_SCALE}}
+        sky = w.sky_e * RENDER_SCALE if ambient else 0.0
+        d: dict = {"type": "scene", "integrator": {"type": "laser_direct", "sky": sky,
+                                                   "sky_samples": sc.render.sky_samples}}
         if self.variant == "scalar_rgb":  # Python integrators are too slow per sample in scalar
             d["integrator"] = {"type": "direct", "emitter_samples": 4 * (sc.rig.n + 2),
                                "bsdf_samples": 4}
-            if w.sky_e > 0:
+            if sky > 0:
                 d["sky"] = {"type": "constant",
-                            "radiance": {"type": "rgb", "value": [0.0, w.sky_e * RENDER_SCALE, 0.0]}}
+                            "radiance": {"type": "rgb", "value": [0.0, sky, 0.0]}}
         for part in self.parts:
             path = Path(self._tmp.name) / f"{part.name}.ply"
-            _write_ply(path, part)
+            if not path.exists():
+                _write_ply(path, part)
             d[part.name] = {"type": "ply", "filename": str(path), "face_normals": True,
                             "bsdf": {"type": "twosided",
-                                     "bsdf": {"type": "diffuse", "reflectance": self._bitmap(part)}}}
-        if w.sun_e > 0:
+                                     "bsdf": {"type": "diffuse", "reflectance": self._bitmaps[part.name]}}}
+        if ambient and w.sun_e > 0:
             d["sun"] = {"type": "directional", "direction": sc.lighting.sun_direction.tolist(),
                         "irradiance": {"type": "rgb", "value": [w.sun_e * RENDER_SCALE, 0.0, 0.0]}}
-        tex, cutoff, solid = laser_profile(self.alpha_w)
-        self.laser_i0 = sc.laser.power_w / solid  # W/sr on the beam axis
-        i0_e = self.laser_i0 * w.laser_e_per_j * RENDER_SCALE
-        self.has_lasers = i0_e > 0
-        if self.has_lasers:
-            tex3 = np.repeat(tex[..., None], 3, axis=2)
+        if lasers and self.has_lasers:
+            tex3 = np.repeat(self._profile[..., None], 3, axis=2)
             for j in range(sc.rig.n):
                 d[f"laser{j}"] = {
                     "type": "spot", "to_world": mi.ScalarTransform4f(np.eye(4).tolist()),
-                    "intensity": {"type": "rgb", "value": [0.0, 0.0, i0_e]},
-                    "cutoff_angle": math.degrees(cutoff), "beam_width": math.degrees(cutoff) * 0.999,
+                    "intensity": {"type": "rgb", "value": [0.0, 0.0, self._i0_e]},
+                    "cutoff_angle": math.degrees(self._cutoff),
+                    "beam_width": math.degrees(self._cutoff) * 0.999,
                     "texture": {"type": "bitmap", "bitmap": mi.Bitmap(tex3), "raw": True,
                                 "filter_type": "bilinear", "wrap_mode": "clamp"}}
-        self._mi_scene = mi.load_dict(d)
-        self._params = mi.traverse(self._mi_scene)
+        return d
+
+    def _build(self) -> None:
+        sc, w = self.scene, self.weights
+        self._bitmaps = {p.name: self._bitmap(p) for p in self.parts}
+        self._profile, self._cutoff, solid = laser_profile(self.alpha_w)
+        self.laser_i0 = sc.laser.power_w / solid  # W/sr on the beam axis
+        self._i0_e = self.laser_i0 * w.laser_e_per_j * RENDER_SCALE
+        self.has_lasers = self._i0_e > 0
+        self.crop_mode = (sc.render.laser_mode == "crop" and self.has_lasers
+                          and self.variant != "scalar_rgb")
         rc = self.render_camera.camera
+        self._ambient = mi.load_dict(self._scene_dict(True, not self.crop_mode))
+        self._ambient_params = mi.traverse(self._ambient)
         self._sensor = mi.load_dict(sensor_dict(rc, sc.render.spp, np.eye(4)))
         self._sensor_params = mi.traverse(self._sensor)
+        self._laser_params = self._ambient_params
+        self._crop = 0
+        if self.crop_mode:
+            self._laser_scene = mi.load_dict(self._scene_dict(False, True))
+            self._laser_params = mi.traverse(self._laser_scene)
+
+    def _build_batch(self, crop: int) -> None:
+        """Batch sensor of n square crops of side ``crop`` px (one per laser)."""
+        rc = self.render_camera.camera
+        n = self.scene.rig.n
+        subs = {}
+        for i in range(n):
+            # distinct principal points keep Mitsuba from merging identical sub-sensors
+            sd = sensor_dict(Camera(width=crop, height=crop, fx=rc.fx, fy=rc.fx,
+                                    cx=(crop - 1) / 2 + i, cy=(crop - 1) / 2), 1, np.eye(4))
+            del sd["sampler"]
+            subs[f"crop{i:02d}"] = sd
+        spp = self.scene.render.laser_spp
+        power_of_4 = spp >= 4 and (spp & (spp - 1)) == 0 and int(math.log2(spp)) % 2 == 0
+        self._batch = mi.load_dict({
+            "type": "batch",
+            "film": {"type": "hdrfilm", "width": crop * n, "height": crop,
+                     "rfilter": {"type": "box"}, "pixel_format": "rgb",
+                     "component_format": "float32"},
+            "sampler": {"type": "ldsampler" if power_of_4 else "independent", "sample_count": spp},
+            **subs})
+        self._batch_params = mi.traverse(self._batch)
+        self._crop = crop
 
     def _set_pose(self, pose: Pose) -> None:
-        self._sensor_params["to_world"] = mi.ScalarTransform4f(camera_to_world(pose).tolist())
+        M = mi.ScalarTransform4f(camera_to_world(pose).tolist())
+        self._sensor_params["to_world"] = M
         self._sensor_params.update()
         if self.has_lasers:
             R, Q = np.asarray(pose.R), np.asarray(pose.position)
@@ -308,18 +386,114 @@ class FrameRenderer:
             for j in range(rig.n):
                 d = R @ rig.l[j]
                 apex = Q + R @ rig.r[j] - self.apex_back_m * d
-                self._params[f"laser{j}.to_world"] = mi.ScalarTransform4f(
+                self._laser_params[f"laser{j}.to_world"] = mi.ScalarTransform4f(
                     _frame_matrix(d, apex).tolist())
-            self._params.update()
+            self._laser_params.update()
+
+    # ---------------------------------------------------------------- laser crops
+    def _crop_centres(self, pose: Pose, truth: FrameTruth) -> np.ndarray:
+        """Render-camera pixel centres (2n, 2) of the crops (sizing the crops on the way).
+
+        The first n are the ray-cast dots; the spare n follow rays at twice the beam radius
+        (four per beam) and sit where such a ray lands far from its dot (a beam split by the
+        board's edge), else repeat the dot.
+        """
+        rc = self.render_camera.camera
+        R, Q = np.asarray(pose.R), np.asarray(pose.position)
+        rig = self.scene.rig
+        n = rig.n
+        centre = np.array([rc.cx, rc.cy])
+
+        def to_px(X_w):
+            X_c = (X_w - Q) @ R
+            z = X_c[..., 2]
+            ok = np.isfinite(z) & (z > 1e-6)
+            zz = np.where(ok, z, 1.0)
+            uv = np.stack([rc.cx + rc.fx * X_c[..., 0] / zz, rc.cy + rc.fy * X_c[..., 1] / zz], -1)
+            return np.where(ok[..., None], uv, np.nan), np.where(ok, z, np.nan)
+
+        hits = np.array([d.hit for d in truth.dots])
+        uv, z = to_px(hits)
+        main = np.where(np.isfinite(uv), uv, centre)
+        dirs = rig.l @ R.T
+        apex = Q + rig.r @ R.T - self.apex_back_m * dirs
+        a = np.cross(dirs, np.where(np.abs(dirs[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
+        a /= np.linalg.norm(a, axis=1, keepdims=True)
+        b = np.cross(dirs, a)
+        ang = 2.0 * self.alpha_w
+        edge_dirs = np.concatenate([dirs + s * math.tan(ang) * e for e in (a, b) for s in (1, -1)])
+        edge_dirs /= np.linalg.norm(edge_dirs, axis=1, keepdims=True)
+        edge_hits, _, _ = self.caster.first_hits(np.tile(apex, (4, 1)), edge_dirs)
+        euv, _ = to_px(edge_hits)
+        euv = euv.reshape(4, n, 2)
+        dist = np.linalg.norm(euv - main[None], axis=2)
+        dist = np.where(np.isfinite(dist), dist, -1.0)
+        # the edge rays sit at two beam radii: their spread measures the dot's radius in px
+        # (stretched by the incidence); a ray much farther out marks a beam split by an edge
+        valid = dist[dist >= 0]
+        med = float(np.median(valid)) if len(valid) else 1.0
+        r_need = float(np.max(valid[valid <= 3.0 * med + 2.0])) / 2.0 if len(valid) else 1.0
+        self._ensure_crop(r_need)
+        far = np.argmax(dist, axis=0)
+        spare = main.copy()
+        split = dist[far, np.arange(n)] > self._crop / 2.0 - 3.0
+        spare[split] = euv[far[split], np.flatnonzero(split)]
+        return np.vstack([main, spare])
+
+    def _ensure_crop(self, r_need: float) -> None:
+        """(Re)build the batch sensor when the dots need larger crops than it has."""
+        rc = self.render_camera.camera
+        half = 4.0 * r_need + 3.0 * self.scene.optics.blur_sigma_px + 3.0  # cone cutoff + PSF
+        need = int(16 * math.ceil(2 * half / 16))
+        need = min(max(need, 16), 16 * math.ceil(min(rc.width, rc.height) / 16))
+        if need > self._crop:
+            self._build_batch(need)
+
+    def _render_crops(self, pose: Pose, centres: np.ndarray, seed: int, out: np.ndarray) -> None:
+        """Render the n crops centred on ``centres`` (n, 2) and paste them into ``out``."""
+        rc = self.render_camera.camera
+        c = self._crop
+        offs = np.rint(centres - (c - 1) / 2.0).astype(int)
+        offs[:, 0] = np.clip(offs[:, 0], 0, max(rc.width - c, 0))
+        offs[:, 1] = np.clip(offs[:, 1], 0, max(rc.height - c, 0))
+        M = mi.ScalarTransform4f(camera_to_world(pose).tolist())
+        for i, (ox, oy) in enumerate(offs):
+            key = f"crop{i:02d}"
+            self._batch_params[f"{key}.to_world"] = M
+            self._batch_params[f"{key}.principal_point_offset_x"] = ((c - 1) / 2.0 - (rc.cx - ox)) / c
+            self._batch_params[f"{key}.principal_point_offset_y"] = ((c - 1) / 2.0 - (rc.cy - oy)) / c
+        self._batch_params.update()
+        img = np.array(mi.render(self._laser_scene, sensor=self._batch,
+                                 spp=self.scene.render.laser_spp, seed=int(seed) & 0xFFFFFFFF),
+                       dtype=np.float32)[..., 2]
+        cw, ch = min(c, rc.width), min(c, rc.height)
+        for i, (ox, oy) in enumerate(offs):
+            out[oy:oy + ch, ox:ox + cw] = img[:ch, i * c:i * c + cw]
+
+    def _laser_crops(self, pose: Pose, truth: FrameTruth, seed: int) -> np.ndarray:
+        """Laser electron radiance (H_r, W_r): crops around the dots, and a second batch around
+        the far parts of beams split by an edge when there are any."""
+        rc = self.render_camera.camera
+        centres = self._crop_centres(pose, truth)
+        n = self.scene.rig.n
+        out = np.zeros((rc.height, rc.width), np.float32)
+        self._render_crops(pose, centres[:n], seed, out)
+        if np.any(np.abs(centres[n:] - centres[:n]) > 0):
+            self._render_crops(pose, centres[n:], (seed + 1) & 0xFFFFFFFF, out)
+        return out
 
     # ---------------------------------------------------------------- rendering
-    def passes(self, pose: Pose, seed: int, lasers_on: bool = True) -> Passes:
-        """Linear passes at ``pose``; ``seed`` (uint32) seeds Mitsuba's sampler."""
+    def passes(self, pose: Pose, seed: int, lasers_on: bool = True,
+               truth: FrameTruth | None = None) -> Passes:
+        """Linear passes at ``pose``; ``seed`` (uint32) seeds Mitsuba's samplers."""
         self._set_pose(pose)
-        img = mi.render(self._mi_scene, sensor=self._sensor, spp=self.scene.render.spp,
+        img = mi.render(self._ambient, sensor=self._sensor, spp=self.scene.render.spp,
                         seed=int(seed) & 0xFFFFFFFF)
-        arr = self.render_camera.remap(np.array(img, dtype=np.float32))
-        arr = arr / np.float32(RENDER_SCALE)
+        arr = np.array(img, dtype=np.float32)
+        if self.crop_mode and lasers_on:
+            arr[..., 2] = self._laser_crops(pose, truth or self.caster.frame(pose),
+                                            (int(seed) + 0x9E3779B9) & 0xFFFFFFFF)
+        arr = self.render_camera.remap(arr) / np.float32(RENDER_SCALE)
         sun, sky, laser = arr[..., 0], arr[..., 1], arr[..., 2]
         radiance = sun + sky + (laser if lasers_on else 0.0)
         rate = blur(radiance * self.factor, self.scene.optics.blur_sigma_px)
@@ -338,13 +512,14 @@ class FrameRenderer:
             this frame first); it is updated with this frame's mean level.
         lasers_on : False renders the next exposure's "lasers off" image.
         """
-        p = self.passes(pose, seed, lasers_on)
+        truth = self.caster.frame(pose)
+        p = self.passes(pose, seed, lasers_on, truth)
         if auto is None:
             auto = AutoExposure(self.scene.sensor)
             auto.settle(p.rate)
         exp = expose(p.rate, auto.exposure_s, auto.gain, self.scene.sensor, rng)
         auto.update(float(exp.dn.mean()))
-        return RenderedFrame(exp.dn, p, exp, self.caster.frame(pose), pose, lasers_on)
+        return RenderedFrame(exp.dn, p, exp, truth, pose, lasers_on)
 
     def truth(self, pose: Pose) -> FrameTruth:
         """Ray-cast ground truth at ``pose`` (no rendering)."""

@@ -48,6 +48,20 @@ class TextureMap:
         return self.a * s
 
 
+def prefilter(a: np.ndarray, sigma_texels: float) -> np.ndarray:
+    """Periodic Gaussian blur (std ``sigma_texels``) of a tiling map (H, W), by FFT.
+
+    Stands in for mip-mapping: the renderer blurs a texture to about the footprint of a pixel
+    at the nominal viewing distance, so that a few samples per pixel give the pixel's average.
+    """
+    if sigma_texels <= 0.05:
+        return a
+    ky = np.fft.fftfreq(a.shape[0])[:, None]
+    kx = np.fft.rfftfreq(a.shape[1])[None, :]
+    g = np.exp(-2.0 * (np.pi * sigma_texels) ** 2 * (kx**2 + ky**2))
+    return np.fft.irfft2(np.fft.rfft2(a) * g, s=a.shape).astype(a.dtype)
+
+
 def _fbm(rng: np.random.Generator, n: int, beta: float = 3.0, low_cut: float = 1.0,
          aniso: tuple[float, float] = (1.0, 1.0)) -> np.ndarray:
     """Periodic Gaussian random field (n, n), zero mean, unit std, power spectrum ~ k^-beta."""

@@ -34,14 +34,17 @@ def _one_laser_scene(camera: Camera, l=(0.005, -0.003, 1.0), **kw) -> Scene:
                  optics=OpticsSpec(vignetting=False, blur_sigma_px=0.0), **kw)
 
 
+@pytest.mark.parametrize("mode", ["full", "crop"])
 @pytest.mark.parametrize("cam", [
     Camera(width=96, height=64, fx=1500.0, fy=1500.0, cx=40.3, cy=35.8),
     Camera(width=96, height=64, fx=1500.0, fy=1500.0, cx=55.5, cy=25.2),
 ])
-def test_dot_centroid_lands_on_projected_hit_point(cam):
-    """Principal-point offset and camera placement: the laser pass's dot centroid equals the
-    pinhole projection of the ray-cast hit point (0.01 px; 64 spp leaves about 0.002 px of noise)."""
-    scene = replace(_one_laser_scene(cam), render=replace(Scene().render, spp=64))
+def test_dot_centroid_lands_on_projected_hit_point(cam, mode):
+    """Principal-point offset and camera placement (of the frame sensor, ``full``, and of the
+    crop sensors, ``crop``): the laser pass's dot centroid equals the pinhole projection of the
+    ray-cast hit point (0.01 px; 64 spp leaves about 0.002 px of noise)."""
+    scene = replace(_one_laser_scene(cam), render=replace(Scene().render, spp=64, laser_spp=64,
+                                                          laser_mode=mode))
     fr = render.FrameRenderer(scene)
     pose = Pose(np.eye(3), nominal_position(scene))
     truth = fr.truth(pose).dots[0]
@@ -156,3 +159,34 @@ def test_laser_off_pass_has_no_dots():
         u, v = np.rint(d.uv).astype(int)
         assert on.rate[v, u] > 5 * off.rate[v, u]
         assert off.rate[v, u] < 3 * np.median(off.rate[v - 10:v + 11, u - 10:u + 11])
+
+
+def test_crop_laser_pass_equals_full_frame_pass_also_for_a_split_beam():
+    """The crop pass (dots plus spare crops where a beam is split by the board's edge) gives
+    the full-frame laser image: laser 2 is aimed at the board's edge so that half its beam
+    passes its lower edge and lands, visibly, on the floor 30 px away; every lit pixel of the full pass lies in a crop and the totals
+    agree (3 %: sample noise of 64 spp on dots a few pixels wide)."""
+    base = Scene(platform=PlatformSpec(size_m=(0.5, 0.5), support=False),
+                 lighting=lighting_preset("dark"),
+                 optics=OpticsSpec(vignetting=False, blur_sigma_px=0.0))
+    rig = base.rig
+    q = nominal_position(base)
+    slope = rig.l[2, 0] / rig.l[2, 2]
+    # aim the beam axis at the board's lower edge: half hits the side face, half the floor
+    x_top = 0.25 - slope * base.platform.thickness_m
+    q[0] = x_top - rig.r[2, 0] - slope * base.hover.altitude_m
+    pose = Pose(np.eye(3), q)
+    imgs = {}
+    for mode in ("full", "crop"):
+        sc = replace(base, render=replace(base.render, spp=64, laser_spp=64, laser_mode=mode))
+        fr = render.FrameRenderer(sc)
+        imgs[mode] = fr.passes(pose, seed=2).laser.astype(float)
+    full, crop = imgs["full"], imgs["crop"]
+    u0 = fr.truth(pose).dots[2].uv
+    lo = int(u0[0]) - 60
+    band = full[int(u0[1]) - 6:int(u0[1]) + 7, lo:int(u0[0]) + 60]
+    cols = lo + np.flatnonzero(band.max(axis=0) > 1e-3 * full.max())
+    assert cols.max() - cols.min() > 20  # the two halves of the split beam are far apart
+    lit = full > 1e-3 * full.max()
+    assert np.all(crop[lit] > 0)
+    assert crop.sum() == pytest.approx(full.sum(), rel=0.03)
