@@ -234,35 +234,29 @@ _I3 = np.eye(3)
 _ONES3 = np.ones(3)
 
 
-def _exp(u: np.ndarray) -> np.ndarray:
-    """Rodrigues exp(hat u) = I + a K + b K^2 (..., 3, 3), K = hat(u).
+def _rodrigues_ab(th2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """a = sin(th)/th and b = (1 - cos th)/th^2 from th^2 (any shape).
 
-    a = sin(th)/th, b = (1 - cos th)/th^2; below th = 0.01 rad their Taylor series to th^4
-    (truncation below 2e-17), which is the common case inside an integration step.
+    When every th < 0.01 rad (the common case inside an integration step) their Taylor series
+    to th^4, whose truncation error is below 2e-16, i.e. round-off.
     """
-    th2 = ((u * u) @ _ONES3)[..., None, None]
-    K = _hatf(u)
     if (th2 < 1e-4).all():
-        a = 1.0 - th2 / 6.0 + th2 * th2 / 120.0
-        b = 0.5 - th2 / 24.0 + th2 * th2 / 720.0
-    else:
-        th = np.sqrt(th2)
-        a = np.sinc(th / np.pi)
-        b = 0.5 * np.sinc(th / (2 * np.pi)) ** 2
+        return 1.0 - th2 / 6.0 + th2 * th2 / 120.0, 0.5 - th2 / 24.0 + th2 * th2 / 720.0
+    th = np.sqrt(th2)
+    return np.sinc(th / np.pi), 0.5 * np.sinc(th / (2 * np.pi)) ** 2
+
+
+def _exp(u: np.ndarray) -> np.ndarray:
+    """Rodrigues exp(hat u) = I + a K + b K^2 (..., 3, 3), K = hat(u)."""
+    K = _hatf(u)
+    a, b = _rodrigues_ab(((u * u) @ _ONES3)[..., None, None])
     return _I3 + a * K + b * (K @ K)
 
 
 def _exp_e3(u: np.ndarray) -> np.ndarray:
     """exp(hat u) e3 (..., 3) without forming the matrix: e3 + a u x e3 + b u x (u x e3)."""
     u0, u1, u2 = u[..., 0], u[..., 1], u[..., 2]
-    th2 = u0 * u0 + u1 * u1 + u2 * u2
-    if (th2 < 1e-4).all():
-        a = 1.0 - th2 / 6.0 + th2 * th2 / 120.0
-        b = 0.5 - th2 / 24.0 + th2 * th2 / 720.0
-    else:
-        th = np.sqrt(th2)
-        a = np.sinc(th / np.pi)
-        b = 0.5 * np.sinc(th / (2 * np.pi)) ** 2
+    a, b = _rodrigues_ab(u0 * u0 + u1 * u1 + u2 * u2)
     return np.stack([a * u1 + b * u0 * u2, b * u1 * u2 - a * u0, 1.0 - b * (u0 * u0 + u1 * u1)],
                     -1)
 
@@ -280,15 +274,20 @@ def derivatives(state: State, f: np.ndarray, M: np.ndarray, vehicle: Vehicle,
     -------
     x_dot (..., 3) m/s, v_dot (..., 3) m/s^2, R_dot (..., 3, 3) 1/s, W_dot (..., 3) rad/s^2.
     """
-    J = vehicle.J_matrix
-    b3 = state.R[..., :, 2]
-    v_dot = vehicle.g * E3 - (np.asarray(f)[..., None] * b3 - np.asarray(disturbance.delta_x)) \
-        / vehicle.m                                                   # Eq. (2)
-    R_dot = state.R @ hat(state.W)                                  # Eq. (3)
-    JW = state.W @ J.T
-    W_dot = (np.asarray(M) + np.asarray(disturbance.delta_R) - _cross(state.W, JW)) \
-        @ vehicle.J_inv.T                                         # Eq. (4)
-    return state.v, v_dot, R_dot, W_dot                              # Eq. (1)
+    f = np.asarray(f, float)[..., None]
+    M_tot = np.asarray(M, float) + np.asarray(disturbance.delta_R)
+    v_dot = _v_dot(state.R[..., :, 2], f, vehicle, disturbance)
+    return state.v, v_dot, state.R @ hat(state.W), _W_dot(state.W, M_tot, vehicle)
+
+
+def _v_dot(b3, f, vehicle: Vehicle, disturbance: Disturbance):
+    """Eq. (2): dv/dt = g e3 - f b3/m + Delta_x/m; b3 = R e3 (..., 3), f (..., 1)."""
+    return vehicle.g * E3 + (np.asarray(disturbance.delta_x) - f * b3) / vehicle.m
+
+
+def _W_dot(W, M_tot, vehicle: Vehicle):
+    """Eq. (4): dOmega/dt = J^-1 (M + Delta_R - Omega x J Omega); M_tot = M + Delta_R."""
+    return (M_tot - _cross(W, W @ vehicle.J_matrix.T)) @ vehicle.J_inv.T
 
 
 def _dexpinv_neg(u: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -316,19 +315,14 @@ def step(state: State, f: np.ndarray, M: np.ndarray, vehicle: Vehicle, dt: float
 
     See the module docstring. R stays in SO(3) to round-off (no renormalisation).
     """
-    J = vehicle.J_matrix
-    Jinv_T = vehicle.J_inv.T
-    m = vehicle.m
     f = np.asarray(f, float)[..., None]
     M_tot = np.asarray(M, float) + np.asarray(disturbance.delta_R)
-    acc0 = vehicle.g * E3 + np.asarray(disturbance.delta_x) / m
     R0 = state.R
 
-    def F(v, u, W):
+    def F(v, u, W):  # Eqs. (1)-(4) with R = R0 exp(hat u)
         b3 = (R0 @ _exp_e3(u)[..., None])[..., 0]
-        v_dot = acc0 - f * b3 / m                                    # Eq. (2)
-        W_dot = (M_tot - _cross(W, W @ J.T)) @ Jinv_T                # Eq. (4)
-        return v, v_dot, _dexpinv_neg(u, W), W_dot                  # Eqs. (1), (3)
+        return (v, _v_dot(b3, f, vehicle, disturbance), _dexpinv_neg(u, W),
+                _W_dot(W, M_tot, vehicle))
 
     u0 = np.zeros_like(state.W)
     k1 = F(state.v, u0, state.W)
