@@ -554,18 +554,17 @@ def landing_table(inclinations_deg: Sequence[float], vehicle: Vehicle = Vehicle(
                   ) -> LandingTable:
     """Design a landing for each inclination (azimuth 0, x_L = 0) and tabulate it.
 
-    Each design starts Newton from the previous inclination's solution. ``progress`` wraps the
-    iterable (e.g. a progress bar).
+    Each entry is an independent :func:`design` (its attitude-phase presolve is a better start
+    than the neighbouring entry's solution). ``progress`` wraps the iterable (a progress bar).
     """
     th = np.sort(np.asarray(inclinations_deg, float))
-    rows, guess = [], None
+    rows = []
     it = progress(list(th)) if progress is not None else th
     x_L = np.zeros(3)
     x_H = np.array([0.0, 0.0, -hover_height_m])
     for t in it:
         p3 = np.array([math.sin(math.radians(t)), 0.0, math.cos(math.radians(t))])
-        d = design(p3, x_H, x_L, vehicle, gains, params, guess=guess)
-        guess = (float(d.v_S @ d.n_h), d.f)
+        d = design(p3, x_H, x_L, vehicle, gains, params)
         rel = d.x_S - x_L
         rows.append([t, rel @ d.n_h, -rel @ E3, d.v_S @ d.n_h, d.f, d.t_S, d.t_L, d.psi_tL,
                      d.residual_m])
