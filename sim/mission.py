@@ -589,7 +589,8 @@ def run_mission(spec: MissionSpec, out: str | Path | None = None,
                            dots_per_frame, jitter, timing)
     if out is not None:
         tell("write")
-        write_mission(Path(out), result, renderer, images, meas, write_frames, pictures)
+        write_mission(Path(out), result, renderer, images, meas, write_frames, pictures, timing,
+                      clock[0])
         lap("write")
     timing["total"] = round(sum(v for k, v in timing.items() if k != "total"), 4)
     return result
@@ -616,8 +617,13 @@ def _verdict(td, vehicle: Vehicle, platform, spec: MissionSpec) -> tuple[str, st
 
 # --------------------------------------------------------------------------- output
 def write_mission(out: Path, res: MissionResult, renderer, images, meas,
-                  write_frames: bool = True, pictures: bool = True) -> None:
-    """Write DIR/trajectory.csv, measurements.jsonl, frames/*.png, mission.json and pictures."""
+                  write_frames: bool = True, pictures: bool = True, timing: dict | None = None,
+                  write_t0: float | None = None) -> None:
+    """Write DIR/trajectory.csv, measurements.jsonl, frames/*.png, mission.json and pictures.
+
+    ``timing`` (the stages so far) and ``write_t0`` (perf_counter at the start of writing) go to
+    timing.json; mission.json holds no wall time, so the same seed writes the same bytes.
+    """
     import cv2
 
     from algorithms.io import atomic_write_bytes, atomic_write_text, write_json, \
@@ -648,8 +654,14 @@ def write_mission(out: Path, res: MissionResult, renderer, images, meas,
     import platform as _pf
 
     from .dataset import versions
-    d = res.to_dict()
+    d = res.to_dict(timing=False)  # wall times go to timing.json: mission.json is reproducible
     d["manifest"] = {"command": "laserbench mission", "seed": res.spec.seed,
                      "scene": renderer.scene.to_dict(), "versions": versions(),
                      "python": _pf.python_version()}
     write_json(out / "mission.json", d)
+    if timing is not None:
+        t = dict(timing)
+        if write_t0 is not None:
+            t["write"] = round(time.perf_counter() - write_t0, 4)
+        t["total"] = round(sum(t.values()), 4)
+        write_json(out / "timing.json", t)

@@ -5,6 +5,7 @@ Whole missions render real frames (marker ``render``), with few exposures to sta
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -182,16 +183,27 @@ def test_mission_at_25_deg_indoors_lands():
 SUN_FACING_AZ = 210.0
 
 
+SUN_ABORT = dict(inclination_deg=25.0, azimuth_deg=SUN_FACING_AZ, lighting="sun",
+                 method="threshold", n_frames=4, settle_s=0.5)
+
+
+@pytest.fixture(scope="module")
+def sun_threshold_run(tmp_path_factory):
+    """The sun-facing threshold mission, run once into a folder (shared by two tests)."""
+    out = tmp_path_factory.mktemp("sun") / "a"
+    return run_mission(draw_spec(5, **SUN_ABORT), out=out), out
+
+
 @pytest.mark.render
-def test_threshold_in_direct_sun_does_not_land_blind():
-    spec = draw_spec(3, inclination_deg=25.0, azimuth_deg=SUN_FACING_AZ, lighting="sun",
-                     method="threshold", **FAST)
-    res = run_mission(spec)
+def test_threshold_in_direct_sun_does_not_land_blind(sun_threshold_run):
+    res, _ = sun_threshold_run
     assert res.outcome == "aborted"
-    assert "flooded" in res.reason or "no estimate" in res.reason
+    # a gate reason that names the sensing failure (flooded detector, too few dots, none)
+    assert re.search("flooded|rests on \\d+ dots|no estimate", res.reason), res.reason
+    assert res.dots_per_frame[0] > 100  # the threshold drowned in the sunlit board
     assert res.touchdown is None and res.design is None
     # it kept hovering: never below 20 cm under x_H
-    assert np.max(res.log.x[:, 2] - spec.x_H[2]) < 0.2
+    assert np.max(res.log.x[:, 2] - res.spec.x_H[2]) < 0.2
 
 
 @pytest.mark.render
@@ -210,3 +222,16 @@ def test_band_pass_filter_in_direct_sun_lands():
     res = run_mission(spec)
     assert res.outcome == "landed", res.reason
     assert res.estimate.inlier_fraction > 0.9  # the filter leaves almost only the dots
+
+
+@pytest.mark.render
+def test_same_seed_writes_the_same_bytes(sun_threshold_run, tmp_path):
+    """The (aborted, so cheap) mission again: every file but timing.json is byte-identical."""
+    _, first = sun_threshold_run
+    run_mission(draw_spec(5, **SUN_ABORT), out=tmp_path)
+    files = sorted(p.relative_to(first) for p in first.rglob("*")
+                   if p.is_file() and p.name != "timing.json")
+    assert {"mission.json", "trajectory.csv", "measurements.jsonl", "mission_flight.png"} <= \
+        {f.name for f in files}
+    for f in files:
+        assert (first / f).read_bytes() == (tmp_path / f).read_bytes(), f
