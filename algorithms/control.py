@@ -146,7 +146,7 @@ def attitude_moment(R, W, R_d, W_d, dW_d, e_I, vehicle: Vehicle, gains: Gains):
 
 
 def attitude_control(R, W, R_d, e_I, f, vehicle: Vehicle, gains: Gains) -> Command:
-    """Attitude-tracking mode with a constant R_d, Omega_d = 0 and a chosen thrust f, Eq. (29)-(30)."""
+    """Attitude-tracking mode, Eqs. (29)-(30): constant R_d, Omega_d = 0, a chosen thrust f."""
     zeros = np.zeros(np.shape(W))
     R_d = np.broadcast_to(R_d, np.shape(R))
     M, e_R, e_W = attitude_moment(R, W, R_d, zeros, zeros, e_I, vehicle, gains)

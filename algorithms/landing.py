@@ -417,8 +417,8 @@ def design(p3, x_H, x_L, vehicle: Vehicle = Vehicle(), gains: Gains = Gains(),
 
     Three stages: (1) the ballistic (w, f); (2) Newton on the attitude phase alone (0.3 s of
     simulation per iteration), started from the switching state of perfect tracking (x_S, v_S,
-    and R_c, Omega_c of Eq. (33) for x_d of Eq. (38) at t_S); (3) Newton on the full closed loop from x_H, which
-    usually needs one or two simulations from there. ``guess`` (w, f) skips (1) and (2).
+    and R_c, Omega_c of Eq. (33) for x_d of Eq. (38) at t_S); (3) Newton on the full closed
+    loop from x_H, which usually meets the tolerance with its first simulation. ``guess`` (w, f) skips (1) and (2).
     ``newton_iterations`` of the result counts the full simulations of stage (3).
 
     Raises

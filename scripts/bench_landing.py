@@ -22,7 +22,7 @@ from scipy.integrate import solve_ivp
 
 from algorithms.control import Gains
 from algorithms.dynamics import State, Vehicle, derivatives, step, step_renormalised
-from algorithms.frames import exp_so3, hat
+from algorithms.frames import exp_so3
 from algorithms.landing import design, level_attitude, simulate
 
 

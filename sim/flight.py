@@ -15,10 +15,9 @@ from algorithms.control import Gains, Integrals
 from algorithms.dynamics import NO_DISTURBANCE, Disturbance, State, Vehicle
 from algorithms.frames import exp_so3
 from algorithms.landing import (CONTACT, FlightLog, HybridPlan, LandingDesign, Observer,
-                                SimResult, level_attitude, simulate)
+                                SimResult, simulate)
 
-from .contact import Plane, Touchdown, feet_world, gear_clearance, interpolate_contact, \
-    resolve_touchdown
+from .contact import Plane, Touchdown, gear_clearance, interpolate_contact, resolve_touchdown
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,8 @@ def _plt():
 
 
 def draw_snapshots(ax, log: FlightLog, design: LandingDesign, d_arm: float, gear_depth: float,
-                   gear_half_width: float, title: str = "", every_s: float = 0.5, final_every_s: float = 0.05) -> None:
+                   gear_half_width: float, title: str = "", every_s: float = 0.5,
+                   final_every_s: float = 0.05) -> None:
     """Snapshots of the vehicle (arm segment along b2, gear, thrust direction) on one axis."""
     n_h, x_L = design.n_h, design.x_L
     hor = lambda p: (p - x_L) @ n_h          # noqa: E731

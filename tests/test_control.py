@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from algorithms.control import (Gains, Integrals, TrajectoryPoint, attitude_error_psi,
+from algorithms.control import (Gains, Integrals, attitude_error_psi,
                                 attitude_errors, position_control)
 from algorithms.dynamics import Disturbance, State, Vehicle
 from algorithms.frames import E3, exp_so3, hat, vee
