@@ -28,9 +28,10 @@ Methods
     ``T`` defaults to ``k_sigma`` times the robust (MAD) spread of ``I - B``. Weighted centroids
     and gating as above.
 ``difference``
-    Lasers modulated: one frame with and one without. Seeds where ``D = I_on - I_off > T``,
-    ``T`` by default ``k_sigma`` times the MAD spread of ``D`` (shot and read noise of the
-    background only, because the scene cancels). Weighted centroids of ``D`` and gating. Where the
+    Lasers modulated: one frame with and one without, half a frame period apart. The off frame
+    is aligned to the on frame (phase correlation: the vehicle moved a few pixels in between)
+    and dilated by a pixel; seeds where ``D = I_on - I_off' > T``, ``T`` by default ``k_sigma``
+    times the robust spread of ``D`` (the frames' noise plus what the alignment leaves). Weighted centroids of ``D`` and gating. Where the
     background alone saturates the sensor both frames read 255 and ``D = 0``: no method recovers
     a dot under a saturated background; that limit is physical, not a tuning problem.
 
@@ -97,6 +98,10 @@ class DetectorParams:
     cell : background cell size in px for ``weighted`` / ``adaptive`` (the local background is
         the median over ``window`` x ``window`` cells of the cell means).
     window : odd number of cells of the background median.
+    register : ``difference`` only: align the laser-off frame to the laser-on frame (global
+        translation by phase correlation) before subtracting.
+    dilate_off : ``difference`` only: replace the (aligned) off frame by its local maximum over
+        a (2 r + 1)^2 window, r in px, so that residual misalignment leaves no positive edges.
     """
 
     threshold: float | None = 200.0
@@ -111,6 +116,8 @@ class DetectorParams:
     path: str = "contours"
     cell: int = 8
     window: int = 5
+    register: bool = True
+    dilate_off: int = 1
 
     def __post_init__(self):
         if self.threshold is not None and not (0.0 <= float(self.threshold) < 255.0):
@@ -131,6 +138,9 @@ class DetectorParams:
                            field="path")
         if self.cell < 1 or self.window < 1 or self.window % 2 == 0:
             raise BadInput("expected cell >= 1 and an odd window >= 1", field="cell/window")
+        if self.dilate_off < 0:
+            raise BadInput(f"expected dilate_off >= 0 px, got {self.dilate_off}",
+                           field="dilate_off")
 
 
 #: Defaults per method: the paper's fixed threshold, the same for the weighted detector, and
@@ -424,11 +434,33 @@ def detect_adaptive(image: np.ndarray, *, image_off=None, params: DetectorParams
     return _weighted_blobs(signal, seed, low | seed, image, params, "adaptive", T)
 
 
+def align_off_frame(off: np.ndarray, on: np.ndarray) -> tuple[np.ndarray, tuple[float, float]]:
+    """Shift the laser-off frame onto the laser-on frame; returns it and the shift (du, dv) px.
+
+    The two exposures are taken at different instants (half a frame period apart), and the
+    hovering vehicle's motion moves the scene by a few pixels in between (3-9 px in the
+    renderer's hover model at 1 m). A global translation is estimated by phase correlation
+    (cv2.phaseCorrelate with a Hann window); the laser dots cover a few dozen pixels and do not
+    bias it. The frame is resampled bilinearly, borders replicated.
+    """
+    win = cv2.createHanningWindow((on.shape[1], on.shape[0]), cv2.CV_32F)
+    (du, dv), _ = cv2.phaseCorrelate(off.astype(np.float32), on.astype(np.float32), win)
+    M = np.float32([[1.0, 0.0, du], [0.0, 1.0, dv]])
+    out = cv2.warpAffine(off, M, (off.shape[1], off.shape[0]), flags=cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_REPLICATE)
+    return out, (float(du), float(dv))
+
+
 def detect_difference(image: np.ndarray, *, image_off=None, params: DetectorParams | None = None
                       ) -> Detections:
-    """Laser-on minus laser-off: seeds where ``D = I_on - I_off > T``, weighted centroids of D.
+    """Laser-on minus laser-off: seeds where ``D = I_on - I_off' > T``, weighted centroids of D.
 
-    ``T`` defaults to ``k_sigma`` x 1.4826 MAD(D), the noise of the difference of two frames.
+    ``I_off'`` is the off frame aligned to the on frame (:func:`align_off_frame`, when
+    ``params.register``) and, when it had moved by half a pixel or more, dilated by
+    ``params.dilate_off`` px (its local maximum): a texture edge that the alignment leaves a
+    pixel off then gives a negative, not a positive, residual.
+    ``T`` defaults to ``k_sigma`` x the robust spread of D (the two frames' noise plus what the
+    alignment leaves).
     """
     params = params or DEFAULT_PARAMS["difference"]
     image = check_image(image)
@@ -438,7 +470,20 @@ def detect_difference(image: np.ndarray, *, image_off=None, params: DetectorPara
     if off.shape != image.shape:
         raise BadInput(f"laser-off frame has shape {off.shape}, laser-on frame {image.shape}",
                        field="image_off")
+    margin = 0
+    moved = True
+    if params.register:
+        off, (du, dv) = align_off_frame(off, image)
+        margin = int(np.ceil(max(abs(du), abs(dv))))
+        moved = max(abs(du), abs(dv)) >= 0.5  # a still camera needs no dilation (it costs
+        # weak dots ~1.5 sigma of the floor's noise)
+    if params.dilate_off > 0 and moved:
+        k = 2 * params.dilate_off + 1
+        off = cv2.dilate(off, np.ones((k, k), np.uint8))
     D = cv2.subtract(image.astype(np.int16), off.astype(np.int16)).astype(np.float32)
+    if margin:  # the shifted frame's border was replicated, not seen: no difference there
+        m = min(margin + params.dilate_off, min(D.shape) // 2)
+        D[:m], D[-m:], D[:, :m], D[:, -m:] = 0, 0, 0, 0
     noise = robust_sigma(D[::2, ::2])
     T = (max(params.k_sigma * noise, params.min_threshold) if params.threshold is None
          else float(params.threshold))

@@ -238,3 +238,34 @@ def test_no_dots_gives_empty_detections():
     for m in ("threshold", "weighted", "adaptive"):
         d = detect(np.full((50, 50), 30, np.uint8), method=m)
         assert d.n == 0 and d.uv.shape == (0, 2)
+
+
+# --------------------------------------------------------------------------- motion between frames
+def _shifted(img, du, dv):
+    M = np.float32([[1, 0, du], [0, 1, dv]])
+    return cv2.warpAffine(img, M, (img.shape[1], img.shape[0]), flags=cv2.INTER_LINEAR,
+                          borderMode=cv2.BORDER_REPLICATE)
+
+
+def test_align_off_frame_recovers_a_known_shift(np_rng):
+    from algorithms.detection import align_off_frame
+
+    f = make_frame(np_rng, random_centres(np_rng, 8), background_dn=100.0, contrast=0.3)
+    off = _shifted(f.off, -3.4, 2.2)  # the scene moved by (-3.4, 2.2) px before the off exposure
+    _, (du, dv) = align_off_frame(off, f.on)
+    # cv2.phaseCorrelate's sub-pixel peak fit is biased by up to ~0.2 px (the dilation of the
+    # off frame absorbs that)
+    assert du == pytest.approx(3.4, abs=0.25) and dv == pytest.approx(-2.2, abs=0.25)
+
+
+def test_difference_survives_motion_between_the_two_exposures(np_rng):
+    c = random_centres(np_rng, 8)
+    f = make_frame(np_rng, c, peak_dn=120.0, background_dn=100.0, contrast=0.3)
+    off = _shifted(f.off, 4.0, -3.0)
+    d = detect(f.on, method="difference", image_off=off)
+    assert d.n == 8 and spurious(d.uv, c) == 0
+    assert np.all(nearest_errors(d.uv, c) < 0.3)  # 0.3 px: shot noise of a 100 DN floor
+    raw = detect(f.on, method="difference", image_off=off,
+                 params=default_params("difference", register=False, dilate_off=0))
+    # unaligned, the texture's shifted edges swamp the noise estimate and the dots
+    assert raw.threshold > 2 * d.threshold
