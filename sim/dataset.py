@@ -497,11 +497,6 @@ def load_base_scene(scene_file: tuple[str, str] | None = None,
     return scene
 
 
-def default_scene():
-    """The renderer's default scene (scenes/default.toml) as datasets use it."""
-    return load_base_scene()
-
-
 def _input_pairs(spec: "DatasetSpec") -> tuple[tuple[str, str] | None, tuple[str, str] | None]:
     pairs = {k: (w, a) for k, w, a in spec.inputs}
     return pairs.get("scene_file"), pairs.get("rig_file")

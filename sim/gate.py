@@ -51,6 +51,8 @@ class Criteria:
     min_recall : lower bound on detection recall in [0, 1].
     max_h_error_m : optional bound on |e_h|, m.
     match_px : a detection within this distance of a visible true dot recovers it, px.
+    max_blobs : a frame with more detections than this is not given to the estimator (a
+        flooded binary image; the vehicle would drop it too), as in ``laserbench sweep``.
     """
 
     max_h_error_pct: float = 2.1
@@ -58,6 +60,7 @@ class Criteria:
     min_recall: float = 0.0
     max_h_error_m: float | None = None
     match_px: float = 3.0
+    max_blobs: int = 400
 
     def __post_init__(self):
         for name in ("max_h_error_pct", "max_normal_error_deg", "match_px"):
@@ -249,11 +252,14 @@ class SequenceResult:
     e_h_pct: float | None
     e_p_deg: float | None
     seconds: float
+    flooded_frames: int = 0
     expected_failure: str | None = None
 
 
 def _verdict_numbers(r: dict) -> str:
     parts = [f"recall {r['recall']:.3f}", f"spurious/frame {r['spurious_per_frame']:.2f}"]
+    if r.get("flooded_frames"):
+        parts.append(f"{r['flooded_frames']} flooded frame(s) dropped")
     if r["e_h_m"] is not None:
         parts = [f"e_h {r['e_h_m'] * 100:+.2f} cm ({r['e_h_pct']:.2f} %)",
                  f"e_p {r['e_p_deg']:.2f} deg"] + parts
@@ -296,23 +302,30 @@ def evaluate_sequence(folder: str | os.PathLike, *, method: str = "threshold",
     if bandpass is None:
         bandpass = params.get("bandpass_fwhm_nm") is not None
     det_params = default_params(method, bandpass=bandpass)
-    frames, recovered, visible, spurious = [], 0, 0, 0
+    frames, recovered, visible, spurious, flooded = [], 0, 0, 0, 0
     for i, (rec, det) in enumerate(detect_folder(folder, method, det_params)):
-        frames.append(measurement(rec, det))
+        if det.n <= criteria.max_blobs:
+            frames.append(measurement(rec, det))
+        else:
+            flooded += 1
         if i < len(truth.visible_uv):
             got, spur = match_dots(det.uv, truth.visible_uv[i], criteria.match_px)
             recovered += got
             visible += len(truth.visible_uv[i])
             spurious += spur
-    if len(frames) != len(truth.h):
-        raise BadInput(f"{len(frames)} frames but {len(truth.h)} truth records",
+    n_frames = len(frames) + flooded
+    if n_frames != len(truth.h):
+        raise BadInput(f"{n_frames} frames but {len(truth.h)} truth records",
                        file=str(folder / "labels.jsonl"))
     recall = recovered / visible if visible else 0.0
     h_v, p3_v = truth.h_v, truth.p3_v
-    res: dict[str, Any] = {"recall": recall, "spurious_per_frame": spurious / len(frames),
+    res: dict[str, Any] = {"recall": recall, "spurious_per_frame": spurious / n_frames,
+                           "flooded_frames": flooded,
                            "e_h_m": None, "e_h_pct": None, "e_p_deg": None, "h_est": None}
     failures = []
     try:
+        if not frames:
+            raise NoAnswer(f"every frame has more than {criteria.max_blobs} blobs")
         est = estimate(frames, rig, sigma_px=sigma_px)
     except NoAnswer as exc:
         failures.append(f"no answer: {exc}")
@@ -338,7 +351,7 @@ def evaluate_sequence(folder: str | os.PathLike, *, method: str = "threshold",
     else:
         status = XPASS if rule else PASS
         message = numbers if not rule else f"unexpected pass ({rule}): {numbers}"
-    return SequenceResult(name=name, params=params, frames=len(frames), status=status,
+    return SequenceResult(name=name, params=params, frames=n_frames, status=status,
                           message=message, h_v=h_v, seconds=time.perf_counter() - t0,
                           expected_failure=str(rule) if rule else None, **res)
 

@@ -155,3 +155,22 @@ def test_ci_small_dataset_passes_the_gate(tmp_path):
     indoor = [s for s in report["sequences"] if s["params"]["lighting"] == "indoor"]
     assert len(indoor) == 2 and all(s["status"] == "pass" for s in indoor)
     assert len(cases) == 4
+
+
+@pytest.mark.render
+def test_a_flooded_frame_is_dropped_not_fed_to_the_estimator(tmp_path_factory, tmp_path):
+    import shutil
+
+    import cv2
+
+    ref = reference_dataset(tmp_path_factory)
+    name = json.loads((ref / "index.jsonl").read_text().splitlines()[0])["name"]
+    seq = tmp_path / name
+    shutil.copytree(ref / name, seq)
+    img = cv2.imread(str(seq / "frames" / "000000.png"), cv2.IMREAD_UNCHANGED)
+    img[5:475:10, 5:745:10] = 255  # 47 x 74 isolated saturated pixels: a flooded binary image
+    cv2.imwrite(str(seq / "frames" / "000000.png"), img)
+    res, report, cases = _gate(seq, tmp_path)
+    (s,) = report["sequences"]
+    assert s["flooded_frames"] == 1 and s["frames"] == 2
+    assert res.returncode == 0 and "1 flooded frame(s) dropped" in s["message"]
