@@ -8,6 +8,7 @@ iterations, the residual and Psi(t_L). Table 2: integrators on the same 2 s open
 the 18 matrix entries with SVD re-orthonormalisation, and scipy's solve_ivp (DOP853, rtol 1e-9)
 on the 18 entries without projection; error against RKMK4 at 0.125 ms, the drift of R^T R from
 I, and steps (or RHS calls) per second. Table 3: closed-loop steps per second (batch 1 and 3).
+Table 4: the 30 deg slide against the horizontal shift of x_S (the paper's fix: 15 cm).
 Times are CPU seconds of this process (time.process_time), steadier than wall time on a
 shared machine.
 """
@@ -23,7 +24,9 @@ from scipy.integrate import solve_ivp
 from algorithms.control import Gains
 from algorithms.dynamics import State, Vehicle, derivatives, step, step_renormalised
 from algorithms.frames import exp_so3
-from algorithms.landing import design, level_attitude, simulate
+from algorithms.landing import DesignParams, design, level_attitude, simulate
+from sim.contact import Plane
+from sim.flight import fly
 
 
 def _open_loop(stepper, dt, T, veh, f, M, s0):
@@ -96,6 +99,18 @@ def main() -> None:
         print(f"  batch {B}: {el:6.2f} cpu s, {2300 / el:7.0f} steps/s, {B * 2300 / el:7.0f} "
               f"trajectory-steps/s")
         rows.append(("closed_loop", B, el, 2300 / el))
+    print("\nTable 4: 30 deg, mu = 0.7: touchdown vs horizontal shift of x_S (negative = downhill)")
+    print(f"{'offset_m':>9} {'vS_mps':>7} {'v_n':>6} {'|v_t|':>6} {'ratio':>6} {'verdict':>8} "
+          f"{'slide_m':>8} {'err_mm':>7}")
+    p3 = np.array([0.5, 0, math.sqrt(0.75)])
+    for off in ([0.0, -0.15] if args.quick else [0.1, 0.0, -0.05, -0.1, -0.15, -0.2, -0.25]):
+        d = design(p3, [0, 0, -0.7], [0, 0, 0], veh, gains, DesignParams(switch_offset=off))
+        td = fly(d, veh, Plane(np.zeros(3), p3), 0.7).touchdown
+        print(f"{off:9.2f} {d.v_S @ d.n_h:7.3f} {td.normal_velocity:6.3f} "
+              f"{td.tangential_velocity:6.3f} {td.impulse_ratio:6.3f} "
+              f"{'slid' if td.slid else 'rest':>8} {td.slide_distance_m:8.3f} "
+              f"{td.position_error_m * 1e3:7.2f}")
+        rows.append(("offset_30deg", off, td.impulse_ratio, td.slid, td.slide_distance_m))
     if args.csv:
         with open(args.csv, "w") as fh:
             for r in rows:
