@@ -82,7 +82,8 @@ class DetectorParams:
     threshold : global brightness threshold T for ``threshold`` and ``weighted`` (pixel > T is
         on, as ``cv2.threshold(..., THRESH_BINARY)``); for ``adaptive`` and ``difference`` the
         level above the local background / off frame, ``None`` for ``k_sigma`` x the robust noise.
-    k_sigma : multiple of the MAD noise estimate used when ``threshold`` is ``None``.
+    k_sigma : multiple of the robust noise estimate used when ``threshold`` is ``None`` (capped
+        at 0.8 of the headroom between the floor and saturation, :func:`_auto_threshold`).
     min_threshold : floor of the automatic threshold in DN (a noise-free synthetic frame has
         MAD = 0; a threshold of 0 would seed on every quantisation step).
     grow : hysteresis level as a fraction of the seed threshold above the background: a blob
@@ -348,6 +349,20 @@ def _weighted_blobs(signal: np.ndarray, seed: np.ndarray, low: np.ndarray, raw: 
                       elong[keep], int(cand.size), float(threshold), method)
 
 
+#: The automatic threshold never exceeds this share of the headroom between the floor and
+#: saturation, so that a saturated dot is always above it.
+HEADROOM_SHARE = 0.8
+
+
+def _auto_threshold(noise: float, floor_dn: float, params: DetectorParams) -> float:
+    """k sigma of the robust noise, floored at ``min_threshold`` and capped at
+    :data:`HEADROOM_SHARE` of ``saturation - floor`` (a high-contrast texture such as grass has
+    sigma ~25 DN: 6 sigma would exceed what even a saturated dot rises above the floor)."""
+    t = max(params.k_sigma * noise, params.min_threshold)
+    cap = HEADROOM_SHARE * (params.saturation - floor_dn)
+    return float(min(t, max(cap, params.min_threshold)))
+
+
 def _hysteresis_level(threshold: float, noise: float, grow: float) -> float:
     return max(grow * threshold, 3.0 * noise, 0.5)
 
@@ -425,7 +440,7 @@ def detect_adaptive(image: np.ndarray, *, image_off=None, params: DetectorParams
     B = local_background(image, params.cell, params.window)
     signal = image.astype(np.float32) - B
     noise = robust_sigma(signal[::2, ::2])
-    T = (max(params.k_sigma * noise, params.min_threshold) if params.threshold is None
+    T = (_auto_threshold(noise, float(np.median(B)), params) if params.threshold is None
          else float(params.threshold))
     seed = signal > T
     if not seed.any():
@@ -485,7 +500,7 @@ def detect_difference(image: np.ndarray, *, image_off=None, params: DetectorPara
         m = min(margin + params.dilate_off, min(D.shape) // 2)
         D[:m], D[-m:], D[:, :m], D[:, -m:] = 0, 0, 0, 0
     noise = robust_sigma(D[::2, ::2])
-    T = (max(params.k_sigma * noise, params.min_threshold) if params.threshold is None
+    T = (_auto_threshold(noise, float(np.median(off)), params) if params.threshold is None
          else float(params.threshold))
     seed = D > T
     if not seed.any():

@@ -269,3 +269,13 @@ def test_difference_survives_motion_between_the_two_exposures(np_rng):
                  params=default_params("difference", register=False, dilate_off=0))
     # unaligned, the texture's shifted edges swamp the noise estimate and the dots
     assert raw.threshold > 2 * d.threshold
+
+
+def test_automatic_threshold_keeps_saturated_dots_on_a_high_contrast_floor(np_rng):
+    # grass-like floor: 100 DN +- 25 DN; 6 sigma (~150 DN) would exceed the 155 DN a saturated
+    # dot rises above the floor, so the automatic threshold is capped at 0.8 of that headroom
+    c = random_centres(np_rng, 8)
+    f = make_frame(np_rng, c, sigma_px=1.5, peak_dn=600.0, background_dn=100.0, contrast=0.25)
+    d = detect(f.on, method="adaptive")
+    assert d.threshold <= 0.8 * (255 - 95)
+    assert np.sum(nearest_errors(d.uv, c) < 0.5) >= 7
