@@ -356,11 +356,17 @@ def _geometry(p3, x_H, x_L, vehicle, b1_fallback):
     return p3, x_H, x_L, x_T, b1c, n_h
 
 
-def switching_point(x_H, x_T, n_h, params: DesignParams) -> np.ndarray:
-    """x_S on the line x_T -> x_H at ``switch_distance`` from x_T, shifted by ``switch_offset``
-    along the horizontal uphill direction n_h (m)."""
-    line = (x_H - x_T) / np.linalg.norm(x_H - x_T)
-    return x_T + params.switch_distance * line + params.switch_offset * n_h
+def switching_point(x_H, x_T, b1c, n_h, params: DesignParams) -> np.ndarray:
+    """x_S at ``switch_distance`` from x_T towards x_H, shifted by ``switch_offset`` along the
+    horizontal uphill direction n_h (m).
+
+    The direction is the line x_T -> x_H with its b1c component removed: the attitude phase
+    cannot move the vehicle along b1c (p3 . b1c = 0 and v_S . b1c = 0), so x_S must share x_T's
+    b1c coordinate. When x_H lies above x_L (the paper's case) this is the line itself.
+    """
+    line = x_H - x_T
+    line = line - (line @ b1c) * b1c
+    return x_T + params.switch_distance * line / np.linalg.norm(line) + params.switch_offset * n_h
 
 
 def _ballistic_guess(p3, x_S, x_T, n_h, vehicle, dT):
@@ -428,7 +434,7 @@ def design(p3, x_H, x_L, vehicle: Vehicle = Vehicle(), gains: Gains = Gains(),
     """
     p3, x_H, x_L, x_T, b1c, n_h = _geometry(p3, x_H, x_L, vehicle, b1_fallback)
     R_d = desired_attitude(p3, b1c)
-    x_S = switching_point(x_H, x_T, n_h, params)
+    x_S = switching_point(x_H, x_T, b1c, n_h, params)
     R_level = level_attitude(b1c)
     state0 = State.hover(np.broadcast_to(x_H, (3, 3)), R_level, batch=(3,))
 

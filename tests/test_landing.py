@@ -106,3 +106,14 @@ def test_slow_attitude_loop_makes_the_solver_lower_t_S():
         design(p3, X_H, X_L, gains=slow, params=DesignParams(t_S_min=2.0))
     d = design(p3, X_H, X_L, gains=slow)
     assert d.t_S < 2.0 and d.psi_tL <= 0.01 and d.residual_m < 1e-4
+
+
+def test_hover_point_off_the_vertical_still_lands_on_x_L():
+    # x_H not above x_L and a non-zero azimuth: x_S keeps x_T's coordinate along b1c, which
+    # the attitude phase cannot change, so the touchdown still meets x_L.
+    p3 = p3_from_angles(math.radians(20), math.radians(40))
+    x_H, x_L = np.array([0.3, -0.2, -0.75]), np.array([0.05, 0.1, 0.02])
+    d = design(p3, x_H, x_L)
+    assert abs((d.x_S - d.x_T) @ d.b1c) < 1e-12
+    td = fly(d, Vehicle(), Plane(x_L, p3), MU).touchdown
+    assert td.position_error_m < 0.02 and td.attitude_error_psi < 0.03
