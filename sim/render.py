@@ -103,6 +103,10 @@ def _register_integrator() -> None:
             self.sky_samples = int(props.get("sky_samples", 4))
             self.sky = mi.Color3f(0.0, props.get("sky", 0.0), 0.0)
             self.has_sky = props.get("sky", 0.0) > 0
+            # the board's top plane (unit normal p3, offset p3 . c): nothing in the scene is
+            # above it, so its sky visibility is the analytic horizon term alone
+            self.top = [props.get(f"top{i}", 0.0) for i in range(4)]
+            self.skip_top = bool(props.get("skip_top", False))
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
             si = scene.ray_intersect(ray, active)
@@ -130,6 +134,11 @@ def _register_integrator() -> None:
                 # low-discrepancy sampler return correlated points).
                 n_side = n * side
                 p_above = 0.5 * (1.0 - n_side.z)  # world up is -e3
+                on_top = mi.Bool(False)
+                if self.skip_top:
+                    off = (self.top[0] * si.p.x + self.top[1] * si.p.y + self.top[2] * si.p.z
+                           - self.top[3])
+                    on_top = (dr.abs(off) < 1e-4) & (n_side.z < 0.0) & (si.p.z < -1e-3)
                 base = sampler.next_2d(valid)
                 blocked = mi.Float(0.0)
                 for k in range(self.sky_samples):
@@ -137,7 +146,7 @@ def _register_integrator() -> None:
                     u = base + mi.Point2f(g[0], g[1])
                     local = mi.warp.square_to_cosine_hemisphere(u - dr.floor(u))
                     d = si.sh_frame.to_world(local) * side
-                    above = valid & (d.z < 0.0)
+                    above = valid & (d.z < 0.0) & ~on_top
                     hit = scene.ray_test(si.spawn_ray(d), above)
                     blocked += dr.select(above & hit, 1.0, 0.0)
                 vis = dr.maximum(p_above - blocked / self.sky_samples, 0.0)
@@ -303,8 +312,11 @@ class FrameRenderer:
         """Mitsuba scene of the meshes with the ambient group and/or the lasers."""
         sc, w = self.scene, self.weights
         sky = w.sky_e * RENDER_SCALE if ambient else 0.0
-        d: dict = {"type": "scene", "integrator": {"type": "laser_direct", "sky": sky,
-                                                   "sky_samples": sc.render.sky_samples}}
+        p3, c = sc.platform.p3, sc.platform.top_centre
+        d: dict = {"type": "scene", "integrator": {
+            "type": "laser_direct", "sky": sky, "sky_samples": sc.render.sky_samples,
+            "skip_top": True, "top0": float(p3[0]), "top1": float(p3[1]), "top2": float(p3[2]),
+            "top3": float(p3 @ c)}}
         if self.variant == "scalar_rgb":  # Python integrators are too slow per sample in scalar
             d["integrator"] = {"type": "direct", "emitter_samples": 4 * (sc.rig.n + 2),
                                "bsdf_samples": 4}
