@@ -16,24 +16,25 @@ Methods
     The paper's routine exactly (Sec. III.B): global brightness threshold ``T`` -> binary image
     (pixel > T) -> ``cv2.findContours`` -> centroid of each contour from ``cv2.moments``. No
     gating: every contour is a dot. ``params.path="components"`` swaps the contour step for
-    ``cv2.connectedComponentsWithStats`` (centroid of the binary blob's pixels; the same blobs,
-    about twice as fast; see scripts/bench_detection.py).
+    ``cv2.connectedComponentsWithStats`` (centroid of the blob's pixels; the same blobs; slower
+    on sparse binary images, faster on flooded ones; see scripts/bench_detection.py).
 ``weighted``
     Same global threshold for the seeds, then each blob is grown down to a lower level
-    (hysteresis) so that its shoulder counts, and its centre is the intensity-weighted centroid of
-    ``I - B`` (B the local background). Blobs are gated by area, elongation and peak.
+    (hysteresis) so that its shoulder counts, and its centre is the intensity-weighted centroid
+    of ``I - B`` (B the local background). Blobs are gated by area, elongation and peak.
 ``adaptive``
     Local threshold: seeds where ``I - B > T`` with ``B`` a robust local background (median of
-    8 x 8 cell means), so a bright floor or a lighting gradient no longer floods the binary image;
-    ``T`` defaults to ``k_sigma`` times the robust (MAD) spread of ``I - B``. Weighted centroids
-    and gating as above.
+    8 x 8 cell means), so a bright floor or a lighting gradient no longer floods the binary
+    image; ``T`` defaults to ``k_sigma`` times the robust (sigma-clipped) spread of ``I - B``,
+    capped so that a saturated dot stays above it. Weighted centroids and gating as above.
 ``difference``
     Lasers modulated: one frame with and one without, half a frame period apart. The off frame
     is aligned to the on frame (phase correlation: the vehicle moved a few pixels in between)
     and dilated by a pixel; seeds where ``D = I_on - I_off' > T``, ``T`` by default ``k_sigma``
-    times the robust spread of ``D`` (the frames' noise plus what the alignment leaves). Weighted centroids of ``D`` and gating. Where the
-    background alone saturates the sensor both frames read 255 and ``D = 0``: no method recovers
-    a dot under a saturated background; that limit is physical, not a tuning problem.
+    times the robust spread of ``D`` (the frames' noise plus what the alignment leaves), capped
+    as above. Weighted centroids of ``D`` and gating. Where the background alone saturates the
+    sensor both frames read 255 and ``D = 0``: no method recovers a dot under a saturated
+    background; that limit is physical, not a tuning problem.
 
 Saturated dots and blooming
 ---------------------------
@@ -57,7 +58,7 @@ brighter (saturated) dots. :data:`BANDPASS_PARAMS` are the settings for a filter
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import cv2
