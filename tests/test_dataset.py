@@ -93,13 +93,24 @@ def test_malformed_toml_exits_2_with_one_line(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
-def test_parameters_are_the_renderers_scene_keys():
-    # every key a spec may set must be one the render adapter maps onto the renderer's scene
-    from sim.dataset import scene_for
+def test_every_parameter_changes_the_renderers_scene():
+    # each key a spec may set must reach the renderer's scene (laser_off_frames is a render
+    # option of sim.render.render_sequence, not part of the scene)
+    import json as _json
+
+    from sim.dataset import load_base_scene, scene_for
+    base = load_base_scene()
+    base_dict = _json.dumps(base.to_dict(), sort_keys=True, default=str)
+    special = {"lighting": "sun", "texture": "grass", "spp": 16, "texture_seed": 12345}
     for key, p in PARAMETERS.items():
-        value = {"float": p.lo if p.lo is not None else 1.0, "int": p.lo or 1, "bool": True,
-                 "str": (p.choices or ("x",))[0]}[p.kind]
-        scene_for({key: value})
+        if key == "laser_off_frames":
+            continue
+        if key in special:
+            value = special[key]
+        else:  # a float inside the range that no default equals
+            value = 0.5 * (p.lo + p.hi) + 0.123 if p.hi < 1e4 else 777.0
+        got = _json.dumps(scene_for({key: value}, base).to_dict(), sort_keys=True, default=str)
+        assert got != base_dict, key
 
 
 # --------------------------------------------------------------------------- real renders

@@ -174,3 +174,21 @@ def test_a_flooded_frame_is_dropped_not_fed_to_the_estimator(tmp_path_factory, t
     (s,) = report["sequences"]
     assert s["flooded_frames"] == 1 and s["frames"] == 2
     assert res.returncode == 0 and "1 flooded frame(s) dropped" in s["message"]
+
+
+@pytest.mark.render
+def test_a_users_miscalibrated_rig_is_what_the_gate_judges(tmp_path_factory, tmp_path):
+    from algorithms.frames import exp_so3
+    from algorithms.io import Rig, read_rig, write_rig
+
+    ref = reference_dataset(tmp_path_factory)
+    _, own, _ = _gate(ref, tmp_path)
+    name = own["sequences"][0]["name"]
+    rig = read_rig(ref / name / "rig.json")
+    # every beam tilted by 1 deg about c1: the dots' depths move by z^2 * 0.0175 / b
+    tilted = Rig(rig.camera, rig.r, rig.l @ exp_so3(np.radians([1.0, 0.0, 0.0])).T)
+    write_rig(tmp_path / "tilted.json", tilted)
+    res, other, _ = _gate(ref, tmp_path, "--rig", str(tmp_path / "tilted.json"))
+    for a, b in zip(own["sequences"], other["sequences"]):
+        assert b["e_p_deg"] is None or b["e_p_deg"] > a["e_p_deg"] + 0.5
+    assert res.returncode == 1
