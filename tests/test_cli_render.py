@@ -53,12 +53,16 @@ def test_render_writes_frames_labels_and_manifest(tmp_path):
 
 
 def test_same_seed_same_bytes(tmp_path):
-    scene = _small_scene(tmp_path)
+    """Two runs with one seed write byte-identical folders (frames, labels, manifest, ...);
+    another seed changes the frames. In-process through render_sequence to keep it quick;
+    each run builds its own renderer."""
+    from sim.render import render_sequence
+    from sim.scene import load_scene
+
+    scene = load_scene(_small_scene(tmp_path))
     outs = []
-    for name, seed in (("a", "5"), ("b", "5"), ("c", "6")):
-        r = _run("--scene", str(scene), "--frames", "2", "--seed", seed, "--out",
-                 str(tmp_path / name), "--quiet")
-        assert r.returncode == 0, r.stderr
+    for name, seed in (("a", 5), ("b", 5), ("c", 6)):
+        render_sequence(scene, 2, seed, tmp_path / name)
         outs.append({p.relative_to(tmp_path / name): p.read_bytes()
                      for p in sorted((tmp_path / name).rglob("*")) if p.is_file()})
     assert outs[0] == outs[1]
