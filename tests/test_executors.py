@@ -7,7 +7,7 @@ import sys
 import pytest
 
 from algorithms.errors import BadInput
-from sim.executors import LocalExecutor, RayExecutor, import_ray, make_executor
+from sim.executors import LocalExecutor, import_ray, make_executor
 
 from _dataset_helpers import laserbench, reference_dataset, tree_digest, write_spec
 

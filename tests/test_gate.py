@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from algorithms.errors import BadInput
-from sim.gate import Criteria, ExpectFail, match_dots, parse_expect_fail
+from sim.gate import Criteria, match_dots, parse_expect_fail
 
 from _dataset_helpers import laserbench, reference_dataset
 
