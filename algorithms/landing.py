@@ -424,7 +424,7 @@ def design(p3, x_H, x_L, vehicle: Vehicle = Vehicle(), gains: Gains = Gains(),
     Three stages: (1) the ballistic (w, f); (2) Newton on the attitude phase alone (0.3 s of
     simulation per iteration), started from the switching state of perfect tracking (x_S, v_S,
     and R_c, Omega_c of Eq. (33) for x_d of Eq. (38) at t_S); (3) Newton on the full closed
-    loop from x_H, which usually meets the tolerance with its first simulation. ``guess`` (w, f) skips (1) and (2).
+    loop from x_H, which usually meets the tolerance with its first (unbatched) simulation. ``guess`` (w, f) skips (1) and (2).
     ``newton_iterations`` of the result counts the full simulations of stage (3).
 
     Raises
@@ -436,7 +436,6 @@ def design(p3, x_H, x_L, vehicle: Vehicle = Vehicle(), gains: Gains = Gains(),
     R_d = desired_attitude(p3, b1c)
     x_S = switching_point(x_H, x_T, b1c, n_h, params)
     R_level = level_attitude(b1c)
-    state0 = State.hover(np.broadcast_to(x_H, (3, 3)), R_level, batch=(3,))
 
     def miss(x):  # the two in-plane components of x(t_L) - x_T, (3, 2)
         e = x - x_T
@@ -453,8 +452,10 @@ def design(p3, x_H, x_L, vehicle: Vehicle = Vehicle(), gains: Gains = Gains(),
 
     def full(t_S):
         def residuals(P):
-            plan = HybridPlan(x_H, x_S, P[:, :1] * n_h, np.full(3, t_S), R_d, P[:, 1], b1c)
-            res = simulate(plan, state0, params.t_L, vehicle, gains, params.dt, record=False)
+            B = len(P)
+            plan = HybridPlan(x_H, x_S, P[:, :1] * n_h, np.full(B, t_S), R_d, P[:, 1], b1c)
+            s0 = State.hover(np.broadcast_to(x_H, (B, 3)), R_level, batch=(B,))
+            res = simulate(plan, s0, params.t_L, vehicle, gains, params.dt, record=False)
             return miss(res.state.x), res
         return residuals
 
@@ -467,8 +468,14 @@ def design(p3, x_H, x_L, vehicle: Vehicle = Vehicle(), gains: Gains = Gains(),
             p0 = _ballistic_guess(p3, x_S, x_T, n_h, vehicle, dT)
             p, _, _, _ = _newton(attitude_phase(dT, t_S), p0, params.tol, params.max_newton,
                                  f"attitude phase, t_S={t_S:.2f} s")
-        p, r, it, res = _newton(full(t_S), p, params.tol, params.max_newton,
-                                f"t_S={t_S:.2f} s")
+        # One plain simulation first (a batch of one is cheaper); the batched Newton only if
+        # it misses the tolerance.
+        r1, res = full(t_S)(p[None])
+        r, it = r1[0], 1
+        if np.linalg.norm(r) >= params.tol:
+            p, r, it2, res = _newton(full(t_S), p, params.tol, params.max_newton,
+                                     f"t_S={t_S:.2f} s")
+            it += it2
         total_iter += it
         psi = float(attitude_error_psi(R_d, res.state.R[0]))
         if psi <= params.psi_max:
