@@ -190,3 +190,29 @@ def test_crop_laser_pass_equals_full_frame_pass_also_for_a_split_beam():
     lit = full > 1e-3 * full.max()
     assert np.all(crop[lit] > 0)
     assert crop.sum() == pytest.approx(full.sum(), rel=0.03)
+
+
+def test_rendered_flat_field_follows_the_photon_transfer_line():
+    """Read-outs of a rendered, uniformly lit white board: the variance of the difference of two
+    exposures (which cancels any fixed pattern) over 2 against the mean lies on the sensor
+    model's line, slope = conversion gain (5 %: sampling error of ~2000-pixel variances), so the
+    render adds no noise of its own to a flat field."""
+    from sim.sensor import conversion_gain, expose
+
+    cam = Camera(width=64, height=48, fx=120.0, fy=120.0, cx=31.5, cy=23.5)
+    rig = Rig(cam, np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]]))
+    scene = Scene(rig=rig, lighting=lighting_preset("indoor"),
+                  platform=PlatformSpec(texture="uniform", size_m=(8.0, 8.0), height_m=2.0),
+                  laser=LaserSpec(power_w=0.0), optics=OpticsSpec(vignetting=False),
+                  sensor=SensorSpec(read_noise_e=20.0))
+    fr = render.FrameRenderer(scene)
+    rate = fr.passes(Pose(np.eye(3), nominal_position(scene)), 3).rate[4:-4, 4:-4]
+    assert rate.std() / rate.mean() < 1e-3  # flat: the sky control variate leaves no noise
+    rng = np.random.default_rng(11)
+    means, variances = [], []
+    for t in np.linspace(5e-4, 4e-3, 8):
+        a, b = (expose(rate, t, 1.0, scene.sensor, rng).dn.astype(float) for _ in range(2))
+        means.append(0.5 * (a.mean() + b.mean()))
+        variances.append((a - b).var(ddof=1) / 2)
+    slope, _ = np.polyfit(means, variances, 1)
+    assert slope == pytest.approx(conversion_gain(scene.sensor, 1.0), rel=0.05)
