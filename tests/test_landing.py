@@ -95,17 +95,25 @@ def test_design_rejects_impossible_geometry():
         DesignParams(t_S=2.5, t_L=2.3)
 
 
+# A sluggish attitude loop leaves Psi(t_L) large at t_S = 2 s. 1 mm Newton tolerance suffices
+# for these two tests and spares iterations.
+_SLOW = dict(kR=0.06, kW=0.03)
+
+
 def test_slow_attitude_loop_makes_the_solver_lower_t_S():
-    # The paper's last heuristic step: with a sluggish attitude loop Psi(t_L) stays large at
-    # t_S = 2 s, so the solver switches earlier until Psi(t_L) <= psi_max.
+    # The paper's last heuristic step: switch earlier until Psi(t_L) <= psi_max.
+    from algorithms.control import Gains
+    d = design(p3_from_angles(math.radians(30), 0.0), X_H, X_L, gains=Gains(**_SLOW),
+               params=DesignParams(tol=1e-3))
+    assert d.t_S < 2.0 and d.psi_tL <= 0.01 and d.residual_m < 1e-3
+
+
+def test_no_answer_when_t_S_may_not_be_lowered():
     from algorithms.control import Gains
     from algorithms.errors import NoAnswer
-    slow = Gains(kR=0.06, kW=0.03)
-    p3 = p3_from_angles(math.radians(30), 0.0)
     with pytest.raises(NoAnswer, match="attitude error Psi"):
-        design(p3, X_H, X_L, gains=slow, params=DesignParams(t_S_min=2.0))
-    d = design(p3, X_H, X_L, gains=slow)
-    assert d.t_S < 2.0 and d.psi_tL <= 0.01 and d.residual_m < 1e-4
+        design(p3_from_angles(math.radians(30), 0.0), X_H, X_L, gains=Gains(**_SLOW),
+               params=DesignParams(t_S_min=2.0, tol=1e-3))
 
 
 def test_hover_point_off_the_vertical_still_lands_on_x_L():
