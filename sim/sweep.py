@@ -13,6 +13,9 @@ frames, so the cost is the renders, not the grid. For each case and detector it 
   altitude error |h_est - h| / h and normal error angle(p3_est, p3), per frame against that
   frame's truth; frames with no answer (exit 3 of the estimator) are counted.
 
+``batch_*`` are the errors of the paper's batch estimate over all frames of the case together
+(against the frames' mean truth; NaN when it gives no answer).
+
 ``within_paper`` is the share of frames whose estimate is within the paper's experimental
 accuracy (Sec. V.B): |e_h| <= 2.1 % of h and e_p <= 2.2 deg; a case *meets the paper* when every
 frame is.
@@ -93,6 +96,8 @@ class Score:
     normal_err_deg_max: float
     within_paper: float
     meets_paper: bool
+    batch_alt_err_pct: float
+    batch_normal_err_deg: float
 
 
 def match_dots(uv_det: np.ndarray, uv_true: np.ndarray, visible: np.ndarray,
@@ -145,6 +150,7 @@ def score(case: CaseFrames, method: str, params: DetectorParams, *, radius_px: f
     errs: list[np.ndarray] = []
     e_h, e_p = [], []
     answered = 0
+    batch = []
     for i in range(case.m):
         det = detect(case.on[i], method=method, params=params,
                      image_off=None if case.off is None else case.off[i])
@@ -165,6 +171,7 @@ def score(case: CaseFrames, method: str, params: DetectorParams, *, radius_px: f
         if det.n < 3 or (max_blobs is not None and det.n > max_blobs):
             continue
         frame = MeasurementFrame(i, case.R[i], det.uv, det.laser)
+        batch.append(frame)
         try:
             est = estimate([frame], case.rig, sigma_px=sigma_px, seed=seed)
         except NoAnswer:
@@ -174,6 +181,15 @@ def score(case: CaseFrames, method: str, params: DetectorParams, *, radius_px: f
         e_p.append(math.degrees(float(normal_angle_between(est.p3, case.p3[i]))))
     err = np.concatenate(errs) if errs else np.zeros(0)
     m = case.m
+    b_h = b_p = float("nan")
+    if batch:  # the paper's batch estimate over every frame of the case (Sec. III.C)
+        try:
+            est = estimate(batch, case.rig, sigma_px=sigma_px, seed=seed)
+            h_ref = float(np.mean(case.h))  # the frames' h differ by the hover's drift
+            b_h = 100 * abs(est.h - h_ref) / h_ref
+            b_p = math.degrees(float(normal_angle_between(est.p3, np.mean(case.p3, axis=0))))
+        except NoAnswer:
+            pass
     nan = float("nan")
     eh, ep = np.array(e_h), np.array(e_p)
     good = int(np.sum((eh <= PAPER_ALT_ERR) & (ep <= PAPER_NORMAL_ERR_DEG)))
@@ -190,7 +206,8 @@ def score(case: CaseFrames, method: str, params: DetectorParams, *, radius_px: f
         normal_err_deg_median=float(np.median(ep)) if ep.size else nan,
         normal_err_deg_max=float(ep.max()) if ep.size else nan,
         within_paper=good / m if m else nan,
-        meets_paper=bool(m > 0 and good == m))
+        meets_paper=bool(m > 0 and good == m),
+        batch_alt_err_pct=b_h, batch_normal_err_deg=b_p)
 
 
 def detector_grid(methods: Sequence[str], thresholds: Sequence[float | None], *,
