@@ -200,7 +200,8 @@ def run_campaign(spec: CampaignSpec, out: str | Path, workers: int = 1,
     atomic_write_text(out / "timing.csv", table_csv(timing, TIMING_COLUMNS))
     report = CampaignReport(spec, rows, timing, round(wall, 2), workers)
     outcomes_png(out / "campaign_outcomes.png", rows)
-    errors_png(out / "campaign_errors.png", rows, missions[0].mu)
+    errors_png(out / "campaign_errors.png", rows, missions[0].mu,
+               missions[0].safety.max_normal_deg)
     summary = report.summary()
     summary["manifest"] = {"command": "laserbench mission --campaign", "seed": spec.seed,
                            "n": spec.n, "method": spec.method,
@@ -259,10 +260,13 @@ def outcomes_png(path, rows: list[dict]) -> None:
     plt.close(fig)
 
 
-def errors_png(path, rows: list[dict], mu: float) -> None:
-    """Touchdown position and tilt error against the estimation errors e_p and |e_h|."""
+def errors_png(path, rows: list[dict], mu: float, gate_normal_deg: float | None = None
+               ) -> None:
+    """Touchdown position and tilt error against the estimation errors e_p and |e_h|, and the
+    estimate's claimed 3-sigma normal uncertainty against its actual error (every mission with
+    an estimate, aborted ones included)."""
     plt = _plt()
-    fig, ax = plt.subplots(1, 3, figsize=(11.5, 3.6))
+    fig, ax = plt.subplots(1, 4, figsize=(15.0, 3.7))
     flown = [r for r in rows if r["position_error_m"] is not None]
     for o in ("landed", "slid", "crashed"):
         sub = [r for r in flown if r["outcome"] == o]
@@ -281,11 +285,41 @@ def errors_png(path, rows: list[dict], mu: float) -> None:
     ax[2].set_xlabel("|e_h| [cm]")
     ax[2].set_ylabel("|v_t| / v_n at impact (slides above mu)")
     ax[2].axhline(mu, color="k", ls="--", lw=0.8, label=f"mu = {mu:g}")
+    est = [r for r in rows if r["e_p_deg"] is not None and r["sigma_normal_deg"] is not None]
+    for o in OUTCOMES:
+        sub = [r for r in est if r["outcome"] == o]
+        if sub:
+            ax[3].scatter([3 * r["sigma_normal_deg"] for r in sub],
+                          [max(r["e_p_deg"], 1e-3) for r in sub], c=_COLOURS[o], s=20,
+                          label=o, edgecolors="k", linewidths=0.3)
+    lo, hi = 1e-2, 100.0
+    ax[3].plot([lo, hi], [lo, hi], "k:", lw=0.8, label="error = 3 sigma")
+    if gate_normal_deg is not None:
+        ax[3].axvline(gate_normal_deg, color="C3", ls="--", lw=0.8, label="gate")
+    ax[3].set_xscale("log")
+    ax[3].set_yscale("log")
+    ax[3].set_xlim(lo, hi)
+    ax[3].set_ylim(lo / 10, hi)
+    ax[3].set_xlabel("claimed 3-sigma normal uncertainty [deg]")
+    ax[3].set_ylabel("actual normal error e_p [deg]")
+    ax[3].legend(fontsize=6, loc="upper left")
     for a in ax:
         a.grid(alpha=0.3)
     ax[0].legend(fontsize=7)
     fig.suptitle(f"touchdown against estimation error ({len(flown)} of {len(rows)} missions "
-                 f"flew a landing)", fontsize=9)
+                 f"flew a landing); right: is the covariance honest?", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def read_table(path: str | Path) -> list[dict]:
+    """campaign.csv back into rows (numbers as numbers, empty cells as None), e.g. to re-plot."""
+    ints = {"index", "seed", "dots_used", "dots_detected"}
+    text = {"lighting", "texture", "method", "outcome", "reason"}
+    rows = []
+    with open(path, newline="") as fh:
+        for rec in csv.DictReader(fh):
+            rows.append({k: (None if v == "" else v if k in text else int(v) if k in ints
+                             else float(v)) for k, v in rec.items()})
+    return rows

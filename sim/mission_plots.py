@@ -32,6 +32,14 @@ def _plane_trace(p3: np.ndarray, point: np.ndarray, x_L: np.ndarray, n_h: np.nda
     return -z
 
 
+def _mean_camera(res) -> np.ndarray:
+    """Mean true camera position Q (3,) over the sensing window (h_est refers to it)."""
+    t0, t1 = res.phases["sensing"]
+    k = (res.log.t >= t0) & (res.log.t <= t1)
+    Q = res.log.x[k] + np.einsum("nij,j->ni", res.log.R[k], np.asarray(res.spec.camera_offset_m))
+    return Q.mean(0)
+
+
 def flight_png(path, res) -> None:
     """Left: snapshots of the landing in the plane of the manoeuvre with the estimated (design)
     and true ground traces; right: CoM deviation from x_H over the mission, phases marked."""
@@ -67,7 +75,7 @@ def flight_png(path, res) -> None:
                    color="C2", label="true plane")
         if res.estimate is not None:
             e = res.estimate
-            Q = x_H + np.asarray(spec.camera_offset_m)
+            Q = _mean_camera(res)
             ax[0].plot(s, _plane_trace(e.p3, Q + e.h * E3, x0, np.array([1.0, 0, 0]), s), "--",
                        color="k", label="estimated plane")
         ax[0].set_aspect("equal")
@@ -112,7 +120,7 @@ def planes_png(path, res, scene) -> None:
     k = (res.log.t >= t0) & (res.log.t <= t1)
     x = res.log.x[k].mean(0)
     R = res.log.R[np.flatnonzero(k)[0]]
-    Q = x + R @ np.asarray(spec.camera_offset_m)
+    Q = _mean_camera(res)
 
     def patch(p3, point, colour, alpha, label):
         # square of 1 m side on the plane, centred below Q
