@@ -15,6 +15,9 @@ Model (documented in docs/landing.md)
 * Afterwards the vehicle stays put only if it stuck at impact *and* static friction holds on the
   slope, ``tan(theta) <= mu``; otherwise it slides with kinetic friction ``mu`` under gravity's
   component along the plane until it stops (or for at most ``max_slide_s``).
+* Tip-over check of that particle picture: the impact impulse and, at rest, gravity must pass
+  through the footprint (``tipped``, ``tip_margin_m``); the rigid-body rotation itself is not
+  simulated.
 """
 from __future__ import annotations
 
@@ -84,6 +87,8 @@ class Touchdown:
     slid : bool; slide_distance_m : how far the CoM moved along the plane after touchdown;
     x_rest (3,) : CoM where it came to rest (or where the slide simulation stopped).
     reason : one line explaining the verdict.
+    tipped : bool, the impact impulse or gravity at rest acts outside the footprint (the
+        vehicle would roll over its downhill feet); tip_margin_m : how far inside it acts, m.
     """
 
     t: float
@@ -102,6 +107,8 @@ class Touchdown:
     slide_distance_m: float
     x_rest: np.ndarray
     reason: str
+    tipped: bool = False
+    tip_margin_m: float = float("nan")
 
     def summary(self) -> dict:
         return {"t": self.t, "position_error_m": self.position_error_m,
@@ -112,7 +119,8 @@ class Touchdown:
                 "impulse_ratio": self.impulse_ratio if np.isfinite(self.impulse_ratio) else None,
                 "mu": self.mu, "slid": self.slid,
                 "slide_distance_m": self.slide_distance_m, "x_rest": self.x_rest.tolist(),
-                "reason": self.reason}
+                "reason": self.reason, "tipped": self.tipped,
+                "tip_margin_m": self.tip_margin_m if np.isfinite(self.tip_margin_m) else None}
 
 
 def interpolate_contact(s0: State, s1: State, d0: float, d1: float) -> tuple[float, State]:
@@ -187,7 +195,17 @@ def resolve_touchdown(t: float, state: State, vehicle: Vehicle, plane: Plane, mu
     c_land = plane.project(state.x)
     pos_err = float(np.linalg.norm(c_land - plane.project(np.asarray(x_L, float))))
     tilt = float(np.degrees(np.arccos(np.clip(state.R[:, 2] @ p3, -1.0, 1.0))))
-    if slid and not static_ok:
+    # Tip-over check of the particle model: the impulse (ratio of tangential to normal part:
+    # |v_t|/v_n when stuck, mu when sliding) and, at rest, gravity (tan theta) must act through
+    # the footprint; their line through the CoM, gear_depth above the plane, meets it
+    # gear_depth * ratio from the CoM's foot point. The footprint's smallest half-extent is
+    # gear_half_width.
+    lean = max(ratio if stuck else mu, np.tan(theta))
+    margin = float(vehicle.gear_half_width - vehicle.gear_depth * lean)
+    tipped = margin < 0
+    if tipped:
+        reason = (f"the impulse or gravity acts {-margin:.3f} m outside the footprint: tips over")
+    elif slid and not static_ok:
         reason = f"tan(theta) = {np.tan(theta):.3f} > mu = {mu:.3f}: static friction cannot hold"
     elif slid:
         reason = (f"impact needs |v_t|/v_n = {ratio:.3f} > mu = {mu:.3f}: "
@@ -196,5 +214,6 @@ def resolve_touchdown(t: float, state: State, vehicle: Vehicle, plane: Plane, mu
         reason = f"impact |v_t|/v_n = {ratio:.3f} <= mu = {mu:.3f} and tan(theta) <= mu: rest"
     td = Touchdown(float(t), state.x.copy(), v.copy(), state.R.copy(), state.W.copy(), pos_err,
                    float(attitude_error_psi(R_d, state.R)), tilt, v_n, vt, float(ratio),
-                   float(mu), bool(slid), slide, path.x[-1].copy(), reason)
+                   float(mu), bool(slid), slide, path.x[-1].copy(), reason, bool(tipped),
+                   margin)
     return td, path

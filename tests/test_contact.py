@@ -71,3 +71,14 @@ def test_slope_steeper_than_friction_angle_slides_from_rest():
 def test_friction_must_be_positive():
     with pytest.raises(BadInput, match="friction coefficient must be positive"):
         _touch([0, 0, 1.0], 10, 0.0)
+
+
+def test_tip_over_when_the_impulse_passes_outside_the_footprint():
+    # Stuck impact with |v_t|/v_n = 2 (mu 3): the impulse line through the CoM meets the ground
+    # gear_depth * 2 = 0.2 m away, beyond the 0.15 m half-width of the footprint.
+    td, _ = _touch([2.0, 0, 1.0], 0, 3.0)
+    assert td.tipped and td.tip_margin_m == pytest.approx(VEH.gear_half_width - 0.2)
+    td, _ = _touch([0.5, 0, 1.0], 0, 3.0)
+    assert not td.tipped and td.tip_margin_m == pytest.approx(VEH.gear_half_width - 0.05)
+    # Static: tan(theta) gear_depth > half-width beyond ~56 deg with this gear.
+    assert _touch([0, 0, 1.0], 58, 3.0)[0].tipped
