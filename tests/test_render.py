@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from algorithms.io import Camera, Rig
-from algorithms.rigs import default_rig
 from sim import spectra
 from sim.pose import Pose, hover_poses, nominal_position
 from sim.scene import LaserSpec, OpticsSpec, PlatformSpec, Scene, SensorSpec, lighting_preset

@@ -8,7 +8,6 @@ import pytest
 
 from algorithms.frames import exp_so3
 from algorithms.io import Camera, Rig
-from algorithms.rigs import default_rig
 from sim.meshes import Part, scene_parts
 from sim.pose import Pose, nominal_position
 from sim.scene import PlatformSpec, Scene
