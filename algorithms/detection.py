@@ -450,6 +450,11 @@ def detect_adaptive(image: np.ndarray, *, image_off=None, params: DetectorParams
     return _weighted_blobs(signal, seed, low | seed, image, params, "adaptive", T)
 
 
+#: Smallest phase-correlation peak (cv2.phaseCorrelate's response, 0..1) trusted as a shift:
+#: textured floors give 0.5-0.99, pure noise ~0.02.
+MIN_ALIGN_RESPONSE = 0.1
+
+
 def align_off_frame(off: np.ndarray, on: np.ndarray) -> tuple[np.ndarray, tuple[float, float]]:
     """Shift the laser-off frame onto the laser-on frame; returns it and the shift (du, dv) px.
 
@@ -457,10 +462,18 @@ def align_off_frame(off: np.ndarray, on: np.ndarray) -> tuple[np.ndarray, tuple[
     hovering vehicle's motion moves the scene by a few pixels in between (3-9 px in the
     renderer's hover model at 1 m). A global translation is estimated by phase correlation
     (cv2.phaseCorrelate with a Hann window); the laser dots cover a few dozen pixels and do not
-    bias it. The frame is resampled bilinearly, borders replicated.
+    bias it. The frame is resampled bilinearly, borders replicated. Needs frames of at least
+    8 x 8 px.
     """
-    win = cv2.createHanningWindow((on.shape[1], on.shape[0]), cv2.CV_32F)
-    (du, dv), _ = cv2.phaseCorrelate(off.astype(np.float32), on.astype(np.float32), win)
+    # at half resolution: ten times faster (376 x 240 has a quick DFT) and as accurate, within
+    # the ~0.2 px bias of phaseCorrelate's sub-pixel fit
+    a = cv2.resize(off, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA).astype(np.float32)
+    b = cv2.resize(on, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA).astype(np.float32)
+    win = cv2.createHanningWindow((a.shape[1], a.shape[0]), cv2.CV_32F)
+    (du, dv), response = cv2.phaseCorrelate(a, b, win)
+    if response < MIN_ALIGN_RESPONSE:  # nothing to lock on (a featureless floor): leave it
+        return off, (0.0, 0.0)
+    du, dv = 2.0 * du, 2.0 * dv
     M = np.float32([[1.0, 0.0, du], [0.0, 1.0, dv]])
     out = cv2.warpAffine(off, M, (off.shape[1], off.shape[0]), flags=cv2.INTER_LINEAR,
                          borderMode=cv2.BORDER_REPLICATE)

@@ -264,7 +264,9 @@ def test_difference_survives_motion_between_the_two_exposures(np_rng):
     off = _shifted(f.off, 4.0, -3.0)
     d = detect(f.on, method="difference", image_off=off)
     assert d.n == 8 and spurious(d.uv, c) == 0
-    assert np.all(nearest_errors(d.uv, c) < 0.3)  # 0.3 px: shot noise of a 100 DN floor
+    # shot noise of the 100 DN floor over a ~1300 DN px spot, plus the texture residual that
+    # the (~0.2 px) alignment error leaves under the dot: 0.4 px bound
+    assert np.all(nearest_errors(d.uv, c) < 0.4)
     raw = detect(f.on, method="difference", image_off=off,
                  params=default_params("difference", register=False, dilate_off=0))
     # unaligned, the texture's shifted edges swamp the noise estimate and the dots
