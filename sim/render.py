@@ -107,6 +107,10 @@ def _register_integrator() -> None:
             # above it, so its sky visibility is the analytic horizon term alone
             self.top = [props.get(f"top{i}", 0.0) for i in range(4)]
             self.skip_top = bool(props.get("skip_top", False))
+            # "all": lights + sky; "direct": delta lights + the sky's analytic horizon term;
+            # "occlusion": only the sky's sampled occlusion correction (negative). direct +
+            # occlusion = all, each unbiased, so the two can run at different sample counts.
+            self.part = props.get("part", "all")
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
             si = scene.ray_intersect(ray, active)
@@ -117,7 +121,8 @@ def _register_integrator() -> None:
             n = si.sh_frame.n
             side = dr.sign(dr.dot(n, -ray.d))
             result = mi.Color3f(0.0)
-            for emitter in scene.emitters():  # all delta lights, each with a shadow ray
+            for emitter in (scene.emitters() if self.part != "occlusion" else []):
+                # all delta lights, each with its own shadow ray
                 ds, weight = emitter.sample_direction(si, mi.Point2f(0.5), valid)
                 cos_i = dr.dot(n, ds.d) * side
                 lit = valid & (cos_i > 0) & (dr.max(weight) > 0)
@@ -139,6 +144,10 @@ def _register_integrator() -> None:
                     off = (self.top[0] * si.p.x + self.top[1] * si.p.y + self.top[2] * si.p.z
                            - self.top[3])
                     on_top = (dr.abs(off) < 1e-4) & (n_side.z < 0.0) & (si.p.z < -1e-3)
+                if self.part != "occlusion":
+                    result += dr.select(valid, albedo * self.sky * p_above, 0.0)
+                if self.part == "direct":
+                    return result, valid, []
                 base = sampler.next_2d(valid)
                 blocked = mi.Float(0.0)
                 for k in range(self.sky_samples):
@@ -149,8 +158,7 @@ def _register_integrator() -> None:
                     above = valid & (d.z < 0.0) & ~on_top
                     hit = scene.ray_test(si.spawn_ray(d), above)
                     blocked += dr.select(above & hit, 1.0, 0.0)
-                vis = dr.maximum(p_above - blocked / self.sky_samples, 0.0)
-                result += dr.select(valid, albedo * self.sky * vis, 0.0)
+                result -= dr.select(valid, albedo * self.sky * (blocked / self.sky_samples), 0.0)
             return result, valid, []
 
     mi.register_integrator("laser_direct", lambda props: LaserDirect(props))
@@ -313,10 +321,11 @@ class FrameRenderer:
         sc, w = self.scene, self.weights
         sky = w.sky_e * RENDER_SCALE if ambient else 0.0
         p3, c = sc.platform.p3, sc.platform.top_centre
-        d: dict = {"type": "scene", "integrator": {
+        self._integrator_dict = {
             "type": "laser_direct", "sky": sky, "sky_samples": sc.render.sky_samples,
             "skip_top": True, "top0": float(p3[0]), "top1": float(p3[1]), "top2": float(p3[2]),
-            "top3": float(p3 @ c)}}
+            "top3": float(p3 @ c), "part": "direct" if ambient else "all"}
+        d: dict = {"type": "scene", "integrator": dict(self._integrator_dict)}
         if self.variant == "scalar_rgb":  # Python integrators are too slow per sample in scalar
             d["integrator"] = {"type": "direct", "emitter_samples": 4 * (sc.rig.n + 2),
                                "bsdf_samples": 4}
@@ -359,6 +368,12 @@ class FrameRenderer:
         self._ambient_params = mi.traverse(self._ambient)
         self._sensor = mi.load_dict(sensor_dict(rc, sc.render.spp, np.eye(4)))
         self._sensor_params = mi.traverse(self._sensor)
+        # the sky's occlusion correction: its own pass at sky_spp camera samples per pixel
+        self._occlusion = None
+        if self.variant != "scalar_rgb" and w.sky_e > 0:
+            self._occlusion = mi.load_dict(dict(self._integrator_dict, part="occlusion"))
+            self._occ_sensor = mi.load_dict(sensor_dict(rc, sc.render.sky_spp, np.eye(4)))
+            self._occ_sensor_params = mi.traverse(self._occ_sensor)
         self._laser_params = self._ambient_params
         self._crop = 0
         if self.crop_mode:
@@ -392,6 +407,9 @@ class FrameRenderer:
         M = mi.ScalarTransform4f(camera_to_world(pose).tolist())
         self._sensor_params["to_world"] = M
         self._sensor_params.update()
+        if self._occlusion is not None:
+            self._occ_sensor_params["to_world"] = M
+            self._occ_sensor_params.update()
         if self.has_lasers:
             R, Q = np.asarray(pose.R), np.asarray(pose.position)
             rig = self.scene.rig
@@ -502,6 +520,11 @@ class FrameRenderer:
         img = mi.render(self._ambient, sensor=self._sensor, spp=self.scene.render.spp,
                         seed=int(seed) & 0xFFFFFFFF)
         arr = np.array(img, dtype=np.float32)
+        if self._occlusion is not None:
+            occ = mi.render(self._ambient, sensor=self._occ_sensor, integrator=self._occlusion,
+                            spp=self.scene.render.sky_spp, seed=(int(seed) + 0x632BE5AB) & 0xFFFFFFFF)
+            # direct + occlusion is unbiased; a pixel can dip below 0 by noise: clip it
+            arr[..., 1] = np.maximum(arr[..., 1] + np.array(occ, dtype=np.float32)[..., 1], 0.0)
         if self.crop_mode and lasers_on:
             arr[..., 2] = self._laser_crops(pose, truth or self.caster.frame(pose),
                                             (int(seed) + 0x9E3779B9) & 0xFFFFFFFF)

@@ -280,20 +280,24 @@ class RenderSpec:
     of 4 suits the low-discrepancy sampler). ``laser_mode``: ``crop`` renders the laser light
     only in windows around the ray-cast dots (and around any part of a beam split by an edge)
     with ``laser_spp`` samples per pixel; ``full`` renders it over the whole frame with ``spp``
-    (the slow baseline). ``sky_samples``: occlusion rays toward the sky / room light per
-    camera sample (cheaper than more camera samples for the same sky noise).
+    (the slow baseline). The sky / room light is an analytic horizon term (rendered with the
+    ambient pass) minus an occlusion correction traced in its own pass at ``sky_spp`` camera
+    samples per pixel with ``sky_samples`` occlusion rays each (lattice sizes 3, 5, 8, 13, 21
+    stratify best).
     """
 
     spp: int = 4
     laser_spp: int = 16
     laser_mode: str = "crop"
-    sky_samples: int = 3
+    sky_samples: int = 13
+    sky_spp: int = 1
     variant: str = "llvm_ad_rgb"
 
     def __post_init__(self):
         _check(self.spp >= 1, "expected at least 1 sample per pixel", "render.spp")
         _check(self.laser_spp >= 1, "expected at least 1 sample per pixel", "render.laser_spp")
         _check(self.sky_samples >= 1, "expected at least 1 sky ray", "render.sky_samples")
+        _check(self.sky_spp >= 1, "expected at least 1 sample per pixel", "render.sky_spp")
         _check(self.laser_mode in ("crop", "full"), "expected 'crop' or 'full'",
                "render.laser_mode")
         _check(self.variant in ("llvm_ad_rgb", "scalar_rgb"), "expected llvm_ad_rgb or scalar_rgb",
