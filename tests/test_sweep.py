@@ -140,3 +140,16 @@ def test_sweep_cli_writes_table_heatmaps_and_manifest(tmp_path, capsys):
     # indoors at nominal light the paper's method at 200 DN meets the paper's accuracy
     r = next(r for r in rows if r["method"] == "threshold" and r["lux"] == "500")
     assert r["meets_paper"] == "True" and float(r["recall"]) == 1.0
+
+
+@pytest.mark.render
+def test_sweep_rows_do_not_depend_on_the_number_of_workers():
+    from sim.sweep import SweepSpec, run_sweep
+
+    spec = SweepSpec(lighting=("indoor",), bandpass_fwhm_nm=(None, 10.0), frames=1,
+                     methods=("threshold",), thresholds=(200.0,), exposure_s=(None, 2e-3))
+    one = run_sweep(spec, workers=1, quiet=True)
+    two = run_sweep(spec, workers=2, quiet=True)
+    assert len(one) == 4 and one == two
+    # a fixed exposure is a read-out of the same render: exposure_s is what was asked
+    assert {r["exposure_s"] for r in one if r["exposure"] != "auto"} == {2e-3}
