@@ -324,7 +324,8 @@ class FrameRenderer:
         self._integrator_dict = {
             "type": "laser_direct", "sky": sky, "sky_samples": sc.render.sky_samples,
             "skip_top": True, "top0": float(p3[0]), "top1": float(p3[1]), "top2": float(p3[2]),
-            "top3": float(p3 @ c), "part": "direct" if ambient else "all"}
+            "top3": float(p3 @ c),
+            "part": "direct" if ambient and sc.render.sky_spp > 0 else "all"}
         d: dict = {"type": "scene", "integrator": dict(self._integrator_dict)}
         if self.variant == "scalar_rgb":  # Python integrators are too slow per sample in scalar
             d["integrator"] = {"type": "direct", "emitter_samples": 4 * (sc.rig.n + 2),
@@ -370,7 +371,7 @@ class FrameRenderer:
         self._sensor_params = mi.traverse(self._sensor)
         # the sky's occlusion correction: its own pass at sky_spp camera samples per pixel
         self._occlusion = None
-        if self.variant != "scalar_rgb" and w.sky_e > 0:
+        if self.variant != "scalar_rgb" and w.sky_e > 0 and sc.render.sky_spp > 0:
             self._occlusion = mi.load_dict(dict(self._integrator_dict, part="occlusion"))
             self._occ_sensor = mi.load_dict(sensor_dict(rc, sc.render.sky_spp, np.eye(4)))
             self._occ_sensor_params = mi.traverse(self._occ_sensor)
@@ -523,8 +524,9 @@ class FrameRenderer:
         if self._occlusion is not None:
             occ = mi.render(self._ambient, sensor=self._occ_sensor, integrator=self._occlusion,
                             spp=self.scene.render.sky_spp, seed=(int(seed) + 0x632BE5AB) & 0xFFFFFFFF)
-            # direct + occlusion is unbiased; a pixel can dip below 0 by noise: clip it
-            arr[..., 1] = np.maximum(arr[..., 1] + np.array(occ, dtype=np.float32)[..., 1], 0.0)
+            arr[..., 1] += np.array(occ, dtype=np.float32)[..., 1]
+        # the sky's control variate is unbiased but can dip a pixel below 0 by noise
+        arr[..., 1] = np.maximum(arr[..., 1], 0.0)
         if self.crop_mode and lasers_on:
             arr[..., 2] = self._laser_crops(pose, truth or self.caster.frame(pose),
                                             (int(seed) + 0x9E3779B9) & 0xFFFFFFFF)

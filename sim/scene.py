@@ -283,21 +283,21 @@ class RenderSpec:
     (the slow baseline). The sky / room light is an analytic horizon term (rendered with the
     ambient pass) minus an occlusion correction traced in its own pass at ``sky_spp`` camera
     samples per pixel with ``sky_samples`` occlusion rays each (lattice sizes 3, 5, 8, 13, 21
-    stratify best).
+    stratify best); ``sky_spp = 0`` traces them within the ambient pass instead, at ``spp``.
     """
 
     spp: int = 4
     laser_spp: int = 16
     laser_mode: str = "crop"
-    sky_samples: int = 13
-    sky_spp: int = 1
+    sky_samples: int = 3
+    sky_spp: int = 0
     variant: str = "llvm_ad_rgb"
 
     def __post_init__(self):
         _check(self.spp >= 1, "expected at least 1 sample per pixel", "render.spp")
         _check(self.laser_spp >= 1, "expected at least 1 sample per pixel", "render.laser_spp")
         _check(self.sky_samples >= 1, "expected at least 1 sky ray", "render.sky_samples")
-        _check(self.sky_spp >= 1, "expected at least 1 sample per pixel", "render.sky_spp")
+        _check(self.sky_spp >= 0, "expected a non-negative sample count", "render.sky_spp")
         _check(self.laser_mode in ("crop", "full"), "expected 'crop' or 'full'",
                "render.laser_mode")
         _check(self.variant in ("llvm_ad_rgb", "scalar_rgb"), "expected llvm_ad_rgb or scalar_rgb",
