@@ -120,11 +120,15 @@ class Safety:
     max_normal_deg : largest k-sigma uncertainty of the normal direction p3, deg (the larger
         principal axis of the tangent-plane covariance).
     min_dots : fewest dots the estimate may rest on (over all frames).
-    min_inlier_fraction : least share of the detected blobs the estimate may explain. Below it
-        the association picked a consistent set out of mostly spurious blobs: it may well be
-        right, but a wrong consistent set (a texture's bright grain lined up like a plane) is
-        then no longer improbable, and nothing downstream can tell; the vehicle does not bet
-        the airframe on it.
+    min_inlier_fraction, min_completeness : a flooded detector. When the estimate explains less
+        than ``min_inlier_fraction`` of the detected blobs, the association picked a consistent
+        set out of mostly spurious blobs. It may well be right, but a wrong consistent set (a
+        texture's bright grain lined up like a plane) is then no longer improbable and its
+        residuals and covariance look as good as the right one's. The vehicle then lands only
+        if the estimate also explains at least ``min_completeness`` of the dots the rig can
+        make (lasers x measurement frames): clutter that happens to line up with a wrong plane
+        at most of the eight beams in every frame is what a wrong set would need. The 100
+        campaign missions of docs/mission.md: wrong sets explained 24-45 %, right ones 22-100 %.
     max_inclination_deg : steepest estimated slope the landing is designed for.
     """
 
@@ -133,6 +137,7 @@ class Safety:
     max_normal_deg: float = 2.0
     min_dots: int = 24
     min_inlier_fraction: float = 0.5
+    min_completeness: float = 0.75
     max_inclination_deg: float = 35.0
 
 
@@ -251,7 +256,7 @@ class SensedEstimate:
     covariance_tangent (3, 3) over (h, t1, t2), both scaled by ``chi2_scale``;
     sigma_h_m, sigma_normal_deg : 1-sigma of h and of the direction of p3 (larger principal
     axis); rms_px; dots_used; dots_rejected; dots_detected : blobs the detector reported in
-    all frames.
+    all frames; dots_possible : lasers x measurement frames.
     """
 
     h: float
@@ -267,13 +272,19 @@ class SensedEstimate:
     dots_used: int
     dots_rejected: int
     dots_detected: int
+    dots_possible: int
 
     @property
     def inlier_fraction(self) -> float:
         return self.dots_used / max(self.dots_detected, 1)
 
+    @property
+    def completeness(self) -> float:
+        return self.dots_used / max(self.dots_possible, 1)
 
-def sensed_estimate(est, sigma_px: float, dots_detected: int) -> SensedEstimate:
+
+def sensed_estimate(est, sigma_px: float, dots_detected: int, dots_possible: int
+                    ) -> SensedEstimate:
     """Scale the estimator's covariance by the reduced chi-square and summarise it."""
     s2 = max(1.0, (est.rms_px / sigma_px) ** 2)
     cov_t = np.asarray(est.covariance_tangent) * s2
@@ -282,7 +293,8 @@ def sensed_estimate(est, sigma_px: float, dots_detected: int) -> SensedEstimate:
                           math.degrees(est.phi), np.asarray(est.covariance) * s2, cov_t, s2,
                           float(math.sqrt(max(cov_t[0, 0], 0.0))),
                           float(math.degrees(math.sqrt(max(lam[-1], 0.0)))), float(est.rms_px),
-                          int(est.dots_used), int(est.dots_rejected), int(dots_detected))
+                          int(est.dots_used), int(est.dots_rejected), int(dots_detected),
+                          int(dots_possible))
 
 
 def safety_verdict(est: SensedEstimate, safety: Safety) -> str | None:
@@ -290,10 +302,13 @@ def safety_verdict(est: SensedEstimate, safety: Safety) -> str | None:
     k = safety.k_sigma
     if est.dots_used < safety.min_dots:
         return f"estimate rests on {est.dots_used} dots < {safety.min_dots}"
-    if est.inlier_fraction < safety.min_inlier_fraction:
+    if (est.inlier_fraction < safety.min_inlier_fraction
+            and est.completeness < safety.min_completeness):
         return (f"the estimate explains {est.dots_used} of {est.dots_detected} detected blobs "
-                f"({100 * est.inlier_fraction:.1f} % < {100 * safety.min_inlier_fraction:g} %): "
-                f"the detector is flooded, the association may have locked onto clutter")
+                f"({100 * est.inlier_fraction:.1f} % < {100 * safety.min_inlier_fraction:g} %) "
+                f"and {100 * est.completeness:.0f} % < {100 * safety.min_completeness:g} % of "
+                f"the {est.dots_possible} possible dots: the detector is flooded, the "
+                f"association may have locked onto clutter")
     if k * est.sigma_h_m > safety.max_h_m:
         return (f"{k:g}-sigma altitude uncertainty {k * est.sigma_h_m * 100:.2f} cm > "
                 f"{safety.max_h_m * 100:.2f} cm")
@@ -340,7 +355,8 @@ class MissionResult:
             "covariance_tangent": e.covariance_tangent.tolist(), "chi2_scale": e.chi2_scale,
             "sigma_h_m": e.sigma_h_m, "sigma_normal_deg": e.sigma_normal_deg,
             "rms_px": e.rms_px, "dots_used": e.dots_used, "dots_rejected": e.dots_rejected,
-            "dots_detected": e.dots_detected, "inlier_fraction": e.inlier_fraction}
+            "dots_detected": e.dots_detected, "dots_possible": e.dots_possible,
+            "inlier_fraction": e.inlier_fraction, "completeness": e.completeness}
         d = {"outcome": self.outcome, "reason": self.reason,
              "frame": "world e3 down; floor z = 0; x_H = [0, 0, -hover_z_m]",
              "mission": self.spec.to_dict(), "truth": self.truth, "estimate": est,
@@ -539,7 +555,8 @@ def run_mission(spec: MissionSpec, out: str | Path | None = None,
     except NoAnswer as exc:
         reason = f"no estimate: {exc}"
     else:
-        sensed = sensed_estimate(est, spec.sigma_px, sum(dots_per_frame))
+        sensed = sensed_estimate(est, spec.sigma_px, sum(dots_per_frame),
+                                 len(meas) * scene.rig.n)
         reason = safety_verdict(sensed, spec.safety)
     lap("estimate")
 

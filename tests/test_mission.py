@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import re
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -21,10 +22,10 @@ from sim.mission import (DisturbanceModel, MissionSpec, Safety, SensedEstimate, 
 
 
 # --------------------------------------------------------------------------- no rendering
-def _sensed(sigma_h=1e-3, sigma_n=0.1, dots=100, detected=100, theta=20.0):
+def _sensed(sigma_h=1e-3, sigma_n=0.1, dots=100, detected=100, theta=20.0, possible=128):
     cov_t = np.diag([sigma_h**2, math.radians(sigma_n) ** 2, (0.5 * math.radians(sigma_n)) ** 2])
     return SensedEstimate(0.8, p3_from_angles(math.radians(theta), 0.0), theta, 0.0, cov_t,
-                          cov_t, 1.0, sigma_h, sigma_n, 0.3, dots, 0, detected)
+                          cov_t, 1.0, sigma_h, sigma_n, 0.3, dots, 0, detected, possible)
 
 
 def test_safety_accepts_a_tight_estimate():
@@ -40,9 +41,18 @@ def test_safety_refuses_wide_normal_uncertainty():
     assert "normal uncertainty 2.40 deg" in safety_verdict(_sensed(sigma_n=0.8), Safety())
 
 
-def test_safety_refuses_a_flooded_detector():
-    reason = safety_verdict(_sensed(dots=100, detected=1000), Safety())
-    assert "100 of 1000 detected blobs" in reason and "flooded" in reason
+def test_safety_refuses_a_flooded_detector_with_an_incomplete_estimate():
+    # campaign mission 18 (sun, checker): 58 of 4570 blobs, 58 of 128 possible dots, a tight
+    # covariance - and 47 deg wrong. The covariance gate alone lets it through.
+    est = _sensed(sigma_h=0.0027, sigma_n=0.28, dots=58, detected=4570, possible=128)
+    assert safety_verdict(est, replace(Safety(), min_inlier_fraction=0.0)) is None
+    reason = safety_verdict(est, Safety())
+    assert "58 of 4570 detected blobs" in reason and "45 % < 75 %" in reason
+
+
+def test_safety_accepts_a_flooded_detector_when_every_beam_is_explained():
+    # campaign mission 5 (indoor, grass): 128 of 2331 blobs but all 128 possible dots
+    assert safety_verdict(_sensed(dots=128, detected=2331, possible=128), Safety()) is None
 
 
 def test_safety_refuses_too_few_dots():
@@ -82,7 +92,7 @@ def test_scaled_covariance_matches_monte_carlo_spread(np_rng):
         uv = uv0 + 0.6 * np_rng.standard_normal(uv0.shape)
         frames = [MeasurementFrame(k, Rs[k], uv[fr == k], lab[fr == k]) for k in range(4)]
         est = estimate(frames, rig, sigma_px=0.3)
-        s = sensed_estimate(est, 0.3, len(uv))
+        s = sensed_estimate(est, 0.3, len(uv), len(uv))
         hs.append(est.h)
         sig_raw.append(math.sqrt(est.covariance_tangent[0, 0]))
         sig_scaled.append(s.sigma_h_m)
