@@ -37,7 +37,8 @@ not depend on the number of workers, on the order in which workers finish, or on
 
 Crash safety. A worker renders into ``DIR/.tmp-<name>-<pid>`` and renames it to ``DIR/<name>``
 when complete (a rename within one file system is atomic): a sequence folder is complete or
-absent. The manifest is written first (``"complete": false``) and locks the spec; ``index.jsonl``,
+absent. The manifest is written first (``"complete": false``) and locks the spec, the input
+files' digests and the code's (:func:`code_digest`); ``index.jsonl``,
 ``index.csv`` and the final manifest (``"complete": true``) are written atomically at the end
 from what is on disk. After a crash (even SIGKILL), ``--resume`` deletes stale temporaries,
 renders what is missing, and the result is byte-identical to an uninterrupted run.
@@ -391,6 +392,30 @@ def versions() -> dict[str, str]:
     return out
 
 
+def code_digest() -> str:
+    """SHA-256 over laserbench's own code and data: every ``*.py`` of the ``algorithms`` and
+    ``sim`` packages and every file under ``scenes/`` except the dataset specs.
+
+    The package version does not change with every edit; this does. It pins a dataset to the
+    exact code that rendered it, so that a resume after a code change is refused instead of
+    mixing two renderers' bytes in one dataset.
+    """
+    import algorithms
+    import sim
+    from sim.scene import SCENES_DIR
+
+    files = []
+    for pkg in (algorithms, sim):
+        root = Path(pkg.__file__).resolve().parent
+        files += [(f"{root.name}/{p.relative_to(root)}", p) for p in root.rglob("*.py")]
+    files += [(f"scenes/{p.relative_to(SCENES_DIR)}", p) for p in SCENES_DIR.rglob("*")
+              if p.is_file() and "datasets" not in p.relative_to(SCENES_DIR).parts]
+    h = hashlib.sha256()
+    for name, path in sorted(files):
+        h.update(name.encode() + b"\0" + hashlib.sha256(path.read_bytes()).digest())
+    return h.hexdigest()
+
+
 # --------------------------------------------------------------------------- the render seam
 @dataclass(frozen=True)
 class SequenceTask:
@@ -414,12 +439,14 @@ class SequenceTask:
 
 @dataclass(frozen=True)
 class TaskResult:
-    """What a worker reports back: the sequence name, frames written, seconds spent, pid."""
+    """What a worker reports back: the sequence name, frames written, seconds spent, pid, and
+    the :func:`code_digest` of the code it ran."""
 
     name: str
     frames: int
     seconds: float
     pid: int
+    code_sha256: str
 
 
 def scene_for(params: Mapping[str, Any], base=None):
@@ -518,6 +545,7 @@ def run_task(task: SequenceTask) -> TaskResult:
     Runs in a worker process (or a Ray worker); the rename is the commit point.
     """
     t0 = time.perf_counter()
+    code = code_digest()
     root = Path(task.root)
     seq = task.sequence
     final = root / seq.name
@@ -541,7 +569,7 @@ def run_task(task: SequenceTask) -> TaskResult:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return TaskResult(seq.name, task.frames, time.perf_counter() - t0, os.getpid())
+    return TaskResult(seq.name, task.frames, time.perf_counter() - t0, os.getpid(), code)
 
 
 def _fsync_tree(folder: Path) -> None:
@@ -588,12 +616,12 @@ class BuildReport:
         return self.frames_rendered / self.seconds if self.seconds > 0 else float("nan")
 
 
-def manifest(spec: DatasetSpec, complete: bool) -> dict[str, Any]:
-    """The dataset manifest: spec, versions, sequences (no timestamps: the bytes are a function
-    of the spec and the versions)."""
+def manifest(spec: DatasetSpec, complete: bool, code: str | None = None) -> dict[str, Any]:
+    """The dataset manifest: spec, input digests, versions, code digest, sequences (no
+    timestamps: the bytes are a function of the spec, the inputs and the code)."""
     return {"format": DATASET_FORMAT, "name": spec.name, "complete": complete,
             "spec": json.loads(spec.source), "inputs": spec.input_digests(),
-            "versions": versions(),
+            "versions": versions(), "code_sha256": code or code_digest(),
             "frames_per_sequence": spec.frames_per_sequence,
             "sequences": [s.name for s in spec.sequences]}
 
@@ -618,12 +646,16 @@ def _check_root(spec: DatasetSpec, root: Path, resume: bool) -> None:
     if old.get("inputs", {}) != spec.input_digests():
         raise BadInput("the dataset in this folder was made from a different scene or rig "
                        "file (their SHA-256 differ)", file=str(mpath), field="inputs")
+    if old.get("code_sha256") != code_digest():
+        raise BadInput("the dataset in this folder was rendered by different laserbench code "
+                       "(code_sha256 differs); finish it with that code or start a new folder",
+                       file=str(mpath), field="code_sha256")
     if not resume:
         raise BadInput("a dataset of this spec already exists here; pass --resume to finish "
                        "it or choose another folder", file=str(root))
 
 
-def finalize(spec: DatasetSpec, root: Path) -> list[dict[str, Any]]:
+def finalize(spec: DatasetSpec, root: Path, code: str | None = None) -> list[dict[str, Any]]:
     """Write index.jsonl, index.csv and the complete manifest from the folders on disk.
 
     Returns the index records. Raises RuntimeError when a sequence folder is missing.
@@ -643,7 +675,7 @@ def finalize(spec: DatasetSpec, root: Path) -> list[dict[str, Any]]:
         w.writerow([r["name"], r["index"], r["seed"], r["frames"]]
                    + [r["params"].get(k, "") for k in keys])
     atomic_write_text(root / "index.csv", buf.getvalue())
-    write_json(root / "manifest.json", manifest(spec, complete=True))
+    write_json(root / "manifest.json", manifest(spec, complete=True, code=code))
     return records
 
 
@@ -683,9 +715,10 @@ def build_dataset(spec: DatasetSpec, out: str | os.PathLike, *, executor=None,
 
     root = Path(out)
     _check_root(spec, root, resume)
+    code = code_digest()
     root.mkdir(parents=True, exist_ok=True)
     if not (root / "manifest.json").exists():
-        write_json(root / "manifest.json", manifest(spec, complete=False))
+        write_json(root / "manifest.json", manifest(spec, complete=False, code=code))
     todo, done = pending_tasks(spec, root)
     t0 = time.perf_counter()
     frames = 0
@@ -696,6 +729,13 @@ def build_dataset(spec: DatasetSpec, out: str | os.PathLike, *, executor=None,
             results = progress(results, len(todo))
         for res in results:
             frames += res.frames
-    finalize(spec, root)
+            if res.code_sha256 != code:
+                raise RuntimeError(f"{res.name}: a worker ran other laserbench code than this "
+                                   "process (the source changed during the build); the "
+                                   "dataset is left incomplete")
+    if code_digest() != code:
+        raise RuntimeError("laserbench's source changed during the build; the dataset is left "
+                           "incomplete (start a new folder with the new code)")
+    finalize(spec, root, code)
     return BuildReport(str(root), len(spec.sequences), len(todo), done, frames,
                        time.perf_counter() - t0)

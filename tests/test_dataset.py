@@ -207,3 +207,19 @@ def test_malformed_scene_file_names_the_key(tmp_path):
                       '[grid]\naltitude = [1.0]\n')
     with pytest.raises(BadInput, match=r"field 'scene_file'.*platform.inclination_deg"):
         load_spec(path)
+
+
+@pytest.mark.render
+def test_resume_refuses_a_dataset_rendered_by_other_code(tmp_path_factory, tmp_path):
+    import shutil
+
+    ref = reference_dataset(tmp_path_factory)
+    copy = tmp_path / "copy"
+    shutil.copytree(ref, copy)
+    m = json.loads((copy / "manifest.json").read_text())
+    assert m["code_sha256"] == __import__("sim.dataset").dataset.code_digest()
+    m["code_sha256"] = "0" * 64  # as if an earlier checkout had rendered it
+    (copy / "manifest.json").write_text(json.dumps(m))
+    spec = Path(tmp_path_factory.getbasetemp()) / "dataset_reference" / "spec.toml"
+    res = laserbench("dataset", str(spec), "--out", str(copy), "--resume")
+    assert res.returncode == 2 and "field 'code_sha256'" in res.stderr
