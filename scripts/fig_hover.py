@@ -81,4 +81,11 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from algorithms.errors import BadInput
+
+    try:
+        sys.exit(main())
+    except BadInput as exc:  # e.g. --out holds hovers rendered by other code: start afresh
+        print(f"fig_hover: error: {exc} (delete the folder or pass another --out)",
+              file=sys.stderr)
+        sys.exit(2)
