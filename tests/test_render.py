@@ -87,14 +87,16 @@ def test_laser_power_is_conserved_on_the_platform():
     assert total == pytest.approx(expected, rel=0.02)
 
 
-def _closed_form_dn(scene: Scene, lux_diffuse: float, rho: float) -> float:
-    """DN of a level Lambertian board of reflectance rho under a uniform hemisphere of
-    illuminance lux_diffuse, from the camera equation, integrated here independently."""
+def _closed_form_dn(scene: Scene, lux: float, spectrum: str, cos_incidence: float,
+                    rho: float) -> float:
+    """DN of a level Lambertian board of reflectance rho lit with illuminance ``lux`` (on open
+    ground for diffuse light; at normal incidence for the sun, times ``cos_incidence``), from
+    the camera equation, integrated here independently of sim.sensor."""
     wl = np.linspace(350, 1100, 3001)
-    S = spectra.source_shape(scene.lighting.diffuse_spectrum, wl)
+    S = spectra.source_shape(spectrum, wl)
     V = np.interp(wl, *np.loadtxt(spectra.SPECTRA_DIR / "cie_photopic_v.csv", delimiter=",",
                                   comments="#").T, left=0, right=0)
-    E = lux_diffuse * S / (683.0 * np.trapezoid(S * V, wl))  # W / (m^2 nm)
+    E = lux * cos_incidence * S / (683.0 * np.trapezoid(S * V, wl))  # W / (m^2 nm)
     L = rho * E / math.pi
     qe = np.interp(wl, *np.loadtxt(spectra.SPECTRA_DIR / "qe_mt9v022_mono.csv", delimiter=",",
                                    comments="#").T, left=0, right=0)
@@ -106,21 +108,29 @@ def _closed_form_dn(scene: Scene, lux_diffuse: float, rho: float) -> float:
     return e * s.gain * 255.0 / s.full_well_e
 
 
-def test_uniform_board_mean_level_matches_camera_equation():
-    """Mean DN of a uniformly lit white Lambertian board = closed-form camera equation (5 %)."""
+@pytest.mark.parametrize("light", ["diffuse", "sun"])
+def test_uniform_board_mean_level_matches_camera_equation(light):
+    """Mean DN of a uniformly lit white Lambertian board = closed-form camera equation (5 %),
+    under 500 lux of diffuse LED light and under 100 klux of sun at 50 deg elevation alone."""
     cam = Camera(width=80, height=60, fx=120.0, fy=120.0, cx=39.5, cy=29.5)
     rig = Rig(cam, np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]]))
-    scene = Scene(rig=rig, lighting=lighting_preset("indoor"),
+    if light == "diffuse":
+        lighting, optics = lighting_preset("indoor"), OpticsSpec(vignetting=False, blur_sigma_px=0.0)
+        sensor = SensorSpec(exposure_s=0.004, read_noise_e=5.0)
+        args = (500.0, "led", 1.0)
+    else:
+        lighting = lighting_preset("sun", diffuse_lux=0.0, sun_elevation_deg=50.0)
+        optics = OpticsSpec(vignetting=False, blur_sigma_px=0.0, f_number=8.0)
+        sensor = SensorSpec(exposure_s=1e-4, read_noise_e=5.0, exposure_min_s=1e-5)
+        args = (1e5, "sun", math.sin(math.radians(50.0)))
+    scene = Scene(rig=rig, lighting=lighting,
                   platform=PlatformSpec(texture="uniform", size_m=(8.0, 8.0), height_m=2.0),
-                  laser=LaserSpec(power_w=0.0),
-                  optics=OpticsSpec(vignetting=False, blur_sigma_px=0.0),
-                  sensor=SensorSpec(exposure_s=0.004, read_noise_e=5.0))
-    scene = replace(scene, hover=replace(scene.hover, attitude_jitter_deg=0.0))
+                  laser=LaserSpec(power_w=0.0), optics=optics, sensor=sensor)
     fr = render.FrameRenderer(scene)
     pose = Pose(np.eye(3), nominal_position(scene))
     from sim.sensor import AutoExposure
     frame = fr.render(pose, 5, np.random.default_rng(0), AutoExposure(scene.sensor))
-    expected = _closed_form_dn(scene, 500.0, 1.0)
+    expected = _closed_form_dn(scene, *args, 1.0)
     assert 40 < expected < 250  # the test means something only away from the clips
     assert frame.image.mean() == pytest.approx(expected, rel=0.05)
 
