@@ -192,7 +192,9 @@ def laser_profile(alpha_w: float) -> tuple[np.ndarray, float, float]:
     solid_angle : integral of the profile over the solid angle, sr (so I0 = P / solid_angle).
     """
     cutoff = CUTOFF_IN_ALPHA_W * alpha_w
-    t = math.tan(cutoff) * np.linspace(-1.0, 1.0, PROFILE_TEXELS)
+    # Mitsuba's bitmap has texel i centred at uv = (i + 0.5) / N, and the spot maps
+    # uv = 0.5 + 0.5 tan(angle) / tan(cutoff): sample the profile at those texel centres
+    t = math.tan(cutoff) * ((2.0 * np.arange(PROFILE_TEXELS) + 1.0) / PROFILE_TEXELS - 1.0)
     tx, ty = np.meshgrid(t, t)
     alpha = np.arctan(np.hypot(tx, ty))
     tex = np.exp(-2.0 * (alpha / alpha_w) ** 2)

@@ -70,8 +70,8 @@ def test_dot_centroid_with_distortion_and_unequal_focal_lengths():
 
 def test_laser_power_is_conserved_on_the_platform():
     """Sum of the dot's electron radiance times the pixel footprint (z/f)^2 equals
-    rho(650) P w(650) / pi, the radiant intensity integral of a Lambertian spot (2 %: pixel
-    integration of the Gaussian tails)."""
+    rho(650) P w(650) / pi, the radiant intensity integral of a Lambertian spot (0.5 %: 16-spp
+    pixel sampling; a half-texel misplacement of the beam profile once cost 1.6 %)."""
     cam = Camera(width=64, height=64, fx=1500.0, fy=1500.0, cx=31.5, cy=31.5)
     scene = replace(_one_laser_scene(cam, l=(0.0, 0.0, 1.0)),
                     render=replace(Scene().render, spp=16))
@@ -84,7 +84,7 @@ def test_laser_power_is_conserved_on_the_platform():
     w650 = float(spectra.quantum_efficiency("mt9v022_mono", np.array([650.0]))[0]
                  * spectra.photons_per_joule(650.0))
     expected = 1.0 * scene.laser.power_w * w650 / math.pi  # uniform texture: rho = 1
-    assert total == pytest.approx(expected, rel=0.02)
+    assert total == pytest.approx(expected, rel=0.005)
 
 
 def _closed_form_dn(scene: Scene, lux: float, spectrum: str, cos_incidence: float,
