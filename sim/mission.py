@@ -126,9 +126,10 @@ class Safety:
         texture's bright grain lined up like a plane) is then no longer improbable and its
         residuals and covariance look as good as the right one's. The vehicle then lands only
         if the estimate also explains at least ``min_completeness`` of the dots the rig can
-        make (lasers x measurement frames): clutter that happens to line up with a wrong plane
-        at most of the eight beams in every frame is what a wrong set would need. The 100
-        campaign missions of docs/mission.md: wrong sets explained 24-45 %, right ones 22-100 %.
+        make (lasers x measurement frames), i.e. (nearly) every beam in every frame. Wrong sets
+        explain many beams when the clutter is dense and the frames nearly identical (the same
+        texture grain in every frame): 24-70 % of the possible dots in docs/mission.md's runs,
+        right ones 22-100 %; hence the high bar.
     max_inclination_deg : steepest estimated slope the landing is designed for.
     """
 
@@ -137,7 +138,7 @@ class Safety:
     max_normal_deg: float = 2.0
     min_dots: int = 24
     min_inlier_fraction: float = 0.5
-    min_completeness: float = 0.75
+    min_completeness: float = 0.95
     max_inclination_deg: float = 35.0
 
 

@@ -47,12 +47,19 @@ def test_safety_refuses_a_flooded_detector_with_an_incomplete_estimate():
     est = _sensed(sigma_h=0.0027, sigma_n=0.28, dots=58, detected=4570, possible=128)
     assert safety_verdict(est, replace(Safety(), min_inlier_fraction=0.0)) is None
     reason = safety_verdict(est, Safety())
-    assert "58 of 4570 detected blobs" in reason and "45 % < 75 %" in reason
+    assert "58 of 4570 detected blobs" in reason and "45 % < 95 %" in reason
 
 
 def test_safety_accepts_a_flooded_detector_when_every_beam_is_explained():
     # campaign mission 5 (indoor, grass): 128 of 2331 blobs but all 128 possible dots
     assert safety_verdict(_sensed(dots=128, detected=2331, possible=128), Safety()) is None
+
+
+def test_safety_refuses_a_wrong_set_that_explains_70_percent():
+    # the sun-facing plywood of tests below (seed 3, settle 0.5 s): 90 of 7223 blobs, 90 of
+    # 128 possible dots, 3-sigma 0.5 cm / 1.6 deg - and 52 deg wrong
+    est = _sensed(sigma_h=0.0017, sigma_n=0.54, dots=90, detected=7223, possible=128)
+    assert "70 % < 95 %" in safety_verdict(est, Safety())
 
 
 def test_safety_refuses_too_few_dots():
@@ -193,27 +200,34 @@ def test_mission_at_25_deg_indoors_lands():
 SUN_FACING_AZ = 210.0
 
 
-SUN_ABORT = dict(inclination_deg=25.0, azimuth_deg=SUN_FACING_AZ, lighting="sun",
-                 method="threshold", n_frames=4, settle_s=0.5)
+SUN_THRESHOLD = dict(inclination_deg=25.0, azimuth_deg=SUN_FACING_AZ, lighting="sun",
+                     method="threshold", settle_s=0.5)
 
 
 @pytest.fixture(scope="module")
 def sun_threshold_run(tmp_path_factory):
-    """The sun-facing threshold mission, run once into a folder (shared by two tests)."""
+    """The sun-facing threshold mission (16 exposures), run once into a folder (two tests)."""
     out = tmp_path_factory.mktemp("sun") / "a"
-    return run_mission(draw_spec(5, **SUN_ABORT), out=out), out
+    return run_mission(draw_spec(3, **SUN_THRESHOLD), out=out), out
 
 
 @pytest.mark.render
 def test_threshold_in_direct_sun_does_not_land_blind(sun_threshold_run):
+    """The sunlit board floods the paper's threshold. The vehicle either refuses, or lands on an
+    estimate that is right; never on a wrong one. (With this seed the association locks onto
+    clutter - h 46 cm and theta 35 deg off with a 1-mm, 0.2-deg covariance - and the flooded-
+    detector rule refuses; docs/mission.md.)"""
     res, _ = sun_threshold_run
-    assert res.outcome == "aborted"
-    # a gate reason that names the sensing failure (flooded detector, too few dots, none)
-    assert re.search("flooded|rests on \\d+ dots|no estimate", res.reason), res.reason
-    assert res.dots_per_frame[0] > 100  # the threshold drowned in the sunlit board
-    assert res.touchdown is None and res.design is None
-    # it kept hovering: never below 20 cm under x_H
-    assert np.max(res.log.x[:, 2] - res.spec.x_H[2]) < 0.2
+    assert min(res.dots_per_frame) > 100  # the threshold drowned in the sunlit board
+    if res.outcome == "aborted":
+        assert re.search("flooded|rests on \\d+ dots|no estimate|uncertainty", res.reason), \
+            res.reason
+        assert res.touchdown is None and res.design is None
+        # it kept hovering: never below 20 cm under x_H
+        assert np.max(res.log.x[:, 2] - res.spec.x_H[2]) < 0.2
+    else:
+        err = res.errors()
+        assert abs(err["e_h_m"]) < 0.01 and err["e_p_deg"] < 1.0, (res.outcome, err)
 
 
 @pytest.mark.render
@@ -238,7 +252,7 @@ def test_band_pass_filter_in_direct_sun_lands():
 def test_same_seed_writes_the_same_bytes(sun_threshold_run, tmp_path):
     """The (aborted, so cheap) mission again: every file but timing.json is byte-identical."""
     _, first = sun_threshold_run
-    run_mission(draw_spec(5, **SUN_ABORT), out=tmp_path)
+    run_mission(draw_spec(3, **SUN_THRESHOLD), out=tmp_path)
     files = sorted(p.relative_to(first) for p in first.rglob("*")
                    if p.is_file() and p.name != "timing.json")
     assert {"mission.json", "trajectory.csv", "measurements.jsonl", "mission_flight.png"} <= \
