@@ -154,7 +154,9 @@ class MissionSpec:
     Timing: ``settle_s`` of hover before the first frame; ``n_frames`` camera exposures at
     ``frame_rate_hz`` (with ``difference`` they alternate lasers on / off, so half of them are
     measurement frames); ``align_s`` of hover while yawing to the landing heading; ``spp``
-    samples per pixel.
+    samples per pixel; ``yaw_sweep_deg``: the heading turns by this much across the sensing
+    window (0: hold e1), so texture moves in the image while the laser dots stay on their
+    beams (the paper's Sec. III.C remark that distinct frames need yawing).
     """
 
     seed: int = 0
@@ -172,6 +174,7 @@ class MissionSpec:
     n_frames: int = 16
     frame_rate_hz: float = 16.0
     align_s: float = 2.0
+    yaw_sweep_deg: float = 0.0
     spp: int = 4
     sigma_px: float = 0.3
     disturbance: DisturbanceModel = DisturbanceModel()
@@ -392,6 +395,8 @@ def hover_gusty(x_H, b1d, state: State, integrals: Integrals | None, t0: float,
                 ) -> tuple[State, Integrals, list[tuple[float, FlightLog]], int]:
     """Hover for ``duration`` s in gust periods; gust k0, k0 + 1, ... held per period.
 
+    ``b1d`` is the heading (3,), or a callable of the absolute time giving it, evaluated at the
+    start of each period (a yaw sweep becomes a staircase of one step per period).
     Returns the final state, the controller integrals, the log pieces and the next gust index.
     """
     period = spec.disturbance.gust_period_s
@@ -400,7 +405,8 @@ def hover_gusty(x_H, b1d, state: State, integrals: Integrals | None, t0: float,
     pieces, done, k = [], 0, k0
     while done < total:
         n = min(steps, total - done)
-        res = hover(x_H, b1d, state, n * dt, vehicle, gains, spec.disturbance.at(gusts[k]),
+        head = b1d(t0 + done * dt) if callable(b1d) else b1d
+        res = hover(x_H, head, state, n * dt, vehicle, gains, spec.disturbance.at(gusts[k]),
                     observe, integrals, dt)
         pieces.append((t0 + done * dt, res.log))
         state, integrals = res.state, res.integrals
@@ -494,8 +500,15 @@ def run_mission(spec: MissionSpec, out: str | Path | None = None,
     x_H = spec.x_H
     b1_hover = np.array([1.0, 0.0, 0.0])
     state = State.hover(x_H, level_attitude(b1_hover))
-    state, integ, pieces, kg = hover_gusty(x_H, b1_hover, state, None, 0.0, t_sense_end, gusts,
-                                           0, spec, vehicle, gains, observe, dt)
+    sweep = math.radians(spec.yaw_sweep_deg)
+
+    def heading(t: float) -> np.ndarray:  # yaw ramp 0 -> sweep across the sensing window
+        psi = sweep * min(max((t - spec.settle_s) / sense_s, 0.0), 1.0)
+        return np.array([math.cos(psi), math.sin(psi), 0.0])
+
+    state, integ, pieces, kg = hover_gusty(x_H, heading if sweep else b1_hover, state, None, 0.0,
+                                           t_sense_end, gusts, 0, spec, vehicle, gains, observe,
+                                           dt)
     log_sense = _concat(pieces)
     lap("hover")
 

@@ -37,6 +37,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--rate-hz", type=float, default=16.0, help="camera frame rate (16 Hz)")
     p.add_argument("--spp", type=int, default=4, help="samples per pixel (4)")
     p.add_argument("--mu", type=float, default=0.7, help="friction coefficient gear/board")
+    p.add_argument("--yaw-sweep-deg", type=float, default=0.0,
+                   help="turn the heading by this much while sensing (0)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (0)")
     p.add_argument("--campaign", type=int, metavar="N", help="run N random missions")
     p.add_argument("--workers", type=int, default=1, metavar="W",
@@ -62,7 +64,8 @@ def run(args) -> int:
     from algorithms.errors import BadInput
     from sim.commands._common import print_json, progress
 
-    for name in ("inclination_deg", "azimuth_deg", "bandpass_fwhm_nm", "rate_hz", "mu"):
+    for name in ("inclination_deg", "azimuth_deg", "bandpass_fwhm_nm", "rate_hz", "mu",
+                 "yaw_sweep_deg"):
         _finite("--" + name.replace("_", "-"), getattr(args, name))
     if args.inclination_deg is not None and not 0 <= args.inclination_deg <= 60:
         raise BadInput(f"must be within 0..60 deg, got {args.inclination_deg}",
@@ -72,7 +75,8 @@ def run(args) -> int:
     if not args.rate_hz > 0:
         raise BadInput("must be positive", field="--rate-hz")
     overrides = dict(n_frames=args.frames, frame_rate_hz=args.rate_hz, spp=args.spp,
-                     mu=args.mu, bandpass_fwhm_nm=args.bandpass_fwhm_nm)
+                     mu=args.mu, bandpass_fwhm_nm=args.bandpass_fwhm_nm,
+                     yaw_sweep_deg=args.yaw_sweep_deg)
 
     if args.campaign is not None:
         from sim.campaign import CampaignSpec, run_campaign
