@@ -174,7 +174,7 @@ def test_crop_laser_pass_equals_full_frame_pass_also_for_a_split_beam():
     """The crop pass (dots plus spare crops where a beam is split by the board's edge) gives
     the full-frame laser image: laser 2 is aimed at the board's edge so that half its beam
     passes its lower edge and lands, visibly, on the floor 30 px away; every lit pixel of the full pass lies in a crop and the totals
-    agree (3 %: sample noise of 64 spp on dots a few pixels wide)."""
+    agree (3 %: sample noise of 16 spp on dots a few pixels wide)."""
     base = Scene(platform=PlatformSpec(size_m=(0.5, 0.5), support=False),
                  lighting=lighting_preset("dark"),
                  optics=OpticsSpec(vignetting=False, blur_sigma_px=0.0))
@@ -187,7 +187,7 @@ def test_crop_laser_pass_equals_full_frame_pass_also_for_a_split_beam():
     pose = Pose(np.eye(3), q)
     imgs = {}
     for mode in ("full", "crop"):
-        sc = replace(base, render=replace(base.render, spp=64, laser_spp=64, laser_mode=mode))
+        sc = replace(base, render=replace(base.render, spp=16, laser_spp=16, laser_mode=mode))
         fr = render.FrameRenderer(sc)
         imgs[mode] = fr.passes(pose, seed=2).laser.astype(float)
     full, crop = imgs["full"], imgs["crop"]
