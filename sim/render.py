@@ -5,10 +5,13 @@ Three light groups in one render. Light transport is linear and the reflectance 
 as three independent light groups, each already spectrally weighted by :mod:`sim.sensor`:
 
 - channel 0, **sun**: a ``directional`` emitter of electron irradiance ``X_sun``;
-- channel 1, **sky / room light**: uniform radiance from every direction (``X_sky``), evaluated
-  by the integrator with cosine-weighted BSDF sampling and an occlusion test (a ``constant``
-  environment; no Mitsuba ``sunsky``, which the band weighting could not use);
-- channel 2, **lasers**: one ``spot`` emitter per laser.
+- channel 1, **sky / room light**: uniform radiance over the upper hemisphere (``X_sky``;
+  below the horizon is ground), evaluated by the integrator as a control variate: the analytic
+  horizon term ``(1 + cos tilt)/2`` minus sampled occlusion (lattice-stratified cosine rays);
+  no Mitsuba ``sunsky``, which the band weighting could not use;
+- channel 2, **lasers**: one ``spot`` emitter per laser, rendered by default only in crops
+  around the ray-cast dots (a ``batch`` sensor of one sub-camera per laser, plus a second batch
+  for the far halves of beams split by an edge); the ambient pass then carries no lasers.
 
 Surfaces are ``diffuse`` with a bitmap whose channels are ``a(x) k_g`` (the texture's map times
 the material's band-weighted reflectance for group g). The integrator (``laser_direct``) is
