@@ -669,33 +669,56 @@ def render_sequence(scene: Scene, frames: int, seed: int, out_dir: str | Path, *
     rate = scene.hover.frame_rate_hz
     poses = hover_poses(scene, 2 * frames, np.random.default_rng([int(seed), 0]), 2.0 * rate)
     auto = AutoExposure(scene.sensor)
-    records = []
-    t0 = time.perf_counter()
-    ks = range(frames)
-    for k in (progress(ks) if progress else ks):
-        mseed, rng = _frame_seeds(seed, k, True)
-        p = fr.passes(poses[2 * k], mseed, True)
-        if k == 0:
+    settled = [False]
+
+    def read_out(k, p, truth_on, po, truth_off):
+        """Sensor read-out, PNG/EXR writing and the label of frame k (runs in the worker).
+
+        One worker runs the frames in order, so the auto exposure sees them as a camera
+        would; the rendering of the next frame proceeds meanwhile (Mitsuba releases the GIL).
+        """
+        _, rng = _frame_seeds(seed, k, True)
+        if not settled[0]:
             auto.settle(p.rate)
+            settled[0] = True
         exp = expose(p.rate, auto.exposure_s, auto.gain, scene.sensor, rng)
         auto.update(float(exp.dn.mean()))
-        on = RenderedFrame(exp.dn, p, exp, fr.truth(poses[2 * k]), poses[2 * k], True)
+        on = RenderedFrame(exp.dn, p, exp, truth_on, poses[2 * k], True)
         name = f"frames/{k:06d}.png"
         atomic_write_bytes(out / name, _png_bytes(on.image))
         off = off_name = None
-        if laser_off:
-            mseed, rng = _frame_seeds(seed, k, False)
-            po = fr.passes(poses[2 * k + 1], mseed, False)
+        if po is not None:
+            _, rng = _frame_seeds(seed, k, False)
             expo = expose(po.rate, auto.exposure_s, auto.gain, scene.sensor, rng)
             auto.update(float(expo.dn.mean()))
-            off = RenderedFrame(expo.dn, po, expo, fr.truth(poses[2 * k + 1]), poses[2 * k + 1],
-                                False)
+            off = RenderedFrame(expo.dn, po, expo, truth_off, poses[2 * k + 1], False)
             off_name = f"frames/{k:06d}_off.png"
             atomic_write_bytes(out / off_name, _png_bytes(off.image))
         if exr:
             atomic_write_bytes(out / f"exr/{k:06d}.exr", _exr_bytes(
                 {"sun": p.sun, "sky": p.sky, "laser": p.laser, "rate": p.rate}))
-        records.append(frame_record(k, on, name, off, off_name))
+        return frame_record(k, on, name, off, off_name)
+
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
+
+    records = []
+    pending: deque = deque()
+    t0 = time.perf_counter()
+    ks = range(frames)
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        for k in (progress(ks) if progress else ks):
+            truth_on = fr.truth(poses[2 * k])
+            p = fr.passes(poses[2 * k], _frame_seeds(seed, k, True)[0], True, truth_on)
+            po = truth_off = None
+            if laser_off:
+                truth_off = fr.truth(poses[2 * k + 1])
+                po = fr.passes(poses[2 * k + 1], _frame_seeds(seed, k, False)[0], False, truth_off)
+            while len(pending) >= 2:  # bound the passes held in memory
+                records.append(pending.popleft().result())
+            pending.append(pool.submit(read_out, k, p, truth_on, po, truth_off))
+        while pending:
+            records.append(pending.popleft().result())
     seconds = time.perf_counter() - t0
     write_jsonl(out / "labels.jsonl", records)
     write_rig(out / "rig.json", scene.rig)
