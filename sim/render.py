@@ -68,6 +68,8 @@ CUTOFF_IN_ALPHA_W = 4.0
 PROFILE_TEXELS = 129
 
 _VARIANT: str | None = None
+#: Overlap each frame's sensor read-out and file writing with the next frame's rendering.
+PIPELINE = True
 
 
 def select_variant(wanted: str = "llvm_ad_rgb") -> str:
@@ -716,7 +718,10 @@ def render_sequence(scene: Scene, frames: int, seed: int, out_dir: str | Path, *
                 po = fr.passes(poses[2 * k + 1], _frame_seeds(seed, k, False)[0], False, truth_off)
             while len(pending) >= 2:  # bound the passes held in memory
                 records.append(pending.popleft().result())
-            pending.append(pool.submit(read_out, k, p, truth_on, po, truth_off))
+            if PIPELINE:
+                pending.append(pool.submit(read_out, k, p, truth_on, po, truth_off))
+            else:
+                records.append(read_out(k, p, truth_on, po, truth_off))
         while pending:
             records.append(pending.popleft().result())
     seconds = time.perf_counter() - t0
