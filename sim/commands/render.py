@@ -25,7 +25,8 @@ def add_parser(subparsers) -> None:
                    help="add a band-pass filter of this FWHM centred on the laser line")
     p.add_argument("--laser-off-frames", action="store_true",
                    help="after each frame, an exposure with the lasers off (image_off)")
-    p.add_argument("--spp", type=int, metavar="N", help="samples per pixel (scene default 4)")
+    p.add_argument("--spp", type=int, metavar="N", help="samples per pixel of the ambient pass "
+                   "(scene default 4; the laser crops keep render.laser_spp)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=run)
