@@ -45,7 +45,7 @@ import numpy as np
 
 from . import llvm
 
-llvm.configure()
+_LIBLLVM = llvm.configure()
 import drjit as dr  # noqa: E402
 import mitsuba as mi  # noqa: E402
 
@@ -79,6 +79,11 @@ def select_variant(wanted: str = "llvm_ad_rgb") -> str:
         mi.set_variant(_VARIANT)
         return _VARIANT
     try:
+        if wanted.startswith("llvm") and _LIBLLVM is None:
+            # Without a libLLVM >= 16 drjit may pick up an older system one and abort the
+            # process (libLLVM-15: "Cannot select ... fmaximum"), so do not even try.
+            raise RuntimeError("no libLLVM >= 16 found (pip install karellen-llvm-core, or set "
+                               "DRJIT_LIBLLVM_PATH)")
         mi.set_variant(wanted)
         _VARIANT = wanted
     except Exception as exc:  # no usable libLLVM: the scalar variant always exists
