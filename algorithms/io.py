@@ -86,7 +86,8 @@ def _loads(text: str, file: str, line: int | None) -> Any:
     return obj
 
 
-def _number(value: Any, file: str, line: int | None, name: str) -> float:
+def check_number(value: Any, file: str, line: int | None, name: str) -> float:
+    """``value`` as a float; BadInput naming file, line and field unless a finite JSON number."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise BadInput(f"expected a number, got {type(value).__name__}", file=file, line=line,
                        field=name)
@@ -98,7 +99,7 @@ def _number(value: Any, file: str, line: int | None, name: str) -> float:
 def _vector(value: Any, n: int, file: str, line: int | None, name: str) -> np.ndarray:
     if not isinstance(value, list) or len(value) != n:
         raise BadInput(f"expected a list of {n} numbers", file=file, line=line, field=name)
-    return np.array([_number(v, file, line, f"{name}[{i}]") for i, v in enumerate(value)])
+    return np.array([check_number(v, file, line, f"{name}[{i}]") for i, v in enumerate(value)])
 
 
 def _require(obj: dict, key: str, file: str, line: int | None, prefix: str = "") -> Any:
@@ -147,12 +148,12 @@ class Camera:
                   prefix: str = "") -> "Camera":
         vals = {}
         for key in ("width", "height"):
-            v = _number(_require(d, key, file, line, prefix), file, line, prefix + key)
+            v = check_number(_require(d, key, file, line, prefix), file, line, prefix + key)
             if v != int(v) or v <= 0:
                 raise BadInput("expected a positive integer", file=file, line=line, field=prefix + key)
             vals[key] = int(v)
         for key in ("fx", "fy", "cx", "cy"):
-            vals[key] = _number(_require(d, key, file, line, prefix), file, line, prefix + key)
+            vals[key] = check_number(_require(d, key, file, line, prefix), file, line, prefix + key)
         for key in ("fx", "fy"):
             if vals[key] <= 0:
                 raise BadInput("expected a positive focal length in px", file=file, line=line,
@@ -161,7 +162,7 @@ class Camera:
         if not isinstance(dist, list) or len(dist) not in (4, 5, 8):
             raise BadInput("expected a list of 4, 5 or 8 OpenCV distortion coefficients",
                            file=file, line=line, field=prefix + "distortion")
-        dist = [_number(v, file, line, f"{prefix}distortion[{i}]") for i, v in enumerate(dist)]
+        dist = [check_number(v, file, line, f"{prefix}distortion[{i}]") for i, v in enumerate(dist)]
         if any(v != 0.0 for v in dist[5:]):  # k4..k6 of the rational model would be dropped
             raise BadInput("the rational distortion terms k4, k5, k6 are not supported; "
                            "expected them to be 0", file=file, line=line,
@@ -275,12 +276,12 @@ class MeasurementFrame:
         return d
 
 
-def _read_text(file: str) -> str:
+def _read_text(file: str, missing: str = "no such file") -> str:
     try:
         with open(file, "r", encoding="utf-8") as fh:
             return fh.read()
     except FileNotFoundError:
-        raise BadInput("no such file", file=file) from None
+        raise BadInput(missing, file=file) from None
     except IsADirectoryError:
         raise BadInput("is a directory, expected a file", file=file) from None
     except UnicodeDecodeError:
@@ -289,12 +290,31 @@ def _read_text(file: str) -> str:
         raise BadInput(f"cannot read ({exc.strerror})", file=file) from None
 
 
+def read_json_lines(path: str | os.PathLike, missing: str = "no such file"
+                    ) -> list[tuple[int, dict]]:
+    """``(line number, object)`` of every non-blank line of a JSON Lines file.
+
+    Raises BadInput (file and line) for an unreadable file, malformed JSON, NaN or infinite
+    numbers, or a line that is not a JSON object; ``missing`` is the message for a missing file.
+    """
+    file = str(path)
+    out = []
+    for i, raw in enumerate(_read_text(file, missing).splitlines(), start=1):
+        if not raw.strip():
+            continue
+        rec = _loads(raw, file, i)
+        if not isinstance(rec, dict):
+            raise BadInput("expected a JSON object per line", file=file, line=i)
+        out.append((i, rec))
+    return out
+
+
 def measurement_from_dict(rec: Any, file: str, line: int, n_lasers: int | None = None,
                           require_truth: bool = False) -> MeasurementFrame:
     """Validate one parsed measurements record (see :class:`MeasurementFrame`)."""
     if not isinstance(rec, dict):
         raise BadInput("expected a JSON object per line", file=file, line=line)
-    fr = _number(_require(rec, "frame", file, line), file, line, "frame")
+    fr = check_number(_require(rec, "frame", file, line), file, line, "frame")
     if fr != int(fr):
         raise BadInput("expected an integer", file=file, line=line, field="frame")
     Rl = _require(rec, "R", file, line)
@@ -311,11 +331,11 @@ def measurement_from_dict(rec: Any, file: str, line: int, n_lasers: int | None =
     lab = np.full(len(dots), -1, dtype=int)
     for k, dot in enumerate(dots):
         pre = f"dots[{k}]."
-        uv[k, 0] = _number(_require(dot, "u", file, line, pre), file, line, pre + "u")
-        uv[k, 1] = _number(_require(dot, "v", file, line, pre), file, line, pre + "v")
+        uv[k, 0] = check_number(_require(dot, "u", file, line, pre), file, line, pre + "u")
+        uv[k, 1] = check_number(_require(dot, "v", file, line, pre), file, line, pre + "v")
         j = dot.get("laser")
         if j is not None:
-            jf = _number(j, file, line, pre + "laser")
+            jf = check_number(j, file, line, pre + "laser")
             if jf != int(jf) or jf < 0 or (n_lasers is not None and jf >= n_lasers):
                 rng = f"0..{n_lasers - 1}" if n_lasers is not None else ">= 0"
                 raise BadInput(f"expected a laser index in {rng} or null", file=file, line=line,
@@ -323,7 +343,7 @@ def measurement_from_dict(rec: Any, file: str, line: int, n_lasers: int | None =
             lab[k] = int(jf)
     h = p3 = None
     if "h" in rec or require_truth:
-        h = _number(_require(rec, "h", file, line), file, line, "h")
+        h = check_number(_require(rec, "h", file, line), file, line, "h")
         if h <= 0:
             raise BadInput("expected a positive altitude in m", file=file, line=line, field="h")
     if "p3" in rec or require_truth:
@@ -339,12 +359,8 @@ def read_measurements(path: str | os.PathLike, n_lasers: int | None = None,
                       require_truth: bool = False) -> list[MeasurementFrame]:
     """Read a measurements JSON Lines file; blank lines are skipped; an empty file is bad input."""
     file = str(path)
-    text = _read_text(file)
-    frames = []
-    for i, raw in enumerate(text.splitlines(), start=1):
-        if not raw.strip():
-            continue
-        frames.append(measurement_from_dict(_loads(raw, file, i), file, i, n_lasers, require_truth))
+    frames = [measurement_from_dict(rec, file, i, n_lasers, require_truth)
+              for i, rec in read_json_lines(file)]
     if not frames:
         raise BadInput("empty file, expected one JSON object per line", file=file)
     return frames

@@ -12,7 +12,6 @@ A dataset root holds one such folder per sequence (:func:`find_sequences`). It n
 """
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,7 +22,7 @@ import numpy as np
 from algorithms.detection import DetectorParams, Detections, check_image, detect
 from algorithms.errors import BadInput
 from algorithms.frames import is_rotation
-from algorithms.io import MeasurementFrame
+from algorithms.io import MeasurementFrame, check_number, read_json_lines
 
 LABELS = "labels.jsonl"
 
@@ -39,12 +38,6 @@ class FrameRecord:
     line: int
 
 
-def _num(v, file, line, name):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
-        raise BadInput("expected a finite number", file=file, line=line, field=name)
-    return float(v)
-
-
 def read_frame_records(folder: str | os.PathLike) -> list[FrameRecord]:
     """Parse ``folder/labels.jsonl`` into :class:`FrameRecord` (attitude and image paths only).
 
@@ -58,34 +51,20 @@ def read_frame_records(folder: str | os.PathLike) -> list[FrameRecord]:
         raise BadInput("no such directory", file=str(folder))
     path = folder / LABELS
     file = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise BadInput("no such file (expected a render or dataset output folder)",
-                       file=file) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise BadInput(f"cannot read ({exc})", file=file) from None
     out = []
-    for i, raw in enumerate(text.splitlines(), start=1):
-        if not raw.strip():
-            continue
-        try:
-            rec = json.loads(raw)
-        except ValueError as exc:
-            raise BadInput(f"malformed JSON ({exc})", file=file, line=i) from None
-        if not isinstance(rec, dict):
-            raise BadInput("expected a JSON object per line", file=file, line=i)
+    for i, rec in read_json_lines(file, "no such file (expected a render or dataset output "
+                                  "folder)"):
         for key in ("frame", "R", "image"):
             if key not in rec:
                 raise BadInput("missing", file=file, line=i, field=key)
-        fr = _num(rec["frame"], file, i, "frame")
+        fr = check_number(rec["frame"], file, i, "frame")
         if fr != int(fr):
             raise BadInput("expected an integer", file=file, line=i, field="frame")
         Rl = rec["R"]
         if not (isinstance(Rl, list) and len(Rl) == 3
                 and all(isinstance(r, list) and len(r) == 3 for r in Rl)):
             raise BadInput("expected a 3x3 list of lists", file=file, line=i, field="R")
-        R = np.array([[_num(v, file, i, f"R[{a}][{b}]") for b, v in enumerate(row)]
+        R = np.array([[check_number(v, file, i, f"R[{a}][{b}]") for b, v in enumerate(row)]
                       for a, row in enumerate(Rl)])
         if not is_rotation(R, tol=1e-4):
             raise BadInput("expected a rotation matrix", file=file, line=i, field="R")

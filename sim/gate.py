@@ -34,7 +34,7 @@ from typing import Any, Callable, Iterable, Iterator, Mapping
 import numpy as np
 
 from algorithms.errors import BadInput, NoAnswer
-from algorithms.io import Rig, read_rig
+from algorithms.io import Rig, check_number, read_json_lines, read_rig
 
 #: Status names of a sequence's verdict.
 PASS, FAIL, XFAIL, XPASS = "pass", "fail", "xfail", "xpass"
@@ -148,12 +148,6 @@ class Truth:
         return p / np.linalg.norm(p)
 
 
-def _num(v: Any, file: str, line: int, name: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise BadInput("expected a finite number", file=file, line=line, field=name)
-    return float(v)
-
-
 def read_truth(folder: str | os.PathLike) -> Truth:
     """Parse the truth fields ``h``, ``p3`` and ``dots[].u/v/visible`` of labels.jsonl.
 
@@ -162,31 +156,17 @@ def read_truth(folder: str | os.PathLike) -> Truth:
     BadInput : missing file, malformed line or field (one line naming file, line and field).
     """
     file = str(Path(folder) / "labels.jsonl")
-    try:
-        lines = Path(file).read_text(encoding="utf-8").splitlines()
-    except FileNotFoundError:
-        raise BadInput("no such file (expected a render or dataset sequence folder)",
-                       file=file) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise BadInput(f"cannot read ({exc})", file=file) from None
     hs, p3s, vis, labs, surfs = [], [], [], [], []
-    for i, raw in enumerate(lines, start=1):
-        if not raw.strip():
-            continue
-        try:
-            rec = json.loads(raw)
-        except ValueError as exc:
-            raise BadInput(f"malformed JSON ({exc})", file=file, line=i) from None
-        if not isinstance(rec, dict):
-            raise BadInput("expected a JSON object per line", file=file, line=i)
+    for i, rec in read_json_lines(file, "no such file (expected a render or dataset sequence "
+                                  "folder)"):
         for key in ("h", "p3", "dots"):
             if key not in rec:
                 raise BadInput("missing", file=file, line=i, field=key)
-        hs.append(_num(rec["h"], file, i, "h"))
+        hs.append(check_number(rec["h"], file, i, "h"))
         p3 = rec["p3"]
         if not (isinstance(p3, list) and len(p3) == 3):
             raise BadInput("expected a list of 3 numbers", file=file, line=i, field="p3")
-        p3s.append([_num(v, file, i, f"p3[{k}]") for k, v in enumerate(p3)])
+        p3s.append([check_number(v, file, i, f"p3[{k}]") for k, v in enumerate(p3)])
         if not isinstance(rec["dots"], list):
             raise BadInput("expected a list of dots", file=file, line=i, field="dots")
         uv, lab, surf = [], [], []
@@ -194,9 +174,9 @@ def read_truth(folder: str | os.PathLike) -> Truth:
             if not isinstance(d, dict):
                 raise BadInput("expected a JSON object", file=file, line=i, field=f"dots[{k}]")
             if d.get("visible"):
-                uv.append([_num(d.get("u"), file, i, f"dots[{k}].u"),
-                           _num(d.get("v"), file, i, f"dots[{k}].v")])
-                lab.append(int(_num(d.get("laser"), file, i, f"dots[{k}].laser")))
+                uv.append([check_number(d.get("u"), file, i, f"dots[{k}].u"),
+                           check_number(d.get("v"), file, i, f"dots[{k}].v")])
+                lab.append(int(check_number(d.get("laser"), file, i, f"dots[{k}].laser")))
                 surf.append(str(d.get("surface")))
         vis.append(np.array(uv, dtype=float).reshape(-1, 2))
         labs.append(np.array(lab, dtype=int))
