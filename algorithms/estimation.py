@@ -27,10 +27,12 @@ of the dots survive, no plane fits them (NoAnswer). The covariance uses the stat
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+import itertools
+from dataclasses import dataclass, replace
 from typing import Sequence
 
 import numpy as np
+from scipy.special import chdtri
 
 from .errors import BadInput, NoAnswer
 from .frames import angles_from_p3
@@ -101,6 +103,13 @@ class Estimate:
         fit; NaN where the model is undefined).
     used : (N,) which labelled dots were kept.
     dots : the labelled dots the fit saw (from the input labels or from association).
+    noise_px : robust pixel-noise scale of the kept dots, px: max(sigma_px, the spread of the
+        residual components across the beams' images; :func:`noise_scale`). The gates use it.
+    lasers_rejected : lasers whose dots were rejected as a group (:func:`laser_group_test`).
+    dots_expected : dots the fitted plane puts on the image of the frames used (filled in by
+        :func:`estimate`; 0 from :func:`estimate_labelled`).
+    frames_flooded : frames dropped as flooded (more than 4 n blobs, :func:`estimate`); their
+        blobs count in ``dots_rejected``.
     """
 
     h: float
@@ -118,6 +127,10 @@ class Estimate:
     residuals: np.ndarray
     used: np.ndarray
     dots: LabelledDots
+    noise_px: float = float("nan")
+    lasers_rejected: tuple[int, ...] = ()
+    dots_expected: int = 0
+    frames_flooded: int = 0
 
     @property
     def x(self) -> np.ndarray:
@@ -168,6 +181,7 @@ class _Solve:
     res: np.ndarray  # (N, 2)
     iterations: int
     converged: bool
+    J: np.ndarray  # (N, 2, 3) d(u, v)/d(h, t) at the solution
 
 
 def _residuals(rig: Rig, h, p3, r, l, Rr, Rl, uv, jac):
@@ -204,8 +218,12 @@ def solve(rig: Rig, dots: LabelledDots, h0: float, p30: np.ndarray, sigma_px: fl
     h, p3 = float(h0), np.asarray(p30, float) / np.linalg.norm(p30)
     pred, res = _residuals(rig, h, p3, r, l, Rr, Rl, uv, True)
     if not np.all(pred.front):
-        # start outside the model's domain (dot behind a laser): level ground at the median depth
-        h, p3 = float(np.median(pred.rho[:, 2])) if np.any(pred.front) else 1.0, np.array([0, 0, 1.0])
+        # start outside the model's domain (dot behind a laser): level ground at the median
+        # depth of the triangulated dots, and below every laser's exit (so each beam hits it)
+        depth = np.einsum("ni,ni->n", dots.R[:, 2], triangulate(rig, uv, dots.laser))
+        depth = depth[np.isfinite(depth) & (depth > 0)]
+        h = float(np.median(depth)) if depth.size else 1.0
+        h, p3 = max(h, float(np.max(Rr[:, 2])) + 0.05), np.array([0, 0, 1.0])
         pred, res = _residuals(rig, h, p3, r, l, Rr, Rl, uv, True)
         if not np.all(pred.front):
             raise NoAnswer("no plane start puts every dot ahead of its laser")
@@ -258,7 +276,7 @@ def solve(rig: Rig, dots: LabelledDots, h0: float, p30: np.ndarray, sigma_px: fl
             break
     B = tangent_basis(p3)
     J = _jacobian(pred, B)
-    return _Solve(h, p3, w * (J.T @ J), B, res, it, converged)
+    return _Solve(h, p3, w * (J.T @ J), B, res, it, converged, J.reshape(-1, 2, 3))
 
 
 def sol_rms(sol: "_Solve") -> float:
@@ -292,26 +310,185 @@ def covariance_angles(cov_t: np.ndarray, p3: np.ndarray, B: np.ndarray) -> np.nd
     return G @ cov_t @ G.T
 
 
+# --------------------------------------------------------------------------- robustness pieces
+def noise_scale(res: np.ndarray, J: np.ndarray, sigma_px: float) -> float:
+    """Robust pixel-noise scale from the residual components across the beams' images, px.
+
+    Every plane moves a laser's dot along the image of its beam, so each dot's Jacobian row
+    block J_i (2, 3) has rank one, along t_i = d(u, v)/dh (Eq. 13). The residual component
+    across t_i is therefore independent of (h, p3): neither a wrong plane nor dots on another
+    surface (a floor behind the platform, still on their beams) can inflate it. Returns
+    max(sigma_px, median |across| / 0.6745) (the 1-D Gaussian median-absolute to sigma factor).
+
+    Parameters
+    ----------
+    res : (N, 2) residuals, px.
+    J : (N, 2, 3) d(u, v)/d(h, t1, t2) of the same dots.
+    sigma_px : stated pixel noise, px (the lower bound).
+    """
+    t = J[:, :, 0]
+    nt = np.hypot(t[:, 0], t[:, 1])
+    ok = nt > 0
+    if not ok.any():
+        return float(sigma_px)
+    across = (res[ok, 0] * t[ok, 1] - res[ok, 1] * t[ok, 0]) / nt[ok]
+    return max(float(sigma_px), float(np.median(np.abs(across))) / 0.6745)
+
+
+def laser_group_test(res: np.ndarray, J: np.ndarray, laser: np.ndarray, n_lasers: int,
+                     scale_px: float, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """Chi-square of each laser's dots against the fit of all the other lasers' dots.
+
+    Along its beam's image dot i has the residual a_i = t_i . res_i and the Jacobian row
+    g_i = t_i^T J_i (rank one, see :func:`noise_scale`). With w = 1 / scale^2, A = w sum g g^T
+    and, for laser j, A_j, b_j = w sum_j g a, the fit without laser j moves by
+    delta_j = -(A - A_j)^{-1} b_j (the full fit's gradient is zero), laser j's deleted residuals
+    are e = a - G_j delta_j with covariance C = scale^2 I + G_j (A - A_j)^{-1} G_j^T, and
+    T_j = e^T C^{-1} e = w e.e - w^2 c^T A^{-1} c, c = G_j^T e (Woodbury), is chi-square with
+    m_j (laser j's dot count) degrees of freedom when laser j agrees with the others.
+
+    Parameters
+    ----------
+    res : (N, 2) residuals of the fit, px.
+    J : (N, 2, 3) their Jacobian over (h, t1, t2).
+    laser : (N,) laser index of each dot.
+    n_lasers : lasers of the rig.
+    scale_px : noise scale, px.
+    h : altitude of the fit, m (scales the conditioning test).
+
+    Returns
+    -------
+    T : (n_lasers,) statistic; NaN for a laser without dots or without which the others do
+        not determine (h, p3).
+    m : (n_lasers,) dots per laser.
+    """
+    t = J[:, :, 0]
+    nt = np.hypot(t[:, 0], t[:, 1])
+    t = t / np.where(nt > 0, nt, 1.0)[:, None]
+    a = np.einsum("ni,ni->n", res, t)
+    g = np.einsum("ni,nik->nk", t, J)  # (N, 3)
+    w = 1.0 / scale_px**2
+    O = (laser[None, :] == np.arange(n_lasers)[:, None]).astype(float)  # (n, N)
+    m = O.sum(1)
+    Og = O[:, :, None] * g[None]  # (n, N, 3)
+    Aj = w * np.einsum("jnk,nl->jkl", Og, g)
+    bj = w * (Og.transpose(0, 2, 1) @ a)  # (n, 3)
+    A = Aj.sum(0)
+    Am = A[None] - Aj
+    S = np.array([h, 1.0, 1.0])
+    ev = np.linalg.eigvalsh(Am * S[None, :, None] * S[None, None, :])
+    ev_all = np.linalg.eigvalsh(A * S[:, None] * S[None, :])
+    testable = (m > 0) & (ev[:, 0] > 1e-9 * ev_all[-1])
+    T = np.full(n_lasers, np.nan)
+    if not testable.any():
+        return T, m
+    delta = np.zeros((n_lasers, 3))
+    delta[testable] = -np.linalg.solve(Am[testable], bj[testable][:, :, None])[:, :, 0]
+    e = a - np.einsum("nk,nk->n", g, delta[laser])
+    c = Og.transpose(0, 2, 1) @ e  # (n, 3)
+    ee = O @ (e * e)
+    Ainv_c = np.linalg.solve(A, c.T).T
+    T[testable] = (w * ee - w * w * np.einsum("jk,jk->j", c, Ainv_c))[testable]
+    return T, m
+
+
+def laser_consensus(rig: Rig, dots: LabelledDots, scale_px: float, gate_sigma: float
+                    ) -> tuple[np.ndarray, float, np.ndarray] | None:
+    """The plane most lasers agree on, when some lasers' dots lie on another surface.
+
+    The deleted-residual test of :func:`laser_group_test` is masked when two lasers share the
+    other surface (each pulls the fit towards the other). So every subset of the lasers present,
+    from all but one down to all but three (never below 3), gets the SVD plane of its dots'
+    triangulated, world-aligned points (closest point of camera ray and beam; per-laser scatter
+    sums, so one 3 x 3 eigen-problem per subset); each plane predicts every dot, and a laser
+    agrees with it when its dots' mean squared residual is within ``gate_sigma`` noise scales.
+    The plane with the most agreeing lasers wins (ties: the smaller residual).
+
+    Returns
+    -------
+    (disagree, h, p3) : (n,) lasers to reject, and the winning plane (m, unit (3,)); None when no
+    subset plane exists.
+    """
+    n = rig.n
+    present = np.unique(dots.laser)
+    k = len(present)
+    if k < 4:
+        return None
+    Pw = np.einsum("nij,nj->ni", dots.R, triangulate(rig, dots.uv, dots.laser))
+    O = (dots.laser[None, :] == present[:, None]).astype(float)  # (k, N)
+    cnt, S1 = O.sum(1), O @ Pw
+    S2 = np.einsum("jn,ni,nk->jik", O, Pw, Pw)
+    subsets = [c for size in range(k - 1, max(2, k - 4), -1)
+               for c in itertools.combinations(range(k), size)]
+    M = np.zeros((len(subsets), k))
+    for i, c in enumerate(subsets):
+        M[i, list(c)] = 1.0
+    N_s, c_s = M @ cnt, M @ S1
+    cen = c_s / N_s[:, None]
+    C = np.einsum("sj,jik->sik", M, S2) - N_s[:, None, None] * cen[:, :, None] * cen[:, None, :]
+    ev, V = np.linalg.eigh(C)
+    p3s = V[:, :, 0] * np.sign(V[:, 2, 0])[:, None]
+    ok = (ev[:, 1] > 1e-12 * np.maximum(ev[:, 2], 1e-300)) & (p3s[:, 2] > 1e-3)
+    hs = np.einsum("si,si->s", p3s, cen) / np.where(ok, p3s[:, 2], 1.0)
+    ok &= hs > 0
+    if not ok.any():
+        return None
+    hs, p3s = hs[ok], p3s[ok]
+    S, N = len(hs), dots.n
+    pred = predict_dots(rig.camera, np.repeat(hs, N), np.repeat(p3s, N, axis=0),
+                        np.tile(dots.R, (S, 1, 1)), np.tile(rig.r[dots.laser], (S, 1)),
+                        np.tile(rig.l[dots.laser], (S, 1)))
+    d2 = np.sum((np.tile(dots.uv, (S, 1)) - pred.uv) ** 2, -1) / scale_px**2
+    d2 = np.where(pred.front, d2, np.inf).reshape(S, N)
+    with np.errstate(invalid="ignore"):
+        mean_d2 = (d2 @ O.T) / cnt[None]  # (S, k)
+    agree = mean_d2 <= gate_sigma**2
+    n_agree = agree.sum(1)
+    cost = np.where(agree, mean_d2, 0.0).sum(1)
+    best = int(np.lexsort((cost, -n_agree))[0])
+    disagree = np.zeros(n, bool)
+    disagree[present[~agree[best]]] = True
+    return disagree, float(hs[best]), p3s[best]
+
+
+#: per-laser group test: a laser that agrees with the others fails it with probability 1e-4 ...
+GROUP_P = 1e-4
+#: ... and it is only rejected when its deleted residuals also average more than this chi-square
+#: per dot (an offset of ~1.7 noise sigma), so a sub-pixel centroid bias seen in many frames
+#: costs no laser.
+GROUP_EFFECT = 4.0
+#: fewest dots, and distinct lasers (or all the plane puts on the image, if fewer), an answer may
+#: rest on: 3 unknowns plus 2 redundant constraints, so that one wrong dot can be both seen and
+#: told apart (3 or 4 dots in a frame fit some plane whichever they are).
+MIN_LASERS = 5
+#: least share of the dots the fitted plane puts on the image that must be explained.
+MIN_EXPLAINED = 0.5
+#: a frame with more unlabelled blobs than this many per laser is flooded (texture, sun).
+MAX_BLOBS_PER_LASER = 4.0
+
+
 # --------------------------------------------------------------------------- the estimator
 def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
                       gate_sigma: float = GATE_SIGMA, max_iter: int = 50,
                       start: tuple[float, np.ndarray] | None = None,
-                      rejected_before: int = 0) -> Estimate:
-    """Estimate (h, p3) from labelled dots, with the chi-square gate (module docstring).
+                      rejected_before: int = 0, min_lasers: int = MIN_LASERS) -> Estimate:
+    """Estimate (h, p3) from labelled dots, with the dot gate and the laser group test.
 
     Parameters
     ----------
     rig : calibrated rig.
     dots : labelled dots.
     sigma_px : pixel noise sigma, px (W = I / sigma^2).
-    gate_sigma : residual gate in units of sigma (inf: keep every dot).
+    gate_sigma : residual gate in units of the noise scale (inf: keep every dot).
     start : optional (h, p3) start; default the closed-form start.
     rejected_before : dots already dropped upstream (association), added to ``dots_rejected``.
+    min_lasers : fewest distinct lasers the answer may rest on (``MIN_LASERS``).
 
     Raises
     ------
-    NoAnswer : fewer than 3 dots, unobservable geometry, no convergence, or fewer than half of
-        the dots (or 3) within the gate (no plane fits them).
+    NoAnswer : fewer than 3 dots, unobservable geometry, no convergence, fewer than half of
+        the dots (or 3) within the gate (no plane fits them), or dots of fewer than
+        ``min_lasers`` lasers left.
     BadInput : a laser index beyond the rig.
     """
     if not sigma_px > 0:
@@ -323,8 +500,10 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
                        field="laser")
     h, p3 = start if start is not None else initial_guess(rig, dots)
     keep = np.ones(dots.n, bool)
+    excluded = np.zeros(rig.n, bool)  # lasers rejected as a group
     iterations = 0
-    for _ in range(20):
+    scale = float(sigma_px)
+    for _ in range(20 + rig.n):
         solved_keep = keep
         sub = dots if keep.all() else dots.subset(keep)
         if sub.n < 3:
@@ -337,25 +516,56 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
         else:
             pred = predict_dots(rig.camera, h, p3, dots.R, rig.r[dots.laser], rig.l[dots.laser])
             res_all = np.where(pred.front[:, None], dots.uv - pred.uv, np.nan)
-        d = np.sqrt(np.nan_to_num(np.sum(res_all**2, -1), nan=np.inf)) / sigma_px
-        # Annealed gate: a fit pulled by gross outliers has a wide robust spread, so only the
-        # grossest go first; the gate shrinks to gate_sigma as the fit recovers.
+        scale = noise_scale(sol.res, sol.J, sigma_px)
+        d = np.sqrt(np.nan_to_num(np.sum(res_all**2, -1), nan=np.inf)) / scale
+        # Annealed gate: a fit pulled by gross outliers has a wide residual spread, so only the
+        # grossest go first; the gate shrinks to gate_sigma noise scales as the fit recovers.
         spread = np.median(d[keep]) / np.sqrt(2.0 * np.log(2.0))  # per-axis, from the 2-D median
-        new_keep = d <= gate_sigma * max(1.0, spread)
+        new_keep = (d <= gate_sigma * max(1.0, spread)) & ~excluded[dots.laser]
         if new_keep.sum() < 3:
             break
         if np.array_equal(new_keep, keep):
-            break
+            # stable set: are some lasers' dots consistently inconsistent with the others'?
+            # (a second surface: beams passing the platform's edge onto the floor)
+            T, m_j = laser_group_test(sol.res, sol.J, sub.laser, rig.n, scale, h)
+            with np.errstate(invalid="ignore"):
+                thr = chdtri(np.maximum(m_j, 1), GROUP_P)
+                bad = (T > thr) & (T > GROUP_EFFECT * m_j)
+            if not bad.any():
+                break
+            cons = laser_consensus(rig, sub, scale, gate_sigma)
+            if cons is not None and cons[0].any():
+                excluded |= cons[0]  # the lasers off the plane most lasers agree on
+                h, p3 = cons[1], cons[2]
+            else:
+                excluded[int(np.argmax(np.where(bad, T / thr, -np.inf)))] = True
+            new_keep = keep & ~excluded[dots.laser]
         keep = new_keep
     keep = solved_keep  # the set the last solve used
-    if keep.sum() < max(3, 0.5 * dots.n):
+    n_kept = int(keep.sum())
+    if n_kept < max(3, 0.5 * dots.n):
         raise NoAnswer(f"no plane fits the dots: rms {sol_rms(sol):.3g} px, "
-                       f"{int(keep.sum())} of {dots.n} dots within the gate")
+                       f"{n_kept} of {dots.n} dots within the gate")
     if not _information_ok(sol.info, h):
-        raise NoAnswer(f"unobservable geometry: the {int(keep.sum())} dot(s) do not determine "
+        raise NoAnswer(f"unobservable geometry: the {n_kept} dot(s) do not determine "
                        "the altitude and both inclination angles")
     if not sol.converged:
         raise NoAnswer(f"Gauss-Newton did not converge in {max_iter} iterations")
+    # Redundancy: 3 unknowns, and each dot is one constraint (along its beam's image), so with
+    # fewer than min_lasers dots, or dots of fewer distinct lasers than min_lasers (or than the
+    # plane puts on the image at all: 4 at 0.3 m), a wrong dot cannot be told apart.
+    lasers_used = np.unique(dots.laser[keep])
+    first = np.unique(dots.frame, return_index=True)[1]
+    Rf = dots.R[first]
+    seen = predict_dots(rig.camera, h, p3, np.repeat(Rf, rig.n, axis=0),
+                        np.tile(rig.r, (len(Rf), 1)), np.tile(rig.l, (len(Rf), 1)))
+    need = min(min_lasers, int(seen.valid.reshape(len(Rf), rig.n).any(0).sum()))
+    if n_kept < min_lasers or len(lasers_used) < need:
+        why = (f" (laser(s) {', '.join(map(str, np.flatnonzero(excluded)))} rejected as "
+               "inconsistent with the others)" if excluded.any() else "")
+        raise NoAnswer(f"too few dots to check the answer: {n_kept} dot(s) of "
+                       f"{len(lasers_used)} distinct laser(s) fit, need at least {min_lasers} "
+                       f"dots of {need} lasers{why}")
     cov_t = np.linalg.inv(sol.info)
     theta, phi = angles_from_p3(p3)
     theta, phi = float(theta), float(phi)
@@ -365,51 +575,110 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
     return Estimate(h=h, p3=p3, theta=theta, phi=phi,
                     covariance=covariance_angles(cov_t, p3, sol.B), covariance_tangent=cov_t,
                     tangent_basis=sol.B, rms_px=rms, iterations=iterations,
-                    converged=sol.converged, dots_used=int(keep.sum()),
+                    converged=sol.converged, dots_used=n_kept,
                     dots_rejected=int((~keep).sum()) + rejected_before, residuals=res_all,
-                    used=keep, dots=dots)
+                    used=keep, dots=dots, noise_px=scale,
+                    lasers_rejected=tuple(int(j) for j in np.flatnonzero(excluded)))
+
+
+def _explained(rig: Rig, frames: Sequence[MeasurementFrame], est: Estimate,
+               min_explained: float) -> Estimate:
+    """Count the dots the fitted plane puts on the image of ``frames`` and those it explains.
+
+    A wrong plane through a few wrongly associated dots (or through texture) explains its own
+    dots and few of the others it predicts; the right one explains all but the missed dots.
+    Raises NoAnswer below ``min_explained``; else returns ``est`` with ``dots_expected`` set.
+    """
+    m, n = len(frames), rig.n
+    R = np.stack([f.R for f in frames])
+    pred = predict_dots(rig.camera, est.h, est.p3, np.repeat(R, n, axis=0),
+                        np.tile(rig.r, (m, 1)), np.tile(rig.l, (m, 1)))
+    valid = pred.valid.reshape(m, n)
+    fi, lj = est.dots.frame[est.used], est.dots.laser[est.used]
+    explained = int(np.count_nonzero(valid[fi, lj]))
+    expected = int(valid.sum())
+    if explained < min_explained * expected:
+        raise NoAnswer(f"the plane explains {explained} of the {expected} dots it puts on the "
+                       f"image ({100 * explained / max(expected, 1):.0f} % < "
+                       f"{100 * min_explained:.0f} %): the dots do not determine one plane")
+    return replace(est, dots_expected=expected)
 
 
 def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3,
-             gate_sigma: float = GATE_SIGMA, max_iter: int = 50, seed: int = 0) -> Estimate:
+             gate_sigma: float = GATE_SIGMA, max_iter: int = 50, seed: int = 0,
+             min_lasers: int = MIN_LASERS, min_explained: float = MIN_EXPLAINED,
+             max_blobs_per_laser: float | None = MAX_BLOBS_PER_LASER) -> Estimate:
     """Altitude and ground plane from the dots of ``frames``, Eqs. (24)-(27).
 
     When every dot is labelled the labels are used; otherwise the dots are first associated with
     lasers by :func:`algorithms.association.associate` (known labels are kept as constraints),
-    which also rejects spurious blobs.
+    which also rejects spurious blobs. Frames with more than ``max_blobs_per_laser`` x n
+    blobs, some unlabelled (flooded by texture or sun) are dropped first (``frames_flooded``).
 
     Parameters
     ----------
     frames : measurement frames (attitude R and dots each).
     rig : calibrated rig.
     sigma_px : pixel noise sigma, px.
-    gate_sigma : chi-square residual gate in sigma.
+    gate_sigma : chi-square residual gate in noise scales.
     seed : seed of the association's random sampling (the result is deterministic for a seed).
+    min_lasers : fewest distinct lasers the answer may rest on.
+    min_explained : least share of the dots the fitted plane puts on the image of the used
+        frames that the answer must explain.
+    max_blobs_per_laser : a frame with more blobs than this times the lasers, some of them
+        unlabelled, is dropped as flooded (None: keep every frame).
 
     Raises
     ------
-    NoAnswer : too few dots, unobservable geometry, no convergence or no consistent association.
+    NoAnswer : too few dots or lasers, every frame flooded, unobservable geometry, no
+        convergence, no consistent association, or a plane that explains too few of its dots.
     """
+    frames = list(frames)
+    flooded = 0
+    blobs_flooded = 0
+    if max_blobs_per_laser is not None and frames:
+        limit = max_blobs_per_laser * rig.n
+        is_flooded = [len(f.laser) > limit and bool(np.any(f.laser < 0)) for f in frames]
+        flooded = int(sum(is_flooded))
+        if flooded:
+            blobs_flooded = int(sum(len(f.laser) for f, x in zip(frames, is_flooded) if x))
+            if flooded == len(frames):
+                counts = [len(f.laser) for f in frames]
+                raise NoAnswer(f"flooded: all {len(frames)} frame(s) have more than {limit:g} "
+                               f"blobs for {rig.n} lasers (median {np.median(counts):.0f}); "
+                               "the association would fit texture")
+            frames = [f for f, x in zip(frames, is_flooded) if not x]
     labels = np.concatenate([f.laser for f in frames]) if frames else np.zeros(0, int)
     if len(labels) < 3:
         raise NoAnswer(f"too few dots: {len(labels)} in {len(frames)} frame(s), need at least 3")
+
+    def finish(est: Estimate) -> Estimate:
+        est = _explained(rig, frames, est, min_explained)
+        return replace(est, frames_flooded=flooded,
+                       dots_rejected=est.dots_rejected + blobs_flooded)
+
     if np.all(labels >= 0):
-        return estimate_labelled(rig, LabelledDots.from_frames(frames), sigma_px, gate_sigma,
-                                 max_iter)
+        return finish(estimate_labelled(rig, LabelledDots.from_frames(frames), sigma_px,
+                                        gate_sigma, max_iter, min_lasers=min_lasers))
     from .association import assign_to_plane, associate
 
     assoc = associate(frames, rig, sigma_px=sigma_px, seed=seed)
     est = estimate_labelled(rig, LabelledDots.from_frames(assoc.frames), sigma_px, gate_sigma,
-                            max_iter, start=assoc.start, rejected_before=assoc.rejected)
+                            max_iter, start=assoc.start, rejected_before=assoc.rejected,
+                            min_lasers=min_lasers)
     # Re-check the association against the fitted plane, which predicts the dots better than
-    # the association's own SVD plane; refit if it finds more dots.
-    gate = max(1.5, 6.0 * sigma_px, 6.0 * est.rms_px)
+    # the association's own SVD plane; refit if it finds more dots. The gate follows the robust
+    # noise scale (not the rms, which dots of a second surface inflate).
+    gate = max(1.5, 6.0 * sigma_px, 6.0 * est.noise_px)
     again = assign_to_plane(frames, rig, est.h, est.p3, gate)
     n_again = sum(len(f.laser) for f in again.frames)
     if n_again > est.dots_used:
-        est2 = estimate_labelled(rig, LabelledDots.from_frames(again.frames), sigma_px,
-                                 gate_sigma, max_iter, start=(est.h, est.p3),
-                                 rejected_before=again.rejected)
-        if est2.dots_used > est.dots_used:
-            return est2
-    return est
+        try:
+            est2 = estimate_labelled(rig, LabelledDots.from_frames(again.frames), sigma_px,
+                                     gate_sigma, max_iter, start=(est.h, est.p3),
+                                     rejected_before=again.rejected, min_lasers=min_lasers)
+        except NoAnswer:
+            est2 = None
+        if est2 is not None and est2.dots_used > est.dots_used:
+            return finish(est2)
+    return finish(est)
