@@ -91,7 +91,8 @@ def associate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.
     line_gate_px : distance of a candidate blob from a beam's image, px (default max(2, 6 sigma)).
     score_gate_px : a predicted dot counts as found within this distance when scoring hypotheses.
     gate_px : smallest final matching gate, px (default max(1.5, 6 sigma)); widened to 6 times
-        the robust spread of the matches when the data are noisier than ``sigma_px``.
+        the robust spread of the matched blobs' distances from their beams' images when the
+        data are noisier than ``sigma_px`` (that spread no plane can inflate).
     hypotheses : RANSAC plane hypotheses.
     seed : seed of the hypothesis sampling.
 
@@ -108,12 +109,15 @@ def associate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.
     # ---- candidates (frame, blob, laser) near a beam image, as world-aligned 3-D points
     cand_f, cand_k, cand_j, cand_P = [], [], [], []
     Xworld = []  # per frame (k, n, 3): blob k triangulated with beam j, world axes
+    Dline = []  # per frame (k, n): distance of blob k from the image of beam j, px
     for i, f in enumerate(frames):
         if len(f.uv) == 0:
             Xworld.append(np.zeros((0, n, 3)))
+            Dline.append(np.zeros((0, n)))
             continue
         dist, X = ray_line_distance(rig, f.uv)  # (k, n)
         Xworld.append(X @ f.R.T)
+        Dline.append(dist)
         ok = dist <= line_gate
         known = f.laser >= 0
         ok[known] = False
@@ -161,15 +165,19 @@ def associate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.
     h, p3 = float(h_hyp[best]), p_hyp[best]
 
     # ---- refine: assign, refit by SVD on the triangulated points, shrink the gate to
-    # max(gate, 6 x the robust spread of the matches), so noisier data than sigma keeps its dots
+    # max(gate, 6 x the robust spread of the matches), so noisier data than sigma keeps its dots.
+    # The spread is that of the matched blobs' distances from their beams' images: no plane
+    # changes it, so dots on a second surface (the floor behind a platform), which a plane
+    # mixing both surfaces misses by several px along their beams, cannot widen the gate.
     g = score_gate_px
     for _ in range(4):
-        labels, matched_P, n_pred, n_found, dist = _assign(frames, Xworld, rig, h, p3, R, g)
+        labels, matched_P, n_pred, n_found, dist = _assign(frames, Xworld, rig, h, p3, R, g,
+                                                           Dline)
         fit = fit_plane(matched_P) if len(matched_P) >= 3 else None
         if fit is None:
             break
         h, p3 = fit
-        spread = float(np.median(dist)) / np.sqrt(2.0 * np.log(2.0))  # per-axis sigma, px
+        spread = float(np.median(dist)) / 0.6745 if len(dist) else 0.0  # 1-D sigma, px
         g = min(score_gate_px, max(gate, 6.0 * spread))
     labels, _, n_pred, n_found, _ = _assign(frames, Xworld, rig, h, p3, R, g)
     out, rejected = [], 0
@@ -200,12 +208,13 @@ def assign_to_plane(frames: Sequence[MeasurementFrame], rig: Rig, h: float, p3: 
     return Association(out, rejected, (float(h), np.asarray(p3, float)), n_found / max(n_pred, 1))
 
 
-def _assign(frames, Xworld, rig, h, p3, R, gate):
+def _assign(frames, Xworld, rig, h, p3, R, gate, Dline=None):
     """Hungarian matching of predicted dots and blobs in every frame, gated at ``gate`` px.
 
     Returns per-frame labels (-1: rejected), the world-aligned triangulated points of the
     matches, the number of predicted on-image dots and of matched ones, and the matches'
-    distances (px).
+    distances (px): from the blob to its beam's image when ``Dline`` (per frame (k, n), px)
+    is given, else to the predicted dot.
     """
     m, n = len(frames), rig.n
     pred = predict_dots(rig.camera, h, p3, np.repeat(R, n, axis=0), np.tile(rig.r, (m, 1)),
@@ -231,7 +240,8 @@ def _assign(frames, Xworld, rig, h, p3, R, gate):
             lab[rows[good]] = cols[good]
             if good.any() and Xworld is not None:
                 pts.append(Xworld[i][rows[good], cols[good]])
-                dists.append(d[rows[good], cols[good]])
+                dd = d if Dline is None else Dline[i]
+                dists.append(dd[rows[good], cols[good]])
             n_found += int(good.sum())
         labels.append(lab)
     P = np.concatenate(pts) if pts else np.zeros((0, 3))

@@ -318,6 +318,7 @@ def noise_scale(res: np.ndarray, J: np.ndarray, sigma_px: float) -> float:
     block J_i (2, 3) has rank one, along t_i = d(u, v)/dh (Eq. 13). The residual component
     across t_i is therefore independent of (h, p3): neither a wrong plane nor dots on another
     surface (a floor behind the platform, still on their beams) can inflate it. Returns
+    sigma_px while sum (across / sigma_px)^2 passes its chi-square test (p = 1e-3), else
     max(sigma_px, median |across| / 0.6745) (the 1-D Gaussian median-absolute to sigma factor).
 
     Parameters
@@ -332,6 +333,10 @@ def noise_scale(res: np.ndarray, J: np.ndarray, sigma_px: float) -> float:
     if not ok.any():
         return float(sigma_px)
     across = (res[ok, 0] * t[ok, 1] - res[ok, 1] * t[ok, 0]) / nt[ok]
+    # the stated sigma stands unless the across-beam residuals reject it (chi-square, p 1e-3);
+    # a median of a handful of dots would otherwise widen the gates by chance
+    if float(np.sum((across / sigma_px) ** 2)) <= chdtri(len(across), 1e-3):
+        return float(sigma_px)
     return max(float(sigma_px), float(np.median(np.abs(across))) / 0.6745)
 
 
