@@ -310,7 +310,7 @@ def safety_verdict(est: SensedEstimate, safety: Safety) -> str | None:
             and est.completeness < safety.min_completeness):
         return (f"the estimate explains {est.dots_used} of {est.dots_detected} detected blobs "
                 f"({100 * est.inlier_fraction:.1f} % < {100 * safety.min_inlier_fraction:g} %) "
-                f"and {100 * est.completeness:.0f} % < {100 * safety.min_completeness:g} % of "
+                f"and {100 * est.completeness:.1f} % < {100 * safety.min_completeness:g} % of "
                 f"the {est.dots_possible} possible dots: the detector is flooded, the "
                 f"association may have locked onto clutter")
     if k * est.sigma_h_m > safety.max_h_m:

@@ -47,7 +47,7 @@ def test_safety_refuses_a_flooded_detector_with_an_incomplete_estimate():
     est = _sensed(sigma_h=0.0027, sigma_n=0.28, dots=58, detected=4570, possible=128)
     assert safety_verdict(est, replace(Safety(), min_inlier_fraction=0.0)) is None
     reason = safety_verdict(est, Safety())
-    assert "58 of 4570 detected blobs" in reason and "45 % < 95 %" in reason
+    assert "58 of 4570 detected blobs" in reason and "45.3 % < 95 %" in reason
 
 
 def test_safety_accepts_a_flooded_detector_when_every_beam_is_explained():
@@ -59,7 +59,7 @@ def test_safety_refuses_a_wrong_set_that_explains_70_percent():
     # the sun-facing plywood of tests below (seed 3, settle 0.5 s): 90 of 7223 blobs, 90 of
     # 128 possible dots, 3-sigma 0.5 cm / 1.6 deg - and 52 deg wrong
     est = _sensed(sigma_h=0.0017, sigma_n=0.54, dots=90, detected=7223, possible=128)
-    assert "70 % < 95 %" in safety_verdict(est, Safety())
+    assert "70.3 % < 95 %" in safety_verdict(est, Safety())
 
 
 def test_safety_refuses_too_few_dots():
