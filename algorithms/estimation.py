@@ -370,27 +370,36 @@ def laser_group_test(res: np.ndarray, J: np.ndarray, laser: np.ndarray, n_lasers
     t = J[:, :, 0]
     nt = np.hypot(t[:, 0], t[:, 1])
     t = t / np.where(nt > 0, nt, 1.0)[:, None]
-    a = np.einsum("ni,ni->n", res, t)
-    g = np.einsum("ni,nik->nk", t, J)  # (N, 3)
+    a = res[:, 0] * t[:, 0] + res[:, 1] * t[:, 1]
+    g = t[:, 0, None] * J[:, 0] + t[:, 1, None] * J[:, 1]  # (N, 3)
     w = 1.0 / scale_px**2
+    # per-laser sums of g g^T, g a, a^2 and the count in one product
     O = (laser[None, :] == np.arange(n_lasers)[:, None]).astype(float)  # (n, N)
-    m = O.sum(1)
-    Og = O[:, :, None] * g[None]  # (n, N, 3)
-    Aj = w * np.einsum("jnk,nl->jkl", Og, g)
-    bj = w * (Og.transpose(0, 2, 1) @ a)  # (n, 3)
-    A = Aj.sum(0)
-    Am = A[None] - Aj
+    cols = np.concatenate([(g[:, :, None] * g[:, None, :]).reshape(-1, 9), g * a[:, None],
+                           (a * a)[:, None], np.ones((len(a), 1))], axis=1)
+    sums = O @ cols
+    Gj, ga, aa, m = sums[:, :9].reshape(-1, 3, 3), sums[:, 9:12], sums[:, 12], sums[:, 13]
+    G = Gj.sum(0)
+    Gm = G[None] - Gj
     S = np.array([h, 1.0, 1.0])
-    ev = np.linalg.eigvalsh(Am * S[None, :, None] * S[None, None, :])
-    ev_all = np.linalg.eigvalsh(A * S[:, None] * S[None, :])
-    testable = (m > 0) & (ev[:, 0] > 1e-9 * ev_all[-1])
+    ev = np.linalg.eigvalsh(Gm * S[None, :, None] * S[None, None, :])
+    testable = (m > 0) & (ev[:, 0] > 1e-9 * np.trace(G * S[:, None] * S[None, :]))
     T = np.full(n_lasers, np.nan)
     if not testable.any():
         return T, m
+    # delta_j = -(A - A_j)^{-1} b_j; with e = a - g.delta_j on laser j's dots:
+    # c_j = sum g e = ga - Gj delta,  e.e = aa - 2 delta.ga + delta^T Gj delta
+    delta = -np.linalg.solve(Gm[testable], ga[testable][:, :, None])[:, :, 0]
+    Gd = np.einsum("jkl,jl->jk", Gj[testable], delta)
+    c = ga[testable] - Gd
+    ee = aa[testable] - 2.0 * np.sum(delta * ga[testable], 1) + np.sum(delta * Gd, 1)
+    Ginv_c = np.linalg.solve(G, c.T).T  # w^2 c^T A^{-1} c = w c^T G^{-1} c
+    T[testable] = w * (ee - np.sum(c * Ginv_c, 1))
+    return T, m
     delta = np.zeros((n_lasers, 3))
     delta[testable] = -np.linalg.solve(Am[testable], bj[testable][:, :, None])[:, :, 0]
-    e = a - np.einsum("nk,nk->n", g, delta[laser])
-    c = Og.transpose(0, 2, 1) @ e  # (n, 3)
+    e = a - np.sum(g * delta[laser], axis=1)
+    c = O @ (g * e[:, None])  # (n, 3)
     ee = O @ (e * e)
     Ainv_c = np.linalg.solve(A, c.T).T
     T[testable] = (w * ee - w * w * np.einsum("jk,jk->j", c, Ainv_c))[testable]
@@ -560,11 +569,13 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
     # fewer than min_lasers dots, or dots of fewer distinct lasers than min_lasers (or than the
     # plane puts on the image at all: 4 at 0.3 m), a wrong dot cannot be told apart.
     lasers_used = np.unique(dots.laser[keep])
-    first = np.unique(dots.frame, return_index=True)[1]
-    Rf = dots.R[first]
-    seen = predict_dots(rig.camera, h, p3, np.repeat(Rf, rig.n, axis=0),
-                        np.tile(rig.r, (len(Rf), 1)), np.tile(rig.l, (len(Rf), 1)))
-    need = min(min_lasers, int(seen.valid.reshape(len(Rf), rig.n).any(0).sum()))
+    need = min_lasers
+    if len(lasers_used) < min_lasers:
+        first = np.unique(dots.frame, return_index=True)[1]
+        Rf = dots.R[first]
+        seen = predict_dots(rig.camera, h, p3, np.repeat(Rf, rig.n, axis=0),
+                            np.tile(rig.r, (len(Rf), 1)), np.tile(rig.l, (len(Rf), 1)))
+        need = min(min_lasers, int(seen.valid.reshape(len(Rf), rig.n).any(0).sum()))
     if n_kept < min_lasers or len(lasers_used) < need:
         why = (f" (laser(s) {', '.join(map(str, np.flatnonzero(excluded)))} rejected as "
                "inconsistent with the others)" if excluded.any() else "")
@@ -595,13 +606,15 @@ def _explained(rig: Rig, frames: Sequence[MeasurementFrame], est: Estimate,
     Raises NoAnswer below ``min_explained``; else returns ``est`` with ``dots_expected`` set.
     """
     m, n = len(frames), rig.n
-    R = np.stack([f.R for f in frames])
-    pred = predict_dots(rig.camera, est.h, est.p3, np.repeat(R, n, axis=0),
-                        np.tile(rig.r, (m, 1)), np.tile(rig.l, (m, 1)))
-    valid = pred.valid.reshape(m, n)
-    fi, lj = est.dots.frame[est.used], est.dots.laser[est.used]
-    explained = int(np.count_nonzero(valid[fi, lj]))
-    expected = int(valid.sum())
+    used = np.zeros((m, n), bool)
+    used[est.dots.frame[est.used], est.dots.laser[est.used]] = True
+    explained = int(used.sum())  # a used dot was seen: it counts as put on the image
+    fi, lj = np.nonzero(~used)
+    expected = explained
+    if fi.size:
+        R = np.stack([f.R for f in frames])
+        pred = predict_dots(rig.camera, est.h, est.p3, R[fi], rig.r[lj], rig.l[lj])
+        expected += int(np.count_nonzero(pred.valid))
     if explained < min_explained * expected:
         raise NoAnswer(f"the plane explains {explained} of the {expected} dots it puts on the "
                        f"image ({100 * explained / max(expected, 1):.0f} % < "
