@@ -352,6 +352,12 @@ def laser_group_test(res: np.ndarray, J: np.ndarray, laser: np.ndarray, n_lasers
     T_j = e^T C^{-1} e = w e.e - w^2 c^T A^{-1} c, c = G_j^T e (Woodbury), is chi-square with
     m_j (laser j's dot count) degrees of freedom when laser j agrees with the others.
 
+    A second surface shifts all of laser j's dots the same way along its beam's image; a model
+    error all lasers share, the vehicle's vertical drift between frames (Eq. 15 has one h),
+    shifts them by the frame's drift about its mean, which averages out over the frames. So the
+    share of e.e that is a common offset, (sum e)^2 / (m_j e.e), is also returned: near 1 for a
+    second surface, small for drift.
+
     Parameters
     ----------
     res : (N, 2) residuals of the fit, px.
@@ -366,6 +372,8 @@ def laser_group_test(res: np.ndarray, J: np.ndarray, laser: np.ndarray, n_lasers
     T : (n_lasers,) statistic; NaN for a laser without dots or without which the others do
         not determine (h, p3).
     m : (n_lasers,) dots per laser.
+    offset_share : (n_lasers,) (sum e)^2 / (m_j e.e) of the deleted residuals, in [0, 1];
+        NaN where T is.
     """
     t = J[:, :, 0]
     nt = np.hypot(t[:, 0], t[:, 1])
@@ -373,20 +381,22 @@ def laser_group_test(res: np.ndarray, J: np.ndarray, laser: np.ndarray, n_lasers
     a = res[:, 0] * t[:, 0] + res[:, 1] * t[:, 1]
     g = t[:, 0, None] * J[:, 0] + t[:, 1, None] * J[:, 1]  # (N, 3)
     w = 1.0 / scale_px**2
-    # per-laser sums of g g^T, g a, a^2 and the count in one product
+    # per-laser sums of g g^T, g a, a^2, the count, a and g in one product
     O = (laser[None, :] == np.arange(n_lasers)[:, None]).astype(float)  # (n, N)
     cols = np.concatenate([(g[:, :, None] * g[:, None, :]).reshape(-1, 9), g * a[:, None],
-                           (a * a)[:, None], np.ones((len(a), 1))], axis=1)
+                           (a * a)[:, None], np.ones((len(a), 1)), a[:, None], g], axis=1)
     sums = O @ cols
     Gj, ga, aa, m = sums[:, :9].reshape(-1, 3, 3), sums[:, 9:12], sums[:, 12], sums[:, 13]
+    sa, sg = sums[:, 14], sums[:, 15:18]
     G = Gj.sum(0)
     Gm = G[None] - Gj
     S = np.array([h, 1.0, 1.0])
     ev = np.linalg.eigvalsh(Gm * S[None, :, None] * S[None, None, :])
     testable = (m > 0) & (ev[:, 0] > 1e-9 * np.trace(G * S[:, None] * S[None, :]))
     T = np.full(n_lasers, np.nan)
+    share = np.full(n_lasers, np.nan)
     if not testable.any():
-        return T, m
+        return T, m, share
     # delta_j = -(A - A_j)^{-1} b_j; with e = a - g.delta_j on laser j's dots:
     # c_j = sum g e = ga - Gj delta,  e.e = aa - 2 delta.ga + delta^T Gj delta
     delta = -np.linalg.solve(Gm[testable], ga[testable][:, :, None])[:, :, 0]
@@ -395,15 +405,9 @@ def laser_group_test(res: np.ndarray, J: np.ndarray, laser: np.ndarray, n_lasers
     ee = aa[testable] - 2.0 * np.sum(delta * ga[testable], 1) + np.sum(delta * Gd, 1)
     Ginv_c = np.linalg.solve(G, c.T).T  # w^2 c^T A^{-1} c = w c^T G^{-1} c
     T[testable] = w * (ee - np.sum(c * Ginv_c, 1))
-    return T, m
-    delta = np.zeros((n_lasers, 3))
-    delta[testable] = -np.linalg.solve(Am[testable], bj[testable][:, :, None])[:, :, 0]
-    e = a - np.sum(g * delta[laser], axis=1)
-    c = O @ (g * e[:, None])  # (n, 3)
-    ee = O @ (e * e)
-    Ainv_c = np.linalg.solve(A, c.T).T
-    T[testable] = (w * ee - w * w * np.einsum("jk,jk->j", c, Ainv_c))[testable]
-    return T, m
+    se = sa[testable] - np.sum(sg[testable] * delta, 1)  # sum of laser j's deleted residuals
+    share[testable] = se**2 / np.maximum(m[testable] * ee, 1e-300)
+    return T, m, share
 
 
 def laser_consensus(rig: Rig, dots: LabelledDots, scale_px: float, gate_sigma: float
@@ -471,6 +475,9 @@ GROUP_P = 1e-4
 #: per dot (an offset of ~1.7 noise sigma), so a sub-pixel centroid bias seen in many frames
 #: costs no laser.
 GROUP_EFFECT = 4.0
+#: ... and when most of that is one offset along its beam (a second surface), not a scatter
+#: that averages out over the frames (the vehicle's vertical drift, shared by every laser).
+GROUP_OFFSET_SHARE = 0.5
 #: fewest dots, and distinct lasers (or all the plane puts on the image, if fewer), an answer may
 #: rest on: 3 unknowns plus 2 redundant constraints, so that one wrong dot can be both seen and
 #: told apart (3 or 4 dots in a frame fit some plane whichever they are).
@@ -541,10 +548,10 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
         if np.array_equal(new_keep, keep):
             # stable set: are some lasers' dots consistently inconsistent with the others'?
             # (a second surface: beams passing the platform's edge onto the floor)
-            T, m_j = laser_group_test(sol.res, sol.J, sub.laser, rig.n, scale, h)
+            T, m_j, share = laser_group_test(sol.res, sol.J, sub.laser, rig.n, scale, h)
             with np.errstate(invalid="ignore"):
                 thr = chdtri(np.maximum(m_j, 1), GROUP_P)
-                bad = (T > thr) & (T > GROUP_EFFECT * m_j)
+                bad = (T > thr) & (T > GROUP_EFFECT * m_j) & (share > GROUP_OFFSET_SHARE)
             if not bad.any():
                 break
             cons = laser_consensus(rig, sub, scale, gate_sigma)
