@@ -180,14 +180,20 @@ def associate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.
         spread = float(np.median(dist)) / 0.6745 if len(dist) else 0.0  # 1-D sigma, px
         g = min(score_gate_px, max(gate, 6.0 * spread))
     labels, _, n_pred, n_found, _ = _assign(frames, Xworld, rig, h, p3, R, g)
+    out, rejected = _apply_labels(frames, labels)
+    if n_found < 3:
+        raise NoAnswer(f"no plane explains the dots: {n_found} of {n_pred} predicted dots found")
+    return Association(out, rejected, (h, p3), n_found / max(n_pred, 1))
+
+
+def _apply_labels(frames: Sequence[MeasurementFrame], labels) -> tuple[list, int]:
+    """``frames`` with each blob's label from ``labels``; unlabelled (-1) blobs dropped, counted."""
     out, rejected = [], 0
     for f, lab in zip(frames, labels):
         keep = lab >= 0
         rejected += int((~keep).sum())
         out.append(MeasurementFrame(f.frame, f.R, f.uv[keep], lab[keep], f.h, f.p3, f.extra))
-    if n_found < 3:
-        raise NoAnswer(f"no plane explains the dots: {n_found} of {n_pred} predicted dots found")
-    return Association(out, rejected, (h, p3), n_found / max(n_pred, 1))
+    return out, rejected
 
 
 def assign_to_plane(frames: Sequence[MeasurementFrame], rig: Rig, h: float, p3: np.ndarray,
@@ -200,11 +206,7 @@ def assign_to_plane(frames: Sequence[MeasurementFrame], rig: Rig, h: float, p3: 
     """
     R = np.stack([f.R for f in frames])
     labels, _, n_pred, n_found, _ = _assign(frames, None, rig, h, p3, R, gate_px)
-    out, rejected = [], 0
-    for f, lab in zip(frames, labels):
-        keep = lab >= 0
-        rejected += int((~keep).sum())
-        out.append(MeasurementFrame(f.frame, f.R, f.uv[keep], lab[keep], f.h, f.p3, f.extra))
+    out, rejected = _apply_labels(frames, labels)
     return Association(out, rejected, (float(h), np.asarray(p3, float)), n_found / max(n_pred, 1))
 
 

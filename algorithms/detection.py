@@ -433,6 +433,20 @@ def detect_weighted(image: np.ndarray, *, image_off=None, params: DetectorParams
     return _weighted_blobs(signal, seed, low | seed, image, params, "weighted", T)
 
 
+def _seeded_blobs(signal: np.ndarray, background: float, image: np.ndarray,
+                  params: DetectorParams, method: str) -> Detections:
+    """Blobs of a background-free ``signal``: seeds above T (given, or from the robust noise
+    and the ``background`` level), grown by hysteresis, weighted centroids on ``signal``."""
+    noise = robust_sigma(signal[::2, ::2])
+    T = (_auto_threshold(noise, background, params) if params.threshold is None
+         else float(params.threshold))
+    seed = signal > T
+    if not seed.any():
+        return _empty(method, T)
+    low = signal > _hysteresis_level(T, noise, params.grow)
+    return _weighted_blobs(signal, seed, low | seed, image, params, method, T)
+
+
 def detect_adaptive(image: np.ndarray, *, image_off=None, params: DetectorParams | None = None
                     ) -> Detections:
     """Local threshold: seeds where ``I - B > T`` (B the robust local background), weighted centroids."""
@@ -440,14 +454,7 @@ def detect_adaptive(image: np.ndarray, *, image_off=None, params: DetectorParams
     image = check_image(image)
     B = local_background(image, params.cell, params.window)
     signal = image.astype(np.float32) - B
-    noise = robust_sigma(signal[::2, ::2])
-    T = (_auto_threshold(noise, float(np.median(B)), params) if params.threshold is None
-         else float(params.threshold))
-    seed = signal > T
-    if not seed.any():
-        return _empty("adaptive", T)
-    low = signal > _hysteresis_level(T, noise, params.grow)
-    return _weighted_blobs(signal, seed, low | seed, image, params, "adaptive", T)
+    return _seeded_blobs(signal, float(np.median(B)), image, params, "adaptive")
 
 
 #: Smallest phase-correlation peak (cv2.phaseCorrelate's response, 0..1) trusted as a shift:
@@ -513,14 +520,7 @@ def detect_difference(image: np.ndarray, *, image_off=None, params: DetectorPara
     if margin:  # the shifted frame's border was replicated, not seen: no difference there
         m = min(margin + params.dilate_off, min(D.shape) // 2)
         D[:m], D[-m:], D[:, :m], D[:, -m:] = 0, 0, 0, 0
-    noise = robust_sigma(D[::2, ::2])
-    T = (_auto_threshold(noise, float(np.median(off)), params) if params.threshold is None
-         else float(params.threshold))
-    seed = D > T
-    if not seed.any():
-        return _empty("difference", T)
-    low = D > _hysteresis_level(T, noise, params.grow)
-    return _weighted_blobs(D, seed, low | seed, image, params, "difference", T)
+    return _seeded_blobs(D, float(np.median(off)), image, params, "difference")
 
 
 DETECTORS: dict[str, Callable[..., Detections]] = {
