@@ -108,8 +108,10 @@ class Estimate:
     lasers_rejected : lasers whose dots were rejected as a group (:func:`laser_group_test`).
     dots_expected : dots the fitted plane puts on the image of the frames used (filled in by
         :func:`estimate`; 0 from :func:`estimate_labelled`).
-    frames_flooded : frames dropped as flooded (more than 4 n blobs, :func:`estimate`); their
-        blobs count in ``dots_rejected``.
+    frames_flooded : frames dropped as flooded (so many blobs that chance alone puts one near
+        every predicted dot, :func:`estimate`); their blobs count in ``dots_rejected``.
+    frames_cluttered : frames used with more than ``MAX_BLOBS_PER_LASER`` x n blobs, some
+        unlabelled; with any, the answer had to explain ``MIN_EXPLAINED_CLUTTERED`` of its dots.
     """
 
     h: float
@@ -131,6 +133,7 @@ class Estimate:
     lasers_rejected: tuple[int, ...] = ()
     dots_expected: int = 0
     frames_flooded: int = 0
+    frames_cluttered: int = 0
 
     @property
     def x(self) -> np.ndarray:
@@ -484,8 +487,20 @@ GROUP_OFFSET_SHARE = 0.5
 MIN_LASERS = 5
 #: least share of the dots the fitted plane puts on the image that must be explained.
 MIN_EXPLAINED = 0.5
-#: a frame with more unlabelled blobs than this many per laser is flooded (texture, sun).
+#: a frame with more blobs than this many per laser, some unlabelled, is cluttered (texture or
+#: sun through a global threshold). Among so many blobs the association may still find the
+#: right plane (all 128 dots of 16 frames with ~110 blobs each, indoors on grass), but a wrong
+#: consistent set is no longer improbable, and its residuals and covariance look as good as the
+#: right one's: 47-85 deg wrong planes with 1-deg 3-sigma bounds from 100-270 blobs per frame
+#: (docs/mission.md). What tells them apart is completeness: the right plane explains (nearly)
+#: every dot it puts on the image, the wrong ones explained 25-70 %.
 MAX_BLOBS_PER_LASER = 4.0
+#: least share of its dots on the image an answer from cluttered frames must explain.
+MIN_EXPLAINED_CLUTTERED = 0.95
+#: the association's scoring gate, px: a frame is flooded, and dropped, when its blobs are so
+#: dense that chance alone expects one within this radius of every predicted dot
+#: (blobs x pi g^2 >= image area: ~3200 blobs on 752 x 480).
+FLOOD_GATE_PX = 6.0
 
 
 # --------------------------------------------------------------------------- the estimator
@@ -605,7 +620,7 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
 
 
 def _explained(rig: Rig, frames: Sequence[MeasurementFrame], est: Estimate,
-               min_explained: float) -> Estimate:
+               min_explained: float, why: str = "") -> Estimate:
     """Count the dots the fitted plane puts on the image of ``frames`` and those it explains.
 
     A wrong plane through a few wrongly associated dots (or through texture) explains its own
@@ -625,20 +640,23 @@ def _explained(rig: Rig, frames: Sequence[MeasurementFrame], est: Estimate,
     if explained < min_explained * expected:
         raise NoAnswer(f"the plane explains {explained} of the {expected} dots it puts on the "
                        f"image ({100 * explained / max(expected, 1):.0f} % < "
-                       f"{100 * min_explained:.0f} %): the dots do not determine one plane")
+                       f"{100 * min_explained:.0f} %{why}): the dots do not determine one plane")
     return replace(est, dots_expected=expected)
 
 
 def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3,
              gate_sigma: float = GATE_SIGMA, max_iter: int = 50, seed: int = 0,
              min_lasers: int = MIN_LASERS, min_explained: float = MIN_EXPLAINED,
-             max_blobs_per_laser: float | None = MAX_BLOBS_PER_LASER) -> Estimate:
+             max_blobs_per_laser: float | None = MAX_BLOBS_PER_LASER,
+             min_explained_cluttered: float = MIN_EXPLAINED_CLUTTERED) -> Estimate:
     """Altitude and ground plane from the dots of ``frames``, Eqs. (24)-(27).
 
     When every dot is labelled the labels are used; otherwise the dots are first associated with
     lasers by :func:`algorithms.association.associate` (known labels are kept as constraints),
-    which also rejects spurious blobs. Frames with more than ``max_blobs_per_laser`` x n
-    blobs, some unlabelled (flooded by texture or sun) are dropped first (``frames_flooded``).
+    which also rejects spurious blobs. Frames so dense with unlabelled blobs that chance alone
+    puts one near every predicted dot (``FLOOD_GATE_PX``) are dropped (``frames_flooded``);
+    when some frames used have more than ``max_blobs_per_laser`` x n blobs (cluttered), the
+    answer must explain ``min_explained_cluttered`` of the dots it puts on the image.
 
     Parameters
     ----------
@@ -651,7 +669,8 @@ def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3
     min_explained : least share of the dots the fitted plane puts on the image of the used
         frames that the answer must explain.
     max_blobs_per_laser : a frame with more blobs than this times the lasers, some of them
-        unlabelled, is dropped as flooded (None: keep every frame).
+        unlabelled, is cluttered (None: no frame is).
+    min_explained_cluttered : ``min_explained`` when some frame used is cluttered.
 
     Raises
     ------
@@ -659,27 +678,31 @@ def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3
         convergence, no consistent association, or a plane that explains too few of its dots.
     """
     frames = list(frames)
-    flooded = 0
-    blobs_flooded = 0
-    if max_blobs_per_laser is not None and frames:
-        limit = max_blobs_per_laser * rig.n
-        is_flooded = [len(f.laser) > limit and bool(np.any(f.laser < 0)) for f in frames]
-        flooded = int(sum(is_flooded))
-        if flooded:
-            blobs_flooded = int(sum(len(f.laser) for f, x in zip(frames, is_flooded) if x))
-            if flooded == len(frames):
-                counts = [len(f.laser) for f in frames]
-                raise NoAnswer(f"flooded: all {len(frames)} frame(s) have more than {limit:g} "
-                               f"blobs for {rig.n} lasers (median {np.median(counts):.0f}); "
-                               "the association would fit texture")
-            frames = [f for f, x in zip(frames, is_flooded) if not x]
+    cam = rig.camera
+    flood_blobs = cam.width * cam.height / (np.pi * FLOOD_GATE_PX**2)
+    unlabelled = [bool(np.any(f.laser < 0)) for f in frames]
+    is_flooded = [len(f.laser) >= flood_blobs and u for f, u in zip(frames, unlabelled)]
+    flooded = int(sum(is_flooded))
+    blobs_flooded = int(sum(len(f.laser) for f, x in zip(frames, is_flooded) if x))
+    if flooded and flooded == len(frames):
+        counts = [len(f.laser) for f in frames]
+        raise NoAnswer(f"flooded: all {len(frames)} frame(s) have {flood_blobs:.0f} blobs or more "
+                       f"(median {np.median(counts):.0f}): chance alone puts one within "
+                       f"{FLOOD_GATE_PX:g} px of every predicted dot")
+    unlabelled = [u for u, x in zip(unlabelled, is_flooded) if not x]
+    frames = [f for f, x in zip(frames, is_flooded) if not x]
+    cluttered = 0 if max_blobs_per_laser is None else int(sum(
+        len(f.laser) > max_blobs_per_laser * rig.n and u for f, u in zip(frames, unlabelled)))
     labels = np.concatenate([f.laser for f in frames]) if frames else np.zeros(0, int)
     if len(labels) < 3:
         raise NoAnswer(f"too few dots: {len(labels)} in {len(frames)} frame(s), need at least 3")
+    need = min_explained_cluttered if cluttered else min_explained
 
     def finish(est: Estimate) -> Estimate:
-        est = _explained(rig, frames, est, min_explained)
-        return replace(est, frames_flooded=flooded,
+        est = _explained(rig, frames, est, need,
+                         f" ({cluttered} cluttered frame(s): more than "
+                         f"{max_blobs_per_laser:g} blobs per laser)" if cluttered else "")
+        return replace(est, frames_flooded=flooded, frames_cluttered=cluttered,
                        dots_rejected=est.dots_rejected + blobs_flooded)
 
     if np.all(labels >= 0):

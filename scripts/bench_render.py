@@ -110,13 +110,14 @@ def main(argv=None):
                      "centroid_noise_px": noise, "centroid_bias_px": bias, "variant": c.fr.variant})
     # the CLI's path: render_sequence overlaps the read-out and file writing with rendering
     import tempfile
+    seq_rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        seq_renderer = runs[1].fr
-        R.render_sequence(base, 1, 0, os.path.join(tmp, "warm"), renderer=seq_renderer)
-        w0, c0 = time.perf_counter(), time.process_time()
-        R.render_sequence(base, args.frames, 1, os.path.join(tmp, "seq"), renderer=seq_renderer)
-        seq_fps = args.frames / (time.perf_counter() - w0)
-        seq_cpu = (time.process_time() - c0) / args.frames
+        for c, label in ((runs[1], "default"), (runs[2], "ambient 1 spp")):
+            R.render_sequence(c.scene, 1, 0, os.path.join(tmp, "warm"), renderer=c.fr)
+            w0, c0 = time.perf_counter(), time.process_time()
+            R.render_sequence(c.scene, args.frames, 1, os.path.join(tmp, label), renderer=c.fr)
+            seq_rows.append((c, label, args.frames / (time.perf_counter() - w0),
+                             (time.process_time() - c0) / args.frames))
     print(f"load average (1 min) before / after: {load0:.2f} / {os.getloadavg()[0]:.2f} "
           f"on {os.cpu_count()} cores shared with other jobs")
     print(f"{'config':30s} {'spp':>4s} {'laser':>6s} {'frames/s':>9s} {'cpu s/fr':>9s} "
@@ -124,12 +125,12 @@ def main(argv=None):
     for r in rows:
         print(f"{r['config']:30s} {r['spp']:4d} {r['laser_spp']:6d} {r['fps']:9.2f} "
               f"{r['cpu_s_per_frame']:9.3f} {r['centroid_noise_px']:9.4f} {r['centroid_bias_px']:8.4f}")
-    print(f"{'render_sequence (default, writes PNGs; read-out overlapped)':60s} "
-          f"{seq_fps:9.2f} {seq_cpu:9.3f}")
-    rows.append({"config": "render_sequence default", "spp": base.render.spp,
-                 "laser_spp": base.render.laser_spp, "fps": seq_fps, "cpu_s_per_frame": seq_cpu,
-                 "centroid_noise_px": rows[1]["centroid_noise_px"],
-                 "centroid_bias_px": rows[1]["centroid_bias_px"], "variant": rows[1]["variant"]})
+    for c, label, fps, cpu in seq_rows:
+        row = next(r for r in rows if r["config"] == c.name)
+        print(f"{'render_sequence (' + label + ', writes PNGs; read-out overlapped)':60s} "
+              f"{fps:9.2f} {cpu:9.3f}")
+        rows.append({**row, "config": f"render_sequence {label}", "fps": fps,
+                     "cpu_s_per_frame": cpu})
     if args.csv:
         with open(args.csv, "w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=list(rows[0]))

@@ -42,9 +42,10 @@ def test_many_frames_of_the_same_four_lasers_are_no_answer(np_rng):
 
 
 def test_every_frame_flooded_is_no_answer(np_rng):
+    # 3500 blobs on 752 x 480: chance alone puts one within 6 px of every predicted dot
     rig = default_rig()
-    frames = make_frames(rig, 1.0, 0.3, 0.2, random_attitudes(np_rng, 10), np_rng, 0.3,
-                         labelled=False, spurious=700)
+    frames = make_frames(rig, 1.0, 0.3, 0.2, random_attitudes(np_rng, 3), np_rng, 0.3,
+                         labelled=False, spurious=3500)
     with pytest.raises(NoAnswer, match="flooded"):
         estimate(frames, rig)
 
@@ -52,12 +53,37 @@ def test_every_frame_flooded_is_no_answer(np_rng):
 def test_flooded_frames_are_dropped_and_the_rest_estimates(np_rng):
     rig = default_rig()
     R = random_attitudes(np_rng, 20)
-    clean = make_frames(rig, 1.0, 0.3, 0.2, R[:16], np_rng, 0.3, labelled=False, spurious=2)
-    flood = make_frames(rig, 1.0, 0.3, 0.2, R[16:], np_rng, 0.3, labelled=False, spurious=700)
-    flood = [MeasurementFrame(16 + f.frame, f.R, f.uv, f.laser) for f in flood]
+    clean = make_frames(rig, 1.0, 0.3, 0.2, R[:18], np_rng, 0.3, labelled=False, spurious=2)
+    flood = make_frames(rig, 1.0, 0.3, 0.2, R[18:], np_rng, 0.3, labelled=False, spurious=3500)
+    flood = [MeasurementFrame(18 + f.frame, f.R, f.uv, f.laser) for f in flood]
     e = estimate(clean + flood, rig)
-    assert e.frames_flooded == 4
+    assert e.frames_flooded == 2 and e.frames_cluttered == 0
     assert abs(e.h - 1.0) < 0.003 and _normal_err_deg(e.p3, 0.3, 0.2) < 0.3
+
+
+def test_cluttered_frames_with_every_dot_give_the_right_answer(np_rng):
+    # 100 blobs per frame (indoors on grass through a global threshold): the association still
+    # finds every dot, and the complete answer stands
+    rig = default_rig()
+    frames = make_frames(rig, 1.0, 0.3, 0.2, random_attitudes(np_rng, 16), np_rng, 0.3,
+                         labelled=False, spurious=100)
+    e = estimate(frames, rig)
+    assert e.frames_cluttered == 16 and e.dots_used >= 0.95 * e.dots_expected
+    assert abs(e.h - 1.0) < 0.003 and _normal_err_deg(e.p3, 0.3, 0.2) < 0.3
+
+
+def test_cluttered_frames_missing_dots_are_no_answer(np_rng):
+    # the same clutter with 30 % of the dots missing: a right plane and a wrong consistent set
+    # are no longer told apart by their residuals, so an incomplete answer is refused
+    rig = default_rig()
+    frames = make_frames(rig, 1.0, 0.3, 0.2, random_attitudes(np_rng, 16), np_rng, 0.3,
+                         labelled=False, missing=0.3, spurious=100)
+    with pytest.raises(NoAnswer, match="cluttered"):
+        estimate(frames, rig)
+    # the same dots without the clutter: an answer
+    sparse = [MeasurementFrame(f.frame, f.R, f.uv[np.array(f.extra["true_laser"]) >= 0],
+                               f.laser[np.array(f.extra["true_laser"]) >= 0]) for f in frames]
+    assert abs(estimate(sparse, rig).h - 1.0) < 0.003
 
 
 def _two_surfaces(rng, labelled, far, far_p3, lasers=(0, 4), m=30):
