@@ -639,7 +639,7 @@ def _explained(rig: Rig, frames: Sequence[MeasurementFrame], est: Estimate,
         expected += int(np.count_nonzero(pred.valid))
     if explained < min_explained * expected:
         raise NoAnswer(f"the plane explains {explained} of the {expected} dots it puts on the "
-                       f"image ({100 * explained / max(expected, 1):.0f} % < "
+                       f"image ({100 * explained / max(expected, 1):.1f} % < "
                        f"{100 * min_explained:.0f} %{why}): the dots do not determine one plane")
     return replace(est, dots_expected=expected)
 
@@ -679,29 +679,32 @@ def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3
     """
     frames = list(frames)
     cam = rig.camera
-    flood_blobs = cam.width * cam.height / (np.pi * FLOOD_GATE_PX**2)
-    unlabelled = [bool(np.any(f.laser < 0)) for f in frames]
-    is_flooded = [len(f.laser) >= flood_blobs and u for f, u in zip(frames, unlabelled)]
-    flooded = int(sum(is_flooded))
-    blobs_flooded = int(sum(len(f.laser) for f, x in zip(frames, is_flooded) if x))
+    counts = np.array([len(f.laser) for f in frames], int)
+    labels = np.concatenate([f.laser for f in frames]) if frames else np.zeros(0, int)
+    # per frame: has unlabelled blobs (one bincount, not a numpy call per frame)
+    unlabelled = np.bincount(np.repeat(np.arange(len(frames)), counts), weights=labels < 0,
+                             minlength=len(frames)) > 0
+    is_flooded = unlabelled & (counts >= cam.width * cam.height / (np.pi * FLOOD_GATE_PX**2))
+    flooded, blobs_flooded = int(is_flooded.sum()), int(counts[is_flooded].sum())
     if flooded and flooded == len(frames):
-        counts = [len(f.laser) for f in frames]
-        raise NoAnswer(f"flooded: all {len(frames)} frame(s) have {flood_blobs:.0f} blobs or more "
+        raise NoAnswer(f"flooded: all {len(frames)} frame(s) have more than "
+                       f"{cam.width * cam.height / (np.pi * FLOOD_GATE_PX**2):.0f} blobs "
                        f"(median {np.median(counts):.0f}): chance alone puts one within "
                        f"{FLOOD_GATE_PX:g} px of every predicted dot")
-    unlabelled = [u for u, x in zip(unlabelled, is_flooded) if not x]
-    frames = [f for f, x in zip(frames, is_flooded) if not x]
-    cluttered = 0 if max_blobs_per_laser is None else int(sum(
-        len(f.laser) > max_blobs_per_laser * rig.n and u for f, u in zip(frames, unlabelled)))
-    labels = np.concatenate([f.laser for f in frames]) if frames else np.zeros(0, int)
+    if flooded:
+        frames = [f for f, x in zip(frames, is_flooded) if not x]
+        labels = np.concatenate([f.laser for f in frames])
+    keep = ~is_flooded
+    cluttered = 0 if max_blobs_per_laser is None else int(np.sum(
+        unlabelled[keep] & (counts[keep] > max_blobs_per_laser * rig.n)))
     if len(labels) < 3:
         raise NoAnswer(f"too few dots: {len(labels)} in {len(frames)} frame(s), need at least 3")
     need = min_explained_cluttered if cluttered else min_explained
 
     def finish(est: Estimate) -> Estimate:
         est = _explained(rig, frames, est, need,
-                         f" ({cluttered} cluttered frame(s): more than "
-                         f"{max_blobs_per_laser:g} blobs per laser)" if cluttered else "")
+                         f"; {cluttered} frame(s) cluttered with more than "
+                         f"{max_blobs_per_laser:g} blobs per laser" if cluttered else "")
         return replace(est, frames_flooded=flooded, frames_cluttered=cluttered,
                        dots_rejected=est.dots_rejected + blobs_flooded)
 
