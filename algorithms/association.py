@@ -23,6 +23,7 @@ Labels that are already known are kept: such a blob may only be matched with its
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -32,6 +33,12 @@ from scipy.optimize import linear_sum_assignment
 from .errors import NoAnswer
 from .geometry import fit_plane, predict_dots, ray_line_distance
 from .io import MeasurementFrame, Rig
+
+
+#: MSAC truncation in noise scales (a 2-dof chi-square gate at p = 1e-4, as the estimator's).
+MSAC_GATE = float(np.sqrt(-2.0 * np.log(1e-4)))
+#: refined plane hypotheses compared by MSAC cost.
+MSAC_CANDIDATES = 4
 
 
 @dataclass(frozen=True, eq=False)
@@ -150,35 +157,73 @@ def associate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.
     for i, f in enumerate(frames):
         uv_pad[i, :len(f.uv)] = f.uv
 
-    def score(h, p3, sel):
+    def found(h, p3, sel):
+        """(H, m', n): does predicted dot (frame, laser) of each hypothesis find a blob?"""
         uvp, valid = _predict_all(rig, h, p3, R[sel])  # (H, m', n, 2)
         diff = uvp[:, :, :, None, :] - uv_pad[None, sel, None]
         d2 = np.min(np.einsum("hmnkc,hmnkc->hmnk", diff, diff), -1)
-        return np.sum((d2 <= score_gate_px**2) & valid, axis=(1, 2))
+        return (d2 <= score_gate_px**2) & valid
+
+    def score(h, p3, sel):
+        return np.sum(found(h, p3, sel), axis=(1, 2))
 
     # rank every hypothesis on a sample of frames, then the best few on all of them
     sel = np.sort(rng.choice(m, size=min(m, 10), replace=False))
-    s = score(h_hyp, p_hyp, sel)
+    f_sel = found(h_hyp, p_hyp, sel)
+    s = np.sum(f_sel, axis=(1, 2))
     top = np.argsort(-s, kind="stable")[:5]
     s_top = score(h_hyp[top], p_hyp[top], np.arange(m))
-    best = int(top[int(np.argmax(s_top))])
-    h, p3 = float(h_hyp[best]), p_hyp[best]
 
     # ---- refine: assign, refit by SVD on the triangulated points, shrink the gate to
     # max(gate, 6 x the robust spread of the matches), so noisier data than sigma keeps its dots.
     # The spread is that of the matched blobs' distances from their beams' images: no plane
     # changes it, so dots on a second surface (the floor behind a platform), which a plane
     # mixing both surfaces misses by several px along their beams, cannot widen the gate.
-    g = score_gate_px
-    for _ in range(4):
-        labels, matched_P, n_pred, n_found, dist = _assign(frames, Xworld, rig, h, p3, R, g,
-                                                           Dline)
-        fit = fit_plane(matched_P) if len(matched_P) >= 3 else None
-        if fit is None:
+    def refine(h, p3, g, idx):
+        spread = 0.0
+        fr, Xw, Dl = [frames[i] for i in idx], [Xworld[i] for i in idx], [Dline[i] for i in idx]
+        for _ in range(4):
+            _, matched_P, _, _, dist = _assign(fr, Xw, rig, h, p3, R[idx], g, Dl)
+            fit = fit_plane(matched_P) if len(matched_P) >= 3 else None
+            if fit is None:
+                break
+            h, p3 = fit
+            spread = float(np.median(dist)) / 0.6745 if len(dist) else 0.0  # 1-D sigma, px
+            g = min(score_gate_px, max(gate, 6.0 * spread))
+        return float(h), np.asarray(p3, float), g, max(sigma_px, spread)
+
+    # The count at score_gate_px can prefer a wrong plane: with two beams on the floor behind
+    # a platform seen from 1.5 m, a steeper plane through both surfaces comes within a few px
+    # of 24 dots, the true plane, missing the floor dots, finds 21. Refined from a 6 px gate,
+    # even the true plane takes the floor dots and tilts onto the wrong one. So candidates are
+    # refined from the 6 px gate and from the tight one, and the refined planes compared by
+    # their truncated squared residuals at the noise scale (MSAC: each predicted dot costs
+    # min(d^2 / s^2, MSAC_GATE^2), s from the across-beam spread, which no plane can inflate):
+    # a plane that only comes near its dots loses (there: 243 against 213).
+    # Candidates: the best on all frames, then the best hypothesis of each other set of lasers
+    # it explains (found in at least half the sampled frames) among those that found at least
+    # half as many dots; near-copies of one plane explain the same lasers.
+    cands = [int(top[int(np.argmax(s_top))])]
+    lasers_of = np.sum(f_sel, axis=1) * 2 >= len(sel)  # (H, n)
+    seen = {lasers_of[cands[0]].tobytes()}
+    for t in np.argsort(-s, kind="stable"):
+        if s[t] < 0.5 * s.max() or len(cands) >= MSAC_CANDIDATES:
             break
-        h, p3 = fit
-        spread = float(np.median(dist)) / 0.6745 if len(dist) else 0.0  # 1-D sigma, px
-        g = min(score_gate_px, max(gate, 6.0 * spread))
+        key = lasers_of[t].tobytes()
+        if key not in seen:
+            seen.add(key)
+            cands.append(int(t))
+    # compared on the sampled frames; the winner is refined again on all of them
+    best_cost, best = np.inf, None
+    for t, g0 in itertools.product(cands, (score_gate_px, gate)):
+        h, p3, g, s_noise = refine(h_hyp[t], p_hyp[t], g0, sel)
+        uvp, valid = _predict_all(rig, np.array([h]), p3[None], R[sel])
+        diff = uvp[:, :, :, None, :] - uv_pad[None, sel, None]
+        d2 = np.min(np.einsum("hmnkc,hmnkc->hmnk", diff, diff), -1)[0]
+        cost = float(np.sum(np.minimum(d2 / s_noise**2, MSAC_GATE**2)[valid[0]]))
+        if cost < best_cost:
+            best_cost, best = cost, (h, p3, g)
+    h, p3, g, _ = refine(*best, np.arange(m)) if len(sel) < m else (*best, None)
     labels, _, n_pred, n_found, _ = _assign(frames, Xworld, rig, h, p3, R, g)
     out, rejected = _apply_labels(frames, labels)
     if n_found < 3:

@@ -507,7 +507,8 @@ FLOOD_GATE_PX = 6.0
 def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
                       gate_sigma: float = GATE_SIGMA, max_iter: int = 50,
                       start: tuple[float, np.ndarray] | None = None,
-                      rejected_before: int = 0, min_lasers: int = MIN_LASERS) -> Estimate:
+                      rejected_before: int = 0, min_lasers: int = MIN_LASERS,
+                      relax_lasers: bool = True) -> Estimate:
     """Estimate (h, p3) from labelled dots, with the dot gate and the laser group test.
 
     Parameters
@@ -519,6 +520,9 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
     start : optional (h, p3) start; default the closed-form start.
     rejected_before : dots already dropped upstream (association), added to ``dots_rejected``.
     min_lasers : fewest distinct lasers the answer may rest on (``MIN_LASERS``).
+    relax_lasers : allow fewer when the fitted plane puts fewer beams on the image at all (low
+        altitude); off among cluttered frames, where a steep wrong plane that puts only a few
+        beams on the image would otherwise pass with a few texture blobs.
 
     Raises
     ------
@@ -592,7 +596,7 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
     # plane puts on the image at all: 4 at 0.3 m), a wrong dot cannot be told apart.
     lasers_used = np.unique(dots.laser[keep])
     need = min_lasers
-    if len(lasers_used) < min_lasers:
+    if len(lasers_used) < min_lasers and relax_lasers:
         first = np.unique(dots.frame, return_index=True)[1]
         Rf = dots.R[first]
         seen = predict_dots(rig.camera, h, p3, np.repeat(Rf, rig.n, axis=0),
@@ -710,13 +714,14 @@ def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3
 
     if np.all(labels >= 0):
         return finish(estimate_labelled(rig, LabelledDots.from_frames(frames), sigma_px,
-                                        gate_sigma, max_iter, min_lasers=min_lasers))
+                                        gate_sigma, max_iter, min_lasers=min_lasers,
+                                        relax_lasers=not cluttered))
     from .association import assign_to_plane, associate
 
     assoc = associate(frames, rig, sigma_px=sigma_px, seed=seed)
     est = estimate_labelled(rig, LabelledDots.from_frames(assoc.frames), sigma_px, gate_sigma,
                             max_iter, start=assoc.start, rejected_before=assoc.rejected,
-                            min_lasers=min_lasers)
+                            min_lasers=min_lasers, relax_lasers=not cluttered)
     # Re-check the association against the fitted plane, which predicts the dots better than
     # the association's own SVD plane; refit if it finds more dots. The gate follows the robust
     # noise scale (not the rms, which dots of a second surface inflate).
@@ -727,7 +732,8 @@ def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3
         try:
             est2 = estimate_labelled(rig, LabelledDots.from_frames(again.frames), sigma_px,
                                      gate_sigma, max_iter, start=(est.h, est.p3),
-                                     rejected_before=again.rejected, min_lasers=min_lasers)
+                                     rejected_before=again.rejected, min_lasers=min_lasers,
+                                     relax_lasers=not cluttered)
         except NoAnswer:
             est2 = None
         if est2 is not None and est2.dots_used > est.dots_used:

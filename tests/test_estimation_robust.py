@@ -180,3 +180,19 @@ def test_noise_scale_ignores_residuals_along_the_beams(np_rng):
     assert noise_scale(along_res, sol.J, 0.3) == pytest.approx(0.3)
     across_res = 1.5 * np_rng.standard_normal(len(t))[:, None] * across
     assert noise_scale(across_res, sol.J, 0.3) == pytest.approx(1.5, rel=0.3)
+
+
+def test_a_steep_wrong_plane_through_texture_blobs_is_no_answer():
+    # Recorded from `laserbench sweep --frames 2 --lighting overcast --lux nominal --texture
+    # grass --altitude 1.0 --inclination 20 --bandpass none --method weighted --threshold 160`:
+    # 616 and 643 blobs, of which 14 are dots (truth h 1.01 m, theta 20 deg). An 84 deg plane at
+    # h 0.18 m puts only four beams on the image and explained them with 8 texture blobs; among
+    # cluttered frames an answer must rest on 5 distinct lasers whatever the plane predicts.
+    from pathlib import Path
+
+    from algorithms.io import read_measurements, read_rig
+    data = Path(__file__).parent / "data"
+    frames = read_measurements(data / "cluttered_grass_2frames.jsonl")
+    rig = read_rig(data / "cluttered_grass_rig.json")
+    with pytest.raises(NoAnswer, match="5 lasers"):
+        estimate(frames, rig)

@@ -138,3 +138,14 @@ def test_atomic_write_leaves_no_temporary(tmp_path):
         write_json(tmp_path / "a.json", {"x": float("nan")})  # refused before anything is written
     assert json.loads((tmp_path / "a.json").read_text()) == {"x": 1}
     assert os.listdir(tmp_path) == ["a.json"]
+
+
+def test_atomic_writes_get_the_permissions_open_would_give(tmp_path):
+    import os
+    import stat
+
+    from algorithms.io import atomic_write_text
+    umask = os.umask(0)
+    os.umask(umask)
+    atomic_write_text(tmp_path / "a.txt", "x")
+    assert stat.S_IMODE(os.stat(tmp_path / "a.txt").st_mode) == 0o666 & ~umask
