@@ -86,7 +86,8 @@ def _predict_all(rig: Rig, h: np.ndarray, p3: np.ndarray, R: np.ndarray):
 
 def associate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3,
               line_gate_px: float | None = None, score_gate_px: float = 6.0,
-              gate_px: float | None = None, hypotheses: int = 100, seed: int = 0
+              gate_px: float | None = None, hypotheses: int = 100, seed: int = 0,
+              widen: bool = True
               ) -> Association:
     """Assign the blobs of ``frames`` to the lasers of ``rig`` (see the module docstring).
 
@@ -101,6 +102,9 @@ def associate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.
         the robust spread of the matched blobs' distances from their beams' images when the
         data are noisier than ``sigma_px`` (that spread no plane can inflate).
     hypotheses : RANSAC plane hypotheses.
+    widen : let the matched blobs' spread widen the gate (off among cluttered frames: texture
+        blobs within the line gate have a spread of their own, and a gate widened by it lets a
+        wrong plane collect them).
     seed : seed of the hypothesis sampling.
 
     Raises
@@ -188,7 +192,8 @@ def associate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.
             if fit is None:
                 break
             h, p3 = fit
-            spread = float(np.median(dist)) / 0.6745 if len(dist) else 0.0  # 1-D sigma, px
+            if widen:
+                spread = float(np.median(dist)) / 0.6745 if len(dist) else 0.0  # 1-D sigma
             g = min(score_gate_px, max(gate, 6.0 * spread))
         return float(h), np.asarray(p3, float), g, max(sigma_px, spread)
 

@@ -508,7 +508,7 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
                       gate_sigma: float = GATE_SIGMA, max_iter: int = 50,
                       start: tuple[float, np.ndarray] | None = None,
                       rejected_before: int = 0, min_lasers: int = MIN_LASERS,
-                      relax_lasers: bool = True) -> Estimate:
+                      relax_lasers: bool = True, widen: bool = True) -> Estimate:
     """Estimate (h, p3) from labelled dots, with the dot gate and the laser group test.
 
     Parameters
@@ -520,6 +520,9 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
     start : optional (h, p3) start; default the closed-form start.
     rejected_before : dots already dropped upstream (association), added to ``dots_rejected``.
     min_lasers : fewest distinct lasers the answer may rest on (``MIN_LASERS``).
+    widen : let the residuals across the beams widen the noise scale above ``sigma_px``
+        (:func:`noise_scale`); off among cluttered frames, where texture blobs near the beams
+        have a spread of their own.
     relax_lasers : allow fewer when the fitted plane puts fewer beams on the image at all (low
         altitude); off among cluttered frames, where a steep wrong plane that puts only a few
         beams on the image would otherwise pass with a few texture blobs.
@@ -556,7 +559,7 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
         else:
             pred = predict_dots(rig.camera, h, p3, dots.R, rig.r[dots.laser], rig.l[dots.laser])
             res_all = np.where(pred.front[:, None], dots.uv - pred.uv, np.nan)
-        scale = noise_scale(sol.res, sol.J, sigma_px)
+        scale = noise_scale(sol.res, sol.J, sigma_px) if widen else float(sigma_px)
         d = np.sqrt(np.nan_to_num(np.sum(res_all**2, -1), nan=np.inf)) / scale
         # Annealed gate: a fit pulled by gross outliers has a wide residual spread, so only the
         # grossest go first; the gate shrinks to gate_sigma noise scales as the fit recovers.
@@ -715,13 +718,13 @@ def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3
     if np.all(labels >= 0):
         return finish(estimate_labelled(rig, LabelledDots.from_frames(frames), sigma_px,
                                         gate_sigma, max_iter, min_lasers=min_lasers,
-                                        relax_lasers=not cluttered))
+                                        relax_lasers=not cluttered, widen=not cluttered))
     from .association import assign_to_plane, associate
 
-    assoc = associate(frames, rig, sigma_px=sigma_px, seed=seed)
+    assoc = associate(frames, rig, sigma_px=sigma_px, seed=seed, widen=not cluttered)
     est = estimate_labelled(rig, LabelledDots.from_frames(assoc.frames), sigma_px, gate_sigma,
                             max_iter, start=assoc.start, rejected_before=assoc.rejected,
-                            min_lasers=min_lasers, relax_lasers=not cluttered)
+                            min_lasers=min_lasers, relax_lasers=not cluttered, widen=not cluttered)
     # Re-check the association against the fitted plane, which predicts the dots better than
     # the association's own SVD plane; refit if it finds more dots. The gate follows the robust
     # noise scale (not the rms, which dots of a second surface inflate).
@@ -733,7 +736,7 @@ def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3
             est2 = estimate_labelled(rig, LabelledDots.from_frames(again.frames), sigma_px,
                                      gate_sigma, max_iter, start=(est.h, est.p3),
                                      rejected_before=again.rejected, min_lasers=min_lasers,
-                                     relax_lasers=not cluttered)
+                                     relax_lasers=not cluttered, widen=not cluttered)
         except NoAnswer:
             est2 = None
         if est2 is not None and est2.dots_used > est.dots_used:

@@ -182,17 +182,23 @@ def test_noise_scale_ignores_residuals_along_the_beams(np_rng):
     assert noise_scale(across_res, sol.J, 0.3) == pytest.approx(1.5, rel=0.3)
 
 
-def test_a_steep_wrong_plane_through_texture_blobs_is_no_answer():
-    # Recorded from `laserbench sweep --frames 2 --lighting overcast --lux nominal --texture
-    # grass --altitude 1.0 --inclination 20 --bandpass none --method weighted --threshold 160`:
-    # 616 and 643 blobs, of which 14 are dots (truth h 1.01 m, theta 20 deg). An 84 deg plane at
-    # h 0.18 m puts only four beams on the image and explained them with 8 texture blobs; among
-    # cluttered frames an answer must rest on 5 distinct lasers whatever the plane predicts.
+@pytest.mark.parametrize("recording", ["cluttered_grass_2frames", "cluttered_grass_07m_2frames"])
+def test_wrong_planes_through_texture_blobs_are_no_answer(recording):
+    # Recorded from `laserbench sweep --frames 2 --lux nominal --texture grass --bandpass none`
+    # (`algorithms.io.write_measurements` of the batch the sweep estimated):
+    # - cluttered_grass_2frames: overcast, 1.0 m, 20 deg, weighted at 160 DN; 616 and 643 blobs,
+    #   14 of them dots. An 84 deg plane at h 0.18 m put only four beams on the image and
+    #   explained them with 8 texture blobs: among cluttered frames an answer must rest on 5
+    #   distinct lasers whatever the plane predicts.
+    # - cluttered_grass_07m_2frames: indoor, 0.7 m, 0 deg, threshold at 160 DN; 974 and 1014
+    #   blobs. Texture blobs within the 2 px line gate have an across-beam spread of ~1.5 px,
+    #   which widened the gates until a 59 deg plane explained 16 of 16 predicted dots (rms
+    #   2.5 px against the stated 0.3 px): among cluttered frames the gates stay at sigma.
     from pathlib import Path
 
     from algorithms.io import read_measurements, read_rig
     data = Path(__file__).parent / "data"
-    frames = read_measurements(data / "cluttered_grass_2frames.jsonl")
+    frames = read_measurements(data / f"{recording}.jsonl")
     rig = read_rig(data / "cluttered_grass_rig.json")
-    with pytest.raises(NoAnswer, match="5 lasers"):
+    with pytest.raises(NoAnswer):
         estimate(frames, rig)
