@@ -105,6 +105,8 @@ class Estimate:
     dots : the labelled dots the fit saw (from the input labels or from association).
     noise_px : robust pixel-noise scale of the kept dots, px: max(sigma_px, the spread of the
         residual components across the beams' images; :func:`noise_scale`). The gates use it.
+    drift_px : scatter along the beams beyond the noise that the one-h model leaves (the vehicle's
+        vertical drift), px; 0 when there is none (:func:`drift_scale`).
     lasers_rejected : lasers whose dots were rejected as a group (:func:`laser_group_test`).
     dots_expected : dots the fitted plane puts on the image of the frames used (filled in by
         :func:`estimate`; 0 from :func:`estimate_labelled`).
@@ -130,6 +132,7 @@ class Estimate:
     used: np.ndarray
     dots: LabelledDots
     noise_px: float = float("nan")
+    drift_px: float = 0.0
     lasers_rejected: tuple[int, ...] = ()
     dots_expected: int = 0
     frames_flooded: int = 0
@@ -343,6 +346,35 @@ def noise_scale(res: np.ndarray, J: np.ndarray, sigma_px: float) -> float:
     return max(float(sigma_px), float(np.median(np.abs(across))) / 0.6745)
 
 
+def drift_scale(res: np.ndarray, J: np.ndarray, laser: np.ndarray, scale_px: float) -> float:
+    """Scatter of the residuals along the beams' images that a one-h fit leaves, px (0: none).
+
+    Eq. (15) holds the altitude fixed over the frames, but a hovering vehicle drifts: 2.5 cm over
+    8 frames at 0.8 m moves the outer lasers' dots by up to ~2 px along their beams, one way in
+    one frame and the other way in the next. Returns 0 while sum (along / scale_px)^2 passes its
+    chi-square test (p = 1e-3), else the median over lasers (with 3 or more dots) of the robust
+    spread of each laser's along-beam residuals about their own median (MAD / 0.6745): a second
+    surface shifts one laser's dots by one offset, which this does not see.
+
+    Parameters
+    ----------
+    res : (N, 2) residuals, px.
+    J : (N, 2, 3) d(u, v)/d(h, t1, t2); its first column is the beam's image direction.
+    laser : (N,) laser of each dot.
+    scale_px : noise scale, px.
+    """
+    t = J[:, :, 0]
+    nt = np.hypot(t[:, 0], t[:, 1])
+    ok = nt > 0
+    a = (res[ok, 0] * t[ok, 0] + res[ok, 1] * t[ok, 1]) / nt[ok]
+    if len(a) <= 3 or float(np.sum((a / scale_px) ** 2)) <= chdtri(len(a) - 3, 1e-3):
+        return 0.0
+    lab = laser[ok]
+    mads = [np.median(np.abs(a[lab == j] - np.median(a[lab == j]))) / 0.6745
+            for j in np.unique(lab) if np.sum(lab == j) >= 3]
+    return float(np.median(mads)) if mads else 0.0
+
+
 def laser_group_test(res: np.ndarray, J: np.ndarray, laser: np.ndarray, n_lasers: int,
                      scale_px: float, h: float) -> tuple[np.ndarray, np.ndarray]:
     """Chi-square of each laser's dots against the fit of all the other lasers' dots.
@@ -522,7 +554,8 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
     min_lasers : fewest distinct lasers the answer may rest on (``MIN_LASERS``).
     widen : let the residuals across the beams widen the noise scale above ``sigma_px``
         (:func:`noise_scale`); off among cluttered frames, where texture blobs near the beams
-        have a spread of their own.
+        have a spread of their own. Also lets the along-beam scatter of the vehicle's vertical
+        drift widen the gate along the beams (:func:`drift_scale`).
     relax_lasers : allow fewer when the fitted plane puts fewer beams on the image at all (low
         altitude); off among cluttered frames, where a steep wrong plane that puts only a few
         beams on the image would otherwise pass with a few texture blobs.
@@ -560,7 +593,16 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
             pred = predict_dots(rig.camera, h, p3, dots.R, rig.r[dots.laser], rig.l[dots.laser])
             res_all = np.where(pred.front[:, None], dots.uv - pred.uv, np.nan)
         scale = noise_scale(sol.res, sol.J, sigma_px) if widen else float(sigma_px)
-        d = np.sqrt(np.nan_to_num(np.sum(res_all**2, -1), nan=np.inf)) / scale
+        drift = drift_scale(sol.res, sol.J, sub.laser, scale) if widen else 0.0
+        if drift > scale:  # along the beams, the gate allows the vehicle's vertical drift
+            t = predict_dots(rig.camera, h, p3, dots.R, rig.r[dots.laser], rig.l[dots.laser],
+                             jac=True).duv_dh
+            t = t / np.maximum(np.hypot(t[:, 0], t[:, 1]), 1e-300)[:, None]
+            along = res_all[:, 0] * t[:, 0] + res_all[:, 1] * t[:, 1]
+            across = res_all[:, 1] * t[:, 0] - res_all[:, 0] * t[:, 1]
+            d = np.sqrt(np.nan_to_num((across / scale) ** 2 + (along / drift) ** 2, nan=np.inf))
+        else:
+            d = np.sqrt(np.nan_to_num(np.sum(res_all**2, -1), nan=np.inf)) / scale
         # Annealed gate: a fit pulled by gross outliers has a wide residual spread, so only the
         # grossest go first; the gate shrinks to gate_sigma noise scales as the fit recovers.
         spread = np.median(d[keep]) / np.sqrt(2.0 * np.log(2.0))  # per-axis, from the 2-D median
@@ -622,7 +664,7 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
                     tangent_basis=sol.B, rms_px=rms, iterations=iterations,
                     converged=sol.converged, dots_used=n_kept,
                     dots_rejected=int((~keep).sum()) + rejected_before, residuals=res_all,
-                    used=keep, dots=dots, noise_px=scale,
+                    used=keep, dots=dots, noise_px=scale, drift_px=drift,
                     lasers_rejected=tuple(int(j) for j in np.flatnonzero(excluded)))
 
 
@@ -728,7 +770,7 @@ def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3
     # Re-check the association against the fitted plane, which predicts the dots better than
     # the association's own SVD plane; refit if it finds more dots. The gate follows the robust
     # noise scale (not the rms, which dots of a second surface inflate).
-    gate = max(1.5, 6.0 * sigma_px, 6.0 * est.noise_px)
+    gate = max(1.5, 6.0 * sigma_px, 6.0 * est.noise_px, gate_sigma * est.drift_px)
     again = assign_to_plane(frames, rig, est.h, est.p3, gate)
     n_again = sum(len(f.laser) for f in again.frames)
     if n_again > est.dots_used:

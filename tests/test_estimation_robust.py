@@ -148,22 +148,39 @@ def test_group_test_equals_refitting_without_each_laser(np_rng):
 
 
 @pytest.mark.parametrize("labelled", [True, False])
-def test_vertical_drift_between_frames_costs_no_laser(np_rng, labelled):
+def test_vertical_drift_between_frames_costs_no_dot(np_rng, labelled):
     # The one-h model of Eq. (15) holds the vehicle's altitude fixed; a real hover drifts. Here
-    # h wanders by +-1 cm (2 %) over 8 frames, so the dots sit up to ~1 px off along their beams,
-    # most for the widest baselines. No laser is a second surface: all eight must stay.
+    # h wanders by +-1.25 cm over 8 frames at 0.8 m (the demo's rendered hover drifted 2.5 cm),
+    # so the outer lasers' dots sit up to ~2 px off along their beams. No laser is a second
+    # surface: every dot must stay (dropping the extreme frames' outer dots tilted the demo's
+    # normal by 1.1 deg), and the normal stays as good as the mean altitude allows.
     rig = default_rig()
-    theta, phi = np.radians(20.0), 0.0
+    theta, phi = np.radians(10.0), 0.0
     R = random_attitudes(np_rng, 8, jitter_deg=1.0)
-    hs = 0.76 + 0.01 * np.sin(np.arange(8))
+    hs = 0.80 + 0.0125 * np.sin(np.arange(8))
     frames = []
     for i, (Ri, hi) in enumerate(zip(R, hs)):
-        f = make_frames(rig, hi, theta, phi, Ri[None], np_rng, 0.1, labelled=labelled)[0]
+        f = make_frames(rig, hi, theta, phi, Ri[None], np_rng, 0.3, labelled=labelled)[0]
         frames.append(MeasurementFrame(i, f.R, f.uv, f.laser))
     e = estimate(frames, rig)
-    assert e.lasers_rejected == ()
-    assert e.dots_used >= sum(len(f.laser) for f in frames) - 2  # the dot gate may take 1-2
-    assert abs(e.h - hs.mean()) < 0.01 and _normal_err_deg(e.p3, theta, phi) < 1.0
+    assert e.lasers_rejected == () and e.drift_px > e.noise_px
+    assert e.dots_used == sum(len(f.laser) for f in frames)
+    assert abs(e.h - hs.mean()) < 0.005 and _normal_err_deg(e.p3, theta, phi) < 0.5
+
+
+def test_drift_scale_sees_scatter_not_one_lasers_offset(np_rng):
+    from algorithms.estimation import drift_scale
+    rig = default_rig()
+    frames = make_frames(rig, 1.0, 0.3, 0.2, random_attitudes(np_rng, 20), np_rng, 0.0)
+    dots = LabelledDots.from_frames(frames)
+    sol = solve(rig, dots, *initial_guess(rig, dots))
+    t = sol.J[:, :, 0] / np.linalg.norm(sol.J[:, :, 0], axis=1, keepdims=True)
+    noise = 0.3 * np_rng.standard_normal((dots.n, 2))
+    assert drift_scale(noise, sol.J, dots.laser, 0.3) == 0.0  # noise only: chi-square passes
+    offset = noise + np.where(np.isin(dots.laser, [0, 4]), 3.0, 0.0)[:, None] * t
+    assert drift_scale(offset, sol.J, dots.laser, 0.3) < 0.45  # two lasers' offsets: unseen
+    scatter = noise + 1.5 * np_rng.standard_normal(dots.n)[:, None] * t
+    assert drift_scale(scatter, sol.J, dots.laser, 0.3) == pytest.approx(1.5, rel=0.3)
 
 
 def test_noise_scale_ignores_residuals_along_the_beams(np_rng):
