@@ -317,6 +317,28 @@ def covariance_angles(cov_t: np.ndarray, p3: np.ndarray, B: np.ndarray) -> np.nd
 
 
 # --------------------------------------------------------------------------- robustness pieces
+def beam_components(res: np.ndarray, t: np.ndarray):
+    """Residuals split along and across the images of the dots' beams.
+
+    Parameters
+    ----------
+    res : (N, 2) residuals, px.
+    t : (N, 2) d(u, v)/dh of the same dots: every plane moves a dot along it (Eq. 13).
+
+    Returns
+    -------
+    along, across : (N,) components, px (0 where t = 0).
+    unit : (N, 2) t / |t| (0 where t = 0).
+    ok : (N,) |t| > 0.
+    """
+    nt = np.hypot(t[:, 0], t[:, 1])
+    ok = nt > 0
+    unit = t / np.where(ok, nt, 1.0)[:, None]
+    along = res[:, 0] * unit[:, 0] + res[:, 1] * unit[:, 1]
+    across = res[:, 1] * unit[:, 0] - res[:, 0] * unit[:, 1]
+    return along, across, unit, ok
+
+
 def noise_scale(res: np.ndarray, J: np.ndarray, sigma_px: float) -> float:
     """Robust pixel-noise scale from the residual components across the beams' images, px.
 
@@ -333,12 +355,10 @@ def noise_scale(res: np.ndarray, J: np.ndarray, sigma_px: float) -> float:
     J : (N, 2, 3) d(u, v)/d(h, t1, t2) of the same dots.
     sigma_px : stated pixel noise, px (the lower bound).
     """
-    t = J[:, :, 0]
-    nt = np.hypot(t[:, 0], t[:, 1])
-    ok = nt > 0
+    _, across, _, ok = beam_components(res, J[:, :, 0])
     if not ok.any():
         return float(sigma_px)
-    across = (res[ok, 0] * t[ok, 1] - res[ok, 1] * t[ok, 0]) / nt[ok]
+    across = across[ok]
     # the stated sigma stands unless the across-beam residuals reject it (chi-square, p 1e-3);
     # a median of a handful of dots would otherwise widen the gates by chance
     if float(np.sum((across / sigma_px) ** 2)) <= chdtri(len(across), 1e-3):
@@ -363,10 +383,8 @@ def drift_scale(res: np.ndarray, J: np.ndarray, laser: np.ndarray, scale_px: flo
     laser : (N,) laser of each dot.
     scale_px : noise scale, px.
     """
-    t = J[:, :, 0]
-    nt = np.hypot(t[:, 0], t[:, 1])
-    ok = nt > 0
-    a = (res[ok, 0] * t[ok, 0] + res[ok, 1] * t[ok, 1]) / nt[ok]
+    along, _, _, ok = beam_components(res, J[:, :, 0])
+    a = along[ok]
     if len(a) <= 3 or float(np.sum((a / scale_px) ** 2)) <= chdtri(len(a) - 3, 1e-3):
         return 0.0
     lab = laser[ok]
@@ -376,7 +394,7 @@ def drift_scale(res: np.ndarray, J: np.ndarray, laser: np.ndarray, scale_px: flo
 
 
 def laser_group_test(res: np.ndarray, J: np.ndarray, laser: np.ndarray, n_lasers: int,
-                     scale_px: float, h: float) -> tuple[np.ndarray, np.ndarray]:
+                     scale_px: float, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Chi-square of each laser's dots against the fit of all the other lasers' dots.
 
     Along its beam's image dot i has the residual a_i = t_i . res_i and the Jacobian row
@@ -410,10 +428,7 @@ def laser_group_test(res: np.ndarray, J: np.ndarray, laser: np.ndarray, n_lasers
     offset_share : (n_lasers,) (sum e)^2 / (m_j e.e) of the deleted residuals, in [0, 1];
         NaN where T is.
     """
-    t = J[:, :, 0]
-    nt = np.hypot(t[:, 0], t[:, 1])
-    t = t / np.where(nt > 0, nt, 1.0)[:, None]
-    a = res[:, 0] * t[:, 0] + res[:, 1] * t[:, 1]
+    a, _, t, _ = beam_components(res, J[:, :, 0])
     g = t[:, 0, None] * J[:, 0] + t[:, 1, None] * J[:, 1]  # (N, 3)
     w = 1.0 / scale_px**2
     # per-laser sums of g g^T, g a, a^2, the count, a and g in one product
@@ -540,7 +555,7 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
                       gate_sigma: float = GATE_SIGMA, max_iter: int = 50,
                       start: tuple[float, np.ndarray] | None = None,
                       rejected_before: int = 0, min_lasers: int = MIN_LASERS,
-                      relax_lasers: bool = True, widen: bool = True) -> Estimate:
+                      cluttered: bool = False) -> Estimate:
     """Estimate (h, p3) from labelled dots, with the dot gate and the laser group test.
 
     Parameters
@@ -552,13 +567,13 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
     start : optional (h, p3) start; default the closed-form start.
     rejected_before : dots already dropped upstream (association), added to ``dots_rejected``.
     min_lasers : fewest distinct lasers the answer may rest on (``MIN_LASERS``).
-    widen : let the residuals across the beams widen the noise scale above ``sigma_px``
-        (:func:`noise_scale`); off among cluttered frames, where texture blobs near the beams
-        have a spread of their own. Also lets the along-beam scatter of the vehicle's vertical
-        drift widen the gate along the beams (:func:`drift_scale`).
-    relax_lasers : allow fewer when the fitted plane puts fewer beams on the image at all (low
-        altitude); off among cluttered frames, where a steep wrong plane that puts only a few
-        beams on the image would otherwise pass with a few texture blobs.
+    cluttered : the dots come from cluttered frames (:func:`estimate`). Then the gates stay at
+        ``sigma_px`` (else the residuals across the beams may widen the noise scale,
+        :func:`noise_scale`, and the along-beam scatter of the vehicle's vertical drift the gate
+        along the beams, :func:`drift_scale`: texture blobs near the beams have a spread of their
+        own), and ``min_lasers`` holds even when the fitted plane puts fewer beams on the image
+        (else relaxed, for low altitudes: a steep wrong plane that puts only a few beams on the
+        image would pass with a few texture blobs).
 
     Raises
     ------
@@ -592,14 +607,12 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
         else:
             pred = predict_dots(rig.camera, h, p3, dots.R, rig.r[dots.laser], rig.l[dots.laser])
             res_all = np.where(pred.front[:, None], dots.uv - pred.uv, np.nan)
-        scale = noise_scale(sol.res, sol.J, sigma_px) if widen else float(sigma_px)
-        drift = drift_scale(sol.res, sol.J, sub.laser, scale) if widen else 0.0
+        scale = float(sigma_px) if cluttered else noise_scale(sol.res, sol.J, sigma_px)
+        drift = 0.0 if cluttered else drift_scale(sol.res, sol.J, sub.laser, scale)
         if drift > scale:  # along the beams, the gate allows the vehicle's vertical drift
             t = predict_dots(rig.camera, h, p3, dots.R, rig.r[dots.laser], rig.l[dots.laser],
                              jac=True).duv_dh
-            t = t / np.maximum(np.hypot(t[:, 0], t[:, 1]), 1e-300)[:, None]
-            along = res_all[:, 0] * t[:, 0] + res_all[:, 1] * t[:, 1]
-            across = res_all[:, 1] * t[:, 0] - res_all[:, 0] * t[:, 1]
+            along, across, _, _ = beam_components(res_all, t)
             d = np.sqrt(np.nan_to_num((across / scale) ** 2 + (along / drift) ** 2, nan=np.inf))
         else:
             d = np.sqrt(np.nan_to_num(np.sum(res_all**2, -1), nan=np.inf)) / scale
@@ -641,7 +654,7 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
     # plane puts on the image at all: 4 at 0.3 m), a wrong dot cannot be told apart.
     lasers_used = np.unique(dots.laser[keep])
     need = min_lasers
-    if len(lasers_used) < min_lasers and relax_lasers:
+    if len(lasers_used) < min_lasers and not cluttered:
         first = np.unique(dots.frame, return_index=True)[1]
         Rf = dots.R[first]
         seen = predict_dots(rig.camera, h, p3, np.repeat(Rf, rig.n, axis=0),
@@ -733,40 +746,41 @@ def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3
     # per frame: has unlabelled blobs (one bincount, not a numpy call per frame)
     unlabelled = np.bincount(np.repeat(np.arange(len(frames)), counts), weights=labels < 0,
                              minlength=len(frames)) > 0
-    is_flooded = unlabelled & (counts >= cam.width * cam.height / (np.pi * FLOOD_GATE_PX**2))
+    flood_blobs = cam.width * cam.height / (np.pi * FLOOD_GATE_PX**2)
+    is_flooded = unlabelled & (counts >= flood_blobs)
     flooded, blobs_flooded = int(is_flooded.sum()), int(counts[is_flooded].sum())
     if flooded and flooded == len(frames):
-        raise NoAnswer(f"flooded: all {len(frames)} frame(s) have more than "
-                       f"{cam.width * cam.height / (np.pi * FLOOD_GATE_PX**2):.0f} blobs "
-                       f"(median {np.median(counts):.0f}): chance alone puts one within "
+        raise NoAnswer(f"flooded: all {len(frames)} frame(s) have more than {flood_blobs:.0f} "
+                       f"blobs (median {np.median(counts):.0f}): chance alone puts one within "
                        f"{FLOOD_GATE_PX:g} px of every predicted dot")
-    if flooded:
-        frames = [f for f, x in zip(frames, is_flooded) if not x]
-        labels = np.concatenate([f.laser for f in frames])
     keep = ~is_flooded
-    cluttered = 0 if max_blobs_per_laser is None else int(np.sum(
+    if flooded:
+        frames = [f for f, x in zip(frames, keep) if x]
+        labels = labels[np.repeat(keep, counts)]
+    n_cluttered = 0 if max_blobs_per_laser is None else int(np.sum(
         unlabelled[keep] & (counts[keep] > max_blobs_per_laser * rig.n)))
+    cluttered = n_cluttered > 0
     if len(labels) < 3:
         raise NoAnswer(f"too few dots: {len(labels)} in {len(frames)} frame(s), need at least 3")
     need = min_explained_cluttered if cluttered else min_explained
 
     def finish(est: Estimate) -> Estimate:
         est = _explained(rig, frames, est, need,
-                         f"; {cluttered} frame(s) cluttered with more than "
+                         f"; {n_cluttered} frame(s) cluttered with more than "
                          f"{max_blobs_per_laser:g} blobs per laser" if cluttered else "")
-        return replace(est, frames_flooded=flooded, frames_cluttered=cluttered,
+        return replace(est, frames_flooded=flooded, frames_cluttered=n_cluttered,
                        dots_rejected=est.dots_rejected + blobs_flooded)
 
     if np.all(labels >= 0):
         return finish(estimate_labelled(rig, LabelledDots.from_frames(frames), sigma_px,
                                         gate_sigma, max_iter, min_lasers=min_lasers,
-                                        relax_lasers=not cluttered, widen=not cluttered))
+                                        cluttered=cluttered))
     from .association import assign_to_plane, associate
 
     assoc = associate(frames, rig, sigma_px=sigma_px, seed=seed, widen=not cluttered)
     est = estimate_labelled(rig, LabelledDots.from_frames(assoc.frames), sigma_px, gate_sigma,
                             max_iter, start=assoc.start, rejected_before=assoc.rejected,
-                            min_lasers=min_lasers, relax_lasers=not cluttered, widen=not cluttered)
+                            min_lasers=min_lasers, cluttered=cluttered)
     # Re-check the association against the fitted plane, which predicts the dots better than
     # the association's own SVD plane; refit if it finds more dots. The gate follows the robust
     # noise scale (not the rms, which dots of a second surface inflate).
@@ -778,7 +792,7 @@ def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3
             est2 = estimate_labelled(rig, LabelledDots.from_frames(again.frames), sigma_px,
                                      gate_sigma, max_iter, start=(est.h, est.p3),
                                      rejected_before=again.rejected, min_lasers=min_lasers,
-                                     relax_lasers=not cluttered, widen=not cluttered)
+                                     cluttered=cluttered)
         except NoAnswer:
             est2 = None
         if est2 is not None and est2.dots_used > est.dots_used:
