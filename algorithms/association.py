@@ -161,11 +161,16 @@ def associate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.
     for i, f in enumerate(frames):
         uv_pad[i, :len(f.uv)] = f.uv
 
-    def found(h, p3, sel):
-        """(H, m', n): does predicted dot (frame, laser) of each hypothesis find a blob?"""
+    def nearest_d2(h, p3, sel):
+        """(H, m', n) squared distance of each predicted dot to its nearest blob, px^2, and
+        whether the dot is on the image, for the hypotheses (h, p3) on frames ``sel``."""
         uvp, valid = _predict_all(rig, h, p3, R[sel])  # (H, m', n, 2)
         diff = uvp[:, :, :, None, :] - uv_pad[None, sel, None]
-        d2 = np.min(np.einsum("hmnkc,hmnkc->hmnk", diff, diff), -1)
+        return np.min(np.einsum("hmnkc,hmnkc->hmnk", diff, diff), -1), valid
+
+    def found(h, p3, sel):
+        """(H, m', n): does predicted dot (frame, laser) of each hypothesis find a blob?"""
+        d2, valid = nearest_d2(h, p3, sel)
         return (d2 <= score_gate_px**2) & valid
 
     def score(h, p3, sel):
@@ -222,10 +227,8 @@ def associate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.
     best_cost, best = np.inf, None
     for t, g0 in itertools.product(cands, (score_gate_px, gate)):
         h, p3, g, s_noise = refine(h_hyp[t], p_hyp[t], g0, sel)
-        uvp, valid = _predict_all(rig, np.array([h]), p3[None], R[sel])
-        diff = uvp[:, :, :, None, :] - uv_pad[None, sel, None]
-        d2 = np.min(np.einsum("hmnkc,hmnkc->hmnk", diff, diff), -1)[0]
-        cost = float(np.sum(np.minimum(d2 / s_noise**2, MSAC_GATE**2)[valid[0]]))
+        d2, valid = nearest_d2(np.array([h]), p3[None], sel)
+        cost = float(np.sum(np.minimum(d2 / s_noise**2, MSAC_GATE**2)[valid]))
         if cost < best_cost:
             best_cost, best = cost, (h, p3, g)
     h, p3, g, _ = refine(*best, np.arange(m)) if len(sel) < m else (*best, None)
