@@ -5,7 +5,7 @@ blobs are not laser dots at all (sun glints, reflections), while some dots are m
 image, occluded, too dim). Two facts make association well posed for a calibrated rig:
 
 1. Laser j's dot lies on the image of its beam r_j + s l_j (s > 0), a fixed curve in the image
-   whatever h, p3 and R are (:func:`algorithms.geometry.ray_line_distance`). A blob further than
+   whatever h, p3 and R are (:func:`laserbench.algorithms.geometry.ray_line_distance`). A blob further than
    ``line_gate_px`` from every beam image cannot be a dot. A blob near beam j, triangulated with
    that beam, is a candidate 3-D ground point.
 2. All dots of all frames lie on one plane. A plane hypothesis predicts every laser's dot in every

@@ -1,6 +1,6 @@
 """Geometric tracking controllers on SE(3) with integral terms, Eqs. (28)-(36) (Goodarzi et al.).
 
-Conventions: e3 down, f along -b3 (see :mod:`algorithms.dynamics`). All functions accept a
+Conventions: e3 down, f along -b3 (see :mod:`laserbench.algorithms.dynamics`). All functions accept a
 batch shape ``...`` in front of every array.
 
 How Omega_c and its derivative are computed (position mode, Eq. 33)

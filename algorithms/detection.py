@@ -8,7 +8,7 @@ Every detector has one signature::
 is the same scene with the lasers off (the ``difference`` method needs it, the others ignore it).
 Pixel coordinates follow shared/CONVENTIONS.md: (u, v), u right, v down, pixel centres at
 integers. Detectors never know which laser made a dot: association with lasers and the
-rejection of spurious blobs that survive gating belong to :mod:`algorithms.association`.
+rejection of spurious blobs that survive gating belong to :mod:`laserbench.algorithms.association`.
 
 Methods
 -------

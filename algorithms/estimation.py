@@ -714,7 +714,7 @@ def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3
     """Altitude and ground plane from the dots of ``frames``, Eqs. (24)-(27).
 
     When every dot is labelled the labels are used; otherwise the dots are first associated with
-    lasers by :func:`algorithms.association.associate` (known labels are kept as constraints),
+    lasers by :func:`laserbench.algorithms.association.associate` (known labels are kept as constraints),
     which also rejects spurious blobs. Frames so dense with unlabelled blobs that chance alone
     puts one near every predicted dot (``FLOOD_GATE_PX``) are dropped (``frames_flooded``);
     when some frames used have more than ``max_blobs_per_laser`` x n blobs (cluttered), the

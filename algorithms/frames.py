@@ -96,19 +96,10 @@ def angles_from_p3(p3: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def normal_angle_between(p_a: np.ndarray, p_b: np.ndarray) -> np.ndarray:
-    """Angle in rad between unit normals (..., 3)."""
-    c = np.sum(np.asarray(p_a) * np.asarray(p_b), axis=-1)
-    c /= np.linalg.norm(p_a, axis=-1) * np.linalg.norm(p_b, axis=-1)
-    return np.arccos(np.clip(c, -1.0, 1.0))
+    """The normal error e_p: angle in rad between normals (..., 3), which need not be unit.
 
-
-def mu_nu_from_uv(uv: np.ndarray, cx: float, cy: float) -> np.ndarray:
-    """Paper image-plane coordinates (mu, nu) = (u - cx, -(v - cy)), Eq. (14); (..., 2) px."""
-    uv = np.asarray(uv, float)
-    return np.stack([uv[..., 0] - cx, -(uv[..., 1] - cy)], -1)
-
-
-def uv_from_mu_nu(mu_nu: np.ndarray, cx: float, cy: float) -> np.ndarray:
-    """OpenCV pixel coordinates (u, v) from the paper's (mu, nu); inverse of :func:`mu_nu_from_uv`."""
-    mn = np.asarray(mu_nu, float)
-    return np.stack([mn[..., 0] + cx, cy - mn[..., 1]], -1)
+    atan2(|a x b|, a . b) keeps full precision near 0 and pi, where arccos of the dot product
+    cannot resolve angles below sqrt(2 eps) ~ 1.5e-8 rad.
+    """
+    a, b = np.asarray(p_a, float), np.asarray(p_b, float)
+    return np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.sum(a * b, axis=-1))

@@ -15,7 +15,7 @@ the dot lies at the ray parameter s_j = beta_j / alpha_j (metres along l_j) and,
 It projects with the OpenCV pinhole model plus OpenCV's distortion (k1, k2, p1, p2, k3), the model
 of ``cv2.projectPoints``: u = cx + fx x_d, v = cy + fy y_d with (x_d, y_d) the distorted
 (x, y) = (rho_1, rho_2) / rho_3. With no distortion and fx = fy = f_c this is Eq. (15) through the
-change of coordinates mu = u - cx, nu = -(v - cy) of Eq. (14) (:func:`algorithms.frames.mu_nu_from_uv`);
+change of coordinates mu = u - cx, nu = -(v - cy) of Eq. (14);
 the measurement model therefore includes the distortion rather than undistorting measured dots.
 
 Everything is vectorised over dots: a "dot" is a (frame, laser) pair, and the grid functions work

@@ -1,6 +1,6 @@
 """File formats of shared/CONVENTIONS.md with validation: camera.json, rig.json, measurements.
 
-Every reader raises :class:`algorithms.errors.BadInput` with a one-line message naming the file,
+Every reader raises :class:`laserbench.algorithms.errors.BadInput` with a one-line message naming the file,
 line and field, and what was expected. Every writer writes to a temporary name and renames, so a
 file is either complete or absent.
 """

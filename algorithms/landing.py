@@ -17,7 +17,7 @@ Where the paper is silent
   [-sin phi, cos phi, 0], the limit of Eq. (39) as theta -> 0 at fixed phi).
 * The paper starts from R(0) = I (Eq. 37), i.e. it picks the world frame with e1 = b1c. We keep
   the world frame and start from the level attitude with b1 = b1c, [b1c, e3 x b1c, e3]; the
-  hover controller of sim/flight.py holds that heading before the landing starts.
+  hover controller of sim/flight/simulation.py holds that heading before the landing starts.
 * The vehicle has landing gear ``gear_depth`` below the centre of mass, so the design targets the
   centre of mass at rest on the plane, ``x_T = x_L - gear_depth p3``, rather than x_L itself
   (the paper's x(t_L) = x_L is the case gear_depth = 0).
@@ -180,7 +180,7 @@ def simulate(plan: HybridPlan, state0: State, t_end: float, vehicle: Vehicle, ga
 
     Each period: the controller sees ``observe(t, state)`` (default: the true state), computes
     (f, M), the rotor limits are applied, and Eqs. (1)-(4) advance by one RKMK4 step
-    (:func:`algorithms.dynamics.step`) under the true ``disturbance``. ``stop(t, state)`` is
+    (:func:`laserbench.algorithms.dynamics.step`) under the true ``disturbance``. ``stop(t, state)`` is
     checked after each step; when it returns True the run ends there.
     """
     n = int(round(t_end / dt))

@@ -22,7 +22,6 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
 
 
 def digest(root: Path) -> dict[str, str]:
@@ -33,9 +32,9 @@ def digest(root: Path) -> dict[str, str]:
 
 
 def main(argv=None) -> int:
-    from algorithms.io import atomic_write_text
-    from sim.dataset import build_dataset, spec_from_dict
-    from sim.executors import LocalExecutor
+    from laserbench.algorithms.io import atomic_write_text
+    from laserbench.sim.data.dataset import build_dataset, spec_from_dict
+    from laserbench.sim.data.executors import LocalExecutor
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sequences", type=int, default=4)

@@ -4,7 +4,7 @@
     .venv/bin/python scripts/bench_detection.py [--frames 400] [--csv bench_detection.csv]
 
 OpenCV runs on one thread (cv2.setNumThreads(1)) so the numbers are per core. The frames are
-synthetic (sim/spots.py): eight saturated dots on a dark textured floor (indoors, the paper's
+synthetic (sim/render/spots.py): eight saturated dots on a dark textured floor (indoors, the paper's
 case) and the same dots on a bright floor (outdoors) where the threshold binary image fills
 with texture blobs. The paper's path (cv2.findContours + cv2.moments) and the
 connected-components path (cv2.connectedComponentsWithStats) of the threshold method run in the
@@ -23,10 +23,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from algorithms.detection import default_params, detect  # noqa: E402
-from sim.spots import make_frame, random_centres  # noqa: E402
+from laserbench.algorithms.detection import default_params, detect  # noqa: E402
+from laserbench.sim.render.spots import make_frame, random_centres  # noqa: E402
 
 CASES = {
     # name: make_frame keyword arguments

@@ -29,15 +29,14 @@ import scipy
 from scipy.optimize import least_squares
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
 from _estimation_synth import make_frames, random_attitudes  # noqa: E402  (test data maker)
-from algorithms.calibration import calibrate, nominal_rig  # noqa: E402
-from algorithms.estimation import LabelledDots, estimate, initial_guess  # noqa: E402
-from algorithms.frames import angles_from_p3, normal_angle_between, p3_from_angles  # noqa: E402
-from algorithms.geometry import PaperRigModel, predict_dots  # noqa: E402
-from algorithms.rigs import default_rig  # noqa: E402
+from laserbench.algorithms.calibration import calibrate, nominal_rig  # noqa: E402
+from laserbench.algorithms.estimation import LabelledDots, estimate, initial_guess  # noqa: E402
+from laserbench.algorithms.frames import angles_from_p3, normal_angle_between, p3_from_angles  # noqa: E402
+from laserbench.algorithms.geometry import PaperRigModel, predict_dots  # noqa: E402
+from laserbench.algorithms.rigs import default_rig  # noqa: E402
 
 
 def median_time(fn, repeats: int) -> float:

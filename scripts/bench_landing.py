@@ -21,12 +21,12 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from algorithms.control import Gains
-from algorithms.dynamics import State, Vehicle, derivatives, step, step_renormalised
-from algorithms.frames import exp_so3
-from algorithms.landing import DesignParams, design, level_attitude, simulate
-from sim.contact import Plane
-from sim.flight import fly
+from laserbench.algorithms.control import Gains
+from laserbench.algorithms.dynamics import State, Vehicle, derivatives, step, step_renormalised
+from laserbench.algorithms.frames import exp_so3
+from laserbench.algorithms.landing import DesignParams, design, level_attitude, simulate
+from laserbench.sim.flight.contact import Plane
+from laserbench.sim.flight.simulation import fly
 
 
 def _open_loop(stepper, dt, T, veh, f, M, s0):

@@ -4,7 +4,7 @@
 2. ``tolerance``: how wrong may the estimate be before the landing fails? For a true plane of
    inclination theta, the landing is designed from a perturbed estimate (h + dh, theta +
    dtheta) and flown onto the true plane without disturbances; the table gives the touchdown
-   figures. This is the evidence behind :class:`sim.mission.Safety`'s tolerances.
+   figures. This is the evidence behind :class:`laserbench.sim.mission.closed_loop.Safety`'s tolerances.
 
 Usage::
 
@@ -24,7 +24,7 @@ HERE = Path(__file__).resolve().parent
 
 
 def bench_wall(repeats: int = 2) -> list[dict]:
-    from sim.mission import draw_spec, run_mission
+    from laserbench.sim.mission.closed_loop import draw_spec, run_mission
     rows = []
     for k in range(repeats):
         spec = draw_spec(k, inclination_deg=25.0, azimuth_deg=0.0, lighting="indoor")
@@ -39,13 +39,13 @@ def bench_wall(repeats: int = 2) -> list[dict]:
 
 def bench_tolerance(thetas=(10.0, 25.0), dhs=(-0.08, -0.04, -0.02, 0.02, 0.04, 0.08),
                     dths=(-6.0, -3.0, -1.5, 1.5, 3.0, 6.0)) -> list[dict]:
-    from algorithms.dynamics import Vehicle
-    from algorithms.errors import NoAnswer
-    from algorithms.frames import p3_from_angles
-    from algorithms.landing import design
-    from sim.contact import Plane
-    from sim.flight import fly
-    from sim.mission import MissionSpec
+    from laserbench.algorithms.dynamics import Vehicle
+    from laserbench.algorithms.errors import NoAnswer
+    from laserbench.algorithms.frames import p3_from_angles
+    from laserbench.algorithms.landing import design
+    from laserbench.sim.flight.contact import Plane
+    from laserbench.sim.flight.simulation import fly
+    from laserbench.sim.mission.closed_loop import MissionSpec
     params = MissionSpec().design
     mu = MissionSpec().mu
     vehicle = Vehicle()

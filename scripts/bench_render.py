@@ -32,12 +32,11 @@ from dataclasses import replace
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from sim import render as R  # noqa: E402
-from sim.pose import hover_poses  # noqa: E402
-from sim.scene import Scene, with_overrides  # noqa: E402
-from sim.sensor import AutoExposure, expose  # noqa: E402
+from laserbench.sim.scene.pose import hover_poses  # noqa: E402
+from laserbench.sim.scene.description import Scene, with_overrides  # noqa: E402
+from laserbench.sim.sensor import AutoExposure, expose  # noqa: E402
 
 
 def centroid(img, uv, half=7):

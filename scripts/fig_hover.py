@@ -5,9 +5,9 @@
     .venv/bin/python scripts/fig_hover.py --frames 8 --trials 50 --img /tmp/hover
 
 Renders (or resumes) the hover dataset (one sequence per inclination) and the hand-held
-calibration sweep over level ground into --out through `sim.dataset`, runs the paper's detector
+calibration sweep over level ground into --out through `laserbench.sim.data.dataset`, runs the paper's detector
 and estimator with (a) perfect calibration and attitude, (b) independent motion-capture-sized
-errors and (c) the rig calibrated from motion-capture truth (sim/hover_experiment.py), prints
+errors and (c) the rig calibrated from motion-capture truth (sim/evaluate/hover_experiment.py), prints
 the Markdown table and writes IMG/hover_table.md, IMG/hover_fig5.png and IMG/hover_trials.csv.
 """
 from __future__ import annotations
@@ -20,15 +20,14 @@ from dataclasses import replace
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
 
 
 def main(argv=None) -> int:
-    from algorithms.io import atomic_write_text
-    from sim.commands._common import progress
-    from sim.dataset import build_dataset, spec_from_dict
-    from sim.executors import LocalExecutor
-    from sim.hover_experiment import (HoverConfig, figure, load_calibration, load_hover, notes,
+    from laserbench.algorithms.io import atomic_write_text
+    from laserbench.sim.cli._common import progress
+    from laserbench.sim.data.dataset import build_dataset, spec_from_dict
+    from laserbench.sim.data.executors import LocalExecutor
+    from laserbench.sim.evaluate.hover_experiment import (HoverConfig, figure, load_calibration, load_hover, notes,
                                       run_experiment, table)
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -81,7 +80,7 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    from algorithms.errors import BadInput
+    from laserbench.algorithms.errors import BadInput
 
     try:
         sys.exit(main())

@@ -15,12 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
-from algorithms.dynamics import Vehicle
-from algorithms.frames import p3_from_angles
-from algorithms.landing import DesignParams, design
-from sim.contact import Plane
-from sim.flight import fly
-from sim.landing_plots import snapshots_png, timeseries_png
+from laserbench.algorithms.dynamics import Vehicle
+from laserbench.algorithms.frames import p3_from_angles
+from laserbench.algorithms.landing import DesignParams, design
+from laserbench.sim.flight.contact import Plane
+from laserbench.sim.flight.simulation import fly
+from laserbench.sim.plots.landing import snapshots_png, timeseries_png
 
 
 def main() -> None:

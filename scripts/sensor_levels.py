@@ -20,12 +20,11 @@ import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from algorithms.io import atomic_write_bytes  # noqa: E402
+from laserbench.algorithms.io import atomic_write_bytes  # noqa: E402
 from sim import render as R  # noqa: E402
-from sim.pose import hover_poses  # noqa: E402
-from sim.scene import Scene, with_overrides  # noqa: E402
+from laserbench.sim.scene.pose import hover_poses  # noqa: E402
+from laserbench.sim.scene.description import Scene, with_overrides  # noqa: E402
 
 
 def dot_levels(frame):

@@ -3,7 +3,7 @@
 
     .venv/bin/python scripts/sunlight_budget.py [--png docs/img/sun_spectrum.png] [--rendered]
 
-Uses the renderer's own spectra and band weights (sim.spectra, sim.sensor.group_weights) and the
+Uses the renderer's own spectra and band weights (laserbench.sim.scene.spectra, laserbench.sim.sensor.group_weights) and the
 default scene's laser, sensor and concrete reflectance. Prints, for each lighting preset and
 band-pass filter, the electron radiance of sunlit/skylit level concrete and of a laser dot at
 1 m (the laser's power spread evenly over its spot, diameter = exit diameter + divergence x
@@ -20,11 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from sim import spectra  # noqa: E402
-from sim.scene import BandPass, Scene, lighting_preset  # noqa: E402
-from sim.sensor import group_weights, spectral_weight  # noqa: E402
+from laserbench.sim.scene import spectra  # noqa: E402
+from laserbench.sim.scene.description import BandPass, Scene, lighting_preset  # noqa: E402
+from laserbench.sim.sensor import group_weights, spectral_weight  # noqa: E402
 
 
 def budget(preset: str, fwhm_nm: float | None, range_m: float = 1.0, material="concrete",
@@ -51,7 +50,7 @@ def rendered(preset: str, fwhm_nm: float | None, frames: int = 2, seed: int = 0)
     ambient (sun + sky) radiance there; from the read-out (auto exposure): the dots' peak DN,
     the floor's median DN and its 99.9th percentile (the brightest texture), the exposure.
     """
-    from sim.sweep import read_out, render_light
+    from laserbench.sim.evaluate.sweep import read_out, render_light
 
     g = dict(lighting=preset, texture="concrete", altitude_m=1.0, inclination_deg=20.0,
              bandpass_fwhm_nm=fwhm_nm)

@@ -16,9 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from sim.sweep import read_out, render_light  # noqa: E402
+from laserbench.sim.evaluate.sweep import read_out, render_light  # noqa: E402
 
 CASES = [("indoor", None, "indoor (500 lux LED)"), ("sun", None, "sun (~100 klux), no filter"),
          ("sun", 10.0, "sun, 10 nm band-pass")]

@@ -5,7 +5,7 @@ Pure numpy. The chain, per pixel:
 1. Spectral weighting (why the renderer works in "electron radiance"). A sensor pixel turns
    spectral irradiance E_lambda into electrons at the rate
    ``integral E_lambda A QE(lambda) T_f(lambda) lambda/(h c) dlambda``. Light transport is
-   linear and reflectance is separable (``rho = a(x) s(lambda)``, :mod:`sim.textures`), so each
+   linear and reflectance is separable (``rho = a(x) s(lambda)``, :mod:`laserbench.sim.scene.textures`), so each
    light group g (sun, sky/room light, laser) can be rendered once with a scalar emitter
    strength ``X_g = integral S_g(lambda) w(lambda) dlambda`` and a scalar reflectance
    ``a(x) k_g`` with ``k_g = integral S_g s w / integral S_g w``, where
@@ -29,11 +29,11 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from algorithms.io import Camera
+from laserbench.algorithms.io import Camera
 
-from . import spectra
-from .scene import LaserSpec, LightingSpec, OpticsSpec, SensorSpec
-from .spectra import WAVELENGTHS_NM, BandPass, integrate, photons_per_joule
+from laserbench.sim.scene import spectra
+from laserbench.sim.scene.description import LaserSpec, LightingSpec, OpticsSpec, SensorSpec
+from laserbench.sim.scene.spectra import WAVELENGTHS_NM, BandPass, integrate, photons_per_joule
 
 
 # --------------------------------------------------------------------------- band weights

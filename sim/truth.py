@@ -12,11 +12,11 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from algorithms.io import Camera, Rig
+from laserbench.algorithms.io import Camera, Rig
 
-from .meshes import Part
-from .pose import Pose
-from .scene import PlatformSpec
+from laserbench.sim.scene.meshes import Part
+from laserbench.sim.scene.pose import Pose
+from laserbench.sim.scene.description import PlatformSpec
 
 #: Distance tolerance of the line-of-sight test, m (far below a pixel's footprint).
 OCCLUSION_TOL_M = 1e-5
@@ -73,7 +73,7 @@ class TruthCaster:
 
     Parameters
     ----------
-    parts : the scene's meshes (:func:`sim.meshes.scene_parts`).
+    parts : the scene's meshes (:func:`laserbench.sim.scene.meshes.scene_parts`).
     rig : camera and lasers (r_j, l_j in the camera frame).
     platform : the platform, for h and p3.
     """

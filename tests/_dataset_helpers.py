@@ -52,7 +52,7 @@ def tree_digest(root: Path) -> dict[str, str]:
 
 def laserbench(*args: str, check: bool = False, **kw) -> subprocess.CompletedProcess:
     """Run the ``laserbench`` command of this checkout in a subprocess."""
-    cmd = [sys.executable, "-m", "sim.cli", *args]
+    cmd = [sys.executable, "-m", "laserbench.sim.cli.main", *args]
     return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=check, **kw)
 
 

@@ -7,8 +7,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from algorithms.frames import p3_from_angles, rotation_from_rpy
-from algorithms.io import MeasurementFrame, Rig
+from laserbench.algorithms.frames import p3_from_angles, rotation_from_rpy
+from laserbench.algorithms.io import MeasurementFrame, Rig
 
 
 def random_attitudes(rng: np.random.Generator, m: int, jitter_deg: float = 3.0) -> np.ndarray:

@@ -4,11 +4,11 @@ from functools import lru_cache
 
 import numpy as np
 
-from algorithms.dynamics import Vehicle
-from algorithms.frames import p3_from_angles
-from algorithms.landing import DesignParams, design
-from sim.contact import Plane
-from sim.flight import fly
+from laserbench.algorithms.dynamics import Vehicle
+from laserbench.algorithms.frames import p3_from_angles
+from laserbench.algorithms.landing import DesignParams, design
+from laserbench.sim.flight.contact import Plane
+from laserbench.sim.flight.simulation import fly
 
 X_H = np.array([0.0, 0.0, -0.7])   # the paper's x_H = [0, 0, 0.7] with e3 down
 X_L = np.zeros(3)

@@ -3,10 +3,10 @@ import numpy as np
 import pytest
 
 from _estimation_synth import make_frames, random_attitudes
-from algorithms.calibration import calibrate, nominal_rig
-from algorithms.errors import BadInput, NoAnswer
-from algorithms.io import MeasurementFrame, Rig
-from algorithms.rigs import default_rig
+from laserbench.algorithms.calibration import calibrate, nominal_rig
+from laserbench.algorithms.errors import BadInput, NoAnswer
+from laserbench.algorithms.io import MeasurementFrame, Rig
+from laserbench.algorithms.rigs import default_rig
 from conftest import LONG
 
 
@@ -36,7 +36,7 @@ def test_noisy_calibration_errors_match_reported_sigma(np_rng):
     m = 800 if LONG else 300
     cal = calibrate(_calibration_frames(rig, np_rng, m, 0.3), nominal_rig(rig), "paper",
                     sigma_px=0.3)
-    from algorithms.geometry import PaperRigModel
+    from laserbench.algorithms.geometry import PaperRigModel
 
     truth = PaperRigModel.from_rig(rig).local_from_rig(rig)
     z = (cal.local - truth) / cal.sigma_local()

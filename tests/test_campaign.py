@@ -5,8 +5,8 @@ import csv
 
 import pytest
 
-from algorithms.errors import BadInput
-from sim.campaign import COLUMNS, CampaignSpec, mission_seed, run_campaign, table_csv
+from laserbench.algorithms.errors import BadInput
+from laserbench.sim.mission.campaign import COLUMNS, CampaignSpec, mission_seed, run_campaign, table_csv
 
 
 def test_mission_seeds_are_distinct_and_fixed():
@@ -45,8 +45,8 @@ def test_table_leaves_missing_values_empty():
 def test_campaign_table_is_reproducible_from_its_seed(tmp_path):
     """Run a 2-mission campaign, then mission 1 alone from its seed: the same table row, byte
     for byte (the table depends on the campaign seed and index only)."""
-    from sim.campaign import _row
-    from sim.mission import run_mission
+    from laserbench.sim.mission.campaign import _row
+    from laserbench.sim.mission.closed_loop import run_mission
     fast = (("n_frames", 4), ("settle_s", 1.0), ("align_s", 1.5))
     spec = CampaignSpec(n=2, seed=11, overrides=fast, write_frames=False)
     report = run_campaign(spec, tmp_path / "a")

@@ -5,10 +5,10 @@ import cv2
 import numpy as np
 import pytest
 
-from algorithms.frames import rotation_from_rpy
-from algorithms.io import read_measurements
-from sim.cli import main
-from sim.spots import make_frame, random_centres
+from laserbench.algorithms.frames import rotation_from_rpy
+from laserbench.algorithms.io import read_measurements
+from laserbench.sim.cli.main import main
+from laserbench.sim.render.spots import make_frame, random_centres
 
 
 def write_folder(tmp_path, rng, n=3, off=True):

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 from _estimation_synth import make_frames, random_attitudes
-from algorithms.calibration import nominal_rig
-from algorithms.io import MeasurementFrame, read_rig, write_measurements, write_rig
-from algorithms.rigs import default_rig
-from sim.cli import main
+from laserbench.algorithms.calibration import nominal_rig
+from laserbench.algorithms.io import MeasurementFrame, read_rig, write_measurements, write_rig
+from laserbench.algorithms.rigs import default_rig
+from laserbench.sim.cli.main import main
 
 
 @pytest.fixture

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from sim.cli import main
+from laserbench.sim.cli.main import main
 
 HEADER = (["t", "x1", "x2", "x3", "v1", "v2", "v3"]
           + [f"R{i}{j}" for i in range(1, 4) for j in range(1, 4)]

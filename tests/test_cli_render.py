@@ -10,8 +10,8 @@ import cv2
 import numpy as np
 import pytest
 
-from algorithms.io import Camera, write_rig
-from algorithms.rigs import default_rig
+from laserbench.algorithms.io import Camera, write_rig
+from laserbench.algorithms.rigs import default_rig
 
 pytestmark = pytest.mark.render
 
@@ -26,7 +26,7 @@ def _small_scene(tmp_path: Path) -> Path:
 
 
 def _run(*args):
-    return subprocess.run([sys.executable, "-m", "sim.cli", "render", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "laserbench.sim.cli.main", "render", *args], capture_output=True,
                           text=True, timeout=300)
 
 
@@ -56,8 +56,8 @@ def test_same_seed_same_bytes(tmp_path):
     """Two runs with one seed write byte-identical folders (frames, labels, manifest, ...);
     another seed changes the frames. In-process through render_sequence to keep it quick;
     each run builds its own renderer."""
-    from sim.render import render_sequence
-    from sim.scene import load_scene
+    from laserbench.sim.render.backend import render_sequence
+    from laserbench.sim.scene.description import load_scene
 
     scene = load_scene(_small_scene(tmp_path))
     outs = []

@@ -4,10 +4,10 @@ import math
 import numpy as np
 import pytest
 
-from algorithms.dynamics import State, Vehicle
-from algorithms.errors import BadInput
-from algorithms.frames import E3, p3_from_angles
-from sim.contact import Plane, feet_world, gear_clearance, interpolate_contact, resolve_touchdown
+from laserbench.algorithms.dynamics import State, Vehicle
+from laserbench.algorithms.errors import BadInput
+from laserbench.algorithms.frames import E3, p3_from_angles
+from laserbench.sim.flight.contact import Plane, feet_world, gear_clearance, interpolate_contact, resolve_touchdown
 
 VEH = Vehicle()
 

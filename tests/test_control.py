@@ -3,11 +3,11 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from algorithms.control import (Gains, Integrals, attitude_error_psi,
+from laserbench.algorithms.control import (Gains, Integrals, attitude_error_psi,
                                 attitude_errors, position_control)
-from algorithms.dynamics import Disturbance, State, Vehicle
-from algorithms.frames import E3, exp_so3, hat, vee
-from algorithms.landing import HybridPlan, eq38, level_attitude, simulate
+from laserbench.algorithms.dynamics import Disturbance, State, Vehicle
+from laserbench.algorithms.frames import E3, exp_so3, hat, vee
+from laserbench.algorithms.landing import HybridPlan, eq38, level_attitude, simulate
 
 VEH, GAINS = Vehicle(), Gains()
 

@@ -1,6 +1,7 @@
 """laserbench dataset: spec validation, seeds, determinism across workers, kill and resume."""
 from __future__ import annotations
 
+import importlib
 import itertools
 import json
 import os
@@ -13,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from algorithms.errors import BadInput
-from sim.dataset import (PARAMETERS, load_spec, params_digest, sequence_seed, spec_from_dict)
+from laserbench.algorithms.errors import BadInput
+from laserbench.sim.data.dataset import (PARAMETERS, load_spec, params_digest, sequence_seed, spec_from_dict)
 
 from _dataset_helpers import ROOT, laserbench, reference_dataset, tree_digest, write_spec
 
@@ -95,10 +96,10 @@ def test_malformed_toml_exits_2_with_one_line(tmp_path):
 
 def test_every_parameter_changes_the_renderers_scene():
     # each key a spec may set must reach the renderer's scene (laser_off_frames is a render
-    # option of sim.render.render_sequence, not part of the scene)
+    # option of laserbench.sim.render.backend.render_sequence, not part of the scene)
     import json as _json
 
-    from sim.dataset import load_base_scene, scene_for
+    from laserbench.sim.data.dataset import load_base_scene, scene_for
     base = load_base_scene()
     base_dict = _json.dumps(base.to_dict(), sort_keys=True, default=str)
     special = {"lighting": "sun", "texture": "grass", "spp": 16, "texture_seed": 12345}
@@ -132,7 +133,7 @@ def test_sigkill_then_resume_gives_the_uninterrupted_bytes(tmp_path_factory, tmp
     ref = reference_dataset(tmp_path_factory)
     spec = write_spec(tmp_path)
     out = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "sim.cli", "dataset", str(spec), "--out", str(out),
+    cmd = [sys.executable, "-m", "laserbench.sim.cli.main", "dataset", str(spec), "--out", str(out),
            "--workers", "1", "--quiet"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
@@ -178,9 +179,9 @@ def test_resume_refuses_a_folder_of_another_spec(tmp_path_factory, tmp_path):
 def test_rig_file_is_the_rig_the_sequences_render_with(tmp_path):
     import hashlib
 
-    from algorithms.io import Rig, read_rig, write_rig
-    from algorithms.rigs import default_rig
-    from sim.dataset import base_scene
+    from laserbench.algorithms.io import Rig, read_rig, write_rig
+    from laserbench.algorithms.rigs import default_rig
+    from laserbench.sim.data.dataset import base_scene
 
     rig = default_rig()
     as_built = Rig(rig.camera, rig.r + np.array([0.0, 0.0, 0.002]), rig.l)  # mounts 2 mm lower
@@ -217,7 +218,7 @@ def test_resume_refuses_a_dataset_rendered_by_other_code(tmp_path_factory, tmp_p
     copy = tmp_path / "copy"
     shutil.copytree(ref, copy)
     m = json.loads((copy / "manifest.json").read_text())
-    assert m["code_sha256"] == __import__("sim.dataset").dataset.code_digest()
+    assert m["code_sha256"] == importlib.import_module("laserbench.sim.data.dataset").code_digest()
     m["code_sha256"] = "0" * 64  # as if an earlier checkout had rendered it
     (copy / "manifest.json").write_text(json.dumps(m))
     spec = Path(tmp_path_factory.getbasetemp()) / "dataset_reference" / "spec.toml"

@@ -1,10 +1,10 @@
 """The demo's embedded spec is a valid dataset spec, and the demo never overwrites a folder."""
 import pytest
 
-from algorithms.errors import BadInput
-from sim.cli import main
-from sim.dataset import load_spec
-from sim.demo import DEMO_SPEC, METHODS, run_demo
+from laserbench.algorithms.errors import BadInput
+from laserbench.sim.cli.main import main
+from laserbench.sim.data.dataset import load_spec
+from laserbench.sim.evaluate.demo import DEMO_SPEC, METHODS, run_demo
 
 
 def test_embedded_spec_is_a_valid_dataset_spec(tmp_path):

@@ -1,12 +1,12 @@
-"""Detectors on synthetic frames of known truth (pixel-integrated Gaussian spots, sim/spots.py)."""
+"""Detectors on synthetic frames of known truth (pixel-integrated Gaussian spots, sim/render/spots.py)."""
 import cv2
 import numpy as np
 import pytest
 
-from algorithms.detection import (DetectorParams, default_params, detect, local_background,
+from laserbench.algorithms.detection import (DetectorParams, default_params, detect, local_background,
                                   robust_sigma)
-from algorithms.errors import BadInput
-from sim.spots import make_frame, random_centres, spot_image
+from laserbench.algorithms.errors import BadInput
+from laserbench.sim.render.spots import make_frame, random_centres, spot_image
 
 
 def nearest_errors(uv, centres):
@@ -248,7 +248,7 @@ def _shifted(img, du, dv):
 
 
 def test_align_off_frame_recovers_a_known_shift(np_rng):
-    from algorithms.detection import align_off_frame
+    from laserbench.algorithms.detection import align_off_frame
 
     f = make_frame(np_rng, random_centres(np_rng, 8), background_dn=100.0, contrast=0.3)
     off = _shifted(f.off, -3.4, 2.2)  # the scene moved by (-3.4, 2.2) px before the off exposure

@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from algorithms.detection import METHODS, default_params, detect
-from sim.sweep import match_dots, read_out, render_light
+from laserbench.algorithms.detection import METHODS, default_params, detect
+from laserbench.sim.evaluate.sweep import match_dots, read_out, render_light
 
 pytestmark = pytest.mark.render
 
@@ -47,8 +47,8 @@ def test_weighted_centroids_beat_the_paper_centroids_on_rendered_dots(shade):
 
 
 def test_detect_cli_on_a_render_folder(tmp_path):
-    from algorithms.io import read_measurements
-    from sim.cli import main
+    from laserbench.algorithms.io import read_measurements
+    from laserbench.sim.cli.main import main
 
     out = tmp_path / "r"
     assert main(["render", "--lighting", "indoor", "--texture", "plywood", "--frames", "2",

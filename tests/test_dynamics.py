@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from algorithms.control import Gains
-from algorithms.dynamics import (Disturbance, State, Vehicle, apply_rotor_limits, derivatives,
+from laserbench.algorithms.control import Gains
+from laserbench.algorithms.dynamics import (Disturbance, State, Vehicle, apply_rotor_limits, derivatives,
                                  rotors_from_wrench, step, wrench_from_rotors)
-from algorithms.frames import E3, exp_so3, hat, is_rotation
-from algorithms.landing import HybridPlan, level_attitude, simulate
+from laserbench.algorithms.frames import E3, exp_so3, hat, is_rotation
+from laserbench.algorithms.landing import HybridPlan, level_attitude, simulate
 
 
 def test_mixer_matches_forces_and_reaction_torques(np_rng):

@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from _estimation_synth import make_frames, random_attitudes
-from algorithms.errors import NoAnswer
-from algorithms.estimation import (LabelledDots, estimate, estimate_labelled, initial_guess,
+from laserbench.algorithms.errors import NoAnswer
+from laserbench.algorithms.estimation import (LabelledDots, estimate, estimate_labelled, initial_guess,
                                    solve)
-from algorithms.frames import normal_angle_between, p3_from_angles
-from algorithms.geometry import predict_x
-from algorithms.io import Camera, MeasurementFrame, Rig
-from algorithms.rigs import default_rig
+from laserbench.algorithms.frames import normal_angle_between, p3_from_angles
+from laserbench.algorithms.geometry import predict_x
+from laserbench.algorithms.io import Camera, MeasurementFrame, Rig
+from laserbench.algorithms.rigs import default_rig
 from conftest import LONG
 
 

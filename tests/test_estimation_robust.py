@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 
 from _estimation_synth import make_frames, random_attitudes, true_dots
-from algorithms.errors import NoAnswer
-from algorithms.estimation import LabelledDots, estimate, initial_guess, noise_scale, solve
-from algorithms.frames import normal_angle_between, p3_from_angles
-from algorithms.io import MeasurementFrame
-from algorithms.rigs import default_rig
+from laserbench.algorithms.errors import NoAnswer
+from laserbench.algorithms.estimation import LabelledDots, estimate, initial_guess, noise_scale, solve
+from laserbench.algorithms.frames import normal_angle_between, p3_from_angles
+from laserbench.algorithms.io import MeasurementFrame
+from laserbench.algorithms.rigs import default_rig
 
 
 def _normal_err_deg(p3, theta, phi):
@@ -126,7 +126,7 @@ def test_dots_on_a_second_surface_are_rejected(np_rng, labelled, surface):
 def test_group_test_equals_refitting_without_each_laser(np_rng):
     # laser_group_test's closed form (Woodbury) against explicit deletion: refit the linearised
     # along-beam problem without laser j and form e^T C^-1 e with C = s^2 I + G_j A_-j^-1 G_j^T
-    from algorithms.estimation import laser_group_test
+    from laserbench.algorithms.estimation import laser_group_test
     rig, frames, *_ = _two_surfaces(np_rng, True, 1.02, p3_from_angles(np.radians(20.0), 0.4),
                                     m=6)
     dots = LabelledDots.from_frames(frames)
@@ -169,7 +169,7 @@ def test_vertical_drift_between_frames_costs_no_dot(np_rng, labelled):
 
 
 def test_drift_scale_sees_scatter_not_one_lasers_offset(np_rng):
-    from algorithms.estimation import drift_scale
+    from laserbench.algorithms.estimation import drift_scale
     rig = default_rig()
     frames = make_frames(rig, 1.0, 0.3, 0.2, random_attitudes(np_rng, 20), np_rng, 0.0)
     dots = LabelledDots.from_frames(frames)
@@ -213,7 +213,7 @@ def test_wrong_planes_through_texture_blobs_are_no_answer(recording):
     #   2.5 px against the stated 0.3 px): among cluttered frames the gates stay at sigma.
     from pathlib import Path
 
-    from algorithms.io import read_measurements, read_rig
+    from laserbench.algorithms.io import read_measurements, read_rig
     data = Path(__file__).parent / "data"
     frames = read_measurements(data / f"{recording}.jsonl")
     rig = read_rig(data / "cluttered_grass_rig.json")

@@ -6,8 +6,8 @@ import sys
 
 import pytest
 
-from algorithms.errors import BadInput
-from sim.executors import LocalExecutor, import_ray, make_executor
+from laserbench.algorithms.errors import BadInput
+from laserbench.sim.data.executors import LocalExecutor, import_ray, make_executor
 
 from _dataset_helpers import laserbench, reference_dataset, tree_digest, write_spec
 

@@ -1,14 +1,14 @@
-"""sim/flight.py: hover and landing as the mission stage uses them (estimate vs true plane)."""
+"""sim/flight/simulation.py: hover and landing as the mission stage uses them (estimate vs true plane)."""
 import math
 
 import numpy as np
 import pytest
 
-from algorithms.dynamics import Disturbance, State, Vehicle, rotors_from_wrench
-from algorithms.frames import exp_so3, normal_angle_between, p3_from_angles
-from algorithms.landing import CONTACT, design, level_attitude
-from sim.contact import Plane
-from sim.flight import PoseNoise, fly, hover, trajectory_csv
+from laserbench.algorithms.dynamics import Disturbance, State, Vehicle, rotors_from_wrench
+from laserbench.algorithms.frames import exp_so3, normal_angle_between, p3_from_angles
+from laserbench.algorithms.landing import CONTACT, design, level_attitude
+from laserbench.sim.flight.contact import Plane
+from laserbench.sim.flight.simulation import PoseNoise, fly, hover, trajectory_csv
 from _landing_cache import flown
 
 VEH = Vehicle()

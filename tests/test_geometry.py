@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 
 from _estimation_synth import random_attitudes, true_dots
-from algorithms.frames import p3_from_angles
-from algorithms.geometry import (GeneralRigModel, PaperRigModel, angles_from_l, l_from_angles,
+from laserbench.algorithms.frames import p3_from_angles
+from laserbench.algorithms.geometry import (GeneralRigModel, PaperRigModel, angles_from_l, l_from_angles,
                                  predict_dots, predict_grid, predict_theta, predict_x,
                                  project, ray_image_line,
                                  ray_line_distance, triangulate, undistort_normalized)
-from algorithms.io import Camera, Rig
-from algorithms.rigs import default_rig
+from laserbench.algorithms.io import Camera, Rig
+from laserbench.algorithms.rigs import default_rig
 
 DIST = (-0.12, 0.03, 0.0012, -0.0009, 0.004)  # a mild real-lens distortion
 

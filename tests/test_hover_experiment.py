@@ -7,9 +7,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from algorithms.frames import exp_so3, log_so3
-from algorithms.rigs import default_rig
-from sim.hover_experiment import (PAPER_MAX_E_H_M, PAPER_MAX_E_P_DEG, ErrorModel, HoverConfig,
+from laserbench.algorithms.frames import exp_so3, log_so3
+from laserbench.algorithms.rigs import default_rig
+from laserbench.sim.evaluate.hover_experiment import (PAPER_MAX_E_H_M, PAPER_MAX_E_P_DEG, ErrorModel, HoverConfig,
                                   perturb_attitudes, perturb_rig, rig_errors, run_experiment,
                                   summarize, table)
 
@@ -48,8 +48,8 @@ def test_recorded_attitudes_carry_the_misalignment_and_the_noise(np_rng):
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
     """One 20 deg hover of 4 frames and a 2-altitude calibration sweep of 4 frames each."""
-    from sim.dataset import build_dataset, spec_from_dict
-    from sim.hover_experiment import load_calibration, load_hover
+    from laserbench.sim.data.dataset import build_dataset, spec_from_dict
+    from laserbench.sim.evaluate.hover_experiment import load_calibration, load_hover
 
     cfg = replace(HoverConfig(), inclinations_deg=(20.0,), frames=4, trials=3,
                   calibration_altitudes_m=(0.55, 1.0), calibration_frames=4)

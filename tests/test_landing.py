@@ -4,13 +4,13 @@ import math
 import numpy as np
 import pytest
 
-from algorithms.dynamics import Vehicle
-from algorithms.errors import BadInput
-from algorithms.frames import E3, is_rotation, p3_from_angles
-from algorithms.landing import (DesignParams, b1c_from_p3, desired_attitude, design, eq38,
+from laserbench.algorithms.dynamics import Vehicle
+from laserbench.algorithms.errors import BadInput
+from laserbench.algorithms.frames import E3, is_rotation, p3_from_angles
+from laserbench.algorithms.landing import (DesignParams, b1c_from_p3, desired_attitude, design, eq38,
                                 landing_table)
-from sim.contact import Plane
-from sim.flight import fly
+from laserbench.sim.flight.contact import Plane
+from laserbench.sim.flight.simulation import fly
 
 from _landing_cache import MU, X_H, X_L, flown as _flown
 
@@ -102,15 +102,15 @@ _SLOW = dict(kR=0.06, kW=0.03)
 
 def test_slow_attitude_loop_makes_the_solver_lower_t_S():
     # The paper's last heuristic step: switch earlier until Psi(t_L) <= psi_max.
-    from algorithms.control import Gains
+    from laserbench.algorithms.control import Gains
     d = design(p3_from_angles(math.radians(30), 0.0), X_H, X_L, gains=Gains(**_SLOW),
                params=DesignParams(tol=1e-3))
     assert d.t_S < 2.0 and d.psi_tL <= 0.01 and d.residual_m < 1e-3
 
 
 def test_no_answer_when_t_S_may_not_be_lowered():
-    from algorithms.control import Gains
-    from algorithms.errors import NoAnswer
+    from laserbench.algorithms.control import Gains
+    from laserbench.algorithms.errors import NoAnswer
     with pytest.raises(NoAnswer, match="attitude error Psi"):
         design(p3_from_angles(math.radians(30), 0.0), X_H, X_L, gains=Gains(**_SLOW),
                params=DesignParams(t_S_min=2.0, tol=1e-3))

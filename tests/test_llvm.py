@@ -4,7 +4,7 @@ import re
 import subprocess
 import sys
 
-from sim import llvm
+from laserbench.sim.render import llvm
 
 
 def test_the_venv_ships_a_libllvm_of_16_or_newer():
@@ -18,9 +18,9 @@ def test_the_venv_ships_a_libllvm_of_16_or_newer():
 
 def test_without_libllvm_the_renderer_warns_once_and_uses_scalar_rgb():
     # A fresh interpreter: the variant is process-global, and drjit must not have been imported.
-    code = ("import sim.llvm as L; L.find_libllvm = lambda: None; "
+    code = ("import laserbench.sim.render.llvm as L; L.find_libllvm = lambda: None; "
             "import os; os.environ.pop('DRJIT_LIBLLVM_PATH', None); "
-            "import sim.render as r; print(r.select_variant('llvm_ad_rgb'))")
+            "import laserbench.sim.render.backend as r; print(r.select_variant('llvm_ad_rgb'))")
     env = {k: v for k, v in os.environ.items() if k != "DRJIT_LIBLLVM_PATH"}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
                          timeout=120)

@@ -11,13 +11,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from algorithms.dynamics import State, Vehicle
-from algorithms.errors import BadInput
-from algorithms.estimation import estimate
-from algorithms.frames import exp_so3, p3_from_angles
-from algorithms.io import MeasurementFrame
-from algorithms.rigs import default_rig
-from sim.mission import (DisturbanceModel, MissionSpec, Safety, SensedEstimate, draw_spec,
+from laserbench.algorithms.dynamics import State, Vehicle
+from laserbench.algorithms.errors import BadInput
+from laserbench.algorithms.estimation import estimate
+from laserbench.algorithms.frames import exp_so3, p3_from_angles
+from laserbench.algorithms.io import MeasurementFrame
+from laserbench.algorithms.rigs import default_rig
+from laserbench.sim.mission.closed_loop import (DisturbanceModel, MissionSpec, Safety, SensedEstimate, draw_spec,
                          on_board, run_mission, safety_verdict, sensed_estimate)
 
 
@@ -122,9 +122,9 @@ def test_gusts_have_the_stated_std_and_correlation(np_rng):
 
 def test_on_board_follows_the_tilted_board():
     spec = draw_spec(0, inclination_deg=30.0, azimuth_deg=60.0)
-    from sim.mission import scene_for
+    from laserbench.sim.mission.closed_loop import scene_for
     pl = scene_for(spec).platform
-    from sim.meshes import tilt_rotation
+    from laserbench.sim.scene.meshes import tilt_rotation
     a, b = tilt_rotation(pl)[:, 0], tilt_rotation(pl)[:, 1]
     c = pl.top_centre
     pts = np.array([c + 0.49 * a, c - 0.49 * b, c + 0.51 * a, c + 0.51 * b, c + 0.4 * (a + b)])
@@ -149,7 +149,7 @@ def test_bad_mission_parameters_name_the_field():
 
 
 def test_cli_bad_input_exits_2(capsys):
-    from sim.cli import main
+    from laserbench.sim.cli.main import main
     assert main(["mission", "--lighting", "moon", "--quiet"]) == 2
     assert "unknown lighting 'moon'" in capsys.readouterr().err
     assert main(["mission", "--campaign", "3", "--quiet"]) == 2
@@ -164,9 +164,9 @@ FAST = dict(n_frames=6, spp=4, settle_s=1.0, align_s=1.5)
 def _touchdown_gap_to_board(res) -> float:
     """Distance from the lowest foot at touchdown to the top face of the board's rendered mesh
     (the plane through the mesh's four top vertices, fitted by SVD), m."""
-    from sim.contact import feet_world
-    from sim.meshes import board_part
-    from sim.mission import scene_for
+    from laserbench.sim.flight.contact import feet_world
+    from laserbench.sim.scene.meshes import board_part
+    from laserbench.sim.mission.closed_loop import scene_for
     td = res.touchdown
     feet = feet_world(State(td.x, td.v, td.R, td.W), Vehicle())
     pl = scene_for(res.spec).platform

@@ -7,14 +7,14 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from algorithms.io import Camera, Rig
-from sim import spectra
-from sim.pose import Pose, hover_poses, nominal_position
-from sim.scene import LaserSpec, OpticsSpec, PlatformSpec, Scene, SensorSpec, lighting_preset
+from laserbench.algorithms.io import Camera, Rig
+from laserbench.sim.scene import spectra
+from laserbench.sim.scene.pose import Pose, hover_poses, nominal_position
+from laserbench.sim.scene.description import LaserSpec, OpticsSpec, PlatformSpec, Scene, SensorSpec, lighting_preset
 
 pytestmark = pytest.mark.render
 
-render = pytest.importorskip("sim.render")
+render = pytest.importorskip("laserbench.sim.render.backend")
 
 
 def _centroid(img: np.ndarray, uv: np.ndarray, half: int) -> np.ndarray:
@@ -91,7 +91,7 @@ def _closed_form_dn(scene: Scene, lux: float, spectrum: str, cos_incidence: floa
                     rho: float) -> float:
     """DN of a level Lambertian board of reflectance rho lit with illuminance ``lux`` (on open
     ground for diffuse light; at normal incidence for the sun, times ``cos_incidence``), from
-    the camera equation, integrated here independently of sim.sensor."""
+    the camera equation, integrated here independently of laserbench.sim.sensor."""
     wl = np.linspace(350, 1100, 3001)
     S = spectra.source_shape(spectrum, wl)
     V = np.interp(wl, *np.loadtxt(spectra.SPECTRA_DIR / "cie_photopic_v.csv", delimiter=",",
@@ -128,7 +128,7 @@ def test_uniform_board_mean_level_matches_camera_equation(light):
                   laser=LaserSpec(power_w=0.0), optics=optics, sensor=sensor)
     fr = render.FrameRenderer(scene)
     pose = Pose(np.eye(3), nominal_position(scene))
-    from sim.sensor import AutoExposure
+    from laserbench.sim.sensor import AutoExposure
     frame = fr.render(pose, 5, np.random.default_rng(0), AutoExposure(scene.sensor))
     expected = _closed_form_dn(scene, *args, 1.0)
     assert 40 < expected < 250  # the test means something only away from the clips
@@ -206,7 +206,7 @@ def test_rendered_flat_field_follows_the_photon_transfer_line():
     exposures (which cancels any fixed pattern) over 2 against the mean lies on the sensor
     model's line, slope = conversion gain (5 %: sampling error of ~2000-pixel variances), so the
     render adds no noise of its own to a flat field."""
-    from sim.sensor import conversion_gain, expose
+    from laserbench.sim.sensor import conversion_gain, expose
 
     cam = Camera(width=64, height=48, fx=120.0, fy=120.0, cx=31.5, cy=23.5)
     rig = Rig(cam, np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]]))

@@ -6,13 +6,13 @@ import math
 import numpy as np
 import pytest
 
-from algorithms.errors import BadInput
-from sim.meshes import board_part, scene_parts, tilt_rotation
-from sim.pose import hover_poses
-from sim.scene import (PRESETS, SCENES_DIR, PlatformSpec, Scene, lighting_preset, load_scene,
+from laserbench.algorithms.errors import BadInput
+from laserbench.sim.scene.meshes import board_part, scene_parts, tilt_rotation
+from laserbench.sim.scene.pose import hover_poses
+from laserbench.sim.scene.description import (PRESETS, SCENES_DIR, PlatformSpec, Scene, lighting_preset, load_scene,
                        with_overrides)
-from sim.spectra import reflectance_shape
-from sim.textures import MATERIALS, make_texture
+from laserbench.sim.scene.spectra import reflectance_shape
+from laserbench.sim.scene.textures import MATERIALS, make_texture
 
 
 def test_default_toml_loads_the_papers_setup():

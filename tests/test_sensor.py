@@ -6,12 +6,12 @@ import math
 import numpy as np
 import pytest
 
-from algorithms.io import Camera
-from sim import spectra
-from sim.scene import LaserSpec, SensorSpec, lighting_preset
-from sim.sensor import (AutoExposure, conversion_gain, distort_normalized, expected_dn, expose,
+from laserbench.algorithms.io import Camera
+from laserbench.sim.scene import spectra
+from laserbench.sim.scene.description import LaserSpec, SensorSpec, lighting_preset
+from laserbench.sim.sensor import (AutoExposure, conversion_gain, distort_normalized, expected_dn, expose,
                         group_weights, render_camera_for, undistort_normalized)
-from sim.spectra import BandPass
+from laserbench.sim.scene.spectra import BandPass
 
 
 def test_photon_transfer_line(np_rng):
@@ -71,7 +71,7 @@ def test_auto_exposure_raises_gain_only_at_longest_exposure():
 def test_photopic_v_matches_mitsuba_cie_y():
     """Our V(lambda) table equals Mitsuba's CIE 1931 y-bar, also between the 5 nm knots
     (0.3 % of the peak: linear interpolation of a 5 nm table)."""
-    render = pytest.importorskip("sim.render")
+    render = pytest.importorskip("laserbench.sim.render.backend")
     wl = np.arange(380.0, 780.0, 1.0)
     ours = spectra.photopic_v(wl)
     theirs = render.cie_y_reference(wl)

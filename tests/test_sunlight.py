@@ -17,8 +17,8 @@ plane. Its working window shrinks to a band just above the floor's brightest tex
 import numpy as np
 import pytest
 
-from algorithms.detection import default_params
-from sim.sweep import read_out, render_light, score
+from laserbench.algorithms.detection import default_params
+from laserbench.sim.evaluate.sweep import read_out, render_light, score
 from conftest import LONG
 
 pytestmark = pytest.mark.render

@@ -6,11 +6,11 @@ import cv2
 import numpy as np
 import pytest
 
-from algorithms.detection import default_params
-from algorithms.frames import p3_from_angles, rotation_from_rpy
-from algorithms.rigs import default_rig
-from sim.spots import make_frame
-from sim.sweep import CaseFrames, detector_grid, heatmap, match_dots, score, score_rows, write_csv
+from laserbench.algorithms.detection import default_params
+from laserbench.algorithms.frames import p3_from_angles, rotation_from_rpy
+from laserbench.algorithms.rigs import default_rig
+from laserbench.sim.render.spots import make_frame
+from laserbench.sim.evaluate.sweep import CaseFrames, detector_grid, heatmap, match_dots, score, score_rows, write_csv
 
 
 def ray_plane_dots(rig, h, p3, R):
@@ -112,7 +112,7 @@ def test_table_and_heatmap_are_written(tmp_path, np_rng):
 def test_sweep_cli_bad_input_is_exit_2_before_rendering(tmp_path, capsys, argv, match):
     import re
 
-    from sim.cli import main
+    from laserbench.sim.cli.main import main
 
     assert main(["sweep", "--out", str(tmp_path / "o"), "--quiet"] + argv) == 2
     err = capsys.readouterr().err.strip()
@@ -125,7 +125,7 @@ def test_sweep_cli_writes_table_heatmaps_and_manifest(tmp_path, capsys):
     import csv
     import json
 
-    from sim.cli import main
+    from laserbench.sim.cli.main import main
 
     out = tmp_path / "o"
     assert main(["sweep", "--lighting", "indoor", "--lux", "nominal,2000", "--bandpass", "none",
@@ -144,7 +144,7 @@ def test_sweep_cli_writes_table_heatmaps_and_manifest(tmp_path, capsys):
 
 @pytest.mark.render
 def test_sweep_rows_do_not_depend_on_the_number_of_workers():
-    from sim.sweep import SweepSpec, run_sweep
+    from laserbench.sim.evaluate.sweep import SweepSpec, run_sweep
 
     spec = SweepSpec(lighting=("indoor",), bandpass_fwhm_nm=(None, 10.0), frames=1,
                      methods=("threshold",), thresholds=(200.0,), exposure_s=(None, 2e-3))

@@ -6,13 +6,13 @@ import math
 import numpy as np
 import pytest
 
-from algorithms.frames import exp_so3
-from algorithms.io import Camera, Rig
-from sim.meshes import Part, scene_parts
-from sim.pose import Pose, nominal_position
-from sim.scene import PlatformSpec, Scene
-from sim.textures import make_texture
-from sim.truth import TruthCaster, plane_altitude
+from laserbench.algorithms.frames import exp_so3
+from laserbench.algorithms.io import Camera, Rig
+from laserbench.sim.scene.meshes import Part, scene_parts
+from laserbench.sim.scene.pose import Pose, nominal_position
+from laserbench.sim.scene.description import PlatformSpec, Scene
+from laserbench.sim.scene.textures import make_texture
+from laserbench.sim.truth import TruthCaster, plane_altitude
 
 
 def _quad(name, surface, corners):

@@ -1,0 +1,1 @@
+"""The ``laserbench`` command line: one thin module per subcommand (parse, call, print)."""

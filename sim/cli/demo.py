@@ -1,0 +1,45 @@
+"""``laserbench demo``: render a small dataset, detect, estimate, print the accuracy table."""
+from __future__ import annotations
+
+import argparse
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("demo", help="the main job: render, detect, estimate, score (about a minute)",
+                       description="Render the paper's hover experiment at 10, 20 and 30 deg "
+                       "indoors and in direct sun, run the paper's threshold detector and the "
+                       "laser-on/off difference detector, estimate h and p3 and score them "
+                       "against ray-cast truth.")
+    p.add_argument("--out", default="out/demo", help="output folder, must be new or empty "
+                   "(default: out/demo)")
+    p.add_argument("--workers", type=int, default=2, help="render processes (default 2)")
+    p.add_argument("--json", action="store_true", help="print the results as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from laserbench.algorithms.errors import BadInput
+    from laserbench.sim.cli._common import print_json, progress
+    from laserbench.sim.evaluate.demo import run_demo
+    from laserbench.sim.evaluate.gate import table
+
+    if args.workers < 1:
+        raise BadInput(f"expected at least 1 worker, got {args.workers}", field="--workers")
+
+    def bar(items, total):
+        return progress(items, total=total, desc="render", quiet=args.quiet)
+
+    res = run_demo(args.out, workers=args.workers, progress=bar)
+    if args.json:
+        print_json({"methods": {m: r.to_dict() for m, r in res.reports.items()},
+                    "files": list(res.files), "render_seconds": res.render_seconds,
+                    "total_seconds": res.total_seconds})
+        return 0
+    for method, rep in res.reports.items():
+        print(f"\n== detector: {method} (paper's bounds: |e_h| <= 2.1 %, e_p <= 2.2 deg) ==")
+        print(table(rep))
+    print(f"\nrendered in {res.render_seconds:.1f} s, total {res.total_seconds:.1f} s; wrote:")
+    for f in res.files:
+        print(f"  {f}")
+    return 0

@@ -1,0 +1,64 @@
+"""``laserbench gate DIR``: detection + estimation on every sequence against truth; exit 0/1."""
+from __future__ import annotations
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "gate", help="accuracy gate for CI: detect and estimate every sequence, judge, JUnit",
+        description="Run detection and estimation on every sequence of a dataset (or one render "
+                    "folder), compare with the ray-cast truth, print a table, optionally write "
+                    "JUnit XML. Exit 0 when every sequence passes (expected failures allowed), "
+                    "1 when one fails, 2 on bad input.")
+    p.add_argument("dir", metavar="DIR", help="dataset folder (index.jsonl) or render folder")
+    p.add_argument("--method", default="threshold",
+                   help="detector: threshold (the paper's), weighted, adaptive, difference")
+    p.add_argument("--rig", default=None, metavar="FILE",
+                   help="calibrated rig.json to estimate with (default: each sequence's own)")
+    p.add_argument("--max-h-error-pct", type=float, default=2.1, metavar="P",
+                   help="bound on the altitude error |e_h|/h in %% (default 2.1, the paper's)")
+    p.add_argument("--max-h-error-m", type=float, default=None, metavar="M",
+                   help="optional bound on |e_h| in m (the paper's worst case: 0.016)")
+    p.add_argument("--max-normal-error-deg", type=float, default=2.2, metavar="D",
+                   help="bound on the normal error e_p in deg (default 2.2, the paper's)")
+    p.add_argument("--min-recall", type=float, default=0.0, metavar="R",
+                   help="lower bound on the detection recall in [0, 1] (default 0: not gated)")
+    p.add_argument("--match-px", type=float, default=3.0, metavar="PX",
+                   help="radius within which a detection recovers a true dot (default 3 px)")
+    p.add_argument("--expect-fail", action="append", default=[], metavar="KEY=VALUE",
+                   help="sequences whose scene parameter KEY equals VALUE are expected to fail "
+                        "(reported as skipped with their numbers); repeatable")
+    p.add_argument("--junit", default=None, metavar="FILE", help="write JUnit XML here")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    from laserbench.algorithms.errors import BadInput
+    from laserbench.algorithms.io import atomic_write_text, read_rig
+    from laserbench.sim.cli._common import print_json, progress
+    from laserbench.sim.evaluate.gate import Criteria, junit_xml, parse_expect_fail, run_gate, table
+
+    criteria = Criteria(max_h_error_pct=args.max_h_error_pct,
+                        max_normal_error_deg=args.max_normal_error_deg,
+                        min_recall=args.min_recall, max_h_error_m=args.max_h_error_m,
+                        match_px=args.match_px)
+    rules = parse_expect_fail(args.expect_fail)
+    rig = read_rig(args.rig) if args.rig else None
+    if args.junit and Path(args.junit).is_dir():
+        raise BadInput("is a directory, expected a file name", file=args.junit, field="--junit")
+
+    def bar(items, total):
+        return progress(items, total=total, desc="gate", quiet=args.quiet)
+
+    report = run_gate(args.dir, method=args.method, criteria=criteria, expect_fail=rules,
+                      rig=rig, progress=bar)
+    if args.junit:
+        atomic_write_text(args.junit, junit_xml(report))
+    if args.json:
+        print_json(report.to_dict())
+    else:
+        print(table(report))
+    return 0 if report.ok else 1

@@ -1,0 +1,173 @@
+"""``laserbench land``: design and fly the hybrid landing on an inclined plane (Sec. IV).
+
+Prints ``design`` (x_S, v_S, f, t_S, t_L) and ``touchdown`` (position_error_m,
+attitude_error_psi, velocity, normal_velocity, tangential_velocity, slid); with ``--out DIR``
+writes DIR/trajectory.csv, DIR/landing.json, DIR/landing_snapshots.png and
+DIR/landing_timeseries.png. ``--table --out FILE`` writes the landing table (JSON, or CSV when
+FILE ends in .csv). World frame e3 down: the paper's x_H = [0, 0, 0.7] is [0, 0, -0.7] here.
+"""
+from __future__ import annotations
+
+import math
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("land", help="design and fly the hybrid landing (Sec. IV)",
+                              description=__doc__.split("\n\n")[0])
+    p.add_argument("--inclination-deg", type=float, help="ground inclination theta, 0..60 deg")
+    p.add_argument("--azimuth-deg", type=float, default=0.0, help="ground azimuth phi, Eq. (24)")
+    p.add_argument("--mu", type=float, default=0.7, help="friction coefficient gear/ground")
+    p.add_argument("--hover-height-m", type=float, default=0.7,
+                   help="hover height above x_L (paper: 0.7 m; x_H = [0, 0, -h] with e3 down)")
+    p.add_argument("--t-s", type=float, default=2.0, help="initial switching time t_S, s")
+    p.add_argument("--t-l", type=float, default=2.3, help="landing time t_L, s")
+    p.add_argument("--switch-distance-m", type=float, default=0.25,
+                   help="distance of x_S from the rest point along the line to x_H, m")
+    p.add_argument("--switch-offset-m", type=float, default=0.0,
+                   help="horizontal shift of x_S along the uphill direction, m (the paper's "
+                        "30 deg fix: -0.15, i.e. 15 cm downhill)")
+    p.add_argument("--table", action="store_true",
+                   help="write the landing table for 0..35 deg to --out FILE instead")
+    p.add_argument("--table-step-deg", type=float, default=5.0, help="table spacing, deg")
+    p.add_argument("--from-table", metavar="FILE", help="look the design up in a table file")
+    p.add_argument("--out", help="output folder (or table file with --table)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(run=run)
+
+
+def _finite(name, value):
+    from laserbench.algorithms.errors import BadInput
+    if value is None or not math.isfinite(value):
+        raise BadInput(f"expected a finite number, got {value}", field=name)
+    return value
+
+
+def run(args) -> int:
+    import json
+    import os
+    from dataclasses import asdict
+    from pathlib import Path
+
+    import numpy as np
+
+    from laserbench.algorithms.dynamics import Vehicle
+    from laserbench.algorithms.errors import BadInput
+    from laserbench.algorithms.frames import p3_from_angles
+    from laserbench.algorithms.io import atomic_write_text, write_json
+    from laserbench.algorithms.landing import TABLE_COLUMNS, DesignParams, LandingTable, design, \
+        landing_table
+    from laserbench.sim.cli._common import print_json, progress
+    from laserbench.sim.flight.contact import Plane
+    from laserbench.sim.flight.simulation import fly, trajectory_csv
+    from laserbench.sim.plots.landing import snapshots_png, timeseries_png
+
+    for name in ("azimuth_deg", "mu", "hover_height_m", "t_s", "t_l", "switch_distance_m",
+                 "switch_offset_m", "table_step_deg"):
+        _finite("--" + name.replace("_", "-"), getattr(args, name))
+    if not args.mu > 0:
+        raise BadInput(f"must be positive, got {args.mu}", field="--mu")
+    if not args.hover_height_m > 0:
+        raise BadInput(f"must be positive, got {args.hover_height_m}", field="--hover-height-m")
+    params = DesignParams(t_S=args.t_s, t_L=args.t_l, switch_distance=args.switch_distance_m,
+                          switch_offset=args.switch_offset_m)
+    vehicle = Vehicle()
+
+    def writable_dir(path: Path) -> None:  # fail before the work, not after it
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise BadInput(f"cannot create the output folder ({exc.strerror})",
+                           file=str(path)) from None
+        if not os.access(path, os.W_OK):
+            raise BadInput("output folder is not writable", file=str(path))
+
+    if args.table:
+        if not args.out:
+            raise BadInput("--table needs --out FILE", field="--out")
+        if not 0 < args.table_step_deg <= 35:
+            raise BadInput("must be in (0, 35]", field="--table-step-deg")
+        writable_dir(Path(args.out).parent if str(Path(args.out).parent) else Path("."))
+        th = np.arange(0.0, 35.0 + 1e-9, args.table_step_deg)
+        table = landing_table(th, vehicle, params=params, hover_height_m=args.hover_height_m,
+                              progress=lambda it: progress(it, desc="landing table",
+                                                           quiet=args.quiet))
+        out = Path(args.out)
+        if out.suffix.lower() == ".csv":
+            lines = [",".join(TABLE_COLUMNS)] + [",".join(f"{v:.9g}" for v in r)
+                                                 for r in table.rows]
+            atomic_write_text(out, "\n".join(lines) + "\n")
+        else:
+            write_json(out, table.to_dict())
+        if args.json:
+            print_json(table.to_dict())
+        else:
+            print(f"landing table, {len(th)} inclinations, hover {args.hover_height_m} m -> {out}")
+            print("  ".join(f"{c:>14s}" for c in TABLE_COLUMNS))
+            for r in table.rows:
+                print("  ".join(f"{v:14.5g}" for v in r))
+        return 0
+
+    if args.inclination_deg is None:
+        raise BadInput("required unless --table", field="--inclination-deg")
+    theta = _finite("--inclination-deg", args.inclination_deg)
+    if not 0 <= theta <= 60:
+        raise BadInput(f"must be within 0..60 deg, got {theta}", field="--inclination-deg")
+    phi = math.radians(args.azimuth_deg)
+    p3 = p3_from_angles(math.radians(theta), phi)
+    x_L = np.zeros(3)
+    x_H = np.array([0.0, 0.0, -args.hover_height_m])
+    b1_fallback = (-math.sin(phi), math.cos(phi), 0.0)  # limit of Eq. (39) as theta -> 0
+    if args.out:
+        writable_dir(Path(args.out))
+    if args.from_table:
+        path = args.from_table
+        try:
+            obj = json.loads(Path(path).read_text())
+        except OSError as exc:
+            raise BadInput(f"cannot read ({exc.strerror})", file=path) from None
+        except ValueError as exc:
+            raise BadInput(f"malformed JSON ({exc})", file=path) from None
+        table = LandingTable.from_dict(obj, file=path)
+        vehicle = table.vehicle  # fly the vehicle the table was made for
+        d = table.lookup(p3, x_H, x_L, b1_fallback)
+    else:
+        d = design(p3, x_H, x_L, vehicle, params=params, b1_fallback=b1_fallback)
+    flight = fly(d, vehicle, Plane(x_L, p3), args.mu)
+    if flight.touchdown is None:
+        from laserbench.algorithms.errors import NoAnswer
+        raise NoAnswer("the gear never reached the plane")
+    td = flight.touchdown
+    result = {
+        "frame": "world e3 down: the paper's x_H = [0, 0, 0.7] is [0, 0, -0.7] here",
+        "inclination_deg": theta, "azimuth_deg": args.azimuth_deg, "mu": args.mu,
+        "design": {"x_S": d.x_S.tolist(), "v_S": d.v_S.tolist(), "f": d.f, "t_S": d.t_S,
+                   "t_L": d.t_L, "psi_tL": d.psi_tL, "residual_m": d.residual_m,
+                   "x_H": d.x_H.tolist(), "x_L": d.x_L.tolist(), "x_T": d.x_T.tolist(),
+                   "b1c": d.b1c.tolist(), "from_table": bool(args.from_table)},
+        "touchdown": td.summary(),
+    }
+    if args.out:
+        out = Path(args.out)
+        atomic_write_text(out / "trajectory.csv", trajectory_csv(flight.log))
+        tag = f"theta = {theta:g} deg, mu = {args.mu:g}: {'SLID' if td.slid else 'rest'}"
+        snapshots_png(out / "landing_snapshots.png", [(flight.log, d, tag)], vehicle.d,
+                      vehicle.gear_depth, vehicle.gear_half_width)
+        timeseries_png(out / "landing_timeseries.png", flight.log, d, tag)
+        import platform
+        result["manifest"] = {"command": "laserbench land", "args": {
+            k: v for k, v in vars(args).items() if k != "run"}, "numpy": np.__version__,
+            "python": platform.python_version(), "vehicle": asdict(vehicle),
+            "dt_s": params.dt}
+        write_json(out / "landing.json", result)
+    if args.json:
+        print_json(result)
+    else:
+        print(f"design   x_S = {np.round(d.x_S, 4).tolist()} m, v_S = "
+              f"{np.round(d.v_S, 4).tolist()} m/s, f = {d.f:.4f} N, t_S = {d.t_S:g} s, "
+              f"t_L = {d.t_L:g} s  (e3 down: x_H = {d.x_H.tolist()})")
+        print(f"touchdown t = {td.t:.4f} s, position error {td.position_error_m * 100:.2f} cm, "
+              f"Psi = {td.attitude_error_psi:.4f}, v_n = {td.normal_velocity:.3f} m/s, "
+              f"|v_t| = {td.tangential_velocity:.3f} m/s -> {'SLID' if td.slid else 'rest'}"
+              f" ({td.reason})")
+    return 0

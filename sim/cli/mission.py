@@ -1,0 +1,134 @@
+"""``laserbench mission``: the whole chain in one run - hover, see, estimate, design, land.
+
+One mission: the vehicle hovers over a platform of unknown inclination and height under
+disturbances, renders camera frames from its actual pose, detects the dots, estimates h and p3
+with covariance, designs the landing from the estimate and flies it onto the true platform
+(or aborts and says why). Prints ``outcome`` (landed, slid, aborted, crashed), the estimate
+against the truth, the touchdown figures and the wall time per stage; with ``--out DIR``
+writes the flight log, the frames, the measurements and pictures (docs/mission.md).
+
+``--campaign N --out DIR``: N random missions (inclination, lighting, texture, from the seed);
+writes DIR/campaign.csv and plots. The exit code is 0 whatever the outcome: an aborted or
+crashed mission is an answer, reported in ``outcome``.
+"""
+from __future__ import annotations
+
+import math
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("mission", help="end-to-end mission: hover, see, estimate, land",
+                              description=__doc__.split("\n\n")[0])
+    p.add_argument("--inclination-deg", type=float, metavar="X",
+                   help="platform inclination (default: random in 0..30 deg from the seed)")
+    p.add_argument("--azimuth-deg", type=float, metavar="A",
+                   help="platform azimuth (default: random in 0..360 deg from the seed)")
+    p.add_argument("--lighting", metavar="L", help="indoor, overcast, shade, sun "
+                   "(default indoor; a campaign draws it)")
+    p.add_argument("--texture", metavar="T", help="plywood, concrete, grass, checker, deck "
+                   "(default plywood; a campaign draws it)")
+    p.add_argument("--method", default="threshold", metavar="M",
+                   help="detector: threshold (the paper's, default), weighted, adaptive, "
+                        "difference (lasers modulated on/off)")
+    p.add_argument("--bandpass-fwhm-nm", type=float, metavar="W",
+                   help="band-pass filter of this FWHM on the laser line")
+    p.add_argument("--frames", type=int, default=16, metavar="N",
+                   help="camera exposures in the sensing window (16)")
+    p.add_argument("--rate-hz", type=float, default=16.0, help="camera frame rate (16 Hz)")
+    p.add_argument("--spp", type=int, default=4, help="samples per pixel (4)")
+    p.add_argument("--mu", type=float, default=0.7, help="friction coefficient gear/board")
+    p.add_argument("--yaw-sweep-deg", type=float, default=0.0,
+                   help="turn the heading by this much while sensing (0)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (0)")
+    p.add_argument("--campaign", type=int, metavar="N", help="run N random missions")
+    p.add_argument("--workers", type=int, default=1, metavar="W",
+                   help="campaign processes (1)")
+    p.add_argument("--no-frames", action="store_true", help="do not write the PNG frames")
+    p.add_argument("--out", metavar="DIR", help="output folder")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.set_defaults(run=run)
+
+
+def _finite(name, value):
+    from laserbench.algorithms.errors import BadInput
+    if value is not None and not math.isfinite(value):
+        raise BadInput(f"expected a finite number, got {value}", field=name)
+    return value
+
+
+def run(args) -> int:
+    import sys
+    import time
+
+    from laserbench.algorithms.errors import BadInput
+    from laserbench.sim.cli._common import print_json, progress
+
+    for name in ("inclination_deg", "azimuth_deg", "bandpass_fwhm_nm", "rate_hz", "mu",
+                 "yaw_sweep_deg"):
+        _finite("--" + name.replace("_", "-"), getattr(args, name))
+    if args.inclination_deg is not None and not 0 <= args.inclination_deg <= 60:
+        raise BadInput(f"must be within 0..60 deg, got {args.inclination_deg}",
+                       field="--inclination-deg")
+    if args.bandpass_fwhm_nm is not None and not args.bandpass_fwhm_nm > 0:
+        raise BadInput("must be positive", field="--bandpass-fwhm-nm")
+    if not args.rate_hz > 0:
+        raise BadInput("must be positive", field="--rate-hz")
+    overrides = dict(n_frames=args.frames, frame_rate_hz=args.rate_hz, spp=args.spp,
+                     mu=args.mu, bandpass_fwhm_nm=args.bandpass_fwhm_nm,
+                     yaw_sweep_deg=args.yaw_sweep_deg)
+
+    if args.campaign is not None:
+        from laserbench.sim.mission.campaign import CampaignSpec, run_campaign
+        if not args.out:
+            raise BadInput("a campaign needs --out DIR", field="--out")
+        spec = CampaignSpec(n=args.campaign, seed=args.seed, method=args.method,
+                            inclination_deg=args.inclination_deg, azimuth_deg=args.azimuth_deg,
+                            lighting=args.lighting, texture=args.texture,
+                            overrides=tuple(sorted(overrides.items())),
+                            write_frames=not args.no_frames)
+        report = run_campaign(spec, args.out, workers=args.workers,
+                              progress=lambda it, total: progress(it, total=total,
+                                                                  desc="missions",
+                                                                  quiet=args.quiet))
+        if args.json:
+            print_json(report.summary())
+        else:
+            print(report.text())
+        return 0
+
+    from laserbench.sim.mission.closed_loop import draw_spec, run_mission
+    spec = draw_spec(args.seed, inclination_deg=args.inclination_deg,
+                     azimuth_deg=args.azimuth_deg, lighting=args.lighting, texture=args.texture,
+                     method=args.method, **overrides)
+    t0 = time.perf_counter()
+
+    def tell(stage):
+        if not args.quiet:
+            sys.stderr.write(f"\rmission: {stage:<9s} {time.perf_counter() - t0:5.1f}s")
+            sys.stderr.flush()
+
+    res = run_mission(spec, out=args.out, progress=tell, write_frames=not args.no_frames)
+    if not args.quiet:
+        sys.stderr.write(f"\rmission: done      {time.perf_counter() - t0:5.1f}s\n")
+    d = res.to_dict()
+    if args.json:
+        print_json(d)
+        return 0
+    tr, e, err = d["truth"], d["estimate"], d["errors"]
+    print(f"mission seed {spec.seed}: theta = {tr['theta_deg']:.2f} deg, phi = "
+          f"{spec.azimuth_deg:.1f} deg, h = {tr['h']:.4f} m, {spec.lighting}, {spec.texture}, "
+          f"{spec.method}")
+    if e is not None:
+        print(f"estimate  h = {e['h']:.4f} m (e_h = {err['e_h_m'] * 100:+.2f} cm, "
+              f"sigma {e['sigma_h_m'] * 100:.2f} cm), theta = {e['theta_deg']:.2f} deg "
+              f"(e_p = {err['e_p_deg']:.2f} deg, sigma {e['sigma_normal_deg']:.2f} deg), "
+              f"{e['dots_used']}/{e['dots_detected']} dots")
+    td = d["touchdown"]
+    if td is not None:
+        print(f"touchdown position error {td['position_error_m'] * 100:.2f} cm, tilt error "
+              f"{td['tilt_error_deg']:.2f} deg, v_n = {td['normal_velocity']:.2f} m/s, "
+              f"|v_t|/v_n = {td['impulse_ratio']:.3f}")
+    print(f"outcome   {res.outcome.upper()}: {res.reason}")
+    print("wall time " + ", ".join(f"{k} {v:.1f}s" for k, v in d["timing_s"].items()))
+    return 0

@@ -1,0 +1,62 @@
+"""``laserbench render``: physically based frames of a hover over the platform, with truth."""
+from __future__ import annotations
+
+import argparse
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "render", help="render hover frames with Mitsuba and ray-cast ground truth",
+        description="Render N hover frames (8-bit mono PNG) of a scene with labels.jsonl truth.")
+    p.add_argument("--scene", metavar="FILE", help="scene TOML (default: scenes/default.toml)")
+    p.add_argument("--inclination-deg", type=float, metavar="X", help="platform inclination, deg")
+    p.add_argument("--azimuth-deg", type=float, metavar="X", help="platform azimuth, deg")
+    p.add_argument("--altitude", type=float, metavar="H", help="hover altitude h above the "
+                   "platform plane, m")
+    p.add_argument("--lighting", metavar="L", help="lighting preset: dark, indoor, overcast, "
+                   "shade, sun")
+    p.add_argument("--texture", metavar="T", help="platform texture: plywood, concrete, grass, "
+                   "checker, deck")
+    p.add_argument("--frames", type=int, default=1, metavar="N", help="number of frames (1)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (0)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--exr", action="store_true", help="also write the linear passes as OpenEXR")
+    p.add_argument("--bandpass-fwhm-nm", type=float, metavar="W",
+                   help="add a band-pass filter of this FWHM centred on the laser line")
+    p.add_argument("--laser-off-frames", action="store_true",
+                   help="after each frame, an exposure with the lasers off (image_off)")
+    p.add_argument("--spp", type=int, metavar="N", help="samples per pixel of the ambient pass "
+                   "(scene default 4; the laser crops keep render.laser_spp)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from laserbench.algorithms.errors import BadInput
+    from laserbench.sim.cli._common import print_json, progress
+    from laserbench.sim.scene.description import SCENES_DIR, load_scene, with_overrides
+
+    if args.frames < 1:
+        raise BadInput(f"expected at least one frame, got {args.frames}", field="--frames")
+    if args.seed < 0:
+        raise BadInput(f"expected a non-negative seed, got {args.seed}", field="--seed")
+    scene = load_scene(args.scene or SCENES_DIR / "default.toml")
+    scene = with_overrides(scene, inclination_deg=args.inclination_deg,
+                           azimuth_deg=args.azimuth_deg, altitude_m=args.altitude,
+                           lighting=args.lighting, texture=args.texture,
+                           bandpass_fwhm_nm=args.bandpass_fwhm_nm, spp=args.spp)
+    from laserbench.sim.scene.meshes import scene_parts
+
+    scene_parts(scene)  # geometry errors are bad input before anything is written
+    from laserbench.sim.render.backend import render_sequence
+
+    bar = (lambda it: progress(it, total=args.frames, desc="render", quiet=args.quiet))
+    summary = render_sequence(scene, args.frames, args.seed, args.out, exr=args.exr,
+                              laser_off=args.laser_off_frames, progress=bar)
+    if args.json:
+        print_json(summary)
+    else:
+        print(f"rendered {summary['frames']} frames into {summary['out_dir']} "
+              f"({summary['fps']:.1f} frames/s, {summary['variant']})")
+    return 0

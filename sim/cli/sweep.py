@@ -1,0 +1,151 @@
+"""``laserbench sweep``: detector stress tests over lighting, scene, exposure, threshold and method.
+
+Renders each (lighting, texture, altitude, inclination, band-pass) case once, reads it out at
+every illuminance and exposure, and scores every (method, threshold) on the same frames against
+the ray-cast truth: recall, spurious blobs per frame, centroid error, and the estimator's
+altitude and normal errors. Writes OUT/sweep.csv, one heat map per method (threshold x
+illuminance; per band-pass filter when several) and OUT/manifest.json.
+
+Lists are comma-separated: ``--lux 1000,10000,100000``, ``--bandpass none,10``,
+``--threshold auto,100,150,200``, ``--exposure auto,0.001``.
+"""
+from __future__ import annotations
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("sweep", help="detector stress tests -> table + heat maps",
+                              description=__doc__.split("\n\n")[0])
+    p.add_argument("--lighting", default="sun", help="lighting presets (default: sun)")
+    p.add_argument("--lux", default="300,1000,3000,10000,30000,100000",
+                   help="illuminance on level ground, lux, or 'nominal' (the preset's)")
+    p.add_argument("--texture", default="concrete", help="platform textures")
+    p.add_argument("--altitude", default="1.0", help="hover altitudes, m")
+    p.add_argument("--inclination", default="20", help="platform inclinations, deg")
+    p.add_argument("--bandpass", default="none,10",
+                   help="band-pass filter FWHM at the laser line, nm, or 'none'")
+    p.add_argument("--exposure", default="auto", help="exposure times, s, or 'auto'")
+    p.add_argument("--method", default="threshold,weighted,adaptive,difference",
+                   help="detectors")
+    p.add_argument("--threshold", default="auto,40,80,100,120,140,160,180,200,220,240,250",
+                   help="thresholds, DN ('auto': k-sigma, adaptive/difference only)")
+    p.add_argument("--frames", type=int, default=2, help="hover frames per case")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--spp", type=int, default=None, help="samples per pixel (default: scene's)")
+    p.add_argument("--workers", type=int, default=1, help="processes (one render case each)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(run=run)
+
+
+def _list(text: str, flag: str, kind, none_words=()):
+    from laserbench.algorithms.errors import BadInput
+
+    out = []
+    for tok in (t.strip() for t in str(text).split(",")):
+        if not tok:
+            raise BadInput(f"empty item in {text!r}", field=flag)
+        if tok.lower() in none_words:
+            out.append(None)
+            continue
+        try:
+            out.append(kind(tok))
+        except ValueError:
+            raise BadInput(f"expected {kind.__name__} values"
+                           + (f" or {'/'.join(none_words)}" if none_words else "")
+                           + f", got {tok!r}", field=flag) from None
+    return tuple(dict.fromkeys(out))
+
+
+def _positive(x: float, flag: str):
+    from laserbench.algorithms.errors import BadInput
+
+    if x is not None and not x > 0:
+        raise BadInput(f"expected a positive value, got {x}", field=flag)
+
+
+def run(args) -> int:
+    import platform
+    import sys
+    from pathlib import Path
+
+    from laserbench.algorithms.detection import METHODS
+    from laserbench.algorithms.errors import BadInput
+    from laserbench.algorithms.io import write_json
+    from laserbench.sim.cli._common import print_json
+    from laserbench.sim.scene.description import PRESETS
+    from laserbench.sim.evaluate.sweep import SweepSpec, run_sweep, write_csv, write_heatmaps
+
+    lighting = _list(args.lighting, "--lighting", str)
+    for L in lighting:
+        if L not in PRESETS:
+            raise BadInput(f"unknown lighting preset {L!r}, expected one of {sorted(PRESETS)}",
+                           field="--lighting")
+    methods = _list(args.method, "--method", str)
+    for m in methods:
+        if m not in METHODS:
+            raise BadInput(f"unknown method {m!r}, expected one of {', '.join(METHODS)}",
+                           field="--method")
+    spec = SweepSpec(
+        lighting=lighting,
+        lux=_list(args.lux, "--lux", float, ("nominal",)),
+        texture=_list(args.texture, "--texture", str),
+        altitude_m=_list(args.altitude, "--altitude", float),
+        inclination_deg=_list(args.inclination, "--inclination", float),
+        bandpass_fwhm_nm=_list(args.bandpass, "--bandpass", float, ("none",)),
+        exposure_s=_list(args.exposure, "--exposure", float, ("auto",)),
+        methods=methods,
+        thresholds=_list(args.threshold, "--threshold", float, ("auto",)),
+        frames=args.frames, seed=args.seed, spp=args.spp)
+    for flag, vals in (("--lux", spec.lux), ("--altitude", spec.altitude_m),
+                       ("--bandpass", spec.bandpass_fwhm_nm), ("--exposure", spec.exposure_s)):
+        for v in vals:
+            _positive(v, flag)
+    for t in spec.thresholds:
+        if t is not None and not 0 <= t < 255:
+            raise BadInput(f"expected thresholds in [0, 255) DN, got {t}", field="--threshold")
+    if args.frames < 1:
+        raise BadInput("expected at least one frame", field="--frames")
+    if args.workers < 1:
+        raise BadInput("expected at least one worker", field="--workers")
+    if args.spp is not None and args.spp < 1:
+        raise BadInput("expected at least 1 sample per pixel", field="--spp")
+    # scene overrides are validated by building each case's scene before anything renders
+    from laserbench.sim.evaluate.sweep import scene_for
+
+    for g in spec.geometry_cases():
+        scene_for(g, spec.spp)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise BadInput("exists and is not a directory", file=str(out), field="--out")
+
+    rows = run_sweep(spec, workers=args.workers, quiet=args.quiet)
+    out.mkdir(parents=True, exist_ok=True)
+    write_csv(out / "sweep.csv", rows)
+    pngs = write_heatmaps(rows, out)
+
+    import cv2
+    import mitsuba
+    import numpy
+
+    write_json(out / "manifest.json", {
+        "command": "laserbench " + " ".join(sys.argv[1:]) if sys.argv else "laserbench sweep",
+        "spec": {k: list(v) if isinstance(v, tuple) else v for k, v in vars(spec).items()},
+        "cases": spec.n_cases, "rows": len(rows),
+        "versions": {"python": platform.python_version(), "numpy": numpy.__version__,
+                     "opencv": cv2.__version__, "mitsuba": mitsuba.__version__},
+        "outputs": ["sweep.csv"] + [p.name for p in pngs]})
+    summary = {"cases": spec.n_cases, "rows": len(rows), "csv": str(out / "sweep.csv"),
+               "heatmaps": [str(p) for p in pngs],
+               "meets_paper_rows": {m: sum(1 for r in rows if r["method"] == m and r["meets_paper"])
+                                    for m in spec.methods}}
+    if args.json:
+        print_json(summary)
+    else:
+        print(f"{spec.n_cases} cases, {len(rows)} rows -> {out / 'sweep.csv'}")
+        for m, n in summary["meets_paper_rows"].items():
+            tot = sum(1 for r in rows if r["method"] == m)
+            print(f"  {m:<10} meets the paper's accuracy in {n}/{tot} (case, threshold) cells")
+        for p in pngs:
+            print(f"  {p}")
+    return 0

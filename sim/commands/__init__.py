@@ -1,1 +1,0 @@
-"""One module per ``laserbench`` subcommand; each defines ``add_parser(subparsers)`` and ``run(args)``."""

@@ -1,0 +1,168 @@
+"""The main job, ``laserbench demo``: a small dataset rendered with Mitsuba, the paper's detector
+and the laser-on/laser-off difference detector run on it, the estimator scored against ray-cast
+truth, a table printed and pictures written.
+
+Everything comes from embedded defaults (:data:`DEMO_SPEC`), so the demo needs no input files:
+the paper's camera and rig over a concrete platform at the paper's hover altitude, three of the
+paper's inclinations (Sec. V.B) indoors and in direct sun.
+"""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Iterable, Iterator
+
+import numpy as np
+
+from laserbench.algorithms.errors import BadInput
+from laserbench.algorithms.io import atomic_write_text, write_json
+
+#: The demo's dataset spec (the format of ``laserbench dataset``, docs/datasets.md).
+DEMO_SPEC = """\
+# laserbench demo: the paper's hover experiment (Sec. V.B) indoors and in direct sun.
+seed = 2016
+frames_per_sequence = 8
+name = "demo"
+
+[scene]
+altitude = 0.8            # m, about the paper's hover altitude (1.6 cm = 2.1 % of 0.76 m)
+texture = "concrete"
+laser_off_frames = true   # modulated lasers: one exposure with, one without (difference method)
+
+[grid]
+inclination_deg = [10.0, 20.0, 30.0]
+lighting = ["indoor", "sun"]
+"""
+
+#: Detectors the demo compares: the paper's global threshold, and frame differencing.
+METHODS = ("threshold", "difference")
+
+
+@dataclass(frozen=True)
+class DemoResult:
+    """What the demo made: the gate reports per method, the files written, timing in s."""
+
+    reports: dict
+    files: tuple[str, ...]
+    render_seconds: float
+    total_seconds: float
+
+
+def run_demo(out: str | Path, *, workers: int = 2, quiet: bool = False,
+             progress: Callable[[Iterable, int], Iterator] | None = None) -> DemoResult:
+    """Render the demo dataset into ``out/dataset``, gate it with each method, write pictures.
+
+    Parameters
+    ----------
+    out : output folder; must be empty or absent (a previous demo's folder is refused, so that
+        nothing a user wrote is overwritten).
+    workers : render processes.
+    progress : ``progress(iterable, total)`` wrapper drawing a bar (None: silent).
+    """
+    from laserbench.sim.data.dataset import build_dataset, load_spec
+    from laserbench.sim.data.executors import make_executor
+    from laserbench.sim.evaluate.gate import Criteria, parse_expect_fail, run_gate
+
+    t0 = time.perf_counter()
+    out = Path(out)
+    if out.exists() and any(out.iterdir()):
+        raise BadInput("output folder is not empty; choose a new folder", file=str(out))
+    out.mkdir(parents=True, exist_ok=True)
+    spec_path = out / "demo_spec.toml"
+    atomic_write_text(spec_path, DEMO_SPEC)
+    spec = load_spec(spec_path)
+    build_dataset(spec, out / "dataset", executor=make_executor("local", workers, None),
+                  progress=progress)
+    t_render = time.perf_counter() - t0
+
+    reports, files = {}, [str(spec_path)]
+    for method in METHODS:
+        # The paper (Sec. III.B) says its threshold "may need to be modified" in direct sun.
+        expect = parse_expect_fail(["lighting=sun"] if method == "threshold" else [])
+        reports[method] = run_gate(out / "dataset", method=method, criteria=Criteria(),
+                                   expect_fail=expect)
+    summary = {m: r.to_dict() for m, r in reports.items()}
+    write_json(out / "demo_results.json", summary)
+    files.append(str(out / "demo_results.json"))
+    files += [str(p) for p in write_pictures(out, reports)]
+    return DemoResult(reports, tuple(files), t_render, time.perf_counter() - t0)
+
+
+def write_pictures(out: Path, reports: dict) -> list[Path]:
+    """Detections over one frame per lighting, and the errors of every sequence and method."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = [_detections_picture(out, reports), _errors_picture(out, reports, plt)]
+    return paths
+
+
+def _detections_picture(out: Path, reports: dict) -> Path:
+    """One frame per lighting at 20 deg: the paper's detections (red) against the truth (green)."""
+    import cv2
+    import matplotlib.pyplot as plt
+
+    from laserbench.algorithms.detection import default_params, detect
+    from laserbench.sim.evaluate.gate import read_truth
+
+    rep = reports["threshold"]
+    picks = [r for r in rep.results if r.params.get("inclination_deg") == 20.0]
+    fig, axes = plt.subplots(len(picks), 1, figsize=(7.5, 4.9 * len(picks)))
+    axes = np.atleast_1d(axes)
+    for ax, r in zip(axes, picks):
+        folder = Path(rep.root) / r.name
+        rec = json.loads((folder / "labels.jsonl").read_text().splitlines()[0])
+        img = cv2.imread(str(folder / rec["image"]), cv2.IMREAD_UNCHANGED)
+        det = detect(img, params=default_params("threshold"))
+        truth = read_truth(folder)
+        ax.imshow(img, cmap="gray", vmin=0, vmax=255)
+        tv = truth.visible_uv[0]
+        ax.plot(tv[:, 0], tv[:, 1], "o", mfc="none", mec="lime", ms=12, label="true dot (ray cast)")
+        if len(det.uv):
+            ax.plot(det.uv[:, 0], det.uv[:, 1], "+", color="red", ms=9,
+                    label=f"paper's threshold detector ({len(det.uv)} blobs)")
+        ax.set_title(f"{r.params.get('lighting')}, 20 deg concrete, h = {r.h_v:.2f} m: {r.status}")
+        ax.legend(loc="lower right", fontsize=8)
+        ax.set_axis_off()
+    fig.tight_layout()
+    path = out / "demo_detections.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def _errors_picture(out: Path, reports: dict, plt) -> Path:
+    """Altitude and normal errors per sequence and method, against the paper's worst case."""
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
+    width = 0.8 / len(reports)
+    for k, (method, rep) in enumerate(reports.items()):
+        labels = [f"{r.params.get('lighting')}\n{r.params.get('inclination_deg'):.0f} deg"
+                  for r in rep.results]
+        x = np.arange(len(rep.results)) + (k - (len(reports) - 1) / 2) * width
+        eh = [np.nan if r.e_h_pct is None else r.e_h_pct for r in rep.results]
+        ep = [np.nan if r.e_p_deg is None else r.e_p_deg for r in rep.results]
+        a1.bar(x, eh, width, label=method)
+        a2.bar(x, ep, width, label=method)
+        for xi, r in zip(x, rep.results):
+            if r.e_h_pct is None:
+                for ax in (a1, a2):
+                    ax.text(xi, 0.05, "no answer", rotation=90, ha="center", va="bottom",
+                            fontsize=7)
+    for ax, bound, unit in ((a1, 2.1, "altitude error |e_h|, % of h"),
+                            (a2, 2.2, "normal error e_p, deg")):
+        ax.axhline(bound, color="k", ls="--", lw=1, label=f"paper's worst case ({bound})")
+        ax.set_xticks(np.arange(len(labels)))
+        ax.set_xticklabels(labels, fontsize=8)
+        ax.set_ylabel(unit)
+        ax.set_yscale("symlog", linthresh=0.1)
+        ax.legend(fontsize=8)
+    fig.suptitle("laserbench demo: estimation error against ray-cast truth")
+    fig.tight_layout()
+    path = out / "demo_errors.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path

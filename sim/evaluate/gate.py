@@ -1,0 +1,484 @@
+"""Accuracy gate: detection and estimation on every sequence of a dataset against its truth.
+
+For each sequence folder (laid out like ``laserbench render`` output) the gate
+
+1. detects the dots of every frame with the chosen detector (:mod:`laserbench.sim.evaluate.replay`, which
+   reads only what a vehicle has: images and attitude R);
+2. estimates (h, p3) from all frames with :func:`laserbench.algorithms.estimation.estimate` (association
+   with lasers included) using the sequence's ``rig.json`` or a user's calibrated rig;
+3. compares with the ray-cast truth of ``labels.jsonl``: the altitude error
+   e_h = h_v - h_est (Sec. V.B) against the truth h averaged over the frames (the estimator
+   fits one h to the whole hover; the vehicle drifts by millimetres around it), in m and in
+   percent of h_v; the normal error e_p = acos(p3_v . p3_est); the detection recall (share of
+   visible true dots with a detection within ``match_px``) and the spurious detections per frame.
+
+A sequence passes when |e_h| <= ``max_h_error_pct`` % of h_v (and <= ``max_h_error_m`` when
+set), e_p <= ``max_normal_error_deg`` and recall >= ``min_recall``. A sequence matching an
+expected-failure rule (``KEY=VALUE`` on its scene parameters, e.g. ``lighting=sun``) is reported
+as an expected failure (JUnit ``skipped`` with its numbers), never hidden; if it passes after all
+it is reported as an unexpected pass and counts as passed.
+
+Defaults are the paper's reported worst case (Sec. V.B): 2.1 % in altitude, 2.2 deg in normal.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+import xml.etree.ElementTree as ET
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Callable, Iterable, Iterator, Mapping
+
+import numpy as np
+
+from laserbench.algorithms.errors import BadInput, NoAnswer
+from laserbench.algorithms.io import Rig, check_number, read_json_lines, read_rig
+
+#: Status names of a sequence's verdict.
+PASS, FAIL, XFAIL, XPASS = "pass", "fail", "xfail", "xpass"
+
+
+@dataclass(frozen=True)
+class Criteria:
+    """Thresholds of the gate.
+
+    Attributes
+    ----------
+    max_h_error_pct : bound on |e_h| / h_v, percent.
+    max_normal_error_deg : bound on e_p, deg.
+    min_recall : lower bound on detection recall in [0, 1].
+    max_h_error_m : optional bound on |e_h|, m.
+    match_px : a detection within this distance of a visible true dot recovers it, px.
+    max_blobs : a frame with more detections than this is not given to the estimator (a
+        flooded binary image; the vehicle would drop it too), as in ``laserbench sweep``.
+    """
+
+    max_h_error_pct: float = 2.1
+    max_normal_error_deg: float = 2.2
+    min_recall: float = 0.0
+    max_h_error_m: float | None = None
+    match_px: float = 3.0
+    max_blobs: int = 400
+
+    def __post_init__(self):
+        for name in ("max_h_error_pct", "max_normal_error_deg", "match_px"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise BadInput(f"expected a positive number, got {v}",
+                               field="--" + name.replace("_", "-"))
+        if not 0.0 <= self.min_recall <= 1.0:
+            raise BadInput(f"expected a recall in [0, 1], got {self.min_recall}",
+                           field="--min-recall")
+        if self.max_h_error_m is not None and not self.max_h_error_m > 0:
+            raise BadInput(f"expected a positive error in m, got {self.max_h_error_m}",
+                           field="--max-h-error-m")
+
+
+@dataclass(frozen=True)
+class ExpectFail:
+    """One ``KEY=VALUE`` expected-failure rule on a sequence's scene parameters."""
+
+    key: str
+    value: str
+
+    def matches(self, params: Mapping[str, Any]) -> bool:
+        if self.key not in params:
+            return False
+        v = params[self.key]
+        if isinstance(v, bool):
+            return self.value.lower() == str(v).lower()
+        if isinstance(v, (int, float)):
+            try:
+                return math.isclose(float(self.value), float(v), rel_tol=0, abs_tol=1e-9)
+            except ValueError:
+                return False
+        return str(v) == self.value
+
+    def __str__(self) -> str:
+        return f"{self.key}={self.value}"
+
+
+def parse_expect_fail(items: Iterable[str]) -> tuple[ExpectFail, ...]:
+    """Parse ``--expect-fail KEY=VALUE`` arguments (KEY a scene parameter of laserbench.sim.data.dataset)."""
+    from laserbench.sim.data.dataset import PARAMETERS
+
+    out = []
+    for it in items:
+        key, sep, value = it.partition("=")
+        key, value = key.strip(), value.strip()
+        if not sep or not key or not value:
+            raise BadInput(f"expected KEY=VALUE, got {it!r}", field="--expect-fail")
+        if key not in PARAMETERS:
+            raise BadInput(f"unknown scene parameter {key!r}, expected one of "
+                           f"{', '.join(PARAMETERS)}", field="--expect-fail")
+        out.append(ExpectFail(key, value))
+    return tuple(out)
+
+
+# --------------------------------------------------------------------------- truth
+@dataclass(frozen=True, eq=False)
+class Truth:
+    """Ray-cast truth of a sequence (from labels.jsonl).
+
+    Attributes
+    ----------
+    h : (m,) per-frame altitude of the camera above the platform plane along e3, m.
+    p3 : (m, 3) per-frame downward unit platform normal, world frame.
+    visible_uv : list of m arrays (k_i, 2): true pixel positions of the visible dots, px.
+    visible_laser : list of m int arrays (k_i,): their laser indices.
+    visible_surface : list of m str arrays (k_i,): the surface each hit (``platform``, ...).
+    """
+
+    h: np.ndarray
+    p3: np.ndarray
+    visible_uv: list[np.ndarray]
+    visible_laser: list[np.ndarray]
+    visible_surface: list[np.ndarray]
+
+    @property
+    def h_v(self) -> float:
+        """The truth the single-h estimate is compared with: mean over frames, m."""
+        return float(np.mean(self.h))
+
+    @property
+    def p3_v(self) -> np.ndarray:
+        p = np.mean(self.p3, axis=0)
+        return p / np.linalg.norm(p)
+
+
+def read_truth(folder: str | os.PathLike) -> Truth:
+    """Parse the truth fields ``h``, ``p3`` and ``dots[].u/v/visible`` of labels.jsonl.
+
+    Raises
+    ------
+    BadInput : missing file, malformed line or field (one line naming file, line and field).
+    """
+    file = str(Path(folder) / "labels.jsonl")
+    hs, p3s, vis, labs, surfs = [], [], [], [], []
+    for i, rec in read_json_lines(file, "no such file (expected a render or dataset sequence "
+                                  "folder)"):
+        for key in ("h", "p3", "dots"):
+            if key not in rec:
+                raise BadInput("missing", file=file, line=i, field=key)
+        hs.append(check_number(rec["h"], file, i, "h"))
+        p3 = rec["p3"]
+        if not (isinstance(p3, list) and len(p3) == 3):
+            raise BadInput("expected a list of 3 numbers", file=file, line=i, field="p3")
+        p3s.append([check_number(v, file, i, f"p3[{k}]") for k, v in enumerate(p3)])
+        if not isinstance(rec["dots"], list):
+            raise BadInput("expected a list of dots", file=file, line=i, field="dots")
+        uv, lab, surf = [], [], []
+        for k, d in enumerate(rec["dots"]):
+            if not isinstance(d, dict):
+                raise BadInput("expected a JSON object", file=file, line=i, field=f"dots[{k}]")
+            if d.get("visible"):
+                uv.append([check_number(d.get("u"), file, i, f"dots[{k}].u"),
+                           check_number(d.get("v"), file, i, f"dots[{k}].v")])
+                lab.append(int(check_number(d.get("laser"), file, i, f"dots[{k}].laser")))
+                surf.append(str(d.get("surface")))
+        vis.append(np.array(uv, dtype=float).reshape(-1, 2))
+        labs.append(np.array(lab, dtype=int))
+        surfs.append(np.array(surf, dtype=str))
+    if not hs:
+        raise BadInput("empty file, expected one JSON object per frame", file=file)
+    return Truth(np.array(hs), np.array(p3s), vis, labs, surfs)
+
+
+def match_dots(detected: np.ndarray, truth: np.ndarray, radius_px: float) -> tuple[int, int]:
+    """Recovered true dots and spurious detections of one frame.
+
+    One-to-one matching within ``radius_px`` (:func:`laserbench.sim.evaluate.sweep.match_dots`, the same
+    implementation the detector sweep scores with).
+
+    Parameters
+    ----------
+    detected : (d, 2) detections, px.
+    truth : (k, 2) visible true dots, px.
+    radius_px : match radius, px.
+
+    Returns
+    -------
+    (recovered, spurious) : matched true dots, and detections matched to none.
+    """
+    from laserbench.sim.evaluate.sweep import match_dots as one_to_one
+
+    det_idx, _, _ = one_to_one(np.asarray(detected, float).reshape(-1, 2),
+                               np.asarray(truth, float).reshape(-1, 2),
+                               np.ones(len(truth), bool), radius_px)
+    return len(det_idx), len(detected) - len(det_idx)
+
+
+# --------------------------------------------------------------------------- one sequence
+@dataclass(frozen=True)
+class SequenceResult:
+    """The gate's verdict on one sequence (errors in SI units and in the units of the flags).
+
+    ``e_h_m`` is h_v - h_est (m), ``e_h_pct`` |e_h| / h_v in percent, ``e_p_deg`` the normal
+    error; they are None when the estimator gave no answer (``message`` says why).
+    """
+
+    name: str
+    params: dict
+    frames: int
+    status: str
+    message: str
+    recall: float
+    spurious_per_frame: float
+    h_v: float
+    h_est: float | None
+    e_h_m: float | None
+    e_h_pct: float | None
+    e_p_deg: float | None
+    seconds: float
+    flooded_frames: int = 0
+    expected_failure: str | None = None
+
+
+def _verdict_numbers(r: dict) -> str:
+    parts = [f"recall {r['recall']:.3f}", f"spurious/frame {r['spurious_per_frame']:.2f}"]
+    if r.get("flooded_frames"):
+        parts.append(f"{r['flooded_frames']} flooded frame(s) dropped")
+    if r["e_h_m"] is not None:
+        parts = [f"e_h {r['e_h_m'] * 100:+.2f} cm ({r['e_h_pct']:.2f} %)",
+                 f"e_p {r['e_p_deg']:.2f} deg"] + parts
+    return ", ".join(parts)
+
+
+def evaluate_sequence(folder: str | os.PathLike, *, method: str = "threshold",
+                      criteria: Criteria = Criteria(), rig: Rig | None = None,
+                      params: Mapping[str, Any] | None = None, name: str | None = None,
+                      expect_fail: tuple[ExpectFail, ...] = (), bandpass: bool | None = None,
+                      sigma_px: float = 0.3) -> SequenceResult:
+    """Detect, estimate and judge one sequence folder (module docstring).
+
+    Parameters
+    ----------
+    folder : sequence folder (labels.jsonl, frames/, rig.json).
+    method : detector (:data:`laserbench.algorithms.detection.METHODS`).
+    criteria : thresholds.
+    rig : calibrated rig to estimate with (default: the folder's rig.json).
+    params : the sequence's scene parameters (for the expected-failure rules and the report).
+    name : the sequence's name (default: the folder's name).
+    expect_fail : expected-failure rules.
+    bandpass : use the detector's band-pass defaults (default: when ``bandpass_fwhm_nm`` is set).
+    sigma_px : pixel noise sigma of the estimator, px.
+
+    Raises
+    ------
+    BadInput : a malformed folder (missing or invalid labels, images or rig).
+    """
+    from laserbench.algorithms.detection import default_params
+    from laserbench.algorithms.estimation import estimate
+    from laserbench.sim.evaluate.replay import detect_folder, measurement
+
+    t0 = time.perf_counter()
+    folder = Path(folder)
+    params = dict(params or {})
+    name = name or folder.name
+    rig = rig if rig is not None else read_rig(folder / "rig.json")
+    truth = read_truth(folder)
+    if bandpass is None:
+        bandpass = params.get("bandpass_fwhm_nm") is not None
+    det_params = default_params(method, bandpass=bandpass)
+    frames, recovered, visible, spurious, flooded = [], 0, 0, 0, 0
+    for i, (rec, det) in enumerate(detect_folder(folder, method, det_params)):
+        if det.n <= criteria.max_blobs:
+            frames.append(measurement(rec, det))
+        else:
+            flooded += 1
+        if i < len(truth.visible_uv):
+            got, spur = match_dots(det.uv, truth.visible_uv[i], criteria.match_px)
+            recovered += got
+            visible += len(truth.visible_uv[i])
+            spurious += spur
+    n_frames = len(frames) + flooded
+    if n_frames != len(truth.h):
+        raise BadInput(f"{n_frames} frames but {len(truth.h)} truth records",
+                       file=str(folder / "labels.jsonl"))
+    recall = recovered / visible if visible else 0.0
+    h_v, p3_v = truth.h_v, truth.p3_v
+    res: dict[str, Any] = {"recall": recall, "spurious_per_frame": spurious / n_frames,
+                           "flooded_frames": flooded,
+                           "e_h_m": None, "e_h_pct": None, "e_p_deg": None, "h_est": None}
+    failures = []
+    try:
+        if not frames:
+            raise NoAnswer(f"every frame has more than {criteria.max_blobs} blobs")
+        est = estimate(frames, rig, sigma_px=sigma_px)
+    except NoAnswer as exc:
+        failures.append(f"no answer: {exc}")
+    else:
+        e_h = h_v - est.h
+        res.update(h_est=float(est.h), e_h_m=float(e_h), e_h_pct=float(100 * abs(e_h) / h_v),
+                   e_p_deg=float(np.degrees(np.arccos(np.clip(p3_v @ est.p3, -1.0, 1.0)))))
+        if res["e_h_pct"] > criteria.max_h_error_pct:
+            failures.append(f"|e_h| {res['e_h_pct']:.2f} % > {criteria.max_h_error_pct} %")
+        if criteria.max_h_error_m is not None and abs(e_h) > criteria.max_h_error_m:
+            failures.append(f"|e_h| {abs(e_h) * 100:.2f} cm > {criteria.max_h_error_m * 100} cm")
+        if res["e_p_deg"] > criteria.max_normal_error_deg:
+            failures.append(f"e_p {res['e_p_deg']:.2f} deg > {criteria.max_normal_error_deg} deg")
+    if recall < criteria.min_recall:
+        failures.append(f"recall {recall:.3f} < {criteria.min_recall}")
+    rule = next((r for r in expect_fail if r.matches(params)), None)
+    numbers = _verdict_numbers(res)
+    if failures:
+        status = XFAIL if rule else FAIL
+        message = "; ".join(failures) + f" [{numbers}]"
+        if rule:
+            message = f"expected failure ({rule}): " + message
+    else:
+        status = XPASS if rule else PASS
+        message = numbers if not rule else f"unexpected pass ({rule}): {numbers}"
+    return SequenceResult(name=name, params=params, frames=n_frames, status=status,
+                          message=message, h_v=h_v, seconds=time.perf_counter() - t0,
+                          expected_failure=str(rule) if rule else None, **res)
+
+
+# --------------------------------------------------------------------------- a dataset
+@dataclass(frozen=True)
+class GateReport:
+    """All verdicts of one gate run; ``ok`` when no sequence failed unexpectedly."""
+
+    root: str
+    method: str
+    criteria: Criteria
+    results: tuple[SequenceResult, ...]
+
+    @property
+    def ok(self) -> bool:
+        return all(r.status != FAIL for r in self.results)
+
+    def count(self, status: str) -> int:
+        return sum(r.status == status for r in self.results)
+
+    def to_dict(self) -> dict:
+        return {"root": self.root, "method": self.method, "criteria": asdict(self.criteria),
+                "ok": self.ok, "counts": {s: self.count(s) for s in (PASS, FAIL, XFAIL, XPASS)},
+                "sequences": [asdict(r) for r in self.results]}
+
+
+def list_sequences(root: str | os.PathLike) -> list[tuple[Path, str, dict]]:
+    """(folder, name, params) of every sequence under ``root``.
+
+    ``root`` is a dataset (``index.jsonl``) or one render/sequence folder (``labels.jsonl``).
+    """
+    root = Path(root)
+    if not root.is_dir():
+        raise BadInput("no such directory", file=str(root))
+    index = root / "index.jsonl"
+    if index.exists():
+        out = []
+        for i, raw in enumerate(index.read_text(encoding="utf-8").splitlines(), start=1):
+            if not raw.strip():
+                continue
+            try:
+                rec = json.loads(raw)
+            except ValueError as exc:
+                raise BadInput(f"malformed JSON ({exc})", file=str(index), line=i) from None
+            if not isinstance(rec, dict) or not isinstance(rec.get("name"), str):
+                raise BadInput("missing", file=str(index), line=i, field="name")
+            if not isinstance(rec.get("params", {}), dict):
+                raise BadInput("expected an object", file=str(index), line=i, field="params")
+            folder = root / rec["name"]
+            if not folder.is_dir():
+                raise BadInput(f"sequence folder {folder} does not exist", file=str(index),
+                               line=i, field="name")
+            out.append((folder, rec["name"], rec.get("params", {})))
+        if not out:
+            raise BadInput("empty index, expected one sequence per line", file=str(index))
+        return out
+    if (root / "labels.jsonl").exists():
+        params = {}
+        seq_file = root / "sequence.json"
+        if seq_file.exists():
+            try:
+                params = json.loads(seq_file.read_text()).get("params", {})
+            except ValueError as exc:
+                raise BadInput(f"malformed JSON ({exc})", file=str(seq_file)) from None
+        return [(root, root.name, params)]
+    if (root / "manifest.json").exists():
+        raise BadInput("dataset has no index.jsonl: it is incomplete (finish it with "
+                       "laserbench dataset --resume)", file=str(root))
+    raise BadInput("expected a dataset (index.jsonl) or a sequence folder (labels.jsonl)",
+                   file=str(root))
+
+
+def run_gate(root: str | os.PathLike, *, method: str = "threshold",
+             criteria: Criteria = Criteria(), expect_fail: tuple[ExpectFail, ...] = (),
+             rig: Rig | None = None,
+             progress: Callable[[Iterable, int], Iterator] | None = None) -> GateReport:
+    """Judge every sequence under ``root`` (see :func:`evaluate_sequence`)."""
+    from laserbench.algorithms.detection import METHODS
+
+    if method not in METHODS:
+        raise BadInput(f"unknown method {method!r}, expected one of {', '.join(METHODS)}",
+                       field="--method")
+    seqs = list_sequences(root)
+    it: Iterable = seqs
+    if progress is not None:
+        it = progress(seqs, len(seqs))
+    results = tuple(evaluate_sequence(folder, method=method, criteria=criteria, rig=rig,
+                                      params=params, name=name, expect_fail=expect_fail)
+                    for folder, name, params in it)
+    return GateReport(str(root), method, criteria, results)
+
+
+# --------------------------------------------------------------------------- output
+def junit_xml(report: GateReport, suite: str = "laserbench-gate") -> str:
+    """JUnit XML: one testcase per sequence; numbers in the failure or skip message."""
+    ts = ET.Element("testsuite", name=suite, tests=str(len(report.results)),
+                    failures=str(report.count(FAIL)), errors="0",
+                    skipped=str(report.count(XFAIL)),
+                    time=f"{sum(r.seconds for r in report.results):.3f}")
+    props = ET.SubElement(ts, "properties")
+    for k, v in [("method", report.method)] + [(k, str(v)) for k, v in
+                                               asdict(report.criteria).items()]:
+        ET.SubElement(props, "property", name=k, value=v)
+    for r in report.results:
+        label = ",".join(f"{k}={v}" for k, v in sorted(r.params.items()))
+        tc = ET.SubElement(ts, "testcase", classname=f"laserbench.gate.{report.method}",
+                           name=f"{r.name}[{label}]" if label else r.name,
+                           time=f"{r.seconds:.3f}")
+        if r.status == FAIL:
+            ET.SubElement(tc, "failure", message=r.message, type="AccuracyGate").text = r.message
+        elif r.status == XFAIL:
+            ET.SubElement(tc, "skipped", message=r.message, type="ExpectedFailure").text = \
+                r.message
+        else:
+            ET.SubElement(tc, "system-out").text = r.message
+    root = ET.Element("testsuites", name=suite, tests=ts.get("tests"),
+                      failures=ts.get("failures"), errors="0", skipped=ts.get("skipped"))
+    root.append(ts)
+    ET.indent(root)
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
+
+
+def table(report: GateReport) -> str:
+    """Human-readable table of the verdicts."""
+    keys = sorted({k for r in report.results for k in r.params
+                   if len({str(x.params.get(k)) for x in report.results}) > 1}) or \
+        sorted({k for r in report.results for k in r.params})[:4]
+    head = ["sequence"] + keys + ["frames", "recall", "h_v m", "e_h cm", "e_h %", "e_p deg",
+                                  "status"]
+    rows = []
+    for r in report.results:
+        f = lambda v, fmt: "-" if v is None else format(v, fmt)  # noqa: E731
+        rows.append([r.name] + [str(r.params.get(k, "")) for k in keys] +
+                    [str(r.frames), f"{r.recall:.3f}", f"{r.h_v:.3f}",
+                     f(None if r.e_h_m is None else 100 * r.e_h_m, "+.2f"), f(r.e_h_pct, ".2f"),
+                     f(r.e_p_deg, ".2f"), r.status.upper()])
+    widths = [max(len(x) for x in col) for col in zip(head, *rows)]
+    line = lambda cells: "  ".join(c.rjust(w) if i else c.ljust(w)  # noqa: E731
+                                   for i, (c, w) in enumerate(zip(cells, widths)))
+    c = report.criteria
+    out = [line(head), line(["-" * w for w in widths])] + [line(r) for r in rows]
+    out.append(f"gate ({report.method}; |e_h| <= {c.max_h_error_pct} %, e_p <= "
+               f"{c.max_normal_error_deg} deg, recall >= {c.min_recall}): "
+               f"{report.count(PASS)} passed, {report.count(FAIL)} failed, "
+               f"{report.count(XFAIL)} expected failures, {report.count(XPASS)} unexpected passes")
+    for r in report.results:
+        if r.status in (FAIL, XFAIL):
+            out.append(f"  {r.status.upper()} {r.name}: {r.message}")
+    return "\n".join(out)

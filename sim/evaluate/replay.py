@@ -1,0 +1,139 @@
+"""Run a detector over a render or dataset output folder and make measurement frames.
+
+A render folder holds ``labels.jsonl`` (one JSON object per frame, written by ``laserbench render``
+or ``laserbench dataset``). This module reads from each record only what a vehicle would have:
+
+- ``frame``: the frame index;
+- ``R``: the body-to-world attitude (the IMU's);
+- ``image``: path of the 8-bit frame, relative to the folder;
+- ``image_off`` (optional): the laser-off frame of the same instant (modulated lasers).
+
+A dataset root holds one such folder per sequence (:func:`find_sequences`). It never reads the truth (``h``, ``p3``, the lasers' projected dots): the detector must not see it.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+
+from laserbench.algorithms.detection import DetectorParams, Detections, check_image, detect
+from laserbench.algorithms.errors import BadInput
+from laserbench.algorithms.frames import is_rotation
+from laserbench.algorithms.io import MeasurementFrame, check_number, read_json_lines
+
+LABELS = "labels.jsonl"
+
+
+@dataclass(frozen=True, eq=False)
+class FrameRecord:
+    """What a detector may know of one frame: index, attitude, image paths (absolute)."""
+
+    frame: int
+    R: np.ndarray
+    image: Path
+    image_off: Path | None
+    line: int
+
+
+def read_frame_records(folder: str | os.PathLike) -> list[FrameRecord]:
+    """Parse ``folder/labels.jsonl`` into :class:`FrameRecord` (attitude and image paths only).
+
+    Raises
+    ------
+    BadInput : missing folder or file, malformed line, missing/invalid ``frame``, ``R`` or
+        ``image`` (one line naming file, line and field).
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise BadInput("no such directory", file=str(folder))
+    path = folder / LABELS
+    file = str(path)
+    out = []
+    for i, rec in read_json_lines(file, "no such file (expected a render or dataset output "
+                                  "folder)"):
+        for key in ("frame", "R", "image"):
+            if key not in rec:
+                raise BadInput("missing", file=file, line=i, field=key)
+        fr = check_number(rec["frame"], file, i, "frame")
+        if fr != int(fr):
+            raise BadInput("expected an integer", file=file, line=i, field="frame")
+        Rl = rec["R"]
+        if not (isinstance(Rl, list) and len(Rl) == 3
+                and all(isinstance(r, list) and len(r) == 3 for r in Rl)):
+            raise BadInput("expected a 3x3 list of lists", file=file, line=i, field="R")
+        R = np.array([[check_number(v, file, i, f"R[{a}][{b}]") for b, v in enumerate(row)]
+                      for a, row in enumerate(Rl)])
+        if not is_rotation(R, tol=1e-4):
+            raise BadInput("expected a rotation matrix", file=file, line=i, field="R")
+        imgs = []
+        for key in ("image", "image_off"):
+            v = rec.get(key)
+            if v is None:
+                imgs.append(None)
+                continue
+            if not isinstance(v, str) or not v:
+                raise BadInput("expected a file name", file=file, line=i, field=key)
+            imgs.append(folder / v)
+        out.append(FrameRecord(int(fr), R, imgs[0], imgs[1], i))
+    if not out:
+        raise BadInput("empty file, expected one JSON object per frame", file=file)
+    return out
+
+
+def find_sequences(folder: str | os.PathLike) -> list[Path]:
+    """The render folders under ``folder``: itself when it holds ``labels.jsonl`` (a
+    ``laserbench render`` output), else its sub-folders that do (a ``laserbench dataset`` root).
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise BadInput("no such directory", file=str(folder))
+    if (folder / LABELS).exists():
+        return [folder]
+    subs = sorted(p for p in folder.iterdir() if p.is_dir() and (p / LABELS).exists())
+    if not subs:
+        raise BadInput(f"no {LABELS} here or in any sub-folder (expected a render or dataset "
+                       "output folder)", file=str(folder))
+    return subs
+
+
+def load_frame(path: Path, labels_file: str, line: int, field: str) -> np.ndarray:
+    """Read an 8-bit monochrome image; :class:`BadInput` naming the labels line and field."""
+    import cv2
+
+    if not path.is_file():
+        raise BadInput(f"image {path} does not exist", file=labels_file, line=line, field=field)
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise BadInput(f"image {path} is not a readable image", file=labels_file, line=line,
+                       field=field)
+    try:
+        return check_image(img, field)
+    except BadInput as exc:
+        raise BadInput(f"image {path}: {exc}", file=labels_file, line=line) from None
+
+
+def detect_folder(folder: str | os.PathLike, method: str, params: DetectorParams
+                  ) -> Iterator[tuple[FrameRecord, Detections]]:
+    """Detect dots frame by frame (a generator, so that a caller can draw progress)."""
+    records = read_frame_records(folder)
+    file = str(Path(folder) / LABELS)
+    for rec in records:
+        if method == "difference" and rec.image_off is None:
+            raise BadInput("the difference method needs a laser-off frame (render with "
+                           "--laser-off)", file=file, line=rec.line, field="image_off")
+        on = load_frame(rec.image, file, rec.line, "image")
+        off = (load_frame(rec.image_off, file, rec.line, "image_off")
+               if method == "difference" else None)
+        if off is not None and off.shape != on.shape:
+            raise BadInput(f"laser-off frame {off.shape} and laser-on frame {on.shape} differ",
+                           file=file, line=rec.line, field="image_off")
+        yield rec, detect(on, method=method, image_off=off, params=params)
+
+
+def measurement(rec: FrameRecord, det: Detections) -> MeasurementFrame:
+    """The measurements record of one frame: attitude from the pose, dots with laser unknown."""
+    return MeasurementFrame(rec.frame, rec.R, det.uv, det.laser,
+                            extra={"method": det.method, "threshold": round(det.threshold, 3)})

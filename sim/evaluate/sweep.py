@@ -1,0 +1,538 @@
+"""Detector stress tests: where each method's working window ends.
+
+A sweep renders each (lighting, scene) case once and scores every (method, threshold) on the same
+frames, so the cost is the renders, not the grid. For each case and detector it measures
+
+- recall: share of the visible true dots (ray-cast truth in the renderer's labels) that have a
+  detection within ``radius_px`` (one-to-one, Hungarian matching on distance);
+- spurious blobs per frame: detections matched to no true dot (a blob at a laser dot the truth
+  calls not visible, e.g. a beam grazing the platform edge, counts as neither);
+- centroid error: distance of matched detections from the truth, px (RMS and max);
+- the estimate: each frame's detections go to :func:`laserbench.algorithms.estimation.estimate` with the
+  laser unknown, so association and the rejection of spurious blobs run exactly as on the vehicle;
+  altitude error |h_est - h| / h and normal error angle(p3_est, p3), per frame against that
+  frame's truth; frames with no answer (exit 3 of the estimator) are counted.
+
+``batch_*`` are the errors of the paper's batch estimate over all frames of the case together
+(against the frames' mean truth; NaN when it gives no answer).
+
+``within_paper`` is the share of frames whose estimate is within the paper's experimental
+accuracy (Sec. V.B): |e_h| <= 2.1 % of h and e_p <= 2.2 deg; a case *meets the paper* when every
+frame is.
+
+The truth is used here, for scoring, and never by the detector or the estimator.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from laserbench.algorithms.detection import DetectorParams, default_params, detect
+from laserbench.algorithms.errors import BadInput, NoAnswer
+from laserbench.algorithms.frames import normal_angle_between
+from laserbench.algorithms.io import MeasurementFrame, Rig, atomic_write_bytes, atomic_write_text
+
+#: The paper's experimental accuracy (Sec. V.B): max |e_h| 1.6 cm, about 2.1 %; max e_p 2.2 deg.
+PAPER_ALT_ERR = 0.021
+PAPER_NORMAL_ERR_DEG = 2.2
+
+
+# --------------------------------------------------------------------------- one rendered case
+@dataclass(frozen=True, eq=False)
+class CaseFrames:
+    """The frames of one (lighting, scene) case and their truth.
+
+    Attributes
+    ----------
+    params : the case's scene parameters (they become columns of the table).
+    rig : the rig the frames were rendered with (what the estimator is given).
+    on : m frames (H, W) uint8, lasers on, DN.
+    off : m laser-off frames (H, W) uint8, or None.
+    R : (m, 3, 3) body-to-world attitude of each frame.
+    uv_true : (m, n, 2) true projected dot of each laser, px (ray-cast).
+    visible : (m, n) bool, the dot is on the image and not occluded.
+    h : (m,) true altitude of each frame, m.
+    p3 : (m, 3) true downward ground normal of each frame (the plane under Q).
+    info : renderer facts worth a column (exposure_s, gain, background DN, ...).
+    """
+
+    params: dict
+    rig: Rig
+    on: tuple
+    off: tuple | None
+    R: np.ndarray
+    uv_true: np.ndarray
+    visible: np.ndarray
+    h: np.ndarray
+    p3: np.ndarray
+    info: dict = field(default_factory=dict)
+
+    @property
+    def m(self) -> int:
+        return len(self.on)
+
+
+@dataclass(frozen=True)
+class Score:
+    """How one detector did on one case (see the module docstring for each quantity)."""
+
+    frames: int
+    visible_dots: int
+    recall: float
+    spurious_per_frame: float
+    centroid_rms_px: float
+    centroid_max_px: float
+    saturated_fraction: float
+    answered: float
+    alt_err_pct_median: float
+    alt_err_pct_max: float
+    normal_err_deg_median: float
+    normal_err_deg_max: float
+    within_paper: float
+    meets_paper: bool
+    batch_alt_err_pct: float
+    batch_normal_err_deg: float
+
+
+def match_dots(uv_det: np.ndarray, uv_true: np.ndarray, visible: np.ndarray,
+               radius_px: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One-to-one matching of detections to visible true dots within ``radius_px``.
+
+    Parameters
+    ----------
+    uv_det : (k, 2) detections, px.
+    uv_true : (n, 2) true dots, px.
+    visible : (n,) bool.
+    radius_px : largest accepted distance, px.
+
+    Returns
+    -------
+    det_idx, true_idx : (q,) int indices of matched pairs (minimum total distance).
+    dist : (q,) their distances, px.
+    """
+    from scipy.optimize import linear_sum_assignment
+
+    vis = np.flatnonzero(visible)
+    if len(uv_det) == 0 or vis.size == 0:
+        e = np.zeros(0, dtype=int)
+        return e, e, np.zeros(0)
+    d = np.linalg.norm(uv_det[:, None, :] - uv_true[vis][None, :, :], axis=2)
+    # only detections near some true dot can match; the rest are spurious (keeps a flooded
+    # frame's thousands of blobs out of the assignment)
+    near = np.flatnonzero(d.min(axis=1) <= radius_px)
+    if near.size == 0:
+        e = np.zeros(0, dtype=int)
+        return e, e, np.zeros(0)
+    dn = d[near]
+    cost = np.where(dn <= radius_px, dn, 1e6)
+    ri, ci = linear_sum_assignment(cost)
+    ok = cost[ri, ci] <= radius_px
+    return near[ri[ok]], vis[ci[ok]], dn[ri[ok], ci[ok]]
+
+
+def score(case: CaseFrames, method: str, params: DetectorParams, *, radius_px: float = 3.0,
+          sigma_px: float = 0.3, max_blobs: int | None = None, seed: int = 0) -> Score:
+    """Detect, match and estimate every frame of ``case`` with one detector.
+
+    ``max_blobs``: when given, a frame with more detections is not sent to the estimator and
+    counts as no answer (a vehicle could drop flooded frames so). By default every frame goes to
+    the estimator, which is what shows that a flooded frame can give a confidently wrong plane.
+    """
+    from laserbench.algorithms.estimation import estimate
+
+    n_vis = n_found = n_spur = n_sat = n_det = 0
+    errs: list[np.ndarray] = []
+    e_h, e_p = [], []
+    answered = 0
+    batch = []
+    for i in range(case.m):
+        det = detect(case.on[i], method=method, params=params,
+                     image_off=None if case.off is None else case.off[i])
+        di, ti, dist = match_dots(det.uv, case.uv_true[i], case.visible[i], radius_px)
+        n_vis += int(case.visible[i].sum())
+        n_found += di.size
+        # a blob at a dot the truth calls not visible (a beam grazing the platform's edge onto
+        # the floor behind it) is laser light, not a false detection: neither found nor spurious
+        rest = np.setdiff1d(np.arange(det.n), di)
+        hidden = case.uv_true[i][~case.visible[i]]
+        if rest.size and hidden.size:
+            near = np.linalg.norm(det.uv[rest][:, None] - hidden[None], axis=2).min(axis=1)
+            rest = rest[near > radius_px]
+        n_spur += rest.size
+        n_det += det.n
+        n_sat += int(det.saturated.sum())
+        errs.append(dist)
+        if det.n < 3 or (max_blobs is not None and det.n > max_blobs):
+            continue
+        frame = MeasurementFrame(i, case.R[i], det.uv, det.laser)
+        batch.append(frame)
+        try:
+            est = estimate([frame], case.rig, sigma_px=sigma_px, seed=seed)
+        except NoAnswer:
+            continue
+        answered += 1
+        e_h.append(abs(est.h - case.h[i]) / case.h[i])
+        e_p.append(math.degrees(float(normal_angle_between(est.p3, case.p3[i]))))
+    err = np.concatenate(errs) if errs else np.zeros(0)
+    m = case.m
+    b_h = b_p = float("nan")
+    if batch:  # the paper's batch estimate over every frame of the case (Sec. III.C)
+        try:
+            est = estimate(batch, case.rig, sigma_px=sigma_px, seed=seed)
+            h_ref = float(np.mean(case.h))  # the frames' h differ by the hover's drift
+            b_h = 100 * abs(est.h - h_ref) / h_ref
+            b_p = math.degrees(float(normal_angle_between(est.p3, np.mean(case.p3, axis=0))))
+        except NoAnswer:
+            pass
+    nan = float("nan")
+    eh, ep = np.array(e_h), np.array(e_p)
+    good = int(np.sum((eh <= PAPER_ALT_ERR) & (ep <= PAPER_NORMAL_ERR_DEG)))
+    return Score(
+        frames=m, visible_dots=n_vis,
+        recall=n_found / n_vis if n_vis else nan,
+        spurious_per_frame=n_spur / m if m else nan,
+        centroid_rms_px=float(np.sqrt(np.mean(err ** 2))) if err.size else nan,
+        centroid_max_px=float(err.max()) if err.size else nan,
+        saturated_fraction=n_sat / n_det if n_det else 0.0,
+        answered=answered / m if m else nan,
+        alt_err_pct_median=100 * float(np.median(eh)) if eh.size else nan,
+        alt_err_pct_max=100 * float(eh.max()) if eh.size else nan,
+        normal_err_deg_median=float(np.median(ep)) if ep.size else nan,
+        normal_err_deg_max=float(ep.max()) if ep.size else nan,
+        within_paper=good / m if m else nan,
+        meets_paper=bool(m > 0 and good == m),
+        batch_alt_err_pct=b_h, batch_normal_err_deg=b_p)
+
+
+def detector_grid(methods: Sequence[str], thresholds: Sequence[float | None], *,
+                  bandpass: bool = False) -> list[tuple[str, float | None, DetectorParams]]:
+    """(method, threshold, params) of every detector setting of a sweep.
+
+    ``threshold=None`` (automatic k-sigma) is only meaningful for ``adaptive`` and
+    ``difference``; for ``threshold`` and ``weighted`` it is skipped.
+    """
+    out = []
+    for m in methods:
+        for t in thresholds:
+            if t is None and m in ("threshold", "weighted"):
+                continue
+            out.append((m, t, default_params(m, bandpass=bandpass, threshold=t)))
+    return out
+
+
+def score_rows(case: CaseFrames, grid, **kw) -> list[dict]:
+    """One table row per detector setting of ``grid`` on ``case``."""
+    rows = []
+    for method, t, params in grid:
+        s = score(case, method, params, **kw)
+        row = dict(case.params)
+        row.update(case.info)
+        row.update({"method": method, "threshold": "auto" if t is None else float(t)})
+        row.update(asdict(s))
+        rows.append(row)
+    return rows
+
+
+# --------------------------------------------------------------------------- outputs
+def write_csv(path: str | Path, rows: Sequence[dict]) -> None:
+    """Write ``rows`` (dicts with the same keys) atomically as CSV; floats to 6 significant digits."""
+    if not rows:
+        raise BadInput("nothing to write: the sweep produced no rows", file=str(path))
+    cols = list(rows[0])
+    for r in rows[1:]:
+        cols += [k for k in r if k not in cols]
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    atomic_write_text(path, buf.getvalue())
+
+
+def heatmap(rows: Sequence[dict], method: str, path: str | Path, *, x: str = "lux",
+            title: str | None = None) -> None:
+    """PNG heat map of one method: threshold (rows) x ``x`` (columns, e.g. illuminance).
+
+    Colour: fraction of frames whose estimate meets the paper's accuracy (answered and within
+    2.1 % / 2.2 deg; all frames of the cell's cases). Text in each cell: recall / spurious
+    blobs per frame. Cells over several cases (other sweep axes) are averaged.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sel = [r for r in rows if r["method"] == method]
+    if not sel:
+        raise BadInput(f"no rows for method {method!r}", field="method")
+    xs = sorted({r[x] for r in sel})
+    ts = sorted({r["threshold"] for r in sel}, key=lambda t: (t == "auto", t if t != "auto" else 0))
+    ok = np.full((len(ts), len(xs)), np.nan)
+    rec = np.full_like(ok, np.nan)
+    spur = np.full_like(ok, np.nan)
+    for i, t in enumerate(ts):
+        for j, xv in enumerate(xs):
+            cell = [r for r in sel if r["threshold"] == t and r[x] == xv]
+            if not cell:
+                continue
+            ok[i, j] = float(np.mean([r["within_paper"] for r in cell]))
+            rec[i, j] = float(np.nanmean([r["recall"] for r in cell]))
+            spur[i, j] = float(np.nanmean([r["spurious_per_frame"] for r in cell]))
+    fig, ax = plt.subplots(figsize=(1.1 * len(xs) + 2.5, 0.45 * len(ts) + 1.8))
+    im = ax.imshow(ok, cmap="RdYlGn", vmin=0, vmax=1, aspect="auto", origin="lower")
+    for i in range(len(ts)):
+        for j in range(len(xs)):
+            if np.isfinite(rec[i, j]):
+                s = spur[i, j]
+                st = f"{s:.0f}" if s >= 10 else f"{s:.1f}"
+                ax.text(j, i, f"{rec[i, j]:.2f}\n{st}", ha="center", va="center", fontsize=7)
+    ax.set_xticks(range(len(xs)), [_fmt(v) for v in xs], rotation=0, fontsize=8)
+    ax.set_yticks(range(len(ts)), [_fmt(t) for t in ts], fontsize=8)
+    ax.set_xlabel({"lux": "illuminance on the ground (lux)"}.get(x, x))
+    ax.set_ylabel("threshold (DN)" if method in ("threshold", "weighted")
+                  else "threshold above background (DN)")
+    ax.set_title(title or f"{method}: share of frames meeting the paper's accuracy\n"
+                 "(cell text: recall / spurious blobs per frame)", fontsize=9)
+    fig.colorbar(im, ax=ax, fraction=0.04, pad=0.02)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        if v >= 1000:
+            return f"{v / 1000:g}k"
+        return f"{v:g}"
+    return str(v)
+
+
+# --------------------------------------------------------------------------- rendering cases
+#: Scene axes of a sweep that need their own render (the others are read-outs of the same light).
+GEOMETRY_AXES = ("lighting", "texture", "altitude_m", "inclination_deg", "bandpass_fwhm_nm")
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """Axes of a sweep; every combination is a case (``None`` = the scene's own value).
+
+    Attributes
+    ----------
+    lighting : lighting presets (laserbench.sim.scene.description.PRESETS).
+    lux : illuminance on level ground, lux; the preset's sun and sky are scaled together to it
+        (None: the preset's own). Read-outs of one render: no extra rendering.
+    texture : platform textures.
+    altitude_m, inclination_deg : hover altitude (m) and platform inclination (deg).
+    bandpass_fwhm_nm : optical band-pass filter FWHM at the laser line, nm (None: no filter).
+    exposure_s : fixed exposure, s (None: the camera's auto exposure). Read-outs.
+    methods, thresholds : detector settings scored on every case (threshold None: automatic).
+    frames : frames (hover poses) per case.
+    seed : seed of the poses, the renderer's sampler and the sensor noise.
+    spp : samples per pixel (None: the scene's).
+    """
+
+    lighting: tuple = ("sun",)
+    lux: tuple = (None,)
+    texture: tuple = ("concrete",)
+    altitude_m: tuple = (1.0,)
+    inclination_deg: tuple = (20.0,)
+    bandpass_fwhm_nm: tuple = (None,)
+    exposure_s: tuple = (None,)
+    methods: tuple = ("threshold", "weighted", "adaptive", "difference")
+    thresholds: tuple = (None, 20.0, 40.0, 60.0, 80.0, 100.0, 120.0, 140.0, 160.0, 180.0,
+                         200.0, 220.0, 240.0)
+    frames: int = 2
+    seed: int = 0
+    spp: int | None = None
+
+    def geometry_cases(self) -> list[dict]:
+        """One dict of :data:`GEOMETRY_AXES` values per render."""
+        import itertools
+
+        axes = [getattr(self, a) for a in GEOMETRY_AXES]
+        return [dict(zip(GEOMETRY_AXES, combo)) for combo in itertools.product(*axes)]
+
+    @property
+    def n_cases(self) -> int:
+        return len(self.geometry_cases()) * len(self.lux) * len(self.exposure_s)
+
+
+def _seed_of(*parts) -> int:
+    import hashlib
+    import json
+
+    blob = json.dumps(parts, sort_keys=True, default=str).encode()
+    return int.from_bytes(hashlib.sha256(blob).digest()[:4], "little")
+
+
+def scene_for(geom: dict, spp: int | None = None, base=None):
+    """The :class:`laserbench.sim.scene.description.Scene` of one geometry case (the default scene with overrides)."""
+    from laserbench.sim.scene.description import Scene, with_overrides
+
+    return with_overrides(base or Scene(), lighting=geom["lighting"], texture=geom["texture"],
+                          altitude_m=geom["altitude_m"], inclination_deg=geom["inclination_deg"],
+                          bandpass_fwhm_nm=geom["bandpass_fwhm_nm"], spp=spp)
+
+
+def ground_lux(lighting) -> float:
+    """Illuminance on level ground of a :class:`laserbench.sim.scene.description.LightingSpec`, lux (sky + direct sun)."""
+    return lighting.diffuse_lux + lighting.sun_lux * math.sin(math.radians(lighting.sun_elevation_deg))
+
+
+@dataclass(frozen=True, eq=False)
+class RenderedLight:
+    """Linear passes of every exposure of one geometry case, rendered once.
+
+    As ``laserbench render --laser-off-frames`` does, exposure k (lasers on) is followed half a
+    frame period later by an exposure with the lasers off, at the pose the vehicle has drifted
+    to by then: ``passes_on[k]`` at ``poses[2k]``, ``passes_off[k]`` at ``poses[2k + 1]``.
+    ``truth[k]`` is the ray-cast truth of the laser-on pose.
+    """
+
+    scene: Any
+    renderer: Any
+    poses: list
+    passes_on: list
+    passes_off: list
+    truth: list
+
+
+def render_light(geom: dict, frames: int, seed: int, spp: int | None = None) -> RenderedLight:
+    """Render the sun, sky and laser passes of ``frames`` on/off exposure pairs of one case."""
+    from laserbench.sim.scene.pose import hover_poses
+    from laserbench.sim.render.backend import FrameRenderer
+
+    scene = scene_for(geom, spp)
+    renderer = FrameRenderer(scene)
+    s = _seed_of("poses", seed, geom)
+    poses = hover_poses(scene, 2 * frames, np.random.default_rng(s),
+                        2.0 * scene.hover.frame_rate_hz)
+    seeds = [(s + k) & 0xFFFFFFFF for k in range(2 * frames)]
+    on = [renderer.passes(poses[2 * k], seeds[2 * k], True) for k in range(frames)]
+    off = [renderer.passes(poses[2 * k + 1], seeds[2 * k + 1], False) for k in range(frames)]
+    return RenderedLight(scene, renderer, poses, on, off,
+                         [renderer.truth(poses[2 * k]) for k in range(frames)])
+
+
+def read_out(light: RenderedLight, lux: float | None, exposure_s: float | None, seed: int,
+             params: dict) -> CaseFrames:
+    """Sensor read-outs (laser on and laser off) of rendered light at ``lux`` and ``exposure_s``.
+
+    The sun and sky passes scale linearly with illuminance (same spectra, same geometry), so a
+    different ``lux`` is a read-out of the same render: electron rate ``blur((s (L_sun + L_sky)
+    + L_laser) F)`` with F the camera-equation factor, as in
+    :meth:`laserbench.sim.render.backend.FrameRenderer.passes`. The exposure controller (or the fixed exposure) runs
+    over the exposures in order (on, off, on, off, ...) as in :func:`laserbench.sim.render.backend.render_sequence`.
+    """
+    from dataclasses import replace
+
+    from laserbench.sim.sensor import AutoExposure, blur, expose
+
+    scene, r = light.scene, light.renderer
+    nominal = ground_lux(scene.lighting)
+    if lux is None:
+        scale = 1.0
+    elif nominal <= 0:
+        raise BadInput(f"lighting preset {scene.lighting.preset!r} has no light to scale to "
+                       f"{lux} lux", field="lux")
+    else:
+        scale = float(lux) / nominal
+    sensor = scene.sensor if exposure_s is None else replace(scene.sensor, exposure_s=float(exposure_s))
+    auto = AutoExposure(sensor)
+    rng = np.random.default_rng(_seed_of("noise", seed, params))
+    sigma = scene.optics.blur_sigma_px
+    on, off, exps, gains = [], [], [], []
+    for k, (p, q) in enumerate(zip(light.passes_on, light.passes_off)):
+        rate_on = blur((scale * (p.sun + p.sky) + p.laser) * r.factor, sigma)
+        rate_off = blur(scale * (q.sun + q.sky) * r.factor, sigma)
+        if k == 0:
+            auto.settle(rate_on)
+        e_on = expose(rate_on, auto.exposure_s, auto.gain, sensor, rng)
+        auto.update(float(e_on.dn.mean()))
+        e_off = expose(rate_off, auto.exposure_s, auto.gain, sensor, rng)
+        auto.update(float(e_off.dn.mean()))
+        on.append(e_on.dn)
+        off.append(e_off.dn)
+        exps.append(e_on.exposure_s)
+        gains.append(e_on.gain)
+    tr = light.truth
+    uv = np.array([[d.uv for d in t.dots] for t in tr], dtype=float)
+    vis = np.array([[bool(d.visible) for d in t.dots] for t in tr])
+    uv = np.where(np.isfinite(uv), uv, -1e6)
+    info = {"exposure_s": float(np.mean(exps)), "gain": float(np.mean(gains)),
+            "floor_dn": float(np.median([np.median(o) for o in off]))}
+    return CaseFrames(params, scene.rig, tuple(on), tuple(off),
+                      np.array([np.asarray(t.R) for t in tr]), uv, vis,
+                      np.array([t.h for t in tr]), np.array([np.asarray(t.p3) for t in tr]), info)
+
+
+def run_geometry(spec: SweepSpec, geom: dict) -> list[dict]:
+    """All rows of one geometry case: one render, then every (lux, exposure) read-out x detector."""
+    light = render_light(geom, spec.frames, spec.seed, spec.spp)
+    nominal = ground_lux(light.scene.lighting)
+    rows = []
+    for lux in spec.lux:
+        for exp in spec.exposure_s:
+            params = dict(geom)
+            params["bandpass_fwhm_nm"] = "none" if geom["bandpass_fwhm_nm"] is None else geom["bandpass_fwhm_nm"]
+            params["lux"] = float(nominal if lux is None else lux)
+            params["exposure"] = "auto" if exp is None else float(exp)
+            case = read_out(light, lux, exp, spec.seed, params)
+            grid = detector_grid(spec.methods, spec.thresholds,
+                                 bandpass=geom["bandpass_fwhm_nm"] is not None)
+            rows += score_rows(case, grid)
+    return rows
+
+
+def _worker(job):
+    spec, geom = job
+    return run_geometry(spec, geom)
+
+
+def run_sweep(spec: SweepSpec, workers: int = 1, quiet: bool = False) -> list[dict]:
+    """Every row of the sweep, in the order of :meth:`SweepSpec.geometry_cases` (any ``workers``).
+
+    Workers are separate processes (spawned: Mitsuba's LLVM state does not survive a fork), one
+    geometry case each; rows do not depend on the number of workers.
+    """
+    from laserbench.sim.cli._common import progress
+
+    geoms = spec.geometry_cases()
+    jobs = [(spec, g) for g in geoms]
+    if workers <= 1 or len(jobs) == 1:
+        results = [_worker(j) for j in progress(jobs, desc="sweep", quiet=quiet)]
+    else:
+        import multiprocessing as mp
+
+        with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
+            results = list(progress(pool.imap(_worker, jobs), total=len(jobs), desc="sweep",
+                                    quiet=quiet))
+    return [row for rs in results for row in rs]
+
+
+def write_heatmaps(rows: Sequence[dict], folder: str | Path, prefix: str = "sweep") -> list[Path]:
+    """One heat map (threshold x illuminance) per method and band-pass filter; their paths."""
+    folder = Path(folder)
+    out = []
+    filters = sorted({str(r["bandpass_fwhm_nm"]) for r in rows})
+    for method in dict.fromkeys(r["method"] for r in rows):
+        for f in filters:
+            sel = [r for r in rows if r["method"] == method and str(r["bandpass_fwhm_nm"]) == f]
+            if not sel:
+                continue
+            tag = "" if len(filters) == 1 else ("_nofilter" if f == "none" else f"_bp{f.replace('.0', '')}nm")
+            path = folder / f"{prefix}_{method}{tag}.png"
+            lights = ", ".join(sorted({str(r["lighting"]) for r in sel}))
+            title = (f"{method}, {lights}" + ("" if f == "none" else f", {f.replace('.0', '')} nm band-pass")
+                     + ": share of frames meeting the paper\n(cell: recall / spurious blobs per frame)")
+            heatmap(sel, method, path, title=title)
+            out.append(path)
+    return out

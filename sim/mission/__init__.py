@@ -1,0 +1,1 @@
+"""The closed loop: hover, render, detect, estimate, design, land, verdict; campaigns of missions."""

@@ -1,0 +1,698 @@
+"""The closed loop in one run: hover, see, estimate, design, land (the paper's whole chain).
+
+A mission (docs/mission.md)
+---------------------------
+1. **Hover** (sim time ``0 .. settle_s + sensing``). The vehicle holds ``x_H`` (heading e1)
+   over a platform whose inclination and height it does not know, under the disturbances of
+   Eqs. (2) and (4): a constant ``Delta_x``, ``Delta_R`` plus gusts (an Ornstein-Uhlenbeck
+   process per component, held constant over each ``gust_period_s``), with the controller
+   seeing a noisy pose (:class:`laserbench.sim.flight.simulation.PoseNoise`). The flight is the landing engineer's
+   loop (:func:`laserbench.sim.flight.simulation.hover`, RKMK4 at 1 kHz), run in gust-period chunks so the
+   disturbance can change.
+2. **See**. After ``settle_s`` the camera takes frames at ``frame_rate_hz`` from the vehicle's
+   *actual* pose in the flight log (nearest control step): camera frame parallel to the body,
+   aperture Q at ``camera_offset_m`` (body frame) from the centre of mass. So the hover jitter
+   the estimator sees comes from the dynamics and the controller. Frames are rendered with
+   Mitsuba (:class:`laserbench.sim.render.backend.FrameRenderer`), with auto exposure carried from frame to frame.
+   With the ``difference`` method the lasers are modulated: exposures alternate on / off, and
+   each on frame is differenced with the off frame that follows it (taken 1/rate later, from the
+   moved vehicle).
+3. **Estimate**. Dots are detected (:func:`laserbench.algorithms.detection.detect`) and, with the attitude
+   the vehicle's own pose source reports (true R times a noise rotation), the batch estimator
+   gives h, p3 and their covariance (:func:`laserbench.algorithms.estimation.estimate`).
+4. **Safety gate** (:class:`Safety`). No estimate, too few dots, or a 3-sigma uncertainty wider
+   than the landing tolerates -> the vehicle keeps hovering and the outcome is ``aborted`` with
+   the reason; it never lands blind. The covariance is the estimator's (H^T W H)^{-1} scaled by
+   the reduced chi-square ``max(1, (rms / sigma_px)^2)``, so attitude noise, jitter and model
+   error that the pixel-noise weight does not know about widen it.
+5. **Design and land**. The landing point x_L is the estimated plane's point below x_H: with
+   Q_bar the mean camera position the pose source reported over the frames, the plane is
+   ``{y : p3_est . (y - Q_bar - h_est e3) = 0}``. The vehicle yaws to the design's heading b1c
+   while holding x_H (``align_s``), the landing is designed from the estimate
+   (:func:`laserbench.algorithms.landing.design`), flown (:func:`laserbench.sim.flight.simulation.fly`) and ends in contact with
+   the *true* plane (:mod:`laserbench.sim.flight.contact`). During the landing's ~2.5 s the gust is held at its
+   value at the landing's start (``fly`` takes one constant disturbance).
+6. **Verdict**. ``landed`` (rest), ``slid`` (the contact module's slide verdict), ``crashed``
+   (gear never met the plane, a foot outside the board, an impact faster than
+   ``max_impact_mps``, a tilt error above ``max_tilt_deg``, or the gear touched the board while
+   hovering), ``aborted`` (the safety gate).
+
+Frames: world e3 down (shared/CONVENTIONS.md); the floor is z = 0; x_H = [0, 0, -hover_z_m].
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from laserbench.algorithms.control import Gains, Integrals
+from laserbench.algorithms.dynamics import Disturbance, State, Vehicle
+from laserbench.algorithms.errors import BadInput, NoAnswer
+from laserbench.algorithms.frames import E3, angles_from_p3, exp_so3
+from laserbench.algorithms.io import MeasurementFrame
+from laserbench.algorithms.landing import DesignParams, FlightLog, LandingDesign, level_attitude
+
+from laserbench.sim.flight.contact import Plane, feet_world, gear_clearance
+from laserbench.sim.flight.simulation import PoseNoise, fly, hover
+
+#: Lighting presets and textures a random mission draws from (laserbench.sim.scene.description.PRESETS, MATERIALS).
+LIGHTINGS = ("indoor", "overcast", "shade", "sun")
+TEXTURES = ("plywood", "concrete", "grass", "checker", "deck")
+METHODS = ("threshold", "weighted", "adaptive", "difference")
+OUTCOMES = ("landed", "slid", "aborted", "crashed")
+
+
+# --------------------------------------------------------------------------- specification
+@dataclass(frozen=True)
+class DisturbanceModel:
+    """Disturbances of Eqs. (2), (4) during the mission.
+
+    delta_x (3,) N world frame and delta_R (3,) N m body frame: the constant parts.
+    gust_force_sigma_n, gust_moment_sigma_nm: stationary std of the gusts per component.
+    gust_tau_s: correlation time of the gusts; gust_period_s: how long each gust value is held.
+    """
+
+    delta_x: tuple = (0.0, 0.0, 0.0)
+    delta_R: tuple = (0.0, 0.0, 0.0)
+    gust_force_sigma_n: float = 0.1
+    gust_moment_sigma_nm: float = 1e-3
+    gust_tau_s: float = 0.5
+    gust_period_s: float = 0.05
+
+    def __post_init__(self):
+        Disturbance(self.delta_x, self.delta_R)  # validates the shapes
+        if not (self.gust_force_sigma_n >= 0 and self.gust_moment_sigma_nm >= 0):
+            raise BadInput("gust std must be non-negative", field="disturbance")
+        if not (self.gust_tau_s > 0 and self.gust_period_s > 0):
+            raise BadInput("gust times must be positive", field="disturbance")
+
+    def gusts(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """(n, 6) held gust values [force N (3), moment N m (3)], stationary AR(1) at the period.
+
+        x[k+1] = a x[k] + sqrt(1 - a^2) sigma eps[k], a = exp(-period / tau).
+        """
+        a = math.exp(-self.gust_period_s / self.gust_tau_s)
+        sig = np.r_[np.full(3, self.gust_force_sigma_n), np.full(3, self.gust_moment_sigma_nm)]
+        eps = rng.standard_normal((max(n, 1), 6))
+        out = np.empty((max(n, 1), 6))
+        out[0] = sig * eps[0]
+        b = math.sqrt(1.0 - a * a)
+        for k in range(1, len(out)):  # n ~ 300; lfilter would hide the recursion for no gain
+            out[k] = a * out[k - 1] + b * sig * eps[k]
+        return out[:n]
+
+    def at(self, gust: np.ndarray) -> Disturbance:
+        """The :class:`Disturbance` of one held gust value (6,)."""
+        return Disturbance(tuple(np.asarray(self.delta_x) + gust[:3]),
+                           tuple(np.asarray(self.delta_R) + gust[3:]))
+
+
+@dataclass(frozen=True)
+class Safety:
+    """When the vehicle refuses to land (module docstring, step 4; docs/mission.md).
+
+    k_sigma : the bound is k_sigma standard deviations of the (scaled) covariance.
+    max_h_m : largest k-sigma uncertainty of h the landing tolerates, m.
+    max_normal_deg : largest k-sigma uncertainty of the normal direction p3, deg (the larger
+        principal axis of the tangent-plane covariance).
+    min_dots : fewest dots the estimate may rest on (over all frames).
+    min_inlier_fraction, min_completeness : a flooded detector. When the estimate explains less
+        than ``min_inlier_fraction`` of the detected blobs, the association picked a consistent
+        set out of mostly spurious blobs. It may well be right, but a wrong consistent set (a
+        texture's bright grain lined up like a plane) is then no longer improbable and its
+        residuals and covariance look as good as the right one's. The vehicle then lands only
+        if the estimate also explains at least ``min_completeness`` of the dots the rig can
+        make (lasers x measurement frames), i.e. (nearly) every beam in every frame. Wrong sets
+        explain many beams when the clutter is dense and the frames nearly identical (the same
+        texture grain in every frame): 24-70 % of the possible dots in docs/mission.md's runs,
+        right ones 22-100 %; hence the high bar.
+    max_inclination_deg : steepest estimated slope the landing is designed for.
+    """
+
+    k_sigma: float = 3.0
+    max_h_m: float = 0.03
+    max_normal_deg: float = 2.0
+    min_dots: int = 24
+    min_inlier_fraction: float = 0.5
+    min_completeness: float = 0.95
+    max_inclination_deg: float = 35.0
+
+
+@dataclass(frozen=True)
+class MissionSpec:
+    """Everything that decides one mission (with the seed, it decides every byte written).
+
+    Platform: ``inclination_deg``, ``azimuth_deg`` (Eq. 24), height of its top centre above the
+    floor ``platform_height_m``, ``texture``; ``lighting`` preset; detector ``method``;
+    ``bandpass_fwhm_nm`` (None: no filter) and the matching detector defaults.
+    Vehicle: hover point x_H = [0, 0, -hover_z_m]; camera aperture Q at ``camera_offset_m``
+    (body frame, m) from the centre of mass; friction ``mu`` of gear on board.
+    Timing: ``settle_s`` of hover before the first frame; ``n_frames`` camera exposures at
+    ``frame_rate_hz`` (with ``difference`` they alternate lasers on / off, so half of them are
+    measurement frames); ``align_s`` of hover while yawing to the landing heading; ``spp``
+    samples per pixel; ``yaw_sweep_deg``: the heading turns by this much across the sensing
+    window (0: hold e1), so texture moves in the image while the laser dots stay on their
+    beams (the paper's Sec. III.C remark that distinct frames need yawing).
+    """
+
+    seed: int = 0
+    inclination_deg: float = 25.0
+    azimuth_deg: float = 0.0
+    platform_height_m: float = 0.45
+    texture: str = "plywood"
+    lighting: str = "indoor"
+    method: str = "threshold"
+    bandpass_fwhm_nm: float | None = None
+    hover_z_m: float = 1.35
+    camera_offset_m: tuple = (0.0, 0.0, 0.05)
+    mu: float = 0.7
+    settle_s: float = 1.5
+    n_frames: int = 16
+    frame_rate_hz: float = 16.0
+    align_s: float = 2.0
+    yaw_sweep_deg: float = 0.0
+    spp: int = 4
+    sigma_px: float = 0.3
+    disturbance: DisturbanceModel = DisturbanceModel()
+    pose_noise: PoseNoise = PoseNoise(sigma_x=0.005, sigma_v=0.01, sigma_R=0.003, sigma_W=0.005)
+    safety: Safety = Safety()
+    design: DesignParams = DesignParams(switch_offset=-0.15)
+    max_impact_mps: float = 3.0
+    max_tilt_deg: float = 20.0
+
+    def __post_init__(self):
+        if not 0 <= self.inclination_deg <= 60:
+            raise BadInput(f"expected 0..60 deg, got {self.inclination_deg}",
+                           field="--inclination-deg")
+        if not math.isfinite(self.azimuth_deg):
+            raise BadInput("expected a finite number", field="--azimuth-deg")
+        if self.lighting not in ("dark",) + LIGHTINGS:
+            raise BadInput(f"unknown lighting {self.lighting!r}, expected one of "
+                           f"{', '.join(LIGHTINGS)}", field="--lighting")
+        if self.texture not in TEXTURES + ("uniform",):
+            raise BadInput(f"unknown texture {self.texture!r}, expected one of "
+                           f"{', '.join(TEXTURES)}", field="--texture")
+        if self.method not in METHODS:
+            raise BadInput(f"unknown method {self.method!r}, expected one of "
+                           f"{', '.join(METHODS)}", field="--method")
+        if not 1 <= self.n_frames <= 1000:
+            raise BadInput(f"expected 1..1000 frames, got {self.n_frames}", field="--frames")
+        if not (self.frame_rate_hz > 0 and self.settle_s >= 0 and self.align_s >= 0):
+            raise BadInput("expected a positive rate and non-negative times", field="timing")
+        if not self.mu > 0:
+            raise BadInput(f"must be positive, got {self.mu}", field="--mu")
+        if not 0.05 <= self.platform_height_m < self.hover_z_m - 0.3:
+            raise BadInput(f"platform height {self.platform_height_m} m must lie in 0.05 m .. "
+                           f"hover height - 0.3 m", field="platform_height_m")
+        if self.spp < 1:
+            raise BadInput("expected at least 1", field="--spp")
+
+    @property
+    def x_H(self) -> np.ndarray:
+        return np.array([0.0, 0.0, -self.hover_z_m])
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["design"] = asdict(self.design)
+        return d
+
+
+def draw_spec(seed: int, *, inclination_deg: float | None = None,
+              azimuth_deg: float | None = None, lighting: str | None = None,
+              texture: str | None = None, method: str = "threshold", random_scene: bool = False,
+              **overrides) -> MissionSpec:
+    """The :class:`MissionSpec` of ``seed``: what is not given is drawn from the seed.
+
+    Always drawn: platform height U(0.30, 0.60) m, the constant disturbances
+    Delta_x ~ N(0, 0.2 N) per axis, Delta_R ~ N(0, 0.003 N m) per axis. Drawn when not given:
+    inclination U(0, 30) deg, azimuth U(0, 360) deg; with ``random_scene`` also the lighting
+    (uniform over :data:`LIGHTINGS`) and the texture (uniform over :data:`TEXTURES`), otherwise
+    ``indoor`` and ``plywood``.
+    """
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x5EED]))
+    draws = dict(incl=rng.uniform(0.0, 30.0), az=rng.uniform(0.0, 360.0),
+                 height=rng.uniform(0.30, 0.60), dx=rng.normal(0.0, 0.2, 3),
+                 dR=rng.normal(0.0, 0.003, 3), light=LIGHTINGS[rng.integers(len(LIGHTINGS))],
+                 tex=TEXTURES[rng.integers(len(TEXTURES))])
+    dist = DisturbanceModel(delta_x=tuple(draws["dx"]), delta_R=tuple(draws["dR"]))
+    base = dict(
+        seed=int(seed),
+        inclination_deg=float(draws["incl"] if inclination_deg is None else inclination_deg),
+        azimuth_deg=float(draws["az"] if azimuth_deg is None else azimuth_deg),
+        platform_height_m=float(draws["height"]),
+        lighting=lighting or (draws["light"] if random_scene else "indoor"),
+        texture=texture or (draws["tex"] if random_scene else "plywood"),
+        method=method, disturbance=dist)
+    base.update(overrides)
+    return MissionSpec(**base)
+
+
+# --------------------------------------------------------------------------- results
+@dataclass(frozen=True, eq=False)
+class SensedEstimate:
+    """The estimate the vehicle acts on, with its (scaled) uncertainty.
+
+    h : m; p3 (3,); theta_deg, phi_deg; covariance (3, 3) over (h, theta, phi) (m, rad, rad),
+    covariance_tangent (3, 3) over (h, t1, t2), both scaled by ``chi2_scale``;
+    sigma_h_m, sigma_normal_deg : 1-sigma of h and of the direction of p3 (larger principal
+    axis); rms_px; dots_used; dots_rejected; dots_detected : blobs the detector reported in
+    all frames; dots_possible : lasers x measurement frames.
+    """
+
+    h: float
+    p3: np.ndarray
+    theta_deg: float
+    phi_deg: float
+    covariance: np.ndarray
+    covariance_tangent: np.ndarray
+    chi2_scale: float
+    sigma_h_m: float
+    sigma_normal_deg: float
+    rms_px: float
+    dots_used: int
+    dots_rejected: int
+    dots_detected: int
+    dots_possible: int
+
+    @property
+    def inlier_fraction(self) -> float:
+        return self.dots_used / max(self.dots_detected, 1)
+
+    @property
+    def completeness(self) -> float:
+        return self.dots_used / max(self.dots_possible, 1)
+
+
+def sensed_estimate(est, sigma_px: float, dots_detected: int, dots_possible: int
+                    ) -> SensedEstimate:
+    """Scale the estimator's covariance by the reduced chi-square and summarise it."""
+    s2 = max(1.0, (est.rms_px / sigma_px) ** 2)
+    cov_t = np.asarray(est.covariance_tangent) * s2
+    lam = np.linalg.eigvalsh(cov_t[1:, 1:])
+    return SensedEstimate(float(est.h), np.asarray(est.p3, float), math.degrees(est.theta),
+                          math.degrees(est.phi), np.asarray(est.covariance) * s2, cov_t, s2,
+                          float(math.sqrt(max(cov_t[0, 0], 0.0))),
+                          float(math.degrees(math.sqrt(max(lam[-1], 0.0)))), float(est.rms_px),
+                          int(est.dots_used), int(est.dots_rejected), int(dots_detected),
+                          int(dots_possible))
+
+
+def safety_verdict(est: SensedEstimate, safety: Safety) -> str | None:
+    """None when the estimate is good enough to land on, else the reason (one line)."""
+    k = safety.k_sigma
+    if est.dots_used < safety.min_dots:
+        return f"estimate rests on {est.dots_used} dots < {safety.min_dots}"
+    if (est.inlier_fraction < safety.min_inlier_fraction
+            and est.completeness < safety.min_completeness):
+        return (f"the estimate explains {est.dots_used} of {est.dots_detected} detected blobs "
+                f"({100 * est.inlier_fraction:.1f} % < {100 * safety.min_inlier_fraction:g} %) "
+                f"and {100 * est.completeness:.1f} % < {100 * safety.min_completeness:g} % of "
+                f"the {est.dots_possible} possible dots: the detector is flooded, the "
+                f"association may have locked onto clutter")
+    if k * est.sigma_h_m > safety.max_h_m:
+        return (f"{k:g}-sigma altitude uncertainty {k * est.sigma_h_m * 100:.2f} cm > "
+                f"{safety.max_h_m * 100:.2f} cm")
+    if k * est.sigma_normal_deg > safety.max_normal_deg:
+        return (f"{k:g}-sigma normal uncertainty {k * est.sigma_normal_deg:.2f} deg > "
+                f"{safety.max_normal_deg:.2f} deg")
+    if est.theta_deg > safety.max_inclination_deg:
+        return (f"estimated inclination {est.theta_deg:.1f} deg outside the landing envelope "
+                f"(<= {safety.max_inclination_deg:g} deg)")
+    return None
+
+
+@dataclass(frozen=True, eq=False)
+class MissionResult:
+    """What a mission did. ``to_dict`` is the JSON the command prints (module docstring)."""
+
+    spec: MissionSpec
+    outcome: str
+    reason: str
+    truth: dict
+    estimate: SensedEstimate | None
+    design: LandingDesign | None
+    touchdown: object | None
+    log: FlightLog
+    phases: dict
+    dots_per_frame: list
+    hover_jitter: dict
+    timing: dict
+
+    def errors(self) -> dict:
+        """e_h = h_v - h_est (m, Sec. V.B), e_p = angle(p3_v, p3_est) (deg), e_theta (deg)."""
+        if self.estimate is None:
+            return {"e_h_m": None, "e_p_deg": None, "e_theta_deg": None}
+        p3v = np.asarray(self.truth["p3"])
+        return {"e_h_m": float(self.truth["h"] - self.estimate.h),
+                "e_p_deg": float(np.degrees(np.arccos(np.clip(p3v @ self.estimate.p3, -1, 1)))),
+                "e_theta_deg": float(self.truth["theta_deg"] - self.estimate.theta_deg)}
+
+    def to_dict(self, timing: bool = True) -> dict:
+        e = self.estimate
+        est = None if e is None else {
+            "h": e.h, "p3": e.p3.tolist(), "theta_deg": e.theta_deg, "phi_deg": e.phi_deg,
+            "covariance_h_theta_phi": _nan_none(e.covariance),
+            "covariance_tangent": e.covariance_tangent.tolist(), "chi2_scale": e.chi2_scale,
+            "sigma_h_m": e.sigma_h_m, "sigma_normal_deg": e.sigma_normal_deg,
+            "rms_px": e.rms_px, "dots_used": e.dots_used, "dots_rejected": e.dots_rejected,
+            "dots_detected": e.dots_detected, "dots_possible": e.dots_possible,
+            "inlier_fraction": e.inlier_fraction, "completeness": e.completeness}
+        d = {"outcome": self.outcome, "reason": self.reason,
+             "frame": "world e3 down; floor z = 0; x_H = [0, 0, -hover_z_m]",
+             "mission": self.spec.to_dict(), "truth": self.truth, "estimate": est,
+             "errors": self.errors(),
+             "design": None if self.design is None else self.design.summary(),
+             "touchdown": None if self.touchdown is None else self.touchdown.summary(),
+             "phases": self.phases, "dots_per_frame": self.dots_per_frame,
+             "hover_jitter": self.hover_jitter}
+        if timing:
+            d["timing_s"] = self.timing
+        return d
+
+
+def _nan_none(a: np.ndarray) -> list:
+    return [[None if not np.isfinite(v) else float(v) for v in row] for row in np.asarray(a)]
+
+
+# --------------------------------------------------------------------------- flight pieces
+def _concat(pieces: list[tuple[float, FlightLog]]) -> FlightLog:
+    """Join consecutive logs (each with its start time): the last row of every piece but the
+    final one is the next piece's first state, so it is dropped."""
+    names = ("x", "v", "R", "W", "f", "M", "mode", "Psi", "x_d", "v_d", "R_d")
+    cut = [len(lg.t) - 1 for _, lg in pieces[:-1]] + [len(pieces[-1][1].t)]
+    t = np.concatenate([t0 + lg.t[:c] for (t0, lg), c in zip(pieces, cut)])
+    return FlightLog(t, *(np.concatenate([getattr(lg, k)[:c] for (_, lg), c in
+                                          zip(pieces, cut)]) for k in names))
+
+
+def hover_gusty(x_H, b1d, state: State, integrals: Integrals | None, t0: float,
+                duration: float, gusts: np.ndarray, k0: int, spec: MissionSpec,
+                vehicle: Vehicle, gains: Gains, observe, dt: float
+                ) -> tuple[State, Integrals, list[tuple[float, FlightLog]], int]:
+    """Hover for ``duration`` s in gust periods; gust k0, k0 + 1, ... held per period.
+
+    ``b1d`` is the heading (3,), or a callable of the absolute time giving it, evaluated at the
+    start of each period (a yaw sweep becomes a staircase of one step per period).
+    Returns the final state, the controller integrals, the log pieces and the next gust index.
+    """
+    period = spec.disturbance.gust_period_s
+    steps = int(round(period / dt))
+    total = int(round(duration / dt))
+    pieces, done, k = [], 0, k0
+    while done < total:
+        n = min(steps, total - done)
+        head = b1d(t0 + done * dt) if callable(b1d) else b1d
+        res = hover(x_H, head, state, n * dt, vehicle, gains, spec.disturbance.at(gusts[k]),
+                    observe, integrals, dt)
+        pieces.append((t0 + done * dt, res.log))
+        state, integrals = res.state, res.integrals
+        done += n
+        k += 1
+    return state, integrals, pieces, k
+
+
+def camera_pose(x: np.ndarray, R: np.ndarray, offset: np.ndarray, t: float):
+    """Camera pose (:class:`laserbench.sim.scene.pose.Pose`): Q = x + R q_c, camera frame parallel to the body."""
+    from laserbench.sim.scene.pose import Pose
+    return Pose(np.array(R), np.asarray(x) + np.asarray(R) @ offset, float(t))
+
+
+def on_board(points: np.ndarray, platform) -> np.ndarray:
+    """(n,) whether world points (n, 3) project inside the board's top face (tilted axes)."""
+    from laserbench.sim.scene.meshes import tilt_rotation
+    Rt = tilt_rotation(platform)
+    local = (np.asarray(points) - platform.top_centre) @ Rt
+    half = np.asarray(platform.size_m) / 2.0
+    return np.all(np.abs(local[:, :2]) <= half, axis=1)
+
+
+# --------------------------------------------------------------------------- the mission
+def scene_for(spec: MissionSpec):
+    """The renderer's scene of a mission (camera altitude set later by the pose itself)."""
+    from dataclasses import replace as _r
+
+    from laserbench.sim.scene.description import Scene, with_overrides
+    sc = with_overrides(Scene(), inclination_deg=spec.inclination_deg,
+                        azimuth_deg=spec.azimuth_deg, lighting=spec.lighting,
+                        texture=spec.texture, bandpass_fwhm_nm=spec.bandpass_fwhm_nm,
+                        spp=spec.spp)
+    return _r(sc, name=f"mission-{spec.seed}",
+              platform=_r(sc.platform, height_m=spec.platform_height_m),
+              hover=_r(sc.hover, frame_rate_hz=spec.frame_rate_hz))
+
+
+def run_mission(spec: MissionSpec, out: str | Path | None = None,
+                progress: Callable | None = None, write_frames: bool = True,
+                pictures: bool = True) -> MissionResult:
+    """Fly one mission (module docstring) and, with ``out``, write its folder.
+
+    Parameters
+    ----------
+    spec : the mission.
+    out : output folder (flight log CSV, frames PNG, measurements, pictures, mission.json).
+    progress : callable(stage: str) told when each stage starts (for a status line).
+    write_frames : write the PNG frames (campaigns may skip them).
+    pictures : draw the mission's pictures.
+    """
+    from laserbench.algorithms.detection import default_params, detect
+    from laserbench.algorithms.estimation import estimate as batch_estimate
+    from laserbench.algorithms.landing import design as design_landing
+
+    from laserbench.sim.render.backend import FrameRenderer
+
+    tell = progress or (lambda stage: None)
+    timing: dict[str, float] = {}
+    clock = [time.perf_counter()]
+
+    def lap(name):
+        now = time.perf_counter()
+        timing[name] = round(timing.get(name, 0.0) + now - clock[0], 4)
+        clock[0] = now
+
+    ss = np.random.SeedSequence([int(spec.seed), 0x4D15])
+    s_gust, s_ctrl, s_pose, s_sensor, s_render = ss.spawn(5)
+    rng_pose, rng_sensor = np.random.default_rng(s_pose), np.random.default_rng(s_sensor)
+    render_seed = int(np.random.default_rng(s_render).integers(2**31))
+    vehicle, gains, dt = Vehicle(), Gains(), spec.design.dt
+    observe = spec.pose_noise.observer(np.random.default_rng(s_ctrl))
+    offset = np.asarray(spec.camera_offset_m, float)
+
+    tell("scene")
+    scene = scene_for(spec)
+    platform = scene.platform
+    plane = Plane(platform.top_centre, platform.p3)
+    renderer = FrameRenderer(scene)
+    lap("setup")
+
+    # 1. hover, then the sensing window
+    tell("hover")
+    diff = spec.method == "difference"
+    n_exp = spec.n_frames
+    sense_s = n_exp / spec.frame_rate_hz
+    t_sense_end = spec.settle_s + sense_s
+    total_s = t_sense_end + spec.align_s + spec.design.t_L + 1.0
+    gusts = spec.disturbance.gusts(int(math.ceil(total_s / spec.disturbance.gust_period_s)) + 2,
+                                   np.random.default_rng(s_gust))
+    x_H = spec.x_H
+    b1_hover = np.array([1.0, 0.0, 0.0])
+    state = State.hover(x_H, level_attitude(b1_hover))
+    sweep = math.radians(spec.yaw_sweep_deg)
+
+    def heading(t: float) -> np.ndarray:  # yaw ramp 0 -> sweep across the sensing window
+        psi = sweep * min(max((t - spec.settle_s) / sense_s, 0.0), 1.0)
+        return np.array([math.cos(psi), math.sin(psi), 0.0])
+
+    state, integ, pieces, kg = hover_gusty(x_H, heading if sweep else b1_hover, state, None, 0.0,
+                                           t_sense_end, gusts, 0, spec, vehicle, gains, observe,
+                                           dt)
+    log_sense = _concat(pieces)
+    lap("hover")
+
+    # 2. frames from the actual poses
+    tell("render")
+    t_frames = spec.settle_s + np.arange(n_exp) / spec.frame_rate_hz
+    rows = np.minimum(np.round(t_frames / dt).astype(int), len(log_sense.t) - 1)
+    poses = [camera_pose(log_sense.x[r], log_sense.R[r], offset, log_sense.t[r]) for r in rows]
+    from laserbench.sim.sensor import AutoExposure
+    auto = None
+    images, truths = [], []
+    for k, pose in enumerate(poses):
+        lasers_on = not (diff and k % 2 == 1)
+        fr = renderer.render(pose, render_seed + k, rng_sensor, auto=auto, lasers_on=lasers_on)
+        if auto is None:  # render() settled a fresh controller on frame 0; carry the same on
+            auto = AutoExposure(scene.sensor)
+            auto.settle(fr.passes.rate)
+            auto.update(float(fr.image.mean()))
+        images.append(fr.image)
+        truths.append(fr.truth)
+    lap("render")
+
+    # 3. detection with the attitude the vehicle's pose source reports
+    tell("detect")
+    det_params = default_params(spec.method, bandpass=spec.bandpass_fwhm_nm is not None)
+    meas, dots_per_frame, Q_rep = [], [], []
+    on_idx = list(range(0, n_exp - 1, 2)) if diff else list(range(n_exp))
+    for i, k in enumerate(on_idx):
+        off = images[k + 1] if diff else None
+        det = detect(images[k], method=spec.method, image_off=off, params=det_params)
+        r = rows[k]
+        R_rep = log_sense.R[r] @ exp_so3(spec.pose_noise.sigma_R * rng_pose.standard_normal(3))
+        x_rep = log_sense.x[r] + spec.pose_noise.sigma_x * rng_pose.standard_normal(3)
+        Q_rep.append(x_rep + R_rep @ offset)
+        meas.append(MeasurementFrame(i, R_rep, det.uv, det.laser,
+                                     extra={"t": round(float(log_sense.t[r]), 6),
+                                            "method": det.method,
+                                            "threshold": round(float(det.threshold), 3)}))
+        dots_per_frame.append(int(det.n))
+    lap("detect")
+
+    # truth of the sensing window (the estimator fits one h to the whole hover)
+    h_true = float(np.mean([t.h for t in truths]))
+    th_v, ph_v = angles_from_p3(platform.p3)
+    truth = {"h": h_true, "p3": platform.p3.tolist(), "theta_deg": math.degrees(th_v),
+             "phi_deg": math.degrees(ph_v), "platform_top_centre": platform.top_centre.tolist(),
+             "visible_dots_per_frame": [int(sum(d.visible for d in truths[k].dots))
+                                        for k in on_idx]}
+    xs = log_sense.x[rows]
+    tilt = np.degrees(np.arccos(np.clip(log_sense.R[rows][:, 2, 2], -1, 1)))
+    jitter = {"position_std_m": float(np.sqrt(np.mean(np.var(xs, axis=0).sum()))),
+              "tilt_mean_deg": float(tilt.mean()), "tilt_max_deg": float(tilt.max())}
+
+    tell("estimate")
+    sensed, reason = None, None
+    try:
+        est = batch_estimate(meas, scene.rig, sigma_px=spec.sigma_px, seed=spec.seed & 0xFFFF)
+    except NoAnswer as exc:
+        reason = f"no estimate: {exc}"
+    else:
+        sensed = sensed_estimate(est, spec.sigma_px, sum(dots_per_frame),
+                                 len(meas) * scene.rig.n)
+        reason = safety_verdict(sensed, spec.safety)
+    lap("estimate")
+
+    phases = {"settle": [0.0, spec.settle_s], "sensing": [spec.settle_s, t_sense_end]}
+    design, touchdown = None, None
+    pieces_all = [(0.0, log_sense)]  # (offset, log)
+    outcome = "aborted"
+
+    # landing point on the estimated plane below x_H (docstring, step 5)
+    if reason is None:
+        Q_bar = np.mean(Q_rep, axis=0)
+        p3e = sensed.p3
+        s = float(p3e @ (Q_bar + sensed.h * E3 - x_H)) / p3e[2]
+        x_L = x_H + s * E3
+        tell("design")
+        try:
+            design = design_landing(p3e, x_H, x_L, vehicle, gains, spec.design,
+                                    b1_fallback=tuple(b1_hover))
+        except (NoAnswer, BadInput) as exc:
+            reason = f"no landing design for the estimate: {exc}"
+        lap("design")
+
+    if reason is None:
+        tell("align")
+        state, integ, pa, kg = hover_gusty(x_H, design.b1c, state, integ, t_sense_end,
+                                           spec.align_s, gusts, kg, spec, vehicle, gains,
+                                           observe, dt)
+        if pa:
+            pieces_all.append((0.0, _concat(pa)))  # pieces carry absolute times
+        t_land0 = t_sense_end + spec.align_s
+        phases["align"] = [t_sense_end, t_land0]
+        lap("hover")
+        tell("land")
+        flight = fly(design, vehicle, plane, spec.mu, gains, spec.disturbance.at(gusts[kg]),
+                     observe, state0=state, integrals0=integ, dt=dt)
+        pieces_all.append((t_land0, flight.log))
+        touchdown = flight.touchdown
+        phases["landing"] = [t_land0, t_land0 + float(flight.log.t[-1])]
+        lap("land")
+        outcome, reason = _verdict(touchdown, vehicle, platform, spec)
+    hov = _concat(pieces_all[:2])
+    if np.any(gear_clearance(State(hov.x, hov.v, hov.R, hov.W), vehicle, plane) >= 0):
+        outcome, reason = "crashed", "the gear touched the platform while hovering"
+    log = _concat(pieces_all)
+
+    result = MissionResult(spec, outcome, reason, truth, sensed, design, touchdown, log, phases,
+                           dots_per_frame, jitter, timing)
+    if out is not None:
+        tell("write")
+        write_mission(Path(out), result, renderer, images, meas, write_frames, pictures, timing,
+                      clock[0])
+        lap("write")
+    timing["total"] = round(sum(v for k, v in timing.items() if k != "total"), 4)
+    return result
+
+
+def _verdict(td, vehicle: Vehicle, platform, spec: MissionSpec) -> tuple[str, str]:
+    """Outcome and reason of a flown landing (module docstring, step 6)."""
+    if td is None:
+        return "crashed", "the gear never reached the platform"
+    feet = feet_world(State(td.x, td.v, td.R, td.W), vehicle)
+    if not np.all(on_board(feet, platform)):
+        return "crashed", "a foot touched down outside the board"
+    if td.normal_velocity > spec.max_impact_mps:
+        return "crashed", (f"impact at {td.normal_velocity:.2f} m/s > "
+                           f"{spec.max_impact_mps:g} m/s")
+    if td.tilt_error_deg > spec.max_tilt_deg:
+        return "crashed", f"tilt error {td.tilt_error_deg:.1f} deg > {spec.max_tilt_deg:g} deg"
+    if td.slid:
+        if not on_board(td.x_rest[None], platform)[0]:
+            return "crashed", "slid off the board: " + td.reason
+        return "slid", td.reason
+    return "landed", td.reason
+
+
+# --------------------------------------------------------------------------- output
+def write_mission(out: Path, res: MissionResult, renderer, images, meas,
+                  write_frames: bool = True, pictures: bool = True, timing: dict | None = None,
+                  write_t0: float | None = None) -> None:
+    """Write DIR/trajectory.csv, measurements.jsonl, frames/*.png, mission.json and pictures.
+
+    ``timing`` (the stages so far) and ``write_t0`` (perf_counter at the start of writing) go to
+    timing.json; mission.json holds no wall time, so the same seed writes the same bytes.
+    """
+    import cv2
+
+    from laserbench.algorithms.io import atomic_write_bytes, atomic_write_text, write_json, \
+        write_measurements
+
+    from laserbench.sim.flight.simulation import trajectory_csv
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / "trajectory.csv", trajectory_csv(res.log))
+    write_measurements(out / "measurements.jsonl", meas)
+    if write_frames:
+        (out / "frames").mkdir(exist_ok=True)
+        for k, img in enumerate(images):
+            tag = "_off" if (res.spec.method == "difference" and k % 2 == 1) else ""
+            ok, buf = cv2.imencode(".png", img)
+            atomic_write_bytes(out / "frames" / f"frame_{k:03d}{tag}.png", buf.tobytes())
+    if pictures:
+        from laserbench.sim.plots.mission import flight_png, planes_png
+        flight_png(out / "mission_flight.png", res)
+        planes_png(out / "mission_planes.png", res, renderer.scene)
+    if pictures and res.design is not None and "landing" in res.phases:
+        from laserbench.sim.plots.landing import timeseries_png
+        t0 = res.phases["landing"][0]
+        k = res.log.t >= t0 - 1e-9
+        lg = FlightLog(res.log.t[k] - t0, *(getattr(res.log, n)[k] for n in
+                       ("x", "v", "R", "W", "f", "M", "mode", "Psi", "x_d", "v_d", "R_d")))
+        timeseries_png(out / "landing_timeseries.png", lg, res.design,
+                       f"mission seed {res.spec.seed}: {res.outcome}")
+    import platform as _pf
+
+    from laserbench.sim.data.dataset import versions
+    d = res.to_dict(timing=False)  # wall times go to timing.json: mission.json is reproducible
+    d["manifest"] = {"command": "laserbench mission", "seed": res.spec.seed,
+                     "scene": renderer.scene.to_dict(), "versions": versions(),
+                     "python": _pf.python_version()}
+    write_json(out / "mission.json", d)
+    if timing is not None:
+        t = dict(timing)
+        if write_t0 is not None:
+            t["write"] = round(time.perf_counter() - write_t0, 4)
+        t["total"] = round(sum(t.values()), 4)
+        write_json(out / "timing.json", t)

@@ -1,0 +1,757 @@
+"""The Mitsuba 3 backend: the only module that imports mitsuba and drjit.
+
+Three light groups in one render. Light transport is linear and the reflectance is separable
+(:mod:`laserbench.sim.scene.textures`), so the renderer runs Mitsuba's RGB variant with its three channels used
+as three independent light groups, each already spectrally weighted by :mod:`laserbench.sim.sensor`:
+
+- channel 0, **sun**: a ``directional`` emitter of electron irradiance ``X_sun``;
+- channel 1, **sky / room light**: uniform radiance over the upper hemisphere (``X_sky``;
+  below the horizon is ground), evaluated by the integrator as a control variate: the analytic
+  horizon term ``(1 + cos tilt)/2`` minus sampled occlusion (lattice-stratified cosine rays);
+  no Mitsuba ``sunsky``, which the band weighting could not use;
+- channel 2, **lasers**: one ``spot`` emitter per laser, rendered by default only in crops
+  around the ray-cast dots (a ``batch`` sensor of one sub-camera per laser, plus a second batch
+  for the far halves of beams split by an edge); the ambient pass then carries no lasers.
+
+Surfaces are ``diffuse`` with a bitmap whose channels are ``a(x) k_g`` (the texture's map times
+the material's band-weighted reflectance for group g). The integrator (``laser_direct``) is
+direct illumination that evaluates *every* delta light (sun and all eight lasers) with a shadow
+ray instead of picking one at random, so the dots carry no light-selection noise; it ignores
+interreflections (floor to board), a few per cent of the ambient level.
+
+The laser beam: a Gaussian of 1/e^2 half-angle alpha_w = divergence/2 from a virtual apex
+``z0 = (exit_diameter/2) / tan(alpha_w)`` behind the exit (so the beam has the exit diameter at
+the aperture). Mitsuba's spot falloff works in float32 angles, far too coarse for a milliradian
+cone, so the spot's cutoff is set to 4 alpha_w with a flat falloff and the Gaussian profile is
+carried by the spot's ``texture`` (indexed by tan of the angle, which float32 resolves).
+``I(alpha) = I0 exp(-2 alpha^2 / alpha_w^2)`` with I0 set so that the integral over the solid
+angle is the laser power.
+
+Camera: ``to_world = [R diag(-1, -1, 1) | Q]`` (Mitsuba's camera has +x left, +y up),
+``fov = 2 atan(W / (2 f))`` on the x axis, box pixel filter and principal-point offsets
+``((W - 1)/2 - cx)/W``, ``((H - 1)/2 - cy)/H`` put a point at the OpenCV (u, v) of
+shared/CONVENTIONS.md (checked by tests/test_render.py). fx != fy and lens distortion go through
+an ideal square-pixel render camera and a remap (:class:`laserbench.sim.sensor.RenderCamera`).
+"""
+from __future__ import annotations
+
+import math
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from laserbench.sim.render import llvm
+
+_LIBLLVM = llvm.configure()
+import drjit as dr  # noqa: E402
+import mitsuba as mi  # noqa: E402
+
+from laserbench.algorithms.io import Camera  # noqa: E402
+
+from laserbench.sim.scene.meshes import Part, scene_parts  # noqa: E402
+from laserbench.sim.scene.pose import Pose  # noqa: E402
+from laserbench.sim.scene.description import Scene  # noqa: E402
+from laserbench.sim.scene.textures import prefilter  # noqa: E402
+from laserbench.sim.sensor import (AutoExposure, Exposure, GroupWeights, blur, camera_equation_factor,  # noqa: E402
+                     expose, group_weights, render_camera_for)
+from laserbench.sim.truth import FrameTruth, TruthCaster  # noqa: E402
+
+#: Electron radiances are multiplied by this before they reach Mitsuba's float32 (and divided
+#: after), keeping the values near 1.
+RENDER_SCALE = 1e-18
+#: Spot cutoff in units of the beam's 1/e^2 half-angle; exp(-2 * 16) is below float32 noise.
+CUTOFF_IN_ALPHA_W = 4.0
+#: Texels across the spot's Gaussian profile texture.
+PROFILE_TEXELS = 129
+
+_VARIANT: str | None = None
+#: Overlap each frame's sensor read-out and file writing with the next frame's rendering.
+PIPELINE = True
+
+
+def select_variant(wanted: str = "llvm_ad_rgb") -> str:
+    """Set Mitsuba's variant; without LLVM fall back to ``scalar_rgb`` with a one-line warning."""
+    global _VARIANT
+    if _VARIANT is not None and (_VARIANT == wanted or _VARIANT == "scalar_rgb"):
+        mi.set_variant(_VARIANT)
+        return _VARIANT
+    try:
+        if wanted.startswith("llvm") and _LIBLLVM is None:
+            # Without a libLLVM >= 16 drjit may pick up an older system one and abort the
+            # process (libLLVM-15: "Cannot select ... fmaximum"), so do not even try.
+            raise RuntimeError("no libLLVM >= 16 found (pip install karellen-llvm-core, or set "
+                               "DRJIT_LIBLLVM_PATH)")
+        mi.set_variant(wanted)
+        _VARIANT = wanted
+    except Exception as exc:  # no usable libLLVM: the scalar variant always exists
+        print(f"laserbench: warning: Mitsuba variant {wanted} unavailable ({exc}); using "
+              f"scalar_rgb (slow)", file=sys.stderr)
+        mi.set_variant("scalar_rgb")
+        _VARIANT = "scalar_rgb"
+    _register_integrator()
+    return _VARIANT
+
+
+def _lattice(k: int, n: int) -> tuple[float, float]:
+    """k-th of n points of a 2-D rank-1 lattice: Fibonacci when n is one, else the R2 sequence."""
+    fib = [1, 1, 2, 3, 5, 8, 13, 21, 34, 55, 89, 144]
+    if n in fib[2:]:
+        return (k / n, (k * fib[fib.index(n) - 1] % n) / n)
+    a1, a2 = 0.7548776662466927, 0.5698402909980532  # R2 (plastic number)
+    return ((k * a1) % 1.0, (k * a2) % 1.0)
+
+
+def _register_integrator() -> None:
+    class LaserDirect(mi.SamplingIntegrator):
+        """Direct light of every delta emitter plus uniform sky radiance ``sky`` (RGB)."""
+
+        def __init__(self, props):
+            super().__init__(props)
+            self.sky_samples = int(props.get("sky_samples", 4))
+            self.sky = mi.Color3f(0.0, props.get("sky", 0.0), 0.0)
+            self.has_sky = props.get("sky", 0.0) > 0
+            # the board's top plane (unit normal p3, offset p3 . c): nothing in the scene is
+            # above it, so its sky visibility is the analytic horizon term alone
+            self.top = [props.get(f"top{i}", 0.0) for i in range(4)]
+            self.skip_top = bool(props.get("skip_top", False))
+            # "all": lights + sky; "direct": delta lights + the sky's analytic horizon term;
+            # "occlusion": only the sky's sampled occlusion correction (negative). direct +
+            # occlusion = all, each unbiased, so the two can run at different sample counts.
+            self.part = props.get("part", "all")
+
+        def sample(self, scene, sampler, ray, medium=None, active=True):
+            si = scene.ray_intersect(ray, active)
+            valid = si.is_valid()
+            # every surface is two-sided Lambertian: look its albedo up once per sample and
+            # shade each light with albedo/pi |cos|, lit only from the viewer's side
+            albedo = si.bsdf(ray).eval_diffuse_reflectance(si, valid)
+            n = si.sh_frame.n
+            side = dr.sign(dr.dot(n, -ray.d))
+            result = mi.Color3f(0.0)
+            for emitter in (scene.emitters() if self.part != "occlusion" else []):
+                # all delta lights, each with its own shadow ray
+                ds, weight = emitter.sample_direction(si, mi.Point2f(0.5), valid)
+                cos_i = dr.dot(n, ds.d) * side
+                lit = valid & (cos_i > 0) & (dr.max(weight) > 0)
+                occluded = scene.ray_test(si.spawn_ray_to(ds.p), lit)
+                result += dr.select(lit & ~occluded, albedo * weight * (cos_i * dr.inv_pi), 0.0)
+            if self.has_sky:
+                # Sky / room light of uniform radiance over the upper hemisphere; below the
+                # horizon is ground (no sky light). Visibility V = A - O with A = "above the
+                # horizon", whose cosine-weighted mean is known, (1 + cos tilt)/2, and O =
+                # "above but blocked", sampled: a control variate that leaves no noise on open
+                # surfaces. Rays: cosine-weighted on the viewer's side, the k-th shifting one
+                # random point along a rank-1 lattice (Fibonacci sizes, else R2) so that the rays
+                # of a sample are stratified (repeated next_2d calls of Mitsuba's
+                # low-discrepancy sampler return correlated points).
+                n_side = n * side
+                p_above = 0.5 * (1.0 - n_side.z)  # world up is -e3
+                on_top = mi.Bool(False)
+                if self.skip_top:
+                    off = (self.top[0] * si.p.x + self.top[1] * si.p.y + self.top[2] * si.p.z
+                           - self.top[3])
+                    on_top = (dr.abs(off) < 1e-4) & (n_side.z < 0.0) & (si.p.z < -1e-3)
+                if self.part != "occlusion":
+                    result += dr.select(valid, albedo * self.sky * p_above, 0.0)
+                if self.part == "direct":
+                    return result, valid, []
+                base = sampler.next_2d(valid)
+                blocked = mi.Float(0.0)
+                for k in range(self.sky_samples):
+                    g = _lattice(k, self.sky_samples)
+                    u = base + mi.Point2f(g[0], g[1])
+                    local = mi.warp.square_to_cosine_hemisphere(u - dr.floor(u))
+                    d = si.sh_frame.to_world(local) * side
+                    above = valid & (d.z < 0.0) & ~on_top
+                    hit = scene.ray_test(si.spawn_ray(d), above)
+                    blocked += dr.select(above & hit, 1.0, 0.0)
+                result -= dr.select(valid, albedo * self.sky * (blocked / self.sky_samples), 0.0)
+            return result, valid, []
+
+    mi.register_integrator("laser_direct", lambda props: LaserDirect(props))
+
+
+# --------------------------------------------------------------------------- scene pieces
+def _write_ply(path: Path, part: Part) -> None:
+    """Binary little-endian PLY with positions and texture coordinates (u, v)."""
+    v = part.vertices.astype("<f4")
+    uv = part.uv.astype("<f4")
+    header = (f"ply\nformat binary_little_endian 1.0\nelement vertex {len(v)}\n"
+              "property float x\nproperty float y\nproperty float z\n"
+              "property float u\nproperty float v\n"
+              f"element face {len(part.faces)}\nproperty list uchar int vertex_indices\n"
+              "end_header\n").encode()
+    vert = np.hstack([v, uv]).astype("<f4").tobytes()
+    faces = np.zeros(len(part.faces), dtype=[("n", "u1"), ("i", "<i4", 3)])
+    faces["n"] = 3
+    faces["i"] = part.faces
+    path.write_bytes(header + vert + faces.tobytes())
+
+
+def laser_profile(alpha_w: float) -> tuple[np.ndarray, float, float]:
+    """Gaussian spot texture and its normalisation.
+
+    Returns
+    -------
+    tex : (N, N) profile exp(-2 alpha^2 / alpha_w^2) sampled over tan-of-angle in
+        [-tan(cutoff), tan(cutoff)] on both axes (Mitsuba's spot uv mapping).
+    cutoff : cone half-angle in rad.
+    solid_angle : integral of the profile over the solid angle, sr (so I0 = P / solid_angle).
+    """
+    cutoff = CUTOFF_IN_ALPHA_W * alpha_w
+    # Mitsuba's bitmap has texel i centred at uv = (i + 0.5) / N, and the spot maps
+    # uv = 0.5 + 0.5 tan(angle) / tan(cutoff): sample the profile at those texel centres
+    t = math.tan(cutoff) * ((2.0 * np.arange(PROFILE_TEXELS) + 1.0) / PROFILE_TEXELS - 1.0)
+    tx, ty = np.meshgrid(t, t)
+    alpha = np.arctan(np.hypot(tx, ty))
+    tex = np.exp(-2.0 * (alpha / alpha_w) ** 2)
+    # solid angle: dOmega = dtx dty / (1 + tx^2 + ty^2)^(3/2), on a finer grid than the texture
+    tf = math.tan(cutoff) * np.linspace(-1.0, 1.0, 801)
+    fx, fy = np.meshgrid(tf, tf)
+    af = np.arctan(np.hypot(fx, fy))
+    prof = np.where(af < cutoff, np.exp(-2.0 * (af / alpha_w) ** 2), 0.0)
+    dA = (tf[1] - tf[0]) ** 2
+    solid = float(np.sum(prof / (1.0 + fx**2 + fy**2) ** 1.5) * dA)
+    return tex.astype(np.float32), cutoff, solid
+
+
+def _frame_matrix(z_axis: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    """4x4 to_world with local +z along ``z_axis`` (any roll) and origin ``origin``."""
+    z = z_axis / np.linalg.norm(z_axis)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    M = np.eye(4)
+    M[:3, 0], M[:3, 1], M[:3, 2], M[:3, 3] = x, y, z, origin
+    return M
+
+
+def camera_to_world(pose: Pose) -> np.ndarray:
+    """4x4 Mitsuba camera to_world [R diag(-1, -1, 1) | Q] of ``pose``."""
+    M = np.eye(4)
+    M[:3, :3] = np.asarray(pose.R) @ np.diag([-1.0, -1.0, 1.0])
+    M[:3, 3] = pose.position
+    return M
+
+
+def sensor_dict(cam: Camera, spp: int, to_world: np.ndarray) -> dict:
+    """Mitsuba perspective sensor reproducing the pinhole ``cam`` (square pixels) at ``to_world``."""
+    W, H = cam.width, cam.height
+    power_of_4 = spp >= 4 and (spp & (spp - 1)) == 0 and int(math.log2(spp)) % 2 == 0
+    return {
+        "type": "perspective",
+        "fov_axis": "x",
+        "fov": math.degrees(2.0 * math.atan(W / (2.0 * cam.fx))),
+        "principal_point_offset_x": ((W - 1) / 2.0 - cam.cx) / W,
+        "principal_point_offset_y": ((H - 1) / 2.0 - cam.cy) / H,
+        "near_clip": 1e-3,
+        "far_clip": 1e4,
+        "to_world": mi.ScalarTransform4f(to_world.tolist()),
+        "film": {"type": "hdrfilm", "width": W, "height": H, "rfilter": {"type": "box"},
+                 "pixel_format": "rgb", "component_format": "float32"},
+        "sampler": {"type": "ldsampler" if power_of_4 else "independent", "sample_count": spp},
+    }
+
+
+# --------------------------------------------------------------------------- results
+@dataclass(frozen=True, eq=False)
+class Passes:
+    """Linear light of one exposure on the real camera's pixels, per light group.
+
+    Each (H, W) float32 is the scene's electron radiance in e-/(s m^2 sr): the band-weighted
+    radiance the pixel sees (:mod:`laserbench.sim.sensor`). ``rate`` (H, W) is the pixel's electron rate
+    in e-/s after the camera equation and the blur, of the groups that were on.
+    """
+
+    sun: np.ndarray
+    sky: np.ndarray
+    laser: np.ndarray
+    rate: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class RenderedFrame:
+    """One exposure: the 8-bit image, its linear passes, the sensor read-out and the truth."""
+
+    image: np.ndarray
+    passes: Passes
+    exposure: Exposure
+    truth: FrameTruth
+    pose: Pose
+    lasers_on: bool
+
+    @property
+    def image_u8(self) -> np.ndarray:
+        return self.image
+
+
+class FrameRenderer:
+    """Renders frames of one :class:`~laserbench.sim.scene.description.Scene` at any pose.
+
+    Parameters
+    ----------
+    scene : the scene; its meshes, textures, lights and sensor are built once here.
+    variant : Mitsuba variant (default ``scene.render.variant``; falls back to ``scalar_rgb``).
+
+    Use :meth:`passes` for linear light, :meth:`render` for a sensor read-out.
+    """
+
+    def __init__(self, scene: Scene, variant: str | None = None):
+        self.scene = scene
+        self.variant = select_variant(variant or scene.render.variant)
+        self.parts = scene_parts(scene)
+        self.caster = TruthCaster(self.parts, scene.rig, scene.platform)
+        self.render_camera = render_camera_for(scene.camera)
+        materials = sorted({p.texture.material for p in self.parts})
+        self.weights: GroupWeights = group_weights(scene.lighting, scene.laser, scene.sensor,
+                                                   scene.filter, materials)
+        self.factor = camera_equation_factor(scene.camera, scene.optics, scene.sensor)
+        las = scene.laser
+        self.alpha_w = las.divergence_mrad * 1e-3 / 2.0
+        self.apex_back_m = (las.exit_diameter_m / 2.0) / math.tan(self.alpha_w)
+        self._tmp = tempfile.TemporaryDirectory(prefix="laserbench-mesh-")
+        self._build()
+
+    # ---------------------------------------------------------------- building
+    def _bitmap(self, part: Part) -> dict:
+        k = np.array(self.weights.k[part.texture.material], dtype=np.float32)
+        # prefilter to half a pixel's footprint at the nominal distance (in place of mip-maps)
+        depth = self.scene.hover.altitude_m + (self.scene.platform.height_m
+                                               if part.surface == "floor" else 0.0)
+        texel_m = part.texture.tile_m / part.texture.a.shape[1]
+        a = prefilter(part.texture.a, 0.5 * depth / self.scene.camera.fx / texel_m)
+        data = a[..., None] * k[None, None, :]
+        return {"type": "bitmap", "bitmap": mi.Bitmap(np.ascontiguousarray(data, np.float32)),
+                "raw": True, "filter_type": "bilinear", "wrap_mode": "repeat"}
+
+    def _scene_dict(self, ambient: bool, lasers: bool) -> dict:
+        """Mitsuba scene of the meshes with the ambient group and/or the lasers."""
+        sc, w = self.scene, self.weights
+        sky = w.sky_e * RENDER_SCALE if ambient else 0.0
+        p3, c = sc.platform.p3, sc.platform.top_centre
+        self._integrator_dict = {
+            "type": "laser_direct", "sky": sky, "sky_samples": sc.render.sky_samples,
+            "skip_top": True, "top0": float(p3[0]), "top1": float(p3[1]), "top2": float(p3[2]),
+            "top3": float(p3 @ c),
+            "part": "direct" if ambient and sc.render.sky_spp > 0 else "all"}
+        d: dict = {"type": "scene", "integrator": dict(self._integrator_dict)}
+        if self.variant == "scalar_rgb":  # Python integrators are too slow per sample in scalar
+            d["integrator"] = {"type": "direct", "emitter_samples": 4 * (sc.rig.n + 2),
+                               "bsdf_samples": 4}
+            if sky > 0:
+                d["sky"] = {"type": "constant",
+                            "radiance": {"type": "rgb", "value": [0.0, sky, 0.0]}}
+        for part in self.parts:
+            path = Path(self._tmp.name) / f"{part.name}.ply"
+            if not path.exists():
+                _write_ply(path, part)
+            d[part.name] = {"type": "ply", "filename": str(path), "face_normals": True,
+                            "bsdf": {"type": "twosided",
+                                     "bsdf": {"type": "diffuse", "reflectance": self._bitmaps[part.name]}}}
+        if ambient and w.sun_e > 0:
+            d["sun"] = {"type": "directional", "direction": sc.lighting.sun_direction.tolist(),
+                        "irradiance": {"type": "rgb", "value": [w.sun_e * RENDER_SCALE, 0.0, 0.0]}}
+        if lasers and self.has_lasers:
+            tex3 = np.repeat(self._profile[..., None], 3, axis=2)
+            for j in range(sc.rig.n):
+                d[f"laser{j}"] = {
+                    "type": "spot", "to_world": mi.ScalarTransform4f(np.eye(4).tolist()),
+                    "intensity": {"type": "rgb", "value": [0.0, 0.0, self._i0_e]},
+                    "cutoff_angle": math.degrees(self._cutoff),
+                    "beam_width": math.degrees(self._cutoff) * 0.999,
+                    "texture": {"type": "bitmap", "bitmap": mi.Bitmap(tex3), "raw": True,
+                                "filter_type": "bilinear", "wrap_mode": "clamp"}}
+        return d
+
+    def _build(self) -> None:
+        sc, w = self.scene, self.weights
+        self._bitmaps = {p.name: self._bitmap(p) for p in self.parts}
+        self._profile, self._cutoff, solid = laser_profile(self.alpha_w)
+        self.laser_i0 = sc.laser.power_w / solid  # W/sr on the beam axis
+        self._i0_e = self.laser_i0 * w.laser_e_per_j * RENDER_SCALE
+        self.has_lasers = self._i0_e > 0
+        self.crop_mode = (sc.render.laser_mode == "crop" and self.has_lasers
+                          and self.variant != "scalar_rgb")
+        rc = self.render_camera.camera
+        self._ambient = mi.load_dict(self._scene_dict(True, not self.crop_mode))
+        self._ambient_params = mi.traverse(self._ambient)
+        self._sensor = mi.load_dict(sensor_dict(rc, sc.render.spp, np.eye(4)))
+        self._sensor_params = mi.traverse(self._sensor)
+        # the sky's occlusion correction: its own pass at sky_spp camera samples per pixel
+        self._occlusion = None
+        if self.variant != "scalar_rgb" and w.sky_e > 0 and sc.render.sky_spp > 0:
+            self._occlusion = mi.load_dict(dict(self._integrator_dict, part="occlusion"))
+            self._occ_sensor = mi.load_dict(sensor_dict(rc, sc.render.sky_spp, np.eye(4)))
+            self._occ_sensor_params = mi.traverse(self._occ_sensor)
+        self._laser_params = self._ambient_params
+        self._crop = 0
+        if self.crop_mode:
+            self._laser_scene = mi.load_dict(self._scene_dict(False, True))
+            self._laser_params = mi.traverse(self._laser_scene)
+
+    def _build_batch(self, crop: int) -> None:
+        """Batch sensor of n square crops of side ``crop`` px (one per laser)."""
+        rc = self.render_camera.camera
+        n = self.scene.rig.n
+        subs = {}
+        for i in range(n):
+            # distinct principal points keep Mitsuba from merging identical sub-sensors
+            sd = sensor_dict(Camera(width=crop, height=crop, fx=rc.fx, fy=rc.fx,
+                                    cx=(crop - 1) / 2 + i, cy=(crop - 1) / 2), 1, np.eye(4))
+            del sd["sampler"]
+            subs[f"crop{i:02d}"] = sd
+        spp = self.scene.render.laser_spp
+        power_of_4 = spp >= 4 and (spp & (spp - 1)) == 0 and int(math.log2(spp)) % 2 == 0
+        self._batch = mi.load_dict({
+            "type": "batch",
+            "film": {"type": "hdrfilm", "width": crop * n, "height": crop,
+                     "rfilter": {"type": "box"}, "pixel_format": "rgb",
+                     "component_format": "float32"},
+            "sampler": {"type": "ldsampler" if power_of_4 else "independent", "sample_count": spp},
+            **subs})
+        self._batch_params = mi.traverse(self._batch)
+        self._crop = crop
+
+    def _set_pose(self, pose: Pose) -> None:
+        M = mi.ScalarTransform4f(camera_to_world(pose).tolist())
+        self._sensor_params["to_world"] = M
+        self._sensor_params.update()
+        if self._occlusion is not None:
+            self._occ_sensor_params["to_world"] = M
+            self._occ_sensor_params.update()
+        if self.has_lasers:
+            R, Q = np.asarray(pose.R), np.asarray(pose.position)
+            rig = self.scene.rig
+            for j in range(rig.n):
+                d = R @ rig.l[j]
+                apex = Q + R @ rig.r[j] - self.apex_back_m * d
+                self._laser_params[f"laser{j}.to_world"] = mi.ScalarTransform4f(
+                    _frame_matrix(d, apex).tolist())
+            self._laser_params.update()
+
+    # ---------------------------------------------------------------- laser crops
+    def _crop_centres(self, pose: Pose, truth: FrameTruth) -> np.ndarray:
+        """Render-camera pixel centres (2n, 2) of the crops (sizing the crops on the way).
+
+        The first n are the ray-cast dots; the spare n follow rays at twice the beam radius
+        (four per beam) and sit where such a ray lands far from its dot (a beam split by the
+        board's edge), else repeat the dot.
+        """
+        rc = self.render_camera.camera
+        R, Q = np.asarray(pose.R), np.asarray(pose.position)
+        rig = self.scene.rig
+        n = rig.n
+        centre = np.array([rc.cx, rc.cy])
+
+        def to_px(X_w):
+            X_c = (X_w - Q) @ R
+            z = X_c[..., 2]
+            ok = np.isfinite(z) & (z > 1e-6)
+            zz = np.where(ok, z, 1.0)
+            uv = np.stack([rc.cx + rc.fx * X_c[..., 0] / zz, rc.cy + rc.fy * X_c[..., 1] / zz], -1)
+            return np.where(ok[..., None], uv, np.nan), np.where(ok, z, np.nan)
+
+        hits = np.array([d.hit for d in truth.dots])
+        uv, z = to_px(hits)
+        main = np.where(np.isfinite(uv), uv, centre)
+        dirs = rig.l @ R.T
+        apex = Q + rig.r @ R.T - self.apex_back_m * dirs
+        a = np.cross(dirs, np.where(np.abs(dirs[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
+        a /= np.linalg.norm(a, axis=1, keepdims=True)
+        b = np.cross(dirs, a)
+        ang = 2.0 * self.alpha_w
+        edge_dirs = np.concatenate([dirs + s * math.tan(ang) * e for e in (a, b) for s in (1, -1)])
+        edge_dirs /= np.linalg.norm(edge_dirs, axis=1, keepdims=True)
+        edge_hits, _, _ = self.caster.first_hits(np.tile(apex, (4, 1)), edge_dirs)
+        euv, _ = to_px(edge_hits)
+        euv = euv.reshape(4, n, 2)
+        dist = np.linalg.norm(euv - main[None], axis=2)
+        dist = np.where(np.isfinite(dist), dist, -1.0)
+        # the edge rays sit at two beam radii: their spread measures the dot's radius in px
+        # (stretched by the incidence); a ray much farther out marks a beam split by an edge
+        valid = dist[dist >= 0]
+        med = float(np.median(valid)) if len(valid) else 1.0
+        r_need = float(np.max(valid[valid <= 3.0 * med + 2.0])) / 2.0 if len(valid) else 1.0
+        self._ensure_crop(r_need)
+        far = np.argmax(dist, axis=0)
+        spare = main.copy()
+        split = dist[far, np.arange(n)] > self._crop / 2.0 - 3.0
+        spare[split] = euv[far[split], np.flatnonzero(split)]
+        return np.vstack([main, spare])
+
+    def _ensure_crop(self, r_need: float) -> None:
+        """(Re)build the batch sensor when the dots need larger crops than it has."""
+        rc = self.render_camera.camera
+        half = 4.0 * r_need + 3.0 * self.scene.optics.blur_sigma_px + 3.0  # cone cutoff + PSF
+        need = int(16 * math.ceil(2 * half / 16))
+        need = min(max(need, 16), 16 * math.ceil(min(rc.width, rc.height) / 16))
+        if need > self._crop:
+            self._build_batch(need)
+
+    def _render_crops(self, pose: Pose, centres: np.ndarray, seed: int, out: np.ndarray) -> None:
+        """Render the n crops centred on ``centres`` (n, 2) and paste them into ``out``."""
+        rc = self.render_camera.camera
+        c = self._crop
+        offs = np.rint(centres - (c - 1) / 2.0).astype(int)
+        offs[:, 0] = np.clip(offs[:, 0], 0, max(rc.width - c, 0))
+        offs[:, 1] = np.clip(offs[:, 1], 0, max(rc.height - c, 0))
+        M = mi.ScalarTransform4f(camera_to_world(pose).tolist())
+        for i, (ox, oy) in enumerate(offs):
+            key = f"crop{i:02d}"
+            self._batch_params[f"{key}.to_world"] = M
+            self._batch_params[f"{key}.principal_point_offset_x"] = ((c - 1) / 2.0 - (rc.cx - ox)) / c
+            self._batch_params[f"{key}.principal_point_offset_y"] = ((c - 1) / 2.0 - (rc.cy - oy)) / c
+        self._batch_params.update()
+        img = np.array(mi.render(self._laser_scene, sensor=self._batch,
+                                 spp=self.scene.render.laser_spp, seed=int(seed) & 0xFFFFFFFF),
+                       dtype=np.float32)[..., 2]
+        cw, ch = min(c, rc.width), min(c, rc.height)
+        for i, (ox, oy) in enumerate(offs):
+            out[oy:oy + ch, ox:ox + cw] = img[:ch, i * c:i * c + cw]
+
+    def _laser_crops(self, pose: Pose, truth: FrameTruth, seed: int) -> np.ndarray:
+        """Laser electron radiance (H_r, W_r): crops around the dots, and a second batch around
+        the far parts of beams split by an edge when there are any."""
+        rc = self.render_camera.camera
+        centres = self._crop_centres(pose, truth)
+        n = self.scene.rig.n
+        out = np.zeros((rc.height, rc.width), np.float32)
+        self._render_crops(pose, centres[:n], seed, out)
+        if np.any(np.abs(centres[n:] - centres[:n]) > 0):
+            self._render_crops(pose, centres[n:], (seed + 1) & 0xFFFFFFFF, out)
+        return out
+
+    # ---------------------------------------------------------------- rendering
+    def passes(self, pose: Pose, seed: int, lasers_on: bool = True,
+               truth: FrameTruth | None = None) -> Passes:
+        """Linear passes at ``pose``; ``seed`` (uint32) seeds Mitsuba's samplers."""
+        self._set_pose(pose)
+        img = mi.render(self._ambient, sensor=self._sensor, spp=self.scene.render.spp,
+                        seed=int(seed) & 0xFFFFFFFF)
+        arr = np.array(img, dtype=np.float32)
+        if self._occlusion is not None:
+            occ = mi.render(self._ambient, sensor=self._occ_sensor, integrator=self._occlusion,
+                            spp=self.scene.render.sky_spp, seed=(int(seed) + 0x632BE5AB) & 0xFFFFFFFF)
+            arr[..., 1] += np.array(occ, dtype=np.float32)[..., 1]
+        # the sky's control variate is unbiased but can dip a pixel below 0 by noise
+        arr[..., 1] = np.maximum(arr[..., 1], 0.0)
+        if self.crop_mode and lasers_on:
+            arr[..., 2] = self._laser_crops(pose, truth or self.caster.frame(pose),
+                                            (int(seed) + 0x9E3779B9) & 0xFFFFFFFF)
+        arr = self.render_camera.remap(arr) / np.float32(RENDER_SCALE)
+        sun, sky, laser = arr[..., 0], arr[..., 1], arr[..., 2]
+        radiance = sun + sky + (laser if lasers_on else 0.0)
+        rate = blur(radiance * self.factor, self.scene.optics.blur_sigma_px)
+        return Passes(sun, sky, laser, rate.astype(np.float32))
+
+    def render(self, pose: Pose, seed: int, rng: np.random.Generator,
+               auto: AutoExposure | None = None, lasers_on: bool = True) -> RenderedFrame:
+        """Render and read out one exposure.
+
+        Parameters
+        ----------
+        pose : camera pose.
+        seed : Mitsuba sampler seed.
+        rng : generator of the sensor noise.
+        auto : exposure controller carried across frames (a fresh one when None, settled on
+            this frame first); it is updated with this frame's mean level.
+        lasers_on : False renders the next exposure's "lasers off" image.
+        """
+        truth = self.caster.frame(pose)
+        p = self.passes(pose, seed, lasers_on, truth)
+        if auto is None:
+            auto = AutoExposure(self.scene.sensor)
+            auto.settle(p.rate)
+        exp = expose(p.rate, auto.exposure_s, auto.gain, self.scene.sensor, rng)
+        auto.update(float(exp.dn.mean()))
+        return RenderedFrame(exp.dn, p, exp, truth, pose, lasers_on)
+
+    def truth(self, pose: Pose) -> FrameTruth:
+        """Ray-cast ground truth at ``pose`` (no rendering)."""
+        return self.caster.frame(pose)
+
+
+# --------------------------------------------------------------------------- sequences on disk
+def _frame_seeds(seed: int, k: int, on: bool) -> tuple[int, np.random.Generator]:
+    """Mitsuba sampler seed and sensor-noise generator of exposure k (on or off)."""
+    ss = np.random.SeedSequence([int(seed), 1, int(k), int(on)])
+    mi_seed, noise = ss.spawn(2)
+    return int(mi_seed.generate_state(1)[0]), np.random.default_rng(noise)
+
+
+def _png_bytes(image: np.ndarray) -> bytes:
+    import cv2
+
+    ok, buf = cv2.imencode(".png", image)
+    if not ok:
+        raise RuntimeError("PNG encoding failed")
+    return buf.tobytes()
+
+
+def _exr_bytes(channels: dict[str, np.ndarray]) -> bytes:
+    import OpenEXR
+
+    with tempfile.TemporaryDirectory(prefix="laserbench-exr-") as tmp:
+        path = Path(tmp) / "passes.exr"
+        header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+        OpenEXR.File(header, {k: np.ascontiguousarray(v, np.float32) for k, v in channels.items()}
+                     ).write(str(path))
+        return path.read_bytes()
+
+
+def versions() -> dict:
+    """Versions of the packages that decide a rendered frame."""
+    import importlib.metadata as md
+
+    import cv2
+    import trimesh
+
+    out = {"python": sys.version.split()[0], "mitsuba": mi.__version__, "drjit": dr.__version__,
+           "numpy": np.__version__, "opencv": cv2.__version__, "trimesh": trimesh.__version__}
+    try:
+        out["laserbench"] = md.version("laserbench")
+    except md.PackageNotFoundError:
+        out["laserbench"] = "unknown"
+    return out
+
+
+def frame_record(k: int, frame: RenderedFrame, image: str, off: RenderedFrame | None = None,
+                 image_off: str | None = None) -> dict:
+    """labels.jsonl record of frame ``k`` (shared/CONVENTIONS.md plus truth)."""
+    t = frame.truth
+    rec = {"frame": k, "image": image, "R": np.asarray(t.R).tolist(),
+           "position": np.asarray(t.position).tolist(), "h": t.h, "p3": np.asarray(t.p3).tolist(),
+           "dots": [d.to_dict() for d in t.dots], "time_s": frame.pose.time_s,
+           "exposure_s": frame.exposure.exposure_s, "gain": frame.exposure.gain}
+    if off is not None:
+        rec["image_off"] = image_off
+        rec["off"] = {"R": np.asarray(off.truth.R).tolist(),
+                      "position": np.asarray(off.truth.position).tolist(),
+                      "time_s": off.pose.time_s, "exposure_s": off.exposure.exposure_s,
+                      "gain": off.exposure.gain}
+    return rec
+
+
+def render_sequence(scene: Scene, frames: int, seed: int, out_dir: str | Path, *,
+                    exr: bool = False, laser_off: bool = False, progress=None,
+                    renderer: FrameRenderer | None = None) -> dict:
+    """Render ``frames`` hover frames of ``scene`` into ``out_dir`` (``laserbench render``).
+
+    Writes ``frames/000000.png`` (8-bit mono), ``labels.jsonl``, ``rig.json``, ``camera.json``,
+    ``manifest.json``; with ``exr`` also ``exr/000000.exr`` (channels ``sun``, ``sky``,
+    ``laser`` in e-/(s m^2 sr) and ``rate`` in e-/s); with ``laser_off`` each frame k is followed
+    half a frame period later by an exposure with the lasers off (``frames/000000_off.png``,
+    ``image_off`` in the label). Every file is written atomically; the same seed gives the same
+    bytes.
+
+    Parameters
+    ----------
+    scene : the scene.
+    frames : number of frames (>= 1).
+    seed : the run's seed (poses, sampler, sensor noise derive from it).
+    out_dir : output folder (created).
+    progress : optional wrapper of the frame iterator (e.g. a progress bar).
+    renderer : an existing :class:`FrameRenderer` of ``scene`` to reuse.
+
+    Returns
+    -------
+    Summary dict (frames, seconds, frames per second, variant, out_dir).
+    """
+    import time
+
+    from laserbench.algorithms.io import atomic_write_bytes, write_json, write_jsonl, write_rig
+
+    from laserbench.sim.scene.pose import hover_poses
+
+    if frames < 1:
+        from laserbench.algorithms.errors import BadInput
+
+        raise BadInput(f"expected at least one frame, got {frames}", field="frames")
+    out = Path(out_dir)
+    fr = renderer or FrameRenderer(scene)
+    rate = scene.hover.frame_rate_hz
+    poses = hover_poses(scene, 2 * frames, np.random.default_rng([int(seed), 0]), 2.0 * rate)
+    auto = AutoExposure(scene.sensor)
+    settled = [False]
+
+    def read_out(k, p, truth_on, po, truth_off):
+        """Sensor read-out, PNG/EXR writing and the label of frame k (runs in the worker).
+
+        One worker runs the frames in order, so the auto exposure sees them as a camera
+        would; the rendering of the next frame proceeds meanwhile (Mitsuba releases the GIL).
+        """
+        _, rng = _frame_seeds(seed, k, True)
+        if not settled[0]:
+            auto.settle(p.rate)
+            settled[0] = True
+        exp = expose(p.rate, auto.exposure_s, auto.gain, scene.sensor, rng)
+        auto.update(float(exp.dn.mean()))
+        on = RenderedFrame(exp.dn, p, exp, truth_on, poses[2 * k], True)
+        name = f"frames/{k:06d}.png"
+        atomic_write_bytes(out / name, _png_bytes(on.image))
+        off = off_name = None
+        if po is not None:
+            _, rng = _frame_seeds(seed, k, False)
+            expo = expose(po.rate, auto.exposure_s, auto.gain, scene.sensor, rng)
+            auto.update(float(expo.dn.mean()))
+            off = RenderedFrame(expo.dn, po, expo, truth_off, poses[2 * k + 1], False)
+            off_name = f"frames/{k:06d}_off.png"
+            atomic_write_bytes(out / off_name, _png_bytes(off.image))
+        if exr:
+            atomic_write_bytes(out / f"exr/{k:06d}.exr", _exr_bytes(
+                {"sun": p.sun, "sky": p.sky, "laser": p.laser, "rate": p.rate}))
+        return frame_record(k, on, name, off, off_name)
+
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
+
+    records = []
+    pending: deque = deque()
+    t0 = time.perf_counter()
+    ks = range(frames)
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        for k in (progress(ks) if progress else ks):
+            truth_on = fr.truth(poses[2 * k])
+            p = fr.passes(poses[2 * k], _frame_seeds(seed, k, True)[0], True, truth_on)
+            po = truth_off = None
+            if laser_off:
+                truth_off = fr.truth(poses[2 * k + 1])
+                po = fr.passes(poses[2 * k + 1], _frame_seeds(seed, k, False)[0], False, truth_off)
+            while len(pending) >= 2:  # bound the passes held in memory
+                records.append(pending.popleft().result())
+            if PIPELINE:
+                pending.append(pool.submit(read_out, k, p, truth_on, po, truth_off))
+            else:
+                records.append(read_out(k, p, truth_on, po, truth_off))
+        while pending:
+            records.append(pending.popleft().result())
+    seconds = time.perf_counter() - t0
+    write_jsonl(out / "labels.jsonl", records)
+    write_rig(out / "rig.json", scene.rig)
+    write_json(out / "camera.json", scene.camera.to_dict())
+    write_json(out / "manifest.json", {
+        "scene": scene.to_dict(), "seed": int(seed), "frames": int(frames),
+        "laser_off_frames": bool(laser_off), "exr": bool(exr), "variant": fr.variant,
+        "versions": versions(),
+        "units": {"exr.sun/sky/laser": "electron radiance e-/(s m^2 sr)", "exr.rate": "e-/s",
+                  "position": "m", "h": "m", "exposure_s": "s"}})
+    return {"frames": frames, "seconds": seconds, "fps": frames * (2 if laser_off else 1) / seconds,
+            "variant": fr.variant, "out_dir": str(out)}
+
+
+def cie_y_reference(wavelengths_nm: np.ndarray) -> np.ndarray:
+    """Mitsuba's own CIE 1931 y-bar at ``wavelengths_nm`` (a cross-check of our V(lambda) table).
+
+    Evaluated in the ``scalar_spectral`` variant, then the previous variant is restored.
+    """
+    previous = mi.variant()
+    mi.set_variant("scalar_spectral")
+    try:
+        return np.array([float(mi.cie1931_y(float(w))) for w in np.ravel(wavelengths_nm)])
+    finally:
+        if previous:
+            mi.set_variant(previous)

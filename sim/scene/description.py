@@ -1,0 +1,474 @@
+"""Scene description that knows nothing of Mitsuba: frozen dataclasses and their TOML form.
+
+A :class:`Scene` holds the landing platform and floor, the lighting, the lasers and rig, the
+optics and sensor, an optional band-pass filter, the hover pose model and the render quality.
+TOML files in ``scenes/`` load into it with :func:`load_scene`; each table of the file is one
+dataclass, each key one field (units in the field names: ``_m``, ``_deg``, ``_lux``, ``_s``,
+``_e`` electrons, ``_dn`` digital numbers). Unknown keys and wrong types are bad input naming the
+file and key.
+
+World frame e3 points down (shared/CONVENTIONS.md): the floor is the plane z = 0 and everything
+above it has negative z.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from laserbench.algorithms.errors import BadInput
+from laserbench.algorithms.frames import p3_from_angles
+from laserbench.algorithms.io import Rig, read_rig
+
+from laserbench.sim.scene.spectra import SOURCES, BandPass
+from laserbench.sim.scene.textures import MATERIALS
+
+from laserbench.sim.scene import SCENES_DIR  # noqa: E402  (re-exported)
+
+
+def _check(cond: bool, message: str, name: str) -> None:
+    if not cond:
+        raise BadInput(message, field=name)
+
+
+@dataclass(frozen=True)
+class PlatformSpec:
+    """A rigid board of finite size and thickness, tilted on a support above the floor.
+
+    The board's top face is a plane through ``(centre_m[0], centre_m[1], -height_m)`` with
+    downward unit normal p3 of inclination ``inclination_deg`` and azimuth ``azimuth_deg``
+    (Eq. 24). ``size_m`` is its extent along the tilted axes, ``thickness_m`` its depth below
+    the top face; the support is a square post from the floor to the board's underside.
+    """
+
+    size_m: tuple[float, float] = (1.0, 1.0)
+    thickness_m: float = 0.018
+    inclination_deg: float = 0.0
+    azimuth_deg: float = 0.0
+    centre_m: tuple[float, float] = (0.0, 0.0)
+    height_m: float = 0.5
+    texture: str = "plywood"
+    texture_seed: int = 1
+    support: bool = True
+
+    def __post_init__(self):
+        _check(all(s > 0 for s in self.size_m), "expected positive sizes in m", "platform.size_m")
+        _check(self.thickness_m > 0, "expected a positive thickness in m", "platform.thickness_m")
+        _check(0 <= self.inclination_deg < 80, "expected an inclination in [0, 80) deg",
+               "platform.inclination_deg")
+        _check(self.height_m > 0, "expected a positive height above the floor in m",
+               "platform.height_m")
+        _check(self.texture in MATERIALS, f"unknown texture, expected one of {sorted(MATERIALS)}",
+               "platform.texture")
+
+    @property
+    def p3(self) -> np.ndarray:
+        """Downward unit normal (3,) of the top face, Eq. (24)."""
+        return p3_from_angles(math.radians(self.inclination_deg), math.radians(self.azimuth_deg))
+
+    @property
+    def top_centre(self) -> np.ndarray:
+        """World position (3,) of the top face's centre, m."""
+        return np.array([self.centre_m[0], self.centre_m[1], -self.height_m])
+
+
+@dataclass(frozen=True)
+class FloorSpec:
+    """The floor: the plane z = 0, a square of side ``size_m`` centred under the platform."""
+
+    texture: str = "concrete"
+    texture_seed: int = 2
+    size_m: float = 40.0
+
+    def __post_init__(self):
+        _check(self.texture in MATERIALS, f"unknown texture, expected one of {sorted(MATERIALS)}",
+               "floor.texture")
+        _check(self.size_m > 0, "expected a positive size in m", "floor.size_m")
+
+
+#: Lighting presets: (diffuse horizontal lux, diffuse spectrum, sun lux at normal incidence).
+#: indoor: a room lit by white LEDs to about 500 lux; overcast: 10 klux of 6500 K sky; shade:
+#: open shade, 15 klux of blue sky and no direct sun; sun: about 100 klux of direct sun plus
+#: 15 klux of sky.
+PRESETS = {
+    "dark": (0.0, "led", 0.0),
+    "indoor": (500.0, "led", 0.0),
+    "overcast": (10000.0, "overcast", 0.0),
+    "shade": (15000.0, "sky", 0.0),
+    "sun": (15000.0, "sky", 100000.0),
+}
+
+
+@dataclass(frozen=True)
+class LightingSpec:
+    """Ambient light in photometric units.
+
+    ``diffuse_lux``: illuminance on open level ground from a uniform hemisphere of radiance
+    (room light or sky), modelled as constant radiance L = E / pi from every direction.
+    ``sun_lux``: illuminance of the direct sun on a surface facing it; the sun is a directional
+    light at ``sun_elevation_deg`` above the horizon and ``sun_azimuth_deg`` from e1 toward e2.
+    Spectra name shapes of :data:`laserbench.sim.scene.spectra.SOURCES`.
+    """
+
+    preset: str = "indoor"
+    diffuse_lux: float = 500.0
+    diffuse_spectrum: str = "led"
+    sun_lux: float = 0.0
+    sun_spectrum: str = "sun"
+    sun_elevation_deg: float = 60.0
+    sun_azimuth_deg: float = 30.0
+
+    def __post_init__(self):
+        _check(self.diffuse_lux >= 0, "expected a non-negative illuminance", "lighting.diffuse_lux")
+        _check(self.sun_lux >= 0, "expected a non-negative illuminance", "lighting.sun_lux")
+        for name in ("diffuse_spectrum", "sun_spectrum"):
+            _check(getattr(self, name) in SOURCES, f"unknown spectrum, expected one of "
+                   f"{sorted(SOURCES)}", f"lighting.{name}")
+        _check(0 < self.sun_elevation_deg <= 90, "expected an elevation in (0, 90] deg",
+               "lighting.sun_elevation_deg")
+
+    @property
+    def sun_direction(self) -> np.ndarray:
+        """Unit direction (3,) the sunlight travels in, world frame (toward the ground)."""
+        el, az = math.radians(self.sun_elevation_deg), math.radians(self.sun_azimuth_deg)
+        to_sun = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), -math.sin(el)])
+        return -to_sun
+
+
+def lighting_preset(name: str, **overrides: Any) -> LightingSpec:
+    """The :class:`LightingSpec` of preset ``name`` with fields replaced by ``overrides``."""
+    if name not in PRESETS:
+        raise BadInput(f"unknown lighting preset '{name}', expected one of {sorted(PRESETS)}",
+                       field="lighting")
+    diffuse, spec, sun = PRESETS[name]
+    base = dict(preset=name, diffuse_lux=diffuse, diffuse_spectrum=spec, sun_lux=sun)
+    base.update(overrides)
+    return LightingSpec(**base)
+
+
+@dataclass(frozen=True)
+class LaserSpec:
+    """Each laser: a line at ``wavelength_nm`` of ``power_w`` with a Gaussian beam.
+
+    ``exit_diameter_m`` and ``divergence_mrad`` are 1/e^2 diameter and full angle. The beam is
+    modelled as a cone from a virtual apex behind the exit, so its 1/e^2 radius grows as
+    w(z) = exit_diameter/2 + z * divergence/2.
+    """
+
+    wavelength_nm: float = 650.0
+    power_w: float = 5e-3
+    exit_diameter_m: float = 3e-3
+    divergence_mrad: float = 1.0
+
+    def __post_init__(self):
+        _check(350 <= self.wavelength_nm <= 1100, "expected a wavelength in 350-1100 nm",
+               "laser.wavelength_nm")
+        _check(self.power_w >= 0, "expected a non-negative power in W", "laser.power_w")
+        _check(self.exit_diameter_m > 0, "expected a positive diameter in m",
+               "laser.exit_diameter_m")
+        _check(0 < self.divergence_mrad < 50, "expected a divergence in (0, 50) mrad",
+               "laser.divergence_mrad")
+
+
+@dataclass(frozen=True)
+class OpticsSpec:
+    """Lens: focal length, f-number N, transmission T; natural cos^4 vignetting and a blur.
+
+    ``blur_sigma_px`` is the std of a Gaussian point-spread function (defocus, aberrations).
+    """
+
+    focal_length_mm: float = 4.0
+    f_number: float = 2.0
+    transmission: float = 0.9
+    vignetting: bool = True
+    blur_sigma_px: float = 0.5
+
+    def __post_init__(self):
+        _check(self.focal_length_mm > 0, "expected a positive focal length", "optics.focal_length_mm")
+        _check(self.f_number > 0, "expected a positive f-number", "optics.f_number")
+        _check(0 < self.transmission <= 1, "expected a transmission in (0, 1]", "optics.transmission")
+        _check(self.blur_sigma_px >= 0, "expected a non-negative blur", "optics.blur_sigma_px")
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """Monochrome CMOS sensor and its readout.
+
+    ``exposure_s = None`` means auto exposure (see :class:`laserbench.sim.sensor.AutoExposure`) toward a
+    mean level of ``auto_target_dn``, within ``[exposure_min_s, exposure_max_s]`` and raising
+    the analog gain up to ``max_gain`` when the exposure is at its longest.
+    ``gain`` is the analog gain at the start (1 maps the full well onto the full DN range).
+    """
+
+    qe: str = "mt9v022_mono"
+    pixel_pitch_um: float = 6.0
+    full_well_e: float = 20000.0
+    read_noise_e: float = 25.0
+    dark_current_e_s: float = 50.0
+    gain: float = 1.0
+    max_gain: float = 4.0
+    bits: int = 8
+    black_level_dn: float = 0.0
+    exposure_s: float | None = None
+    exposure_min_s: float = 2e-5
+    exposure_max_s: float = 0.03
+    auto_target_dn: float = 100.0
+
+    def __post_init__(self):
+        _check(self.pixel_pitch_um > 0, "expected a positive pitch", "sensor.pixel_pitch_um")
+        _check(self.full_well_e > 0, "expected a positive full well", "sensor.full_well_e")
+        _check(self.read_noise_e >= 0, "expected a non-negative read noise", "sensor.read_noise_e")
+        _check(self.dark_current_e_s >= 0, "expected a non-negative dark current",
+               "sensor.dark_current_e_s")
+        _check(self.gain > 0 and self.max_gain >= self.gain, "expected 0 < gain <= max_gain",
+               "sensor.gain")
+        _check(self.bits in (8, 10, 12, 16), "expected 8, 10, 12 or 16 bits", "sensor.bits")
+        _check(self.exposure_s is None or self.exposure_s > 0, "expected a positive exposure in "
+               "s or 'auto'", "sensor.exposure_s")
+        _check(0 < self.exposure_min_s <= self.exposure_max_s, "expected 0 < min <= max",
+               "sensor.exposure_min_s")
+        _check(0 < self.auto_target_dn < 2**self.bits - 1, "expected a target inside the DN range",
+               "sensor.auto_target_dn")
+
+    @property
+    def pixel_area_m2(self) -> float:
+        return (self.pixel_pitch_um * 1e-6) ** 2
+
+    @property
+    def dn_max(self) -> int:
+        return 2**self.bits - 1
+
+
+@dataclass(frozen=True)
+class HoverSpec:
+    """Hover pose model: the vehicle holds position over the platform and drifts.
+
+    ``altitude_m`` is the nominal h of the camera above the platform's plane along e3;
+    ``offset_m`` the nominal horizontal offset of Q from the platform centre; attitude and
+    position wander as independent Ornstein-Uhlenbeck processes of the given stationary std
+    and correlation time, sampled at ``frame_rate_hz``.
+    """
+
+    altitude_m: float = 1.0
+    offset_m: tuple[float, float] = (0.0, 0.0)
+    yaw_deg: float = 0.0
+    attitude_jitter_deg: float = 1.0
+    position_jitter_m: float = 0.01
+    correlation_time_s: float = 0.5
+    frame_rate_hz: float = 16.0
+
+    def __post_init__(self):
+        _check(self.altitude_m > 0, "expected a positive altitude in m", "hover.altitude_m")
+        _check(self.attitude_jitter_deg >= 0, "expected a non-negative jitter",
+               "hover.attitude_jitter_deg")
+        _check(self.position_jitter_m >= 0, "expected a non-negative jitter",
+               "hover.position_jitter_m")
+        _check(self.correlation_time_s > 0, "expected a positive time", "hover.correlation_time_s")
+        _check(self.frame_rate_hz > 0, "expected a positive rate", "hover.frame_rate_hz")
+
+
+@dataclass(frozen=True)
+class RenderSpec:
+    """Render quality.
+
+    ``spp``: samples per pixel of the ambient (sun + sky) pass over the whole frame (a power
+    of 4 suits the low-discrepancy sampler). ``laser_mode``: ``crop`` renders the laser light
+    only in windows around the ray-cast dots (and around any part of a beam split by an edge)
+    with ``laser_spp`` samples per pixel; ``full`` renders it over the whole frame with ``spp``
+    (the slow baseline). The sky / room light is an analytic horizon term (rendered with the
+    ambient pass) minus an occlusion correction traced in its own pass at ``sky_spp`` camera
+    samples per pixel with ``sky_samples`` occlusion rays each (lattice sizes 3, 5, 8, 13, 21
+    stratify best); ``sky_spp = 0`` traces them within the ambient pass instead, at ``spp``.
+    """
+
+    spp: int = 4
+    laser_spp: int = 16
+    laser_mode: str = "crop"
+    sky_samples: int = 3
+    sky_spp: int = 0
+    variant: str = "llvm_ad_rgb"
+
+    def __post_init__(self):
+        _check(self.spp >= 1, "expected at least 1 sample per pixel", "render.spp")
+        _check(self.laser_spp >= 1, "expected at least 1 sample per pixel", "render.laser_spp")
+        _check(self.sky_samples >= 1, "expected at least 1 sky ray", "render.sky_samples")
+        _check(self.sky_spp >= 0, "expected a non-negative sample count", "render.sky_spp")
+        _check(self.laser_mode in ("crop", "full"), "expected 'crop' or 'full'",
+               "render.laser_mode")
+        _check(self.variant in ("llvm_ad_rgb", "scalar_rgb"), "expected llvm_ad_rgb or scalar_rgb",
+               "render.variant")
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    """Everything that decides a rendered frame, except the pose and the random seed."""
+
+    name: str = "default"
+    rig: Rig = field(default_factory=lambda: read_rig(SCENES_DIR / "rig_default.json"))
+    platform: PlatformSpec = PlatformSpec()
+    floor: FloorSpec = FloorSpec()
+    lighting: LightingSpec = LightingSpec()
+    laser: LaserSpec = LaserSpec()
+    optics: OpticsSpec = OpticsSpec()
+    sensor: SensorSpec = SensorSpec()
+    filter: BandPass = BandPass()
+    hover: HoverSpec = HoverSpec()
+    render: RenderSpec = RenderSpec()
+    source: str = "<defaults>"
+
+    @property
+    def camera(self):
+        return self.rig.camera
+
+    def to_dict(self) -> dict:
+        """Plain nested dict of every field (for manifests); the rig as rig.json's object."""
+        out = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, Rig):
+                out[f.name] = v.to_dict()
+            elif dataclasses.is_dataclass(v):
+                out[f.name] = {k: (list(x) if isinstance(x, tuple) else x)
+                               for k, x in dataclasses.asdict(v).items()}
+            else:
+                out[f.name] = v
+        return out
+
+
+# --------------------------------------------------------------------------- TOML
+_SECTIONS = {"platform": PlatformSpec, "floor": FloorSpec, "laser": LaserSpec,
+             "optics": OpticsSpec, "sensor": SensorSpec, "filter": BandPass, "hover": HoverSpec,
+             "render": RenderSpec}
+_FILTER_KEYS = {"centre_nm": "centre_nm", "fwhm_nm": "fwhm_nm", "peak_transmission": "peak"}
+
+
+def _coerce(value: Any, default: Any, file: str, key: str) -> Any:
+    """Check ``value`` against the type of the field's ``default`` and convert it."""
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise BadInput("expected true or false", file=file, field=key)
+        return value
+    if isinstance(default, tuple):
+        if not (isinstance(value, list) and len(value) == len(default)):
+            raise BadInput(f"expected a list of {len(default)} numbers", file=file, field=key)
+        return tuple(_coerce(v, default[0], file, key) for v in value)
+    if isinstance(default, int) and not isinstance(default, bool):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise BadInput("expected an integer", file=file, field=key)
+        return value
+    if isinstance(default, float) or default is None:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise BadInput("expected a number", file=file, field=key)
+        if not math.isfinite(value):
+            raise BadInput("expected a finite number", file=file, field=key)
+        return float(value)
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise BadInput("expected a string", file=file, field=key)
+        return value
+    raise BadInput("unsupported value", file=file, field=key)
+
+
+def _build(cls, table: Any, file: str, section: str, base=None, keymap=None):
+    if not isinstance(table, dict):
+        raise BadInput("expected a table", file=file, field=section)
+    base = base if base is not None else cls()
+    keymap = keymap or {f.name: f.name for f in fields(cls)}
+    kwargs = {}
+    for key, value in table.items():
+        name = keymap.get(key)
+        if name is None:
+            raise BadInput(f"unknown key, expected one of {sorted(keymap)}", file=file,
+                           field=f"{section}.{key}")
+        if name == "exposure_s" and value == "auto":
+            kwargs[name] = None
+            continue
+        kwargs[name] = _coerce(value, getattr(base, name), file, f"{section}.{key}")
+    try:
+        return replace(base, **kwargs)
+    except BadInput as exc:
+        raise BadInput(str(exc), file=file) from None
+
+
+def scene_from_dict(d: dict, file: str = "<scene>", base_dir: Path | None = None) -> Scene:
+    """Build a :class:`Scene` from a parsed TOML document (see ``scenes/default.toml``)."""
+    base_dir = base_dir or SCENES_DIR
+    known = {"name", "rig", "lighting", *_SECTIONS}
+    for key in d:
+        if key not in known:
+            raise BadInput(f"unknown key, expected one of {sorted(known)}", file=file, field=key)
+    kwargs: dict[str, Any] = {"source": file}
+    if "name" in d:
+        kwargs["name"] = _coerce(d["name"], "", file, "name")
+    if "rig" in d:
+        rig_path = Path(_coerce(d["rig"], "", file, "rig"))
+        if not rig_path.is_absolute():
+            rig_path = base_dir / rig_path
+        kwargs["rig"] = read_rig(rig_path)
+    for section, cls in _SECTIONS.items():
+        if section in d:
+            keymap = _FILTER_KEYS if cls is BandPass else None
+            kwargs[section] = _build(cls, d[section], file, section, keymap=keymap)
+    if "lighting" in d:
+        table = d["lighting"]
+        if not isinstance(table, dict):
+            raise BadInput("expected a table", file=file, field="lighting")
+        preset = _coerce(table.get("preset", "indoor"), "", file, "lighting.preset")
+        if preset not in PRESETS:
+            raise BadInput(f"unknown preset, expected one of {sorted(PRESETS)}", file=file,
+                           field="lighting.preset")
+        base = lighting_preset(preset)
+        rest = {k: v for k, v in table.items() if k != "preset"}
+        kwargs["lighting"] = _build(LightingSpec, rest, file, "lighting", base=base)
+    try:
+        return Scene(**kwargs)
+    except BadInput as exc:
+        raise BadInput(str(exc), file=file) from None
+
+
+def load_scene(path: str | Path) -> Scene:
+    """Read a scene TOML file; paths inside it (``rig``) are relative to the file's folder."""
+    path = Path(path)
+    file = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise BadInput("no such file", file=file) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise BadInput(f"cannot read ({exc})", file=file) from None
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise BadInput(f"malformed TOML ({exc})", file=file) from None
+    return scene_from_dict(doc, file, path.parent)
+
+
+def with_overrides(scene: Scene, *, inclination_deg: float | None = None,
+                   azimuth_deg: float | None = None, altitude_m: float | None = None,
+                   lighting: str | None = None, texture: str | None = None,
+                   bandpass_fwhm_nm: float | None = None, spp: int | None = None) -> Scene:
+    """A copy of ``scene`` with the command line's overrides applied (None keeps the field)."""
+    platform, hover, light, filt, rend = (scene.platform, scene.hover, scene.lighting,
+                                          scene.filter, scene.render)
+    if inclination_deg is not None:
+        platform = replace(platform, inclination_deg=float(inclination_deg))
+    if azimuth_deg is not None:
+        platform = replace(platform, azimuth_deg=float(azimuth_deg))
+    if texture is not None:
+        platform = replace(platform, texture=texture)
+    if altitude_m is not None:
+        hover = replace(hover, altitude_m=float(altitude_m))
+    if lighting is not None:
+        keep = {k: getattr(light, k) for k in ("sun_elevation_deg", "sun_azimuth_deg")}
+        light = lighting_preset(lighting, **keep)
+    if bandpass_fwhm_nm is not None:
+        filt = BandPass(centre_nm=scene.laser.wavelength_nm, fwhm_nm=float(bandpass_fwhm_nm),
+                        peak=filt.peak)
+    if spp is not None:
+        rend = replace(rend, spp=int(spp))
+    return replace(scene, platform=platform, hover=hover, lighting=light, filter=filt, render=rend)
