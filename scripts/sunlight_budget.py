@@ -22,7 +22,8 @@ import numpy as np
 
 
 from laserbench.sim.scene import spectra  # noqa: E402
-from laserbench.sim.scene.description import BandPass, Scene, lighting_preset  # noqa: E402
+from laserbench.sim.optics.filter import BandPass
+from laserbench.sim.scene.description import Scene, lighting_preset  # noqa: E402
 from laserbench.sim.sensor import group_weights, spectral_weight  # noqa: E402
 
 

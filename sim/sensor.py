@@ -33,7 +33,8 @@ from laserbench.algorithms.io import Camera
 
 from laserbench.sim.scene import spectra
 from laserbench.sim.scene.description import LaserSpec, LightingSpec, OpticsSpec, SensorSpec
-from laserbench.sim.scene.spectra import WAVELENGTHS_NM, BandPass, integrate, photons_per_joule
+from laserbench.sim.optics.filter import BandPass
+from laserbench.sim.scene.spectra import WAVELENGTHS_NM, integrate, photons_per_joule
 
 
 # --------------------------------------------------------------------------- band weights

@@ -11,7 +11,7 @@ from laserbench.sim.scene import spectra
 from laserbench.sim.scene.description import LaserSpec, SensorSpec, lighting_preset
 from laserbench.sim.sensor import (AutoExposure, conversion_gain, distort_normalized, expected_dn, expose,
                         group_weights, render_camera_for, undistort_normalized)
-from laserbench.sim.scene.spectra import BandPass
+from laserbench.sim.optics.filter import BandPass
 
 
 def test_photon_transfer_line(np_rng):

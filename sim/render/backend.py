@@ -51,6 +51,7 @@ import mitsuba as mi  # noqa: E402
 
 from laserbench.algorithms.io import Camera  # noqa: E402
 
+from laserbench.sim.optics.filter import scene_filter  # noqa: E402
 from laserbench.sim.scene.meshes import Part, scene_parts  # noqa: E402
 from laserbench.sim.scene.pose import Pose  # noqa: E402
 from laserbench.sim.scene.description import Scene  # noqa: E402
@@ -310,6 +311,8 @@ class FrameRenderer:
         self.weights: GroupWeights = group_weights(scene.lighting, scene.laser, scene.sensor,
                                                    scene.filter, materials)
         self.factor = camera_equation_factor(scene.camera, scene.optics, scene.sensor)
+        # the band-pass filter at each pixel's angles of incidence (sim/optics/filter.py)
+        self.filter = scene_filter(scene)
         las = scene.laser
         self.alpha_w = las.divergence_mrad * 1e-3 / 2.0
         self.apex_back_m = (las.exit_diameter_m / 2.0) / math.tan(self.alpha_w)
@@ -372,7 +375,8 @@ class FrameRenderer:
         self._bitmaps = {p.name: self._bitmap(p) for p in self.parts}
         self._profile, self._cutoff, solid = laser_profile(self.alpha_w)
         self.laser_i0 = sc.laser.power_w / solid  # W/sr on the beam axis
-        self._i0_e = self.laser_i0 * w.laser_e_per_j * RENDER_SCALE
+        laser_w = w.laser_e_per_j if self.filter.laser_e_per_j is None else self.filter.laser_e_per_j
+        self._i0_e = self.laser_i0 * laser_w * RENDER_SCALE
         self.has_lasers = self._i0_e > 0
         self.crop_mode = (sc.render.laser_mode == "crop" and self.has_lasers
                           and self.variant != "scalar_rgb")
@@ -543,6 +547,7 @@ class FrameRenderer:
             arr[..., 2] = self._laser_crops(pose, truth or self.caster.frame(pose),
                                             (int(seed) + 0x9E3779B9) & 0xFFFFFFFF)
         arr = self.render_camera.remap(arr) / np.float32(RENDER_SCALE)
+        arr *= self.filter.gain  # ones without a filter
         sun, sky, laser = arr[..., 0], arr[..., 1], arr[..., 2]
         radiance = sun + sky + (laser if lasers_on else 0.0)
         rate = blur(radiance * self.factor, self.scene.optics.blur_sigma_px)

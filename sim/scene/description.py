@@ -25,7 +25,8 @@ from laserbench.algorithms.errors import BadInput
 from laserbench.algorithms.frames import p3_from_angles
 from laserbench.algorithms.io import Rig, read_rig
 
-from laserbench.sim.scene.spectra import SOURCES, BandPass
+from laserbench.sim.optics.filter import BandPass
+from laserbench.sim.scene.spectra import SOURCES
 from laserbench.sim.scene.textures import MATERIALS
 
 from laserbench.sim.scene import SCENES_DIR  # noqa: E402  (re-exported)
@@ -344,7 +345,8 @@ class Scene:
 _SECTIONS = {"platform": PlatformSpec, "floor": FloorSpec, "laser": LaserSpec,
              "optics": OpticsSpec, "sensor": SensorSpec, "filter": BandPass, "hover": HoverSpec,
              "render": RenderSpec}
-_FILTER_KEYS = {"centre_nm": "centre_nm", "fwhm_nm": "fwhm_nm", "peak_transmission": "peak"}
+_FILTER_KEYS = {"centre_nm": "centre_nm", "fwhm_nm": "fwhm_nm", "peak_transmission": "peak",
+                "shape": "shape", "n_eff": "n_eff", "placement": "placement"}
 
 
 def _coerce(value: Any, default: Any, file: str, key: str) -> Any:
@@ -467,8 +469,7 @@ def with_overrides(scene: Scene, *, inclination_deg: float | None = None,
         keep = {k: getattr(light, k) for k in ("sun_elevation_deg", "sun_azimuth_deg")}
         light = lighting_preset(lighting, **keep)
     if bandpass_fwhm_nm is not None:
-        filt = BandPass(centre_nm=scene.laser.wavelength_nm, fwhm_nm=float(bandpass_fwhm_nm),
-                        peak=filt.peak)
+        filt = replace(filt, centre_nm=scene.laser.wavelength_nm, fwhm_nm=float(bandpass_fwhm_nm))
     if spp is not None:
         rend = replace(rend, spp=int(spp))
     return replace(scene, platform=platform, hover=hover, lighting=light, filter=filt, render=rend)

@@ -11,7 +11,6 @@ a photometric illuminance, ``E_v = K_m * integral E_lambda V(lambda) dlambda`` w
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
@@ -127,31 +126,3 @@ def scale_to_lux(shape: np.ndarray, lux: float, wl: np.ndarray = WAVELENGTHS_NM)
         raise BadInput("source spectrum has no visible light; cannot scale it to lux",
                        field="illuminance_lux")
     return lux * shape / denom
-
-
-@dataclass(frozen=True)
-class BandPass:
-    """Optical band-pass filter: Gaussian transmission of centre ``centre_nm`` and ``fwhm_nm``.
-
-    ``fwhm_nm=None`` means no filter (transmission 1). ``peak`` is the transmission at the centre
-    (0.9 is typical of a hard-coated interference filter).
-    """
-
-    centre_nm: float = 650.0
-    fwhm_nm: float | None = None
-    peak: float = 0.9
-
-    def __post_init__(self):
-        if self.fwhm_nm is not None and not self.fwhm_nm > 0:
-            raise BadInput(f"filter FWHM must be positive, got {self.fwhm_nm}", field="filter.fwhm_nm")
-        if not 0 < self.peak <= 1:
-            raise BadInput(f"filter peak transmission must be in (0, 1], got {self.peak}",
-                           field="filter.peak_transmission")
-
-    def transmission(self, wl: np.ndarray | float = WAVELENGTHS_NM) -> np.ndarray:
-        """Transmission in [0, 1] at ``wl`` nm."""
-        wl = np.asarray(wl, dtype=float)
-        if self.fwhm_nm is None:
-            return np.ones_like(wl)
-        sigma = self.fwhm_nm / (2.0 * np.sqrt(2.0 * np.log(2.0)))
-        return self.peak * np.exp(-0.5 * ((wl - self.centre_nm) / sigma) ** 2)
