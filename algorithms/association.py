@@ -33,6 +33,7 @@ from scipy.optimize import linear_sum_assignment
 from .errors import NoAnswer
 from .geometry import fit_plane, predict_dots, ray_line_distance
 from .io import MeasurementFrame, Rig
+from .robust import MAD_TO_SIGMA
 
 
 #: MSAC truncation in noise scales (a 2-dof chi-square gate at p = 1e-4, as the estimator's).
@@ -198,7 +199,7 @@ def associate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.
                 break
             h, p3 = fit
             if widen:
-                spread = float(np.median(dist)) / 0.6745 if len(dist) else 0.0  # 1-D sigma
+                spread = MAD_TO_SIGMA * float(np.median(dist)) if len(dist) else 0.0  # 1-D sigma
             g = min(score_gate_px, max(gate, 6.0 * spread))
         return float(h), np.asarray(p3, float), g, max(sigma_px, spread)
 

@@ -65,12 +65,10 @@ import cv2
 import numpy as np
 
 from .errors import BadInput
+from .robust import MAD_TO_SIGMA
 
 #: Method names accepted by :func:`detect`, in the order the CLI lists them.
 METHODS = ("threshold", "weighted", "adaptive", "difference")
-
-#: 1.4826 * MAD is the standard deviation of a normal distribution.
-_MAD_TO_SIGMA = 1.4826
 
 
 # --------------------------------------------------------------------------- data types
@@ -233,7 +231,7 @@ def check_image(image, name: str = "image") -> np.ndarray:
 
 # --------------------------------------------------------------------------- noise, background
 def robust_sigma(x: np.ndarray, clip: float = 4.0, iterations: int = 3) -> float:
-    """Standard deviation of the bulk of ``x``: sigma-clipped, started from 1.4826 MAD.
+    """Standard deviation of the bulk of ``x``: sigma-clipped, started from MAD_TO_SIGMA * MAD.
 
     The MAD alone is biased low on 8-bit data (a noise of 2 DN quantises to MAD = 1 DN, i.e.
     1.48 DN); the clipped standard deviation of the values within ``clip`` sigma of the median
@@ -247,7 +245,7 @@ def robust_sigma(x: np.ndarray, clip: float = 4.0, iterations: int = 3) -> float
     """
     x = np.asarray(x, dtype=np.float32).ravel()
     med = float(np.median(x))
-    sigma = max(_MAD_TO_SIGMA * float(np.median(np.abs(x - med))), 0.5)
+    sigma = max(MAD_TO_SIGMA * float(np.median(np.abs(x - med))), 0.5)
     for _ in range(iterations):
         kept = x[np.abs(x - med) <= clip * sigma]
         if kept.size < 2:

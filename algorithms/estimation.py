@@ -38,6 +38,7 @@ from .errors import BadInput, NoAnswer
 from .frames import angles_from_p3
 from .geometry import fit_plane, predict_dots, triangulate
 from .io import MeasurementFrame, Rig
+from .robust import MAD_TO_SIGMA
 
 #: 2-dof chi-square gate at a false-rejection rate of 1e-4: sqrt(-2 ln 1e-4) sigma.
 GATE_SIGMA = float(np.sqrt(-2.0 * np.log(1e-4)))
@@ -347,7 +348,7 @@ def noise_scale(res: np.ndarray, J: np.ndarray, sigma_px: float) -> float:
     across t_i is therefore independent of (h, p3): neither a wrong plane nor dots on another
     surface (a floor behind the platform, still on their beams) can inflate it. Returns
     sigma_px while sum (across / sigma_px)^2 passes its chi-square test (p = 1e-3), else
-    max(sigma_px, median |across| / 0.6745) (the 1-D Gaussian median-absolute to sigma factor).
+    max(sigma_px, MAD_TO_SIGMA * median |across|) (the 1-D Gaussian median-absolute to sigma factor).
 
     Parameters
     ----------
@@ -363,7 +364,7 @@ def noise_scale(res: np.ndarray, J: np.ndarray, sigma_px: float) -> float:
     # a median of a handful of dots would otherwise widen the gates by chance
     if float(np.sum((across / sigma_px) ** 2)) <= chdtri(len(across), 1e-3):
         return float(sigma_px)
-    return max(float(sigma_px), float(np.median(np.abs(across))) / 0.6745)
+    return max(float(sigma_px), MAD_TO_SIGMA * float(np.median(np.abs(across))))
 
 
 def drift_scale(res: np.ndarray, J: np.ndarray, laser: np.ndarray, scale_px: float) -> float:
@@ -373,7 +374,7 @@ def drift_scale(res: np.ndarray, J: np.ndarray, laser: np.ndarray, scale_px: flo
     8 frames at 0.8 m moves the outer lasers' dots by up to ~2 px along their beams, one way in
     one frame and the other way in the next. Returns 0 while sum (along / scale_px)^2 passes its
     chi-square test (p = 1e-3), else the median over lasers (with 3 or more dots) of the robust
-    spread of each laser's along-beam residuals about their own median (MAD / 0.6745): a second
+    spread of each laser's along-beam residuals about their own median (MAD_TO_SIGMA * MAD): a second
     surface shifts one laser's dots by one offset, which this does not see.
 
     Parameters
@@ -388,7 +389,7 @@ def drift_scale(res: np.ndarray, J: np.ndarray, laser: np.ndarray, scale_px: flo
     if len(a) <= 3 or float(np.sum((a / scale_px) ** 2)) <= chdtri(len(a) - 3, 1e-3):
         return 0.0
     lab = laser[ok]
-    mads = [np.median(np.abs(a[lab == j] - np.median(a[lab == j]))) / 0.6745
+    mads = [MAD_TO_SIGMA * np.median(np.abs(a[lab == j] - np.median(a[lab == j])))
             for j in np.unique(lab) if np.sum(lab == j) >= 3]
     return float(np.median(mads)) if mads else 0.0
 

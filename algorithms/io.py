@@ -107,6 +107,20 @@ def _vector(value: Any, n: int, file: str, line: int | None, name: str) -> np.nd
     return np.array([check_number(v, file, line, f"{name}[{i}]") for i, v in enumerate(value)])
 
 
+def check_rotation(value: Any, file: str, line: int | None, name: str = "R") -> np.ndarray:
+    """``value`` (a 3x3 list of lists) as a body-to-world rotation matrix (3, 3).
+
+    BadInput naming file, line and field unless R^T R = I and det R = +1 within 1e-4.
+    """
+    if not (isinstance(value, list) and len(value) == 3):
+        raise BadInput("expected a 3x3 list of lists", file=file, line=line, field=name)
+    R = np.array([_vector(row, 3, file, line, f"{name}[{i}]") for i, row in enumerate(value)])
+    if not is_rotation(R, tol=1e-4):
+        raise BadInput("expected a rotation matrix (R^T R = I, det R = +1 within 1e-4)",
+                       file=file, line=line, field=name)
+    return R
+
+
 def _require(obj: dict, key: str, file: str, line: int | None, prefix: str = "") -> Any:
     if not isinstance(obj, dict):
         raise BadInput("expected a JSON object", file=file, line=line, field=prefix.rstrip(".") or None)
@@ -322,13 +336,7 @@ def measurement_from_dict(rec: Any, file: str, line: int, n_lasers: int | None =
     fr = check_number(_require(rec, "frame", file, line), file, line, "frame")
     if fr != int(fr):
         raise BadInput("expected an integer", file=file, line=line, field="frame")
-    Rl = _require(rec, "R", file, line)
-    if not (isinstance(Rl, list) and len(Rl) == 3):
-        raise BadInput("expected a 3x3 list of lists", file=file, line=line, field="R")
-    R = np.array([_vector(row, 3, file, line, f"R[{i}]") for i, row in enumerate(Rl)])
-    if not is_rotation(R, tol=1e-4):
-        raise BadInput("expected a rotation matrix (R^T R = I, det R = +1 within 1e-4)",
-                       file=file, line=line, field="R")
+    R = check_rotation(_require(rec, "R", file, line), file, line)
     dots = _require(rec, "dots", file, line)
     if not isinstance(dots, list):
         raise BadInput("expected a list of dots", file=file, line=line, field="dots")

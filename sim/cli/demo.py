@@ -23,6 +23,7 @@ def run(args: argparse.Namespace) -> int:
     from laserbench.sim.cli._common import print_json, progress
     from laserbench.sim.evaluate.demo import run_demo
     from laserbench.sim.evaluate.gate import table
+    from laserbench.sim.evaluate.paper import PAPER_MAX_E_H_PCT, PAPER_MAX_E_P_DEG
 
     if args.workers < 1:
         raise BadInput(f"expected at least 1 worker, got {args.workers}", field="--workers")
@@ -37,7 +38,8 @@ def run(args: argparse.Namespace) -> int:
                     "total_seconds": res.total_seconds})
         return 0
     for method, rep in res.reports.items():
-        print(f"\n== detector: {method} (paper's bounds: |e_h| <= 2.1 %, e_p <= 2.2 deg) ==")
+        print(f"\n== detector: {method} (paper's bounds: |e_h| <= {PAPER_MAX_E_H_PCT} %, "
+              f"e_p <= {PAPER_MAX_E_P_DEG} deg) ==")
         print(table(rep))
     print(f"\nrendered in {res.render_seconds:.1f} s, total {res.total_seconds:.1f} s; wrote:")
     for f in res.files:

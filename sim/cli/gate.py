@@ -3,6 +3,8 @@ from __future__ import annotations
 
 
 def add_parser(subparsers) -> None:
+    from laserbench.sim.evaluate.paper import PAPER_MAX_E_H_M, PAPER_MAX_E_H_PCT, PAPER_MAX_E_P_DEG
+
     p = subparsers.add_parser(
         "gate", help="accuracy gate for CI: detect and estimate every sequence, judge, JUnit",
         description="Run detection and estimation on every sequence of a dataset (or one render "
@@ -14,12 +16,14 @@ def add_parser(subparsers) -> None:
                    help="detector: threshold (the paper's), weighted, adaptive, difference")
     p.add_argument("--rig", default=None, metavar="FILE",
                    help="calibrated rig.json to estimate with (default: each sequence's own)")
-    p.add_argument("--max-h-error-pct", type=float, default=2.1, metavar="P",
-                   help="bound on the altitude error |e_h|/h in %% (default 2.1, the paper's)")
+    p.add_argument("--max-h-error-pct", type=float, default=PAPER_MAX_E_H_PCT, metavar="P",
+                   help=f"bound on the altitude error |e_h|/h in %% (default {PAPER_MAX_E_H_PCT}, "
+                        "the paper's)")
     p.add_argument("--max-h-error-m", type=float, default=None, metavar="M",
-                   help="optional bound on |e_h| in m (the paper's worst case: 0.016)")
-    p.add_argument("--max-normal-error-deg", type=float, default=2.2, metavar="D",
-                   help="bound on the normal error e_p in deg (default 2.2, the paper's)")
+                   help=f"optional bound on |e_h| in m (the paper's worst case: {PAPER_MAX_E_H_M})")
+    p.add_argument("--max-normal-error-deg", type=float, default=PAPER_MAX_E_P_DEG, metavar="D",
+                   help=f"bound on the normal error e_p in deg (default {PAPER_MAX_E_P_DEG}, "
+                        "the paper's)")
     p.add_argument("--min-recall", type=float, default=0.0, metavar="R",
                    help="lower bound on the detection recall in [0, 1] (default 0: not gated)")
     p.add_argument("--match-px", type=float, default=3.0, metavar="PX",

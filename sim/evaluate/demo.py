@@ -18,6 +18,7 @@ import numpy as np
 
 from laserbench.algorithms.errors import BadInput
 from laserbench.algorithms.io import atomic_write_text, write_json
+from laserbench.sim.evaluate.paper import PAPER_MAX_E_H_PCT, PAPER_MAX_E_P_DEG
 
 #: The demo's dataset spec (the format of ``laserbench dataset``, docs/datasets.md).
 DEMO_SPEC = """\
@@ -152,8 +153,8 @@ def _errors_picture(out: Path, reports: dict, plt) -> Path:
                 for ax in (a1, a2):
                     ax.text(xi, 0.05, "no answer", rotation=90, ha="center", va="bottom",
                             fontsize=7)
-    for ax, bound, unit in ((a1, 2.1, "altitude error |e_h|, % of h"),
-                            (a2, 2.2, "normal error e_p, deg")):
+    for ax, bound, unit in ((a1, PAPER_MAX_E_H_PCT, "altitude error |e_h|, % of h"),
+                            (a2, PAPER_MAX_E_P_DEG, "normal error e_p, deg")):
         ax.axhline(bound, color="k", ls="--", lw=1, label=f"paper's worst case ({bound})")
         ax.set_xticks(np.arange(len(labels)))
         ax.set_xticklabels(labels, fontsize=8)

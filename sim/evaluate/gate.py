@@ -34,7 +34,9 @@ from typing import Any, Callable, Iterable, Iterator, Mapping
 import numpy as np
 
 from laserbench.algorithms.errors import BadInput, NoAnswer
+from laserbench.algorithms.frames import normal_angle_between
 from laserbench.algorithms.io import Rig, check_number, read_json_lines, read_rig
+from laserbench.sim.evaluate.paper import PAPER_MAX_E_H_PCT, PAPER_MAX_E_P_DEG
 
 #: Status names of a sequence's verdict.
 PASS, FAIL, XFAIL, XPASS = "pass", "fail", "xfail", "xpass"
@@ -55,8 +57,8 @@ class Criteria:
         flooded binary image; the vehicle would drop it too), as in ``laserbench sweep``.
     """
 
-    max_h_error_pct: float = 2.1
-    max_normal_error_deg: float = 2.2
+    max_h_error_pct: float = PAPER_MAX_E_H_PCT
+    max_normal_error_deg: float = PAPER_MAX_E_P_DEG
     min_recall: float = 0.0
     max_h_error_m: float | None = None
     match_px: float = 3.0
@@ -312,7 +314,7 @@ def evaluate_sequence(folder: str | os.PathLike, *, method: str = "threshold",
     else:
         e_h = h_v - est.h
         res.update(h_est=float(est.h), e_h_m=float(e_h), e_h_pct=float(100 * abs(e_h) / h_v),
-                   e_p_deg=float(np.degrees(np.arccos(np.clip(p3_v @ est.p3, -1.0, 1.0)))))
+                   e_p_deg=math.degrees(float(normal_angle_between(p3_v, est.p3))))
         if res["e_h_pct"] > criteria.max_h_error_pct:
             failures.append(f"|e_h| {res['e_h_pct']:.2f} % > {criteria.max_h_error_pct} %")
         if criteria.max_h_error_m is not None and abs(e_h) > criteria.max_h_error_m:

@@ -4,7 +4,7 @@ Set-up, as in the paper: the vehicle hovers over the inclined platform at 10, 20
 the paper's camera and eight-laser rig, indoors, while small disturbances move it (the renderer's
 Ornstein-Uhlenbeck hover model, :mod:`laserbench.sim.scene.pose`); the paper's detector (global threshold,
 contours, centroids) finds the dots and the batch estimator (Eqs. 24-27) fits one (h, p3) to all
-frames. The errors are the paper's: e_h = h_v - h_est and e_p = acos(p3_v . p3_est), where h_v
+frames. The errors are the paper's: e_h = h_v - h_est and e_p = angle(p3_v, p3_est), where h_v
 is the true altitude averaged over the frames (the estimator fits one h to the hover).
 
 Two cases:
@@ -42,16 +42,11 @@ from typing import Sequence
 
 import numpy as np
 
-from laserbench.algorithms.frames import exp_so3
+from laserbench.algorithms.frames import exp_so3, normal_angle_between
 from laserbench.algorithms.io import MeasurementFrame, Rig
+from laserbench.sim.evaluate.paper import (PAPER_HOVER_ALTITUDE_M, PAPER_MAX_E_H_M, PAPER_MAX_E_H_PCT,
+                                           PAPER_MAX_E_P_DEG)
 
-#: The paper's reported worst case (Sec. V.B): altitude error 1.6 cm, about 2.1 %; normal 2.2 deg.
-PAPER_MAX_E_H_M = 0.016
-PAPER_MAX_E_H_PCT = 2.1
-PAPER_MAX_E_P_DEG = 2.2
-
-#: Hover altitude: the paper's two altitude figures give h = 1.6 cm / 2.1 % = 0.76 m.
-PAPER_HOVER_ALTITUDE_M = 0.76
 
 
 @dataclass(frozen=True)
@@ -260,7 +255,7 @@ def errors_of(data: HoverData, rig: Rig, R: np.ndarray | None = None) -> Errors:
         nan = float("nan")
         return Errors(nan, nan, nan, nan, (nan, nan, nan))
     e_h = data.h_v - est.h
-    e_p = math.degrees(math.acos(float(np.clip(data.p3_v @ est.p3, -1.0, 1.0))))
+    e_p = math.degrees(float(normal_angle_between(data.p3_v, est.p3)))
     return Errors(float(e_h), float(100 * abs(e_h) / data.h_v), e_p, float(est.h),
                   tuple(float(v) for v in est.p3))
 
@@ -336,7 +331,7 @@ def calibrated_rig(cal: CalibrationData, model: ErrorModel, b: np.ndarray,
 def rig_errors(rig_hat: Rig, rig: Rig) -> tuple[float, float]:
     """RMS over lasers of |r^_j - r_j| (m) and of the angle between l^_j and l_j (deg)."""
     dr = np.linalg.norm(rig_hat.r - rig.r, axis=1)
-    ang = np.degrees(np.arccos(np.clip(np.sum(rig_hat.l * rig.l, axis=1), -1.0, 1.0)))
+    ang = np.degrees(normal_angle_between(rig_hat.l, rig.l))
     return float(np.sqrt(np.mean(dr**2))), float(np.sqrt(np.mean(ang**2)))
 
 
@@ -471,7 +466,7 @@ def table(exp: Experiment) -> str:
         worst += ["{:.2f} / {:.2f} / {:.2f}".format(*(100 * v for v in sm.worst_e_h_m_q)),
                   "{:.2f} / {:.2f} / {:.2f}".format(*sm.worst_e_p_deg_q)]
     rows.append("| " + " | ".join(worst) + " |")
-    paper = ["paper (Sec. V.B), worst", "", "", f"{PAPER_MAX_E_H_M * 100:.1f} (2.1 %)",
+    paper = ["paper (Sec. V.B), worst", "", "", f"{PAPER_MAX_E_H_M * 100:.1f} ({PAPER_MAX_E_H_PCT} %)",
              f"{PAPER_MAX_E_P_DEG}"] + ["", ""] * len(cases)
     rows.append("| " + " | ".join(paper) + " |")
     return "\n".join(rows)

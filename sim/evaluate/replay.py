@@ -21,8 +21,7 @@ import numpy as np
 
 from laserbench.algorithms.detection import DetectorParams, Detections, check_image, detect
 from laserbench.algorithms.errors import BadInput
-from laserbench.algorithms.frames import is_rotation
-from laserbench.algorithms.io import MeasurementFrame, check_number, read_json_lines
+from laserbench.algorithms.io import MeasurementFrame, check_number, check_rotation, read_json_lines
 
 LABELS = "labels.jsonl"
 
@@ -60,14 +59,7 @@ def read_frame_records(folder: str | os.PathLike) -> list[FrameRecord]:
         fr = check_number(rec["frame"], file, i, "frame")
         if fr != int(fr):
             raise BadInput("expected an integer", file=file, line=i, field="frame")
-        Rl = rec["R"]
-        if not (isinstance(Rl, list) and len(Rl) == 3
-                and all(isinstance(r, list) and len(r) == 3 for r in Rl)):
-            raise BadInput("expected a 3x3 list of lists", file=file, line=i, field="R")
-        R = np.array([[check_number(v, file, i, f"R[{a}][{b}]") for b, v in enumerate(row)]
-                      for a, row in enumerate(Rl)])
-        if not is_rotation(R, tol=1e-4):
-            raise BadInput("expected a rotation matrix", file=file, line=i, field="R")
+        R = check_rotation(rec["R"], file, i)
         imgs = []
         for key in ("image", "image_off"):
             v = rec.get(key)

@@ -37,10 +37,8 @@ from laserbench.algorithms.detection import DetectorParams, default_params, dete
 from laserbench.algorithms.errors import BadInput, NoAnswer
 from laserbench.algorithms.frames import normal_angle_between
 from laserbench.algorithms.io import MeasurementFrame, Rig, atomic_write_bytes, atomic_write_text
+from laserbench.sim.evaluate.paper import PAPER_MAX_E_H_PCT, PAPER_MAX_E_P_DEG
 
-#: The paper's experimental accuracy (Sec. V.B): max |e_h| 1.6 cm, about 2.1 %; max e_p 2.2 deg.
-PAPER_ALT_ERR = 0.021
-PAPER_NORMAL_ERR_DEG = 2.2
 
 
 # --------------------------------------------------------------------------- one rendered case
@@ -192,7 +190,7 @@ def score(case: CaseFrames, method: str, params: DetectorParams, *, radius_px: f
             pass
     nan = float("nan")
     eh, ep = np.array(e_h), np.array(e_p)
-    good = int(np.sum((eh <= PAPER_ALT_ERR) & (ep <= PAPER_NORMAL_ERR_DEG)))
+    good = int(np.sum((eh <= PAPER_MAX_E_H_PCT / 100) & (ep <= PAPER_MAX_E_P_DEG)))
     return Score(
         frames=m, visible_dots=n_vis,
         recall=n_found / n_vis if n_vis else nan,

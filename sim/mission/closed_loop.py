@@ -52,7 +52,7 @@ import numpy as np
 from laserbench.algorithms.control import Gains, Integrals
 from laserbench.algorithms.dynamics import Disturbance, State, Vehicle
 from laserbench.algorithms.errors import BadInput, NoAnswer
-from laserbench.algorithms.frames import E3, angles_from_p3, exp_so3
+from laserbench.algorithms.frames import E3, angles_from_p3, exp_so3, normal_angle_between
 from laserbench.algorithms.io import MeasurementFrame
 from laserbench.algorithms.landing import DesignParams, FlightLog, LandingDesign, level_attitude
 
@@ -348,7 +348,7 @@ class MissionResult:
             return {"e_h_m": None, "e_p_deg": None, "e_theta_deg": None}
         p3v = np.asarray(self.truth["p3"])
         return {"e_h_m": float(self.truth["h"] - self.estimate.h),
-                "e_p_deg": float(np.degrees(np.arccos(np.clip(p3v @ self.estimate.p3, -1, 1)))),
+                "e_p_deg": math.degrees(float(normal_angle_between(p3v, self.estimate.p3))),
                 "e_theta_deg": float(self.truth["theta_deg"] - self.estimate.theta_deg)}
 
     def to_dict(self, timing: bool = True) -> dict:
