@@ -14,7 +14,7 @@ from laserbench.algorithms.errors import BadInput, NoAnswer
 
 #: Subcommand modules, in the order ``--help`` lists them.
 COMMANDS = ["demo", "render", "detect", "estimate", "calibrate", "sweep", "dataset", "gate",
-            "land", "mission"]
+            "export", "land", "mission"]
 
 
 class _Parser(argparse.ArgumentParser):

@@ -1,0 +1,330 @@
+"""Read rendered data back as samples: a dataset root or one render folder, indexable.
+
+:class:`FrameDataset` is a map-style dataset in PyTorch's sense (``len(ds)``, ``ds[i]``, plus
+iteration), without depending on PyTorch: hand it to ``torch.utils.data.DataLoader`` as it is,
+with a ``transform`` that turns a :class:`Sample` into tensors. The labels (small JSON) are parsed
+and validated when the dataset is opened; the images are read from disk only when a sample's
+:attr:`Sample.image` or :attr:`Sample.image_off` is first asked for.
+
+A sample is one laser-on exposure of one sequence, with what ``labels.jsonl`` records for it
+(docs/datasets.md): the 8-bit image and the laser-off image of the same instant when rendered,
+the camera (K and OpenCV distortion), the attitude R (body to world) and camera position Q, the
+ray-cast truth h and p3, per laser its true pixel (u, v), 3-D hit, surface and visibility, the
+exposure time and gain, and the sequence's parameters and seed. Frames follow
+docs/conventions.md: world e3 down, body FRD, pixels in OpenCV's convention.
+
+Example::
+
+    from laserbench.sim.data.reader import FrameDataset
+
+    ds = FrameDataset("build/ci_small")          # a dataset root or a render folder
+    s = ds[0]
+    s.image.shape, s.dots.uv[s.dots.visible], s.h, s.p3, s.params
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterator, Mapping
+
+import numpy as np
+
+from laserbench.algorithms.errors import BadInput
+from laserbench.algorithms.io import Camera, check_number, read_camera, read_json_lines
+
+__all__ = ["Dots", "OffExposure", "Sample", "FrameDataset", "sequence_folders"]
+
+LABELS = "labels.jsonl"
+
+
+@dataclass(frozen=True, eq=False)
+class Dots:
+    """Ray-cast truth of the n lasers' dots in one frame, in laser order.
+
+    Attributes
+    ----------
+    laser : (n,) int, laser index j.
+    uv : (n, 2) float, true pixel (u, v) of the beam axis' hit, OpenCV convention, px; NaN
+        where the beam hits nothing in front of the camera.
+    visible : (n,) bool, on the image, not occluded, on the platform or the floor.
+    hit : (n, 3) float, world-frame hit point, m; NaN on a miss.
+    surface : n names of the surface hit (``"platform"``, ``"floor"``, ``"support"``) or None.
+    """
+
+    laser: np.ndarray
+    uv: np.ndarray
+    visible: np.ndarray
+    hit: np.ndarray
+    surface: tuple[str | None, ...]
+
+    def __len__(self) -> int:
+        return len(self.laser)
+
+
+@dataclass(frozen=True, eq=False)
+class OffExposure:
+    """The laser-off exposure rendered half a frame period after a laser-on one."""
+
+    R: np.ndarray
+    position: np.ndarray
+    time_s: float
+    exposure_s: float
+    gain: float
+
+
+@dataclass(frozen=True, eq=False)
+class Sample:
+    """One laser-on frame of a sequence and its truth (module docstring).
+
+    Attributes
+    ----------
+    index : position in the :class:`FrameDataset`.
+    sequence : the sequence folder's name.
+    folder : the sequence folder.
+    frame : frame index within the sequence.
+    camera : intrinsics of the frame (``camera.K`` 3x3 px, ``camera.distortion`` OpenCV
+        k1, k2, p1, p2, k3).
+    R : (3, 3) body-to-world attitude.
+    position : (3,) camera position Q in the world frame, m.
+    h : camera altitude above the platform plane along e3, m.
+    p3 : (3,) downward unit normal of the platform, world frame.
+    time_s : the exposure's time, s.
+    exposure_s : exposure time, s.
+    gain : analog gain.
+    dots : per-laser truth.
+    image_path, image_off_path : the PNG files (``image_off_path`` None without laser-off frames).
+    off : pose and exposure of the laser-off frame, or None.
+    params : the sequence's scene parameters (a dataset's ``sequence.json``; empty for a
+        plain ``laserbench render`` folder).
+    seed : the seed the sequence was rendered with.
+    label : the whole ``labels.jsonl`` record as parsed JSON (keys this reader does not model
+        included).
+    """
+
+    index: int
+    sequence: str
+    folder: Path
+    frame: int
+    camera: Camera
+    R: np.ndarray
+    position: np.ndarray
+    h: float
+    p3: np.ndarray
+    time_s: float
+    exposure_s: float
+    gain: float
+    dots: Dots
+    image_path: Path
+    image_off_path: Path | None
+    off: OffExposure | None
+    params: Mapping[str, Any]
+    seed: int | None
+    label: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def K(self) -> np.ndarray:
+        """(3, 3) camera matrix, px."""
+        return self.camera.K
+
+    @property
+    def distortion(self) -> np.ndarray:
+        """(5,) OpenCV distortion coefficients k1, k2, p1, p2, k3."""
+        return np.array(self.camera.distortion, dtype=float)
+
+    @property
+    def image(self) -> np.ndarray:
+        """(H, W) uint8 laser-on image, read from disk on each access."""
+        return _load_png(self.image_path)
+
+    @property
+    def image_off(self) -> np.ndarray | None:
+        """(H, W) uint8 laser-off image of the same instant, or None."""
+        return None if self.image_off_path is None else _load_png(self.image_off_path)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain numbers and numpy arrays (what ``torch.utils.data.default_collate`` batches);
+        images included, None values left out."""
+        d = {"index": self.index, "frame": self.frame, "image": self.image, "K": self.K,
+             "distortion": self.distortion, "R": self.R, "position": self.position,
+             "h": self.h, "p3": self.p3, "time_s": self.time_s, "exposure_s": self.exposure_s,
+             "gain": self.gain, "laser": self.dots.laser, "uv": self.dots.uv,
+             "visible": self.dots.visible, "hit": self.dots.hit}
+        if self.image_off_path is not None:
+            d["image_off"] = self.image_off
+        return d
+
+
+def _load_png(path: Path) -> np.ndarray:
+    import cv2
+
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise BadInput("missing or not a readable image", file=str(path))
+    return img
+
+
+# --------------------------------------------------------------------------- parsing
+def _matrix(v: Any, shape: tuple[int, ...], file: str, line: int, name: str) -> np.ndarray:
+    a = np.asarray(v, dtype=object) if isinstance(v, list) else None
+    if a is None or a.shape != shape:
+        raise BadInput(f"expected a list of shape {shape}", file=file, line=line, field=name)
+    flat = [check_number(x, file, line, name) for x in a.ravel()]
+    return np.array(flat, dtype=float).reshape(shape)
+
+
+def _number(rec: dict, key: str, file: str, line: int) -> float:
+    if key not in rec:
+        raise BadInput("missing", file=file, line=line, field=key)
+    return check_number(rec[key], file, line, key)
+
+
+def _dots(raw: Any, file: str, line: int) -> Dots:
+    if not isinstance(raw, list):
+        raise BadInput("expected a list of dots", file=file, line=line, field="dots")
+    n = len(raw)
+    laser = np.zeros(n, int)
+    uv = np.full((n, 2), np.nan)
+    hit = np.full((n, 3), np.nan)
+    vis = np.zeros(n, bool)
+    surf: list[str | None] = []
+    for k, d in enumerate(raw):
+        pre = f"dots[{k}]."
+        if not isinstance(d, dict):
+            raise BadInput("expected a JSON object", file=file, line=line, field=pre[:-1])
+        j = check_number(d.get("laser"), file, line, pre + "laser")
+        if j != int(j) or j < 0:
+            raise BadInput("expected a laser index >= 0", file=file, line=line, field=pre + "laser")
+        laser[k] = int(j)
+        if d.get("u") is not None or d.get("v") is not None:
+            uv[k] = [check_number(d.get("u"), file, line, pre + "u"),
+                     check_number(d.get("v"), file, line, pre + "v")]
+        if d.get("hit") is not None:
+            hit[k] = _matrix(d["hit"], (3,), file, line, pre + "hit")
+        if not isinstance(d.get("visible"), bool):
+            raise BadInput("expected true or false", file=file, line=line, field=pre + "visible")
+        vis[k] = d["visible"]
+        s = d.get("surface")
+        if s is not None and not isinstance(s, str):
+            raise BadInput("expected a surface name or null", file=file, line=line,
+                           field=pre + "surface")
+        surf.append(s)
+    return Dots(laser, uv, vis, hit, tuple(surf))
+
+
+def _sample(index: int, folder: Path, rec: dict, file: str, line: int, camera: Camera,
+            params: Mapping[str, Any], seed: int | None) -> Sample:
+    fr = _number(rec, "frame", file, line)
+    if fr != int(fr):
+        raise BadInput("expected an integer", file=file, line=line, field="frame")
+    paths = []
+    for key in ("image", "image_off"):
+        v = rec.get(key)
+        if v is None and key == "image":
+            raise BadInput("missing", file=file, line=line, field=key)
+        if v is not None and (not isinstance(v, str) or not v):
+            raise BadInput("expected a file name", file=file, line=line, field=key)
+        paths.append(None if v is None else folder / v)
+    for key in ("R", "position", "p3", "dots"):
+        if key not in rec:
+            raise BadInput("missing", file=file, line=line, field=key)
+    off = None
+    if isinstance(rec.get("off"), dict):
+        o = rec["off"]
+        off = OffExposure(_matrix(o.get("R"), (3, 3), file, line, "off.R"),
+                          _matrix(o.get("position"), (3,), file, line, "off.position"),
+                          *(check_number(o.get(k), file, line, f"off.{k}")
+                            for k in ("time_s", "exposure_s", "gain")))
+    return Sample(index=index, sequence=folder.name, folder=folder, frame=int(fr),
+                  camera=camera, R=_matrix(rec["R"], (3, 3), file, line, "R"),
+                  position=_matrix(rec["position"], (3,), file, line, "position"),
+                  h=_number(rec, "h", file, line),
+                  p3=_matrix(rec["p3"], (3,), file, line, "p3"),
+                  time_s=_number(rec, "time_s", file, line),
+                  exposure_s=_number(rec, "exposure_s", file, line),
+                  gain=_number(rec, "gain", file, line), dots=_dots(rec["dots"], file, line),
+                  image_path=paths[0], image_off_path=paths[1], off=off, params=params,
+                  seed=seed, label=rec)
+
+
+def _read_json(path: Path) -> Any:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except ValueError as exc:
+        raise BadInput(f"malformed JSON ({exc})", file=str(path)) from None
+
+
+def sequence_folders(root: str | os.PathLike) -> list[Path]:
+    """The render folders of ``root``: itself when it holds ``labels.jsonl``, else the
+    sequences of a dataset root (the one finder of :mod:`laserbench.sim.evaluate.replay`)."""
+    from laserbench.sim.evaluate.replay import find_sequences
+
+    return find_sequences(root)
+
+
+def _sequence_meta(folder: Path) -> tuple[dict[str, Any], int | None]:
+    """A sequence's parameters and seed: ``sequence.json`` of a dataset, else the render
+    manifest's seed and no parameters."""
+    seq = folder / "sequence.json"
+    if seq.exists():
+        rec = _read_json(seq)
+        return dict(rec.get("params", {})), rec.get("seed")
+    man = folder / "manifest.json"
+    if man.exists():
+        return {}, _read_json(man).get("seed")
+    return {}, None
+
+
+class FrameDataset:
+    """The laser-on frames of a dataset root or a render folder, as :class:`Sample` objects.
+
+    Parameters
+    ----------
+    root : a ``laserbench dataset`` output folder or one ``laserbench render`` folder.
+    transform : optional function applied to each :class:`Sample` by ``ds[i]`` (e.g. to make
+        tensors); ``None`` returns the sample.
+
+    Raises
+    ------
+    BadInput : no labels there, or a malformed label, camera or sequence file (one line naming
+        the file, line and field).
+    """
+
+    def __init__(self, root: str | os.PathLike, transform: Callable[[Sample], Any] | None = None):
+        self.root = Path(root)
+        self.transform = transform
+        samples: list[Sample] = []
+        for folder in sequence_folders(self.root):
+            cam_file = folder / "camera.json"
+            camera = read_camera(cam_file)
+            params, seed = _sequence_meta(folder)
+            file = str(folder / LABELS)
+            for line, rec in read_json_lines(file):
+                samples.append(_sample(len(samples), folder, rec, file, line, camera, params,
+                                       seed))
+        if not samples:
+            raise BadInput("no frames (empty labels)", file=str(self.root))
+        self._samples = samples
+
+    def __len__(self) -> int:
+        return len(self._samples)
+
+    def __getitem__(self, i: int):
+        if isinstance(i, slice):
+            raise TypeError("FrameDataset indices are integers (a map-style dataset)")
+        s = self._samples[i]  # IndexError past the end, negative indices from the end
+        return self.transform(s) if self.transform is not None else s
+
+    def __iter__(self) -> Iterator:
+        for i in range(len(self)):
+            yield self[i]
+
+    @property
+    def sequences(self) -> list[str]:
+        """Names of the sequence folders, in order."""
+        return list(dict.fromkeys(s.sequence for s in self._samples))
+
+    def __repr__(self) -> str:
+        return (f"FrameDataset({str(self.root)!r}: {len(self)} frames in "
+                f"{len(self.sequences)} sequences)")
