@@ -97,14 +97,17 @@ def off_axis_cos(camera: Camera) -> np.ndarray:
 
 
 def camera_equation_factor(camera: Camera, optics: OpticsSpec, sensor: SensorSpec) -> np.ndarray:
-    """(H, W) factor turning scene (electron) radiance into the pixel's rate: pi T cos^4 A/(4 N^2).
+    """(H, W) factor turning scene (electron) radiance into the pixel's rate:
+    pi T cos^4 A J/(4 N^2), with J the lens's area ratio (:func:`area_ratio`, 1 without
+    distortion; it is physics, not vignetting, and stays when ``vignetting`` is off).
 
     Units: m^2 sr (radiance in e-/(s m^2 sr) times this gives e-/s).
     """
     base = math.pi * optics.transmission * sensor.pixel_area_m2 / (4.0 * optics.f_number**2)
+    J = area_ratio(camera)
     if not optics.vignetting:
-        return np.full((camera.height, camera.width), base)
-    return base * off_axis_cos(camera) ** 4
+        return base * J
+    return base * off_axis_cos(camera) ** 4 * J
 
 
 def blur(image: np.ndarray, sigma_px: float) -> np.ndarray:
@@ -235,26 +238,80 @@ def undistort_normalized(camera: Camera, u: np.ndarray, v: np.ndarray, iteration
     return x, y
 
 
+#: Render-camera pixels per real pixel along each axis on the distortion path (shrinks the
+#: resampling's own blur: the render box and the bilinear tent add (1/12 + 1/6)/s^2 px^2).
+DISTORTION_SUPERSAMPLE = 2
+#: Sub-samples per real pixel along each axis in the footprint average.
+FOOTPRINT_SUBSAMPLES = 4
+
+
+def distortion_jacobian(camera: Camera, x: np.ndarray, y: np.ndarray, step: float = 1e-6
+                        ) -> np.ndarray:
+    """(..., 2, 2) derivative d(x_d, y_d)/d(x, y) of the forward distortion model at undistorted
+    normalised (x, y) (central differences of :func:`distort_normalized`)."""
+    cols = []
+    for dx, dy in ((step, 0.0), (0.0, step)):
+        xp, yp = distort_normalized(camera, x + dx, y + dy)
+        xm, ym = distort_normalized(camera, x - dx, y - dy)
+        cols.append(np.stack([(xp - xm) / (2 * step), (yp - ym) / (2 * step)], -1))
+    return np.stack(cols, -1)
+
+
+def area_ratio(camera: Camera) -> np.ndarray:
+    """(H, W) J = fx fy |det d(x, y)/d(u, v)|: the area of the ideal (rectilinear) image plane
+    whose light a real pixel collects, in pixel areas (1 without distortion).
+
+    A lens that compresses the field (barrel distortion, a fisheye) puts more of the ideal
+    image's light into one pixel: the pixel's irradiance is the pinhole camera equation's times
+    J (energy conservation). From the forward model, J = 1 / |det d(x_d, y_d)/d(x, y)|.
+    """
+    if not camera.has_distortion:
+        return np.ones((camera.height, camera.width))
+    u = np.arange(camera.width, dtype=float)[None, :]
+    v = np.arange(camera.height, dtype=float)[:, None]
+    xn, yn = undistort_normalized(camera, *np.broadcast_arrays(u, v))
+    return 1.0 / np.abs(np.linalg.det(distortion_jacobian(camera, xn, yn)))
+
+
 @dataclass(frozen=True, eq=False)
 class RenderCamera:
-    """The ideal square-pixel pinhole camera the renderer uses, and the remap to the real one.
+    """The ideal square-pixel pinhole camera the renderer uses, and the resampling to the real one.
 
     When the real camera has fx == fy and no distortion, the render camera *is* the real camera
-    and ``map_x`` is None. Otherwise the render camera has focal length f = max(fx, fy), a size
-    covering the real camera's field, and ``map_x``, ``map_y`` (H, W) float32 give, for each
-    real (distorted) pixel, the render-camera pixel it sees (for ``cv2.remap``).
+    and ``maps`` is None. Otherwise the render camera has focal length
+    f = :data:`DISTORTION_SUPERSAMPLE` x max(fx, fy) and a size covering the real camera's
+    field, and ``maps`` (K, H, W, 2) float32 give, for K sub-samples on a regular grid inside
+    each real pixel, the render-camera point it sees: the real pixel's footprint mapped through
+    the inverse lens model (to first order about the pixel centre, where the model is smooth).
+    :meth:`remap` averages the radiance over the footprint (bilinear samples, so the resampling
+    conserves light); the footprint's *area*, which changes the irradiance, is in
+    :func:`camera_equation_factor` (:func:`area_ratio`).
     """
 
     camera: Camera
-    map_x: np.ndarray | None = None
-    map_y: np.ndarray | None = None
+    maps: np.ndarray | None = None
+
+    @property
+    def map_x(self) -> np.ndarray | None:
+        """(H, W) render-camera u seen by each real pixel's centre (None: no resampling)."""
+        return None if self.maps is None else self.maps.mean(axis=0)[..., 0]
+
+    @property
+    def map_y(self) -> np.ndarray | None:
+        """(H, W) render-camera v seen by each real pixel's centre (None: no resampling)."""
+        return None if self.maps is None else self.maps.mean(axis=0)[..., 1]
 
     def remap(self, image: np.ndarray) -> np.ndarray:
-        """Resample a render-camera image (H_r, W_r[, C]) onto the real camera's pixels."""
-        if self.map_x is None:
+        """Mean radiance over each real pixel's footprint of a render-camera image
+        (H_r, W_r[, C]), on the real camera's pixels (H, W[, C])."""
+        if self.maps is None:
             return image
-        return cv2.remap(image, self.map_x, self.map_y, cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_REPLICATE)
+        out = None
+        for m in self.maps:
+            r = cv2.remap(image, m[..., 0], m[..., 1], cv2.INTER_LINEAR,
+                          borderMode=cv2.BORDER_REPLICATE)
+            out = r if out is None else out + r
+        return out / np.float32(len(self.maps))
 
 
 def render_camera_for(camera: Camera) -> RenderCamera:
@@ -263,11 +320,19 @@ def render_camera_for(camera: Camera) -> RenderCamera:
         return RenderCamera(camera)
     uu, vv = np.meshgrid(np.arange(camera.width, dtype=float), np.arange(camera.height, dtype=float))
     xn, yn = undistort_normalized(camera, uu, vv)
-    f = max(camera.fx, camera.fy)
-    margin = 2.0
+    f = DISTORTION_SUPERSAMPLE * max(camera.fx, camera.fy)
+    margin = 2.0 * DISTORTION_SUPERSAMPLE
     cx = margin - f * xn.min()
     cy = margin - f * yn.min()
     width = int(math.ceil(cx + f * xn.max() + margin)) + 1
     height = int(math.ceil(cy + f * yn.max() + margin)) + 1
     rc = Camera(width=width, height=height, fx=f, fy=f, cx=cx, cy=cy)
-    return RenderCamera(rc, (cx + f * xn).astype(np.float32), (cy + f * yn).astype(np.float32))
+    # d(x, y)/d(u, v) at each pixel centre: the inverse of d(u, v)/d(x, y) = diag(fx, fy) D
+    D = (distortion_jacobian(camera, xn, yn) if camera.has_distortion
+         else np.broadcast_to(np.eye(2), xn.shape + (2, 2)))
+    inv = np.linalg.inv(np.array([camera.fx, camera.fy])[:, None] * D)  # (H, W, 2, 2)
+    n = FOOTPRINT_SUBSAMPLES
+    offs = (np.arange(n) + 0.5) / n - 0.5
+    centre = np.stack([cx + f * xn, cy + f * yn], -1)
+    maps = [centre + f * (inv @ np.array([du, dv])) for dv in offs for du in offs]
+    return RenderCamera(rc, np.asarray(maps, np.float32))

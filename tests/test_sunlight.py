@@ -11,14 +11,22 @@ in any light, so the sun does not flood the binary image; it takes the dots' con
 Unfiltered, a dot on sunlit concrete has about the floor's radiance (dot/floor ~0.8, spectral
 budget), so the dots no longer saturate and a threshold set high, as one sets it indoors where
 the dots saturate, misses most of them: the paper's method then gives no answer or a wrong
-plane. Its working window shrinks to a band just above the floor's brightest texture. Through a
-10 nm band-pass filter, or with laser-on/laser-off differencing, the window is back.
+plane. Its working window shrinks to a band just above the floor's brightest texture. With
+laser-on/laser-off differencing, or through a band-pass filter designed for the dots' field
+angles (30 nm flat-top centred on 657.5 nm at normal incidence, in front of the lens), the window
+is back. A 10 nm filter at the laser line is not enough: its pass band moves to shorter
+wavelengths off axis (sim/optics/filter.py), and the outer dots, 18-23 deg off axis, keep a
+fraction of their light.
 """
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from laserbench.algorithms.detection import default_params
 from laserbench.sim.evaluate.sweep import read_out, render_light, score
+from laserbench.sim.optics.filter import BandPass
+from laserbench.sim.scene.description import Scene
 from conftest import LONG
 
 pytestmark = pytest.mark.render
@@ -30,15 +38,22 @@ HIGH = (220.0, 230.0, 240.0, 250.0)
 GRID = tuple(float(t) for t in range(140, 251, 10))
 
 
-def _case(lighting, bandpass=None):
+#: The filter docs/sunlight.md recommends for a 1 m hover (scripts/sunlight_budget.py's design
+#: table: the worst dot keeps 0.90 of the light at n_eff 2.0).
+DESIGNED = BandPass(657.5, 30.0, 0.9, "flat_top", 2.0, "front")
+
+
+def _case(lighting, bandpass=None, filt=None):
     g = dict(lighting=lighting, texture="concrete", altitude_m=1.0, inclination_deg=20.0,
              bandpass_fwhm_nm=bandpass)
-    return read_out(render_light(g, FRAMES, seed=0), None, None, 0, g)
+    base = None if filt is None else replace(Scene(), filter=filt)
+    return read_out(render_light(g, FRAMES, seed=0, base=base), None, None, 0, g)
 
 
 @pytest.fixture(scope="module")
 def cases():
-    return {"indoor": _case("indoor"), "sun": _case("sun"), "sun_bp10": _case("sun", 10.0)}
+    return {"indoor": _case("indoor"), "sun": _case("sun"), "sun_bp10": _case("sun", 10.0),
+            "sun_designed": _case("sun", filt=DESIGNED)}
 
 
 def _paper(case, T):
@@ -80,12 +95,19 @@ def test_sun_shrinks_the_paper_method_window(cases):
     assert abs(min(ok_sun) - min(ok_in)) <= 20.0
 
 
-def test_a_10nm_band_pass_filter_restores_the_paper_method(cases):
+def test_a_10nm_filter_at_the_laser_line_loses_the_off_axis_dots(cases):
+    # tilted-filter shift: the outer dots keep a fraction of their light, fall below a high
+    # threshold, and the filter no longer gives back every dot
+    for T in HIGH:
+        assert _paper(cases["sun_bp10"], T).recall < 1.0, T
+
+
+def test_a_filter_designed_for_the_field_angles_restores_the_paper_method(cases):
     for T in (200.0,) + HIGH:
-        s = _paper(cases["sun_bp10"], T)
+        s = _paper(cases["sun_designed"], T)
         assert s.meets_paper and s.recall == 1.0, (T, s)
     # and its band-pass default (just below saturation) is inside that window
-    s = score(cases["sun_bp10"], "threshold", default_params("threshold", bandpass=True))
+    s = score(cases["sun_designed"], "threshold", default_params("threshold", bandpass=True))
     assert s.meets_paper
 
 

@@ -403,12 +403,14 @@ class RenderedLight:
     truth: list
 
 
-def render_light(geom: dict, frames: int, seed: int, spp: int | None = None) -> RenderedLight:
-    """Render the sun, sky and laser passes of ``frames`` on/off exposure pairs of one case."""
+def render_light(geom: dict, frames: int, seed: int, spp: int | None = None,
+                 base=None) -> RenderedLight:
+    """Render the sun, sky and laser passes of ``frames`` on/off exposure pairs of one case
+    (``base``: the scene the case's overrides apply to, default the default scene)."""
     from laserbench.sim.scene.pose import hover_poses
     from laserbench.sim.render.backend import FrameRenderer
 
-    scene = scene_for(geom, spp)
+    scene = scene_for(geom, spp, base)
     renderer = FrameRenderer(scene)
     s = _seed_of("poses", seed, geom)
     poses = hover_poses(scene, 2 * frames, np.random.default_rng(s),
