@@ -298,22 +298,30 @@ def _information_ok(info: np.ndarray, h: float) -> bool:
     return bool(ev[0] > 1e-10 * ev[-1] and ev[0] > 0)
 
 
-def covariance_angles(cov_t: np.ndarray, p3: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """Map the (h, t1, t2) covariance to (h, theta, phi) through Eq. (24)'s inverse.
+def angles_jacobian(p3: np.ndarray, B: np.ndarray) -> np.ndarray | None:
+    """G = d(h, theta, phi) / d(h, t1, t2) through Eq. (24)'s inverse; None at the pole.
 
     d theta = -d p3_3 / sin theta and d phi = (p3_1 d p3_2 - p3_2 d p3_1) / sin^2 theta with
-    d p3 = B dt; NaN for theta and phi at the pole (sin theta < 1e-6).
+    d p3 = B dt; at the pole (sin theta < 1e-6) theta and phi have no derivative.
     """
     st2 = p3[0] ** 2 + p3[1] ** 2
-    G = np.eye(3)
     if st2 < 1e-12:
+        return None
+    st = np.sqrt(st2)
+    G = np.eye(3)
+    G[1, 1:] = np.array([0.0, 0.0, -1.0 / st]) @ B
+    G[2, 1:] = np.array([-p3[1], p3[0], 0.0]) / st2 @ B
+    return G
+
+
+def covariance_angles(cov_t: np.ndarray, p3: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Map the (h, t1, t2) covariance to (h, theta, phi): G cov_t G^T (:func:`angles_jacobian`);
+    NaN for theta and phi at the pole."""
+    G = angles_jacobian(p3, B)
+    if G is None:
         out = np.full((3, 3), np.nan)
         out[0, 0] = cov_t[0, 0]
         return out
-    st = np.sqrt(st2)
-    dtheta = np.array([0.0, 0.0, -1.0 / st]) @ B
-    dphi = np.array([-p3[1], p3[0], 0.0]) / st2 @ B
-    G[1, 1:], G[2, 1:] = dtheta, dphi
     return G @ cov_t @ G.T
 
 

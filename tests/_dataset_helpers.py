@@ -65,3 +65,13 @@ def reference_dataset(tmp_path_factory) -> Path:
         res = laserbench("dataset", str(spec), "--out", str(out), "--workers", "1", "--quiet")
         assert res.returncode == 0, res.stderr
     return out
+
+
+def ci_small_dataset(tmp_path_factory) -> Path:
+    """scenes/datasets/ci_small.toml (the project's CI gate data) built once per session."""
+    out = tmp_path_factory.getbasetemp() / "ci_small_reference" / "out"
+    if not (out / "index.jsonl").exists():
+        res = laserbench("dataset", str(ROOT / "scenes" / "datasets" / "ci_small.toml"),
+                         "--out", str(out), "--workers", "1", "--quiet")
+        assert res.returncode == 0, res.stderr
+    return out

@@ -45,3 +45,86 @@ def progress(items: Iterable[T], total: int | None = None, desc: str = "", quiet
             draw()
             last = now
     draw(final=True)
+
+
+# --------------------------------------------------------------------------- the user's algorithm
+# One block of flags for every job that runs a detector and/or an estimator (issue 11);
+# sim/evaluate/plugins.py holds the contracts and the loading.
+_PARAM_FLAGS = (("--threshold", float, "threshold",
+                 "DN; absolute for threshold/weighted, above background/off frame for "
+                 "adaptive/difference (default: the method's; automatic k-sigma for the last two)"),
+                ("--k-sigma", float, "k_sigma", "automatic threshold in noise sigmas"),
+                ("--min-area", int, "min_area", "smallest blob, px"),
+                ("--max-area", int, "max_area", "largest blob, px"),
+                ("--max-elongation", float, "max_elongation", "blob elongation gate"))
+
+
+def add_detector_flags(p, *, params: bool = True, method_help: str | None = None) -> None:
+    """``--method`` (built-in), its parameters, ``--detector SPEC`` and ``--detector-cmd``."""
+    g = p.add_argument_group("detector (built-in, Python plugin or external program; "
+                             "docs/plugins.md)")
+    g.add_argument("--method", default=None,
+                   choices=["threshold", "weighted", "adaptive", "difference"],
+                   help=method_help or "built-in detector (default: threshold, the paper's)")
+    if params:
+        for flag, kind, _, text in _PARAM_FLAGS:
+            g.add_argument(flag, type=kind, default=None, help=text)
+        g.add_argument("--path", choices=["contours", "components"], default=None,
+                       help="threshold method: cv2.findContours (the paper) or connected "
+                            "components")
+        g.add_argument("--bandpass", action="store_true", default=None,
+                       help="detector defaults for frames taken through a laser-line band-pass "
+                            "filter (default: per sequence, from its scene)")
+    g.add_argument("--detector", metavar="SPEC", default=None,
+                   help="Python detector plugin: module:function or path/file.py:function")
+    g.add_argument("--detector-cmd", metavar="'COMMAND ...'", default=None,
+                   help="external detector program (JSON Lines on stdin/stdout)")
+    _add_timeout(p)
+
+
+def add_estimator_flags(p) -> None:
+    g = p.add_argument_group("estimator (built-in, Python plugin or external program)")
+    g.add_argument("--estimator", metavar="SPEC", default=None,
+                   help="Python estimator plugin: module:function or path/file.py:function")
+    g.add_argument("--estimator-cmd", metavar="'COMMAND ...'", default=None,
+                   help="external estimator program (JSON Lines on stdin/stdout)")
+    _add_timeout(p)
+
+
+def _add_timeout(p) -> None:
+    if any("--plugin-timeout" in a.option_strings for a in p._actions):
+        return
+    from laserbench.sim.evaluate.plugins import DEFAULT_TIMEOUT_S
+
+    p.add_argument("--plugin-timeout", type=float, default=DEFAULT_TIMEOUT_S, metavar="S",
+                   help=f"seconds an external program may take per request (default "
+                        f"{DEFAULT_TIMEOUT_S:g}); a slower one ends the job, exit 2")
+
+
+def detector_choice(args, *, default_method: str = "threshold"):
+    """The checked :class:`~laserbench.sim.evaluate.plugins.DetectorChoice` of ``args``
+    (plugins imported, programs found, parameters valid: before anything renders)."""
+    from laserbench.algorithms.errors import BadInput
+    from laserbench.sim.evaluate.plugins import DetectorChoice
+
+    plugin, command = getattr(args, "detector", None), getattr(args, "detector_cmd", None)
+    over = {}
+    for _, _, key, _ in _PARAM_FLAGS + ((None, None, "path", None),):
+        v = getattr(args, key, None)
+        if v is not None:
+            over[key] = v
+    if (plugin or command) and (args.method is not None or over):
+        flag = "--method" if args.method is not None else "--" + next(iter(over)).replace("_", "-")
+        raise BadInput(f"{flag} sets a built-in detector; it cannot go with "
+                       f"{'--detector' if plugin else '--detector-cmd'}", field=flag)
+    return DetectorChoice(method=args.method or default_method, overrides=tuple(sorted(over.items())),
+                          bandpass=getattr(args, "bandpass", None), plugin=plugin,
+                          command=command, timeout_s=args.plugin_timeout).check()
+
+
+def estimator_choice(args):
+    from laserbench.sim.evaluate.plugins import EstimatorChoice
+
+    return EstimatorChoice(plugin=getattr(args, "estimator", None),
+                           command=getattr(args, "estimator_cmd", None),
+                           timeout_s=args.plugin_timeout).check()

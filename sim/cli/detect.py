@@ -14,20 +14,9 @@ def add_parser(subparsers) -> None:
                               description=__doc__.split("\n\n")[0])
     p.add_argument("dir", help="render output folder (with labels.jsonl) or a dataset root "
                                 "(one such folder per sequence)")
-    p.add_argument("--method", default="threshold",
-                   choices=["threshold", "weighted", "adaptive", "difference"],
-                   help="detector (default: threshold, the paper's)")
-    p.add_argument("--threshold", type=float, default=None,
-                   help="DN; absolute for threshold/weighted, above background/off frame for "
-                        "adaptive/difference (default: the method's; automatic k-sigma for the last two)")
-    p.add_argument("--k-sigma", type=float, default=None, help="automatic threshold in noise sigmas")
-    p.add_argument("--min-area", type=int, default=None, help="smallest blob, px")
-    p.add_argument("--max-area", type=int, default=None, help="largest blob, px")
-    p.add_argument("--max-elongation", type=float, default=None, help="blob elongation gate")
-    p.add_argument("--path", choices=["contours", "components"], default=None,
-                   help="threshold method: cv2.findContours (the paper) or connected components")
-    p.add_argument("--bandpass", action="store_true",
-                   help="defaults for frames taken through a laser-line band-pass filter")
+    from laserbench.sim.cli._common import add_detector_flags
+
+    add_detector_flags(p)
     p.add_argument("--out", default=None,
                    help="measurements JSONL (default: DIR/dots.jsonl); for a dataset root a "
                         "folder receiving SEQUENCE.jsonl (default: each sequence's dots.jsonl)")
@@ -37,20 +26,12 @@ def add_parser(subparsers) -> None:
 
 
 def run(args) -> int:
-    from laserbench.algorithms.detection import default_params
     from laserbench.algorithms.errors import BadInput
     from laserbench.algorithms.io import write_measurements
-    from laserbench.sim.cli._common import print_json, progress
-    from laserbench.sim.evaluate.replay import detect_folder, find_sequences, measurement, read_frame_records
+    from laserbench.sim.cli._common import detector_choice, print_json, progress
+    from laserbench.sim.evaluate.replay import detect_sequence, find_sequences, read_frame_records
 
-    over = {}
-    if args.threshold is not None:
-        over["threshold"] = args.threshold
-    for key in ("k_sigma", "min_area", "max_area", "max_elongation", "path"):
-        v = getattr(args, key)
-        if v is not None:
-            over[key] = v
-    params = default_params(args.method, bandpass=args.bandpass, **over)
+    choice = detector_choice(args)
     seqs = find_sequences(args.dir)
     dataset = len(seqs) > 1 or seqs[0] != Path(args.dir)
     # every labels file is validated before any image is read
@@ -67,29 +48,30 @@ def run(args) -> int:
             raise BadInput("is a directory, expected a file name", file=str(out), field="--out")
         outs = [out]
 
-    def frames_of_all():
-        for s in seqs:
-            for rec, det in detect_folder(s, args.method, params):
-                yield s, rec, det
-
     per_seq = {s: [] for s in seqs}
     counts, sat = [], 0
-    for s, rec, det in progress(frames_of_all(), total=n, desc="detect", quiet=args.quiet):
-        per_seq[s].append(measurement(rec, det))
-        counts.append(det.n)
-        sat += int(det.saturated.sum())
+    with choice.open() as detector:
+        def frames_of_all():
+            for s in seqs:
+                for rec, dots in detect_sequence(s, detector, bandpass=bool(args.bandpass)):
+                    yield s, rec, dots
+
+        for s, rec, dots in progress(frames_of_all(), total=n, desc="detect", quiet=args.quiet):
+            per_seq[s].append(dots.measurement(rec.frame, rec.R, choice.name))
+            counts.append(dots.n)
+            sat += dots.saturated
     for s, o in zip(seqs, outs):  # written only once every frame was read: atomic, all or none
         write_measurements(o, per_seq[s])
     frames = [f for s in seqs for f in per_seq[s]]
     out = outs[0] if not dataset else (Path(args.out) if args.out else Path(args.dir))
     summary = {"frames": len(frames), "dots": int(sum(counts)),
                "dots_per_frame_min": int(min(counts)), "dots_per_frame_max": int(max(counts)),
-               "saturated_dots": sat, "method": args.method, "sequences": len(seqs),
-               "out": str(out)}
+               "saturated_dots": sat, "method": choice.name, "detector": choice.kind,
+               "sequences": len(seqs), "out": str(out)}
     if args.json:
         print_json(summary)
     else:
         print(f"{summary['frames']} frames, {summary['dots']} dots "
               f"({summary['dots_per_frame_min']}..{summary['dots_per_frame_max']} per frame, "
-              f"{sat} saturated), method {args.method} -> {out}")
+              f"{sat} saturated), detector {choice.name} -> {out}")
     return 0

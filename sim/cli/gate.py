@@ -12,8 +12,6 @@ def add_parser(subparsers) -> None:
                     "JUnit XML. Exit 0 when every sequence passes (expected failures allowed), "
                     "1 when one fails, 2 on bad input.")
     p.add_argument("dir", metavar="DIR", help="dataset folder (index.jsonl) or render folder")
-    p.add_argument("--method", default="threshold",
-                   help="detector: threshold (the paper's), weighted, adaptive, difference")
     p.add_argument("--rig", default=None, metavar="FILE",
                    help="calibrated rig.json to estimate with (default: each sequence's own)")
     p.add_argument("--max-h-error-pct", type=float, default=PAPER_MAX_E_H_PCT, metavar="P",
@@ -31,6 +29,15 @@ def add_parser(subparsers) -> None:
     p.add_argument("--expect-fail", action="append", default=[], metavar="KEY=VALUE",
                    help="sequences whose scene parameter KEY equals VALUE are expected to fail "
                         "(reported as skipped with their numbers); repeatable")
+    # the user's algorithm (issue 11): built-in detector and parameters, plugins, programs
+    from laserbench.sim.cli._common import add_detector_flags, add_estimator_flags
+
+    add_detector_flags(p)
+    add_estimator_flags(p)
+    p.add_argument("--detections", default=None, metavar="DOTS_DIR",
+                   help="score measurements made elsewhere: DOTS_DIR/SEQUENCE.jsonl per "
+                        "sequence (measurements JSON Lines; for one sequence folder also the "
+                        "file itself) instead of running a detector")
     p.add_argument("--junit", default=None, metavar="FILE", help="write JUnit XML here")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -42,7 +49,8 @@ def run(args) -> int:
 
     from laserbench.algorithms.errors import BadInput
     from laserbench.algorithms.io import atomic_write_text, read_rig
-    from laserbench.sim.cli._common import print_json, progress
+    from laserbench.sim.cli._common import (detector_choice, estimator_choice, print_json,
+                                            progress)
     from laserbench.sim.evaluate.gate import Criteria, junit_xml, parse_expect_fail, run_gate, table
 
     criteria = Criteria(max_h_error_pct=args.max_h_error_pct,
@@ -50,6 +58,10 @@ def run(args) -> int:
                         min_recall=args.min_recall, max_h_error_m=args.max_h_error_m,
                         match_px=args.match_px)
     rules = parse_expect_fail(args.expect_fail)
+    detector, estimator = detector_choice(args), estimator_choice(args)
+    if args.detections is not None and (args.method or args.detector or args.detector_cmd):
+        raise BadInput("--detections scores measurements made elsewhere; it cannot go with a "
+                       "detector", field="--detections")
     rig = read_rig(args.rig) if args.rig else None
     if args.junit and Path(args.junit).is_dir():
         raise BadInput("is a directory, expected a file name", file=args.junit, field="--junit")
@@ -57,8 +69,8 @@ def run(args) -> int:
     def bar(items, total):
         return progress(items, total=total, desc="gate", quiet=args.quiet)
 
-    report = run_gate(args.dir, method=args.method, criteria=criteria, expect_fail=rules,
-                      rig=rig, progress=bar)
+    report = run_gate(args.dir, criteria=criteria, expect_fail=rules, rig=rig, progress=bar,
+                      detector=detector, estimator=estimator, detections=args.detections)
     if args.junit:
         atomic_write_text(args.junit, junit_xml(report))
     if args.json:

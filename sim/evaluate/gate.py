@@ -35,7 +35,7 @@ import numpy as np
 
 from laserbench.algorithms.errors import BadInput, NoAnswer
 from laserbench.algorithms.frames import normal_angle_between
-from laserbench.algorithms.io import Rig, check_number, read_json_lines, read_rig
+from laserbench.algorithms.io import MeasurementFrame, Rig, check_number, read_json_lines, read_rig
 from laserbench.sim.evaluate.paper import PAPER_MAX_E_H_PCT, PAPER_MAX_E_P_DEG
 
 #: Status names of a sequence's verdict.
@@ -248,17 +248,57 @@ def _verdict_numbers(r: dict) -> str:
     return ", ".join(parts)
 
 
+def measure_sequence(folder: str | os.PathLike, detector, *, camera=None,
+                     bandpass: bool = False, name: str | None = None
+                     ) -> list[MeasurementFrame]:
+    """The measurement frames of every frame of a sequence, from a
+    :class:`~laserbench.sim.evaluate.plugins.Detector` (built-in or the user's)."""
+    from laserbench.sim.evaluate.replay import detect_sequence
+
+    return [dots.measurement(rec.frame, rec.R, detector.name)
+            for rec, dots in detect_sequence(folder, detector, camera, bandpass=bandpass,
+                                             name=name)]
+
+
+def read_detections(path: str | os.PathLike, folder: str | os.PathLike, n_lasers: int
+                    ) -> list[MeasurementFrame]:
+    """Measurements made elsewhere for the sequence ``folder``: one record per frame of its
+    labels, in any order, matched by ``frame`` (BadInput for a missing, extra or repeated one)."""
+    from laserbench.algorithms.io import read_measurements
+    from laserbench.sim.evaluate.replay import read_frame_records
+
+    file = str(path)
+    if not Path(path).is_file():
+        raise BadInput(f"no measurements for sequence {Path(folder).name!r} (expected one "
+                       "measurements JSONL per sequence)", file=file)
+    frames = read_measurements(path, n_lasers=n_lasers)
+    by_frame: dict[int, MeasurementFrame] = {}
+    for f in frames:
+        if f.frame in by_frame:
+            raise BadInput(f"frame {f.frame} appears twice", file=file, field="frame")
+        by_frame[f.frame] = f
+    want = [r.frame for r in read_frame_records(folder)]
+    missing = [k for k in want if k not in by_frame]
+    extra = sorted(set(by_frame) - set(want))
+    if missing or extra:
+        raise BadInput(f"frames do not match the sequence's labels: missing {missing[:5]}, "
+                       f"not in the sequence {extra[:5]}", file=file, field="frame")
+    return [by_frame[k] for k in want]
+
+
 def evaluate_sequence(folder: str | os.PathLike, *, method: str = "threshold",
                       criteria: Criteria = Criteria(), rig: Rig | None = None,
                       params: Mapping[str, Any] | None = None, name: str | None = None,
                       expect_fail: tuple[ExpectFail, ...] = (), bandpass: bool | None = None,
-                      sigma_px: float = 0.3) -> SequenceResult:
+                      sigma_px: float = 0.3, detector=None, estimator=None,
+                      detections: str | os.PathLike | None = None) -> SequenceResult:
     """Detect, estimate and judge one sequence folder (module docstring).
 
     Parameters
     ----------
     folder : sequence folder (labels.jsonl, frames/, rig.json).
-    method : detector (:data:`laserbench.algorithms.detection.METHODS`).
+    method : built-in detector (:data:`laserbench.algorithms.detection.METHODS`) when no
+        ``detector`` is given.
     criteria : thresholds.
     rig : calibrated rig to estimate with (default: the folder's rig.json).
     params : the sequence's scene parameters (for the expected-failure rules and the report).
@@ -266,14 +306,19 @@ def evaluate_sequence(folder: str | os.PathLike, *, method: str = "threshold",
     expect_fail : expected-failure rules.
     bandpass : use the detector's band-pass defaults (default: when ``bandpass_fwhm_nm`` is set).
     sigma_px : pixel noise sigma of the estimator, px.
+    detector : an open :class:`~laserbench.sim.evaluate.plugins.Detector` (the user's or a
+        built-in one with parameters).
+    estimator : an open :class:`~laserbench.sim.evaluate.plugins.Estimator` (default: the
+        built-in batch estimator).
+    detections : a measurements JSONL made elsewhere for this sequence: scored instead of
+        detecting (``detector`` unused).
 
     Raises
     ------
-    BadInput : a malformed folder (missing or invalid labels, images or rig).
+    BadInput : a malformed folder (missing or invalid labels, images or rig), a malformed
+        detections file, or a plugin's malformed answer.
     """
-    from laserbench.algorithms.detection import default_params
-    from laserbench.algorithms.estimation import estimate
-    from laserbench.sim.evaluate.replay import detect_folder, measurement
+    from laserbench.sim.evaluate.plugins import BuiltinDetector, BuiltinEstimator
 
     t0 = time.perf_counter()
     folder = Path(folder)
@@ -283,22 +328,25 @@ def evaluate_sequence(folder: str | os.PathLike, *, method: str = "threshold",
     truth = read_truth(folder)
     if bandpass is None:
         bandpass = params.get("bandpass_fwhm_nm") is not None
-    det_params = default_params(method, bandpass=bandpass)
+    if detections is not None:
+        measured = read_detections(detections, folder, rig.n)
+    else:
+        measured = measure_sequence(folder, detector or BuiltinDetector(method),
+                                    camera=rig.camera, bandpass=bandpass, name=name)
+    if len(measured) != len(truth.h):
+        raise BadInput(f"{len(measured)} frames but {len(truth.h)} truth records",
+                       file=str(folder / "labels.jsonl"))
     frames, recovered, visible, spurious, flooded = [], 0, 0, 0, 0
-    for i, (rec, det) in enumerate(detect_folder(folder, method, det_params)):
-        if det.n <= criteria.max_blobs:
-            frames.append(measurement(rec, det))
+    for i, m in enumerate(measured):
+        if len(m.laser) <= criteria.max_blobs:
+            frames.append(m)
         else:
             flooded += 1
-        if i < len(truth.visible_uv):
-            got, spur = match_dots(det.uv, truth.visible_uv[i], criteria.match_px)
-            recovered += got
-            visible += len(truth.visible_uv[i])
-            spurious += spur
-    n_frames = len(frames) + flooded
-    if n_frames != len(truth.h):
-        raise BadInput(f"{n_frames} frames but {len(truth.h)} truth records",
-                       file=str(folder / "labels.jsonl"))
+        got, spur = match_dots(m.uv, truth.visible_uv[i], criteria.match_px)
+        recovered += got
+        visible += len(truth.visible_uv[i])
+        spurious += spur
+    n_frames = len(measured)
     recall = recovered / visible if visible else 0.0
     h_v, p3_v = truth.h_v, truth.p3_v
     res: dict[str, Any] = {"recall": recall, "spurious_per_frame": spurious / n_frames,
@@ -308,7 +356,8 @@ def evaluate_sequence(folder: str | os.PathLike, *, method: str = "threshold",
     try:
         if not frames:
             raise NoAnswer(f"every frame has more than {criteria.max_blobs} blobs")
-        est = estimate(frames, rig, sigma_px=sigma_px)
+        est = (estimator or BuiltinEstimator())(frames, rig, where=f"sequence {name!r}",
+                                                sigma_px=sigma_px)
     except NoAnswer as exc:
         failures.append(f"no answer: {exc}")
     else:
@@ -410,21 +459,59 @@ def list_sequences(root: str | os.PathLike) -> list[tuple[Path, str, dict]]:
 def run_gate(root: str | os.PathLike, *, method: str = "threshold",
              criteria: Criteria = Criteria(), expect_fail: tuple[ExpectFail, ...] = (),
              rig: Rig | None = None,
-             progress: Callable[[Iterable, int], Iterator] | None = None) -> GateReport:
-    """Judge every sequence under ``root`` (see :func:`evaluate_sequence`)."""
-    from laserbench.algorithms.detection import METHODS
+             progress: Callable[[Iterable, int], Iterator] | None = None,
+             detector=None, estimator=None,
+             detections: str | os.PathLike | None = None) -> GateReport:
+    """Judge every sequence under ``root`` (see :func:`evaluate_sequence`).
 
-    if method not in METHODS:
-        raise BadInput(f"unknown method {method!r}, expected one of {', '.join(METHODS)}",
-                       field="--method")
+    ``detector`` / ``estimator``: a :class:`~laserbench.sim.evaluate.plugins.DetectorChoice` /
+    ``EstimatorChoice`` (default: the built-in ``method`` and the built-in estimator); each is
+    opened once for the whole run (an external program starts once). ``detections``: a folder
+    with one measurements JSONL per sequence (``NAME.jsonl``; for a single sequence folder also
+    the file itself), scored instead of detecting. An expected-failure rule that matches no
+    sequence is bad input (a typo would otherwise hide nothing and say nothing).
+    """
+    from laserbench.sim.evaluate.plugins import DetectorChoice, EstimatorChoice
+
+    if detector is None:
+        detector = DetectorChoice(method=method)
+    detector.check()
+    estimator = (estimator or EstimatorChoice()).check()
     seqs = list_sequences(root)
+    for r in expect_fail:
+        if not any(r.matches(p) for _, _, p in seqs):
+            values = sorted({str(p[r.key]) for _, _, p in seqs if r.key in p})
+            raise BadInput(f"{r} matches no sequence (its values here: "
+                           f"{', '.join(values) or 'none'})", field="--expect-fail")
+    dots_files: dict[str, Path] = {}
+    if detections is not None:
+        d = Path(detections)
+        if d.is_file() and len(seqs) == 1:
+            dots_files[seqs[0][1]] = d
+        elif d.is_dir():
+            dots_files = {name: d / f"{name}.jsonl" for _, name, _ in seqs}
+        else:
+            raise BadInput("expected a folder of measurements JSONL files, one NAME.jsonl per "
+                           "sequence", file=str(d), field="--detections")
+        missing = [str(p) for p in dots_files.values() if not p.is_file()]
+        if missing:
+            raise BadInput(f"no measurements file for {len(missing)} sequence(s), e.g. "
+                           f"{missing[0]}", field="--detections")
+    label = "detections" if detections is not None else detector.name
+    if estimator.kind != "builtin":
+        label += f" + estimator {estimator.name}"
     it: Iterable = seqs
     if progress is not None:
         it = progress(seqs, len(seqs))
-    results = tuple(evaluate_sequence(folder, method=method, criteria=criteria, rig=rig,
-                                      params=params, name=name, expect_fail=expect_fail)
-                    for folder, name, params in it)
-    return GateReport(str(root), method, criteria, results)
+    from contextlib import nullcontext
+
+    with (nullcontext() if detections is not None else detector.open()) as det, \
+            estimator.open() as est:
+        results = tuple(evaluate_sequence(folder, criteria=criteria, rig=rig, params=params,
+                                          name=name, expect_fail=expect_fail, detector=det,
+                                          estimator=est, detections=dots_files.get(name))
+                        for folder, name, params in it)
+    return GateReport(str(root), label, criteria, results)
 
 
 # --------------------------------------------------------------------------- output

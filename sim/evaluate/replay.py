@@ -6,14 +6,15 @@ or ``laserbench dataset``). This module reads from each record only what a vehic
 - ``frame``: the frame index;
 - ``R``: the body-to-world attitude (the IMU's);
 - ``image``: path of the 8-bit frame, relative to the folder;
-- ``image_off`` (optional): the laser-off frame of the same instant (modulated lasers).
+- ``image_off`` (optional): the laser-off frame of the same instant (modulated lasers);
+- ``time_s``, ``exposure_s``, ``gain`` (optional): what the camera driver reports.
 
 A dataset root holds one such folder per sequence (:func:`find_sequences`). It never reads the truth (``h``, ``p3``, the lasers' projected dots): the detector must not see it.
 """
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator
 
@@ -24,6 +25,8 @@ from laserbench.algorithms.errors import BadInput
 from laserbench.algorithms.io import MeasurementFrame, check_number, check_rotation, read_json_lines
 
 LABELS = "labels.jsonl"
+#: Keys of a labels record a detector may be told (what the camera driver reports).
+INFO_KEYS = ("time_s", "exposure_s", "gain")
 
 
 @dataclass(frozen=True, eq=False)
@@ -35,6 +38,7 @@ class FrameRecord:
     image: Path
     image_off: Path | None
     line: int
+    info: dict = field(default_factory=dict)
 
 
 def read_frame_records(folder: str | os.PathLike) -> list[FrameRecord]:
@@ -69,7 +73,8 @@ def read_frame_records(folder: str | os.PathLike) -> list[FrameRecord]:
             if not isinstance(v, str) or not v:
                 raise BadInput("expected a file name", file=file, line=i, field=key)
             imgs.append(folder / v)
-        out.append(FrameRecord(int(fr), R, imgs[0], imgs[1], i))
+        info = {k: check_number(rec[k], file, i, k) for k in INFO_KEYS if k in rec}
+        out.append(FrameRecord(int(fr), R, imgs[0], imgs[1], i, info))
     if not out:
         raise BadInput("empty file, expected one JSON object per frame", file=file)
     return out
@@ -109,20 +114,47 @@ def load_frame(path: Path, labels_file: str, line: int, field: str) -> np.ndarra
 
 def detect_folder(folder: str | os.PathLike, method: str, params: DetectorParams
                   ) -> Iterator[tuple[FrameRecord, Detections]]:
-    """Detect dots frame by frame (a generator, so that a caller can draw progress)."""
+    """Detect dots frame by frame with a built-in detector (a generator, for progress)."""
+    from laserbench.sim.evaluate.plugins import BuiltinDetector
+
+    for rec, dots in detect_sequence(folder, BuiltinDetector(method, params=params)):
+        yield rec, dots.detections
+
+
+def detect_sequence(folder: str | os.PathLike, detector, camera=None, *, bandpass: bool = False,
+                    name: str | None = None):
+    """Run a :class:`~laserbench.sim.evaluate.plugins.Detector` over a render folder.
+
+    Yields ``(FrameRecord, Dots)`` frame by frame. ``camera`` is what a plugin is told (default:
+    the folder's rig.json camera, else camera.json, else the default camera). A detector that
+    reads the laser-off frame (``difference``) needs one in every record; a plugin is given it
+    whenever the record has one.
+    """
+    from laserbench.algorithms.io import Camera, read_camera, read_rig
+    from laserbench.sim.evaluate.plugins import FrameInput
+
+    folder = Path(folder)
     records = read_frame_records(folder)
-    file = str(Path(folder) / LABELS)
+    file = str(folder / LABELS)
+    if camera is None:
+        camera = (read_rig(folder / "rig.json").camera if (folder / "rig.json").exists() else
+                  read_camera(folder / "camera.json") if (folder / "camera.json").exists()
+                  else Camera())
+    name = name or folder.name
     for rec in records:
-        if method == "difference" and rec.image_off is None:
+        if detector.needs_off and rec.image_off is None:
             raise BadInput("the difference method needs a laser-off frame (render with "
                            "--laser-off)", file=file, line=rec.line, field="image_off")
         on = load_frame(rec.image, file, rec.line, "image")
-        off = (load_frame(rec.image_off, file, rec.line, "image_off")
-               if method == "difference" else None)
+        want_off = detector.needs_off or (detector.wants_off and rec.image_off is not None)
+        off = load_frame(rec.image_off, file, rec.line, "image_off") if want_off else None
         if off is not None and off.shape != on.shape:
             raise BadInput(f"laser-off frame {off.shape} and laser-on frame {on.shape} differ",
                            file=file, line=rec.line, field="image_off")
-        yield rec, detect(on, method=method, image_off=off, params=params)
+        fi = FrameInput(rec.frame, on, off, rec.R, dict(rec.info), rec.image,
+                        rec.image_off if off is not None else None,
+                        where=f"sequence {name!r} frame {rec.frame}")
+        yield rec, detector(fi, camera, bandpass=bandpass)
 
 
 def measurement(rec: FrameRecord, det: Detections) -> MeasurementFrame:
