@@ -65,6 +65,7 @@ import numpy as np
 
 from laserbench.algorithms.errors import BadInput
 from laserbench.algorithms.io import atomic_write_text, write_json
+from laserbench.sim.seeds import DATASET_RANDOM_DRAWS, seed_sequence
 
 #: Version of the dataset layout (index and manifest keys), bumped on incompatible changes.
 DATASET_FORMAT = 1
@@ -240,8 +241,7 @@ def sequence_seed(spec_seed: int, params: Mapping[str, Any]) -> int:
     Two sequences with the same parameters in one spec get the same seed (they are the same
     sequence); any change of a parameter or of the spec seed gives an unrelated one.
     """
-    entropy = [int(spec_seed), int(params_digest(params), 16)]
-    state = np.random.SeedSequence(entropy).generate_state(2, dtype=np.uint32)
+    state = seed_sequence(spec_seed, int(params_digest(params), 16)).generate_state(2, dtype=np.uint32)
     return int((int(state[0]) << 31) ^ int(state[1])) & (2**63 - 1)
 
 
@@ -287,7 +287,7 @@ def _draw_random(rand: Mapping[str, Any], seed: int, file: str) -> list[dict[str
         else:
             raise BadInput("expected a range [lo, hi], a list of choices or {choice = [...]}",
                            file=file, field=field_)
-    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x5EED_0F_0A]))
+    rng = np.random.default_rng(seed_sequence(seed, DATASET_RANDOM_DRAWS))
     out = []
     for _ in range(count):
         d: dict[str, Any] = {}

@@ -44,6 +44,7 @@ import numpy as np
 
 from laserbench.algorithms.frames import exp_so3, normal_angle_between
 from laserbench.algorithms.io import MeasurementFrame, Rig
+from laserbench.sim.seeds import HOVER_CALIBRATION
 from laserbench.sim.evaluate.paper import (PAPER_HOVER_ALTITUDE_M, PAPER_MAX_E_H_M, PAPER_MAX_E_H_PCT,
                                            PAPER_MAX_E_P_DEG)
 
@@ -132,7 +133,7 @@ class HoverConfig:
 
     def calibration_spec_dict(self) -> dict:
         """The dataset spec of the calibration sweep: level ground, hand-held motion."""
-        return {"seed": self.seed + 1, "frames_per_sequence": self.calibration_frames,
+        return {"seed": self.seed + HOVER_CALIBRATION, "frames_per_sequence": self.calibration_frames,
                 "name": "hover_calibration",
                 "scene": {"inclination_deg": 0.0, "lighting": self.lighting,
                           "texture": self.texture, "spp": self.spp,

@@ -38,6 +38,7 @@ from laserbench.algorithms.errors import BadInput, NoAnswer
 from laserbench.algorithms.frames import normal_angle_between
 from laserbench.algorithms.io import MeasurementFrame, Rig, atomic_write_bytes, atomic_write_text
 from laserbench.sim.evaluate.paper import PAPER_MAX_E_H_PCT, PAPER_MAX_E_P_DEG
+from laserbench.sim.seeds import digest_seed, offset_seed
 
 
 
@@ -363,14 +364,6 @@ class SweepSpec:
         return len(self.geometry_cases()) * len(self.lux) * len(self.exposure_s)
 
 
-def _seed_of(*parts) -> int:
-    import hashlib
-    import json
-
-    blob = json.dumps(parts, sort_keys=True, default=str).encode()
-    return int.from_bytes(hashlib.sha256(blob).digest()[:4], "little")
-
-
 def scene_for(geom: dict, spp: int | None = None, base=None):
     """The :class:`laserbench.sim.scene.description.Scene` of one geometry case (the default scene with overrides)."""
     from laserbench.sim.scene.description import Scene, with_overrides
@@ -412,10 +405,10 @@ def render_light(geom: dict, frames: int, seed: int, spp: int | None = None,
 
     scene = scene_for(geom, spp, base)
     renderer = FrameRenderer(scene)
-    s = _seed_of("poses", seed, geom)
+    s = digest_seed("poses", seed, geom)
     poses = hover_poses(scene, 2 * frames, np.random.default_rng(s),
                         2.0 * scene.hover.frame_rate_hz)
-    seeds = [(s + k) & 0xFFFFFFFF for k in range(2 * frames)]
+    seeds = [offset_seed(s, k) for k in range(2 * frames)]
     on = [renderer.passes(poses[2 * k], seeds[2 * k], True) for k in range(frames)]
     off = [renderer.passes(poses[2 * k + 1], seeds[2 * k + 1], False) for k in range(frames)]
     return RenderedLight(scene, renderer, poses, on, off,
@@ -447,7 +440,7 @@ def read_out(light: RenderedLight, lux: float | None, exposure_s: float | None, 
         scale = float(lux) / nominal
     sensor = scene.sensor if exposure_s is None else replace(scene.sensor, exposure_s=float(exposure_s))
     auto = AutoExposure(sensor)
-    rng = np.random.default_rng(_seed_of("noise", seed, params))
+    rng = np.random.default_rng(digest_seed("noise", seed, params))
     sigma = scene.optics.blur_sigma_px
     on, off, exps, gains = [], [], [], []
     for k, (p, q) in enumerate(zip(light.passes_on, light.passes_off)):

@@ -1,7 +1,7 @@
 """Campaigns: many random missions, one table, and the pictures that answer "how good must
 sensing be for a safe landing on a slope?".
 
-Mission i of a campaign with seed S has the seed ``mission_seed(S, i)`` (a SeedSequence of
+Mission i of a campaign with seed S has the seed ``mission_seed(S, i)`` (:func:`laserbench.sim.seeds.derive_seed` of
 (S, i)), so a campaign is deterministic by its seed, any subset of it can be re-run alone
 (``laserbench mission --seed <that seed> ...`` with the same lighting/texture/inclination), and
 the table does not depend on the number of workers or the order they finish in. What a mission
@@ -30,6 +30,7 @@ import numpy as np
 from laserbench.algorithms.errors import BadInput
 
 from laserbench.sim.mission.closed_loop import LIGHTINGS, OUTCOMES, MissionSpec, draw_spec
+from laserbench.sim.seeds import derive_seed
 
 #: Columns of campaign.csv.
 COLUMNS = ("index", "seed", "inclination_deg", "azimuth_deg", "platform_height_m", "lighting",
@@ -43,7 +44,7 @@ TIMING_COLUMNS = ("index", "setup", "hover", "render", "detect", "estimate", "de
 
 def mission_seed(campaign_seed: int, index: int) -> int:
     """Seed (uint32) of mission ``index`` of the campaign ``campaign_seed``."""
-    return int(np.random.SeedSequence([int(campaign_seed), int(index)]).generate_state(1)[0])
+    return derive_seed(campaign_seed, index)
 
 
 @dataclass(frozen=True)

@@ -58,6 +58,7 @@ from laserbench.algorithms.landing import DesignParams, FlightLog, LandingDesign
 
 from laserbench.sim.flight.contact import Plane, feet_world, gear_clearance
 from laserbench.sim.flight.simulation import PoseNoise, fly, hover
+from laserbench.sim.seeds import MISSION_RUN_STREAMS, MISSION_SPEC_DRAWS, seed_sequence
 
 #: Lighting presets and textures a random mission draws from (laserbench.sim.scene.description.PRESETS, MATERIALS).
 LIGHTINGS = ("indoor", "overcast", "shade", "sun")
@@ -233,7 +234,7 @@ def draw_spec(seed: int, *, inclination_deg: float | None = None,
     (uniform over :data:`LIGHTINGS`) and the texture (uniform over :data:`TEXTURES`), otherwise
     ``indoor`` and ``plywood``.
     """
-    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x5EED]))
+    rng = np.random.default_rng(seed_sequence(seed, MISSION_SPEC_DRAWS))
     draws = dict(incl=rng.uniform(0.0, 30.0), az=rng.uniform(0.0, 360.0),
                  height=rng.uniform(0.30, 0.60), dx=rng.normal(0.0, 0.2, 3),
                  dR=rng.normal(0.0, 0.003, 3), light=LIGHTINGS[rng.integers(len(LIGHTINGS))],
@@ -473,7 +474,7 @@ def run_mission(spec: MissionSpec, out: str | Path | None = None,
         timing[name] = round(timing.get(name, 0.0) + now - clock[0], 4)
         clock[0] = now
 
-    ss = np.random.SeedSequence([int(spec.seed), 0x4D15])
+    ss = seed_sequence(spec.seed, MISSION_RUN_STREAMS)
     s_gust, s_ctrl, s_pose, s_sensor, s_render = ss.spawn(5)
     rng_pose, rng_sensor = np.random.default_rng(s_pose), np.random.default_rng(s_sensor)
     render_seed = int(np.random.default_rng(s_render).integers(2**31))

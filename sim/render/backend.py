@@ -59,6 +59,8 @@ from laserbench.sim.scene.textures import prefilter  # noqa: E402
 from laserbench.sim.sensor import (AutoExposure, Exposure, GroupWeights, blur, camera_equation_factor,  # noqa: E402
                      expose, group_weights, render_camera_for)
 from laserbench.sim.truth import FrameTruth, TruthCaster  # noqa: E402
+from laserbench.sim.seeds import (SECOND_CROP_BATCH, SEQUENCE_EXPOSURES, SEQUENCE_POSES, SKY_SAMPLER,  # noqa: E402
+                                   SUN_SAMPLER, offset_seed, seed_sequence)
 
 #: Electron radiances are multiplied by this before they reach Mitsuba's float32 (and divided
 #: after), keeping the values near 1.
@@ -526,7 +528,7 @@ class FrameRenderer:
         out = np.zeros((rc.height, rc.width), np.float32)
         self._render_crops(pose, centres[:n], seed, out)
         if np.any(np.abs(centres[n:] - centres[:n]) > 0):
-            self._render_crops(pose, centres[n:], (seed + 1) & 0xFFFFFFFF, out)
+            self._render_crops(pose, centres[n:], offset_seed(seed, SECOND_CROP_BATCH), out)
         return out
 
     # ---------------------------------------------------------------- rendering
@@ -539,13 +541,13 @@ class FrameRenderer:
         arr = np.array(img, dtype=np.float32)
         if self._occlusion is not None:
             occ = mi.render(self._ambient, sensor=self._occ_sensor, integrator=self._occlusion,
-                            spp=self.scene.render.sky_spp, seed=(int(seed) + 0x632BE5AB) & 0xFFFFFFFF)
+                            spp=self.scene.render.sky_spp, seed=offset_seed(seed, SKY_SAMPLER))
             arr[..., 1] += np.array(occ, dtype=np.float32)[..., 1]
         # the sky's control variate is unbiased but can dip a pixel below 0 by noise
         arr[..., 1] = np.maximum(arr[..., 1], 0.0)
         if self.crop_mode and lasers_on:
             arr[..., 2] = self._laser_crops(pose, truth or self.caster.frame(pose),
-                                            (int(seed) + 0x9E3779B9) & 0xFFFFFFFF)
+                                            offset_seed(seed, SUN_SAMPLER))
         arr = self.render_camera.remap(arr) / np.float32(RENDER_SCALE)
         arr *= self.filter.gain  # ones without a filter
         sun, sky, laser = arr[..., 0], arr[..., 1], arr[..., 2]
@@ -583,7 +585,7 @@ class FrameRenderer:
 # --------------------------------------------------------------------------- sequences on disk
 def _frame_seeds(seed: int, k: int, on: bool) -> tuple[int, np.random.Generator]:
     """Mitsuba sampler seed and sensor-noise generator of exposure k (on or off)."""
-    ss = np.random.SeedSequence([int(seed), 1, int(k), int(on)])
+    ss = seed_sequence(seed, SEQUENCE_EXPOSURES, k, on)
     mi_seed, noise = ss.spawn(2)
     return int(mi_seed.generate_state(1)[0]), np.random.default_rng(noise)
 
@@ -679,7 +681,7 @@ def render_sequence(scene: Scene, frames: int, seed: int, out_dir: str | Path, *
     out = Path(out_dir)
     fr = renderer or FrameRenderer(scene)
     rate = scene.hover.frame_rate_hz
-    poses = hover_poses(scene, 2 * frames, np.random.default_rng([int(seed), 0]), 2.0 * rate)
+    poses = hover_poses(scene, 2 * frames, np.random.default_rng(seed_sequence(seed, SEQUENCE_POSES)), 2.0 * rate)
     auto = AutoExposure(scene.sensor)
     settled = [False]
 
