@@ -115,3 +115,12 @@ def test_rendered_off_axis_dots_and_sky_keep_the_light_the_formula_predicts():
         ratio = (np.trapezoid(S * _t_closed(wl, theta[v, u], 650.0, 10.0, 2.05), wl)
                  / np.trapezoid(S, wl))
         assert p1.sky[v, u] / p0.sky[v, u] == pytest.approx(ratio, rel=3e-3)
+
+
+def test_focal_length_is_the_cameras_fx_times_the_pitch():
+    """The paper's fx = 651.13 px at 6 um pixels is a 3.907 mm lens; a contradicting
+    focal_length_mm (the old 4 mm) is bad input naming the field."""
+    assert Scene().focal_length_mm == pytest.approx(651.13 * 6e-3, rel=1e-12)
+    assert scene_from_dict({"optics": {"focal_length_mm": 3.907}}).focal_length_mm == pytest.approx(3.90678)
+    with pytest.raises(BadInput, match="optics.focal_length_mm"):
+        scene_from_dict({"optics": {"focal_length_mm": 4.0}})

@@ -180,17 +180,21 @@ class LaserSpec:
 class OpticsSpec:
     """Lens: focal length, f-number N, transmission T; natural cos^4 vignetting and a blur.
 
+    ``focal_length_mm``: None (the default) means ``fx x pixel pitch`` (3.907 mm for the paper's
+    651.13 px at 6 um); a value given must agree with it within 1 % (checked by :class:`Scene`),
+    since the camera's fx is what the renderer uses.
     ``blur_sigma_px`` is the std of a Gaussian point-spread function (defocus, aberrations).
     """
 
-    focal_length_mm: float = 4.0
+    focal_length_mm: float | None = None
     f_number: float = 2.0
     transmission: float = 0.9
     vignetting: bool = True
     blur_sigma_px: float = 0.5
 
     def __post_init__(self):
-        _check(self.focal_length_mm > 0, "expected a positive focal length", "optics.focal_length_mm")
+        _check(self.focal_length_mm is None or self.focal_length_mm > 0,
+               "expected a positive focal length", "optics.focal_length_mm")
         _check(self.f_number > 0, "expected a positive f-number", "optics.f_number")
         _check(0 < self.transmission <= 1, "expected a transmission in (0, 1]", "optics.transmission")
         _check(self.blur_sigma_px >= 0, "expected a non-negative blur", "optics.blur_sigma_px")
@@ -321,6 +325,18 @@ class Scene:
     hover: HoverSpec = HoverSpec()
     render: RenderSpec = RenderSpec()
     source: str = "<defaults>"
+
+    def __post_init__(self):
+        f = self.optics.focal_length_mm
+        if f is not None and abs(f - self.focal_length_mm) > 0.01 * self.focal_length_mm:
+            raise BadInput(f"{f:g} mm disagrees with the camera's fx x pixel pitch = "
+                           f"{self.focal_length_mm:.4g} mm (leave it out to derive it)",
+                           field="optics.focal_length_mm")
+
+    @property
+    def focal_length_mm(self) -> float:
+        """Focal length, mm: the camera's fx times the pixel pitch (fx is what renders)."""
+        return self.rig.camera.fx * self.sensor.pixel_pitch_um * 1e-3
 
     @property
     def camera(self):
