@@ -27,15 +27,39 @@ jobs:
           python-version: "3.11"
           cache: pip
 
+      # laserbench is not on PyPI. Install it from its repository (a git URL, a tag or a commit),
+      # from a wheel you built (`pip wheel --no-deps PATH/TO/laserbench`), or from a checkout:
+      # set ONE of the repository variables below (Settings -> Secrets and variables ->
+      # Actions -> Variables); examples/ci/README.md says more.
+      - name: Check out laserbench (when LASERBENCH_REPOSITORY is set)
+        if: vars.LASERBENCH_REPOSITORY != ''
+        uses: actions/checkout@v4
+        with:
+          repository: ${{ vars.LASERBENCH_REPOSITORY }}
+          ref: ${{ vars.LASERBENCH_REF }}
+          path: laserbench-src
+
       - name: Install laserbench
-        # pin the version you validated; add [ray] to render on a Ray cluster instead
-        run: python -m pip install "laserbench==0.1.0"
+        env:
+          REQUIREMENT: ${{ vars.LASERBENCH_REQUIREMENT }}
+          REPOSITORY: ${{ vars.LASERBENCH_REPOSITORY }}
+        run: |
+          if [ -n "$REQUIREMENT" ]; then
+            python -m pip install "$REQUIREMENT"
+          elif [ -n "$REPOSITORY" ]; then
+            python -m pip install ./laserbench-src
+          else
+            echo "set the repository variable LASERBENCH_REQUIREMENT or LASERBENCH_REPOSITORY" \
+                 "(examples/ci/README.md)" >&2
+            exit 2
+          fi
+          laserbench --help > /dev/null
 
       - name: Cache the rendered dataset
         uses: actions/cache@v4
         with:
           path: build/dataset
-          key: laserbench-dataset-${{ hashFiles('ci/laserbench_dataset.toml') }}-0.1.0
+          key: laserbench-dataset-${{ hashFiles('ci/laserbench_dataset.toml') }}-${{ vars.LASERBENCH_REQUIREMENT }}${{ vars.LASERBENCH_REF }}
 
       - name: Render the dataset (resumes a cached or interrupted one)
         run: >
