@@ -207,7 +207,7 @@ def calibrate(frames: Sequence[MeasurementFrame], init: Rig, model: str = "paper
     sq = np.sum(res**2, -1)
     rms_j = np.sqrt(np.bincount(lab, sq, minlength=n) / (2 * np.maximum(counts, 1)))
     r, l = mdl.rl(local)
-    return Calibration(rig=Rig(cam, r, l), model=mdl, theta=mdl.theta_from_local(local),
+    return Calibration(rig=init.with_geometry(r=r, l=l), model=mdl, theta=mdl.theta_from_local(local),
                        local=local, covariance=cov, rms_px=float(np.sqrt(np.mean(res**2))),
                        rms_px_per_laser=rms_j, dots_per_laser=counts, iterations=it,
                        converged=converged, residuals=res)
@@ -219,4 +219,4 @@ def nominal_rig(rig: Rig) -> Rig:
     r = np.zeros_like(rig.r)
     ax = np.argmax(np.abs(rig.r[:, :2]), axis=1)
     r[np.arange(rig.n), ax] = np.round(rig.r[np.arange(rig.n), ax], 2)
-    return Rig(rig.camera, r, np.tile([0.0, 0.0, 1.0], (rig.n, 1)))
+    return rig.with_geometry(r=r, l=np.tile([0.0, 0.0, 1.0], (rig.n, 1)))

@@ -130,9 +130,34 @@ def _require(obj: dict, key: str, file: str, line: int | None, prefix: str = "")
 
 
 # --------------------------------------------------------------------------- camera and rig
+#: Camera models: OpenCV's pinhole + radial-tangential distortion (k1, k2, p1, p2, k3; the
+#: model of ``cv2.projectPoints``) and OpenCV's fisheye, the equidistant model with the
+#: polynomial theta_d = theta (1 + k1 theta^2 + k2 theta^4 + k3 theta^6 + k4 theta^8) of
+#: ``cv2.fisheye.projectPoints``.
+CAMERA_MODELS = ("pinhole", "fisheye")
+#: Keys a camera.json object (or a rig's ``camera``) may have; anything else is refused.
+CAMERA_KEYS = ("width", "height", "fx", "fy", "cx", "cy", "distortion", "model")
+#: Keys of a rig.json object and of each of its lasers. ``r``, ``l``: geometry (camera frame);
+#: the rest are optional per-laser source parameters (units in the names) that override the
+#: scene's ``[laser]`` table for that laser (see :attr:`Rig.emitters`).
+RIG_KEYS = ("camera", "lasers")
+EMITTER_KEYS = ("power_w", "wavelength_nm", "exit_diameter_m", "divergence_mrad")
+LASER_KEYS = ("r", "l", *EMITTER_KEYS)
+
+
+def refuse_unknown(obj: dict, known: Sequence[str], file: str, line: int | None,
+                   prefix: str = "") -> None:
+    """BadInput naming the first key of ``obj`` not in ``known`` (file, line, field)."""
+    for key in obj:
+        if key not in known:
+            raise BadInput(f"unknown key, expected one of {', '.join(known)}", file=file,
+                           line=line, field=prefix + str(key))
+
+
 @dataclass(frozen=True)
 class Camera:
-    """Pinhole intrinsics in px with OpenCV distortion (k1, k2, p1, p2, k3)."""
+    """Intrinsics in px and a lens model: ``pinhole`` with OpenCV distortion (k1, k2, p1, p2,
+    k3) or ``fisheye`` (OpenCV's equidistant model, k1..k4; see :data:`CAMERA_MODELS`)."""
 
     width: int = 752
     height: int = 480
@@ -140,9 +165,17 @@ class Camera:
     fy: float = 651.13
     cx: float = 375.5
     cy: float = 239.5
-    distortion: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
+    distortion: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0)
+    model: str = "pinhole"
 
     def __post_init__(self):
+        if self.model not in CAMERA_MODELS:
+            raise BadInput(f"unknown camera model {self.model!r}, expected one of "
+                           f"{', '.join(CAMERA_MODELS)}", field="model")
+        n_coef = 4 if self.model == "fisheye" else 5
+        if len(self.distortion) != n_coef:
+            raise BadInput(f"the {self.model} model takes {n_coef} distortion coefficients, got "
+                           f"{len(self.distortion)}", field="distortion")
         if self.width <= 0 or self.height <= 0:
             raise BadInput(f"image size must be positive, got {self.width} x {self.height}",
                            field="width/height")
@@ -156,15 +189,33 @@ class Camera:
 
     @property
     def has_distortion(self) -> bool:
-        return any(d != 0.0 for d in self.distortion)
+        """True when pixels are not the plain pinhole projection (any fisheye counts: its
+        theta = atan(r) mapping bends lines even with k1..k4 = 0)."""
+        return self.model == "fisheye" or any(d != 0.0 for d in self.distortion)
+
+    @property
+    def fisheye(self) -> bool:
+        return self.model == "fisheye"
 
     def to_dict(self) -> dict:
-        return {"width": self.width, "height": self.height, "fx": self.fx, "fy": self.fy,
-                "cx": self.cx, "cy": self.cy, "distortion": list(self.distortion)}
+        d = {"width": self.width, "height": self.height, "fx": self.fx, "fy": self.fy,
+             "cx": self.cx, "cy": self.cy, "distortion": list(self.distortion)}
+        if self.model != "pinhole":
+            d["model"] = self.model
+        return d
 
     @classmethod
     def from_dict(cls, d: Any, file: str = "<camera>", line: int | None = None,
                   prefix: str = "") -> "Camera":
+        if not isinstance(d, dict):
+            raise BadInput("expected a JSON object", file=file, line=line,
+                           field=prefix.rstrip(".") or None)
+        refuse_unknown(d, CAMERA_KEYS, file, line, prefix)
+        model = d.get("model", "pinhole")
+        if model not in CAMERA_MODELS:
+            raise BadInput(f"unknown camera model {model!r}, expected one of "
+                           f"{', '.join(CAMERA_MODELS)}", file=file, line=line,
+                           field=prefix + "model")
         vals = {}
         for key in ("width", "height"):
             v = check_number(_require(d, key, file, line, prefix), file, line, prefix + key)
@@ -177,6 +228,14 @@ class Camera:
             if vals[key] <= 0:
                 raise BadInput("expected a positive focal length in px", file=file, line=line,
                                field=prefix + key)
+        if model == "fisheye":
+            dist = d.get("distortion", [0, 0, 0, 0])
+            if not isinstance(dist, list) or len(dist) != 4:
+                raise BadInput("expected a list of the 4 fisheye coefficients k1, k2, k3, k4",
+                               file=file, line=line, field=prefix + "distortion")
+            dist = [check_number(v, file, line, f"{prefix}distortion[{i}]")
+                    for i, v in enumerate(dist)]
+            return cls(distortion=tuple(dist), model="fisheye", **vals)
         dist = d.get("distortion", [0, 0, 0, 0, 0])
         if not isinstance(dist, list) or len(dist) not in (4, 5, 8):
             raise BadInput("expected a list of 4, 5 or 8 OpenCV distortion coefficients",
@@ -197,11 +256,18 @@ def read_camera(path: str | os.PathLike) -> Camera:
 
 @dataclass(frozen=True, eq=False)
 class Rig:
-    """Camera and n lasers: positions r (n, 3) in m and unit directions l (n, 3), camera frame."""
+    """Camera and n >= 1 lasers: positions r (n, 3) in m and unit directions l (n, 3), camera
+    frame.
+
+    ``emitters`` holds, per laser, the source parameters rig.json gives for it (a dict of some
+    of :data:`EMITTER_KEYS`; empty where the scene's ``[laser]`` table applies); the estimator
+    ignores them, the renderer uses them.
+    """
 
     camera: Camera
     r: np.ndarray
     l: np.ndarray
+    emitters: tuple = ()
 
     def __post_init__(self):
         r = np.array(self.r, dtype=float).reshape(-1, 3)
@@ -209,6 +275,18 @@ class Rig:
         if r.shape != l.shape:
             raise BadInput(f"r and l must have the same shape, got {r.shape} and {l.shape}",
                            field="lasers")
+        if r.shape[0] < 1:
+            raise BadInput("expected at least one laser", field="lasers")
+        em = tuple(dict(e) for e in self.emitters) or tuple({} for _ in range(r.shape[0]))
+        if len(em) != r.shape[0]:
+            raise BadInput(f"expected one emitter entry per laser, got {len(em)} for "
+                           f"{r.shape[0]} lasers", field="lasers")
+        for j, e in enumerate(em):
+            for key in e:
+                if key not in EMITTER_KEYS:
+                    raise BadInput(f"unknown key, expected one of {', '.join(EMITTER_KEYS)}",
+                                   field=f"lasers[{j}].{key}")
+        object.__setattr__(self, "emitters", em)
         norms = np.linalg.norm(l, axis=1)
         if np.any(norms <= 0):
             raise BadInput("laser direction l must be nonzero", field="lasers.l")
@@ -224,17 +302,32 @@ class Rig:
 
     def to_dict(self) -> dict:
         return {"camera": self.camera.to_dict(),
-                "lasers": [{"r": ri.tolist(), "l": li.tolist()} for ri, li in zip(self.r, self.l)]}
+                "lasers": [{"r": ri.tolist(), "l": li.tolist(), **em}
+                           for ri, li, em in zip(self.r, self.l, self.emitters)]}
+
+    def with_geometry(self, camera: Camera | None = None, r: np.ndarray | None = None,
+                      l: np.ndarray | None = None) -> "Rig":
+        """A copy with a new camera and/or laser geometry; the emitters stay with their lasers."""
+        return Rig(camera or self.camera, self.r if r is None else r, self.l if l is None else l,
+                   self.emitters)
 
 
 def rig_from_dict(d: Any, file: str = "<rig>") -> Rig:
-    """Validate a parsed rig.json object and build a :class:`Rig`."""
+    """Validate a parsed rig.json object and build a :class:`Rig` (unknown keys refused)."""
+    if not isinstance(d, dict):
+        raise BadInput("expected a JSON object", file=file)
+    refuse_unknown(d, RIG_KEYS, file, None)
     cam = Camera.from_dict(_require(d, "camera", file, None), file, None, "camera.")
     lasers = _require(d, "lasers", file, None)
     if not isinstance(lasers, list) or not lasers:
         raise BadInput("expected a non-empty list of lasers", file=file, field="lasers")
-    r, l = [], []
+    r, l, emitters = [], [], []
     for j, las in enumerate(lasers):
+        if not isinstance(las, dict):
+            raise BadInput("expected a JSON object", file=file, field=f"lasers[{j}]")
+        refuse_unknown(las, LASER_KEYS, file, None, f"lasers[{j}].")
+        emitters.append({k: check_number(las[k], file, None, f"lasers[{j}].{k}")
+                         for k in EMITTER_KEYS if k in las})
         r.append(_vector(_require(las, "r", file, None, f"lasers[{j}]."), 3, file, None,
                          f"lasers[{j}].r"))
         lj = _vector(_require(las, "l", file, None, f"lasers[{j}]."), 3, file, None,
@@ -244,7 +337,7 @@ def rig_from_dict(d: Any, file: str = "<rig>") -> Rig:
             raise BadInput(f"expected a unit direction, |l| = {nl:.4g}", file=file,
                            field=f"lasers[{j}].l")
         l.append(lj)
-    return Rig(cam, np.array(r), np.array(l))
+    return Rig(cam, np.array(r), np.array(l), tuple(emitters))
 
 
 def read_rig(path: str | os.PathLike) -> Rig:

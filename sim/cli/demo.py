@@ -13,6 +13,10 @@ def add_parser(sub) -> None:
     p.add_argument("--out", default="out/demo", help="output folder, must be new or empty "
                    "(default: out/demo)")
     p.add_argument("--workers", type=int, default=2, help="render processes (default 2)")
+    # the user's hardware
+    p.add_argument("--scene", metavar="FILE", help="scene TOML to render (default: the "
+                   "built-in scene); the demo sets inclination, lighting, altitude, texture")
+    p.add_argument("--rig", metavar="FILE", help="rig.json to render and estimate with")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=run)
@@ -31,7 +35,8 @@ def run(args: argparse.Namespace) -> int:
     def bar(items, total):
         return progress(items, total=total, desc="render", quiet=args.quiet)
 
-    res = run_demo(args.out, workers=args.workers, progress=bar)
+    res = run_demo(args.out, workers=args.workers, progress=bar, scene_file=args.scene,
+                   rig_file=args.rig)
     if args.json:
         print_json({"methods": {m: r.to_dict() for m, r in res.reports.items()},
                     "files": list(res.files), "render_seconds": res.render_seconds,

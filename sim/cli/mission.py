@@ -43,6 +43,10 @@ def add_parser(subparsers) -> None:
     p.add_argument("--campaign", type=int, metavar="N", help="run N random missions")
     p.add_argument("--workers", type=int, default=1, metavar="W",
                    help="campaign processes (1)")
+    # the user's hardware
+    p.add_argument("--scene", metavar="FILE", help="scene TOML to render (default: the built-in "
+                   "scene); the mission sets the platform's pose, lighting and texture")
+    p.add_argument("--rig", metavar="FILE", help="rig.json to render and estimate with")
     p.add_argument("--no-frames", action="store_true", help="do not write the PNG frames")
     p.add_argument("--out", metavar="DIR", help="output folder")
     p.add_argument("--json", action="store_true", help="print JSON")
@@ -77,6 +81,11 @@ def run(args) -> int:
     overrides = dict(n_frames=args.frames, frame_rate_hz=args.rate_hz, spp=args.spp,
                      mu=args.mu, bandpass_fwhm_nm=args.bandpass_fwhm_nm,
                      yaw_sweep_deg=args.yaw_sweep_deg)
+    if args.scene or args.rig:
+        from laserbench.sim.scene.description import user_scene
+
+        user_scene(args.scene, args.rig)  # bad files are bad input before anything runs
+        overrides.update(scene_file=args.scene, rig_file=args.rig)
 
     if args.campaign is not None:
         from laserbench.sim.mission.campaign import CampaignSpec, run_campaign

@@ -9,6 +9,8 @@ def add_parser(subparsers) -> None:
         "render", help="render hover frames with Mitsuba and ray-cast ground truth",
         description="Render N hover frames (8-bit mono PNG) of a scene with labels.jsonl truth.")
     p.add_argument("--scene", metavar="FILE", help="scene TOML (default: scenes/default.toml)")
+    p.add_argument("--rig", metavar="FILE", help="rig.json (camera and lasers) to render with "
+                   "(default: the scene's)")
     p.add_argument("--inclination-deg", type=float, metavar="X", help="platform inclination, deg")
     p.add_argument("--azimuth-deg", type=float, metavar="X", help="platform azimuth, deg")
     p.add_argument("--altitude", type=float, metavar="H", help="hover altitude h above the "
@@ -35,13 +37,13 @@ def add_parser(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from laserbench.algorithms.errors import BadInput
     from laserbench.sim.cli._common import print_json, progress
-    from laserbench.sim.scene.description import SCENES_DIR, load_scene, with_overrides
+    from laserbench.sim.scene.description import SCENES_DIR, user_scene, with_overrides
 
     if args.frames < 1:
         raise BadInput(f"expected at least one frame, got {args.frames}", field="--frames")
     if args.seed < 0:
         raise BadInput(f"expected a non-negative seed, got {args.seed}", field="--seed")
-    scene = load_scene(args.scene or SCENES_DIR / "default.toml")
+    scene = user_scene(args.scene or SCENES_DIR / "default.toml", args.rig)
     scene = with_overrides(scene, inclination_deg=args.inclination_deg,
                            azimuth_deg=args.azimuth_deg, altitude_m=args.altitude,
                            lighting=args.lighting, texture=args.texture,

@@ -32,6 +32,11 @@ def add_parser(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--spp", type=int, default=None, help="samples per pixel (default: scene's)")
     p.add_argument("--workers", type=int, default=1, help="processes (one render case each)")
+    # the user's hardware: a scene TOML and a rig.json every case starts from
+    p.add_argument("--scene", metavar="FILE", help="scene TOML every case starts from "
+                   "(default: the built-in scene); the lists above override its values")
+    p.add_argument("--rig", metavar="FILE", help="rig.json the frames are rendered and "
+                   "estimated with (default: the scene's)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -96,7 +101,8 @@ def run(args) -> int:
         exposure_s=_list(args.exposure, "--exposure", float, ("auto",)),
         methods=methods,
         thresholds=_list(args.threshold, "--threshold", float, ("auto",)),
-        frames=args.frames, seed=args.seed, spp=args.spp)
+        frames=args.frames, seed=args.seed, spp=args.spp,
+        scene_file=args.scene, rig_file=args.rig)
     for flag, vals in (("--lux", spec.lux), ("--altitude", spec.altitude_m),
                        ("--bandpass", spec.bandpass_fwhm_nm), ("--exposure", spec.exposure_s)):
         for v in vals:
@@ -111,10 +117,11 @@ def run(args) -> int:
     if args.spp is not None and args.spp < 1:
         raise BadInput("expected at least 1 sample per pixel", field="--spp")
     # scene overrides are validated by building each case's scene before anything renders
-    from laserbench.sim.evaluate.sweep import scene_for
+    from laserbench.sim.evaluate.sweep import base_scene, scene_for
 
+    base = base_scene(spec)
     for g in spec.geometry_cases():
-        scene_for(g, spec.spp)
+        scene_for(g, spec.spp, base)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise BadInput("exists and is not a directory", file=str(out), field="--out")

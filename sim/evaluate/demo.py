@@ -51,8 +51,23 @@ class DemoResult:
     total_seconds: float
 
 
+def demo_spec_text(scene_file: str | Path | None = None, rig_file: str | Path | None = None
+                   ) -> str:
+    """:data:`DEMO_SPEC`, starting from the user's scene TOML and/or rig.json when given."""
+    import json
+
+    lines = [f"{key} = {json.dumps(str(Path(path).resolve()))}\n"
+             for key, path in (("scene_file", scene_file), ("rig_file", rig_file)) if path]
+    if not lines:
+        return DEMO_SPEC
+    head, sep, rest = DEMO_SPEC.partition("\n[scene]")
+    return head + "".join(lines) + sep + rest
+
+
 def run_demo(out: str | Path, *, workers: int = 2, quiet: bool = False,
-             progress: Callable[[Iterable, int], Iterator] | None = None) -> DemoResult:
+             progress: Callable[[Iterable, int], Iterator] | None = None,
+             scene_file: str | Path | None = None, rig_file: str | Path | None = None
+             ) -> DemoResult:
     """Render the demo dataset into ``out/dataset``, gate it with each method, write pictures.
 
     Parameters
@@ -61,6 +76,8 @@ def run_demo(out: str | Path, *, workers: int = 2, quiet: bool = False,
         nothing a user wrote is overwritten).
     workers : render processes.
     progress : ``progress(iterable, total)`` wrapper drawing a bar (None: silent).
+    scene_file, rig_file : the user's scene TOML and rig.json the demo renders (default: the
+        built-in scene and the paper's rig); the demo's grid overrides inclination and lighting.
     """
     from laserbench.sim.data.dataset import build_dataset, load_spec
     from laserbench.sim.data.executors import make_executor
@@ -70,9 +87,14 @@ def run_demo(out: str | Path, *, workers: int = 2, quiet: bool = False,
     out = Path(out)
     if out.exists() and any(out.iterdir()):
         raise BadInput("output folder is not empty; choose a new folder", file=str(out))
+    text = demo_spec_text(scene_file, rig_file)
+    if text != DEMO_SPEC:  # a bad scene or rig is bad input before the folder is made
+        from laserbench.sim.scene.description import user_scene
+
+        user_scene(scene_file, rig_file)
     out.mkdir(parents=True, exist_ok=True)
     spec_path = out / "demo_spec.toml"
-    atomic_write_text(spec_path, DEMO_SPEC)
+    atomic_write_text(spec_path, text)
     spec = load_spec(spec_path)
     build_dataset(spec, out / "dataset", executor=make_executor("local", workers, None),
                   progress=progress)

@@ -336,6 +336,8 @@ class SweepSpec:
     frames : frames (hover poses) per case.
     seed : seed of the poses, the renderer's sampler and the sensor noise.
     spp : samples per pixel (None: the scene's).
+    scene_file, rig_file : the user's scene TOML and rig.json every case starts from (None:
+        the built-in scene and the paper's rig); the axes above override the scene's values.
     """
 
     lighting: tuple = ("sun",)
@@ -351,6 +353,8 @@ class SweepSpec:
     frames: int = 2
     seed: int = 0
     spp: int | None = None
+    scene_file: str | None = None
+    rig_file: str | None = None
 
     def geometry_cases(self) -> list[dict]:
         """One dict of :data:`GEOMETRY_AXES` values per render."""
@@ -365,7 +369,8 @@ class SweepSpec:
 
 
 def scene_for(geom: dict, spp: int | None = None, base=None):
-    """The :class:`laserbench.sim.scene.description.Scene` of one geometry case (the default scene with overrides)."""
+    """The :class:`laserbench.sim.scene.description.Scene` of one geometry case: ``base`` (default:
+    the built-in scene) with the case's overrides."""
     from laserbench.sim.scene.description import Scene, with_overrides
 
     return with_overrides(base or Scene(), lighting=geom["lighting"], texture=geom["texture"],
@@ -467,9 +472,18 @@ def read_out(light: RenderedLight, lux: float | None, exposure_s: float | None, 
                       np.array([t.h for t in tr]), np.array([np.asarray(t.p3) for t in tr]), info)
 
 
+def base_scene(spec: SweepSpec):
+    """The scene every case of ``spec`` starts from (its scene and rig files), or None."""
+    if spec.scene_file is None and spec.rig_file is None:
+        return None
+    from laserbench.sim.scene.description import user_scene
+
+    return user_scene(spec.scene_file, spec.rig_file)
+
+
 def run_geometry(spec: SweepSpec, geom: dict) -> list[dict]:
     """All rows of one geometry case: one render, then every (lux, exposure) read-out x detector."""
-    light = render_light(geom, spec.frames, spec.seed, spec.spp)
+    light = render_light(geom, spec.frames, spec.seed, spec.spp, base_scene(spec))
     nominal = ground_lux(light.scene.lighting)
     rows = []
     for lux in spec.lux:

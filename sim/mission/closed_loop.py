@@ -158,6 +158,9 @@ class MissionSpec:
     samples per pixel; ``yaw_sweep_deg``: the heading turns by this much across the sensing
     window (0: hold e1), so texture moves in the image while the laser dots stay on their
     beams (the paper's Sec. III.C remark that distinct frames need yawing).
+    The user's hardware: ``scene_file`` (scene TOML) and ``rig_file`` (rig.json) the frames
+    are rendered and estimated with (None: the built-in scene and the paper's rig); the
+    platform's pose, the lighting and the texture above override the scene's.
     """
 
     seed: int = 0
@@ -184,6 +187,8 @@ class MissionSpec:
     design: DesignParams = DesignParams(switch_offset=-0.15)
     max_impact_mps: float = 3.0
     max_tilt_deg: float = 20.0
+    scene_file: str | None = None
+    rig_file: str | None = None
 
     def __post_init__(self):
         if not 0 <= self.inclination_deg <= 60:
@@ -194,7 +199,7 @@ class MissionSpec:
         if self.lighting not in ("dark",) + LIGHTINGS:
             raise BadInput(f"unknown lighting {self.lighting!r}, expected one of "
                            f"{', '.join(LIGHTINGS)}", field="--lighting")
-        if self.texture not in TEXTURES + ("uniform",):
+        if self.texture not in TEXTURES + ("uniform",) and self.scene_file is None:
             raise BadInput(f"unknown texture {self.texture!r}, expected one of "
                            f"{', '.join(TEXTURES)}", field="--texture")
         if self.method not in METHODS:
@@ -248,6 +253,12 @@ def draw_spec(seed: int, *, inclination_deg: float | None = None,
         lighting=lighting or (draws["light"] if random_scene else "indoor"),
         texture=texture or (draws["tex"] if random_scene else "plywood"),
         method=method, disturbance=dist)
+    if overrides.get("scene_file") and not random_scene:  # the user's scene keeps its own
+        from laserbench.sim.scene.description import load_scene
+
+        user = load_scene(overrides["scene_file"])
+        base["lighting"] = lighting or user.lighting.preset
+        base["texture"] = texture or user.platform.texture
     base.update(overrides)
     return MissionSpec(**base)
 
@@ -436,10 +447,17 @@ def scene_for(spec: MissionSpec):
     """The renderer's scene of a mission (camera altitude set later by the pose itself)."""
     from dataclasses import replace as _r
 
-    from laserbench.sim.scene.description import Scene, with_overrides
-    sc = with_overrides(Scene(), inclination_deg=spec.inclination_deg,
-                        azimuth_deg=spec.azimuth_deg, lighting=spec.lighting,
-                        texture=spec.texture, bandpass_fwhm_nm=spec.bandpass_fwhm_nm,
+    from laserbench.sim.scene.description import Scene, user_scene, with_overrides
+    base = user_scene(spec.scene_file, spec.rig_file) if (spec.scene_file or spec.rig_file) \
+        else Scene()
+    # a user's scene keeps its own lighting (lux, spectra) and texture unless the spec changes them
+    own = spec.scene_file is not None
+    sc = with_overrides(base, inclination_deg=spec.inclination_deg,
+                        azimuth_deg=spec.azimuth_deg,
+                        lighting=None if own and spec.lighting == base.lighting.preset
+                        else spec.lighting,
+                        texture=None if own and spec.texture == base.platform.texture
+                        else spec.texture, bandpass_fwhm_nm=spec.bandpass_fwhm_nm,
                         spp=spec.spp)
     return _r(sc, name=f"mission-{spec.seed}",
               platform=_r(sc.platform, height_m=spec.platform_height_m),

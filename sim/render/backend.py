@@ -38,7 +38,7 @@ from __future__ import annotations
 import math
 import sys
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -49,6 +49,7 @@ _LIBLLVM = llvm.configure()
 import drjit as dr  # noqa: E402
 import mitsuba as mi  # noqa: E402
 
+from laserbench.algorithms.errors import BadInput  # noqa: E402
 from laserbench.algorithms.io import Camera  # noqa: E402
 
 from laserbench.sim.optics.filter import scene_filter  # noqa: E402
@@ -310,20 +311,33 @@ class FrameRenderer:
         self.caster = TruthCaster(self.parts, scene.rig, scene.platform)
         self.render_camera = render_camera_for(scene.camera)
         materials = sorted({p.texture.material for p in self.parts})
-        self.weights: GroupWeights = group_weights(scene.lighting, scene.laser, scene.sensor,
-                                                   scene.filter, materials)
+        self.lasers = scene.laser_specs()
+        # lasers of one wavelength share a light group (the laser channel's band weights);
+        # a rig of several wavelengths renders one laser scene per wavelength
+        self.wavelengths = sorted({las.wavelength_nm for las in self.lasers})
+        self._group_of = np.array([self.wavelengths.index(las.wavelength_nm)
+                                   for las in self.lasers])
+        self._group_weights = [group_weights(scene.lighting, replace(scene.laser, wavelength_nm=w),
+                                             scene.sensor, scene.filter, materials)
+                               for w in self.wavelengths]
+        self.weights: GroupWeights = self._group_weights[0]
         self.factor = camera_equation_factor(scene.camera, scene.optics, scene.sensor)
-        # the band-pass filter at each pixel's angles of incidence (sim/optics/filter.py)
-        self.filter = scene_filter(scene)
-        las = scene.laser
-        self.alpha_w = las.divergence_mrad * 1e-3 / 2.0
-        self.apex_back_m = (las.exit_diameter_m / 2.0) / math.tan(self.alpha_w)
+        # the band-pass filter at each pixel's angles of incidence (sim/optics/filter.py), per
+        # laser wavelength group
+        self._filters = [scene_filter(replace(scene, laser=replace(scene.laser, wavelength_nm=w)))
+                         for w in self.wavelengths] if len(self.wavelengths) > 1 else \
+            [scene_filter(scene)]
+        self.filter = self._filters[0]
+        #: per laser (n,): 1/e^2 half-angle of the beam (rad) and its apex behind the exit (m)
+        self.alpha_w = np.array([las.divergence_mrad * 1e-3 / 2.0 for las in self.lasers])
+        self.apex_back_m = np.array([(las.exit_diameter_m / 2.0) / math.tan(a)
+                                     for las, a in zip(self.lasers, self.alpha_w)])
         self._tmp = tempfile.TemporaryDirectory(prefix="laserbench-mesh-")
         self._build()
 
     # ---------------------------------------------------------------- building
-    def _bitmap(self, part: Part) -> dict:
-        k = np.array(self.weights.k[part.texture.material], dtype=np.float32)
+    def _bitmap(self, part: Part, group: int = 0) -> dict:
+        k = np.array(self._group_weights[group].k[part.texture.material], dtype=np.float32)
         # prefilter to half a pixel's footprint at the nominal distance (in place of mip-maps)
         depth = self.scene.hover.altitude_m + (self.scene.platform.height_m
                                                if part.surface == "floor" else 0.0)
@@ -333,8 +347,9 @@ class FrameRenderer:
         return {"type": "bitmap", "bitmap": mi.Bitmap(np.ascontiguousarray(data, np.float32)),
                 "raw": True, "filter_type": "bilinear", "wrap_mode": "repeat"}
 
-    def _scene_dict(self, ambient: bool, lasers: bool) -> dict:
-        """Mitsuba scene of the meshes with the ambient group and/or the lasers."""
+    def _scene_dict(self, ambient: bool, lasers: bool, group: int = 0) -> dict:
+        """Mitsuba scene of the meshes with the ambient group and/or the lasers (those of
+        wavelength group ``group``)."""
         sc, w = self.scene, self.weights
         sky = w.sky_e * RENDER_SCALE if ambient else 0.0
         p3, c = sc.platform.p3, sc.platform.top_centre
@@ -356,32 +371,42 @@ class FrameRenderer:
                 _write_ply(path, part)
             d[part.name] = {"type": "ply", "filename": str(path), "face_normals": True,
                             "bsdf": {"type": "twosided",
-                                     "bsdf": {"type": "diffuse", "reflectance": self._bitmaps[part.name]}}}
+                                     "bsdf": {"type": "diffuse",
+                                              "reflectance": self._bitmaps[group][part.name]}}}
         if ambient and w.sun_e > 0:
             d["sun"] = {"type": "directional", "direction": sc.lighting.sun_direction.tolist(),
                         "irradiance": {"type": "rgb", "value": [w.sun_e * RENDER_SCALE, 0.0, 0.0]}}
         if lasers and self.has_lasers:
-            tex3 = np.repeat(self._profile[..., None], 3, axis=2)
-            for j in range(sc.rig.n):
+            for j in np.flatnonzero(self._group_of == group):
+                tex3 = np.repeat(self._profile[j][..., None], 3, axis=2)
                 d[f"laser{j}"] = {
                     "type": "spot", "to_world": mi.ScalarTransform4f(np.eye(4).tolist()),
-                    "intensity": {"type": "rgb", "value": [0.0, 0.0, self._i0_e]},
-                    "cutoff_angle": math.degrees(self._cutoff),
-                    "beam_width": math.degrees(self._cutoff) * 0.999,
+                    "intensity": {"type": "rgb", "value": [0.0, 0.0, float(self._i0_e[j])]},
+                    "cutoff_angle": math.degrees(self._cutoff[j]),
+                    "beam_width": math.degrees(self._cutoff[j]) * 0.999,
                     "texture": {"type": "bitmap", "bitmap": mi.Bitmap(tex3), "raw": True,
                                 "filter_type": "bilinear", "wrap_mode": "clamp"}}
         return d
 
     def _build(self) -> None:
         sc, w = self.scene, self.weights
-        self._bitmaps = {p.name: self._bitmap(p) for p in self.parts}
-        self._profile, self._cutoff, solid = laser_profile(self.alpha_w)
-        self.laser_i0 = sc.laser.power_w / solid  # W/sr on the beam axis
-        laser_w = w.laser_e_per_j if self.filter.laser_e_per_j is None else self.filter.laser_e_per_j
-        self._i0_e = self.laser_i0 * laser_w * RENDER_SCALE
-        self.has_lasers = self._i0_e > 0
+        self._bitmaps = [{p.name: self._bitmap(p, g) for p in self.parts}
+                         for g in range(len(self.wavelengths))]
+        profiles = [laser_profile(a) for a in self.alpha_w]
+        self._profile = [pr[0] for pr in profiles]
+        self._cutoff = np.array([pr[1] for pr in profiles])
+        solid = np.array([pr[2] for pr in profiles])
+        #: W/sr on each laser's beam axis (n,)
+        self.laser_i0 = np.array([las.power_w for las in self.lasers]) / solid
+        group_w = [wg.laser_e_per_j if f.laser_e_per_j is None else f.laser_e_per_j
+                   for wg, f in zip(self._group_weights, self._filters)]
+        self._i0_e = self.laser_i0 * np.array([group_w[g] for g in self._group_of]) * RENDER_SCALE
+        self.has_lasers = bool(np.any(self._i0_e > 0))
         self.crop_mode = (sc.render.laser_mode == "crop" and self.has_lasers
                           and self.variant != "scalar_rgb")
+        if len(self.wavelengths) > 1 and not self.crop_mode and self.has_lasers:
+            raise BadInput("lasers of several wavelengths render only in render.laser_mode = "
+                           "'crop' with an LLVM variant", field="render.laser_mode")
         rc = self.render_camera.camera
         self._ambient = mi.load_dict(self._scene_dict(True, not self.crop_mode))
         self._ambient_params = mi.traverse(self._ambient)
@@ -396,8 +421,10 @@ class FrameRenderer:
         self._laser_params = self._ambient_params
         self._crop = 0
         if self.crop_mode:
-            self._laser_scene = mi.load_dict(self._scene_dict(False, True))
-            self._laser_params = mi.traverse(self._laser_scene)
+            self._laser_scenes = [mi.load_dict(self._scene_dict(False, True, g))
+                                  for g in range(len(self.wavelengths))]
+            self._laser_params_g = [mi.traverse(ls) for ls in self._laser_scenes]
+            self._laser_scene, self._laser_params = self._laser_scenes[0], self._laser_params_g[0]
 
     def _build_batch(self, crop: int) -> None:
         """Batch sensor of n square crops of side ``crop`` px (one per laser)."""
@@ -432,12 +459,14 @@ class FrameRenderer:
         if self.has_lasers:
             R, Q = np.asarray(pose.R), np.asarray(pose.position)
             rig = self.scene.rig
+            params = self._laser_params_g if self.crop_mode else [self._laser_params]
             for j in range(rig.n):
                 d = R @ rig.l[j]
-                apex = Q + R @ rig.r[j] - self.apex_back_m * d
-                self._laser_params[f"laser{j}.to_world"] = mi.ScalarTransform4f(
+                apex = Q + R @ rig.r[j] - self.apex_back_m[j] * d
+                params[self._group_of[j]][f"laser{j}.to_world"] = mi.ScalarTransform4f(
                     _frame_matrix(d, apex).tolist())
-            self._laser_params.update()
+            for prm in params:
+                prm.update()
 
     # ---------------------------------------------------------------- laser crops
     def _crop_centres(self, pose: Pose, truth: FrameTruth) -> np.ndarray:
@@ -465,12 +494,12 @@ class FrameRenderer:
         uv, z = to_px(hits)
         main = np.where(np.isfinite(uv), uv, centre)
         dirs = rig.l @ R.T
-        apex = Q + rig.r @ R.T - self.apex_back_m * dirs
+        apex = Q + rig.r @ R.T - self.apex_back_m[:, None] * dirs
         a = np.cross(dirs, np.where(np.abs(dirs[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
         a /= np.linalg.norm(a, axis=1, keepdims=True)
         b = np.cross(dirs, a)
-        ang = 2.0 * self.alpha_w
-        edge_dirs = np.concatenate([dirs + s * math.tan(ang) * e for e in (a, b) for s in (1, -1)])
+        tan_ang = np.tan(2.0 * self.alpha_w)[:, None]
+        edge_dirs = np.concatenate([dirs + s * tan_ang * e for e in (a, b) for s in (1, -1)])
         edge_dirs /= np.linalg.norm(edge_dirs, axis=1, keepdims=True)
         edge_hits, _, _ = self.caster.first_hits(np.tile(apex, (4, 1)), edge_dirs)
         euv, _ = to_px(edge_hits)
@@ -498,8 +527,10 @@ class FrameRenderer:
         if need > self._crop:
             self._build_batch(need)
 
-    def _render_crops(self, pose: Pose, centres: np.ndarray, seed: int, out: np.ndarray) -> None:
-        """Render the n crops centred on ``centres`` (n, 2) and paste them into ``out``."""
+    def _render_crops(self, pose: Pose, centres: np.ndarray, seed: int, out: np.ndarray,
+                      scene=None) -> None:
+        """Render the n crops centred on ``centres`` (n, 2) of the laser scene ``scene``
+        (default: the first wavelength group's) and paste them into ``out``."""
         rc = self.render_camera.camera
         c = self._crop
         offs = np.rint(centres - (c - 1) / 2.0).astype(int)
@@ -512,24 +543,29 @@ class FrameRenderer:
             self._batch_params[f"{key}.principal_point_offset_x"] = ((c - 1) / 2.0 - (rc.cx - ox)) / c
             self._batch_params[f"{key}.principal_point_offset_y"] = ((c - 1) / 2.0 - (rc.cy - oy)) / c
         self._batch_params.update()
-        img = np.array(mi.render(self._laser_scene, sensor=self._batch,
+        img = np.array(mi.render(scene or self._laser_scene, sensor=self._batch,
                                  spp=self.scene.render.laser_spp, seed=int(seed) & 0xFFFFFFFF),
                        dtype=np.float32)[..., 2]
         cw, ch = min(c, rc.width), min(c, rc.height)
         for i, (ox, oy) in enumerate(offs):
             out[oy:oy + ch, ox:ox + cw] = img[:ch, i * c:i * c + cw]
 
-    def _laser_crops(self, pose: Pose, truth: FrameTruth, seed: int) -> np.ndarray:
-        """Laser electron radiance (H_r, W_r): crops around the dots, and a second batch around
-        the far parts of beams split by an edge when there are any."""
+    def _laser_crops(self, pose: Pose, truth: FrameTruth, seed: int) -> list[np.ndarray]:
+        """Laser electron radiance (H_r, W_r) per wavelength group: crops around the dots, and
+        a second batch around the far parts of beams split by an edge when there are any."""
         rc = self.render_camera.camera
         centres = self._crop_centres(pose, truth)
         n = self.scene.rig.n
-        out = np.zeros((rc.height, rc.width), np.float32)
-        self._render_crops(pose, centres[:n], seed, out)
-        if np.any(np.abs(centres[n:] - centres[:n]) > 0):
-            self._render_crops(pose, centres[n:], offset_seed(seed, SECOND_CROP_BATCH), out)
-        return out
+        images = []
+        for g, scene in enumerate(self._laser_scenes):  # one wavelength group at a time
+            out = np.zeros((rc.height, rc.width), np.float32)
+            s_g = offset_seed(seed, 2 * g * SECOND_CROP_BATCH)
+            self._render_crops(pose, centres[:n], s_g, out, scene)
+            if np.any(np.abs(centres[n:] - centres[:n]) > 0):
+                self._render_crops(pose, centres[n:], offset_seed(s_g, SECOND_CROP_BATCH), out,
+                                   scene)
+            images.append(out)
+        return images
 
     # ---------------------------------------------------------------- rendering
     def passes(self, pose: Pose, seed: int, lasers_on: bool = True,
@@ -545,11 +581,16 @@ class FrameRenderer:
             arr[..., 1] += np.array(occ, dtype=np.float32)[..., 1]
         # the sky's control variate is unbiased but can dip a pixel below 0 by noise
         arr[..., 1] = np.maximum(arr[..., 1], 0.0)
+        groups = []
         if self.crop_mode and lasers_on:
-            arr[..., 2] = self._laser_crops(pose, truth or self.caster.frame(pose),
-                                            offset_seed(seed, SUN_SAMPLER))
+            groups = self._laser_crops(pose, truth or self.caster.frame(pose),
+                                       offset_seed(seed, SUN_SAMPLER))
+            arr[..., 2] = groups[0] if len(groups) == 1 else 0.0
         arr = self.render_camera.remap(arr) / np.float32(RENDER_SCALE)
         arr *= self.filter.gain  # ones without a filter
+        if len(groups) > 1:  # each wavelength through the filter at its own transmission
+            arr[..., 2] = sum(self.render_camera.remap(img) / np.float32(RENDER_SCALE)
+                              * f.gain[..., 2] for img, f in zip(groups, self._filters))
         sun, sky, laser = arr[..., 0], arr[..., 1], arr[..., 2]
         radiance = sun + sky + (laser if lasers_on else 0.0)
         rate = blur(radiance * self.factor, self.scene.optics.blur_sigma_px)

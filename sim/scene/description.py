@@ -332,6 +332,7 @@ class Scene:
             raise BadInput(f"{f:g} mm disagrees with the camera's fx x pixel pitch = "
                            f"{self.focal_length_mm:.4g} mm (leave it out to derive it)",
                            field="optics.focal_length_mm")
+        self.laser_specs()  # a rig's per-laser values are checked like the [laser] table's
 
     @property
     def focal_length_mm(self) -> float:
@@ -341,6 +342,17 @@ class Scene:
     @property
     def camera(self):
         return self.rig.camera
+
+    def laser_specs(self) -> tuple[LaserSpec, ...]:
+        """One :class:`LaserSpec` per laser of the rig: the ``[laser]`` table with the rig.json
+        entry's own ``power_w``, ``wavelength_nm``, ``exit_diameter_m``, ``divergence_mrad``."""
+        out = []
+        for j, em in enumerate(self.rig.emitters):
+            try:
+                out.append(replace(self.laser, **em) if em else self.laser)
+            except BadInput as exc:
+                raise BadInput(f"laser {j}: {exc}") from None
+        return tuple(out)
 
     def to_dict(self) -> dict:
         """Plain nested dict of every field (for manifests); the rig as rig.json's object."""
@@ -464,6 +476,21 @@ def load_scene(path: str | Path) -> Scene:
     except tomllib.TOMLDecodeError as exc:
         raise BadInput(f"malformed TOML ({exc})", file=file) from None
     return scene_from_dict(doc, file, path.parent)
+
+
+def user_scene(scene_file: str | Path | None = None, rig_file: str | Path | None = None,
+               default: Scene | None = None) -> Scene:
+    """The scene a job starts from: ``scene_file`` (TOML) or ``default`` (the built-in
+    :class:`Scene`), with the rig of ``rig_file`` (rig.json) when given (``--scene``/``--rig``)."""
+    scene = load_scene(scene_file) if scene_file else (default or Scene())
+    if rig_file:
+        try:
+            scene = replace(scene, rig=read_rig(rig_file))
+        except BadInput as exc:
+            if exc.file is None:
+                raise BadInput(str(exc), file=str(rig_file)) from None
+            raise
+    return scene
 
 
 def with_overrides(scene: Scene, *, inclination_deg: float | None = None,
