@@ -1,10 +1,11 @@
 #!/usr/bin/env python3
-"""Pictures for docs/sunlight.md: the same dots indoors, in sun, in sun through a 10 nm filter.
+"""Pictures for docs/sunlight.md: the same dots indoors, in sun, in sun through two filters.
 
     .venv/bin/python scripts/sunlight_figures.py [--out docs/img]
 
 Writes ``sun_frames.png``: one column per case (1 m over the 20 deg concrete platform, auto
-exposure); rows: the 8-bit frame, the paper's binary image at a threshold set as indoors
+exposure; filters in front of the lens: 10 nm Gaussian at the laser line, and the 30 nm
+flat-top at 657.5 nm designed for the dots' field angles); rows: the 8-bit frame, the paper's binary image at a threshold set as indoors
 (230 DN) with the true dots circled, and the laser-on minus laser-off difference. Also
 ``sun_profile.png``: the DN along a row through one dot in each case.
 """
@@ -17,10 +18,16 @@ from pathlib import Path
 import numpy as np
 
 
-from laserbench.sim.evaluate.sweep import read_out, render_light  # noqa: E402
+from dataclasses import replace  # noqa: E402
 
+from laserbench.sim.evaluate.sweep import read_out, render_light  # noqa: E402
+from laserbench.sim.optics.filter import BandPass  # noqa: E402
+from laserbench.sim.scene.description import Scene  # noqa: E402
+
+DESIGNED = BandPass(657.5, 30.0, 0.9, "flat_top", 2.0, "front")
 CASES = [("indoor", None, "indoor (500 lux LED)"), ("sun", None, "sun (~100 klux), no filter"),
-         ("sun", 10.0, "sun, 10 nm band-pass")]
+         ("sun", 10.0, "sun, 10 nm at 650 nm"),
+         ("sun", DESIGNED, "sun, 30 nm flat-top at 657.5 nm")]
 
 
 def main(argv=None) -> int:
@@ -37,11 +44,13 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     cases = []
     for preset, bp, label in CASES:
+        filt = bp if isinstance(bp, BandPass) else None
         g = dict(lighting=preset, texture="concrete", altitude_m=1.0, inclination_deg=20.0,
-                 bandpass_fwhm_nm=bp)
-        cases.append((label, read_out(render_light(g, 1, 0), None, None, 0, g)))
+                 bandpass_fwhm_nm=None if filt is not None else bp)
+        base = replace(Scene(), filter=filt) if filt is not None else None
+        cases.append((label, read_out(render_light(g, 1, 0, base=base), None, None, 0, g)))
 
-    fig, axes = plt.subplots(3, 3, figsize=(12, 7.2))
+    fig, axes = plt.subplots(3, len(CASES), figsize=(4 * len(CASES), 7.2))
     for j, (label, c) in enumerate(cases):
         on, off = c.on[0], c.off[0]
         uv = c.uv_true[0][c.visible[0]]
