@@ -6,6 +6,7 @@ file is either complete or absent.
 """
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
@@ -26,19 +27,38 @@ os.umask(_UMASK)
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
+    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename.
+
+    Any failure (read-only folder, full disk, file-size limit, a folder where the file should
+    be) leaves ``path`` as it was, removes the temporary and raises OSError naming ``path``.
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except FileExistsError:
+        raise OSError(errno.ENOTDIR, "a file is where a folder should be", str(path.parent)
+                      ) from None
+    except OSError as exc:
+        raise OSError(exc.errno, exc.strerror, str(exc.filename or path.parent)) from None
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
         os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give what open() would give
         os.replace(tmp, path)
+    except OSError as exc:  # disk full, file-size limit, a folder where the file should be
+        _unlink_quietly(tmp)
+        raise OSError(exc.errno, exc.strerror, str(path)) from None
     except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        _unlink_quietly(tmp)
         raise
+
+
+def _unlink_quietly(path: str) -> None:
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
@@ -79,9 +99,62 @@ def _find_non_finite(obj: Any, path: str = "") -> tuple[str, str] | None:
     return None
 
 
-def _loads(text: str, file: str, line: int | None) -> Any:
+#: Deepest nesting of arrays and objects a JSON file may have (ours need 4; a hostile file
+#: with 200,000 levels would otherwise exhaust the parser's recursion).
+MAX_JSON_DEPTH = 64
+
+
+def _json_depth_ok(text: str, limit: int = MAX_JSON_DEPTH) -> bool:
+    """Whether ``text`` nests arrays/objects at most ``limit`` deep (brackets inside strings
+    are skipped; a linear scan, before the recursive parser sees the text)."""
+    depth, i, n = 0, 0, len(text)
+    while i < n:
+        c = text[i]
+        if c == '"':
+            i += 1
+            while i < n and text[i] != '"':
+                i += 2 if text[i] == "\\" else 1
+        elif c in "[{":
+            depth += 1
+            if depth > limit:
+                return False
+        elif c in "]}":
+            depth -= 1
+        i += 1
+    return True
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict:
+    """object_pairs_hook refusing a key given twice (json would silently keep the last)."""
+    out: dict = {}
+    for k, v in pairs:
+        if k in out:
+            raise _DuplicateKey(k)
+        out[k] = v
+    return out
+
+
+class _DuplicateKey(ValueError):
+    def __init__(self, key: str):
+        super().__init__(key)
+        self.key = key
+
+
+def loads_json(text: str, file: str, line: int | None = None) -> Any:
+    """The one JSON reader of every laserbench file (BadInput naming file and line).
+
+    Refuses malformed JSON, NaN/Infinity, numbers beyond a double (a 401-digit integer is
+    kept exact by json but has no float), duplicate keys and nesting deeper than
+    :data:`MAX_JSON_DEPTH`.
+    """
+    if not _json_depth_ok(text):
+        raise BadInput(f"JSON nested deeper than {MAX_JSON_DEPTH} levels", file=file, line=line)
     try:
-        obj = json.loads(text, parse_constant=_NonFinite)
+        obj = json.loads(text, parse_constant=_NonFinite, object_pairs_hook=_unique_keys)
+    except _DuplicateKey as exc:
+        raise BadInput("duplicate key", file=file, line=line, field=exc.key) from None
+    except RecursionError:
+        raise BadInput("JSON nested too deeply", file=file, line=line) from None
     except ValueError as exc:  # json.JSONDecodeError is a ValueError
         raise BadInput(f"malformed JSON ({exc})", file=file, line=line) from None
     hit = _find_non_finite(obj)
@@ -91,20 +164,57 @@ def _loads(text: str, file: str, line: int | None) -> Any:
     return obj
 
 
-def check_number(value: Any, file: str, line: int | None, name: str) -> float:
-    """``value`` as a float; BadInput naming file, line and field unless a finite JSON number."""
+_loads = loads_json
+
+
+def read_json(path: str | os.PathLike, missing: str = "no such file") -> Any:
+    """Read and parse one JSON file with :func:`loads_json` (BadInput naming the file)."""
+    file = str(path)
+    return loads_json(_read_text(file, missing), file)
+
+
+def check_number(value: Any, file: str | None, line: int | None, name: str | None, *,
+                 lo: float | None = None, hi: float | None = None, integer: bool = False,
+                 lo_open: bool = False) -> float:
+    """The one number checker: ``value`` as a float (an int with ``integer``), else BadInput
+    naming file, line and field.
+
+    Refuses bools, non-numbers, NaN, infinities, integers no double can hold (a 401-digit
+    integer), non-integers where ``integer``, and values outside ``[lo, hi]`` (``(lo, hi]``
+    with ``lo_open``) before anything is allocated from them.
+    """
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise BadInput(f"expected a number, got {type(value).__name__}", file=file, line=line,
                        field=name)
-    if not math.isfinite(value):
+    try:
+        f = float(value)
+    except OverflowError:
+        raise BadInput("number too large", file=file, line=line, field=name) from None
+    if not math.isfinite(f):
         raise BadInput("expected a finite number", file=file, line=line, field=name)
-    return float(value)
+    if integer and f != int(f):
+        raise BadInput(f"expected an integer, got {value!r}", file=file, line=line, field=name)
+    low_bad = lo is not None and (f <= lo if lo_open else f < lo)
+    if low_bad or (hi is not None and f > hi):
+        rng = f"{'(' if lo_open else '['}{_fmt(lo)}, {_fmt(hi)}]"
+        raise BadInput(f"expected a value in {rng}, got {_fmt(f)}", file=file, line=line,
+                       field=name)
+    return int(value) if integer else f
 
 
-def _vector(value: Any, n: int, file: str, line: int | None, name: str) -> np.ndarray:
+def _fmt(v: float | None) -> str:
+    if v is None:
+        return "inf"
+    return f"{v:g}" if isinstance(v, float) and v != int(v) or abs(v) >= 1e15 else str(int(v))
+
+
+def _vector(value: Any, n: int, file: str, line: int | None, name: str,
+            bound: float | None = None) -> np.ndarray:
     if not isinstance(value, list) or len(value) != n:
         raise BadInput(f"expected a list of {n} numbers", file=file, line=line, field=name)
-    return np.array([check_number(v, file, line, f"{name}[{i}]") for i, v in enumerate(value)])
+    lo = -bound if bound is not None else None
+    return np.array([check_number(v, file, line, f"{name}[{i}]", lo=lo, hi=bound)
+                     for i, v in enumerate(value)])
 
 
 def check_rotation(value: Any, file: str, line: int | None, name: str = "R") -> np.ndarray:
@@ -137,6 +247,8 @@ def _require(obj: dict, key: str, file: str, line: int | None, prefix: str = "")
 CAMERA_MODELS = ("pinhole", "fisheye")
 #: Keys a camera.json object (or a rig's ``camera``) may have; anything else is refused.
 CAMERA_KEYS = ("width", "height", "fx", "fy", "cx", "cy", "distortion", "model")
+#: Largest image side a camera may have, px (a bound before any image is allocated).
+MAX_IMAGE_SIDE = 16384
 #: Keys of a rig.json object and of each of its lasers. ``r``, ``l``: geometry (camera frame);
 #: the rest are optional per-laser source parameters (units in the names) that override the
 #: scene's ``[laser]`` table for that laser (see :attr:`Rig.emitters`).
@@ -218,12 +330,11 @@ class Camera:
                            field=prefix + "model")
         vals = {}
         for key in ("width", "height"):
-            v = check_number(_require(d, key, file, line, prefix), file, line, prefix + key)
-            if v != int(v) or v <= 0:
-                raise BadInput("expected a positive integer", file=file, line=line, field=prefix + key)
-            vals[key] = int(v)
+            vals[key] = check_number(_require(d, key, file, line, prefix), file, line,
+                                     prefix + key, lo=1, hi=MAX_IMAGE_SIDE, integer=True)
         for key in ("fx", "fy", "cx", "cy"):
-            vals[key] = check_number(_require(d, key, file, line, prefix), file, line, prefix + key)
+            vals[key] = check_number(_require(d, key, file, line, prefix), file, line, prefix + key,
+                                     lo=-1e7, hi=1e7)
         for key in ("fx", "fy"):
             if vals[key] <= 0:
                 raise BadInput("expected a positive focal length in px", file=file, line=line,
@@ -240,7 +351,8 @@ class Camera:
         if not isinstance(dist, list) or len(dist) not in (4, 5, 8):
             raise BadInput("expected a list of 4, 5 or 8 OpenCV distortion coefficients",
                            file=file, line=line, field=prefix + "distortion")
-        dist = [check_number(v, file, line, f"{prefix}distortion[{i}]") for i, v in enumerate(dist)]
+        dist = [check_number(v, file, line, f"{prefix}distortion[{i}]", lo=-1e3, hi=1e3)
+                for i, v in enumerate(dist)]
         if any(v != 0.0 for v in dist[5:]):  # k4..k6 of the rational model would be dropped
             raise BadInput("the rational distortion terms k4, k5, k6 are not supported; "
                            "expected them to be 0", file=file, line=line,
@@ -319,8 +431,8 @@ def rig_from_dict(d: Any, file: str = "<rig>") -> Rig:
     refuse_unknown(d, RIG_KEYS, file, None)
     cam = Camera.from_dict(_require(d, "camera", file, None), file, None, "camera.")
     lasers = _require(d, "lasers", file, None)
-    if not isinstance(lasers, list) or not lasers:
-        raise BadInput("expected a non-empty list of lasers", file=file, field="lasers")
+    if not isinstance(lasers, list) or not lasers or len(lasers) > 64:
+        raise BadInput("expected a list of 1 to 64 lasers", file=file, field="lasers")
     r, l, emitters = [], [], []
     for j, las in enumerate(lasers):
         if not isinstance(las, dict):
@@ -329,7 +441,7 @@ def rig_from_dict(d: Any, file: str = "<rig>") -> Rig:
         emitters.append({k: check_number(las[k], file, None, f"lasers[{j}].{k}")
                          for k in EMITTER_KEYS if k in las})
         r.append(_vector(_require(las, "r", file, None, f"lasers[{j}]."), 3, file, None,
-                         f"lasers[{j}].r"))
+                         f"lasers[{j}].r", bound=100.0))  # m from the camera
         lj = _vector(_require(las, "l", file, None, f"lasers[{j}]."), 3, file, None,
                      f"lasers[{j}].l")
         nl = np.linalg.norm(lj)

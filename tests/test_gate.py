@@ -170,6 +170,11 @@ def test_a_flooded_frame_is_dropped_not_fed_to_the_estimator(tmp_path_factory, t
     img = cv2.imread(str(seq / "frames" / "000000.png"), cv2.IMREAD_UNCHANGED)
     img[5:475:10, 5:745:10] = 255  # 47 x 74 isolated saturated pixels: a flooded binary image
     cv2.imwrite(str(seq / "frames" / "000000.png"), img)
+    res = laserbench("gate", str(seq), "--quiet")  # the file list no longer certifies it
+    assert res.returncode == 2 and "000000.png" in res.stderr
+    rec = json.loads((seq / "sequence.json").read_text())
+    del rec["files"]  # a hand-edited render folder: gated as it is, without a file list
+    (seq / "sequence.json").write_text(json.dumps(rec))
     res, report, cases = _gate(seq, tmp_path)
     (s,) = report["sequences"]
     assert s["flooded_frames"] == 1 and s["frames"] == 2

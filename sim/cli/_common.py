@@ -47,16 +47,57 @@ def progress(items: Iterable[T], total: int | None = None, desc: str = "", quiet
     draw(final=True)
 
 
+# --------------------------------------------------------------------------- bounded flags
+from laserbench.algorithms.limits import (MAX_CASES, MAX_FRAMES, MAX_SEED,  # noqa: E402,F401
+                                          MAX_SPP, MAX_WORKERS)
+
+
+def number(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False):
+    """argparse ``type=`` of a finite float in ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``).
+
+    The check is :func:`laserbench.algorithms.io.check_number`, the one number checker; a bad
+    value is argparse's one-line usage error (exit 2), before the command runs.
+    """
+    return _bounded(float, lo, hi, lo_open)
+
+
+def integer(lo: int | None = None, hi: int | None = None):
+    """argparse ``type=`` of an integer in ``[lo, hi]`` (see :func:`number`)."""
+    return _bounded(int, lo, hi, False)
+
+
+def _bounded(kind, lo, hi, lo_open):
+    import argparse
+
+    def parse(text: str):
+        from laserbench.algorithms.errors import BadInput
+        from laserbench.algorithms.io import check_number
+
+        try:
+            value = kind(text)
+        except (ValueError, OverflowError):
+            what = "an integer" if kind is int else "a number"
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text[:40]!r}") from None
+        try:
+            return check_number(value, None, None, None, lo=lo, hi=hi, integer=kind is int,
+                                lo_open=lo_open)
+        except BadInput as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    parse.__name__ = kind.__name__  # argparse names the type in its messages
+    return parse
+
+
 # --------------------------------------------------------------------------- the user's algorithm
 # One block of flags for every job that runs a detector and/or an estimator (issue 11);
 # sim/evaluate/plugins.py holds the contracts and the loading.
-_PARAM_FLAGS = (("--threshold", float, "threshold",
+_PARAM_FLAGS = (("--threshold", number(0, 255), "threshold",
                  "DN; absolute for threshold/weighted, above background/off frame for "
                  "adaptive/difference (default: the method's; automatic k-sigma for the last two)"),
-                ("--k-sigma", float, "k_sigma", "automatic threshold in noise sigmas"),
-                ("--min-area", int, "min_area", "smallest blob, px"),
-                ("--max-area", int, "max_area", "largest blob, px"),
-                ("--max-elongation", float, "max_elongation", "blob elongation gate"))
+                ("--k-sigma", number(0, 1000, lo_open=True), "k_sigma", "automatic threshold in noise sigmas"),
+                ("--min-area", integer(0, 752 * 480), "min_area", "smallest blob, px"),
+                ("--max-area", integer(1, 752 * 480), "max_area", "largest blob, px"),
+                ("--max-elongation", number(1, 1e6), "max_elongation", "blob elongation gate"))
 
 
 def add_detector_flags(p, *, params: bool = True, method_help: str | None = None) -> None:
@@ -96,7 +137,7 @@ def _add_timeout(p) -> None:
         return
     from laserbench.sim.evaluate.plugins import DEFAULT_TIMEOUT_S
 
-    p.add_argument("--plugin-timeout", type=float, default=DEFAULT_TIMEOUT_S, metavar="S",
+    p.add_argument("--plugin-timeout", type=number(0, 86400, lo_open=True), default=DEFAULT_TIMEOUT_S, metavar="S",
                    help=f"seconds an external program may take per request (default "
                         f"{DEFAULT_TIMEOUT_S:g}); a slower one ends the job, exit 2")
 

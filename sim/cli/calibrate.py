@@ -1,6 +1,8 @@
 """``laserbench calibrate``: laser rig parameters from frames of known pose (Eqs. 20-23)."""
 from __future__ import annotations
 
+from laserbench.sim.cli._common import number
+
 import math
 
 
@@ -17,7 +19,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--model", choices=["paper", "general"], default="paper",
                    help="paper: offset on one axis + 2 angles (Eq. 21); general: full r + 2 "
                         "angles (r_3 held, the gauge)")
-    p.add_argument("--sigma-px", type=float, default=0.3, help="pixel noise sigma in px")
+    p.add_argument("--sigma-px", type=number(0, 1000, lo_open=True), default=0.3,
+                   help="pixel noise sigma in px")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(run=run)

@@ -1,6 +1,8 @@
 """``laserbench dataset SPEC.toml --out DIR``: render a synthetic dataset (see sim/data/dataset.py)."""
 from __future__ import annotations
 
+from laserbench.sim.cli._common import MAX_WORKERS, integer
+
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
@@ -11,7 +13,7 @@ def add_parser(subparsers) -> None:
                     "crash-safe (--resume finishes a killed run).")
     p.add_argument("spec", metavar="SPEC.toml", help="dataset spec (docs/datasets.md)")
     p.add_argument("--out", required=True, metavar="DIR", help="dataset folder")
-    p.add_argument("--workers", type=int, default=1, metavar="N",
+    p.add_argument("--workers", type=integer(1, MAX_WORKERS), default=1, metavar="N",
                    help="worker processes (local) or CPUs of a local Ray instance (default 1)")
     p.add_argument("--resume", action="store_true",
                    help="finish a dataset an interrupted run began in DIR")

@@ -1,6 +1,8 @@
 """``laserbench demo``: render a small dataset, detect, estimate, print the accuracy table."""
 from __future__ import annotations
 
+from laserbench.sim.cli._common import MAX_WORKERS, integer
+
 import argparse
 
 
@@ -12,7 +14,7 @@ def add_parser(sub) -> None:
                        "against ray-cast truth.")
     p.add_argument("--out", default="out/demo", help="output folder, must be new or empty "
                    "(default: out/demo)")
-    p.add_argument("--workers", type=int, default=2, help="render processes (default 2)")
+    p.add_argument("--workers", type=integer(1, MAX_WORKERS), default=2, help="render processes (default 2)")
     # the user's hardware
     p.add_argument("--scene", metavar="FILE", help="scene TOML to render (default: the "
                    "built-in scene); the demo sets inclination, lighting, altitude, texture")

@@ -1,6 +1,8 @@
 """``laserbench estimate``: altitude and ground normal from laser dots (Eqs. 24-27)."""
 from __future__ import annotations
 
+from laserbench.sim.cli._common import MAX_SEED, integer, number
+
 import math
 
 
@@ -12,9 +14,10 @@ def add_parser(subparsers) -> None:
                     "Unlabelled dots (\"laser\": null) are associated with lasers first.")
     p.add_argument("--rig", required=True, help="calibrated rig.json")
     p.add_argument("--measurements", required=True, help="measurements .jsonl")
-    p.add_argument("--sigma-px", type=float, default=0.3,
+    p.add_argument("--sigma-px", type=number(0, 1000, lo_open=True), default=0.3,
                    help="pixel noise sigma in px; W = I/sigma^2 (default 0.3)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the association's sampling")
+    p.add_argument("--seed", type=integer(0, MAX_SEED), default=0,
+                   help="seed of the association's sampling")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(run=run)

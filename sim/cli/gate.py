@@ -1,6 +1,8 @@
 """``laserbench gate DIR``: detection + estimation on every sequence against truth; exit 0/1."""
 from __future__ import annotations
 
+from laserbench.sim.cli._common import number
+
 
 def add_parser(subparsers) -> None:
     from laserbench.sim.evaluate.paper import PAPER_MAX_E_H_M, PAPER_MAX_E_H_PCT, PAPER_MAX_E_P_DEG
@@ -14,17 +16,19 @@ def add_parser(subparsers) -> None:
     p.add_argument("dir", metavar="DIR", help="dataset folder (index.jsonl) or render folder")
     p.add_argument("--rig", default=None, metavar="FILE",
                    help="calibrated rig.json to estimate with (default: each sequence's own)")
-    p.add_argument("--max-h-error-pct", type=float, default=PAPER_MAX_E_H_PCT, metavar="P",
+    p.add_argument("--max-h-error-pct", type=number(0, 1000), default=PAPER_MAX_E_H_PCT,
+                   metavar="P",
                    help=f"bound on the altitude error |e_h|/h in %% (default {PAPER_MAX_E_H_PCT}, "
                         "the paper's)")
-    p.add_argument("--max-h-error-m", type=float, default=None, metavar="M",
+    p.add_argument("--max-h-error-m", type=number(0, 1000), default=None, metavar="M",
                    help=f"optional bound on |e_h| in m (the paper's worst case: {PAPER_MAX_E_H_M})")
-    p.add_argument("--max-normal-error-deg", type=float, default=PAPER_MAX_E_P_DEG, metavar="D",
+    p.add_argument("--max-normal-error-deg", type=number(0, 180), default=PAPER_MAX_E_P_DEG,
+                   metavar="D",
                    help=f"bound on the normal error e_p in deg (default {PAPER_MAX_E_P_DEG}, "
                         "the paper's)")
-    p.add_argument("--min-recall", type=float, default=0.0, metavar="R",
+    p.add_argument("--min-recall", type=number(0, 1), default=0.0, metavar="R",
                    help="lower bound on the detection recall in [0, 1] (default 0: not gated)")
-    p.add_argument("--match-px", type=float, default=3.0, metavar="PX",
+    p.add_argument("--match-px", type=number(0, 1000, lo_open=True), default=3.0, metavar="PX",
                    help="radius within which a detection recovers a true dot (default 3 px)")
     p.add_argument("--expect-fail", action="append", default=[], metavar="KEY=VALUE",
                    help="sequences whose scene parameter KEY equals VALUE are expected to fail "

@@ -8,27 +8,33 @@ FILE ends in .csv). World frame e3 down: the paper's x_H = [0, 0, 0.7] is [0, 0,
 """
 from __future__ import annotations
 
+from laserbench.sim.cli._common import number
+
 import math
 
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("land", help="design and fly the hybrid landing (Sec. IV)",
                               description=__doc__.split("\n\n")[0])
-    p.add_argument("--inclination-deg", type=float, help="ground inclination theta, 0..60 deg")
-    p.add_argument("--azimuth-deg", type=float, default=0.0, help="ground azimuth phi, Eq. (24)")
-    p.add_argument("--mu", type=float, default=0.7, help="friction coefficient gear/ground")
-    p.add_argument("--hover-height-m", type=float, default=0.7,
+    p.add_argument("--inclination-deg", type=number(0, 60),
+                   help="ground inclination theta, 0..60 deg")
+    p.add_argument("--azimuth-deg", type=number(-360, 360), default=0.0,
+                   help="ground azimuth phi, Eq. (24)")
+    p.add_argument("--mu", type=number(0, 10), default=0.7, help="friction coefficient gear/ground")
+    p.add_argument("--hover-height-m", type=number(0, 100, lo_open=True), default=0.7,
                    help="hover height above x_L (paper: 0.7 m; x_H = [0, 0, -h] with e3 down)")
-    p.add_argument("--t-s", type=float, default=2.0, help="initial switching time t_S, s")
-    p.add_argument("--t-l", type=float, default=2.3, help="landing time t_L, s")
-    p.add_argument("--switch-distance-m", type=float, default=0.25,
+    p.add_argument("--t-s", type=number(0, 60, lo_open=True), default=2.0,
+                   help="initial switching time t_S, s")
+    p.add_argument("--t-l", type=number(0, 60, lo_open=True), default=2.3,
+                   help="landing time t_L, s")
+    p.add_argument("--switch-distance-m", type=number(0, 100, lo_open=True), default=0.25,
                    help="distance of x_S from the rest point along the line to x_H, m")
-    p.add_argument("--switch-offset-m", type=float, default=0.0,
+    p.add_argument("--switch-offset-m", type=number(-100, 100), default=0.0,
                    help="horizontal shift of x_S along the uphill direction, m (the paper's "
                         "30 deg fix: -0.15, i.e. 15 cm downhill)")
     p.add_argument("--table", action="store_true",
                    help="write the landing table for 0..35 deg to --out FILE instead")
-    p.add_argument("--table-step-deg", type=float, default=5.0, help="table spacing, deg")
+    p.add_argument("--table-step-deg", type=number(0.1, 60), default=5.0, help="table spacing, deg")
     p.add_argument("--from-table", metavar="FILE", help="look the design up in a table file")
     p.add_argument("--out", help="output folder (or table file with --table)")
     p.add_argument("--json", action="store_true", help="print JSON")

@@ -3,12 +3,22 @@
 Each subcommand is a module in :mod:`laserbench.sim.cli` with ``add_parser(subparsers)`` and
 ``run(args) -> int``; heavy imports happen inside ``run`` so that ``--help`` stays fast.
 Exit codes (shared/CONVENTIONS.md): 0 success, 2 bad input, 3 no answer.
+
+:func:`main` is the one place that maps failures to exit codes (docs/reliability.md): BadInput
+-> 2, NoAnswer -> 3, any OSError (a write into a read-only folder, a full disk, a file-size
+limit, a folder where a file should be, a dangling symlink) -> 2 with one line naming the path,
+a closed stdout (``| head``) -> a quiet end. Warnings raised by a command that then fails are
+dropped, so that the error is the only line; those of a command that succeeds are printed once
+each after it, one line apiece.
 """
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import signal
 import sys
+import warnings
 
 from laserbench.algorithms.errors import BadInput, NoAnswer
 
@@ -38,16 +48,62 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+def os_error_message(exc: OSError) -> str:
+    """One line naming the path and the reason of an OSError."""
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    paths = [p for p in (exc.filename, getattr(exc, "filename2", None)) if p is not None]
+    where = " -> ".join(os.fsdecode(p) if isinstance(p, (bytes, os.PathLike)) else str(p)
+                        for p in paths)
+    return f"{where}: {reason}" if where else reason
+
+
+def _quiet_stdout() -> None:
+    """After a broken pipe: point stdout at /dev/null so that the exit's flush stays quiet."""
     try:
-        return int(args.run(args) or 0)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):
+        pass
+
+
+def main(argv: list[str] | None = None) -> int:
+    if hasattr(signal, "SIGXFSZ"):  # a file-size limit (ulimit -f) is an OSError, not a kill
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # usage error (2, one line already printed) or --help (0)
+        return exc.code if isinstance(exc.code, int) else 2
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        code = _run(args)
+    if code == 0:
+        seen = set()
+        for w in caught:
+            line = f"laserbench {args.command}: warning: {w.category.__name__}: {w.message}"
+            if line not in seen:
+                seen.add(line)
+                print(line, file=sys.stderr)
+    return code
+
+
+def _run(args) -> int:
+    try:
+        code = int(args.run(args) or 0)
+        sys.stdout.flush()
+        return code
     except BadInput as exc:
         print(f"laserbench {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except NoAnswer as exc:
         print(f"laserbench {args.command}: no answer: {exc}", file=sys.stderr)
         return 3
+    except BrokenPipeError:  # stdout closed early (| head): nothing more to say
+        _quiet_stdout()
+        return 0
+    except OSError as exc:
+        print(f"laserbench {args.command}: error: {os_error_message(exc)}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"laserbench {args.command}: interrupted", file=sys.stderr)
         return 130

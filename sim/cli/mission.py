@@ -13,15 +13,17 @@ crashed mission is an answer, reported in ``outcome``.
 """
 from __future__ import annotations
 
+from laserbench.sim.cli._common import MAX_CASES, MAX_FRAMES, MAX_SEED, MAX_SPP, MAX_WORKERS, integer, number
+
 import math
 
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("mission", help="end-to-end mission: hover, see, estimate, land",
                               description=__doc__.split("\n\n")[0])
-    p.add_argument("--inclination-deg", type=float, metavar="X",
+    p.add_argument("--inclination-deg", type=number(0, 60), metavar="X",
                    help="platform inclination (default: random in 0..30 deg from the seed)")
-    p.add_argument("--azimuth-deg", type=float, metavar="A",
+    p.add_argument("--azimuth-deg", type=number(-360, 360), metavar="A",
                    help="platform azimuth (default: random in 0..360 deg from the seed)")
     p.add_argument("--lighting", metavar="L", help="indoor, overcast, shade, sun "
                    "(default indoor; a campaign draws it)")
@@ -30,18 +32,21 @@ def add_parser(subparsers) -> None:
     p.add_argument("--method", default="threshold", metavar="M",
                    help="detector: threshold (the paper's, default), weighted, adaptive, "
                         "difference (lasers modulated on/off)")
-    p.add_argument("--bandpass-fwhm-nm", type=float, metavar="W",
+    p.add_argument("--bandpass-fwhm-nm", type=number(0.1, 500), metavar="W",
                    help="band-pass filter of this FWHM on the laser line")
-    p.add_argument("--frames", type=int, default=16, metavar="N",
+    p.add_argument("--frames", type=integer(1, MAX_FRAMES), default=16, metavar="N",
                    help="camera exposures in the sensing window (16)")
-    p.add_argument("--rate-hz", type=float, default=16.0, help="camera frame rate (16 Hz)")
-    p.add_argument("--spp", type=int, default=4, help="samples per pixel (4)")
-    p.add_argument("--mu", type=float, default=0.7, help="friction coefficient gear/board")
-    p.add_argument("--yaw-sweep-deg", type=float, default=0.0,
+    p.add_argument("--rate-hz", type=number(0.1, 1000), default=16.0,
+                   help="camera frame rate (16 Hz)")
+    p.add_argument("--spp", type=integer(1, MAX_SPP), default=4, help="samples per pixel (4)")
+    p.add_argument("--mu", type=number(0, 10), default=0.7, help="friction coefficient gear/board")
+    p.add_argument("--yaw-sweep-deg", type=number(-360, 360), default=0.0,
                    help="turn the heading by this much while sensing (0)")
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (0)")
-    p.add_argument("--campaign", type=int, metavar="N", help="run N random missions")
-    p.add_argument("--workers", type=int, default=1, metavar="W",
+    p.add_argument("--seed", type=integer(0, MAX_SEED), default=0, metavar="S",
+                   help="random seed (0)")
+    p.add_argument("--campaign", type=integer(1, MAX_CASES), metavar="N",
+                   help="run N random missions")
+    p.add_argument("--workers", type=integer(1, MAX_WORKERS), default=1, metavar="W",
                    help="campaign processes (1)")
     # the user's hardware
     p.add_argument("--scene", metavar="FILE", help="scene TOML to render (default: the built-in "

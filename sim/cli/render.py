@@ -1,6 +1,8 @@
 """``laserbench render``: physically based frames of a hover over the platform, with truth."""
 from __future__ import annotations
 
+from laserbench.sim.cli._common import MAX_FRAMES, MAX_SEED, MAX_SPP, integer, number
+
 import argparse
 
 
@@ -11,24 +13,29 @@ def add_parser(subparsers) -> None:
     p.add_argument("--scene", metavar="FILE", help="scene TOML (default: scenes/default.toml)")
     p.add_argument("--rig", metavar="FILE", help="rig.json (camera and lasers) to render with "
                    "(default: the scene's)")
-    p.add_argument("--inclination-deg", type=float, metavar="X", help="platform inclination, deg")
-    p.add_argument("--azimuth-deg", type=float, metavar="X", help="platform azimuth, deg")
-    p.add_argument("--altitude", type=float, metavar="H", help="hover altitude h above the "
+    p.add_argument("--inclination-deg", type=number(), metavar="X", help="platform inclination, deg")
+    p.add_argument("--azimuth-deg", type=number(-360, 360), metavar="X", help="platform azimuth, deg")
+    p.add_argument("--altitude", type=number(0.05, 20), metavar="H", help="hover altitude h above the "
                    "platform plane, m")
     p.add_argument("--lighting", metavar="L", help="lighting preset: dark, indoor, overcast, "
                    "shade, sun")
     p.add_argument("--texture", metavar="T", help="platform texture: plywood, concrete, grass, "
                    "checker, deck")
-    p.add_argument("--frames", type=int, default=1, metavar="N", help="number of frames (1)")
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (0)")
+    p.add_argument("--frames", type=integer(1, MAX_FRAMES), default=1, metavar="N",
+                   help="number of frames (1)")
+    p.add_argument("--seed", type=integer(0, MAX_SEED), default=0, metavar="S",
+                   help="random seed (0)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--exr", action="store_true", help="also write the linear passes as OpenEXR")
-    p.add_argument("--bandpass-fwhm-nm", type=float, metavar="W",
+    p.add_argument("--bandpass-fwhm-nm", type=number(0.1, 500), metavar="W",
                    help="add a band-pass filter of this FWHM centred on the laser line")
     p.add_argument("--laser-off-frames", action="store_true",
                    help="after each frame, an exposure with the lasers off (image_off)")
-    p.add_argument("--spp", type=int, metavar="N", help="samples per pixel of the ambient pass "
+    p.add_argument("--spp", type=integer(1, MAX_SPP), metavar="N",
+                   help="samples per pixel of the ambient pass "
                    "(scene default 4; the laser crops keep render.laser_spp)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace a non-empty output folder (default: refuse it)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=run)
@@ -54,8 +61,13 @@ def run(args: argparse.Namespace) -> int:
     from laserbench.sim.render.backend import render_sequence
 
     bar = (lambda it: progress(it, total=args.frames, desc="render", quiet=args.quiet))
-    summary = render_sequence(scene, args.frames, args.seed, args.out, exr=args.exr,
-                              laser_off=args.laser_off_frames, progress=bar)
+    from laserbench.sim.data.safety import write_folder
+
+    # the whole folder or nothing: rendered into a temporary sibling, renamed when complete
+    summary = write_folder(args.out, lambda tmp: render_sequence(
+        scene, args.frames, args.seed, tmp, exr=args.exr, laser_off=args.laser_off_frames,
+        progress=bar), overwrite=args.overwrite, what="render")
+    summary["out_dir"] = args.out
     if args.json:
         print_json(summary)
     else:

@@ -11,6 +11,8 @@ Lists are comma-separated: ``--lux 1000,10000,100000``, ``--bandpass none,10``,
 """
 from __future__ import annotations
 
+from laserbench.sim.cli._common import MAX_CASES, MAX_FRAMES, MAX_SEED, MAX_SPP, MAX_WORKERS, integer
+
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("sweep", help="detector stress tests -> table + heat maps",
@@ -28,10 +30,10 @@ def add_parser(subparsers) -> None:
                    help="detectors")
     p.add_argument("--threshold", default="auto,40,80,100,120,140,160,180,200,220,240,250",
                    help="thresholds, DN ('auto': k-sigma, adaptive/difference only)")
-    p.add_argument("--frames", type=int, default=2, help="hover frames per case")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--spp", type=int, default=None, help="samples per pixel (default: scene's)")
-    p.add_argument("--workers", type=int, default=1, help="processes (one render case each)")
+    p.add_argument("--frames", type=integer(1, MAX_FRAMES), default=2, help="hover frames per case")
+    p.add_argument("--seed", type=integer(0, MAX_SEED), default=0)
+    p.add_argument("--spp", type=integer(1, MAX_SPP), default=None, help="samples per pixel (default: scene's)")
+    p.add_argument("--workers", type=integer(1, MAX_WORKERS), default=1, help="processes (one render case each)")
     # the user's hardware: a scene TOML and a rig.json every case starts from
     p.add_argument("--scene", metavar="FILE", help="scene TOML every case starts from "
                    "(default: the built-in scene); the lists above override its values")
@@ -43,8 +45,10 @@ def add_parser(subparsers) -> None:
     p.set_defaults(run=run)
 
 
-def _list(text: str, flag: str, kind, none_words=()):
+def _list(text: str, flag: str, kind, none_words=(), lo=None, hi=None, lo_open=False):
+    """Comma-separated values of one flag; numbers checked finite and in [lo, hi]."""
     from laserbench.algorithms.errors import BadInput
+    from laserbench.algorithms.io import check_number
 
     out = []
     for tok in (t.strip() for t in str(text).split(",")):
@@ -54,8 +58,13 @@ def _list(text: str, flag: str, kind, none_words=()):
             out.append(None)
             continue
         try:
-            out.append(kind(tok))
-        except ValueError:
+            v = kind(tok)
+            if kind is float:
+                v = check_number(v, None, None, flag, lo=lo, hi=hi, lo_open=lo_open)
+            out.append(v)
+        except (ValueError, OverflowError) as exc:
+            if isinstance(exc, BadInput):
+                raise
             raise BadInput(f"expected {kind.__name__} values"
                            + (f" or {'/'.join(none_words)}" if none_words else "")
                            + f", got {tok!r}", field=flag) from None
@@ -93,14 +102,14 @@ def run(args) -> int:
                            field="--method")
     spec = SweepSpec(
         lighting=lighting,
-        lux=_list(args.lux, "--lux", float, ("nominal",)),
+        lux=_list(args.lux, "--lux", float, ("nominal",), 0, 2.0e5, lo_open=True),
         texture=_list(args.texture, "--texture", str),
-        altitude_m=_list(args.altitude, "--altitude", float),
-        inclination_deg=_list(args.inclination, "--inclination", float),
-        bandpass_fwhm_nm=_list(args.bandpass, "--bandpass", float, ("none",)),
-        exposure_s=_list(args.exposure, "--exposure", float, ("auto",)),
+        altitude_m=_list(args.altitude, "--altitude", float, (), 0.05, 20),
+        inclination_deg=_list(args.inclination, "--inclination", float, (), 0, 79.9),
+        bandpass_fwhm_nm=_list(args.bandpass, "--bandpass", float, ("none",), 0.1, 500),
+        exposure_s=_list(args.exposure, "--exposure", float, ("auto",), 0, 1, lo_open=True),
         methods=methods,
-        thresholds=_list(args.threshold, "--threshold", float, ("auto",)),
+        thresholds=_list(args.threshold, "--threshold", float, ("auto",), 0, 254.999),
         frames=args.frames, seed=args.seed, spp=args.spp,
         scene_file=args.scene, rig_file=args.rig)
     for flag, vals in (("--lux", spec.lux), ("--altitude", spec.altitude_m),
@@ -116,6 +125,9 @@ def run(args) -> int:
         raise BadInput("expected at least one worker", field="--workers")
     if args.spp is not None and args.spp < 1:
         raise BadInput("expected at least 1 sample per pixel", field="--spp")
+    if spec.n_cases > MAX_CASES:
+        raise BadInput(f"{spec.n_cases} cases, at most {MAX_CASES} allowed (the product of the "
+                       "lists' lengths)", field="--lux")
     # scene overrides are validated by building each case's scene before anything renders
     from laserbench.sim.evaluate.sweep import base_scene, scene_for
 

@@ -35,13 +35,20 @@ SHA-256 of the canonical JSON of its parameters) and rendered with the seed
 :func:`sequence_seed` derives from the spec seed and those parameters alone, so its bytes do
 not depend on the number of workers, on the order in which workers finish, or on the executor.
 
-Crash safety. A worker renders into ``DIR/.tmp-<name>-<pid>`` and renames it to ``DIR/<name>``
-when complete (a rename within one file system is atomic): a sequence folder is complete or
-absent. The manifest is written first (``"complete": false``) and locks the spec, the input
-files' digests and the code's (:func:`code_digest`); ``index.jsonl``,
-``index.csv`` and the final manifest (``"complete": true``) are written atomically at the end
-from what is on disk. After a crash (even SIGKILL), ``--resume`` deletes stale temporaries,
-renders what is missing, and the result is byte-identical to an uninterrupted run.
+Crash and concurrency safety (:mod:`laserbench.sim.data.safety`, docs/reliability.md). One run
+at a time writes ``DIR``: it holds an OS file lock (``.DIR.lock`` beside it) for the whole run,
+and a second writer is refused (exit 2) naming the holder's pid and host. A worker renders into
+``DIR/.tmp-<run id>-<name>``, writes ``sequence.json`` last -- its index record plus the size
+and SHA-256 of every other file of the folder -- and renames the folder to ``DIR/<name>`` (a
+rename within one file system is atomic). A sequence is complete only when its
+``sequence.json`` matches the spec and every file it lists is there with the recorded size and
+digest (:func:`check_sequence`); ``--resume`` and ``laserbench gate`` check that, and
+``--resume`` renders again whatever fails it. Workers die with the run that started them.
+The manifest is written first (``"complete": false``) and locks the spec, the input files'
+digests and the code's (:func:`code_digest`); ``index.jsonl``, ``index.csv`` and the final
+manifest (``"complete": true``) are written atomically at the end from what is on disk. After a
+crash (even SIGKILL), ``--resume`` (under the lock) deletes the dead run's temporaries,
+renders what is missing or broken, and the result is byte-identical to an uninterrupted run.
 """
 from __future__ import annotations
 
@@ -52,7 +59,6 @@ import itertools
 import json
 import math
 import os
-import shutil
 import sys
 import time
 import tomllib
@@ -64,7 +70,10 @@ from typing import Any, Callable, Iterable, Iterator, Mapping
 import numpy as np
 
 from laserbench.algorithms.errors import BadInput
-from laserbench.algorithms.io import atomic_write_text, write_json
+from laserbench.algorithms.io import atomic_write_text, check_number, read_json, write_json
+from laserbench.algorithms.limits import MAX_CASES, MAX_DATASET_FRAMES, MAX_FRAMES, MAX_SEED
+from laserbench.sim.data.safety import (TMP_PREFIX, OutputLock, file_list, fsync_tree,
+                                        new_run_id, read_record, remove_tree, verify_files)
 from laserbench.sim.seeds import DATASET_RANDOM_DRAWS, seed_sequence
 
 #: Version of the dataset layout (index and manifest keys), bumped on incompatible changes.
@@ -154,13 +163,11 @@ def _check_value(key: str, value: Any, file: str, where: str) -> Any:
         return value
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise BadInput(f"expected a number ({p.doc})", file=file, field=field_)
-    if not math.isfinite(value):
-        raise BadInput("expected a finite number", file=file, field=field_)
-    if p.kind == "int" and value != int(value):
-        raise BadInput(f"expected an integer ({p.doc})", file=file, field=field_)
-    if (p.lo is not None and value < p.lo) or (p.hi is not None and value > p.hi):
-        raise BadInput(f"{value} out of range [{p.lo}, {p.hi}] ({p.doc})", file=file, field=field_)
-    return int(value) if p.kind == "int" else float(value)
+    try:
+        return check_number(value, file, None, field_, lo=p.lo, hi=p.hi,
+                            integer=p.kind == "int")
+    except BadInput as exc:
+        raise BadInput(f"{exc} ({p.doc})") from None
 
 
 # --------------------------------------------------------------------------- the spec
@@ -252,6 +259,12 @@ def _expand_grid(grid: Mapping[str, Any], file: str) -> list[dict[str, Any]]:
         vals = grid[k]
         if not isinstance(vals, list) or not vals:
             raise BadInput("expected a non-empty list of values", file=file, field=f"grid.{k}")
+    size = math.prod(len(grid[k]) for k in keys)  # checked before anything is expanded
+    if size > MAX_CASES:
+        raise BadInput(f"the grid has {size} points, at most {MAX_CASES} allowed (the product "
+                       "of the lists' lengths)", file=file, field="grid")
+    for k in keys:
+        vals = grid[k]
         lists.append([_check_value(k, v, file, "grid") for v in vals])
     return [dict(zip(keys, combo)) for combo in itertools.product(*lists)]
 
@@ -259,9 +272,9 @@ def _expand_grid(grid: Mapping[str, Any], file: str) -> list[dict[str, Any]]:
 def _draw_random(rand: Mapping[str, Any], seed: int, file: str) -> list[dict[str, Any]]:
     """``count`` draws of the ``[random]`` table from a generator seeded by the spec seed."""
     count = rand.get("count")
-    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
-        raise BadInput("expected a positive integer count of random sequences", file=file,
-                       field="random.count")
+    if isinstance(count, bool) or not isinstance(count, int) or not 1 <= count <= MAX_CASES:
+        raise BadInput(f"expected an integer count of random sequences in [1, {MAX_CASES}]",
+                       file=file, field="random.count")
     draws: list[tuple[str, str, Any]] = []  # (key, "range"|"choice", values)
     for k in sorted(set(rand) - {"count"}):
         spec = rand[k]
@@ -318,9 +331,9 @@ def spec_from_dict(raw: Mapping[str, Any], file: str = "<spec>") -> DatasetSpec:
         if key not in raw:
             raise BadInput("missing", file=file, field=key)
         v = raw[key]
-        if isinstance(v, bool) or not isinstance(v, int) or v < (0 if key == "seed" else 1):
-            raise BadInput("expected an integer " + (">= 0" if key == "seed" else ">= 1"),
-                           file=file, field=key)
+        lo, hi = (0, MAX_SEED) if key == "seed" else (1, MAX_FRAMES)
+        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+            raise BadInput(f"expected an integer in [{lo}, {hi}]", file=file, field=key)
     name = raw.get("name", Path(file).stem)
     if not isinstance(name, str):
         raise BadInput("expected a string", file=file, field="name")
@@ -337,6 +350,13 @@ def spec_from_dict(raw: Mapping[str, Any], file: str = "<spec>") -> DatasetSpec:
         points += _expand_grid(raw["grid"], file)
     if "random" in raw:
         points += _draw_random(raw["random"], raw["seed"], file)
+    if len(points) > MAX_CASES:
+        raise BadInput(f"{len(points)} sequences, at most {MAX_CASES} allowed", file=file,
+                       field="grid")
+    if len(points) * raw["frames_per_sequence"] > MAX_DATASET_FRAMES:
+        raise BadInput(f"{len(points)} sequences x {raw['frames_per_sequence']} frames, at "
+                       f"most {MAX_DATASET_FRAMES} frames allowed", file=file,
+                       field="frames_per_sequence")
     seqs = []
     for i, pt in enumerate(points):
         params = dict(sorted({**base, **pt}.items()))
@@ -427,6 +447,7 @@ class SequenceTask:
     root : the dataset folder (absolute path).
     scene_file, rig_file : ``(path as written, absolute path)`` of the spec's base scene and
         rig, or None for the renderer's defaults.
+    run_id : id of the run the task belongs to; its temporary folder carries it.
     """
 
     sequence: Sequence
@@ -434,6 +455,7 @@ class SequenceTask:
     root: str
     scene_file: tuple[str, str] | None = None
     rig_file: tuple[str, str] | None = None
+    run_id: str = "0"
 
 
 @dataclass(frozen=True)
@@ -548,44 +570,60 @@ def run_task(task: SequenceTask) -> TaskResult:
     root = Path(task.root)
     seq = task.sequence
     final = root / seq.name
-    tmp = root / f".tmp-{seq.name}-{os.getpid()}"
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir(parents=True)
+    tmp = root / f"{TMP_PREFIX}{task.run_id}-{seq.name}"  # ours alone: no other run touches it
+    remove_tree(tmp)
+    tmp.mkdir()
     try:
         render_sequence(seq.param_dict, seq.seed, task.frames, tmp, task.scene_file,
                         task.rig_file)
-        write_json(tmp / SEQUENCE_FILE, sequence_record(seq, task.frames))
-        _fsync_tree(tmp)
+        fsync_tree(tmp)
+        rec = sequence_record(seq, task.frames)
+        rec["files"] = file_list(tmp)
+        write_json(tmp / SEQUENCE_FILE, rec)  # last: the folder's certificate
+        fsync_tree(tmp)
         try:
             os.rename(tmp, final)  # atomic; refuses to replace a non-empty folder
         except OSError:
-            if not (final / SEQUENCE_FILE).exists():
+            if check_sequence(final, seq, task.frames) is not None:
                 raise
-            # a worker orphaned by a killed run committed the same sequence first; its bytes
-            # are the same (same seed, same parameters), so ours are redundant
-            shutil.rmtree(tmp, ignore_errors=True)
+            # the same sequence is already complete there (same seed, same parameters, so the
+            # same bytes): ours is redundant
+            remove_tree(tmp)
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        remove_tree(tmp)
         raise
     return TaskResult(seq.name, task.frames, time.perf_counter() - t0, os.getpid(), code)
 
 
-def _fsync_tree(folder: Path) -> None:
-    """Flush every file of ``folder`` to disk before the rename commits it."""
-    for dirpath, _, files in os.walk(folder):
-        for f in files:
-            fd = os.open(os.path.join(dirpath, f), os.O_RDONLY)
-            try:
-                os.fsync(fd)
-            finally:
-                os.close(fd)
-
-
 def sequence_record(seq: Sequence, frames: int) -> dict[str, Any]:
-    """The index line of a sequence: name, index, seed, frames, params."""
+    """The index line of a sequence: name, index, seed, frames, params (``sequence.json`` adds
+    ``files``, see :func:`check_sequence`)."""
     return {"name": seq.name, "index": seq.index, "seed": seq.seed, "frames": frames,
             "params": seq.param_dict}
+
+
+def verify_sequence(folder: str | os.PathLike) -> str | None:
+    """None when ``folder/sequence.json`` is readable and every file it lists is there with
+    the recorded size and SHA-256; else a one-line reason (what ``laserbench gate`` checks)."""
+    folder = Path(folder)
+    rec = read_record(folder / SEQUENCE_FILE)
+    if rec is None:
+        return f"{folder / SEQUENCE_FILE} is missing or unreadable"
+    return verify_files(folder, rec.get("files"))
+
+
+def check_sequence(folder: str | os.PathLike, seq: Sequence, frames: int) -> str | None:
+    """None when ``folder`` holds the complete sequence ``seq`` of ``frames`` frames: its
+    ``sequence.json`` is this sequence's record and every file it lists verifies
+    (:func:`verify_sequence`); else a one-line reason."""
+    folder = Path(folder)
+    rec = read_record(folder / SEQUENCE_FILE)
+    if rec is None:
+        return f"{folder / SEQUENCE_FILE} is missing or unreadable"
+    want = sequence_record(seq, frames)
+    if {k: rec.get(k) for k in want} != json.loads(canonical_json(want)):
+        return f"{folder / SEQUENCE_FILE} records another sequence"
+    return verify_files(folder, rec.get("files"))
 
 
 # --------------------------------------------------------------------------- building
@@ -635,10 +673,9 @@ def _check_root(spec: DatasetSpec, root: Path, resume: bool) -> None:
     if not mpath.exists():
         raise BadInput("folder is not empty and holds no dataset manifest; choose an empty "
                        "or new folder", file=str(root))
-    try:
-        old = json.loads(mpath.read_text())
-    except ValueError as exc:
-        raise BadInput(f"malformed JSON ({exc})", file=str(mpath)) from None
+    old = read_json(mpath)
+    if not isinstance(old, dict):
+        raise BadInput("expected a JSON object (a dataset manifest)", file=str(mpath))
     if old.get("spec") != json.loads(spec.source):
         raise BadInput("the dataset in this folder was made from a different spec",
                        file=str(mpath), field="spec")
@@ -661,10 +698,11 @@ def finalize(spec: DatasetSpec, root: Path, code: str | None = None) -> list[dic
     """
     records = []
     for seq in spec.sequences:
-        rec_path = root / seq.name / SEQUENCE_FILE
-        if not rec_path.exists():
-            raise RuntimeError(f"{root / seq.name}: sequence missing after the build")
-        records.append(json.loads(rec_path.read_text()))
+        why = check_sequence(root / seq.name, seq, spec.frames_per_sequence)
+        if why is not None:
+            raise RuntimeError(f"{root / seq.name}: sequence incomplete after the build ({why})")
+        rec = read_record(root / seq.name / SEQUENCE_FILE)
+        records.append({k: rec[k] for k in sequence_record(seq, spec.frames_per_sequence)})
     atomic_write_text(root / "index.jsonl", "".join(canonical_json(r) + "\n" for r in records))
     keys = sorted({k for r in records for k in r["params"]})
     buf = io.StringIO()
@@ -678,18 +716,27 @@ def finalize(spec: DatasetSpec, root: Path, code: str | None = None) -> list[dic
     return records
 
 
-def pending_tasks(spec: DatasetSpec, root: Path) -> tuple[list[SequenceTask], int]:
-    """Tasks of the sequences not yet on disk, and how many are; stale temporaries removed."""
-    for stale in root.glob(".tmp-*"):
-        if stale.is_dir():
-            shutil.rmtree(stale, ignore_errors=True)
+def pending_tasks(spec: DatasetSpec, root: Path, run_id: str = "0"
+                  ) -> tuple[list[SequenceTask], int]:
+    """Tasks of the sequences not complete on disk (:func:`check_sequence`), and how many are.
+
+    Call it holding the folder's lock only: the temporaries it finds then belong to dead runs
+    and are removed, and so is any sequence folder that fails the check (it is rendered again).
+    """
+    for stale in root.glob(TMP_PREFIX + "*"):
+        remove_tree(stale)
     todo, done = [], 0
     for seq in spec.sequences:
-        if (root / seq.name / SEQUENCE_FILE).exists():
-            done += 1
-        else:
-            todo.append(SequenceTask(seq, spec.frames_per_sequence, str(root.resolve()),
-                                     *_input_pairs(spec)))
+        folder = root / seq.name
+        if folder.exists() or folder.is_symlink():
+            if check_sequence(folder, seq, spec.frames_per_sequence) is None:
+                done += 1
+                continue
+            aside = root / f"{TMP_PREFIX}{run_id}-broken-{seq.name}"
+            os.rename(folder, aside)  # out of the way first: never half-removed in place
+            remove_tree(aside)
+        todo.append(SequenceTask(seq, spec.frames_per_sequence, str(root.resolve()),
+                                 *_input_pairs(spec), run_id=run_id))
     return todo, done
 
 
@@ -710,15 +757,22 @@ def build_dataset(spec: DatasetSpec, out: str | os.PathLike, *, executor=None,
     ------
     BadInput : the folder holds something else, or a dataset of another spec.
     """
+    root = Path(out)
+    run_id = new_run_id()
+    with OutputLock(root, "dataset", run_id):
+        return _build_locked(spec, root, executor, resume, progress, run_id)
+
+
+def _build_locked(spec, root, executor, resume, progress, run_id) -> BuildReport:
+    """:func:`build_dataset` once the folder's lock is held."""
     from laserbench.sim.data.executors import LocalExecutor
 
-    root = Path(out)
     _check_root(spec, root, resume)
     code = code_digest()
     root.mkdir(parents=True, exist_ok=True)
     if not (root / "manifest.json").exists():
         write_json(root / "manifest.json", manifest(spec, complete=False, code=code))
-    todo, done = pending_tasks(spec, root)
+    todo, done = pending_tasks(spec, root, run_id)
     t0 = time.perf_counter()
     frames = 0
     if todo:

@@ -7,7 +7,8 @@ finish (any order; a dataset's bytes never depend on it, see :mod:`laserbench.si
   :class:`concurrent.futures.ProcessPoolExecutor` started with ``spawn``, because Mitsuba's and
   drjit's thread pools and JIT state do not survive ``fork``. Each worker gets an equal share of
   the cores for drjit's thread pool (:func:`limit_threads`), so two workers on two cores do not
-  fight over four threads.
+  fight over four threads. Workers die with the process that started them (SIGKILL included:
+  :func:`laserbench.sim.data.safety.die_with_parent`), so a killed run leaves no orphan renders.
 - :class:`RayExecutor`: Ray (optional extra ``pip install laserbench[ray]``), imported only when
   used; ``address=None`` starts a local instance, ``address="auto"`` or ``"ray://host:10001"``
   joins a cluster. On a cluster every node needs laserbench installed and the output folder on a
@@ -43,6 +44,12 @@ def limit_threads(threads: int) -> None:
     drjit.set_thread_count(int(threads))
 
 
+def _worker_init(parent_pid: int, threads: int) -> None:
+    """Pool worker initializer: die with the parent (no orphan renders), then limit threads."""
+    from laserbench.sim.data.safety import die_with_parent
+
+    die_with_parent(parent_pid)
+    limit_threads(threads)
 
 
 class LocalExecutor:
@@ -69,7 +76,7 @@ class LocalExecutor:
         threads = max(1, (os.cpu_count() or 1) // workers)
         pool = ProcessPoolExecutor(max_workers=workers,
                                    mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=limit_threads, initargs=(threads,))
+                                   initializer=_worker_init, initargs=(os.getpid(), threads))
         try:
             pending = {pool.submit(fn, t) for t in tasks}
             while pending:

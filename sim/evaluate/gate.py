@@ -35,7 +35,9 @@ import numpy as np
 
 from laserbench.algorithms.errors import BadInput, NoAnswer
 from laserbench.algorithms.frames import normal_angle_between
-from laserbench.algorithms.io import MeasurementFrame, Rig, check_number, read_json_lines, read_rig
+from laserbench.algorithms.io import (MeasurementFrame, Rig, check_number, read_json,
+                                      read_json_lines, read_rig)
+from laserbench.sim.data.dataset import verify_sequence
 from laserbench.sim.evaluate.paper import PAPER_MAX_E_H_PCT, PAPER_MAX_E_P_DEG
 
 #: Status names of a sequence's verdict.
@@ -164,11 +166,14 @@ def read_truth(folder: str | os.PathLike) -> Truth:
         for key in ("h", "p3", "dots"):
             if key not in rec:
                 raise BadInput("missing", file=file, line=i, field=key)
-        hs.append(check_number(rec["h"], file, i, "h"))
+        hs.append(check_number(rec["h"], file, i, "h", lo=0.0, lo_open=True))
         p3 = rec["p3"]
         if not (isinstance(p3, list) and len(p3) == 3):
             raise BadInput("expected a list of 3 numbers", file=file, line=i, field="p3")
         p3s.append([check_number(v, file, i, f"p3[{k}]") for k, v in enumerate(p3)])
+        if abs(math.hypot(*p3s[-1]) - 1.0) > 1e-3:
+            raise BadInput(f"expected a unit normal, |p3| = {math.hypot(*p3s[-1]):.4g}",
+                           file=file, line=i, field="p3")
         if not isinstance(rec["dots"], list):
             raise BadInput("expected a list of dots", file=file, line=i, field="dots")
         uv, lab, surf = [], [], []
@@ -358,6 +363,8 @@ def evaluate_sequence(folder: str | os.PathLike, *, method: str = "threshold",
             raise NoAnswer(f"every frame has more than {criteria.max_blobs} blobs")
         est = (estimator or BuiltinEstimator())(frames, rig, where=f"sequence {name!r}",
                                                 sigma_px=sigma_px)
+        if not (np.isfinite(est.h) and np.all(np.isfinite(est.p3))):  # never a NaN verdict
+            raise NoAnswer("the estimate is not finite")
     except NoAnswer as exc:
         failures.append(f"no answer: {exc}")
     else:
@@ -420,23 +427,31 @@ def list_sequences(root: str | os.PathLike) -> list[tuple[Path, str, dict]]:
         raise BadInput("no such directory", file=str(root))
     index = root / "index.jsonl"
     if index.exists():
+        mpath = root / "manifest.json"
+        if mpath.exists():
+            man = read_json(mpath)
+            if not isinstance(man, dict) or man.get("complete") is not True:
+                raise BadInput("the dataset is not complete (finish it with laserbench dataset "
+                               "--resume)", file=str(mpath), field="complete")
         out = []
-        for i, raw in enumerate(index.read_text(encoding="utf-8").splitlines(), start=1):
-            if not raw.strip():
-                continue
-            try:
-                rec = json.loads(raw)
-            except ValueError as exc:
-                raise BadInput(f"malformed JSON ({exc})", file=str(index), line=i) from None
-            if not isinstance(rec, dict) or not isinstance(rec.get("name"), str):
+        for i, rec in read_json_lines(index):
+            name = rec.get("name")
+            if not isinstance(name, str):
                 raise BadInput("missing", file=str(index), line=i, field="name")
+            if name in ("", ".", "..") or Path(name).name != name or "\\" in name:
+                raise BadInput(f"expected a sequence folder name inside the dataset, got "
+                               f"{name[:80]!r}", file=str(index), line=i, field="name")
             if not isinstance(rec.get("params", {}), dict):
                 raise BadInput("expected an object", file=str(index), line=i, field="params")
-            folder = root / rec["name"]
+            folder = root / name
             if not folder.is_dir():
                 raise BadInput(f"sequence folder {folder} does not exist", file=str(index),
                                line=i, field="name")
-            out.append((folder, rec["name"], rec.get("params", {})))
+            why = verify_sequence(folder)
+            if why is not None:
+                raise BadInput(f"sequence {name} is incomplete or corrupt: {why}",
+                               file=str(index), line=i, field="name")
+            out.append((folder, name, rec.get("params", {})))
         if not out:
             raise BadInput("empty index, expected one sequence per line", file=str(index))
         return out
@@ -444,10 +459,16 @@ def list_sequences(root: str | os.PathLike) -> list[tuple[Path, str, dict]]:
         params = {}
         seq_file = root / "sequence.json"
         if seq_file.exists():
-            try:
-                params = json.loads(seq_file.read_text()).get("params", {})
-            except ValueError as exc:
-                raise BadInput(f"malformed JSON ({exc})", file=str(seq_file)) from None
+            rec = read_json(seq_file)
+            if not isinstance(rec, dict) or not isinstance(rec.get("params", {}), dict):
+                raise BadInput("expected a JSON object with an object 'params'",
+                               file=str(seq_file))
+            params = rec.get("params", {})
+            if "files" in rec:
+                why = verify_sequence(root)
+                if why is not None:
+                    raise BadInput(f"sequence is incomplete or corrupt: {why}",
+                                   file=str(seq_file), field="files")
         return [(root, root.name, params)]
     if (root / "manifest.json").exists():
         raise BadInput("dataset has no index.jsonl: it is incomplete (finish it with "

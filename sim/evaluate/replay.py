@@ -136,16 +136,23 @@ def detect_sequence(folder: str | os.PathLike, detector, camera=None, *, bandpas
     folder = Path(folder)
     records = read_frame_records(folder)
     file = str(folder / LABELS)
+    known = camera is not None or (folder / "rig.json").exists() \
+        or (folder / "camera.json").exists()
     if camera is None:
         camera = (read_rig(folder / "rig.json").camera if (folder / "rig.json").exists() else
                   read_camera(folder / "camera.json") if (folder / "camera.json").exists()
                   else Camera())
+    size = (camera.height, camera.width) if known else None
     name = name or folder.name
     for rec in records:
         if detector.needs_off and rec.image_off is None:
             raise BadInput("the difference method needs a laser-off frame (render with "
                            "--laser-off)", file=file, line=rec.line, field="image_off")
         on = load_frame(rec.image, file, rec.line, "image")
+        if size is not None and on.shape != size:
+            raise BadInput(f"image {rec.image} is {on.shape[1]} x {on.shape[0]} px, the camera "
+                           f"({size[1]} x {size[0]}) does not match", file=file, line=rec.line,
+                           field="image")
         want_off = detector.needs_off or (detector.wants_off and rec.image_off is not None)
         off = load_frame(rec.image_off, file, rec.line, "image_off") if want_off else None
         if off is not None and off.shape != on.shape:

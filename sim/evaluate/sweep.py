@@ -365,7 +365,11 @@ class SweepSpec:
 
     @property
     def n_cases(self) -> int:
-        return len(self.geometry_cases()) * len(self.lux) * len(self.exposure_s)
+        """Number of cases, from the lists' lengths (nothing is expanded)."""
+        import math
+
+        return math.prod(len(getattr(self, a)) for a in GEOMETRY_AXES) * len(self.lux) \
+            * len(self.exposure_s)
 
 
 def scene_for(geom: dict, spp: int | None = None, base=None):

@@ -1,0 +1,21 @@
+"""Upper bounds on sizes every input shares (docs/reliability.md): the one home of each.
+
+They are checked when a flag or a file field is parsed (with
+:func:`laserbench.algorithms.io.check_number`), before anything is allocated or rendered, so that
+a 10^9-frame render or a 43-million-sequence grid is refused at once. Generous for real work;
+what exceeds them would run for days or exhaust memory by accident.
+"""
+from __future__ import annotations
+
+#: Frames of one render, dataset sequence, mission or sweep case.
+MAX_FRAMES = 100_000
+#: Samples per pixel of a render pass.
+MAX_SPP = 4096
+#: Worker processes of a pool.
+MAX_WORKERS = 256
+#: Seeds: non-negative 63-bit integers.
+MAX_SEED = 2**63 - 1
+#: Missions of a campaign, cases of a sweep, sequences of a dataset.
+MAX_CASES = 100_000
+#: Frames of a whole dataset (sequences x frames per sequence).
+MAX_DATASET_FRAMES = 10_000_000

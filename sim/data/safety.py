@@ -1,0 +1,279 @@
+"""Crash and concurrency safety of output folders: one writer, owned temporaries, verified files.
+
+Model (docs/reliability.md). A folder that a run writes (a dataset's ``--out``, a render's
+``--out``) is guarded by an OS file lock (:class:`OutputLock`, the ``filelock`` package:
+``flock(2)`` on Linux, released by the kernel when the holder dies, even by SIGKILL). The lock
+file sits beside the folder (``.NAME.lock``), so that the folder's bytes are the data alone; the
+holder writes its pid, host and run id into the sidecar ``.NAME.lock.json`` so that a refused
+second writer can say who holds it.
+
+A run writes into temporaries named ``.tmp-<run id>-...`` (:func:`new_run_id`: pid and random
+hex), and only the run that owns a temporary removes it; temporaries of other runs are removed
+only by a run holding the lock (their owner is then dead). Worker processes die with the run
+that started them (:func:`die_with_parent`).
+
+A finished folder carries a file list: relative path -> size and SHA-256 (:func:`file_list`),
+written last; :func:`verify_files` checks every listed file against it, so a folder whose
+files were cut short, lost or replaced is never taken as complete.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import secrets
+import socket
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable, TypeVar
+
+T = TypeVar("T")
+
+from laserbench.algorithms.errors import BadInput
+from laserbench.algorithms.io import loads_json, write_json
+
+#: Prefix of every temporary folder a run makes inside an output folder.
+TMP_PREFIX = ".tmp-"
+
+
+def new_run_id() -> str:
+    """An id unique to one run: ``<pid>-<8 random hex digits>``."""
+    return f"{os.getpid()}-{secrets.token_hex(4)}"
+
+
+def lock_paths(folder: str | os.PathLike) -> tuple[Path, Path]:
+    """(lock file, sidecar) of ``folder``: ``.NAME.lock`` and ``.NAME.lock.json`` beside it."""
+    folder = Path(os.path.abspath(folder))
+    return (folder.parent / f".{folder.name}.lock", folder.parent / f".{folder.name}.lock.json")
+
+
+class OutputLock:
+    """Exclusive lock of one output folder for a whole run (module docstring).
+
+    ``with OutputLock(folder, what="dataset"):`` -- a second holder is refused at once with
+    BadInput (exit 2) naming the lock file and the pid/host of the holder.
+    """
+
+    def __init__(self, folder: str | os.PathLike, what: str = "laserbench",
+                 run_id: str | None = None):
+        self.folder = Path(folder)
+        self.path, self.sidecar = lock_paths(folder)
+        self.what = what
+        self.run_id = run_id or new_run_id()
+        self._lock = None
+
+    def acquire(self) -> "OutputLock":
+        from filelock import FileLock, Timeout
+
+        parent = self.path.parent
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+        except FileExistsError:
+            raise BadInput("exists and is not a folder", file=str(parent)) from None
+        lock = FileLock(str(self.path), timeout=0)
+        try:
+            lock.acquire()
+        except Timeout:
+            raise BadInput(f"another run is writing this folder ({self._holder()}); wait for "
+                           f"it to finish or choose another folder", file=str(self.folder)
+                           ) from None
+        self._lock = lock
+        try:
+            write_json(self.sidecar, {"pid": os.getpid(), "host": socket.gethostname(),
+                                      "run_id": self.run_id, "what": self.what,
+                                      "since_unix_s": round(time.time(), 3),
+                                      "argv": sys.argv})
+        except BaseException:
+            self.release()
+            raise
+        return self
+
+    def _holder(self) -> str:
+        try:
+            info = loads_json(self.sidecar.read_text(encoding="utf-8"), str(self.sidecar))
+            return (f"{info.get('what', 'laserbench')} run, pid {info.get('pid')} on host "
+                    f"{info.get('host')}, lock {self.path}")
+        except (OSError, BadInput, AttributeError):
+            return f"lock {self.path} held; holder unknown"
+
+    def release(self) -> None:
+        if self._lock is None:
+            return
+        try:
+            self.sidecar.unlink(missing_ok=True)
+        except OSError:
+            pass
+        self._lock.release()
+        self._lock = None
+
+    def __enter__(self) -> "OutputLock":
+        return self.acquire()
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
+# --------------------------------------------------------------------------- file lists
+def sha256_file(path: str | os.PathLike) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def file_list(folder: str | os.PathLike, exclude: tuple[str, ...] = ()) -> dict[str, dict]:
+    """{relative POSIX path: {"size": bytes, "sha256": hex}} of every file under ``folder``
+    (sorted; ``exclude``: relative paths left out, e.g. the record that holds the list)."""
+    folder = Path(folder)
+    out = {}
+    for dirpath, dirs, files in os.walk(folder):
+        dirs.sort()
+        for f in sorted(files):
+            p = Path(dirpath) / f
+            rel = p.relative_to(folder).as_posix()
+            if rel in exclude:
+                continue
+            out[rel] = {"size": p.stat().st_size, "sha256": sha256_file(p)}
+    return dict(sorted(out.items()))
+
+
+def verify_files(folder: str | os.PathLike, files: Any) -> str | None:
+    """None when every file of the list ``files`` (:func:`file_list`) is under ``folder`` with
+    its size and SHA-256; else a one-line reason naming the first file that is not."""
+    folder = Path(folder)
+    if not isinstance(files, dict) or not files:
+        return "no file list"
+    for rel, want in files.items():
+        if not isinstance(rel, str) or rel.startswith("/") or ".." in Path(rel).parts \
+                or not isinstance(want, dict):
+            return f"bad file list entry {rel!r}"
+        p = folder / rel
+        try:
+            size = p.stat().st_size
+        except OSError:
+            return f"{p} is missing"
+        if size != want.get("size"):
+            return f"{p} has {size} bytes, expected {want.get('size')}"
+        try:
+            digest = sha256_file(p)
+        except OSError as exc:
+            return f"{p} cannot be read ({exc.strerror})"
+        if digest != want.get("sha256"):
+            return f"{p} differs from its recorded SHA-256"
+    return None
+
+
+def read_record(path: str | os.PathLike) -> dict | None:
+    """The JSON object in ``path``, or None when it is missing, unreadable or malformed."""
+    try:
+        obj = loads_json(Path(path).read_text(encoding="utf-8"), str(path))
+    except (OSError, UnicodeDecodeError, BadInput):
+        return None
+    return obj if isinstance(obj, dict) else None
+
+
+# --------------------------------------------------------------------------- workers
+PR_SET_PDEATHSIG = 1
+
+
+def die_with_parent(parent_pid: int, poll_s: float = 0.5) -> None:
+    """Make this (worker) process end when ``parent_pid`` ends, even by SIGKILL.
+
+    Linux: ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` has the kernel kill us when our parent dies;
+    everywhere: a daemon thread polls the parent pid and exits when it changed (re-parenting to
+    init or a subreaper), which also covers the window before the prctl and other systems.
+    """
+    import signal
+
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent_pid:  # the parent died before the prctl took effect
+        os._exit(1)
+
+    def watch():
+        while True:
+            time.sleep(poll_s)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="laserbench-parent-watchdog", daemon=True).start()
+
+
+def remove_tree(path: Path) -> None:
+    """Remove a folder (or file) this run owns; missing is fine."""
+    import shutil
+
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    elif path.exists() or path.is_symlink():
+        path.unlink(missing_ok=True)
+
+
+def fsync_tree(folder: str | os.PathLike) -> None:
+    """Flush every file of ``folder`` to disk (before a rename commits it)."""
+    for dirpath, _, files in os.walk(folder):
+        for f in files:
+            fd = os.open(os.path.join(dirpath, f), os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+
+
+def _stale_pattern(name: str) -> "re.Pattern[str]":
+    import re
+
+    return re.compile(r"^\.tmp-\d+-[0-9a-f]{8}-" + re.escape(name) + r"(\.replaced)?$")
+
+
+def write_folder(out: str | os.PathLike, write: Callable[[Path], T], *, overwrite: bool = False,
+                 what: str = "laserbench") -> T:
+    """Make the folder ``out`` whole or not at all: ``write(tmp)`` fills a temporary sibling
+    ``.tmp-<run id>-NAME``, which is renamed to ``out`` when ``write`` returns.
+
+    Holds ``out``'s :class:`OutputLock` throughout; refuses (BadInput) a path that is not a
+    folder, and a non-empty folder unless ``overwrite`` (then the old folder is renamed aside,
+    the new one into place, and the old one removed). A run killed at any point leaves ``out``
+    as it was (plus a hidden temporary, removed by the next run under the lock).
+    """
+    out = Path(os.path.abspath(out))
+    run_id = new_run_id()
+    with OutputLock(out, what, run_id):
+        if out.is_symlink() and not out.exists():
+            raise BadInput("is a dangling symbolic link, expected a folder", file=str(out))
+        if out.exists():
+            if not out.is_dir():
+                raise BadInput("exists and is not a folder", file=str(out))
+            if any(out.iterdir()) and not overwrite:
+                raise BadInput("folder is not empty; pass --overwrite to replace it, or choose "
+                               "a new folder", file=str(out))
+        stale = _stale_pattern(out.name)
+        for p in out.parent.iterdir():  # a killed earlier run's temporaries (we hold the lock)
+            if stale.match(p.name):
+                remove_tree(p)
+        tmp = out.parent / f"{TMP_PREFIX}{run_id}-{out.name}"
+        old = out.parent / f"{TMP_PREFIX}{run_id}-{out.name}.replaced"
+        tmp.mkdir()
+        try:
+            result = write(tmp)
+            fsync_tree(tmp)
+            if out.exists():
+                os.rename(out, old)
+                os.rename(tmp, out)
+                remove_tree(old)
+            else:
+                os.rename(tmp, out)
+        except BaseException:
+            remove_tree(tmp)
+            if old.exists() and not out.exists():
+                os.rename(old, out)  # put the old folder back
+            raise
+        return result
