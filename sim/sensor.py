@@ -169,27 +169,55 @@ def expose(rate_e_s: np.ndarray, exposure_s: float, gain: float, sensor: SensorS
 class AutoExposure:
     """A camera's auto exposure: steer the mean DN toward ``auto_target_dn``.
 
-    After each frame the product exposure x gain is multiplied by ``(target / mean)^damping``;
-    the exposure takes it up to ``exposure_max_s``, the analog gain the rest up to ``max_gain``.
-    Saturated frames (mean near DN_max) are pulled down hard, as real controllers do. With
-    ``sensor.exposure_s`` set, the exposure is fixed and the controller does nothing.
+    After each frame the product exposure x gain *that frame was taken with* is multiplied by
+    ``(target / mean)^damping``; the exposure takes it up to ``exposure_max_s``, the analog
+    gain the rest up to ``max_gain``. Saturated frames (mean near DN_max) are pulled down hard,
+    as real controllers do. With ``sensor.exposure_s`` set, the exposure is fixed and the
+    controller does nothing. With ``sensor.timing = "mt9v022"`` every setting is a whole number
+    of rows and a gain step of the sensor, and a decision from frame n applies to frame n + 2
+    (:mod:`laserbench.sim.sensor_timing`); ``exposure_s`` and ``gain`` are always the setting
+    of the next frame to be exposed.
     """
 
     def __init__(self, sensor: SensorSpec, damping: float = 0.7):
+        from collections import deque
+
+        from laserbench.sim.sensor_timing import Mt9v022Timing
+
         self.sensor = sensor
         self.damping = damping
         self.fixed = sensor.exposure_s is not None
-        self.exposure_s = sensor.exposure_s if self.fixed else min(4e-3, sensor.exposure_max_s)
-        self.gain = sensor.gain
+        self.timing = (Mt9v022Timing(pixel_clock_hz=sensor.pixel_clock_hz,
+                                     horizontal_blanking_px=sensor.horizontal_blanking_px)
+                       if sensor.timing == "mt9v022" else None)
+        start = sensor.exposure_s if self.fixed else min(4e-3, sensor.exposure_max_s)
+        self.exposure_s, self.gain = self._quantised(start, sensor.gain)
+        lag = self.timing.latency_frames - 1 if self.timing is not None else 0
+        self._pending = deque([(self.exposure_s, self.gain)] * lag)
+
+    def _quantised(self, exposure_s: float, gain: float) -> tuple[float, float]:
+        if self.timing is None:
+            return float(exposure_s), float(gain)
+        from laserbench.sim.sensor_timing import quantise_gain
+
+        t = self.timing
+        rows = t.rows_for(exposure_s, None if self.fixed else self.sensor.exposure_max_s)
+        return t.exposure_of(rows), quantise_gain(gain, self.sensor.max_gain)
 
     def _set_product(self, product: float) -> None:
         s = self.sensor
         product = float(np.clip(product, s.exposure_min_s * s.gain, s.exposure_max_s * s.max_gain))
-        self.exposure_s = float(np.clip(product / s.gain, s.exposure_min_s, s.exposure_max_s))
-        self.gain = float(np.clip(product / self.exposure_s, s.gain, s.max_gain))
+        exposure = float(np.clip(product / s.gain, s.exposure_min_s, s.exposure_max_s))
+        if self.timing is not None:  # exposure first, in whole rows; the gain makes up the rest
+            exposure = self._quantised(exposure, s.gain)[0]
+        gain = float(np.clip(product / exposure, s.gain, s.max_gain))
+        setting = self._quantised(exposure, gain)
+        self._pending.append(setting)
+        self.exposure_s, self.gain = self._pending.popleft()
 
     def update(self, mean_dn: float) -> None:
-        """Adjust for the next frame from this frame's mean level ``mean_dn``."""
+        """Adjust from this frame's mean level ``mean_dn`` (the frame just exposed with
+        ``exposure_s`` and ``gain``)."""
         if self.fixed:
             return
         s = self.sensor

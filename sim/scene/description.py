@@ -208,6 +208,10 @@ class SensorSpec:
     mean level of ``auto_target_dn``, within ``[exposure_min_s, exposure_max_s]`` and raising
     the analog gain up to ``max_gain`` when the exposure is at its longest.
     ``gain`` is the analog gain at the start (1 maps the full well onto the full DN range).
+    ``timing = "mt9v022"`` makes exposures whole row times of the MT9V022 (row time
+    ``(752 + horizontal_blanking_px) / pixel_clock_hz``), the gain the sensor's steps and the
+    auto exposure act two frames late (:mod:`laserbench.sim.sensor_timing`); ``"continuous"``
+    (the default so far) is an ideal camera of any exposure and gain, acting on the next frame.
     """
 
     qe: str = "mt9v022_mono"
@@ -223,6 +227,9 @@ class SensorSpec:
     exposure_min_s: float = 2e-5
     exposure_max_s: float = 0.03
     auto_target_dn: float = 100.0
+    timing: str = "continuous"
+    horizontal_blanking_px: int = 94
+    pixel_clock_hz: float = 26.66e6
 
     def __post_init__(self):
         _check(self.pixel_pitch_um > 0, "expected a positive pitch", "sensor.pixel_pitch_um")
@@ -239,6 +246,11 @@ class SensorSpec:
                "sensor.exposure_min_s")
         _check(0 < self.auto_target_dn < 2**self.bits - 1, "expected a target inside the DN range",
                "sensor.auto_target_dn")
+        _check(self.timing in ("continuous", "mt9v022"), "expected 'continuous' or 'mt9v022'",
+               "sensor.timing")
+        _check(self.horizontal_blanking_px >= 0, "expected a non-negative blanking in pixel "
+               "clocks", "sensor.horizontal_blanking_px")
+        _check(self.pixel_clock_hz > 0, "expected a positive clock in Hz", "sensor.pixel_clock_hz")
 
     @property
     def pixel_area_m2(self) -> float:
