@@ -24,7 +24,11 @@ OCCLUSION_TOL_M = 1e-5
 
 @dataclass(frozen=True, eq=False)
 class DotTruth:
-    """Truth of laser j's dot in one frame; ``uv``/``hit`` NaN and ``surface`` None on a miss."""
+    """Truth of laser j's dot in one frame; ``uv``/``hit`` NaN and ``surface`` None on a miss.
+
+    ``normal``: on a platform made from a user's mesh, the unit normal (3,) of the facet the
+    beam hit, oriented as p3 (away from the beam's side, into the surface); None otherwise.
+    """
 
     laser: int
     uv: np.ndarray
@@ -32,13 +36,17 @@ class DotTruth:
     surface: str | None
     part: str | None
     visible: bool
+    normal: np.ndarray | None = None
 
     def to_dict(self) -> dict:
         ok = self.surface is not None and bool(np.all(np.isfinite(self.uv)))
-        return {"laser": self.laser,
-                "u": float(self.uv[0]) if ok else None, "v": float(self.uv[1]) if ok else None,
-                "hit": self.hit.tolist() if self.surface is not None else None,
-                "surface": self.surface, "visible": bool(self.visible)}
+        d = {"laser": self.laser,
+             "u": float(self.uv[0]) if ok else None, "v": float(self.uv[1]) if ok else None,
+             "hit": self.hit.tolist() if self.surface is not None else None,
+             "surface": self.surface, "visible": bool(self.visible)}
+        if self.normal is not None:  # a user's mesh platform: the facet the beam hit
+            d["normal"] = self.normal.tolist()
+        return d
 
 
 @dataclass(frozen=True, eq=False)
@@ -95,6 +103,13 @@ class TruthCaster:
 
     def first_hits(self, origins: np.ndarray, dirs: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Nearest hit of each ray: points (n, 3), distance (n,), part index (n,) (see
+        :meth:`first_faces`)."""
+        pts, dist, owner, _ = self.first_faces(origins, dirs)
+        return pts, dist, owner
+
+    def first_faces(self, origins: np.ndarray, dirs: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Nearest hit of each ray against every triangle (Moller-Trumbore, brute force).
 
         Parameters
@@ -104,7 +119,8 @@ class TruthCaster:
         Returns
         -------
         points : (n, 3) first hit, NaN on a miss; dist : (n,) distance, inf on a miss;
-        part : (n,) index into ``parts``, -1 on a miss.
+        part : (n,) index into ``parts``, -1 on a miss; face : (n,) index of the triangle hit
+        (into :attr:`v0`), -1 on a miss.
         """
         o = np.asarray(origins, float)[:, None, :]
         d = np.asarray(dirs, float)[:, None, :]
@@ -124,7 +140,22 @@ class TruthCaster:
         missed = ~np.isfinite(dist)
         pts = np.where(missed[:, None], np.nan, origins + dirs * np.where(missed, 0, dist)[:, None])
         owner = np.where(missed, -1, self.face_owner[first])
-        return pts, dist, owner
+        return pts, dist, owner, np.where(missed, -1, first)
+
+    def facet_normals(self, faces: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+        """Unit normals (n, 3) of triangles ``faces`` (n,), oriented along the rays ``dirs``
+        (n, 3) that hit them (n . d > 0: the p3 convention, into the surface)."""
+        n = np.cross(self.e1[faces], self.e2[faces])
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        return n * np.sign(np.sum(n * dirs, axis=1) + 1e-300)[:, None]
+
+    def platform_below(self, Q: np.ndarray) -> tuple[float, np.ndarray] | None:
+        """(h, p3) of the platform facet straight below ``Q`` (along e3), None on a miss."""
+        down = np.array([[0.0, 0.0, 1.0]])
+        _, dist, owner, face = self.first_faces(Q[None], down)
+        if owner[0] < 0 or self.parts[owner[0]].surface != "platform":
+            return None
+        return float(dist[0]), self.facet_normals(face, down)[0]
 
     def frame(self, pose: Pose) -> FrameTruth:
         """Truth of the frame taken at ``pose``."""
@@ -132,7 +163,7 @@ class TruthCaster:
         cam = self.rig.camera
         origins = Q + self.rig.r @ R.T
         dirs = self.rig.l @ R.T
-        hit, _, owner = self.first_hits(origins, dirs)
+        hit, _, owner, face = self.first_faces(origins, dirs)
         missed = owner < 0
         X_c = (np.where(missed[:, None], 0.0, hit) - Q) @ R  # R^T (x - Q), row-wise
         in_front = X_c[:, 2] > 1e-9
@@ -150,9 +181,20 @@ class TruthCaster:
             rng = np.linalg.norm(vec, axis=1)
             _, d_los, _ = self.first_hits(np.repeat(Q[None], len(idx), 0), vec / rng[:, None])
             seen[idx] = d_los >= rng - OCCLUSION_TOL_M - 1e-7 * rng
+        normals = [None] * len(hit)
+        h, p3 = plane_altitude(self.platform, Q), self.platform.p3
+        if self.platform.mesh:  # the user's mesh: truth of the facets, not of a nominal plane
+            on = np.flatnonzero(~missed)
+            nrm = self.facet_normals(face[on], dirs[on]) if len(on) else np.zeros((0, 3))
+            for k, j in enumerate(on):
+                if self.parts[owner[j]].surface == "platform":
+                    normals[j] = nrm[k]
+            below = self.platform_below(Q)
+            if below is not None:
+                h, p3 = below
         dots = [DotTruth(j, uv[j], hit[j],
                          None if missed[j] else self.parts[owner[j]].surface,
                          None if missed[j] else self.parts[owner[j]].name,
-                         bool(seen[j]))
+                         bool(seen[j]), normals[j])
                 for j in range(len(hit))]
-        return FrameTruth(R, Q, plane_altitude(self.platform, Q), self.platform.p3, dots)
+        return FrameTruth(R, Q, h, p3, dots)

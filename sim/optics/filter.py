@@ -60,6 +60,12 @@ class BandPass:
     shape : ``gaussian`` or ``flat_top`` (module docstring).
     n_eff : effective index of the stack in (F1).
     placement : ``front`` (in front of the lens) or ``behind`` (between lens and sensor).
+    curve : a measured transmission curve at normal incidence, the user's two-column CSV
+        (``wavelength_nm,transmission``; "" for none). It replaces ``shape``, ``fwhm_nm`` and
+        ``peak``; ``centre_nm`` is then the wavelength the curve's (F1) shift is taken about, any
+        value in its pass band: at incidence theta the whole curve scales by
+        lambda_c(theta)/lambda_0 (F1 holds for every wavelength with one n_eff),
+        ``T(lambda, theta) = T_0(lambda lambda_0 / lambda_c(theta))``.
     """
 
     centre_nm: float = 650.0
@@ -68,6 +74,7 @@ class BandPass:
     shape: str = "gaussian"
     n_eff: float = 2.0
     placement: str = "front"
+    curve: str = ""
 
     def __post_init__(self):
         if self.fwhm_nm is not None and not self.fwhm_nm > 0:
@@ -87,10 +94,16 @@ class BandPass:
         if self.placement not in PLACEMENTS:
             raise BadInput(f"unknown placement '{self.placement}', expected one of "
                            f"{list(PLACEMENTS)}", field="filter.placement")
+        if self.curve:
+            from laserbench.sim.scene.spectra import is_file, read_curve
+
+            if not is_file(self.curve):
+                raise BadInput(f"expected a .csv file, got {self.curve!r}", field="filter.curve")
+            read_curve(self.curve, 1.0)  # a bad file is bad input when the scene is read
 
     @property
     def active(self) -> bool:
-        return self.fwhm_nm is not None
+        return self.fwhm_nm is not None or bool(self.curve)
 
     def centre_at(self, theta_rad: np.ndarray | float) -> np.ndarray:
         """Pass-band centre lambda_c(theta) (F1) at the angle of incidence ``theta_rad``, nm."""
@@ -103,6 +116,11 @@ class BandPass:
         (default lambda_0: normal incidence); the two broadcast together."""
         wl = np.asarray(wl, dtype=float)
         c = self.centre_nm if centre_nm is None else np.asarray(centre_nm, dtype=float)
+        if self.curve:
+            from laserbench.sim.scene.spectra import read_curve
+
+            x, y = read_curve(self.curve, 1.0)
+            return np.interp(wl * (self.centre_nm / c), x, y, left=0.0, right=0.0)
         if self.fwhm_nm is None:
             return np.ones(np.broadcast_shapes(wl.shape, np.shape(c)))
         x = 2.0 * (wl - c) / self.fwhm_nm  # +-1 at the half-maximum points

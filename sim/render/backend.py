@@ -355,7 +355,8 @@ class FrameRenderer:
         p3, c = sc.platform.p3, sc.platform.top_centre
         self._integrator_dict = {
             "type": "laser_direct", "sky": sky, "sky_samples": sc.render.sky_samples,
-            "skip_top": True, "top0": float(p3[0]), "top1": float(p3[1]), "top2": float(p3[2]),
+            # a user's mesh may rise above its nominal plane: no analytic shortcut there
+            "skip_top": not sc.platform.mesh, "top0": float(p3[0]), "top1": float(p3[1]), "top2": float(p3[2]),
             "top3": float(p3 @ c),
             "part": "direct" if ambient and sc.render.sky_spp > 0 else "all"}
         d: dict = {"type": "scene", "integrator": dict(self._integrator_dict)}

@@ -26,7 +26,7 @@ from laserbench.algorithms.frames import p3_from_angles
 from laserbench.algorithms.io import Rig, read_rig
 
 from laserbench.sim.optics.filter import BandPass
-from laserbench.sim.scene.spectra import SOURCES
+from laserbench.sim.scene.spectra import SOURCES, is_file, read_curve
 from laserbench.sim.scene.textures import MATERIALS
 
 from laserbench.sim.scene import SCENES_DIR  # noqa: E402  (re-exported)
@@ -45,6 +45,15 @@ class PlatformSpec:
     downward unit normal p3 of inclination ``inclination_deg`` and azimuth ``azimuth_deg``
     (Eq. 24). ``size_m`` is its extent along the tilted axes, ``thickness_m`` its depth below
     the top face; the support is a square post from the floor to the board's underside.
+
+    The user's surfaces (docs/hardware.md): ``texture`` is a built-in name or an albedo image
+    (``.png``: sRGB-encoded, ``.exr``: linear; colour becomes Rec. 709 luminance), stretched
+    over the board, or tiled with one copy per ``texture_size_m`` (m along the board's two
+    axes) when that is given; ``reflectance`` the spectral shape s(lambda) the map multiplies
+    (a built-in material or a CSV file; default: the texture's own, spectrally flat for images).
+    ``mesh``: an OBJ, PLY or STL file replacing the board (metres times ``mesh_scale``; its file
+    frame x, y horizontal, z up, origin on the landing surface), placed by the same keys:
+    origin at the top centre, tilted to p3; no support post is added.
     """
 
     size_m: tuple[float, float] = (1.0, 1.0)
@@ -56,6 +65,10 @@ class PlatformSpec:
     texture: str = "plywood"
     texture_seed: int = 1
     support: bool = True
+    texture_size_m: tuple[float, float] = (0.0, 0.0)
+    reflectance: str = ""
+    mesh: str = ""
+    mesh_scale: float = 1.0
 
     def __post_init__(self):
         _check(all(s > 0 for s in self.size_m), "expected positive sizes in m", "platform.size_m")
@@ -64,8 +77,14 @@ class PlatformSpec:
                "platform.inclination_deg")
         _check(self.height_m > 0, "expected a positive height above the floor in m",
                "platform.height_m")
-        _check(self.texture in MATERIALS, f"unknown texture, expected one of {sorted(MATERIALS)}",
-               "platform.texture")
+        _check_surface(self, "platform")
+        _check(self.mesh_scale > 0, "expected a positive scale", "platform.mesh_scale")
+        if self.mesh:
+            from laserbench.sim.scene.meshes import MESH_SUFFIXES, load_mesh_file
+
+            _check(self.mesh.lower().endswith(MESH_SUFFIXES),
+                   f"expected a mesh file ({', '.join(MESH_SUFFIXES)})", "platform.mesh")
+            load_mesh_file(self.mesh)  # an unreadable mesh is bad input when the scene is read
 
     @property
     def p3(self) -> np.ndarray:
@@ -85,11 +104,34 @@ class FloorSpec:
     texture: str = "concrete"
     texture_seed: int = 2
     size_m: float = 40.0
+    texture_size_m: tuple[float, float] = (0.0, 0.0)
+    reflectance: str = ""
 
     def __post_init__(self):
-        _check(self.texture in MATERIALS, f"unknown texture, expected one of {sorted(MATERIALS)}",
-               "floor.texture")
+        _check_surface(self, "floor")
         _check(self.size_m > 0, "expected a positive size in m", "floor.size_m")
+
+
+def _check_surface(spec, section: str) -> None:
+    """The texture keys of a platform or floor table (see :class:`PlatformSpec`)."""
+    from laserbench.sim.scene.textures import is_image, read_albedo_image
+
+    if is_image(spec.texture):
+        read_albedo_image(spec.texture)  # a bad image is bad input when the scene is read
+    else:
+        _check(spec.texture in MATERIALS, f"unknown texture, expected one of "
+               f"{sorted(MATERIALS)} or a .png / .exr image", f"{section}.texture")
+    w, h = spec.texture_size_m
+    _check((w == 0 and h == 0) or (w > 0 and h > 0), "expected two positive sizes in m (tiled) "
+           "or [0, 0] (stretched)", f"{section}.texture_size_m")
+    _check(not (w > 0 and not is_image(spec.texture)), "only an image texture takes a size",
+           f"{section}.texture_size_m")
+    if is_file(spec.reflectance):
+        read_curve(spec.reflectance, 1.0)
+    else:
+        _check(spec.reflectance == "" or spec.reflectance in set(MATERIALS.values()),
+               f"unknown reflectance, expected one of {sorted(set(MATERIALS.values()))} or a "
+               f".csv file", f"{section}.reflectance")
 
 
 #: Lighting presets: (diffuse horizontal lux, diffuse spectrum, sun lux at normal incidence).
@@ -128,8 +170,12 @@ class LightingSpec:
         _check(self.diffuse_lux >= 0, "expected a non-negative illuminance", "lighting.diffuse_lux")
         _check(self.sun_lux >= 0, "expected a non-negative illuminance", "lighting.sun_lux")
         for name in ("diffuse_spectrum", "sun_spectrum"):
-            _check(getattr(self, name) in SOURCES, f"unknown spectrum, expected one of "
-                   f"{sorted(SOURCES)}", f"lighting.{name}")
+            value = getattr(self, name)
+            if is_file(value):
+                read_curve(value)  # a bad file is bad input now, naming its line
+                continue
+            _check(value in SOURCES, f"unknown spectrum, expected one of {sorted(SOURCES)} "
+                   f"or a .csv file", f"lighting.{name}")
         _check(0 < self.sun_elevation_deg <= 90, "expected an elevation in (0, 90] deg",
                "lighting.sun_elevation_deg")
 
@@ -232,6 +278,8 @@ class SensorSpec:
     pixel_clock_hz: float = 26.66e6
 
     def __post_init__(self):
+        if is_file(self.qe):
+            read_curve(self.qe, 1.0)  # a bad file is bad input now, naming its line
         _check(self.pixel_pitch_um > 0, "expected a positive pitch", "sensor.pixel_pitch_um")
         _check(self.full_well_e > 0, "expected a positive full well", "sensor.full_well_e")
         _check(self.read_noise_e >= 0, "expected a non-negative read noise", "sensor.read_noise_e")
@@ -386,7 +434,18 @@ _SECTIONS = {"platform": PlatformSpec, "floor": FloorSpec, "laser": LaserSpec,
              "optics": OpticsSpec, "sensor": SensorSpec, "filter": BandPass, "hover": HoverSpec,
              "render": RenderSpec}
 _FILTER_KEYS = {"centre_nm": "centre_nm", "fwhm_nm": "fwhm_nm", "peak_transmission": "peak",
-                "shape": "shape", "n_eff": "n_eff", "placement": "placement"}
+                "shape": "shape", "n_eff": "n_eff", "placement": "placement", "curve": "curve"}
+#: Suffixes of the files a scene may name (spectra, texture images, meshes); a relative path
+#: is taken from the scene file's folder.
+FILE_SUFFIXES = (".csv", ".png", ".exr", ".obj", ".ply", ".stl")
+
+
+def _resolve(value: str, base_dir: Path | None) -> str:
+    """``value`` as an absolute path when it names a file (:data:`FILE_SUFFIXES`)."""
+    if base_dir is None or not value.lower().endswith(FILE_SUFFIXES):
+        return value
+    path = Path(value).expanduser()
+    return str(path if path.is_absolute() else (base_dir / path).resolve())
 
 
 def _coerce(value: Any, default: Any, file: str, key: str) -> Any:
@@ -416,7 +475,8 @@ def _coerce(value: Any, default: Any, file: str, key: str) -> Any:
     raise BadInput("unsupported value", file=file, field=key)
 
 
-def _build(cls, table: Any, file: str, section: str, base=None, keymap=None):
+def _build(cls, table: Any, file: str, section: str, base=None, keymap=None,
+           base_dir: Path | None = None):
     if not isinstance(table, dict):
         raise BadInput("expected a table", file=file, field=section)
     base = base if base is not None else cls()
@@ -431,9 +491,13 @@ def _build(cls, table: Any, file: str, section: str, base=None, keymap=None):
             kwargs[name] = None
             continue
         kwargs[name] = _coerce(value, getattr(base, name), file, f"{section}.{key}")
+        if isinstance(kwargs[name], str):
+            kwargs[name] = _resolve(kwargs[name], base_dir)
     try:
         return replace(base, **kwargs)
     except BadInput as exc:
+        if exc.file is not None:  # a file the scene names (a spectrum, an image, a mesh)
+            raise
         raise BadInput(str(exc), file=file) from None
 
 
@@ -455,7 +519,8 @@ def scene_from_dict(d: dict, file: str = "<scene>", base_dir: Path | None = None
     for section, cls in _SECTIONS.items():
         if section in d:
             keymap = _FILTER_KEYS if cls is BandPass else None
-            kwargs[section] = _build(cls, d[section], file, section, keymap=keymap)
+            kwargs[section] = _build(cls, d[section], file, section, keymap=keymap,
+                                     base_dir=base_dir)
     if "lighting" in d:
         table = d["lighting"]
         if not isinstance(table, dict):
@@ -466,7 +531,8 @@ def scene_from_dict(d: dict, file: str = "<scene>", base_dir: Path | None = None
                            field="lighting.preset")
         base = lighting_preset(preset)
         rest = {k: v for k, v in table.items() if k != "preset"}
-        kwargs["lighting"] = _build(LightingSpec, rest, file, "lighting", base=base)
+        kwargs["lighting"] = _build(LightingSpec, rest, file, "lighting", base=base,
+                                    base_dir=base_dir)
     try:
         return Scene(**kwargs)
     except BadInput as exc:
@@ -517,7 +583,10 @@ def with_overrides(scene: Scene, *, inclination_deg: float | None = None,
     if azimuth_deg is not None:
         platform = replace(platform, azimuth_deg=float(azimuth_deg))
     if texture is not None:
-        platform = replace(platform, texture=texture)
+        from laserbench.sim.scene.textures import is_image
+
+        platform = replace(platform, texture=texture, texture_size_m=(
+            platform.texture_size_m if is_image(texture) else (0.0, 0.0)))
     if altitude_m is not None:
         hover = replace(hover, altitude_m=float(altitude_m))
     if lighting is not None:

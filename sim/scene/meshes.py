@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 import trimesh
@@ -17,7 +17,7 @@ from laserbench.algorithms.errors import BadInput
 from laserbench.algorithms.frames import exp_so3
 
 from laserbench.sim.scene.description import FloorSpec, PlatformSpec, Scene
-from laserbench.sim.scene.textures import TextureMap, make_texture
+from laserbench.sim.scene.textures import TextureMap, is_image, surface_texture
 
 #: Side of the support post's square section, m.
 POST_SIDE_M = 0.08
@@ -56,21 +56,72 @@ def tilt_rotation(platform: PlatformSpec) -> np.ndarray:
     return exp_so3(th * np.array([-math.sin(ph), math.cos(ph), 0.0]))
 
 
+#: Mesh files a platform may be (read by trimesh).
+MESH_SUFFIXES = (".obj", ".ply", ".stl")
+#: The file frame (x, y, z up) to the platform's local frame (x, y, z down): a half turn about x.
+FILE_TO_LOCAL = np.diag([1.0, -1.0, -1.0])
+
+
+@lru_cache(maxsize=8)
+def load_mesh_file(path: str) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (n, 3) and triangles (m, 3) of an OBJ, PLY or STL file, as stored (trimesh;
+    several objects are joined, nothing is merged or reordered)."""
+    try:
+        mesh = trimesh.load(path, force="mesh", process=False)
+    except FileNotFoundError:
+        raise BadInput("no such mesh file", file=path) from None
+    except Exception as exc:  # trimesh raises many kinds for a malformed file
+        raise BadInput(f"cannot read as a mesh ({type(exc).__name__}: {exc})", file=path) from None
+    verts = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), dtype=float)
+    faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))), dtype=np.int64)
+    if faces.ndim != 2 or faces.shape[1] != 3 or len(faces) == 0:
+        raise BadInput("expected a mesh of triangles, found none", file=path)
+    if not np.all(np.isfinite(verts)):
+        raise BadInput("vertex coordinates must be finite", file=path)
+    return verts, faces
+
+
+def _image_uv(local_xy: np.ndarray, lo: np.ndarray, extent: np.ndarray,
+              size_m: tuple[float, float]) -> np.ndarray:
+    """Texture coordinates of an albedo image: stretched over ``extent`` from ``lo`` (m), or
+    one copy per ``size_m`` when it is given. Image column grows with local x, row with local y
+    (Mitsuba's bitmap has v = 0 at the first row), so a level platform seen from above at
+    yaw 0 shows the image as a viewer does (row 0 at the top of the frame)."""
+    step = np.asarray(size_m, float) if size_m[0] > 0 else np.asarray(extent, float)
+    return (local_xy - lo) / step
+
+
 def board_part(platform: PlatformSpec) -> Part:
-    """The board: a box a x b x t whose top face (local z = 0) is the landing plane."""
+    """The board: a box a x b x t whose top face (local z = 0) is the landing plane, or the
+    user's mesh (``platform.mesh``) placed the same way."""
     a, b = platform.size_m
     t = platform.thickness_m
-    box = trimesh.creation.box(extents=(a, b, t))
-    local = np.asarray(box.vertices) + np.array([0.0, 0.0, t / 2])  # top face at z = 0, body below
+    if platform.mesh:
+        v_file, faces = load_mesh_file(platform.mesh)
+        local = (v_file * platform.mesh_scale) @ FILE_TO_LOCAL.T
+    else:
+        box = trimesh.creation.box(extents=(a, b, t))
+        local = np.asarray(box.vertices) + np.array([0.0, 0.0, t / 2])  # top at z = 0, body below
+        faces = np.asarray(box.faces)
     R = tilt_rotation(platform)
     verts = local @ R.T + platform.top_centre
     if np.max(verts[:, 2]) >= 0.0:
         lowest = float(np.max(verts[:, 2]) - platform.top_centre[2])
         raise BadInput(f"the tilted board reaches the floor; use a height above {lowest:.3f} m",
                        field="platform.height_m")
-    uv = np.stack([local[:, 0] / a + 0.5, local[:, 1] / b + 0.5], axis=1)
-    tex = make_texture(platform.texture, platform.texture_seed, tile_m=max(a, b))
-    return Part("board", "platform", verts, np.asarray(box.faces), uv, tex)
+    lo, hi = local[:, :2].min(axis=0), local[:, :2].max(axis=0)
+    extent = np.maximum(hi - lo, 1e-9)
+    if is_image(platform.texture):
+        uv = _image_uv(local[:, :2], lo, extent, platform.texture_size_m)
+        tile = platform.texture_size_m[0] or float(extent[0])
+    elif platform.mesh:
+        uv = (local[:, :2] - lo) / extent
+        tile = float(max(extent))
+    else:
+        uv = np.stack([local[:, 0] / a + 0.5, local[:, 1] / b + 0.5], axis=1)
+        tile = max(a, b)
+    tex = surface_texture(platform.texture, platform.texture_seed, platform.reflectance, tile)
+    return Part("board", "platform", verts, faces, uv, tex)
 
 
 def post_part(platform: PlatformSpec, board: Part) -> Part:
@@ -92,8 +143,14 @@ def floor_part(floor: FloorSpec, centre: tuple[float, float]) -> Part:
     verts = np.array([[cx - s, cy - s, 0], [cx + s, cy - s, 0], [cx + s, cy + s, 0],
                       [cx - s, cy + s, 0]], dtype=float)
     faces = np.array([[0, 2, 1], [0, 3, 2]])  # normal (b - a) x (c - a) points to -z
-    tex = make_texture(floor.texture, floor.texture_seed)
-    uv = verts[:, :2] / tex.tile_m
+    if is_image(floor.texture):
+        tile = floor.texture_size_m[0] or floor.size_m
+        tex = surface_texture(floor.texture, floor.texture_seed, floor.reflectance, tile)
+        uv = _image_uv(verts[:, :2], verts[0, :2], np.array([2 * s, 2 * s]),
+                       floor.texture_size_m)
+    else:
+        tex = surface_texture(floor.texture, floor.texture_seed, floor.reflectance)
+        uv = verts[:, :2] / tex.tile_m
     return Part("floor", "floor", verts, faces, uv, tex)
 
 
@@ -101,7 +158,7 @@ def scene_parts(scene: Scene) -> list[Part]:
     """All meshes of ``scene``: board, optional post, floor."""
     board = board_part(scene.platform)
     parts = [board]
-    if scene.platform.support:
+    if scene.platform.support and not scene.platform.mesh:
         parts.append(post_part(scene.platform, board))
     parts.append(floor_part(scene.floor, scene.platform.centre_m))
     return parts

@@ -54,9 +54,66 @@ def _table(name: str) -> tuple[np.ndarray, np.ndarray]:
     return data[:, 0].copy(), data[:, 1].copy()
 
 
-def tabulated(name: str, wl: np.ndarray = WAVELENGTHS_NM) -> np.ndarray:
-    """Curve ``scenes/spectra/<name>.csv`` linearly interpolated at ``wl`` (nm), 0 outside."""
-    x, y = _table(name)
+def is_file(name: str) -> bool:
+    """True when a spectrum name is a user's CSV file (``*.csv``) rather than a built-in name."""
+    return isinstance(name, str) and name.lower().endswith(".csv")
+
+
+@lru_cache(maxsize=None)
+def read_curve(path: str, max_value: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """A user's two-column CSV curve: one ``wavelength_nm,value`` pair a line.
+
+    Blank lines and ``#`` comments are skipped, as is a first line of column names. Wavelengths
+    strictly increasing in 200-2500 nm, values finite, >= 0 and (``max_value``) at most that
+    (1 for a reflectance, a quantum efficiency or a transmission), at least two rows. Outside
+    its rows a curve is 0. Any other content is BadInput naming the file and the line.
+    """
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise BadInput("no such spectrum file", file=path) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise BadInput(f"cannot read ({exc})", file=path) from None
+    rows: list[tuple[float, float]] = []
+    first = True
+    for i, raw in enumerate(text.splitlines(), start=1):
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        parts = [t.strip() for t in line.split(",")]
+        if len(parts) != 2:
+            raise BadInput(f"expected two comma-separated columns 'wavelength_nm,value', got "
+                           f"{len(parts)}", file=path, line=i)
+        try:
+            nm, val = float(parts[0]), float(parts[1])
+        except ValueError:
+            if first:  # a header of column names
+                first = False
+                continue
+            raise BadInput(f"expected two numbers, got {line!r}", file=path, line=i) from None
+        first = False
+        if not (np.isfinite(nm) and np.isfinite(val)):
+            raise BadInput("expected finite numbers", file=path, line=i)
+        if not 200.0 <= nm <= 2500.0:
+            raise BadInput(f"expected a wavelength in 200-2500 nm, got {nm:g}", file=path, line=i)
+        if rows and nm <= rows[-1][0]:
+            raise BadInput(f"wavelengths must increase, {nm:g} nm follows {rows[-1][0]:g} nm",
+                           file=path, line=i)
+        if val < 0 or (max_value is not None and val > max_value):
+            rng = "[0, 1]" if max_value == 1.0 else ">= 0"
+            raise BadInput(f"expected a value {rng}, got {val:g}", file=path, line=i)
+        rows.append((nm, val))
+    if len(rows) < 2:
+        raise BadInput("expected at least two 'wavelength_nm,value' rows", file=path)
+    data = np.array(rows)
+    return data[:, 0], data[:, 1]
+
+
+def tabulated(name: str, wl: np.ndarray = WAVELENGTHS_NM, max_value: float | None = None
+              ) -> np.ndarray:
+    """Curve ``scenes/spectra/<name>.csv`` (or the user's CSV file ``name``, see
+    :func:`read_curve`) linearly interpolated at ``wl`` (nm), 0 outside."""
+    x, y = read_curve(str(name), max_value) if is_file(name) else _table(name)
     return np.interp(wl, x, y, left=0.0, right=0.0)
 
 
@@ -66,13 +123,15 @@ def photopic_v(wl: np.ndarray = WAVELENGTHS_NM) -> np.ndarray:
 
 
 def quantum_efficiency(name: str, wl: np.ndarray = WAVELENGTHS_NM) -> np.ndarray:
-    """Sensor quantum efficiency (electrons per photon) from ``scenes/spectra/qe_<name>.csv``."""
-    return tabulated(f"qe_{name}", wl)
+    """Sensor quantum efficiency (electrons per photon) from ``scenes/spectra/qe_<name>.csv``
+    or the user's CSV file ``name``."""
+    return tabulated(name, wl, 1.0) if is_file(name) else tabulated(f"qe_{name}", wl)
 
 
 def reflectance_shape(name: str, wl: np.ndarray = WAVELENGTHS_NM) -> np.ndarray:
-    """Diffuse reflectance spectrum of material ``name`` (``reflectance_<name>.csv``), in [0, 1]."""
-    return tabulated(f"reflectance_{name}", wl)
+    """Diffuse reflectance spectrum of material ``name`` (``reflectance_<name>.csv``) or of the
+    user's CSV file ``name``, in [0, 1]."""
+    return tabulated(name, wl, 1.0) if is_file(name) else tabulated(f"reflectance_{name}", wl)
 
 
 def blackbody(temperature_k: float, wl: np.ndarray = WAVELENGTHS_NM) -> np.ndarray:
@@ -109,7 +168,10 @@ SOURCES = {
 
 
 def source_shape(name: str, wl: np.ndarray = WAVELENGTHS_NM) -> np.ndarray:
-    """Relative spectral shape of source ``name`` (one of :data:`SOURCES`) at ``wl`` nm."""
+    """Relative spectral shape of source ``name`` (one of :data:`SOURCES`, or the user's CSV
+    file of a spectral power distribution in any unit) at ``wl`` nm."""
+    if is_file(name):
+        return tabulated(name, wl)
     if name not in SOURCES:
         raise BadInput(f"unknown source spectrum '{name}', expected one of {sorted(SOURCES)}",
                        field="spectrum")

@@ -7,16 +7,25 @@ from a seeded generator. Separability is what lets one map serve every light gro
 scales ``a`` by the band-weighted reflectance of each group (see :mod:`laserbench.sim.sensor`).
 
 Maps are periodic (they tile) and are laid on surfaces with ``tile_m`` metres per map.
+
+The user's albedo images (:func:`read_albedo_image`) are maps too: ``a`` is the image's linear
+albedo, the spectral shape is the surface's ``reflectance`` (spectrally flat by default).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from laserbench.algorithms.errors import BadInput
 
 from laserbench.sim.scene.spectra import reflectance_shape
+
+#: Suffixes of albedo images a surface's ``texture`` may name.
+IMAGE_SUFFIXES = (".png", ".exr")
+#: Rec. 709 / sRGB luminance weights of linear (R, G, B).
+LUMA_709 = (0.2126, 0.7152, 0.0722)
 
 #: Texture names and the material whose spectrum they carry.
 MATERIALS = {"plywood": "plywood", "concrete": "concrete", "grass": "grass", "checker": "flat",
@@ -141,3 +150,86 @@ def make_texture(name: str, seed: int, tile_m: float | None = None,
     s_max = float(np.max(reflectance_shape(MATERIALS[name])))
     a = np.clip(a, 0.0, 1.0 / s_max)  # keep reflectance <= 1 at every wavelength
     return TextureMap(name, MATERIALS[name], a.astype(np.float32), tile)
+
+
+def is_image(texture: str) -> bool:
+    """True when a ``texture`` value names an albedo image file rather than a built-in map."""
+    return isinstance(texture, str) and texture.lower().endswith(IMAGE_SUFFIXES)
+
+
+def srgb_to_linear(c: np.ndarray) -> np.ndarray:
+    """IEC 61966-2-1 sRGB decoding of values in [0, 1]."""
+    c = np.asarray(c, dtype=np.float64)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+@lru_cache(maxsize=8)
+def read_albedo_image(path: str) -> np.ndarray:
+    """(H, W) float32 linear albedo of an image file, row 0 the image's top.
+
+    PNG (8 or 16 bit, grey, RGB or RGBA; alpha ignored) is decoded from sRGB; OpenEXR is taken
+    as linear (channel ``Y``, else R, G, B). Colour becomes Rec. 709 luminance. Values outside
+    [0, 1] are bad input (an albedo is a reflectance).
+    """
+    import cv2
+
+    from laserbench.algorithms.errors import BadInput
+
+    low = path.lower()
+    if low.endswith(".png"):
+        img = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+        if img is None:
+            raise BadInput("cannot read as a PNG image", file=path)
+        scale = 65535.0 if img.dtype == np.uint16 else 255.0
+        img = img.astype(np.float64) / scale
+        if img.ndim == 3:
+            img = img[..., :3][..., ::-1]  # OpenCV's BGR to RGB, alpha dropped
+            lin = srgb_to_linear(img) @ np.array(LUMA_709)
+        else:
+            lin = srgb_to_linear(img)
+    elif low.endswith(".exr"):
+        import OpenEXR
+
+        try:
+            with OpenEXR.File(path) as f:
+                ch = {k: np.asarray(v.pixels, dtype=np.float64) for k, v in f.channels().items()}
+        except Exception as exc:  # OpenEXR raises plain exceptions for unreadable files
+            raise BadInput(f"cannot read as an OpenEXR image ({exc})", file=path) from None
+        if "Y" in ch:
+            lin = ch["Y"]
+        elif "RGB" in ch:
+            lin = ch["RGB"][..., :3] @ np.array(LUMA_709)
+        elif all(c in ch for c in "RGB"):
+            lin = sum(w * ch[c] for w, c in zip(LUMA_709, "RGB"))
+        else:
+            raise BadInput(f"expected a Y or R, G, B channel, got {sorted(ch)}", file=path)
+    else:
+        raise BadInput("expected a .png or .exr image", file=path)
+    if lin.ndim != 2 or min(lin.shape) < 2:
+        raise BadInput(f"expected an image of at least 2 x 2 pixels, got shape {lin.shape}",
+                       file=path)
+    if not np.all(np.isfinite(lin)) or lin.min() < 0 or lin.max() > 1.0 + 1e-6:
+        raise BadInput("expected albedo values in [0, 1]", file=path)
+    return np.clip(lin, 0.0, 1.0).astype(np.float32)
+
+
+def surface_texture(texture: str, seed: int, reflectance: str = "", tile_m: float | None = None
+                    ) -> TextureMap:
+    """The map of a surface: a built-in texture (:func:`make_texture`) or the user's image, with
+    the spectral shape ``reflectance`` when given (else the texture's own; flat for images).
+
+    ``tile_m`` is the surface extent one map covers along its first axis, m (for the
+    renderer's prefilter).
+    """
+    if is_image(texture):
+        a = read_albedo_image(texture)
+        material = reflectance or "flat"
+        s_max = float(np.max(reflectance_shape(material)))
+        a = np.clip(a, 0.0, 1.0 / s_max) if s_max > 1.0 else a
+        return TextureMap(texture, material, a, float(tile_m or 1.0))
+    tex = make_texture(texture, seed, tile_m=tile_m)
+    if reflectance and reflectance != tex.material:
+        s_max = float(np.max(reflectance_shape(reflectance)))
+        a = np.clip(tex.a, 0.0, 1.0 / s_max) if s_max > 0 else tex.a
+        return TextureMap(tex.name, reflectance, a.astype(np.float32), tex.tile_m)
+    return tex
