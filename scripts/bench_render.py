@@ -33,10 +33,10 @@ from dataclasses import replace
 import numpy as np
 
 
-from sim import render as R  # noqa: E402
+from laserbench.sim.render import backend as R  # noqa: E402
 from laserbench.sim.scene.pose import hover_poses  # noqa: E402
 from laserbench.sim.scene.description import Scene, with_overrides  # noqa: E402
-from laserbench.sim.sensor import AutoExposure, expose  # noqa: E402
+from laserbench.sim.sensor import Readout  # noqa: E402
 
 
 def centroid(img, uv, half=7):
@@ -54,8 +54,9 @@ class Config:
         self.name, self.scene = name, scene
         self.fr = R.FrameRenderer(scene)
         self.poses = hover_poses(scene, frames + 1, np.random.default_rng(0))
-        self.auto = AutoExposure(scene.sensor)
-        self.auto.settle(self.fr.passes(self.poses[0], 0).rate)  # warm-up: compiles kernels
+        self.readout = Readout.for_scene(scene)
+        self.camera = self.readout.sequence()
+        self.camera.auto.settle(self.readout.rate(self.fr.passes(self.poses[0], 0)))  # warm-up: compiles kernels
         self.wall = self.cpu = 0.0
 
     def frame(self, k):
@@ -63,9 +64,7 @@ class Config:
         pose = self.poses[k]
         truth = self.fr.truth(pose)
         p = self.fr.passes(pose, k, True, truth)
-        ex = expose(p.rate, self.auto.exposure_s, self.auto.gain, self.scene.sensor,
-                    np.random.default_rng(k))
-        self.auto.update(float(ex.dn.mean()))
+        ex = self.camera.expose(self.readout.rate(p), np.random.default_rng(k))
         R._png_bytes(ex.dn)
         self.wall += time.perf_counter() - w0
         self.cpu += time.process_time() - c0

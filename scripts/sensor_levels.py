@@ -22,19 +22,20 @@ import numpy as np
 
 
 from laserbench.algorithms.io import atomic_write_bytes  # noqa: E402
-from sim import render as R  # noqa: E402
+from laserbench.sim.render import backend as R  # noqa: E402
 from laserbench.sim.scene.pose import hover_poses  # noqa: E402
 from laserbench.sim.scene.description import Scene, with_overrides  # noqa: E402
+from laserbench.sim.sensor import Readout  # noqa: E402
 
 
-def dot_levels(frame):
-    img = frame.image.astype(float)
-    e = frame.exposure.electrons.astype(float)
-    rate = frame.passes.rate.astype(float)
+def dot_levels(exposure, rate, truth):
+    img = exposure.dn.astype(float)
+    e = exposure.electrons.astype(float)
+    rate = rate.astype(float)
     H, W = img.shape
     vv, uu = np.mgrid[0:H, 0:W]
     rows = []
-    for d in frame.truth.dots:
+    for d in truth.dots:
         if not d.visible:
             continue
         r = np.hypot(uu - d.uv[0], vv - d.uv[1])
@@ -58,13 +59,15 @@ def main(argv=None):
                                 texture=args.texture, bandpass_fwhm_nm=fwhm)
             fr = R.FrameRenderer(sc)
             pose = hover_poses(sc, 1, np.random.default_rng(0))[0]
-            frame = fr.render(pose, 1, np.random.default_rng(1))
-            lv = dot_levels(frame)
+            ro = Readout.for_scene(sc)
+            rate = ro.rate(fr.passes(pose, 1))
+            exposure = ro.sequence().expose(rate, np.random.default_rng(1))
+            lv = dot_levels(exposure, rate, fr.truth(pose))
             name = f"levels_{lighting}_{args.texture}_{'bp10' if fwhm else 'open'}.png"
-            atomic_write_bytes(os.path.join(args.out, name), R._png_bytes(frame.image))
+            atomic_write_bytes(os.path.join(args.out, name), R._png_bytes(exposure.dn))
             rows.append({"lighting": lighting, "filter": "10 nm" if fwhm else "none",
-                         "exposure_ms": frame.exposure.exposure_s * 1e3,
-                         "gain": frame.exposure.gain, "image": name, **lv})
+                         "exposure_ms": exposure.exposure_s * 1e3,
+                         "gain": exposure.gain, "image": name, **lv})
     hdr = ("| lighting | filter | exposure ms | gain | dot peak DN | dot peak e- | bg DN | bg std DN "
            "| bg e- | rate ratio | SNR | picture |")
     print(hdr)

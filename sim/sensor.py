@@ -235,6 +235,96 @@ class AutoExposure:
             self.update(float(expected_dn(rate_e_s, self.exposure_s, self.gain, self.sensor).mean()))
 
 
+
+# --------------------------------------------------------------------------- the read-out
+@dataclass(frozen=True, eq=False)
+class Passes:
+    """Linear light of one exposure on the real camera's pixels, per light group.
+
+    Each (H, W) float32 is the scene's electron radiance in e-/(s m^2 sr): the band-weighted
+    radiance the pixel sees (module docstring, step 1). The renderer
+    (:class:`laserbench.sim.render.backend.FrameRenderer`) produces them; :class:`Readout`
+    turns them into an electron rate and DN.
+    """
+
+    sun: np.ndarray
+    sky: np.ndarray
+    laser: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Readout:
+    """The camera from radiance passes to DN: camera equation, PSF, exposure (steps 2-4).
+
+    Attributes
+    ----------
+    sensor : the sensor (noise, full well, ADC, auto exposure limits).
+    blur_sigma_px : std of the Gaussian point-spread function, px.
+    factor : (H, W) camera-equation factor pi T cos^4(alpha) A / (4 N^2), m^2 sr.
+    """
+
+    sensor: SensorSpec
+    blur_sigma_px: float
+    factor: np.ndarray
+
+    @classmethod
+    def of(cls, camera: Camera, optics: OpticsSpec, sensor: SensorSpec) -> "Readout":
+        """The read-out of ``camera`` behind ``optics`` on ``sensor``."""
+        return cls(sensor, optics.blur_sigma_px, camera_equation_factor(camera, optics, sensor))
+
+    @classmethod
+    def for_scene(cls, scene) -> "Readout":
+        """The read-out of a :class:`laserbench.sim.scene.description.Scene`'s camera."""
+        return cls.of(scene.camera, scene.optics, scene.sensor)
+
+    def rate(self, passes: Passes, lasers_on: bool = True, ambient_scale: float = 1.0,
+             dtype=np.float32) -> np.ndarray:
+        """(H, W) pixel electron rate, e-/s: ``blur((s (L_sun + L_sky) + L_laser) F)``.
+
+        Parameters
+        ----------
+        passes : electron radiance of each light group, e-/(s m^2 sr).
+        lasers_on : False leaves the laser group out (a "lasers off" exposure).
+        ambient_scale : s, factor on the sun and sky groups: their radiance is linear in the
+            illuminance at fixed spectra and geometry, so another illuminance is a read-out of the
+            same render.
+        dtype : precision of the result: float32 is the passes' (and the EXR rate channel's),
+            used by ``render`` and the mission; the sweep's rescaled read-outs keep float64.
+        """
+        radiance = ambient_scale * (passes.sun + passes.sky)
+        if lasers_on:
+            radiance = radiance + passes.laser
+        return blur(radiance * self.factor, self.blur_sigma_px).astype(dtype, copy=False)
+
+    def sequence(self, sensor: SensorSpec | None = None) -> "ExposureSequence":
+        """A fresh :class:`ExposureSequence` on this read-out's sensor (or on ``sensor``)."""
+        return ExposureSequence(self.sensor if sensor is None else sensor)
+
+
+class ExposureSequence:
+    """The exposures of one camera in time order, under one :class:`AutoExposure`.
+
+    The controller settles on the first exposure's rate (the camera was already running when
+    recording began), then is updated with each exposure's mean DN, so exposure k + 1 uses the
+    exposure time and gain that exposure k's level asked for. A single exposure is a sequence of
+    one. With ``sensor.exposure_s`` set, every exposure uses it.
+    """
+
+    def __init__(self, sensor: SensorSpec):
+        self.sensor = sensor
+        self.auto = AutoExposure(sensor)
+        self._settled = False
+
+    def expose(self, rate_e_s: np.ndarray, rng: np.random.Generator) -> Exposure:
+        """Read out the next exposure of the electron-rate image ``rate_e_s`` (H, W), e-/s."""
+        if not self._settled:
+            self.auto.settle(rate_e_s)
+            self._settled = True
+        exp = expose(rate_e_s, self.auto.exposure_s, self.auto.gain, self.sensor, rng)
+        self.auto.update(float(exp.dn.mean()))
+        return exp
+
+
 # --------------------------------------------------------------------------- lens distortion
 def distort_normalized(camera: Camera, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """OpenCV's radial-tangential model (k1, k2, p1, p2, k3) on normalised coordinates."""

@@ -25,6 +25,14 @@ def _centroid(img: np.ndarray, uv: np.ndarray, half: int) -> np.ndarray:
     return np.array([np.sum(win * uu), np.sum(win * vv)]) / np.sum(win)
 
 
+def _exposure(fr, pose: Pose, seed: int, rng: np.random.Generator) -> np.ndarray:
+    """One settled sensor read-out (DN) of the frame rendered at ``pose``."""
+    from laserbench.sim.sensor import Readout
+
+    ro = Readout.for_scene(fr.scene)
+    return ro.sequence().expose(ro.rate(fr.passes(pose, seed)), rng).dn
+
+
 def _one_laser_scene(camera: Camera, l=(0.005, -0.003, 1.0), **kw) -> Scene:
     l = np.array(l) / np.linalg.norm(l)
     rig = Rig(camera, np.array([[0.003, 0.002, 0.0]]), l[None])
@@ -128,11 +136,10 @@ def test_uniform_board_mean_level_matches_camera_equation(light):
                   laser=LaserSpec(power_w=0.0), optics=optics, sensor=sensor)
     fr = render.FrameRenderer(scene)
     pose = Pose(np.eye(3), nominal_position(scene))
-    from laserbench.sim.sensor import AutoExposure
-    frame = fr.render(pose, 5, np.random.default_rng(0), AutoExposure(scene.sensor))
+    image = _exposure(fr, pose, 5, np.random.default_rng(0))
     expected = _closed_form_dn(scene, *args, 1.0)
     assert 40 < expected < 250  # the test means something only away from the clips
-    assert frame.image.mean() == pytest.approx(expected, rel=0.05)
+    assert image.mean() == pytest.approx(expected, rel=0.05)
 
 
 def test_indoor_dot_centroids_within_0p3_px_of_truth_at_1m():
@@ -143,9 +150,8 @@ def test_indoor_dot_centroids_within_0p3_px_of_truth_at_1m():
     poses = hover_poses(scene, 2, np.random.default_rng(7))
     errs = []
     for k, pose in enumerate(poses):
-        frame = fr.render(pose, k, np.random.default_rng(k))
-        img = frame.image.astype(float)
-        for d in frame.truth.dots:
+        img = _exposure(fr, pose, k, np.random.default_rng(k)).astype(float)
+        for d in fr.truth(pose).dots:
             assert d.visible
             u0, v0 = np.rint(d.uv).astype(int)
             win = img[v0 - 7:v0 + 8, u0 - 7:u0 + 8]
@@ -160,14 +166,17 @@ def test_indoor_dot_centroids_within_0p3_px_of_truth_at_1m():
 
 def test_laser_off_pass_has_no_dots():
     """With the lasers off the rate image at the dots is the background's (no laser light)."""
+    from laserbench.sim.sensor import Readout
+
     scene = Scene()
     fr = render.FrameRenderer(scene)
+    ro = Readout.for_scene(scene)
     pose = hover_poses(scene, 1, np.random.default_rng(1))[0]
-    on, off = fr.passes(pose, 1, True), fr.passes(pose, 1, False)
+    on, off = ro.rate(fr.passes(pose, 1, True), True), ro.rate(fr.passes(pose, 1, False), False)
     for d in fr.truth(pose).dots:
         u, v = np.rint(d.uv).astype(int)
-        assert on.rate[v, u] > 5 * off.rate[v, u]
-        assert off.rate[v, u] < 3 * np.median(off.rate[v - 10:v + 11, u - 10:u + 11])
+        assert on[v, u] > 5 * off[v, u]
+        assert off[v, u] < 3 * np.median(off[v - 10:v + 11, u - 10:u + 11])
 
 
 def test_crop_laser_pass_equals_full_frame_pass_also_for_a_split_beam():
@@ -206,7 +215,7 @@ def test_rendered_flat_field_follows_the_photon_transfer_line():
     exposures (which cancels any fixed pattern) over 2 against the mean lies on the sensor
     model's line, slope = conversion gain (5 %: sampling error of ~2000-pixel variances), so the
     render adds no noise of its own to a flat field."""
-    from laserbench.sim.sensor import conversion_gain, expose
+    from laserbench.sim.sensor import Readout, conversion_gain, expose
 
     cam = Camera(width=64, height=48, fx=120.0, fy=120.0, cx=31.5, cy=23.5)
     rig = Rig(cam, np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]]))
@@ -215,7 +224,8 @@ def test_rendered_flat_field_follows_the_photon_transfer_line():
                   laser=LaserSpec(power_w=0.0), optics=OpticsSpec(vignetting=False),
                   sensor=SensorSpec(read_noise_e=20.0))
     fr = render.FrameRenderer(scene)
-    rate = fr.passes(Pose(np.eye(3), nominal_position(scene)), 3).rate[4:-4, 4:-4]
+    passes = fr.passes(Pose(np.eye(3), nominal_position(scene)), 3)
+    rate = Readout.for_scene(scene).rate(passes)[4:-4, 4:-4]
     assert rate.std() / rate.mean() < 1e-3  # flat: the sky control variate leaves no noise
     rng = np.random.default_rng(11)
     means, variances = [], []

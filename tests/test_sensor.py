@@ -146,3 +146,130 @@ def test_render_camera_maps_real_pixels_to_ideal_pixels():
 def test_expected_dn_clips_at_full_scale():
     s = SensorSpec()
     assert float(expected_dn(np.array([1e12]), 1.0, 1.0, s)[0]) == pytest.approx(255.0, abs=1e-9)
+
+
+# --------------------------------------------------------------------------- the read-out alone
+def _flat_passes(shape, sun=0.0, sky=0.0, laser=0.0):
+    from laserbench.sim.sensor import Passes
+
+    return Passes(*(np.full(shape, v, np.float32) for v in (sun, sky, laser)))
+
+
+def _pupil_irradiance(L: float, T: float, f_number: float) -> float:
+    """Irradiance on the axis behind a lens of f-number N and transmission T from a scene of
+    radiance L (units of L times sr): L T integrated over the image-side cone,
+    ``E = int_0^theta int_0^2pi L T cos(t) sin(t) dphi dt`` with sin(theta) = 1/(2N) (Abbe sine
+    condition), by quadrature."""
+    theta = math.asin(1.0 / (2.0 * f_number))
+    t = np.linspace(0.0, theta, 20001)
+    return float(2.0 * math.pi * L * T * np.trapezoid(np.cos(t) * np.sin(t), t))
+
+
+def _disc_falloff(x_m: float, y_m: float, f_m: float, a_m: float) -> float:
+    """Irradiance at (x, y, 0) on the sensor from a small Lambertian exit pupil (disc of radius
+    a at distance f on the axis), relative to the axis: ``int cos(t_s) cos(t_p) / d^2 dA`` on a
+    polar grid over the disc (cos^4 in the small-pupil limit, not assumed here)."""
+    r = np.linspace(0.0, a_m, 201)[:, None]
+    phi = np.linspace(0.0, 2 * math.pi, 401)[None, :]
+    px, py = r * np.cos(phi), r * np.sin(phi)
+
+    def integral(sx, sy):
+        dx, dy = px - sx, py - sy
+        d2 = dx * dx + dy * dy + f_m * f_m
+        g = (f_m * f_m) / (d2 * d2) * r  # cos_s cos_p / d^2 = f^2 / d^4; r dr dphi
+        return np.trapezoid(np.trapezoid(g, phi[0], axis=1), r[:, 0])
+
+    return float(integral(x_m, y_m) / integral(0.0, 0.0))
+
+
+def test_readout_rate_of_uniform_radiance_is_the_pupil_integral():
+    """A uniform electron radiance L gives the rate E A_pix with E the pupil-cone integral of L T
+    (quadrature, not the code's pi/(4 N^2)); 1e-6: quadrature error. A blur keeps a flat field."""
+    from laserbench.sim.scene.description import OpticsSpec
+    from laserbench.sim.sensor import Readout
+
+    cam = Camera(width=40, height=30, fx=100.0, fy=100.0, cx=19.5, cy=14.5)
+    s = SensorSpec()
+    L = 3.0e16  # e-/(s m^2 sr)
+    for optics in (OpticsSpec(vignetting=False, blur_sigma_px=0.0, f_number=2.8, transmission=0.8),
+                   OpticsSpec(vignetting=False, blur_sigma_px=1.5, f_number=1.4)):
+        ro = Readout.of(cam, optics, s)
+        rate = ro.rate(_flat_passes((30, 40), sun=0.25 * L, sky=0.75 * L), dtype=np.float64)
+        expected = _pupil_irradiance(L, optics.transmission, optics.f_number) * (6e-6) ** 2
+        assert rate.shape == (30, 40)
+        np.testing.assert_allclose(rate, expected, rtol=1e-6)
+
+
+def test_readout_vignetting_is_the_off_axis_pupil_integral():
+    """With vignetting, a corner pixel's rate over the centre's equals the falloff of a small
+    exit pupil seen off axis (disc integral; 1e-4: a/f = 1e-3 pupil and quadrature)."""
+    from laserbench.sim.scene.description import OpticsSpec
+    from laserbench.sim.sensor import Readout
+
+    cam = Camera(width=101, height=61, fx=60.0, fy=60.0, cx=50.0, cy=30.0)
+    ro = Readout.of(cam, OpticsSpec(vignetting=True, blur_sigma_px=0.0), SensorSpec())
+    rate = ro.rate(_flat_passes((61, 101), sky=1e16), dtype=np.float64)
+    f_m = 60.0 * 6e-6  # focal length in m at the 6 um pitch
+    for v, u in ((0, 0), (60, 100), (30, 0), (10, 70)):
+        x_m, y_m = (u - cam.cx) * 6e-6, (v - cam.cy) * 6e-6
+        truth = _disc_falloff(x_m, y_m, f_m, 1e-3 * f_m)
+        assert rate[v, u] / rate[30, 50] == pytest.approx(truth, rel=1e-4)
+
+
+def test_readout_mean_dn_is_the_closed_form_chain(np_rng):
+    """Radiance -> DN: a flat field's mean DN equals g (E A + dark) t + black, with E the pupil
+    integral (5 sigma of the mean of 64x64 shot- and read-noisy pixels)."""
+    from laserbench.sim.scene.description import OpticsSpec
+    from laserbench.sim.sensor import Readout
+
+    s = SensorSpec(exposure_s=2e-3, black_level_dn=10.0, read_noise_e=20.0)
+    optics = OpticsSpec(vignetting=False, blur_sigma_px=0.5)
+    cam = Camera(width=64, height=64, fx=100.0, fy=100.0, cx=31.5, cy=31.5)
+    ro = Readout.of(cam, optics, s)
+    L = 8.0e17
+    exp = ro.sequence().expose(ro.rate(_flat_passes((64, 64), sun=L)), np_rng)
+    e = (_pupil_irradiance(L, optics.transmission, optics.f_number) * 36e-12
+         + s.dark_current_e_s) * s.exposure_s
+    g = 255.0 / 20000.0  # DN per electron at gain 1: full well onto 8 bits
+    expected = 10.0 + g * e
+    sigma_mean = g * math.sqrt(e + 20.0**2) / 64.0
+    assert 50 < expected < 240
+    assert exp.exposure_s == 2e-3 and exp.gain == 1.0
+    assert exp.dn.mean() == pytest.approx(expected, abs=5 * sigma_mean + 0.01)
+
+
+def test_readout_lasers_off_and_ambient_scale():
+    """The laser group counts only with the lasers on; ambient_scale multiplies sun and sky
+    alone (linear light: rate(s) = s rate(ambient) + rate(laser))."""
+    from laserbench.sim.scene.description import OpticsSpec
+    from laserbench.sim.sensor import Passes, Readout
+
+    cam = Camera(width=32, height=24, fx=50.0, fy=50.0, cx=15.5, cy=11.5)
+    ro = Readout.of(cam, OpticsSpec(), SensorSpec())
+    rng = np.random.default_rng(0)
+    sun, sky, laser = (rng.uniform(0, 1e16, (24, 32)).astype(np.float32) for _ in range(3))
+    zero = np.zeros_like(sun)
+    p = Passes(sun, sky, laser)
+    amb = ro.rate(Passes(sun, sky, zero), dtype=np.float64)
+    las = ro.rate(Passes(zero, zero, laser), dtype=np.float64)
+    np.testing.assert_allclose(ro.rate(p, False, dtype=np.float64), amb, rtol=1e-6)
+    np.testing.assert_allclose(ro.rate(p, True, 7.0, dtype=np.float64), 7.0 * amb + las, rtol=1e-5)
+    assert ro.rate(p).dtype == np.float32
+
+
+def test_exposure_sequence_settles_on_its_first_frame_at_the_target():
+    """Auto exposure over a sequence: the first exposure already uses the settled product
+    t gain = (target - black) full_well / (DN_max (rate + dark)) (the camera was running),
+    and a fixed exposure never moves."""
+    from laserbench.sim.sensor import ExposureSequence
+
+    s = SensorSpec(read_noise_e=5.0)
+    rate = np.full((32, 32), 4e6)
+    seq = ExposureSequence(s)
+    first = seq.expose(rate, np.random.default_rng(1))
+    product = (s.auto_target_dn - s.black_level_dn) * s.full_well_e / (255.0 * (4e6 + s.dark_current_e_s))
+    assert first.exposure_s * first.gain == pytest.approx(product, rel=1e-3)
+    assert first.dn.mean() == pytest.approx(s.auto_target_dn, abs=1.0)
+    fixed = ExposureSequence(SensorSpec(exposure_s=1e-3))
+    exps = [fixed.expose(r * rate, np.random.default_rng(2)) for r in (1.0, 3.0, 0.1)]
+    assert [(e.exposure_s, e.gain) for e in exps] == [(1e-3, 1.0)] * 3

@@ -398,7 +398,7 @@ class RenderedLight:
     """
 
     scene: Any
-    renderer: Any
+    readout: Any
     poses: list
     passes_on: list
     passes_off: list
@@ -411,6 +411,7 @@ def render_light(geom: dict, frames: int, seed: int, spp: int | None = None,
     (``base``: the scene the case's overrides apply to, default the default scene)."""
     from laserbench.sim.scene.pose import hover_poses
     from laserbench.sim.render.backend import FrameRenderer
+    from laserbench.sim.sensor import Readout
 
     scene = scene_for(geom, spp, base)
     renderer = FrameRenderer(scene)
@@ -420,7 +421,7 @@ def render_light(geom: dict, frames: int, seed: int, spp: int | None = None,
     seeds = [offset_seed(s, k) for k in range(2 * frames)]
     on = [renderer.passes(poses[2 * k], seeds[2 * k], True) for k in range(frames)]
     off = [renderer.passes(poses[2 * k + 1], seeds[2 * k + 1], False) for k in range(frames)]
-    return RenderedLight(scene, renderer, poses, on, off,
+    return RenderedLight(scene, Readout.for_scene(scene), poses, on, off,
                          [renderer.truth(poses[2 * k]) for k in range(frames)])
 
 
@@ -429,16 +430,14 @@ def read_out(light: RenderedLight, lux: float | None, exposure_s: float | None, 
     """Sensor read-outs (laser on and laser off) of rendered light at ``lux`` and ``exposure_s``.
 
     The sun and sky passes scale linearly with illuminance (same spectra, same geometry), so a
-    different ``lux`` is a read-out of the same render: electron rate ``blur((s (L_sun + L_sky)
-    + L_laser) F)`` with F the camera-equation factor, as in
-    :meth:`laserbench.sim.render.backend.FrameRenderer.passes`. The exposure controller (or the fixed exposure) runs
-    over the exposures in order (on, off, on, off, ...) as in :func:`laserbench.sim.render.backend.render_sequence`.
+    different ``lux`` is a read-out of the same render (:meth:`laserbench.sim.sensor.Readout.rate`
+    with ``ambient_scale``). One :class:`laserbench.sim.sensor.ExposureSequence` (auto or fixed
+    exposure) runs over the exposures in order (on, off, on, off, ...), as in
+    :func:`laserbench.sim.render.backend.render_sequence`.
     """
     from dataclasses import replace
 
-    from laserbench.sim.sensor import AutoExposure, blur, expose
-
-    scene, r = light.scene, light.renderer
+    scene, r = light.scene, light.readout
     nominal = ground_lux(scene.lighting)
     if lux is None:
         scale = 1.0
@@ -448,19 +447,12 @@ def read_out(light: RenderedLight, lux: float | None, exposure_s: float | None, 
     else:
         scale = float(lux) / nominal
     sensor = scene.sensor if exposure_s is None else replace(scene.sensor, exposure_s=float(exposure_s))
-    auto = AutoExposure(sensor)
+    camera = r.sequence(sensor)
     rng = np.random.default_rng(digest_seed("noise", seed, params))
-    sigma = scene.optics.blur_sigma_px
     on, off, exps, gains = [], [], [], []
-    for k, (p, q) in enumerate(zip(light.passes_on, light.passes_off)):
-        rate_on = blur((scale * (p.sun + p.sky) + p.laser) * r.factor, sigma)
-        rate_off = blur(scale * (q.sun + q.sky) * r.factor, sigma)
-        if k == 0:
-            auto.settle(rate_on)
-        e_on = expose(rate_on, auto.exposure_s, auto.gain, sensor, rng)
-        auto.update(float(e_on.dn.mean()))
-        e_off = expose(rate_off, auto.exposure_s, auto.gain, sensor, rng)
-        auto.update(float(e_off.dn.mean()))
+    for p, q in zip(light.passes_on, light.passes_off):
+        e_on = camera.expose(r.rate(p, True, scale, dtype=np.float64), rng)
+        e_off = camera.expose(r.rate(q, False, scale, dtype=np.float64), rng)
         on.append(e_on.dn)
         off.append(e_off.dn)
         exps.append(e_on.exposure_s)

@@ -482,6 +482,7 @@ def run_mission(spec: MissionSpec, out: str | Path | None = None,
     from laserbench.algorithms.landing import design as design_landing
 
     from laserbench.sim.render.backend import FrameRenderer
+    from laserbench.sim.sensor import Readout
 
     tell = progress or (lambda stage: None)
     timing: dict[str, float] = {}
@@ -536,18 +537,14 @@ def run_mission(spec: MissionSpec, out: str | Path | None = None,
     t_frames = spec.settle_s + np.arange(n_exp) / spec.frame_rate_hz
     rows = np.minimum(np.round(t_frames / dt).astype(int), len(log_sense.t) - 1)
     poses = [camera_pose(log_sense.x[r], log_sense.R[r], offset, log_sense.t[r]) for r in rows]
-    from laserbench.sim.sensor import AutoExposure
-    auto = None
+    readout = Readout.for_scene(scene)
+    camera = readout.sequence()
     images, truths = [], []
     for k, pose in enumerate(poses):
         lasers_on = not (diff and k % 2 == 1)
-        fr = renderer.render(pose, render_seed + k, rng_sensor, auto=auto, lasers_on=lasers_on)
-        if auto is None:  # render() settled a fresh controller on frame 0; carry the same on
-            auto = AutoExposure(scene.sensor)
-            auto.settle(fr.passes.rate)
-            auto.update(float(fr.image.mean()))
-        images.append(fr.image)
-        truths.append(fr.truth)
+        truths.append(renderer.truth(pose))
+        passes = renderer.passes(pose, render_seed + k, lasers_on, truths[-1])
+        images.append(camera.expose(readout.rate(passes, lasers_on), rng_sensor).dn)
     lap("render")
 
     # 3. detection with the attitude the vehicle's pose source reports

@@ -57,8 +57,8 @@ from laserbench.sim.scene.meshes import Part, scene_parts  # noqa: E402
 from laserbench.sim.scene.pose import Pose  # noqa: E402
 from laserbench.sim.scene.description import Scene  # noqa: E402
 from laserbench.sim.scene.textures import prefilter  # noqa: E402
-from laserbench.sim.sensor import (AutoExposure, Exposure, GroupWeights, blur, camera_equation_factor,  # noqa: E402
-                     expose, group_weights, render_camera_for)
+from laserbench.sim.sensor import (Exposure, GroupWeights, Passes, Readout,  # noqa: E402
+                                   group_weights, render_camera_for)
 from laserbench.sim.truth import FrameTruth, TruthCaster  # noqa: E402
 from laserbench.sim.seeds import (SECOND_CROP_BATCH, SEQUENCE_EXPOSURES, SEQUENCE_POSES, SKY_SAMPLER,  # noqa: E402
                                    SUN_SAMPLER, offset_seed, seed_sequence)
@@ -72,8 +72,6 @@ CUTOFF_IN_ALPHA_W = 4.0
 PROFILE_TEXELS = 129
 
 _VARIANT: str | None = None
-#: Overlap each frame's sensor read-out and file writing with the next frame's rendering.
-PIPELINE = True
 
 
 def select_variant(wanted: str = "llvm_ad_rgb") -> str:
@@ -263,21 +261,6 @@ def sensor_dict(cam: Camera, spp: int, to_world: np.ndarray) -> dict:
 
 # --------------------------------------------------------------------------- results
 @dataclass(frozen=True, eq=False)
-class Passes:
-    """Linear light of one exposure on the real camera's pixels, per light group.
-
-    Each (H, W) float32 is the scene's electron radiance in e-/(s m^2 sr): the band-weighted
-    radiance the pixel sees (:mod:`laserbench.sim.sensor`). ``rate`` (H, W) is the pixel's electron rate
-    in e-/s after the camera equation and the blur, of the groups that were on.
-    """
-
-    sun: np.ndarray
-    sky: np.ndarray
-    laser: np.ndarray
-    rate: np.ndarray
-
-
-@dataclass(frozen=True, eq=False)
 class RenderedFrame:
     """One exposure: the 8-bit image, its linear passes, the sensor read-out and the truth."""
 
@@ -288,10 +271,6 @@ class RenderedFrame:
     pose: Pose
     lasers_on: bool
 
-    @property
-    def image_u8(self) -> np.ndarray:
-        return self.image
-
 
 class FrameRenderer:
     """Renders frames of one :class:`~laserbench.sim.scene.description.Scene` at any pose.
@@ -301,7 +280,8 @@ class FrameRenderer:
     scene : the scene; its meshes, textures, lights and sensor are built once here.
     variant : Mitsuba variant (default ``scene.render.variant``; falls back to ``scalar_rgb``).
 
-    Use :meth:`passes` for linear light, :meth:`render` for a sensor read-out.
+    :meth:`passes` gives the linear light (radiance passes); :class:`laserbench.sim.sensor.Readout`
+    reads them out.
     """
 
     def __init__(self, scene: Scene, variant: str | None = None):
@@ -321,7 +301,6 @@ class FrameRenderer:
                                              scene.sensor, scene.filter, materials)
                                for w in self.wavelengths]
         self.weights: GroupWeights = self._group_weights[0]
-        self.factor = camera_equation_factor(scene.camera, scene.optics, scene.sensor)
         # the band-pass filter at each pixel's angles of incidence (sim/optics/filter.py), per
         # laser wavelength group
         self._filters = [scene_filter(replace(scene, laser=replace(scene.laser, wavelength_nm=w)))
@@ -592,32 +571,7 @@ class FrameRenderer:
         if len(groups) > 1:  # each wavelength through the filter at its own transmission
             arr[..., 2] = sum(self.render_camera.remap(img) / np.float32(RENDER_SCALE)
                               * f.gain[..., 2] for img, f in zip(groups, self._filters))
-        sun, sky, laser = arr[..., 0], arr[..., 1], arr[..., 2]
-        radiance = sun + sky + (laser if lasers_on else 0.0)
-        rate = blur(radiance * self.factor, self.scene.optics.blur_sigma_px)
-        return Passes(sun, sky, laser, rate.astype(np.float32))
-
-    def render(self, pose: Pose, seed: int, rng: np.random.Generator,
-               auto: AutoExposure | None = None, lasers_on: bool = True) -> RenderedFrame:
-        """Render and read out one exposure.
-
-        Parameters
-        ----------
-        pose : camera pose.
-        seed : Mitsuba sampler seed.
-        rng : generator of the sensor noise.
-        auto : exposure controller carried across frames (a fresh one when None, settled on
-            this frame first); it is updated with this frame's mean level.
-        lasers_on : False renders the next exposure's "lasers off" image.
-        """
-        truth = self.caster.frame(pose)
-        p = self.passes(pose, seed, lasers_on, truth)
-        if auto is None:
-            auto = AutoExposure(self.scene.sensor)
-            auto.settle(p.rate)
-        exp = expose(p.rate, auto.exposure_s, auto.gain, self.scene.sensor, rng)
-        auto.update(float(exp.dn.mean()))
-        return RenderedFrame(exp.dn, p, exp, truth, pose, lasers_on)
+        return Passes(arr[..., 0], arr[..., 1], arr[..., 2])
 
     def truth(self, pose: Pose) -> FrameTruth:
         """Ray-cast ground truth at ``pose`` (no rendering)."""
@@ -685,6 +639,100 @@ def frame_record(k: int, frame: RenderedFrame, image: str, off: RenderedFrame | 
     return rec
 
 
+@dataclass(frozen=True, eq=False)
+class FrameLight:
+    """The rendered light of sequence frame k: the laser-on exposure and, optionally, the
+    laser-off exposure half a frame period later (passes, ray-cast truth, pose)."""
+
+    k: int
+    on: Passes
+    truth_on: FrameTruth
+    pose_on: Pose
+    off: Passes | None = None
+    truth_off: FrameTruth | None = None
+    pose_off: Pose | None = None
+
+
+def sequence_poses(scene: Scene, frames: int, seed: int) -> list[Pose]:
+    """Poses of ``frames`` hover frames, two per frame (laser on at 2k, laser off at 2k + 1)."""
+    from laserbench.sim.scene.pose import hover_poses
+
+    return hover_poses(scene, 2 * frames, np.random.default_rng(seed_sequence(seed, SEQUENCE_POSES)),
+                       2.0 * scene.hover.frame_rate_hz)
+
+
+def render_frame_light(fr: FrameRenderer, poses: list[Pose], seed: int, k: int,
+                       laser_off: bool) -> FrameLight:
+    """Render frame k's passes (and its laser-off passes with ``laser_off``) and their truth."""
+    pose_on = poses[2 * k]
+    truth_on = fr.truth(pose_on)
+    on = fr.passes(pose_on, _frame_seeds(seed, k, True)[0], True, truth_on)
+    if not laser_off:
+        return FrameLight(k, on, truth_on, pose_on)
+    pose_off = poses[2 * k + 1]
+    truth_off = fr.truth(pose_off)
+    off = fr.passes(pose_off, _frame_seeds(seed, k, False)[0], False, truth_off)
+    return FrameLight(k, on, truth_on, pose_on, off, truth_off, pose_off)
+
+
+class SequenceReadout:
+    """Sensor read-out, PNG/EXR writing and the label of each frame of a sequence, in order.
+
+    One :class:`laserbench.sim.sensor.ExposureSequence` runs over the exposures in time order
+    (on, off, on, off, ...), so the auto exposure sees them as a camera would.
+    """
+
+    def __init__(self, scene: Scene, seed: int, out: Path, exr: bool):
+        self.readout = Readout.for_scene(scene)
+        self.camera = self.readout.sequence()
+        self.seed, self.out, self.exr = seed, out, exr
+
+    def _expose(self, passes: Passes, truth: FrameTruth, pose: Pose, k: int, on: bool,
+                name: str) -> tuple[RenderedFrame, np.ndarray]:
+        from laserbench.algorithms.io import atomic_write_bytes
+
+        rate = self.readout.rate(passes, on)
+        exp = self.camera.expose(rate, _frame_seeds(self.seed, k, on)[1])
+        atomic_write_bytes(self.out / name, _png_bytes(exp.dn))
+        return RenderedFrame(exp.dn, passes, exp, truth, pose, on), rate
+
+    def __call__(self, light: FrameLight) -> dict:
+        """Read out, write and label frame ``light.k``; its labels.jsonl record."""
+        from laserbench.algorithms.io import atomic_write_bytes
+
+        k, p = light.k, light.on
+        name = f"frames/{k:06d}.png"
+        on, rate = self._expose(p, light.truth_on, light.pose_on, k, True, name)
+        off = off_name = None
+        if light.off is not None:
+            off_name = f"frames/{k:06d}_off.png"
+            off, _ = self._expose(light.off, light.truth_off, light.pose_off, k, False, off_name)
+        if self.exr:
+            atomic_write_bytes(self.out / f"exr/{k:06d}.exr", _exr_bytes(
+                {"sun": p.sun, "sky": p.sky, "laser": p.laser, "rate": rate}))
+        return frame_record(k, on, name, off, off_name)
+
+
+def in_order_behind(jobs, render, read_out, depth: int = 2) -> list:
+    """``read_out(render(job))`` for every job, in order, with each read-out on one worker thread
+    overlapping the rendering of the next jobs (Mitsuba releases the GIL); at most ``depth``
+    rendered jobs wait, bounding the passes held in memory."""
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
+
+    results = []
+    pending: deque = deque()
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        for job in jobs:
+            light = render(job)
+            while len(pending) >= depth:
+                results.append(pending.popleft().result())
+            pending.append(pool.submit(read_out, light))
+        while pending:
+            results.append(pending.popleft().result())
+    return results
+
+
 def render_sequence(scene: Scene, frames: int, seed: int, out_dir: str | Path, *,
                     exr: bool = False, laser_off: bool = False, progress=None,
                     renderer: FrameRenderer | None = None) -> dict:
@@ -696,6 +744,10 @@ def render_sequence(scene: Scene, frames: int, seed: int, out_dir: str | Path, *
     half a frame period later by an exposure with the lasers off (``frames/000000_off.png``,
     ``image_off`` in the label). Every file is written atomically; the same seed gives the same
     bytes.
+
+    Stages: :func:`sequence_poses`, then per frame :func:`render_frame_light` (Mitsuba) and
+    :class:`SequenceReadout` (sensor, images, label) overlapped by :func:`in_order_behind`,
+    then the sequence's files.
 
     Parameters
     ----------
@@ -712,9 +764,7 @@ def render_sequence(scene: Scene, frames: int, seed: int, out_dir: str | Path, *
     """
     import time
 
-    from laserbench.algorithms.io import atomic_write_bytes, write_json, write_jsonl, write_rig
-
-    from laserbench.sim.scene.pose import hover_poses
+    from laserbench.algorithms.io import write_json, write_jsonl, write_rig
 
     if frames < 1:
         from laserbench.algorithms.errors import BadInput
@@ -722,62 +772,12 @@ def render_sequence(scene: Scene, frames: int, seed: int, out_dir: str | Path, *
         raise BadInput(f"expected at least one frame, got {frames}", field="frames")
     out = Path(out_dir)
     fr = renderer or FrameRenderer(scene)
-    rate = scene.hover.frame_rate_hz
-    poses = hover_poses(scene, 2 * frames, np.random.default_rng(seed_sequence(seed, SEQUENCE_POSES)), 2.0 * rate)
-    auto = AutoExposure(scene.sensor)
-    settled = [False]
-
-    def read_out(k, p, truth_on, po, truth_off):
-        """Sensor read-out, PNG/EXR writing and the label of frame k (runs in the worker).
-
-        One worker runs the frames in order, so the auto exposure sees them as a camera
-        would; the rendering of the next frame proceeds meanwhile (Mitsuba releases the GIL).
-        """
-        _, rng = _frame_seeds(seed, k, True)
-        if not settled[0]:
-            auto.settle(p.rate)
-            settled[0] = True
-        exp = expose(p.rate, auto.exposure_s, auto.gain, scene.sensor, rng)
-        auto.update(float(exp.dn.mean()))
-        on = RenderedFrame(exp.dn, p, exp, truth_on, poses[2 * k], True)
-        name = f"frames/{k:06d}.png"
-        atomic_write_bytes(out / name, _png_bytes(on.image))
-        off = off_name = None
-        if po is not None:
-            _, rng = _frame_seeds(seed, k, False)
-            expo = expose(po.rate, auto.exposure_s, auto.gain, scene.sensor, rng)
-            auto.update(float(expo.dn.mean()))
-            off = RenderedFrame(expo.dn, po, expo, truth_off, poses[2 * k + 1], False)
-            off_name = f"frames/{k:06d}_off.png"
-            atomic_write_bytes(out / off_name, _png_bytes(off.image))
-        if exr:
-            atomic_write_bytes(out / f"exr/{k:06d}.exr", _exr_bytes(
-                {"sun": p.sun, "sky": p.sky, "laser": p.laser, "rate": p.rate}))
-        return frame_record(k, on, name, off, off_name)
-
-    from collections import deque
-    from concurrent.futures import ThreadPoolExecutor
-
-    records = []
-    pending: deque = deque()
+    poses = sequence_poses(scene, frames, seed)
     t0 = time.perf_counter()
     ks = range(frames)
-    with ThreadPoolExecutor(max_workers=1) as pool:
-        for k in (progress(ks) if progress else ks):
-            truth_on = fr.truth(poses[2 * k])
-            p = fr.passes(poses[2 * k], _frame_seeds(seed, k, True)[0], True, truth_on)
-            po = truth_off = None
-            if laser_off:
-                truth_off = fr.truth(poses[2 * k + 1])
-                po = fr.passes(poses[2 * k + 1], _frame_seeds(seed, k, False)[0], False, truth_off)
-            while len(pending) >= 2:  # bound the passes held in memory
-                records.append(pending.popleft().result())
-            if PIPELINE:
-                pending.append(pool.submit(read_out, k, p, truth_on, po, truth_off))
-            else:
-                records.append(read_out(k, p, truth_on, po, truth_off))
-        while pending:
-            records.append(pending.popleft().result())
+    records = in_order_behind(progress(ks) if progress else ks,
+                              lambda k: render_frame_light(fr, poses, seed, k, laser_off),
+                              SequenceReadout(scene, seed, out, exr))
     seconds = time.perf_counter() - t0
     write_jsonl(out / "labels.jsonl", records)
     write_rig(out / "rig.json", scene.rig)
