@@ -15,6 +15,7 @@ from laserbench.algorithms.io import Camera, Rig
 from laserbench.sim.scene.description import (LaserSpec, OpticsSpec, PlatformSpec, Scene,
                                               SensorSpec, lighting_preset)
 from laserbench.sim.scene.pose import Pose, nominal_position
+from laserbench.sim.sensor import Readout
 
 pytestmark = pytest.mark.render
 render = pytest.importorskip("laserbench.sim.render.backend")
@@ -51,7 +52,7 @@ def test_flat_field_has_cos4_times_the_lens_area_ratio():
                   laser=LaserSpec(power_w=0.0), optics=OpticsSpec(blur_sigma_px=0.0),
                   sensor=SensorSpec(exposure_s=0.004), render=replace(Scene().render, spp=4))
     fr = render.FrameRenderer(scene)
-    rate = fr.passes(Pose(np.eye(3), nominal_position(scene)), seed=2).rate
+    rate = Readout.for_scene(scene).rate(fr.passes(Pose(np.eye(3), nominal_position(scene)), seed=2))
     vv, uu = np.mgrid[0:64:7, 0:96:9]
     J, cos = _cv_area_and_cos(cam, uu.ravel().astype(float), vv.ravel().astype(float))
     expected = (cos ** 4 * J)
@@ -81,7 +82,7 @@ def test_dot_light_is_conserved_and_centred_under_distortion(direction):
         fr = render.FrameRenderer(scene)
         pose = Pose(np.eye(3), nominal_position(scene))
         truth = fr.truth(pose).dots[0]
-        rate = fr.passes(pose, seed=5).rate.astype(float)
+        rate = Readout.for_scene(scene).rate(fr.passes(pose, seed=5)).astype(float)
         uv, _ = cv2.projectPoints(np.asarray(truth.hit, float)[None] - pose.position, np.zeros(3),
                                   np.zeros(3), cam.K, np.array(cam.distortion))
         uv = uv.reshape(2)
