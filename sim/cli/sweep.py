@@ -79,7 +79,6 @@ def _positive(x: float, flag: str):
 
 
 def run(args) -> int:
-    import platform
     import sys
     from pathlib import Path
 
@@ -143,16 +142,13 @@ def run(args) -> int:
     write_csv(out / "sweep.csv", rows)
     pngs = write_heatmaps(rows, out)
 
-    import cv2
-    import mitsuba
-    import numpy
+    from laserbench.sim.data.provenance import versions
 
     write_json(out / "manifest.json", {
         "command": "laserbench " + " ".join(sys.argv[1:]) if sys.argv else "laserbench sweep",
         "spec": {k: list(v) if isinstance(v, tuple) else v for k, v in vars(spec).items()},
         "cases": spec.n_cases, "rows": len(rows),
-        "versions": {"python": platform.python_version(), "numpy": numpy.__version__,
-                     "opencv": cv2.__version__, "mitsuba": mitsuba.__version__},
+        "versions": versions(),
         "outputs": ["sweep.csv"] + [p.name for p in pngs]})
     summary = {"cases": spec.n_cases, "rows": len(rows), "csv": str(out / "sweep.csv"),
                "heatmaps": [str(p) for p in pngs],

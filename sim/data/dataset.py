@@ -63,7 +63,6 @@ import sys
 import time
 import tomllib
 from dataclasses import dataclass
-from importlib import metadata
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Mapping
 
@@ -74,6 +73,7 @@ from laserbench.algorithms.io import atomic_write_text, check_number, read_json,
 from laserbench.algorithms.limits import MAX_CASES, MAX_DATASET_FRAMES, MAX_FRAMES, MAX_SEED
 from laserbench.sim.data.safety import (TMP_PREFIX, OutputLock, file_list, fsync_tree,
                                         new_run_id, read_record, remove_tree, verify_files)
+from laserbench.sim.data.provenance import versions
 from laserbench.sim.seeds import DATASET_RANDOM_DRAWS, seed_sequence
 
 #: Version of the dataset layout (index and manifest keys), bumped on incompatible changes.
@@ -399,19 +399,7 @@ def load_spec(path: str | os.PathLike) -> DatasetSpec:
     return spec_from_dict(raw, file)
 
 
-# --------------------------------------------------------------------------- versions
-def versions() -> dict[str, str]:
-    """Versions of Python and of the packages whose code decides the bytes (no imports)."""
-    out = {"python": ".".join(map(str, sys.version_info[:3]))}
-    for dist in ("laserbench", "mitsuba", "drjit", "numpy", "scipy", "opencv-python-headless",
-                 "trimesh", "OpenEXR"):
-        try:
-            out[dist] = metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            out[dist] = "absent"
-    return out
-
-
+# --------------------------------------------------------------------------- provenance
 def code_digest() -> str:
     """SHA-256 over laserbench's own code and data: every ``*.py`` of the ``algorithms`` and
     ``sim`` packages and every file under ``scenes/`` except the dataset specs.

@@ -175,7 +175,7 @@ def run_campaign(spec: CampaignSpec, out: str | Path, workers: int = 1,
 
     from laserbench.algorithms.io import atomic_write_text, write_json
 
-    from laserbench.sim.data.dataset import versions
+    from laserbench.sim.data.provenance import versions
     from laserbench.sim.data.executors import LocalExecutor
 
     out = Path(out)

@@ -700,7 +700,7 @@ def write_mission(out: Path, res: MissionResult, renderer, images, meas,
                        f"mission seed {res.spec.seed}: {res.outcome}")
     import platform as _pf
 
-    from laserbench.sim.data.dataset import versions
+    from laserbench.sim.data.provenance import versions
     d = res.to_dict(timing=False)  # wall times go to timing.json: mission.json is reproducible
     d["manifest"] = {"command": "laserbench mission", "seed": res.spec.seed,
                      "scene": renderer.scene.to_dict(), "versions": versions(),

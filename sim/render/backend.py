@@ -60,6 +60,7 @@ from laserbench.sim.scene.textures import prefilter  # noqa: E402
 from laserbench.sim.sensor import (Exposure, GroupWeights, Passes, Readout,  # noqa: E402
                                    group_weights, render_camera_for)
 from laserbench.sim.truth import FrameTruth, TruthCaster  # noqa: E402
+from laserbench.sim.data.provenance import versions  # noqa: E402
 from laserbench.sim.seeds import (SECOND_CROP_BATCH, SEQUENCE_EXPOSURES, SEQUENCE_POSES, SKY_SAMPLER,  # noqa: E402
                                    SUN_SAMPLER, offset_seed, seed_sequence)
 
@@ -604,22 +605,6 @@ def _exr_bytes(channels: dict[str, np.ndarray]) -> bytes:
         OpenEXR.File(header, {k: np.ascontiguousarray(v, np.float32) for k, v in channels.items()}
                      ).write(str(path))
         return path.read_bytes()
-
-
-def versions() -> dict:
-    """Versions of the packages that decide a rendered frame."""
-    import importlib.metadata as md
-
-    import cv2
-    import trimesh
-
-    out = {"python": sys.version.split()[0], "mitsuba": mi.__version__, "drjit": dr.__version__,
-           "numpy": np.__version__, "opencv": cv2.__version__, "trimesh": trimesh.__version__}
-    try:
-        out["laserbench"] = md.version("laserbench")
-    except md.PackageNotFoundError:
-        out["laserbench"] = "unknown"
-    return out
 
 
 def frame_record(k: int, frame: RenderedFrame, image: str, off: RenderedFrame | None = None,

@@ -1,0 +1,25 @@
+"""Provenance of an output: the versions of the code that decided its bytes.
+
+Every manifest (render, dataset, sweep, mission, campaign) records :func:`versions` under
+``"versions"``; ``dataset.code_digest`` adds the hash of laserbench's own code.
+"""
+from __future__ import annotations
+
+import sys
+from importlib import metadata
+
+#: Distributions whose code decides the bytes of a render, a dataset, a sweep or a plot.
+DISTRIBUTIONS = ("laserbench", "mitsuba", "drjit", "numpy", "scipy", "opencv-python-headless",
+                 "trimesh", "OpenEXR", "matplotlib")
+
+
+def versions() -> dict[str, str]:
+    """Python's version and each of :data:`DISTRIBUTIONS`' (``"absent"`` when not installed),
+    read from the installed metadata (nothing is imported)."""
+    out = {"python": ".".join(map(str, sys.version_info[:3]))}
+    for dist in DISTRIBUTIONS:
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = "absent"
+    return out
