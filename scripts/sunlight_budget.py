@@ -149,10 +149,9 @@ def rendered(preset: str, fwhm_nm: float | None, frames: int = 2, seed: int = 0,
 
 
 def plot(path: str) -> None:
-    import matplotlib
+    from laserbench.sim.plots.style import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     sc = Scene()
     wl = spectra.WAVELENGTHS_NM

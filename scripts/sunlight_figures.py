@@ -31,10 +31,9 @@ CASES = [("indoor", None, "indoor (500 lux LED)"), ("sun", None, "sun (~100 klux
 
 
 def main(argv=None) -> int:
-    import matplotlib
+    from laserbench.sim.plots.style import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="docs/img")

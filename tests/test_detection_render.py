@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from laserbench.algorithms.detection import METHODS, default_params, detect
-from laserbench.sim.evaluate.sweep import match_dots, read_out, render_light
+from laserbench.sim.evaluate.matching import match_dots
+from laserbench.sim.evaluate.sweep import read_out, render_light
 
 pytestmark = pytest.mark.render
 
@@ -23,7 +24,7 @@ def test_every_method_finds_the_visible_dots(shade, method):
     c = shade
     for i in range(c.m):
         d = detect(c.on[i], method=method, image_off=c.off[i], params=default_params(method))
-        di, ti, dist = match_dots(d.uv, c.uv_true[i], c.visible[i], radius_px=3.0)
+        di, ti, dist = match_dots(d.uv, c.uv_true[i], 3.0, c.visible[i])
         assert ti.size == c.visible[i].sum()  # every visible dot found
         # the gated methods leave at most one spurious blob (the laser-off exposure is taken
         # half a frame later at a drifted pose, so a texture edge can survive the difference)
@@ -41,7 +42,7 @@ def test_weighted_centroids_beat_the_paper_centroids_on_rendered_dots(shade):
         e = []
         for i in range(c.m):
             d = detect(c.on[i], method=m, params=default_params(m))
-            e.append(match_dots(d.uv, c.uv_true[i], c.visible[i], 3.0)[2])
+            e.append(match_dots(d.uv, c.uv_true[i], 3.0, c.visible[i])[2])
         err[m] = np.sqrt(np.mean(np.concatenate(e) ** 2))
     assert err["weighted"] < 0.75 * err["threshold"], err
 
@@ -61,5 +62,5 @@ def test_detect_cli_on_a_render_folder(tmp_path):
         for f, lab in zip(frames, labels):
             np.testing.assert_allclose(f.R, lab["R"])
             uv = np.array([[d["u"], d["v"]] for d in lab["dots"] if d["visible"]])
-            di, ti, dist = match_dots(f.uv, uv, np.ones(len(uv), bool), 3.0)
+            di, ti, dist = match_dots(f.uv, uv, 3.0)
             assert ti.size == len(uv) and dist.max() < 0.5

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from laserbench.algorithms.errors import BadInput
-from laserbench.sim.evaluate.gate import Criteria, match_dots, parse_expect_fail
+from laserbench.sim.evaluate.gate import Criteria, parse_expect_fail
+from laserbench.sim.evaluate.matching import match_dots
 
 from _dataset_helpers import laserbench, reference_dataset
 
@@ -29,7 +30,8 @@ def test_match_dots_agrees_with_brute_force(np_rng):
     tru = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2) + np_rng.uniform(-1, 1, (25, 2))
     det = np.vstack([tru[np_rng.permutation(25)[:15]] + np_rng.normal(0, 2.0, (15, 2)),
                      tru[np_rng.permutation(25)[:10]] + 10.0])  # spurious: 14 px off
-    got = match_dots(det, tru, 6.0)
+    di = match_dots(det, tru, 6.0)[0]
+    got = (len(di), len(det) - len(di))
     recovered = sum(any(np.hypot(*(d - t)) <= 6.0 for d in det) for t in tru)
     spurious = sum(not any(np.hypot(*(d - t)) <= 6.0 for t in tru) for d in det)
     assert got == (recovered, spurious)

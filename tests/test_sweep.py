@@ -10,7 +10,8 @@ from laserbench.algorithms.detection import default_params
 from laserbench.algorithms.frames import p3_from_angles, rotation_from_rpy
 from laserbench.algorithms.rigs import default_rig
 from laserbench.sim.render.spots import make_frame
-from laserbench.sim.evaluate.sweep import CaseFrames, detector_grid, heatmap, match_dots, score, score_rows, write_csv
+from laserbench.sim.evaluate.matching import match_dots
+from laserbench.sim.evaluate.sweep import CaseFrames, detector_grid, heatmap, score, score_rows, write_csv
 
 
 def ray_plane_dots(rig, h, p3, R):
@@ -42,7 +43,7 @@ def test_match_dots_is_the_brute_force_optimum(np_rng):
         det = np_rng.uniform(0, 10, (5, 2))
         true = np_rng.uniform(0, 10, (4, 2))
         vis = np_rng.random(4) > 0.2
-        di, ti, dist = match_dots(det, true, vis, radius_px=3.0)
+        di, ti, dist = match_dots(det, true, 3.0, vis)
         # brute force: every injective assignment of visible truth to detections within radius
         best = (0, 0.0)
         vt = np.flatnonzero(vis)

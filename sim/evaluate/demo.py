@@ -115,10 +115,9 @@ def run_demo(out: str | Path, *, workers: int = 2, quiet: bool = False,
 
 def write_pictures(out: Path, reports: dict) -> list[Path]:
     """Detections over one frame per lighting, and the errors of every sequence and method."""
-    import matplotlib
+    from laserbench.sim.plots.style import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     paths = [_detections_picture(out, reports), _errors_picture(out, reports, plt)]
     return paths
@@ -127,11 +126,12 @@ def write_pictures(out: Path, reports: dict) -> list[Path]:
 def _detections_picture(out: Path, reports: dict) -> Path:
     """One frame per lighting at 20 deg: the paper's detections (red) against the truth (green)."""
     import cv2
-    import matplotlib.pyplot as plt
 
     from laserbench.algorithms.detection import default_params, detect
+    from laserbench.sim.plots.style import pyplot
     from laserbench.sim.evaluate.gate import read_truth
 
+    plt = pyplot()
     rep = reports["threshold"]
     picks = [r for r in rep.results if r.params.get("inclination_deg") == 20.0]
     fig, axes = plt.subplots(len(picks), 1, figsize=(7.5, 4.9 * len(picks)))

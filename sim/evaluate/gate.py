@@ -38,6 +38,7 @@ from laserbench.algorithms.frames import normal_angle_between
 from laserbench.algorithms.io import (MeasurementFrame, Rig, check_number, read_json,
                                       read_json_lines, read_rig)
 from laserbench.sim.data.dataset import verify_sequence
+from laserbench.sim.evaluate.matching import match_dots
 from laserbench.sim.evaluate.paper import PAPER_MAX_E_H_PCT, PAPER_MAX_E_P_DEG
 
 #: Status names of a sequence's verdict.
@@ -193,30 +194,6 @@ def read_truth(folder: str | os.PathLike) -> Truth:
     return Truth(np.array(hs), np.array(p3s), vis, labs, surfs)
 
 
-def match_dots(detected: np.ndarray, truth: np.ndarray, radius_px: float) -> tuple[int, int]:
-    """Recovered true dots and spurious detections of one frame.
-
-    One-to-one matching within ``radius_px`` (:func:`laserbench.sim.evaluate.sweep.match_dots`, the same
-    implementation the detector sweep scores with).
-
-    Parameters
-    ----------
-    detected : (d, 2) detections, px.
-    truth : (k, 2) visible true dots, px.
-    radius_px : match radius, px.
-
-    Returns
-    -------
-    (recovered, spurious) : matched true dots, and detections matched to none.
-    """
-    from laserbench.sim.evaluate.sweep import match_dots as one_to_one
-
-    det_idx, _, _ = one_to_one(np.asarray(detected, float).reshape(-1, 2),
-                               np.asarray(truth, float).reshape(-1, 2),
-                               np.ones(len(truth), bool), radius_px)
-    return len(det_idx), len(detected) - len(det_idx)
-
-
 # --------------------------------------------------------------------------- one sequence
 @dataclass(frozen=True)
 class SequenceResult:
@@ -347,10 +324,10 @@ def evaluate_sequence(folder: str | os.PathLike, *, method: str = "threshold",
             frames.append(m)
         else:
             flooded += 1
-        got, spur = match_dots(m.uv, truth.visible_uv[i], criteria.match_px)
+        got = len(match_dots(m.uv, truth.visible_uv[i], criteria.match_px)[0])
         recovered += got
         visible += len(truth.visible_uv[i])
-        spurious += spur
+        spurious += len(m.uv) - got
     n_frames = len(measured)
     recall = recovered / visible if visible else 0.0
     h_v, p3_v = truth.h_v, truth.p3_v

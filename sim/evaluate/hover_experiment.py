@@ -216,14 +216,15 @@ def load_hover(folder: str | Path, inclination_deg: float, method: str = "thresh
     from laserbench.algorithms.detection import default_params
     from laserbench.algorithms.io import read_rig
     from laserbench.sim.evaluate.replay import detect_folder, measurement
-    from laserbench.sim.evaluate.gate import match_dots, read_truth
+    from laserbench.sim.evaluate.gate import read_truth
+    from laserbench.sim.evaluate.matching import match_dots
 
     folder = Path(folder)
     truth = read_truth(folder)
     frames, got, vis = [], 0, 0
     for i, (rec, det) in enumerate(detect_folder(folder, method, default_params(method))):
         frames.append(measurement(rec, det))
-        g, _ = match_dots(det.uv, truth.visible_uv[i], 3.0)
+        g = len(match_dots(det.uv, truth.visible_uv[i], 3.0)[0])
         got, vis = got + g, vis + len(truth.visible_uv[i])
     pos = np.array([json.loads(x)["position"] for x in
                     (folder / "labels.jsonl").read_text().splitlines() if x.strip()])
@@ -290,7 +291,7 @@ def load_calibration(folders: Sequence[str | Path], method: str = "threshold",
     from laserbench.algorithms.io import read_rig
     from laserbench.sim.evaluate.replay import detect_folder, measurement
     from laserbench.sim.evaluate.gate import read_truth
-    from laserbench.sim.evaluate.sweep import match_dots
+    from laserbench.sim.evaluate.matching import match_dots
 
     frames, rig = [], None
     for folder in folders:
@@ -299,7 +300,7 @@ def load_calibration(folders: Sequence[str | Path], method: str = "threshold",
         truth = read_truth(folder)
         for i, (rec, det) in enumerate(detect_folder(folder, method, default_params(method))):
             on_ground = truth.visible_surface[i] == "platform"
-            di, ti, _ = match_dots(det.uv, truth.visible_uv[i], on_ground, radius_px)
+            di, ti, _ = match_dots(det.uv, truth.visible_uv[i], radius_px, on_ground)
             f = measurement(rec, det)
             frames.append(replace(f, frame=len(frames), uv=det.uv[di],
                                   laser=truth.visible_laser[i][ti], h=float(truth.h[i]),
@@ -525,10 +526,9 @@ def figure(exp: Experiment, path: str | Path) -> None:
     beams to the true plane (dark gray), the plane estimated with perfect calibration (a, light
     gray) and that of the median trial of the calibrated case (c, orange; case (b) when there is
     no calibration), in 3-D with the errors in the titles. Axes e1, e2 and altitude -e3, m."""
-    import matplotlib
+    from laserbench.sim.plots.style import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     results = exp.results
     case = "c" if results[0].calibrated else "b"

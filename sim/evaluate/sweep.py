@@ -37,6 +37,7 @@ from laserbench.algorithms.detection import DetectorParams, default_params, dete
 from laserbench.algorithms.errors import BadInput, NoAnswer
 from laserbench.algorithms.frames import normal_angle_between
 from laserbench.algorithms.io import MeasurementFrame, Rig, atomic_write_bytes, atomic_write_text
+from laserbench.sim.evaluate.matching import match_dots
 from laserbench.sim.evaluate.paper import PAPER_MAX_E_H_PCT, PAPER_MAX_E_P_DEG
 from laserbench.sim.seeds import digest_seed, offset_seed
 
@@ -99,42 +100,6 @@ class Score:
     batch_normal_err_deg: float
 
 
-def match_dots(uv_det: np.ndarray, uv_true: np.ndarray, visible: np.ndarray,
-               radius_px: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One-to-one matching of detections to visible true dots within ``radius_px``.
-
-    Parameters
-    ----------
-    uv_det : (k, 2) detections, px.
-    uv_true : (n, 2) true dots, px.
-    visible : (n,) bool.
-    radius_px : largest accepted distance, px.
-
-    Returns
-    -------
-    det_idx, true_idx : (q,) int indices of matched pairs (minimum total distance).
-    dist : (q,) their distances, px.
-    """
-    from scipy.optimize import linear_sum_assignment
-
-    vis = np.flatnonzero(visible)
-    if len(uv_det) == 0 or vis.size == 0:
-        e = np.zeros(0, dtype=int)
-        return e, e, np.zeros(0)
-    d = np.linalg.norm(uv_det[:, None, :] - uv_true[vis][None, :, :], axis=2)
-    # only detections near some true dot can match; the rest are spurious (keeps a flooded
-    # frame's thousands of blobs out of the assignment)
-    near = np.flatnonzero(d.min(axis=1) <= radius_px)
-    if near.size == 0:
-        e = np.zeros(0, dtype=int)
-        return e, e, np.zeros(0)
-    dn = d[near]
-    cost = np.where(dn <= radius_px, dn, 1e6)
-    ri, ci = linear_sum_assignment(cost)
-    ok = cost[ri, ci] <= radius_px
-    return near[ri[ok]], vis[ci[ok]], dn[ri[ok], ci[ok]]
-
-
 def score(case: CaseFrames, method: str, params: DetectorParams, *, radius_px: float = 3.0,
           sigma_px: float = 0.3, max_blobs: int | None = None, seed: int = 0) -> Score:
     """Detect, match and estimate every frame of ``case`` with one detector.
@@ -153,7 +118,7 @@ def score(case: CaseFrames, method: str, params: DetectorParams, *, radius_px: f
     for i in range(case.m):
         det = detect(case.on[i], method=method, params=params,
                      image_off=None if case.off is None else case.off[i])
-        di, ti, dist = match_dots(det.uv, case.uv_true[i], case.visible[i], radius_px)
+        di, ti, dist = match_dots(det.uv, case.uv_true[i], radius_px, case.visible[i])
         n_vis += int(case.visible[i].sum())
         n_found += di.size
         # a blob at a dot the truth calls not visible (a beam grazing the platform's edge onto
@@ -262,10 +227,9 @@ def heatmap(rows: Sequence[dict], method: str, path: str | Path, *, x: str = "lu
     2.1 % / 2.2 deg; all frames of the cell's cases). Text in each cell: recall / spurious
     blobs per frame. Cells over several cases (other sweep axes) are averaged.
     """
-    import matplotlib
+    from laserbench.sim.plots.style import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     sel = [r for r in rows if r["method"] == method]
     if not sel:

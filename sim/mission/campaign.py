@@ -31,6 +31,7 @@ from laserbench.algorithms.errors import BadInput
 
 from laserbench.sim.mission.closed_loop import LIGHTINGS, OUTCOMES, MissionSpec, draw_spec
 from laserbench.sim.seeds import derive_seed
+from laserbench.sim.plots.style import pyplot
 
 #: Columns of campaign.csv.
 COLUMNS = ("index", "seed", "inclination_deg", "azimuth_deg", "platform_height_m", "lighting",
@@ -217,17 +218,10 @@ def run_campaign(spec: CampaignSpec, out: str | Path, workers: int = 1,
 _COLOURS = {"landed": "C2", "slid": "C1", "aborted": "0.5", "crashed": "C3"}
 
 
-def _plt():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
-
-
 def outcomes_png(path, rows: list[dict]) -> None:
     """Left: outcome of each mission at its inclination (rows: lighting); right: outcome
     shares per lighting."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(1, 2, figsize=(10.0, 3.8), gridspec_kw={"width_ratios": [1.5, 1]})
     lights = [lt for lt in LIGHTINGS if any(r["lighting"] == lt for r in rows)]
     lights += sorted({r["lighting"] for r in rows} - set(lights))
@@ -266,7 +260,7 @@ def errors_png(path, rows: list[dict], mu: float, gate_normal_deg: float | None 
     """Touchdown position and tilt error against the estimation errors e_p and |e_h|, and the
     estimate's claimed 3-sigma normal uncertainty against its actual error (every mission with
     an estimate, aborted ones included)."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(1, 4, figsize=(15.0, 3.7))
     flown = [r for r in rows if r["position_error_m"] is not None]
     for o in ("landed", "slid", "crashed"):

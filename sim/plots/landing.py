@@ -11,13 +11,7 @@ import numpy as np
 
 from laserbench.algorithms.frames import E3
 from laserbench.algorithms.landing import ATTITUDE, CONTACT, POSITION, FlightLog, LandingDesign
-
-
-def _plt():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
+from laserbench.sim.plots.style import pyplot
 
 
 def draw_snapshots(ax, log: FlightLog, design: LandingDesign, d_arm: float, gear_depth: float,
@@ -72,7 +66,7 @@ def draw_snapshots(ax, log: FlightLog, design: LandingDesign, d_arm: float, gear
 def snapshots_png(path, items: Sequence[tuple[FlightLog, LandingDesign, str]], d_arm: float,
                   gear_depth: float, gear_half_width: float) -> None:
     """One panel per (log, design, title); blue = position mode, red = attitude, black = contact."""
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(items), figsize=(3.2 * len(items), 3.8), squeeze=False)
     for ax, (log, d, title) in zip(axes[0], items):
         draw_snapshots(ax, log, d, d_arm, gear_depth, gear_half_width, title)
@@ -84,7 +78,7 @@ def snapshots_png(path, items: Sequence[tuple[FlightLog, LandingDesign, str]], d
 
 def timeseries_png(path, log: FlightLog, design: LandingDesign, title: str = "") -> None:
     """Fig. 7-like: position, velocity (with commands), angular velocity and Psi vs time."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(4, 1, figsize=(6.4, 8.0), sharex=True)
     t = log.t
     flying = log.mode == POSITION  # commands are only tracked in position mode

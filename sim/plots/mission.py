@@ -10,13 +10,7 @@ import numpy as np
 
 from laserbench.algorithms.frames import E3
 from laserbench.algorithms.landing import CONTACT, FlightLog
-
-
-def _plt():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
+from laserbench.sim.plots.style import pyplot
 
 
 def _slice(log: FlightLog, t0: float, t1: float) -> FlightLog:
@@ -47,7 +41,7 @@ def flight_png(path, res) -> None:
     from laserbench.algorithms.dynamics import Vehicle
     V = Vehicle()
 
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(1, 2, figsize=(10.5, 4.2), gridspec_kw={"width_ratios": [1, 1.25]})
     spec = res.spec
     truth_p3 = np.asarray(res.truth["p3"])
@@ -110,7 +104,7 @@ def flight_png(path, res) -> None:
 def planes_png(path, res, scene) -> None:
     """Fig. 5-like 3-D view: true plane (dark), estimated plane (light), the vehicle at its
     mean sensing position and the laser beams to their true hit points."""
-    plt = _plt()
+    plt = pyplot()
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     fig = plt.figure(figsize=(6.0, 5.2))
