@@ -105,14 +105,15 @@ def design(field_deg: tuple[float, float], fwhm_nm: float, shape: str, placement
 
 
 def rendered(preset: str, fwhm_nm: float | None, frames: int = 2, seed: int = 0,
-             filt: BandPass | None = None, thresholds=()) -> dict:
+             filt: BandPass | None = None, thresholds=(), timing: str = "continuous") -> dict:
     """The same contrast measured in rendered frames (1 m over the 20 deg concrete platform).
 
     From the linear passes: laser radiance at each visible dot's brightest pixel over the
     ambient (sun + sky) radiance there; from the read-out (auto exposure): the dots' peak DN,
     the floor's median DN and its 99.9th percentile (the brightest texture), the exposure.
     ``filt`` replaces the scene's filter (then ``fwhm_nm`` is ignored); ``thresholds``: the
-    paper's threshold detector at each, scored against the truth (those meeting the paper).
+    paper's threshold detector at each, scored against the truth (those meeting the paper);
+    ``timing``: the sensor's exposure model (``continuous`` or ``mt9v022``).
     """
     from dataclasses import replace
 
@@ -121,7 +122,9 @@ def rendered(preset: str, fwhm_nm: float | None, frames: int = 2, seed: int = 0,
 
     g = dict(lighting=preset, texture="concrete", altitude_m=1.0, inclination_deg=20.0,
              bandpass_fwhm_nm=None if filt is not None else fwhm_nm)
-    base = replace(Scene(), filter=filt) if filt is not None else None
+    sc = Scene()
+    base = replace(sc, filter=filt if filt is not None else sc.filter,
+                   sensor=replace(sc.sensor, timing=timing))
     light = render_light(g, frames, seed, base=base)
     case = read_out(light, None, None, seed, g)
     ratios, peaks = [], []
@@ -198,7 +201,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--png", default=None, help="also plot the spectra here")
     ap.add_argument("--rendered", action="store_true",
-                    help="also measure the contrast in rendered frames (renders 28 exposures)")
+                    help="also measure the contrast in rendered frames (renders 56 exposures)")
+    ap.add_argument("--timing", default="continuous", choices=("continuous", "mt9v022"),
+                    help="the sensor's exposure model in the rendered frames")
     args = ap.parse_args(argv)
     sc = Scene()
     f = sc.filter
@@ -238,7 +243,7 @@ def main(argv=None) -> int:
         print("|---|---|---|---|---|---|---|---|")
         grid = (160.0, 180.0, 200.0, 220.0, 240.0, 250.0)
         for preset, fwhm, filt in rendered_cases(sc):
-            r = rendered(preset, fwhm, filt=filt, thresholds=grid, frames=4)
+            r = rendered(preset, fwhm, filt=filt, thresholds=grid, frames=4, timing=args.timing)
             ok = ", ".join(f"{t:g}" for t in r["thresholds_ok"]) or "none"
             print(f"| {preset} | {_label(r['filter_fwhm_nm'])} | {r['dot_over_floor_median']:.3g}, "
                   f"{r['dot_over_floor_min']:.3g} | {r['dot_peak_dn_min']}, "
