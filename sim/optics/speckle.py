@@ -12,8 +12,9 @@ M independent speckle "cells",
 (over |dx|, |dy| < L), and a depolarising surface adds two independent patterns (one per
 polarisation), so ``M_total = P M`` (P = 2 fully depolarised, 1 polarisation-preserving). The
 pixel's intensity then follows a gamma density of order M_total with mean 1 (Goodman Eq. 5-40),
-per-pixel contrast ``C = 1/sqrt(M_total)``. For 650 nm, f/2 and 6 um pixels: M = 16.5,
-C = 0.246 (P = 1) and 0.174 (P = 2).
+per-pixel contrast ``C = 1/sqrt(M_total)``. For 650 nm, f/2 and 6 um pixels: M = 21.3,
+C = 0.216 (P = 1) and 0.153 (P = 2); the centroid of a dot of sigma 1 px then jitters by
+about C/sqrt(8 pi) = 0.043 / 0.031 px rms (independent pixels).
 
 Limits: neighbouring pixels are drawn independently (the speckle grain, ~2.44 lambda N =
 3.2 um, is half a pixel, so their correlation is small but not zero); each frame draws a new
@@ -23,11 +24,13 @@ frames); the surface is taken as rough on the wavelength's scale everywhere (ful
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 from scipy.special import j1
 
 
+@lru_cache(maxsize=64)
 def coherence_cells(wavelength_nm: float, f_number: float, pixel_pitch_um: float,
                     samples: int = 401) -> float:
     """M of (S1): speckle cells integrated by one square pixel (one polarisation)."""

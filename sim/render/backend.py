@@ -572,7 +572,20 @@ class FrameRenderer:
         if len(groups) > 1:  # each wavelength through the filter at its own transmission
             arr[..., 2] = sum(self.render_camera.remap(img) / np.float32(RENDER_SCALE)
                               * f.gain[..., 2] for img, f in zip(groups, self._filters))
+        if lasers_on and self.scene.optics.speckle:  # sim/optics/speckle.py
+            arr[..., 2] *= self._speckle(seed)
         return Passes(arr[..., 0], arr[..., 1], arr[..., 2])
+
+    def _speckle(self, seed: int) -> np.ndarray:
+        """(H, W) mean-1 speckle of the exposure with sampler seed ``seed``."""
+        from laserbench.sim.optics.speckle import speckle_pattern
+        from laserbench.sim.seeds import SPECKLE, seed_sequence
+
+        sc, cam = self.scene, self.scene.camera
+        return speckle_pattern((cam.height, cam.width), float(self.wavelengths[0]),
+                               sc.optics.f_number, sc.sensor.pixel_pitch_um,
+                               np.random.default_rng(seed_sequence(seed, SPECKLE)),
+                               sc.optics.speckle_polarisations)
 
     def truth(self, pose: Pose) -> FrameTruth:
         """Ray-cast ground truth at ``pose`` (no rendering)."""

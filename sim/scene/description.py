@@ -230,6 +230,9 @@ class OpticsSpec:
     651.13 px at 6 um); a value given must agree with it within 1 % (checked by :class:`Scene`),
     since the camera's fx is what the renderer uses.
     ``blur_sigma_px`` is the std of a Gaussian point-spread function (defocus, aberrations).
+    ``speckle = true`` puts seeded laser speckle on the dots (:mod:`laserbench.sim.optics.speckle`):
+    per-pixel contrast from the f-number, wavelength and pixel pitch, ``speckle_polarisations``
+    2 for a depolarising surface, 1 for one that keeps the polarisation.
     """
 
     focal_length_mm: float | None = None
@@ -237,6 +240,8 @@ class OpticsSpec:
     transmission: float = 0.9
     vignetting: bool = True
     blur_sigma_px: float = 0.5
+    speckle: bool = False
+    speckle_polarisations: int = 2
 
     def __post_init__(self):
         _check(self.focal_length_mm is None or self.focal_length_mm > 0,
@@ -244,6 +249,8 @@ class OpticsSpec:
         _check(self.f_number > 0, "expected a positive f-number", "optics.f_number")
         _check(0 < self.transmission <= 1, "expected a transmission in (0, 1]", "optics.transmission")
         _check(self.blur_sigma_px >= 0, "expected a non-negative blur", "optics.blur_sigma_px")
+        _check(self.speckle_polarisations in (1, 2), "expected 1 or 2",
+               "optics.speckle_polarisations")
 
 
 @dataclass(frozen=True)
