@@ -20,7 +20,8 @@ def add_parser(subparsers) -> None:
                    help="ground inclination theta, 0..60 deg")
     p.add_argument("--azimuth-deg", type=number(-360, 360), default=0.0,
                    help="ground azimuth phi, Eq. (24)")
-    p.add_argument("--mu", type=number(0, 10), default=0.7, help="friction coefficient gear/ground")
+    p.add_argument("--mu", type=number(0, 10), default=None,
+                   help="friction coefficient gear/ground (default: the vehicle file's, else 0.7)")
     p.add_argument("--hover-height-m", type=number(0, 100, lo_open=True), default=0.7,
                    help="hover height above x_L (paper: 0.7 m; x_H = [0, 0, -h] with e3 down)")
     p.add_argument("--t-s", type=number(0, 60, lo_open=True), default=2.0,
@@ -29,9 +30,19 @@ def add_parser(subparsers) -> None:
                    help="landing time t_L, s")
     p.add_argument("--switch-distance-m", type=number(0, 100, lo_open=True), default=0.25,
                    help="distance of x_S from the rest point along the line to x_H, m")
-    p.add_argument("--switch-offset-m", type=number(-100, 100), default=0.0,
-                   help="horizontal shift of x_S along the uphill direction, m (the paper's "
-                        "30 deg fix: -0.15, i.e. 15 cm downhill)")
+    p.add_argument("--switch-offset-m", type=number(-100, 100), default=None,
+                   help="horizontal shift of x_S along the uphill direction, m, flown as given "
+                        "(the paper's 30 deg fix: -0.15, i.e. 15 cm downhill; default: chosen "
+                        "so that the touchdown rests, see --paper-design)")
+    # the user's vehicle and a design that rests
+    p.add_argument("--vehicle", metavar="FILE", help="vehicle TOML: mass, inertia, arm length, "
+                   "rotor thrust limits, gear footprint and height, friction (docs/hardware.md)")
+    p.add_argument("--paper-design", action="store_true",
+                   help="fly the paper's design (x_S on the line to x_H, shifted only by "
+                        "--switch-offset-m) instead of the one chosen to rest")
+    p.add_argument("--rest-margin", type=number(0, 0.9), default=None,
+                   help="stick margin of the resting design: |v_t|/v_n <= (1 - margin) mu "
+                        "(default 0.25)")
     p.add_argument("--table", action="store_true",
                    help="write the landing table for 0..35 deg to --out FILE instead")
     p.add_argument("--table-step-deg", type=number(0.1, 60), default=5.0, help="table spacing, deg")
@@ -68,6 +79,14 @@ def run(args) -> int:
     from laserbench.sim.flight.simulation import fly, trajectory_csv
     from laserbench.sim.plots.landing import snapshots_png, timeseries_png
 
+    from laserbench.algorithms.vehicle_file import DEFAULT_FRICTION, read_vehicle
+
+    vfile = read_vehicle(args.vehicle) if args.vehicle else None
+    if args.mu is None:
+        args.mu = vfile.friction if vfile else DEFAULT_FRICTION
+    fixed_design = args.paper_design or args.switch_offset_m is not None or args.from_table
+    if args.switch_offset_m is None:
+        args.switch_offset_m = 0.0
     for name in ("azimuth_deg", "mu", "hover_height_m", "t_s", "t_l", "switch_distance_m",
                  "switch_offset_m", "table_step_deg"):
         _finite("--" + name.replace("_", "-"), getattr(args, name))
@@ -75,9 +94,12 @@ def run(args) -> int:
         raise BadInput(f"must be positive, got {args.mu}", field="--mu")
     if not args.hover_height_m > 0:
         raise BadInput(f"must be positive, got {args.hover_height_m}", field="--hover-height-m")
+    if args.rest_margin is not None and fixed_design:
+        raise BadInput("only the resting design has a margin (not with --paper-design, "
+                       "--switch-offset-m or --from-table)", field="--rest-margin")
     params = DesignParams(t_S=args.t_s, t_L=args.t_l, switch_distance=args.switch_distance_m,
                           switch_offset=args.switch_offset_m)
-    vehicle = Vehicle()
+    vehicle = vfile.vehicle if vfile else Vehicle()
 
     def writable_dir(path: Path) -> None:  # fail before the work, not after it
         try:
@@ -137,9 +159,23 @@ def run(args) -> int:
         table = LandingTable.from_dict(obj, file=path)
         vehicle = table.vehicle  # fly the vehicle the table was made for
         d = table.lookup(p3, x_H, x_L, b1_fallback)
-    else:
+        flight = fly(d, vehicle, Plane(x_L, p3), args.mu)
+        chosen, rest_tries = "table", []
+    elif fixed_design:
+        rest_tries = []
         d = design(p3, x_H, x_L, vehicle, params=params, b1_fallback=b1_fallback)
-    flight = fly(d, vehicle, Plane(x_L, p3), args.mu)
+        flight = fly(d, vehicle, Plane(x_L, p3), args.mu)
+        chosen = "paper" if args.switch_offset_m == 0.0 else "given offset"
+    else:
+        from laserbench.sim.flight.resting import REST_MARGIN, resting_design
+
+        margin = REST_MARGIN if args.rest_margin is None else args.rest_margin
+        rest = resting_design(p3, x_H, x_L, vehicle, args.mu, params=params,
+                              b1_fallback=b1_fallback, margin=margin)
+        d, flight = rest.design, rest.flight
+        args.switch_offset_m = rest.switch_offset_m
+        chosen = "resting"
+        rest_tries = [{"switch_offset_m": o, "impulse_ratio": r} for o, r in rest.tries]
     if flight.touchdown is None:
         from laserbench.algorithms.errors import NoAnswer
         raise NoAnswer("the gear never reached the plane")
@@ -150,7 +186,9 @@ def run(args) -> int:
         "design": {"x_S": d.x_S.tolist(), "v_S": d.v_S.tolist(), "f": d.f, "t_S": d.t_S,
                    "t_L": d.t_L, "psi_tL": d.psi_tL, "residual_m": d.residual_m,
                    "x_H": d.x_H.tolist(), "x_L": d.x_L.tolist(), "x_T": d.x_T.tolist(),
-                   "b1c": d.b1c.tolist(), "from_table": bool(args.from_table)},
+                   "b1c": d.b1c.tolist(), "from_table": bool(args.from_table),
+                   "chosen": chosen, "switch_offset_m": args.switch_offset_m,
+                   "rest_search": rest_tries},
         "touchdown": td.summary(),
     }
     if args.out:
@@ -164,11 +202,18 @@ def run(args) -> int:
         result["manifest"] = {"command": "laserbench land", "args": {
             k: v for k, v in vars(args).items() if k != "run"}, "numpy": np.__version__,
             "python": platform.python_version(), "vehicle": asdict(vehicle),
+            "vehicle_file": args.vehicle,
             "dt_s": params.dt}
         write_json(out / "landing.json", result)
     if args.json:
         print_json(result)
     else:
+        o = args.switch_offset_m
+        shift = f"x_S shifted {abs(o):.3f} m {'downhill' if o < 0 else 'uphill'}"
+        how = {"resting": f"chosen to rest: {shift}, {len(rest_tries)} designs flown",
+               "paper": "the paper's design", "given offset": f"{shift} as given",
+               "table": "from the table"}[chosen]
+        print(f"design   ({how})")
         print(f"design   x_S = {np.round(d.x_S, 4).tolist()} m, v_S = "
               f"{np.round(d.v_S, 4).tolist()} m/s, f = {d.f:.4f} N, t_S = {d.t_S:g} s, "
               f"t_L = {d.t_L:g} s  (e3 down: x_H = {d.x_H.tolist()})")

@@ -39,7 +39,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--rate-hz", type=number(0.1, 1000), default=16.0,
                    help="camera frame rate (16 Hz)")
     p.add_argument("--spp", type=integer(1, MAX_SPP), default=4, help="samples per pixel (4)")
-    p.add_argument("--mu", type=number(0, 10), default=0.7, help="friction coefficient gear/board")
+    p.add_argument("--mu", type=number(0, 10), default=None, help="friction coefficient "
+                   "gear/board (default: the vehicle file's, else 0.7)")
     p.add_argument("--yaw-sweep-deg", type=number(-360, 360), default=0.0,
                    help="turn the heading by this much while sensing (0)")
     p.add_argument("--seed", type=integer(0, MAX_SEED), default=0, metavar="S",
@@ -52,6 +53,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--scene", metavar="FILE", help="scene TOML to render (default: the built-in "
                    "scene); the mission sets the platform's pose, lighting and texture")
     p.add_argument("--rig", metavar="FILE", help="rig.json to render and estimate with")
+    p.add_argument("--vehicle", metavar="FILE", help="vehicle TOML that flies (mass, inertia, "
+                   "arms, rotor limits, gear, friction; docs/hardware.md)")
     p.add_argument("--no-frames", action="store_true", help="do not write the PNG frames")
     p.add_argument("--out", metavar="DIR", help="output folder")
     p.add_argument("--json", action="store_true", help="print JSON")
@@ -73,6 +76,10 @@ def run(args) -> int:
     from laserbench.algorithms.errors import BadInput
     from laserbench.sim.cli._common import print_json, progress
 
+    if args.mu is None:
+        from laserbench.algorithms.vehicle_file import DEFAULT_FRICTION, read_vehicle
+
+        args.mu = read_vehicle(args.vehicle).friction if args.vehicle else DEFAULT_FRICTION
     for name in ("inclination_deg", "azimuth_deg", "bandpass_fwhm_nm", "rate_hz", "mu",
                  "yaw_sweep_deg"):
         _finite("--" + name.replace("_", "-"), getattr(args, name))
@@ -91,6 +98,11 @@ def run(args) -> int:
 
         user_scene(args.scene, args.rig)  # bad files are bad input before anything runs
         overrides.update(scene_file=args.scene, rig_file=args.rig)
+    if args.vehicle:
+        from laserbench.algorithms.vehicle_file import read_vehicle
+
+        read_vehicle(args.vehicle)  # bad input before anything runs
+        overrides.update(vehicle_file=args.vehicle)
 
     if args.campaign is not None:
         from laserbench.sim.mission.campaign import CampaignSpec, run_campaign

@@ -160,7 +160,9 @@ class MissionSpec:
     beams (the paper's Sec. III.C remark that distinct frames need yawing).
     The user's hardware: ``scene_file`` (scene TOML) and ``rig_file`` (rig.json) the frames
     are rendered and estimated with (None: the built-in scene and the paper's rig); the
-    platform's pose, the lighting and the texture above override the scene's.
+    platform's pose, the lighting and the texture above override the scene's; ``vehicle_file``
+    (vehicle TOML, :mod:`laserbench.algorithms.vehicle_file`) the vehicle that flies (None:
+    the paper's; ``mu`` stays this spec's).
     """
 
     seed: int = 0
@@ -189,6 +191,7 @@ class MissionSpec:
     max_tilt_deg: float = 20.0
     scene_file: str | None = None
     rig_file: str | None = None
+    vehicle_file: str | None = None
 
     def __post_init__(self):
         if not 0 <= self.inclination_deg <= 60:
@@ -497,7 +500,13 @@ def run_mission(spec: MissionSpec, out: str | Path | None = None,
     s_gust, s_ctrl, s_pose, s_sensor, s_render = ss.spawn(5)
     rng_pose, rng_sensor = np.random.default_rng(s_pose), np.random.default_rng(s_sensor)
     render_seed = int(np.random.default_rng(s_render).integers(2**31))
-    vehicle, gains, dt = Vehicle(), Gains(), spec.design.dt
+    if spec.vehicle_file:
+        from laserbench.algorithms.vehicle_file import read_vehicle
+
+        vehicle = read_vehicle(spec.vehicle_file).vehicle
+    else:
+        vehicle = Vehicle()
+    gains, dt = Gains(), spec.design.dt
     observe = spec.pose_noise.observer(np.random.default_rng(s_ctrl))
     offset = np.asarray(spec.camera_offset_m, float)
 

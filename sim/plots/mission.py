@@ -39,7 +39,8 @@ def flight_png(path, res) -> None:
     and true ground traces; right: CoM deviation from x_H over the mission, phases marked."""
     from laserbench.sim.plots.landing import draw_snapshots
     from laserbench.algorithms.dynamics import Vehicle
-    V = Vehicle()
+    from laserbench.algorithms.vehicle_file import read_vehicle
+    V = read_vehicle(res.spec.vehicle_file).vehicle if res.spec.vehicle_file else Vehicle()
 
     plt = pyplot()
     fig, ax = plt.subplots(1, 2, figsize=(10.5, 4.2), gridspec_kw={"width_ratios": [1, 1.25]})
