@@ -30,7 +30,8 @@ def add_parser(subparsers) -> None:
 def run(args) -> int:
     from dataclasses import asdict
 
-    from laserbench.sim.cli._common import print_json, progress
+    from laserbench.sim.cli._common import print_json
+    from laserbench.sim.progress import progress
     from laserbench.sim.data.dataset import build_dataset, load_spec
     from laserbench.sim.data.executors import make_executor
 

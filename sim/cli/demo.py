@@ -26,7 +26,8 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from laserbench.algorithms.errors import BadInput
-    from laserbench.sim.cli._common import print_json, progress
+    from laserbench.sim.cli._common import print_json
+    from laserbench.sim.progress import progress
     from laserbench.sim.evaluate.demo import run_demo
     from laserbench.sim.evaluate.gate import table
     from laserbench.sim.evaluate.paper import PAPER_MAX_E_H_PCT, PAPER_MAX_E_P_DEG

@@ -19,7 +19,8 @@ def add_parser(subparsers) -> None:
 
 
 def run(args) -> int:
-    from laserbench.sim.cli._common import print_json, progress
+    from laserbench.sim.cli._common import print_json
+    from laserbench.sim.progress import progress
     from laserbench.sim.data.export import export
 
     def bar(items, total):

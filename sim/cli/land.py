@@ -74,7 +74,8 @@ def run(args) -> int:
     from laserbench.algorithms.io import atomic_write_text, write_json
     from laserbench.algorithms.landing import TABLE_COLUMNS, DesignParams, LandingTable, design, \
         landing_table
-    from laserbench.sim.cli._common import print_json, progress
+    from laserbench.sim.cli._common import print_json
+    from laserbench.sim.progress import progress
     from laserbench.sim.flight.contact import Plane
     from laserbench.sim.flight.simulation import fly, trajectory_csv
     from laserbench.sim.plots.landing import snapshots_png, timeseries_png

@@ -74,7 +74,8 @@ def run(args) -> int:
     import time
 
     from laserbench.algorithms.errors import BadInput
-    from laserbench.sim.cli._common import print_json, progress
+    from laserbench.sim.cli._common import print_json
+    from laserbench.sim.progress import progress
 
     if args.mu is None:
         from laserbench.algorithms.vehicle_file import DEFAULT_FRICTION, read_vehicle

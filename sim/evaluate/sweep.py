@@ -470,7 +470,7 @@ def run_sweep(spec: SweepSpec, workers: int = 1, quiet: bool = False) -> list[di
     Workers are separate processes (spawned: Mitsuba's LLVM state does not survive a fork), one
     geometry case each; rows do not depend on the number of workers.
     """
-    from laserbench.sim.cli._common import progress
+    from laserbench.sim.progress import progress
 
     geoms = spec.geometry_cases()
     jobs = [(spec, g) for g in geoms]
