@@ -27,6 +27,12 @@ def add_parser(subparsers) -> None:
                    help="random seed (0)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--exr", action="store_true", help="also write the linear passes as OpenEXR")
+    p.add_argument("--depth", action="store_true", help="also write a depth map per frame "
+                   "(depth/000000.exr, m along the optical axis)")
+    p.add_argument("--mask", action="store_true", help="also write a surface id mask per frame "
+                   "(mask/000000.png: 0 none, 1 platform, 2 floor, 3 support)")
+    p.add_argument("--dot-stats", action="store_true", help="per-dot labels gain the footprint "
+                   "(px^2), peak electrons and DN, and saturation")
     p.add_argument("--bandpass-fwhm-nm", type=number(0.1, 500), metavar="W",
                    help="add a band-pass filter of this FWHM centred on the laser line")
     p.add_argument("--laser-off-frames", action="store_true",
@@ -67,7 +73,8 @@ def run(args: argparse.Namespace) -> int:
     # the whole folder or nothing: rendered into a temporary sibling, renamed when complete
     summary = write_folder(args.out, lambda tmp: render_sequence(
         scene, args.frames, args.seed, tmp, exr=args.exr, laser_off=args.laser_off_frames,
-        progress=bar), overwrite=args.overwrite, what="render")
+        progress=bar, depth=args.depth, mask=args.mask, dot_stats=args.dot_stats),
+        overwrite=args.overwrite, what="render")
     summary["out_dir"] = args.out
     if args.json:
         print_json(summary)

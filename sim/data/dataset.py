@@ -140,7 +140,30 @@ PARAMETERS: dict[str, Parameter] = {
 }
 
 _TOP_KEYS = {"seed", "frames_per_sequence", "name", "scene_file", "rig_file", "scene", "grid",
-             "random"}
+             "random", "outputs"}
+
+#: Keys of the spec's ``[outputs]`` table: extra outputs of every sequence, all from the same
+#: render (``laserbench render`` flags of the same names). They are not scene parameters: they
+#: change neither a sequence's name nor its seed, and the default outputs keep their bytes.
+OUTPUTS = {"exr": "the linear passes as OpenEXR (exr/000000.exr: sun, sky, laser, rate)",
+           "depth": "depth map (depth/000000.exr, channel Z: m along the optical axis)",
+           "mask": "surface id mask (mask/000000.png: 0 none, 1 platform, 2 floor, 3 support)",
+           "dot_stats": "per-dot footprint (px^2), peak electrons and DN, saturation in the "
+                        "labels"}
+
+
+def _check_outputs(raw: Any, file: str) -> tuple[str, ...]:
+    """The ``[outputs]`` names set to true."""
+    if not isinstance(raw, dict):
+        raise BadInput("expected a table", file=file, field="outputs")
+    for k, v in raw.items():
+        if k not in OUTPUTS:
+            raise BadInput(f"unknown output, expected one of {', '.join(OUTPUTS)}", file=file,
+                           field=f"outputs.{k}")
+        if not isinstance(v, bool):
+            raise BadInput(f"expected true or false ({OUTPUTS[k]})", file=file,
+                           field=f"outputs.{k}")
+    return tuple(k for k in OUTPUTS if raw.get(k))
 
 
 def _check_value(key: str, value: Any, file: str, where: str) -> Any:
@@ -205,6 +228,7 @@ class DatasetSpec:
     sequences : the expanded sequences.
     source : canonical JSON of the spec as read (what the manifest records).
     file : where it came from (for messages).
+    outputs : the extra outputs asked for (keys of :data:`OUTPUTS` set true).
     inputs : the files the spec names, ``(key, path as written, absolute path)``: the base
         scene TOML (``scene_file``) and the rig the frames are rendered with (``rig_file``).
     """
@@ -216,6 +240,7 @@ class DatasetSpec:
     source: str
     file: str = "<spec>"
     inputs: tuple[tuple[str, str, str], ...] = ()
+    outputs: tuple[str, ...] = ()
 
     def input_path(self, key: str) -> str | None:
         return next((a for k, _, a in self.inputs if k == key), None)
@@ -377,7 +402,7 @@ def spec_from_dict(raw: Mapping[str, Any], file: str = "<spec>") -> DatasetSpec:
         inputs.append((key, written, str(path)))
     source = canonical_json({k: raw[k] for k in sorted(raw)})
     spec = DatasetSpec(int(raw["seed"]), int(raw["frames_per_sequence"]), name, tuple(seqs),
-                       source, file, tuple(inputs))
+                       source, file, tuple(inputs), _check_outputs(raw.get("outputs", {}), file))
     base_scene(spec)  # a bad scene or rig file is bad input before anything renders
     return spec
 
@@ -436,6 +461,7 @@ class SequenceTask:
     scene_file, rig_file : ``(path as written, absolute path)`` of the spec's base scene and
         rig, or None for the renderer's defaults.
     run_id : id of the run the task belongs to; its temporary folder carries it.
+    outputs : the spec's extra outputs (:data:`OUTPUTS`).
     """
 
     sequence: Sequence
@@ -444,6 +470,7 @@ class SequenceTask:
     scene_file: tuple[str, str] | None = None
     rig_file: tuple[str, str] | None = None
     run_id: str = "0"
+    outputs: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -496,20 +523,22 @@ def scene_for(params: Mapping[str, Any], base=None):
 
 def render_sequence(params: Mapping[str, Any], seed: int, frames: int, out_dir: Path,
                     scene_file: tuple[str, str] | None = None,
-                    rig_file: tuple[str, str] | None = None) -> None:
+                    rig_file: tuple[str, str] | None = None, outputs: tuple[str, ...] = ()
+                    ) -> None:
     """The one adapter between datasets and the renderer (`laserbench render` as a function).
 
     Renders ``frames`` frames of the scene ``params`` (keys of :data:`PARAMETERS`) on top of
     the base scene (``scene_file``, default scenes/default.toml) and rig (``rig_file``, default
     the scene's) with ``seed`` into the empty folder ``out_dir``, laid out like
     ``laserbench render`` output (``frames/000000.png``, ``labels.jsonl``, ``rig.json``,
-    ``camera.json``, ``manifest.json``).
+    ``camera.json``, ``manifest.json``), plus the extra ``outputs`` (:data:`OUTPUTS`).
     """
     from laserbench.sim.render.backend import render_sequence as render_frames
 
     base = load_base_scene(scene_file, rig_file)
     render_frames(scene_for(params, base), frames, seed, out_dir,
-                  laser_off=bool(params.get("laser_off_frames", False)))
+                  laser_off=bool(params.get("laser_off_frames", False)),
+                  **{k: True for k in outputs})
 
 
 def load_base_scene(scene_file: tuple[str, str] | None = None,
@@ -563,7 +592,7 @@ def run_task(task: SequenceTask) -> TaskResult:
     tmp.mkdir()
     try:
         render_sequence(seq.param_dict, seq.seed, task.frames, tmp, task.scene_file,
-                        task.rig_file)
+                        task.rig_file, task.outputs)
         fsync_tree(tmp)
         rec = sequence_record(seq, task.frames)
         rec["files"] = file_list(tmp)
@@ -724,7 +753,8 @@ def pending_tasks(spec: DatasetSpec, root: Path, run_id: str = "0"
             os.rename(folder, aside)  # out of the way first: never half-removed in place
             remove_tree(aside)
         todo.append(SequenceTask(seq, spec.frames_per_sequence, str(root.resolve()),
-                                 *_input_pairs(spec), run_id=run_id))
+                                 *_input_pairs(spec), run_id=run_id,
+                                 outputs=spec.outputs))
     return todo, done
 
 

@@ -51,6 +51,11 @@ class Dots:
     visible : (n,) bool, on the image, not occluded, on the platform or the floor.
     hit : (n, 3) float, world-frame hit point, m; NaN on a miss.
     surface : n names of the surface hit (``"platform"``, ``"floor"``, ``"support"``) or None.
+    footprint : (n, 2, 2) second moments of the dot's laser electrons, px^2, or None when the
+        labels carry no dot statistics (``render --dot-stats``); NaN for dots without them.
+    peak_e : (n,) electrons collected at the dot's brightest pixel, or None; NaN as above.
+    peak_dn : (n,) its DN, or None; -1 for dots without statistics.
+    saturated : (n,) some pixel inside the dot's 1/e^2 contour saturated, or None.
     """
 
     laser: np.ndarray
@@ -58,6 +63,10 @@ class Dots:
     visible: np.ndarray
     hit: np.ndarray
     surface: tuple[str | None, ...]
+    footprint: np.ndarray | None = None
+    peak_e: np.ndarray | None = None
+    peak_dn: np.ndarray | None = None
+    saturated: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.laser)
@@ -143,6 +152,29 @@ class Sample:
         """(H, W) uint8 laser-off image of the same instant, or None."""
         return None if self.image_off_path is None else _load_png(self.image_off_path)
 
+    def _output(self, folder: str, ext: str) -> Path | None:
+        path = self.folder / folder / f"{self.frame:06d}.{ext}"
+        return path if path.is_file() else None
+
+    @property
+    def passes(self) -> dict[str, np.ndarray] | None:
+        """The linear passes of ``render --exr`` / ``exr = true``: ``sun``, ``sky``, ``laser``
+        (H, W) float32 in e-/(s m^2 sr) and ``rate`` in e-/s; None when not written."""
+        path = self._output("exr", "exr")
+        return None if path is None else _load_exr(path)
+
+    @property
+    def depth(self) -> np.ndarray | None:
+        """(H, W) float32 depth along the optical axis, m (+inf: nothing), or None."""
+        path = self._output("depth", "exr")
+        return None if path is None else _load_exr(path)["Z"]
+
+    @property
+    def mask(self) -> np.ndarray | None:
+        """(H, W) uint8 surface ids (0 none, 1 platform, 2 floor, 3 support), or None."""
+        path = self._output("mask", "png")
+        return None if path is None else _load_png(path)
+
     def to_dict(self) -> dict[str, Any]:
         """Plain numbers and numpy arrays (what ``torch.utils.data.default_collate`` batches);
         images included, None values left out."""
@@ -153,7 +185,24 @@ class Sample:
              "visible": self.dots.visible, "hit": self.dots.hit}
         if self.image_off_path is not None:
             d["image_off"] = self.image_off
+        for key in ("depth", "mask"):
+            value = getattr(self, key)
+            if value is not None:
+                d[key] = value
+        if self.dots.footprint is not None:
+            d.update(footprint=self.dots.footprint, peak_e=self.dots.peak_e,
+                     peak_dn=self.dots.peak_dn, saturated=self.dots.saturated)
         return d
+
+
+def _load_exr(path: Path) -> dict[str, np.ndarray]:
+    import OpenEXR
+
+    try:
+        with OpenEXR.File(str(path)) as f:
+            return {k: np.array(c.pixels) for k, c in f.channels().items()}
+    except Exception as exc:  # OpenEXR raises RuntimeError or its own errors
+        raise BadInput(f"not a readable OpenEXR file ({exc})", file=str(path)) from None
 
 
 def _load_png(path: Path) -> np.ndarray:
@@ -210,7 +259,21 @@ def _dots(raw: Any, file: str, line: int) -> Dots:
             raise BadInput("expected a surface name or null", file=file, line=line,
                            field=pre + "surface")
         surf.append(s)
-    return Dots(laser, uv, vis, hit, tuple(surf))
+    stats = None
+    if any("footprint" in d for d in raw):
+        stats = (np.full((n, 2, 2), np.nan), np.full(n, np.nan), np.full(n, -1), np.zeros(n, bool))
+        for k, d in enumerate(raw):
+            pre = f"dots[{k}]."
+            if d.get("footprint") is None:
+                continue
+            stats[0][k] = _matrix(d["footprint"], (2, 2), file, line, pre + "footprint")
+            stats[1][k] = check_number(d.get("peak_e"), file, line, pre + "peak_e")
+            stats[2][k] = int(check_number(d.get("peak_dn"), file, line, pre + "peak_dn"))
+            if not isinstance(d.get("saturated"), bool):
+                raise BadInput("expected true or false", file=file, line=line,
+                               field=pre + "saturated")
+            stats[3][k] = d["saturated"]
+    return Dots(laser, uv, vis, hit, tuple(surf), *(stats or ()))
 
 
 def _sample(index: int, folder: Path, rec: dict, file: str, line: int, camera: Camera,

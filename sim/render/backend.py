@@ -591,6 +591,40 @@ class FrameRenderer:
         """Ray-cast ground truth at ``pose`` (no rendering)."""
         return self.caster.frame(pose)
 
+    def surface_map(self, pose: Pose) -> tuple[np.ndarray, np.ndarray]:
+        """Depth and surface id of every pixel of the real camera at ``pose``.
+
+        One ray per pixel centre through the camera model (distortion included) is intersected
+        with the Mitsuba scene the frames are rendered from.
+
+        Returns
+        -------
+        depth : (H, W) float32, distance along the optical axis c3 to the first surface, m;
+            +inf where the ray hits nothing.
+        surface : (H, W) uint8, :data:`laserbench.sim.scene.meshes.SURFACE_IDS` of that
+            surface (0 where nothing).
+        """
+        from laserbench.algorithms.geometry import camera_rays
+        from laserbench.sim.scene.meshes import surface_id
+
+        cam = self.scene.camera
+        vv, uu = np.mgrid[0:cam.height, 0:cam.width]
+        d_c = camera_rays(cam, np.stack([uu, vv], -1).reshape(-1, 2).astype(float))
+        d_w = d_c @ np.asarray(pose.R).T
+        o = np.broadcast_to(np.asarray(pose.position, float), d_w.shape)
+        ids = {p.name: surface_id(p) for p in self.parts}
+        if self.variant == "scalar_rgb":  # no vectorised Mitsuba rays: the truth's caster
+            _, t, owner = self.caster.first_hits(o, d_w)
+            sid = np.array([ids[p.name] for p in self.parts] + [0], np.uint8)[owner]
+        else:
+            si = self._ambient.ray_intersect(mi.Ray3f(mi.Point3f(o.T), mi.Vector3f(d_w.T)))
+            t = np.where(np.array(si.is_valid()), np.array(si.t, dtype=np.float64), np.inf)
+            sid = np.zeros(len(t), np.uint8)
+            for shape in self._ambient.shapes():
+                sid[np.array(si.shape == mi.ShapePtr(shape))] = ids[shape.id()]
+        depth = (t * d_c[:, 2]).astype(np.float32).reshape(cam.height, cam.width)
+        return depth, sid.reshape(cam.height, cam.width)
+
 
 # --------------------------------------------------------------------------- sequences on disk
 def _frame_seeds(seed: int, k: int, on: bool) -> tuple[int, np.random.Generator]:
@@ -649,6 +683,8 @@ class FrameLight:
     off: Passes | None = None
     truth_off: FrameTruth | None = None
     pose_off: Pose | None = None
+    #: (depth, surface id) maps of the laser-on pose (:meth:`FrameRenderer.surface_map`)
+    surfaces: tuple[np.ndarray, np.ndarray] | None = None
 
 
 def sequence_poses(scene: Scene, frames: int, seed: int) -> list[Pose]:
@@ -680,10 +716,12 @@ class SequenceReadout:
     (on, off, on, off, ...), so the auto exposure sees them as a camera would.
     """
 
-    def __init__(self, scene: Scene, seed: int, out: Path, exr: bool):
+    def __init__(self, scene: Scene, seed: int, out: Path, exr: bool, depth: bool = False,
+                 mask: bool = False, dot_stats: bool = False):
         self.readout = Readout.for_scene(scene)
         self.camera = self.readout.sequence()
         self.seed, self.out, self.exr = seed, out, exr
+        self.depth, self.mask, self.dot_stats = depth, mask, dot_stats
 
     def _expose(self, passes: Passes, truth: FrameTruth, pose: Pose, k: int, on: bool,
                 name: str) -> tuple[RenderedFrame, np.ndarray]:
@@ -708,7 +746,29 @@ class SequenceReadout:
         if self.exr:
             atomic_write_bytes(self.out / f"exr/{k:06d}.exr", _exr_bytes(
                 {"sun": p.sun, "sky": p.sky, "laser": p.laser, "rate": rate}))
-        return frame_record(k, on, name, off, off_name)
+        rec = frame_record(k, on, name, off, off_name)
+        if self.depth:
+            atomic_write_bytes(self.out / f"depth/{k:06d}.exr",
+                               _exr_bytes({"Z": light.surfaces[0]}))
+        if self.mask:
+            atomic_write_bytes(self.out / f"mask/{k:06d}.png", _png_bytes(light.surfaces[1]))
+        if self.dot_stats:
+            self._add_dot_stats(rec, on)
+        return rec
+
+    def _add_dot_stats(self, rec: dict, frame: RenderedFrame) -> None:
+        """Footprint, peak and saturation of the visible dots, into the label's dots (in place)."""
+        from laserbench.sim.render.footprint import dot_statistics
+        from laserbench.sim.sensor import blur
+
+        ro, exp = self.readout, frame.exposure
+        laser_e = blur(frame.passes.laser * ro.factor, ro.blur_sigma_px) * exp.exposure_s
+        uv = np.array([d.uv if d.visible else (np.nan, np.nan) for d in frame.truth.dots], float)
+        stats = dot_statistics(laser_e, exp.electrons, exp.dn, uv, ro.sensor.full_well_e,
+                               ro.sensor.dn_max)
+        for d, st in zip(rec["dots"], stats):
+            d.update(st or {"footprint": None, "peak_e": None, "peak_dn": None,
+                            "saturated": None})
 
 
 def in_order_behind(jobs, render, read_out, depth: int = 2) -> list:
@@ -733,15 +793,21 @@ def in_order_behind(jobs, render, read_out, depth: int = 2) -> list:
 
 def render_sequence(scene: Scene, frames: int, seed: int, out_dir: str | Path, *,
                     exr: bool = False, laser_off: bool = False, progress=None,
-                    renderer: FrameRenderer | None = None) -> dict:
+                    renderer: FrameRenderer | None = None, depth: bool = False,
+                    mask: bool = False, dot_stats: bool = False) -> dict:
     """Render ``frames`` hover frames of ``scene`` into ``out_dir`` (``laserbench render``).
 
     Writes ``frames/000000.png`` (8-bit mono), ``labels.jsonl``, ``rig.json``, ``camera.json``,
     ``manifest.json``; with ``exr`` also ``exr/000000.exr`` (channels ``sun``, ``sky``,
     ``laser`` in e-/(s m^2 sr) and ``rate`` in e-/s); with ``laser_off`` each frame k is followed
     half a frame period later by an exposure with the lasers off (``frames/000000_off.png``,
-    ``image_off`` in the label). Every file is written atomically; the same seed gives the same
-    bytes.
+    ``image_off`` in the label). From the same render of each laser-on exposure: with ``depth``
+    ``depth/000000.exr`` (channel ``Z``: metres along the optical axis, +inf where nothing),
+    with ``mask`` ``mask/000000.png`` (8-bit surface ids,
+    :data:`~laserbench.sim.scene.meshes.SURFACE_IDS`), with ``dot_stats`` each visible dot's
+    label gains ``footprint``, ``peak_e``, ``peak_dn`` and ``saturated``
+    (:func:`laserbench.sim.render.footprint.dot_statistics`). Every file is written atomically;
+    the same seed gives the same bytes, and the extra outputs leave the others' bytes unchanged.
 
     Stages: :func:`sequence_poses`, then per frame :func:`render_frame_light` (Mitsuba) and
     :class:`SequenceReadout` (sensor, images, label) overlapped by :func:`in_order_behind`,
@@ -773,19 +839,29 @@ def render_sequence(scene: Scene, frames: int, seed: int, out_dir: str | Path, *
     poses = sequence_poses(scene, frames, seed)
     t0 = time.perf_counter()
     ks = range(frames)
-    records = in_order_behind(progress(ks) if progress else ks,
-                              lambda k: render_frame_light(fr, poses, seed, k, laser_off),
-                              SequenceReadout(scene, seed, out, exr))
+    def render(k):  # Mitsuba calls stay on this thread; the worker reads out and writes
+        light = render_frame_light(fr, poses, seed, k, laser_off)
+        if depth or mask:
+            light = replace(light, surfaces=fr.surface_map(light.pose_on))
+        return light
+
+    records = in_order_behind(progress(ks) if progress else ks, render,
+                              SequenceReadout(scene, seed, out, exr, depth, mask, dot_stats))
     seconds = time.perf_counter() - t0
     write_jsonl(out / "labels.jsonl", records)
     write_rig(out / "rig.json", scene.rig)
     write_json(out / "camera.json", scene.camera.to_dict())
-    write_json(out / "manifest.json", {
-        "scene": scene.to_dict(), "seed": int(seed), "frames": int(frames),
-        "laser_off_frames": bool(laser_off), "exr": bool(exr), "variant": fr.variant,
-        "versions": versions(),
-        "units": {"exr.sun/sky/laser": "electron radiance e-/(s m^2 sr)", "exr.rate": "e-/s",
-                  "position": "m", "h": "m", "exposure_s": "s"}})
+    man = {"scene": scene.to_dict(), "seed": int(seed), "frames": int(frames),
+           "laser_off_frames": bool(laser_off), "exr": bool(exr), "variant": fr.variant,
+           "versions": versions(),
+           "units": {"exr.sun/sky/laser": "electron radiance e-/(s m^2 sr)", "exr.rate": "e-/s",
+                     "position": "m", "h": "m", "exposure_s": "s"}}
+    extra = {"depth": depth, "mask": mask, "dot_stats": dot_stats}
+    if any(extra.values()):  # only then, so that default manifests keep their bytes
+        man.update({k: bool(v) for k, v in extra.items()})
+        man["units"].update({"depth.Z": "m along the optical axis",
+                             "dots.footprint": "px^2", "dots.peak_e": "e-"})
+    write_json(out / "manifest.json", man)
     return {"frames": frames, "seconds": seconds, "fps": frames * (2 if laser_off else 1) / seconds,
             "variant": fr.variant, "out_dir": str(out)}
 

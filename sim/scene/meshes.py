@@ -22,6 +22,16 @@ from laserbench.sim.scene.textures import TextureMap, is_image, surface_texture
 #: Side of the support post's square section, m.
 POST_SIDE_M = 0.08
 
+#: Values of the per-pixel surface mask (``render --mask``): what the pixel's line of sight
+#: hits first. The support post is labelled ``floor`` in the dots' truth (a dot on it is on
+#: neither landing surface) but has its own id here.
+SURFACE_IDS = {"none": 0, "platform": 1, "floor": 2, "support": 3}
+
+
+def surface_id(part: "Part") -> int:
+    """The :data:`SURFACE_IDS` value of a mesh: its truth surface, or ``support`` for the post."""
+    return SURFACE_IDS["support" if part.name == "post" else part.surface]
+
 
 @dataclass(frozen=True, eq=False)
 class Part:
