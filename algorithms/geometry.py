@@ -31,6 +31,79 @@ from .frames import p3_from_angles
 from .io import Camera, Rig
 
 
+# --------------------------------------------------------------------------- lens distortion
+#: Stopping rule of the inverse distortion, for every caller: iterate until no coordinate of the
+#: batch moves by more than UNDISTORT_TOL (normalised units, about 1e-12 x f px), at most
+#: UNDISTORT_MAX_ITERATIONS times.
+UNDISTORT_TOL = 1e-12
+UNDISTORT_MAX_ITERATIONS = 100
+
+
+def _model_terms(camera: Camera, x: np.ndarray, y: np.ndarray):
+    """The terms of OpenCV's model at undistorted normalised (x, y): the radial factor
+    ``1 + k1 r^2 + k2 r^4 + k3 r^6`` and the tangential shifts' p1 and p2 parts along x and y."""
+    k1, k2, p1, p2, k3 = camera.distortion
+    r2 = x * x + y * y
+    radial = 1 + k1 * r2 + k2 * r2**2 + k3 * r2**3
+    tx = (2 * p1 * x * y, p2 * (r2 + 2 * x * x))
+    ty = (p1 * (r2 + 2 * y * y), 2 * p2 * x * y)
+    return radial, tx, ty
+
+
+def distort(camera: Camera, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """OpenCV's radial-tangential model (k1, k2, p1, p2, k3), the model of ``cv2.projectPoints``.
+
+    Parameters
+    ----------
+    camera : the distortion coefficients.
+    x, y : (...) undistorted normalised coordinates X/Z, Y/Z.
+
+    Returns
+    -------
+    x_d, y_d : (...) distorted normalised coordinates,
+        ``x_d = x (1 + k1 r^2 + k2 r^4 + k3 r^6) + 2 p1 x y + p2 (r^2 + 2 x^2)`` and likewise y.
+    """
+    radial, tx, ty = _model_terms(camera, x, y)
+    return x * radial + tx[0] + tx[1], y * radial + ty[0] + ty[1]
+
+
+def distortion_jacobian(camera: Camera, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """(..., 2, 2) analytic derivative d(x_d, y_d)/d(x, y) of :func:`distort` at (x, y) (...)."""
+    k1, k2, p1, p2, k3 = camera.distortion
+    r2 = x * x + y * y
+    rad = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    drad = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)  # d rad / d r2
+    D = np.empty(np.shape(x) + (2, 2))
+    D[..., 0, 0] = rad + 2.0 * x * x * drad + 2.0 * p1 * y + 6.0 * p2 * x
+    D[..., 0, 1] = 2.0 * x * y * drad + 2.0 * p1 * x + 2.0 * p2 * y
+    D[..., 1, 0] = D[..., 0, 1]
+    D[..., 1, 1] = rad + 2.0 * y * y * drad + 6.0 * p1 * y + 2.0 * p2 * x
+    return D
+
+
+def undistort(camera: Camera, xd: np.ndarray, yd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Inverse of :func:`distort`: undistorted normalised (x, y) of distorted normalised (x_d, y_d).
+
+    The fixed-point iteration of ``cv2.undistortPoints``, ``x <- (x_d - dx(x)) / radial(x)``,
+    under the one stopping rule (:data:`UNDISTORT_TOL`, :data:`UNDISTORT_MAX_ITERATIONS`).
+    The iteration converges where the model is invertible (real lenses over their field); a
+    point beyond it keeps its last iterate, as in OpenCV.
+    """
+    xd, yd = np.asarray(xd, float), np.asarray(yd, float)
+    if not camera.has_distortion:
+        return xd, yd
+    x, y = xd.copy(), yd.copy()
+    for _ in range(UNDISTORT_MAX_ITERATIONS):
+        radial, tx, ty = _model_terms(camera, x, y)
+        x_new, y_new = (xd - (tx[0] + tx[1])) / radial, (yd - (ty[0] + ty[1])) / radial
+        step = max(float(np.max(np.abs(x_new - x), initial=0.0)),
+                   float(np.max(np.abs(y_new - y), initial=0.0)))
+        x, y = x_new, y_new
+        if step < UNDISTORT_TOL:
+            break
+    return x, y
+
+
 # --------------------------------------------------------------------------- projection
 def project(camera: Camera, X: np.ndarray, jac: bool = False):
     """Pixel coordinates of camera-frame points, OpenCV pinhole + distortion model.
@@ -51,14 +124,7 @@ def project(camera: Camera, X: np.ndarray, jac: bool = False):
     iz = 1.0 / z
     x = X[..., 0] * iz
     y = X[..., 1] * iz
-    k1, k2, p1, p2, k3 = camera.distortion
-    if camera.has_distortion:
-        r2 = x * x + y * y
-        rad = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-        xd = x * rad + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
-        yd = y * rad + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
-    else:
-        xd, yd = x, y
+    xd, yd = distort(camera, x, y) if camera.has_distortion else (x, y)
     uv = np.empty(X.shape[:-1] + (2,))
     uv[..., 0] = camera.cx + camera.fx * xd
     uv[..., 1] = camera.cy + camera.fy * yd
@@ -71,39 +137,18 @@ def project(camera: Camera, X: np.ndarray, jac: bool = False):
     dn[..., 1, 1] = iz
     dn[..., 1, 2] = -y * iz
     if camera.has_distortion:
-        drad = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)  # d rad / d r2
-        D = np.empty(X.shape[:-1] + (2, 2))
-        D[..., 0, 0] = rad + 2.0 * x * x * drad + 2.0 * p1 * y + 6.0 * p2 * x
-        D[..., 0, 1] = 2.0 * x * y * drad + 2.0 * p1 * x + 2.0 * p2 * y
-        D[..., 1, 0] = D[..., 0, 1]
-        D[..., 1, 1] = rad + 2.0 * y * y * drad + 6.0 * p1 * y + 2.0 * p2 * x
-        dn = D @ dn
+        dn = distortion_jacobian(camera, x, y) @ dn
     dn[..., 0, :] *= camera.fx
     dn[..., 1, :] *= camera.fy
     return uv, dn
 
 
-def undistort_normalized(camera: Camera, uv: np.ndarray, iterations: int = 20) -> np.ndarray:
-    """Normalised, undistorted image coordinates (x, y) = (X/Z, Y/Z) of pixels (..., 2).
-
-    The fixed-point inversion of the distortion that ``cv2.undistortPoints`` uses, run for
-    ``iterations`` steps (converged to < 1e-9 for the mild distortion of real lenses).
-    """
+def undistort_normalized(camera: Camera, uv: np.ndarray) -> np.ndarray:
+    """Normalised, undistorted image coordinates (x, y) = (X/Z, Y/Z) of pixels uv (..., 2), px
+    (:func:`undistort` of ``((u - cx)/fx, (v - cy)/fy)``)."""
     uv = np.asarray(uv, float)
-    xd = (uv[..., 0] - camera.cx) / camera.fx
-    yd = (uv[..., 1] - camera.cy) / camera.fy
-    if not camera.has_distortion:
-        return np.stack([xd, yd], -1)
-    k1, k2, p1, p2, k3 = camera.distortion
-    x, y = xd.copy(), yd.copy()
-    for _ in range(iterations):
-        r2 = x * x + y * y
-        rad = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-        dx = 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
-        dy = p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
-        x = (xd - dx) / rad
-        y = (yd - dy) / rad
-    return np.stack([x, y], -1)
+    xy = undistort(camera, (uv[..., 0] - camera.cx) / camera.fx, (uv[..., 1] - camera.cy) / camera.fy)
+    return np.stack(xy, -1)
 
 
 def camera_rays(camera: Camera, uv: np.ndarray) -> np.ndarray:

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from laserbench.algorithms.geometry import distort, undistort
 from laserbench.algorithms.io import Camera
 
 from laserbench.sim.scene import spectra
@@ -86,13 +87,18 @@ def group_weights(lighting: LightingSpec, laser: LaserSpec, sensor: SensorSpec, 
 
 
 # --------------------------------------------------------------------------- lens
-def off_axis_cos(camera: Camera) -> np.ndarray:
-    """(H, W) cosine of the angle between each pixel's chief ray and the optical axis."""
+def pixel_rays(camera: Camera) -> tuple[np.ndarray, np.ndarray]:
+    """(H, W) undistorted normalised coordinates (x, y) of every pixel centre's chief ray
+    (:func:`laserbench.algorithms.geometry.undistort`)."""
     u = np.arange(camera.width, dtype=float)[None, :]
     v = np.arange(camera.height, dtype=float)[:, None]
-    xn, yn = (u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy
-    if camera.has_distortion:
-        xn, yn = undistort_normalized(camera, *np.broadcast_arrays(u, v))
+    xn, yn = np.broadcast_arrays((u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy)
+    return undistort(camera, xn, yn)
+
+
+def off_axis_cos(camera: Camera) -> np.ndarray:
+    """(H, W) cosine of the angle between each pixel's chief ray and the optical axis."""
+    xn, yn = pixel_rays(camera)
     return 1.0 / np.sqrt(1.0 + xn**2 + yn**2)
 
 
@@ -326,36 +332,6 @@ class ExposureSequence:
 
 
 # --------------------------------------------------------------------------- lens distortion
-def distort_normalized(camera: Camera, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """OpenCV's radial-tangential model (k1, k2, p1, p2, k3) on normalised coordinates."""
-    k1, k2, p1, p2, k3 = camera.distortion
-    r2 = x * x + y * y
-    radial = 1 + k1 * r2 + k2 * r2**2 + k3 * r2**3
-    xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
-    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
-    return xd, yd
-
-
-def undistort_normalized(camera: Camera, u: np.ndarray, v: np.ndarray, iterations: int = 100
-                         ) -> tuple[np.ndarray, np.ndarray]:
-    """Undistorted normalised coordinates of distorted pixels (u, v): inverse of the OpenCV model
-    by fixed-point iteration (OpenCV's own scheme), run until converged to 1e-12."""
-    xd, yd = (np.asarray(u, float) - camera.cx) / camera.fx, (np.asarray(v, float) - camera.cy) / camera.fy
-    k1, k2, p1, p2, k3 = camera.distortion
-    x, y = xd.copy(), yd.copy()
-    for _ in range(iterations):
-        r2 = x * x + y * y
-        radial = 1 + k1 * r2 + k2 * r2**2 + k3 * r2**3
-        dx = 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
-        dy = p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
-        x_new, y_new = (xd - dx) / radial, (yd - dy) / radial
-        step = max(float(np.max(np.abs(x_new - x))), float(np.max(np.abs(y_new - y))))
-        x, y = x_new, y_new
-        if step < 1e-12:
-            break
-    return x, y
-
-
 #: Render-camera pixels per real pixel along each axis on the distortion path (shrinks the
 #: resampling's own blur: the render box and the bilinear tent add (1/12 + 1/6)/s^2 px^2).
 DISTORTION_SUPERSAMPLE = 2
@@ -363,14 +339,16 @@ DISTORTION_SUPERSAMPLE = 2
 FOOTPRINT_SUBSAMPLES = 4
 
 
-def distortion_jacobian(camera: Camera, x: np.ndarray, y: np.ndarray, step: float = 1e-6
-                        ) -> np.ndarray:
-    """(..., 2, 2) derivative d(x_d, y_d)/d(x, y) of the forward distortion model at undistorted
-    normalised (x, y) (central differences of :func:`distort_normalized`)."""
+def distortion_jacobian_fd(camera: Camera, x: np.ndarray, y: np.ndarray, step: float = 1e-6
+                           ) -> np.ndarray:
+    """(..., 2, 2) d(x_d, y_d)/d(x, y) of :func:`laserbench.algorithms.geometry.distort` at
+    undistorted normalised (x, y), by central differences (agrees with the analytic
+    :func:`laserbench.algorithms.geometry.distortion_jacobian` to ~1e-10; the renders were
+    recorded with this one, and the same seed keeps the same bytes)."""
     cols = []
     for dx, dy in ((step, 0.0), (0.0, step)):
-        xp, yp = distort_normalized(camera, x + dx, y + dy)
-        xm, ym = distort_normalized(camera, x - dx, y - dy)
+        xp, yp = distort(camera, x + dx, y + dy)
+        xm, ym = distort(camera, x - dx, y - dy)
         cols.append(np.stack([(xp - xm) / (2 * step), (yp - ym) / (2 * step)], -1))
     return np.stack(cols, -1)
 
@@ -385,10 +363,7 @@ def area_ratio(camera: Camera) -> np.ndarray:
     """
     if not camera.has_distortion:
         return np.ones((camera.height, camera.width))
-    u = np.arange(camera.width, dtype=float)[None, :]
-    v = np.arange(camera.height, dtype=float)[:, None]
-    xn, yn = undistort_normalized(camera, *np.broadcast_arrays(u, v))
-    return 1.0 / np.abs(np.linalg.det(distortion_jacobian(camera, xn, yn)))
+    return 1.0 / np.abs(np.linalg.det(distortion_jacobian_fd(camera, *pixel_rays(camera))))
 
 
 @dataclass(frozen=True, eq=False)
@@ -436,8 +411,7 @@ def render_camera_for(camera: Camera) -> RenderCamera:
     """The :class:`RenderCamera` of ``camera`` (identity when square pixels, no distortion)."""
     if camera.fx == camera.fy and not camera.has_distortion:
         return RenderCamera(camera)
-    uu, vv = np.meshgrid(np.arange(camera.width, dtype=float), np.arange(camera.height, dtype=float))
-    xn, yn = undistort_normalized(camera, uu, vv)
+    xn, yn = pixel_rays(camera)
     f = DISTORTION_SUPERSAMPLE * max(camera.fx, camera.fy)
     margin = 2.0 * DISTORTION_SUPERSAMPLE
     cx = margin - f * xn.min()
@@ -446,7 +420,7 @@ def render_camera_for(camera: Camera) -> RenderCamera:
     height = int(math.ceil(cy + f * yn.max() + margin)) + 1
     rc = Camera(width=width, height=height, fx=f, fy=f, cx=cx, cy=cy)
     # d(x, y)/d(u, v) at each pixel centre: the inverse of d(u, v)/d(x, y) = diag(fx, fy) D
-    D = (distortion_jacobian(camera, xn, yn) if camera.has_distortion
+    D = (distortion_jacobian_fd(camera, xn, yn) if camera.has_distortion
          else np.broadcast_to(np.eye(2), xn.shape + (2, 2)))
     inv = np.linalg.inv(np.array([camera.fx, camera.fy])[:, None] * D)  # (H, W, 2, 2)
     n = FOOTPRINT_SUBSAMPLES

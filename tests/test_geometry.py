@@ -9,10 +9,12 @@ import pytest
 
 from _estimation_synth import random_attitudes, true_dots
 from laserbench.algorithms.frames import p3_from_angles
-from laserbench.algorithms.geometry import (GeneralRigModel, PaperRigModel, angles_from_l, l_from_angles,
-                                 predict_dots, predict_grid, predict_theta, predict_x,
-                                 project, ray_image_line,
-                                 ray_line_distance, triangulate, undistort_normalized)
+from laserbench.algorithms.geometry import (UNDISTORT_TOL, GeneralRigModel, PaperRigModel,
+                                            angles_from_l, distort, distortion_jacobian,
+                                            l_from_angles, predict_dots, predict_grid,
+                                            predict_theta, predict_x, project, ray_image_line,
+                                            ray_line_distance, triangulate, undistort,
+                                            undistort_normalized)
 from laserbench.algorithms.io import Camera, Rig
 from laserbench.algorithms.rigs import default_rig
 
@@ -36,6 +38,65 @@ def test_undistort_inverts_projection(np_rng):
     X = np_rng.normal(size=(50, 3)) * [0.4, 0.3, 0.1] + [0, 0, 1.0]
     xy = undistort_normalized(cam, project(cam, X))
     assert np.abs(xy - X[:, :2] / X[:, 2:]).max() < 1e-10  # fixed point converged
+
+
+#: a strong barrel lens (a wide-angle board camera) and unequal focal lengths
+STRONG = Camera(width=200, height=100, fx=180.0, fy=170.0, cx=99.0, cy=51.0,
+                distortion=(-0.28, 0.09, 0.001, -0.001, -0.01))
+
+
+@pytest.mark.parametrize("cam", [Camera(distortion=DIST), STRONG], ids=["mild", "strong"])
+def test_distort_matches_opencv_project_points(np_rng, cam):
+    """distort (the one forward model) = cv2.projectPoints on normalised points (1e-9 px)."""
+    X = np.column_stack([np_rng.uniform(-0.5, 0.5, 200), np_rng.uniform(-0.3, 0.3, 200),
+                         np.ones(200)])
+    ref = cv2.projectPoints(X, np.zeros(3), np.zeros(3), cam.K, np.array(cam.distortion))[0][:, 0]
+    xd, yd = distort(cam, X[:, 0], X[:, 1])
+    assert np.abs(cam.cx + cam.fx * xd - ref[:, 0]).max() < 1e-9
+    assert np.abs(cam.cy + cam.fy * yd - ref[:, 1]).max() < 1e-9
+
+
+@pytest.mark.parametrize("cam", [Camera(distortion=DIST), STRONG], ids=["mild", "strong"])
+def test_undistort_matches_opencv_undistort_points(np_rng, cam):
+    """The inverse under the one stopping rule agrees with cv2.undistortPointsIter run to
+    convergence and with the points cv2.projectPoints started from (the rule's 1e-12 step
+    leaves < 1e-11 in normalised units, 2e-9 px)."""
+    X = np.column_stack([np_rng.uniform(-0.5, 0.5, 200), np_rng.uniform(-0.3, 0.3, 200),
+                         np.ones(200)])
+    uv = cv2.projectPoints(X, np.zeros(3), np.zeros(3), cam.K, np.array(cam.distortion))[0][:, 0]
+    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 1000, 1e-15)
+    ref = cv2.undistortPoints(uv[:, None], cam.K, np.array(cam.distortion), None, None, None,
+                              crit)[:, 0]
+    xy = undistort_normalized(cam, uv)
+    assert np.abs(xy - ref).max() < 1e-11
+    assert np.abs(xy - X[:, :2]).max() < 1e-11
+    x, y = undistort(cam, (uv[:, 0] - cam.cx) / cam.fx, (uv[:, 1] - cam.cy) / cam.fy)
+    assert np.array_equal(np.stack([x, y], -1), xy)
+    assert UNDISTORT_TOL <= 1e-12
+
+
+def test_project_jacobian_matches_opencv(np_rng):
+    """d(u, v)/dX of project (through distortion_jacobian) = cv2.projectPoints' derivative with
+    respect to the translation at zero rotation (1e-6 px/m: OpenCV's own rounding)."""
+    cam = STRONG
+    X = np.column_stack([np_rng.uniform(-0.4, 0.4, 30), np_rng.uniform(-0.2, 0.2, 30),
+                         np_rng.uniform(0.8, 1.5, 30)])
+    _, J = project(cam, X, jac=True)
+    for i in range(len(X)):
+        _, cj = cv2.projectPoints(np.zeros((1, 3)), np.zeros(3), X[i], cam.K,
+                                  np.array(cam.distortion))
+        assert np.abs(J[i] - cj[:, 3:6]).max() < 1e-6
+
+
+def test_distortion_jacobian_matches_finite_differences(np_rng):
+    """The analytic d(x_d, y_d)/d(x, y) against central differences of distort (1e-7)."""
+    x, y = np_rng.uniform(-0.5, 0.5, 50), np_rng.uniform(-0.3, 0.3, 50)
+    D = distortion_jacobian(STRONG, x, y)
+    e = 1e-6
+    for j, (dx, dy) in enumerate(((e, 0.0), (0.0, e))):
+        p, m = distort(STRONG, x + dx, y + dy), distort(STRONG, x - dx, y - dy)
+        fd = np.stack([(p[0] - m[0]) / (2 * e), (p[1] - m[1]) / (2 * e)], -1)
+        assert np.abs(D[:, :, j] - fd).max() < 1e-7
 
 
 @pytest.mark.parametrize("distorted", [False, True])

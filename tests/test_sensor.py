@@ -9,8 +9,9 @@ import pytest
 from laserbench.algorithms.io import Camera
 from laserbench.sim.scene import spectra
 from laserbench.sim.scene.description import LaserSpec, SensorSpec, lighting_preset
-from laserbench.sim.sensor import (AutoExposure, conversion_gain, distort_normalized, expected_dn, expose,
-                        group_weights, render_camera_for, undistort_normalized)
+from laserbench.algorithms.geometry import distort, distortion_jacobian
+from laserbench.sim.sensor import (AutoExposure, conversion_gain, distortion_jacobian_fd, expected_dn,
+                                   expose, group_weights, render_camera_for)
 from laserbench.sim.optics.filter import BandPass
 
 
@@ -113,18 +114,13 @@ def test_grass_band_reflectance_exceeds_its_red_reflectance():
     assert k_sun > 2 * k_laser
 
 
-def test_undistort_inverts_opencv_distortion(np_rng):
-    """undistort_normalized inverts the OpenCV model, checked against cv2.projectPoints."""
-    import cv2
+def test_sensor_distortion_jacobian_is_the_geometry_model_s(np_rng):
+    """The sensor's central-difference Jacobian (area ratio, footprints) differentiates the one
+    model of algorithms.geometry: it equals the analytic Jacobian (1e-8)."""
     cam = Camera(width=200, height=100, fx=180.0, fy=170.0, cx=99.0, cy=51.0,
                  distortion=(-0.28, 0.09, 0.001, -0.001, -0.01))
-    X = np.column_stack([np_rng.uniform(-0.5, 0.5, 50), np_rng.uniform(-0.3, 0.3, 50), np.ones(50)])
-    uv, _ = cv2.projectPoints(X, np.zeros(3), np.zeros(3), cam.K, np.array(cam.distortion))
-    uv = uv.reshape(-1, 2)
-    x, y = undistort_normalized(cam, uv[:, 0], uv[:, 1])
-    assert np.max(np.abs(x - X[:, 0])) < 1e-9 and np.max(np.abs(y - X[:, 1])) < 1e-9
-    xd, yd = distort_normalized(cam, X[:, 0], X[:, 1])
-    assert np.max(np.abs(cam.cx + cam.fx * xd - uv[:, 0])) < 1e-9
+    x, y = np_rng.uniform(-0.6, 0.6, 100), np_rng.uniform(-0.3, 0.3, 100)
+    assert np.abs(distortion_jacobian_fd(cam, x, y) - distortion_jacobian(cam, x, y)).max() < 1e-8
 
 
 def test_render_camera_maps_real_pixels_to_ideal_pixels():
@@ -136,7 +132,7 @@ def test_render_camera_maps_real_pixels_to_ideal_pixels():
     f = rc.camera.fx
     x = (rc.map_x.astype(float) - rc.camera.cx) / f
     y = (rc.map_y.astype(float) - rc.camera.cy) / f
-    xd, yd = distort_normalized(cam, x, y)
+    xd, yd = distort(cam, x, y)
     uu, vv = np.meshgrid(np.arange(120.0), np.arange(80.0))
     assert np.max(np.abs(cam.cx + cam.fx * xd - uu)) < 2e-3
     assert np.max(np.abs(cam.cy + cam.fy * yd - vv)) < 2e-3
