@@ -106,7 +106,16 @@ def test_table_and_heatmap_are_written(tmp_path, np_rng):
     (["--lux", "10,abc"], r"field '--lux': expected float values or nominal, got 'abc'"),
     (["--lighting", "moon"], r"field '--lighting': unknown lighting preset 'moon'"),
     (["--method", "sobel"], r"field '--method': unknown method 'sobel'"),
-    (["--threshold", "300"], r"field '--threshold': expected thresholds in \[0, 255\)"),
+    (["--threshold", "threshold=300"], r"field '--threshold': expected thresholds in \[0, 255\)"),
+    (["--threshold", "auto", "--method", "threshold"],
+     r"field '--threshold': 'auto' \(k-sigma above background\) does not exist for the global "
+     r"method 'threshold'"),
+    (["--threshold", "100"], r"field '--threshold': '100' would mean absolute DN for "
+                             r"threshold/weighted and DN above background for adaptive/difference"),
+    (["--method", "threshold", "--threshold", "adaptive=20"],
+     r"field '--threshold': a list for 'adaptive', which is not among the methods swept"),
+    (["--average", "colour"], r"field '--average': unknown axis 'colour'"),
+    (["--detector", "no_such_file.py:detect"], r"field '--detector': no such file"),
     (["--bandpass", "-5"], r"field '--bandpass': expected a positive value"),
     (["--texture", "marble"], r"field 'platform.texture': unknown texture"),
 ])
@@ -130,7 +139,8 @@ def test_sweep_cli_writes_table_heatmaps_and_manifest(tmp_path, capsys):
 
     out = tmp_path / "o"
     assert main(["sweep", "--lighting", "indoor", "--lux", "nominal,2000", "--bandpass", "none",
-                 "--method", "threshold,difference", "--threshold", "auto,200", "--frames", "1",
+                 "--method", "threshold,difference", "--threshold", "threshold=200",
+                 "--threshold", "difference=auto,200", "--frames", "1",
                  "--out", str(out), "--quiet", "--json"]) == 0
     rows = list(csv.DictReader(open(out / "sweep.csv")))
     # 2 read-outs x (threshold at 200; difference at auto and 200)

@@ -63,13 +63,15 @@ _PARAM_FLAGS = (("--threshold", number(0, 255), "threshold",
                 ("--max-elongation", number(1, 1e6), "max_elongation", "blob elongation gate"))
 
 
-def add_detector_flags(p, *, params: bool = True, method_help: str | None = None) -> None:
+def add_detector_flags(p, *, params: bool = True, method: bool = True,
+                       method_help: str | None = None) -> None:
     """``--method`` (built-in), its parameters, ``--detector SPEC`` and ``--detector-cmd``."""
     g = p.add_argument_group("detector (built-in, Python plugin or external program; "
                              "docs/plugins.md)")
-    g.add_argument("--method", default=None,
-                   choices=["threshold", "weighted", "adaptive", "difference"],
-                   help=method_help or "built-in detector (default: threshold, the paper's)")
+    if method:
+        g.add_argument("--method", default=None,
+                       choices=["threshold", "weighted", "adaptive", "difference"],
+                       help=method_help or "built-in detector (default: threshold, the paper's)")
     if params:
         for flag, kind, _, text in _PARAM_FLAGS:
             g.add_argument(flag, type=kind, default=None, help=text)
@@ -105,7 +107,8 @@ def _add_timeout(p) -> None:
                         f"{DEFAULT_TIMEOUT_S:g}); a slower one ends the job, exit 2")
 
 
-def detector_choice(args, *, default_method: str = "threshold"):
+def detector_choice(args, *, default_method: str = "threshold", method_flag: bool = True,
+                    param_flags: bool = True):
     """The checked :class:`~laserbench.sim.evaluate.plugins.DetectorChoice` of ``args``
     (plugins imported, programs found, parameters valid: before anything renders)."""
     from laserbench.algorithms.errors import BadInput
@@ -113,16 +116,18 @@ def detector_choice(args, *, default_method: str = "threshold"):
 
     plugin, command = getattr(args, "detector", None), getattr(args, "detector_cmd", None)
     over = {}
-    for _, _, key, _ in _PARAM_FLAGS + ((None, None, "path", None),):
+    for _, _, key, _ in (_PARAM_FLAGS + ((None, None, "path", None),)) * param_flags:
         v = getattr(args, key, None)
         if v is not None:
             over[key] = v
-    if (plugin or command) and (args.method is not None or over):
-        flag = "--method" if args.method is not None else "--" + next(iter(over)).replace("_", "-")
+    method = getattr(args, "method", None) if method_flag else None
+    if (plugin or command) and (method is not None or over):
+        flag = "--method" if method is not None else "--" + next(iter(over)).replace("_", "-")
         raise BadInput(f"{flag} sets a built-in detector; it cannot go with "
                        f"{'--detector' if plugin else '--detector-cmd'}", field=flag)
-    return DetectorChoice(method=args.method or default_method, overrides=tuple(sorted(over.items())),
-                          bandpass=getattr(args, "bandpass", None), plugin=plugin,
+    return DetectorChoice(method=method or default_method, overrides=tuple(sorted(over.items())),
+                          bandpass=getattr(args, "bandpass", None) if param_flags else None,
+                          plugin=plugin,
                           command=command, timeout_s=args.plugin_timeout).check()
 
 

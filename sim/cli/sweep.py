@@ -4,10 +4,16 @@ Renders each (lighting, texture, altitude, inclination, band-pass) case once, re
 every illuminance and exposure, and scores every (method, threshold) on the same frames against
 the ray-cast truth: recall, spurious blobs per frame, centroid error, and the estimator's
 altitude and normal errors. Writes OUT/sweep.csv, one heat map per method (threshold x
-illuminance; per band-pass filter when several) and OUT/manifest.json.
+illuminance; per band-pass filter when several; one panel per value of every other swept axis,
+or pooled over the axes named in ``--average``) and OUT/manifest.json.
 
 Lists are comma-separated: ``--lux 1000,10000,100000``, ``--bandpass none,10``,
-``--threshold auto,100,150,200``, ``--exposure auto,0.001``.
+``--exposure auto,0.001``. Thresholds are per method, ``--threshold METHOD=LIST`` (repeatable):
+``--threshold threshold=100,150,200 --threshold adaptive=auto,20,40``; absolute DN for
+threshold/weighted, DN above the background (adaptive) or the laser-off frame (difference) for
+the others; ``auto`` (k-sigma) exists for those two only. A bare ``--threshold LIST`` is
+accepted when every method swept reads it in the same unit. A method without a list gets its
+default (sim/evaluate/sweep.py DEFAULT_THRESHOLDS).
 """
 from __future__ import annotations
 
@@ -26,10 +32,22 @@ def add_parser(subparsers) -> None:
     p.add_argument("--bandpass", default="none,10",
                    help="band-pass filter FWHM at the laser line, nm, or 'none'")
     p.add_argument("--exposure", default="auto", help="exposure times, s, or 'auto'")
-    p.add_argument("--method", default="threshold,weighted,adaptive,difference",
-                   help="detectors")
-    p.add_argument("--threshold", default="auto,40,80,100,120,140,160,180,200,220,240,250",
-                   help="thresholds, DN ('auto': k-sigma, adaptive/difference only)")
+    p.add_argument("--method", default=None,
+                   help="built-in detectors (default: threshold,weighted,adaptive,difference; "
+                        "none with --detector/--detector-cmd unless given)")
+    p.add_argument("--threshold", action="append", default=[], metavar="METHOD=LIST",
+                   help="one method's thresholds, DN, e.g. threshold=100,200 or "
+                        "adaptive=auto,20,40 (repeatable; 'auto': k-sigma, adaptive/difference "
+                        "only)")
+    p.add_argument("--average", default="", metavar="AXES",
+                   help="heat maps pool these swept axes into each cell (labelled as averages) "
+                        "instead of one panel per value: lighting, texture, altitude_m, "
+                        "inclination_deg, exposure")
+    # the user's algorithm (issue 11)
+    from laserbench.sim.cli._common import add_detector_flags, add_estimator_flags
+
+    add_detector_flags(p, params=False, method=False)
+    add_estimator_flags(p)
     p.add_argument("--frames", type=integer(1, MAX_FRAMES), default=2, help="hover frames per case")
     p.add_argument("--seed", type=integer(0, MAX_SEED), default=0)
     p.add_argument("--spp", type=integer(1, MAX_SPP), default=None, help="samples per pixel (default: scene's)")
@@ -71,6 +89,45 @@ def _list(text: str, flag: str, kind, none_words=(), lo=None, hi=None, lo_open=F
     return tuple(dict.fromkeys(out))
 
 
+def parse_thresholds(items, methods) -> tuple:
+    """``--threshold`` arguments -> ``((method, values), ...)`` (module docstring); BadInput
+    for a list whose unit is ambiguous, ``auto`` for a global method, or values outside
+    [0, 255) DN."""
+    from laserbench.algorithms.errors import BadInput
+    from laserbench.sim.evaluate.sweep import GLOBAL_THRESHOLD_METHODS, LOCAL_THRESHOLD_METHODS
+
+    given: dict = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if sep:
+            name = name.strip()
+            if name not in methods:
+                raise BadInput(f"a list for {name!r}, which is not among the methods swept "
+                               f"({', '.join(methods) or 'none'})", field="--threshold")
+            targets = [name]
+        else:
+            text = item
+            kinds = {m in GLOBAL_THRESHOLD_METHODS for m in methods}
+            if len(kinds) > 1:
+                raise BadInput(f"{item!r} would mean absolute DN for "
+                               f"{'/'.join(m for m in methods if m in GLOBAL_THRESHOLD_METHODS)}"
+                               f" and DN above background for "
+                               f"{'/'.join(m for m in methods if m in LOCAL_THRESHOLD_METHODS)}:"
+                               " give each method its own list, e.g. --threshold "
+                               "threshold=100,200 --threshold adaptive=auto,20", field="--threshold")
+            targets = list(methods)
+        values = _list(text, "--threshold", float, ("auto",), 0, 254.999)
+        for m in targets:
+            if m in given:
+                raise BadInput(f"two lists for {m!r}", field="--threshold")
+            if None in values and m in GLOBAL_THRESHOLD_METHODS:
+                raise BadInput(f"'auto' (k-sigma above background) does not exist for the "
+                               f"global method {m!r}; expected thresholds in DN",
+                               field="--threshold")
+            given[m] = values
+    return tuple(given.items())
+
+
 def _positive(x: float, flag: str):
     from laserbench.algorithms.errors import BadInput
 
@@ -94,7 +151,12 @@ def run(args) -> int:
         if L not in PRESETS:
             raise BadInput(f"unknown lighting preset {L!r}, expected one of {sorted(PRESETS)}",
                            field="--lighting")
-    methods = _list(args.method, "--method", str)
+    from laserbench.sim.cli._common import detector_choice, estimator_choice
+
+    plugin = detector_choice(args, method_flag=False, param_flags=False) if (args.detector or args.detector_cmd) else None
+    estimator = estimator_choice(args)
+    methods = (() if args.method is None and plugin is not None else
+               _list(args.method or "threshold,weighted,adaptive,difference", "--method", str))
     for m in methods:
         if m not in METHODS:
             raise BadInput(f"unknown method {m!r}, expected one of {', '.join(METHODS)}",
@@ -108,16 +170,21 @@ def run(args) -> int:
         bandpass_fwhm_nm=_list(args.bandpass, "--bandpass", float, ("none",), 0.1, 500),
         exposure_s=_list(args.exposure, "--exposure", float, ("auto",), 0, 1, lo_open=True),
         methods=methods,
-        thresholds=_list(args.threshold, "--threshold", float, ("auto",), 0, 254.999),
+        thresholds=parse_thresholds(args.threshold, methods),
         frames=args.frames, seed=args.seed, spp=args.spp,
-        scene_file=args.scene, rig_file=args.rig)
+        scene_file=args.scene, rig_file=args.rig, detector=plugin,
+        estimator=estimator if estimator.kind != "builtin" else None)
+    average = _list(args.average, "--average", str) if args.average else ()
+    from laserbench.sim.evaluate.sweep import SPLIT_AXES
+
+    for a in average:
+        if a not in SPLIT_AXES or a == "lux":
+            raise BadInput(f"unknown axis {a!r}, expected some of "
+                           f"{', '.join(x for x in SPLIT_AXES if x != 'lux')}", field="--average")
     for flag, vals in (("--lux", spec.lux), ("--altitude", spec.altitude_m),
                        ("--bandpass", spec.bandpass_fwhm_nm), ("--exposure", spec.exposure_s)):
         for v in vals:
             _positive(v, flag)
-    for t in spec.thresholds:
-        if t is not None and not 0 <= t < 255:
-            raise BadInput(f"expected thresholds in [0, 255) DN, got {t}", field="--threshold")
     if args.frames < 1:
         raise BadInput("expected at least one frame", field="--frames")
     if args.workers < 1:
@@ -140,20 +207,23 @@ def run(args) -> int:
     rows = run_sweep(spec, workers=args.workers, quiet=args.quiet)
     out.mkdir(parents=True, exist_ok=True)
     write_csv(out / "sweep.csv", rows)
-    pngs = write_heatmaps(rows, out)
+    pngs = write_heatmaps(rows, out, average=average)
 
     from laserbench.sim.data.provenance import versions
 
     write_json(out / "manifest.json", {
         "command": "laserbench " + " ".join(sys.argv[1:]) if sys.argv else "laserbench sweep",
-        "spec": {k: list(v) if isinstance(v, tuple) else v for k, v in vars(spec).items()},
+        "spec": {k: (list(v) if isinstance(v, tuple) else
+                     None if v is None else v.name if k in ("detector", "estimator") else v)
+                 for k, v in vars(spec).items()},
+        "average": list(average),
         "cases": spec.n_cases, "rows": len(rows),
         "versions": versions(),
         "outputs": ["sweep.csv"] + [p.name for p in pngs]})
     summary = {"cases": spec.n_cases, "rows": len(rows), "csv": str(out / "sweep.csv"),
                "heatmaps": [str(p) for p in pngs],
                "meets_paper_rows": {m: sum(1 for r in rows if r["method"] == m and r["meets_paper"])
-                                    for m in spec.methods}}
+                                    for m in dict.fromkeys(r["method"] for r in rows)}}
     if args.json:
         print_json(summary)
     else:

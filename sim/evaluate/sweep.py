@@ -33,7 +33,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from laserbench.algorithms.detection import DetectorParams, default_params, detect
+from laserbench.algorithms.detection import DetectorParams, default_params
 from laserbench.algorithms.errors import BadInput, NoAnswer
 from laserbench.algorithms.frames import normal_angle_between
 from laserbench.algorithms.io import MeasurementFrame, Rig, atomic_write_bytes, atomic_write_text
@@ -100,15 +100,27 @@ class Score:
     batch_normal_err_deg: float
 
 
-def score(case: CaseFrames, method: str, params: DetectorParams, *, radius_px: float = 3.0,
-          sigma_px: float = 0.3, max_blobs: int | None = None, seed: int = 0) -> Score:
+def score(case: CaseFrames, method: str | None = None, params: DetectorParams | None = None, *,
+          radius_px: float = 3.0, sigma_px: float = 0.3, max_blobs: int | None = None,
+          seed: int = 0, detector=None, estimator=None) -> Score:
     """Detect, match and estimate every frame of ``case`` with one detector.
 
+    ``method``/``params`` name a built-in detector; ``detector`` is any open
+    :class:`~laserbench.sim.evaluate.plugins.Detector` instead (a user's plugin), ``estimator``
+    any open :class:`~laserbench.sim.evaluate.plugins.Estimator` (default: the built-in one).
     ``max_blobs``: when given, a frame with more detections is not sent to the estimator and
     counts as no answer (a vehicle could drop flooded frames so). By default every frame goes to
     the estimator, which is what shows that a flooded frame can give a confidently wrong plane.
     """
-    from laserbench.algorithms.estimation import estimate
+    from laserbench.sim.evaluate.plugins import BuiltinDetector, BuiltinEstimator, FrameInput
+
+    detector = detector or BuiltinDetector(method, params=params)
+    estimator = estimator or BuiltinEstimator()
+    label = ", ".join(f"{k}={v}" for k, v in case.params.items())
+    frame_info = {k: case.info[k] for k in ("exposure_s", "gain") if k in case.info}
+
+    def estimate(frames, rig, sigma_px, seed):
+        return estimator(frames, rig, where=f"case {label}", sigma_px=sigma_px, seed=seed)
 
     n_vis = n_found = n_spur = n_sat = n_det = 0
     errs: list[np.ndarray] = []
@@ -116,8 +128,10 @@ def score(case: CaseFrames, method: str, params: DetectorParams, *, radius_px: f
     answered = 0
     batch = []
     for i in range(case.m):
-        det = detect(case.on[i], method=method, params=params,
-                     image_off=None if case.off is None else case.off[i])
+        off = None if case.off is None or not (detector.needs_off or detector.wants_off) \
+            else case.off[i]
+        det = detector(FrameInput(i, case.on[i], off, case.R[i], frame_info,
+                                  where=f"case {label} frame {i}"), case.rig.camera)
         di, ti, dist = match_dots(det.uv, case.uv_true[i], radius_px, case.visible[i])
         n_vis += int(case.visible[i].sum())
         n_found += di.size
@@ -130,7 +144,7 @@ def score(case: CaseFrames, method: str, params: DetectorParams, *, radius_px: f
             rest = rest[near > radius_px]
         n_spur += rest.size
         n_det += det.n
-        n_sat += int(det.saturated.sum())
+        n_sat += det.saturated
         errs.append(dist)
         if det.n < 3 or (max_blobs is not None and det.n > max_blobs):
             continue
@@ -174,30 +188,59 @@ def score(case: CaseFrames, method: str, params: DetectorParams, *, radius_px: f
         batch_alt_err_pct=b_h, batch_normal_err_deg=b_p)
 
 
-def detector_grid(methods: Sequence[str], thresholds: Sequence[float | None], *,
-                  bandpass: bool = False) -> list[tuple[str, float | None, DetectorParams]]:
-    """(method, threshold, params) of every detector setting of a sweep.
+#: Methods whose threshold is absolute (DN) and those whose threshold is above a background
+#: (local background or the laser-off frame, DN); ``auto`` (k sigma) exists for the latter only.
+GLOBAL_THRESHOLD_METHODS = ("threshold", "weighted")
+LOCAL_THRESHOLD_METHODS = ("adaptive", "difference")
 
-    ``threshold=None`` (automatic k-sigma) is only meaningful for ``adaptive`` and
-    ``difference``; for ``threshold`` and ``weighted`` it is skipped.
-    """
-    out = []
-    for m in methods:
-        for t in thresholds:
-            if t is None and m in ("threshold", "weighted"):
-                continue
-            out.append((m, t, default_params(m, bandpass=bandpass, threshold=t)))
-    return out
+#: Default threshold lists of a sweep, per method (None: automatic k-sigma).
+DEFAULT_THRESHOLDS = {
+    "threshold": (40.0, 80.0, 100.0, 120.0, 140.0, 160.0, 180.0, 200.0, 220.0, 240.0, 250.0),
+    "weighted": (40.0, 80.0, 100.0, 120.0, 140.0, 160.0, 180.0, 200.0, 220.0, 240.0, 250.0),
+    "adaptive": (None, 10.0, 20.0, 40.0, 60.0, 80.0, 120.0, 160.0),
+    "difference": (None, 10.0, 20.0, 40.0, 60.0, 80.0, 120.0, 160.0),
+}
 
 
-def score_rows(case: CaseFrames, grid, **kw) -> list[dict]:
-    """One table row per detector setting of ``grid`` on ``case``."""
+def threshold_lists(methods: Sequence[str], thresholds=()) -> tuple:
+    """``((method, values), ...)`` for ``methods``: ``thresholds`` is a mapping (or pairs) from
+    method to values, methods missing from it get :data:`DEFAULT_THRESHOLDS`; a flat sequence
+    applies to every method, ``None`` (auto) kept only where it exists."""
+    if not thresholds or isinstance(thresholds, dict) or (all(
+            isinstance(t, tuple) and len(t) == 2 and isinstance(t[0], str) for t in thresholds)):
+        given = dict(thresholds)
+        return tuple((m, tuple(given.get(m, DEFAULT_THRESHOLDS[m]))) for m in methods)
+    flat = tuple(thresholds)
+    return tuple((m, tuple(t for t in flat if t is not None or m in LOCAL_THRESHOLD_METHODS))
+                 for m in methods)
+
+
+def detector_grid(methods: Sequence[str], thresholds, *, bandpass: bool = False
+                  ) -> list[tuple[str, float | None, DetectorParams]]:
+    """(method, threshold, params) of every built-in detector setting of a sweep
+    (``thresholds`` as in :func:`threshold_lists`; ``auto`` skipped for global methods)."""
+    from laserbench.algorithms.detection import default_params
+
+    return [(m, t, default_params(m, bandpass=bandpass, threshold=t))
+            for m, ts in threshold_lists(methods, thresholds) for t in ts
+            if not (t is None and m in GLOBAL_THRESHOLD_METHODS)]
+
+
+def score_rows(case: CaseFrames, grid, *, detector=None, estimator=None, **kw) -> list[dict]:
+    """One table row per detector setting of ``grid`` on ``case``, and one for ``detector``
+    (a user's plugin, row ``threshold`` "-") when given."""
+    from laserbench.sim.evaluate.plugins import BuiltinDetector
+
+    settings = [(m, "auto" if t is None else float(t), BuiltinDetector(m, params=p))
+                for m, t, p in grid]
+    if detector is not None:
+        settings.append((detector.name, "-", detector))
     rows = []
-    for method, t, params in grid:
-        s = score(case, method, params, **kw)
+    for method, t, det in settings:
+        s = score(case, detector=det, estimator=estimator, **kw)
         row = dict(case.params)
         row.update(case.info)
-        row.update({"method": method, "threshold": "auto" if t is None else float(t)})
+        row.update({"method": method, "threshold": t})
         row.update(asdict(s))
         rows.append(row)
     return rows
@@ -219,13 +262,50 @@ def write_csv(path: str | Path, rows: Sequence[dict]) -> None:
     atomic_write_text(path, buf.getvalue())
 
 
-def heatmap(rows: Sequence[dict], method: str, path: str | Path, *, x: str = "lux",
-            title: str | None = None) -> None:
-    """PNG heat map of one method: threshold (rows) x ``x`` (columns, e.g. illuminance).
+#: Row columns that are swept axes of a case (``lux`` is the heat maps' x axis by default).
+SPLIT_AXES = ("lighting", "texture", "altitude_m", "inclination_deg", "bandpass_fwhm_nm",
+              "exposure", "lux")
+_AXIS_NAMES = {"lux": "illuminance on the ground (lux)", "altitude_m": "altitude (m)",
+               "inclination_deg": "inclination (deg)", "bandpass_fwhm_nm": "band-pass FWHM (nm)",
+               "exposure": "exposure (s)"}
 
-    Colour: fraction of frames whose estimate meets the paper's accuracy (answered and within
-    2.1 % / 2.2 deg; all frames of the cell's cases). Text in each cell: recall / spurious
-    blobs per frame. Cells over several cases (other sweep axes) are averaged.
+
+def pool(cell: Sequence[dict]) -> dict:
+    """One heat-map cell over the rows (cases) ``cell``: frames pooled, not rows averaged.
+
+    ``within_paper``: meeting frames / frames; ``recall``: found / visible dots;
+    ``spurious_per_frame``: spurious blobs / frames; ``frames``: their sum.
+    """
+    frames = sum(int(r["frames"]) for r in cell)
+    vis = sum(int(r["visible_dots"]) for r in cell)
+    good = sum(float(r["within_paper"]) * int(r["frames"]) for r in cell)
+    found = sum(float(r["recall"]) * int(r["visible_dots"]) for r in cell if r["visible_dots"])
+    spur = sum(float(r["spurious_per_frame"]) * int(r["frames"]) for r in cell)
+    nan = float("nan")
+    return {"frames": frames, "within_paper": good / frames if frames else nan,
+            "recall": found / vis if vis else nan,
+            "spurious_per_frame": spur / frames if frames else nan}
+
+
+def _threshold_key(t):
+    return (isinstance(t, str), t if not isinstance(t, str) else 0.0, str(t))
+
+
+def swept_axes(rows: Sequence[dict], exclude: Sequence[str] = ()) -> list[str]:
+    """The axes of :data:`SPLIT_AXES` that take more than one value in ``rows``."""
+    return [a for a in SPLIT_AXES if a not in exclude and a in rows[0]
+            and len({str(r.get(a)) for r in rows}) > 1]
+
+
+def heatmap(rows: Sequence[dict], method: str, path: str | Path, *, x: str = "lux",
+            title: str | None = None, average: Sequence[str] = ()) -> None:
+    """PNG heat map of one method: threshold (rows) x ``x`` (columns, e.g. illuminance), one
+    panel per combination of the other swept axes (:func:`swept_axes`).
+
+    Colour: share of the cell's frames whose estimate meets the paper's accuracy (answered and
+    within 2.1 % / 2.2 deg). Cell text: recall / spurious blobs per frame / frame count. Axes
+    named in ``average`` are not split: their cases are pooled into each cell (:func:`pool`)
+    and the panel says so; without it every cell is one case.
     """
     from laserbench.sim.plots.style import pyplot
 
@@ -234,36 +314,51 @@ def heatmap(rows: Sequence[dict], method: str, path: str | Path, *, x: str = "lu
     sel = [r for r in rows if r["method"] == method]
     if not sel:
         raise BadInput(f"no rows for method {method!r}", field="method")
-    xs = sorted({r[x] for r in sel})
-    ts = sorted({r["threshold"] for r in sel}, key=lambda t: (t == "auto", t if t != "auto" else 0))
-    ok = np.full((len(ts), len(xs)), np.nan)
-    rec = np.full_like(ok, np.nan)
-    spur = np.full_like(ok, np.nan)
-    for i, t in enumerate(ts):
-        for j, xv in enumerate(xs):
-            cell = [r for r in sel if r["threshold"] == t and r[x] == xv]
-            if not cell:
-                continue
-            ok[i, j] = float(np.mean([r["within_paper"] for r in cell]))
-            rec[i, j] = float(np.nanmean([r["recall"] for r in cell]))
-            spur[i, j] = float(np.nanmean([r["spurious_per_frame"] for r in cell]))
-    fig, ax = plt.subplots(figsize=(1.1 * len(xs) + 2.5, 0.45 * len(ts) + 1.8))
-    im = ax.imshow(ok, cmap="RdYlGn", vmin=0, vmax=1, aspect="auto", origin="lower")
-    for i in range(len(ts)):
-        for j in range(len(xs)):
-            if np.isfinite(rec[i, j]):
-                s = spur[i, j]
-                st = f"{s:.0f}" if s >= 10 else f"{s:.1f}"
-                ax.text(j, i, f"{rec[i, j]:.2f}\n{st}", ha="center", va="center", fontsize=7)
-    ax.set_xticks(range(len(xs)), [_fmt(v) for v in xs], rotation=0, fontsize=8)
-    ax.set_yticks(range(len(ts)), [_fmt(t) for t in ts], fontsize=8)
-    ax.set_xlabel({"lux": "illuminance on the ground (lux)"}.get(x, x))
-    ax.set_ylabel("threshold (DN)" if method in ("threshold", "weighted")
-                  else "threshold above background (DN)")
-    ax.set_title(title or f"{method}: share of frames meeting the paper's accuracy\n"
-                 "(cell text: recall / spurious blobs per frame)", fontsize=9)
-    fig.colorbar(im, ax=ax, fraction=0.04, pad=0.02)
-    fig.tight_layout()
+    split = swept_axes(sel, exclude=(x, *average))
+    pooled = swept_axes(sel, exclude=[a for a in SPLIT_AXES if a not in average or a == x])
+    panels = list(dict.fromkeys(tuple(r.get(a) for a in split) for r in sel))
+    xs = sorted({r[x] for r in sel}, key=_threshold_key)
+    ts = sorted({r["threshold"] for r in sel}, key=_threshold_key)
+    ncol = min(len(panels), 3)
+    nrow = -(-len(panels) // ncol)
+    fig, axes = plt.subplots(nrow, ncol, squeeze=False, layout="constrained",
+                             figsize=(ncol * (1.1 * len(xs) + 2.2) + 0.8,
+                                      nrow * (0.5 * len(ts) + 1.6) + 1.0))
+    im = None
+    for k, key in enumerate(panels):
+        ax = axes[k // ncol][k % ncol]
+        mine = [r for r in sel if tuple(r.get(a) for a in split) == key]
+        ok = np.full((len(ts), len(xs)), np.nan)
+        for i, t in enumerate(ts):
+            for j, xv in enumerate(xs):
+                cell = [r for r in mine if r["threshold"] == t and r[x] == xv]
+                if not cell:
+                    continue
+                c = pool(cell)
+                ok[i, j] = c["within_paper"]
+                sp = c["spurious_per_frame"]
+                st = f"{sp:.0f}" if sp >= 10 else f"{sp:.1f}"
+                ax.text(j, i, f"{c['recall']:.2f}\n{st}\nn={c['frames']}", ha="center",
+                        va="center", fontsize=7)
+        ax.set_facecolor("0.85")  # grey: no case (e.g. a preset's nominal lux in another panel)
+        im = ax.imshow(ok, cmap="RdYlGn", vmin=0, vmax=1, aspect="auto", origin="lower")
+        ax.set_xticks(range(len(xs)), [_fmt(v) for v in xs], fontsize=7)
+        ax.set_yticks(range(len(ts)), [_fmt(t) for t in ts], fontsize=7)
+        ax.set_xlabel(_AXIS_NAMES.get(x, x), fontsize=8)
+        if k % ncol == 0:
+            ax.set_ylabel("threshold (DN)" if method in GLOBAL_THRESHOLD_METHODS
+                          else "threshold above background (DN)" if method in
+                          LOCAL_THRESHOLD_METHODS else "(user's detector)", fontsize=8)
+        head = ", ".join(f"{a}={_fmt(v)}" for a, v in zip(split, key))
+        if pooled:
+            head += ("; " if head else "") + "averaged over " + ", ".join(
+                f"{a} ({len({str(r.get(a)) for r in mine})} values)" for a in pooled)
+        ax.set_title(head or "one case per cell", fontsize=7)
+    for k in range(len(panels), nrow * ncol):
+        axes[k // ncol][k % ncol].axis("off")
+    fig.suptitle(title or f"{method}: share of frames meeting the paper's accuracy\n"
+                 "(cell text: recall / spurious blobs per frame / frames)", fontsize=9)
+    fig.colorbar(im, ax=axes.ravel().tolist(), fraction=0.03, pad=0.02)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
@@ -296,7 +391,14 @@ class SweepSpec:
     altitude_m, inclination_deg : hover altitude (m) and platform inclination (deg).
     bandpass_fwhm_nm : optical band-pass filter FWHM at the laser line, nm (None: no filter).
     exposure_s : fixed exposure, s (None: the camera's auto exposure). Read-outs.
-    methods, thresholds : detector settings scored on every case (threshold None: automatic).
+    methods : built-in detectors scored on every case.
+    thresholds : ``((method, values), ...)``: each method's own list (None: automatic k-sigma;
+        absolute DN for threshold/weighted, DN above background for adaptive/difference);
+        methods left out get :data:`DEFAULT_THRESHOLDS` (:func:`threshold_lists`).
+    detector : a user's detector (:class:`~laserbench.sim.evaluate.plugins.DetectorChoice` of a
+        plugin or program) scored on every case besides ``methods``, or None.
+    estimator : the estimator (:class:`~laserbench.sim.evaluate.plugins.EstimatorChoice`;
+        None: the built-in one).
     frames : frames (hover poses) per case.
     seed : seed of the poses, the renderer's sampler and the sensor noise.
     spp : samples per pixel (None: the scene's).
@@ -312,13 +414,14 @@ class SweepSpec:
     bandpass_fwhm_nm: tuple = (None,)
     exposure_s: tuple = (None,)
     methods: tuple = ("threshold", "weighted", "adaptive", "difference")
-    thresholds: tuple = (None, 20.0, 40.0, 60.0, 80.0, 100.0, 120.0, 140.0, 160.0, 180.0,
-                         200.0, 220.0, 240.0)
+    thresholds: tuple = ()
     frames: int = 2
     seed: int = 0
     spp: int | None = None
     scene_file: str | None = None
     rig_file: str | None = None
+    detector: Any = None
+    estimator: Any = None
 
     def geometry_cases(self) -> list[dict]:
         """One dict of :data:`GEOMETRY_AXES` values per render."""
@@ -443,7 +546,17 @@ def base_scene(spec: SweepSpec):
 
 def run_geometry(spec: SweepSpec, geom: dict) -> list[dict]:
     """All rows of one geometry case: one render, then every (lux, exposure) read-out x detector."""
+    from contextlib import nullcontext
+
+    from laserbench.sim.evaluate.plugins import EstimatorChoice
+
     light = render_light(geom, spec.frames, spec.seed, spec.spp, base_scene(spec))
+    with (spec.detector.open() if spec.detector is not None else nullcontext()) as det, \
+            (spec.estimator or EstimatorChoice()).open() as est:
+        return _score_geometry(spec, geom, light, det, est)
+
+
+def _score_geometry(spec: SweepSpec, geom: dict, light: RenderedLight, det, est) -> list[dict]:
     nominal = ground_lux(light.scene.lighting)
     rows = []
     for lux in spec.lux:
@@ -455,7 +568,7 @@ def run_geometry(spec: SweepSpec, geom: dict) -> list[dict]:
             case = read_out(light, lux, exp, spec.seed, params)
             grid = detector_grid(spec.methods, spec.thresholds,
                                  bandpass=geom["bandpass_fwhm_nm"] is not None)
-            rows += score_rows(case, grid)
+            rows += score_rows(case, grid, detector=det, estimator=est)
     return rows
 
 
@@ -485,21 +598,32 @@ def run_sweep(spec: SweepSpec, workers: int = 1, quiet: bool = False) -> list[di
     return [row for rs in results for row in rs]
 
 
-def write_heatmaps(rows: Sequence[dict], folder: str | Path, prefix: str = "sweep") -> list[Path]:
-    """One heat map (threshold x illuminance) per method and band-pass filter; their paths."""
+def write_heatmaps(rows: Sequence[dict], folder: str | Path, prefix: str = "sweep",
+                   average: Sequence[str] = ()) -> list[Path]:
+    """One heat map per method and band-pass filter (panels for the other swept axes,
+    :func:`heatmap`); their paths. ``average``: axes pooled instead of split."""
+    import re
+
     folder = Path(folder)
     out = []
     filters = sorted({str(r["bandpass_fwhm_nm"]) for r in rows})
+    split_filters = "bandpass_fwhm_nm" not in average and len(filters) > 1
     for method in dict.fromkeys(r["method"] for r in rows):
-        for f in filters:
-            sel = [r for r in rows if r["method"] == method and str(r["bandpass_fwhm_nm"]) == f]
+        stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", Path(method.split(":")[0]).stem
+                      if ":" in method or " " in method else method).strip("_")[:40]
+        if stem != method:
+            stem = "plugin_" + stem
+        for f in (filters if split_filters else [None]):
+            sel = [r for r in rows if r["method"] == method
+                   and (f is None or str(r["bandpass_fwhm_nm"]) == f)]
             if not sel:
                 continue
-            tag = "" if len(filters) == 1 else ("_nofilter" if f == "none" else f"_bp{f.replace('.0', '')}nm")
-            path = folder / f"{prefix}_{method}{tag}.png"
+            tag = "" if f is None else ("_nofilter" if f == "none" else f"_bp{f.replace('.0', '')}nm")
+            path = folder / f"{prefix}_{stem}{tag}.png"
             lights = ", ".join(sorted({str(r["lighting"]) for r in sel}))
-            title = (f"{method}, {lights}" + ("" if f == "none" else f", {f.replace('.0', '')} nm band-pass")
-                     + ": share of frames meeting the paper\n(cell: recall / spurious blobs per frame)")
-            heatmap(sel, method, path, title=title)
+            bp = "" if f in (None, "none") else f", {f.replace('.0', '')} nm band-pass"
+            title = (f"{method}, {lights}{bp}: share of frames meeting the paper\n"
+                     "(cell: recall / spurious blobs per frame / frames)")
+            heatmap(sel, method, path, title=title, average=average)
             out.append(path)
     return out
