@@ -249,3 +249,68 @@ def test_plugins_are_checked_before_any_work(tmp_path):
     assert "--method sets a built-in detector" in err
     err = _one_line_error(laserbench("gate", str(tmp_path), "--plugin-timeout", "0"))
     assert "--plugin-timeout" in err
+
+
+# --------------------------------------------------------------------------- other jobs
+@pytest.mark.render
+def test_sweep_scores_a_program_detector_and_an_estimator_plugin(tmp_path):
+    import csv
+
+    out = tmp_path / "sweep"
+    res = laserbench("sweep", "--lighting", "indoor", "--lux", "nominal", "--bandpass", "none",
+                     "--method", "threshold", "--threshold", "threshold=200", "--frames", "1",
+                     "--spp", "2", "--detector-cmd", PROGRAM, "--estimator", ESTIMATOR,
+                     "--out", str(out), "--quiet")
+    assert res.returncode == 0, res.stderr
+    rows = {r["method"]: r for r in csv.DictReader(open(out / "sweep.csv"))}
+    assert set(rows) == {"threshold", PROGRAM}
+    assert rows[PROGRAM]["threshold"] == "-"
+    # indoors the program (the paper's threshold at 200 DN) finds every dot, and the plane fit
+    # meets the paper's accuracy on it
+    assert float(rows[PROGRAM]["recall"]) == 1.0 and rows[PROGRAM]["meets_paper"] == "True"
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["spec"]["detector"] == PROGRAM and man["spec"]["estimator"] == ESTIMATOR
+    assert any(p.startswith("sweep_plugin_detector_program") for p in man["outputs"])
+
+
+ESTIMATOR_PROGRAM = f"{PY} {ROOT / 'tests' / 'plugins' / 'estimator_program.py'}"
+
+
+@pytest.mark.render
+def test_program_estimator_gates_and_its_no_answer_fails_the_sequence(tmp_path_factory):
+    root = ci_small_dataset(tmp_path_factory)
+    res, rep = _gate(root, *CI_FLAGS, "--estimator-cmd", ESTIMATOR_PROGRAM)
+    assert res.returncode == 0, res.stdout + res.stderr
+    res, rep = _gate(root, "--estimator-cmd", ESTIMATOR_PROGRAM + " refuse")
+    assert res.returncode == 1
+    for s in rep["sequences"]:
+        assert s["status"] == "fail" and "no answer: refusing" in s["message"]
+
+
+@pytest.mark.render
+def test_mission_flies_on_a_program_detector_and_a_program_estimator(tmp_path):
+    out = tmp_path / "m"
+    res = laserbench("mission", "--seed", "3", "--frames", "4", "--spp", "2", "--no-frames",
+                     "--detector-cmd", PROGRAM, "--estimator-cmd", ESTIMATOR_PROGRAM,
+                     "--out", str(out), "--json", "--quiet")
+    assert res.returncode == 0, res.stderr
+    d = json.loads(res.stdout)
+    assert d["mission"]["detector"] == {"kind": "program", "name": PROGRAM}
+    assert d["mission"]["estimator"] == {"kind": "program", "name": ESTIMATOR_PROGRAM}
+    # indoors on plywood at 14 deg: the user's pair sees 8 dots a frame and lands
+    assert d["estimate"]["dots_used"] == 32 and d["outcome"] == "landed", d["reason"]
+    assert abs(d["errors"]["e_h_m"]) < 0.016 and d["errors"]["e_p_deg"] < 2.2
+    meas = [json.loads(x) for x in (out / "measurements.jsonl").read_text().splitlines()]
+    assert len(meas) == 4 and all(m["method"] == PROGRAM for m in meas)
+
+
+@pytest.mark.render
+def test_campaign_method_column_names_the_plugin(tmp_path):
+    import csv
+
+    out = tmp_path / "c"
+    res = laserbench("mission", "--campaign", "1", "--seed", "5", "--frames", "2", "--spp", "1",
+                     "--no-frames", "--detector", DETECTOR, "--out", str(out), "--quiet")
+    assert res.returncode == 0, res.stderr
+    (row,) = csv.DictReader(open(out / "campaign.csv"))
+    assert row["method"] == DETECTOR

@@ -164,3 +164,35 @@ def test_sweep_rows_do_not_depend_on_the_number_of_workers():
     assert len(one) == 4 and one == two
     # a fixed exposure is a read-out of the same render: exposure_s is what was asked
     assert {r["exposure_s"] for r in one if r["exposure"] != "auto"} == {2e-3}
+
+
+def test_heatmap_cells_pool_frames_not_rows():
+    from laserbench.sim.evaluate.sweep import pool
+
+    a = {"frames": 2, "visible_dots": 16, "within_paper": 1.0, "recall": 1.0,
+         "spurious_per_frame": 0.0}
+    b = {"frames": 4, "visible_dots": 8, "within_paper": 0.25, "recall": 0.5,
+         "spurious_per_frame": 3.0}
+    c = pool([a, b])
+    # by hand: 2 + 1 of 6 frames meet the paper, 16 + 4 of 24 dots found, 12 blobs in 6 frames
+    assert c == {"frames": 6, "within_paper": 0.5, "recall": 20 / 24, "spurious_per_frame": 2.0}
+
+
+def test_heatmap_splits_every_swept_axis_unless_averaged(tmp_path, np_rng):
+    from laserbench.sim.evaluate.sweep import swept_axes
+
+    case = synthetic_case(np_rng, m=1, peak=150.0)
+    rows = []
+    for tex in ("concrete", "grass"):
+        for alt in (0.8, 1.2):
+            for r in score_rows(case, detector_grid(["threshold"], {"threshold": (60.0,)})):
+                rows.append({**r, "lighting": "sun", "texture": tex, "altitude_m": alt,
+                             "inclination_deg": 20.0, "bandpass_fwhm_nm": "none",
+                             "exposure": "auto"})
+    assert swept_axes(rows) == ["texture", "altitude_m"]
+    heatmap(rows, "threshold", tmp_path / "split.png")
+    heatmap(rows, "threshold", tmp_path / "avg.png", average=("texture",))
+    split, avg = (cv2.imread(str(tmp_path / f)) for f in ("split.png", "avg.png"))
+    # four panels (2 textures x 2 altitudes) against two (one per altitude): twice as many
+    # panel columns or rows
+    assert split.shape[0] * split.shape[1] > 1.5 * avg.shape[0] * avg.shape[1]

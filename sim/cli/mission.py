@@ -29,9 +29,12 @@ def add_parser(subparsers) -> None:
                    "(default indoor; a campaign draws it)")
     p.add_argument("--texture", metavar="T", help="plywood, concrete, grass, checker, deck "
                    "(default plywood; a campaign draws it)")
-    p.add_argument("--method", default="threshold", metavar="M",
-                   help="detector: threshold (the paper's, default), weighted, adaptive, "
-                        "difference (lasers modulated on/off)")
+    # the user's algorithm (issue 11)
+    from laserbench.sim.cli._common import add_detector_flags, add_estimator_flags
+
+    add_detector_flags(p, params=False, method_help="built-in detector: threshold (the paper's, "
+                       "default), weighted, adaptive, difference (lasers modulated on/off)")
+    add_estimator_flags(p)
     p.add_argument("--bandpass-fwhm-nm", type=number(0.1, 500), metavar="W",
                    help="band-pass filter of this FWHM on the laser line")
     p.add_argument("--frames", type=integer(1, MAX_FRAMES), default=16, metavar="N",
@@ -94,6 +97,14 @@ def run(args) -> int:
     overrides = dict(n_frames=args.frames, frame_rate_hz=args.rate_hz, spp=args.spp,
                      mu=args.mu, bandpass_fwhm_nm=args.bandpass_fwhm_nm,
                      yaw_sweep_deg=args.yaw_sweep_deg)
+    from laserbench.sim.cli._common import detector_choice, estimator_choice
+
+    detector, estimator = detector_choice(args, param_flags=False), estimator_choice(args)
+    args.method = detector.method
+    if detector.kind != "builtin":
+        overrides["detector"] = detector
+    if estimator.kind != "builtin":
+        overrides["estimator"] = estimator
     if args.scene or args.rig:
         from laserbench.sim.scene.description import user_scene
 
@@ -145,11 +156,13 @@ def run(args) -> int:
     tr, e, err = d["truth"], d["estimate"], d["errors"]
     print(f"mission seed {spec.seed}: theta = {tr['theta_deg']:.2f} deg, phi = "
           f"{spec.azimuth_deg:.1f} deg, h = {tr['h']:.4f} m, {spec.lighting}, {spec.texture}, "
-          f"{spec.method}")
+          f"{spec.detector_name}" + (f", estimator {spec.estimator.name}" if spec.estimator
+                                     else ""))
     if e is not None:
+        sig = lambda v, k=1.0, f=".2f": "not given" if v is None else format(v * k, f)  # noqa: E731
         print(f"estimate  h = {e['h']:.4f} m (e_h = {err['e_h_m'] * 100:+.2f} cm, "
-              f"sigma {e['sigma_h_m'] * 100:.2f} cm), theta = {e['theta_deg']:.2f} deg "
-              f"(e_p = {err['e_p_deg']:.2f} deg, sigma {e['sigma_normal_deg']:.2f} deg), "
+              f"sigma {sig(e['sigma_h_m'], 100)} cm), theta = {e['theta_deg']:.2f} deg "
+              f"(e_p = {err['e_p_deg']:.2f} deg, sigma {sig(e['sigma_normal_deg'])} deg), "
               f"{e['dots_used']}/{e['dots_detected']} dots")
     td = d["touchdown"]
     if td is not None:

@@ -91,7 +91,7 @@ def _row(index: int, res) -> tuple[dict, dict]:
     e, err, td, sp = d["estimate"], d["errors"], d["touchdown"], res.spec
     row = {"index": index, "seed": sp.seed, "inclination_deg": sp.inclination_deg,
            "azimuth_deg": sp.azimuth_deg, "platform_height_m": sp.platform_height_m,
-           "lighting": sp.lighting, "texture": sp.texture, "method": sp.method,
+           "lighting": sp.lighting, "texture": sp.texture, "method": sp.detector_name,
            "outcome": res.outcome, "h_true_m": d["truth"]["h"],
            "h_est_m": e and e["h"], "e_h_m": err["e_h_m"],
            "theta_est_deg": e and e["theta_deg"], "e_p_deg": err["e_p_deg"],
@@ -152,14 +152,15 @@ class CampaignReport:
 
     def summary(self) -> dict:
         tot = [t["total"] for t in self.timing]
-        return {"missions": len(self.rows), "seed": self.spec.seed, "method": self.spec.method,
+        return {"missions": len(self.rows), "seed": self.spec.seed,
+                "method": self.rows[0]["method"] if self.rows else self.spec.method,
                 "outcomes": self.counts(), "by_lighting": self.by_lighting(),
                 "wall_s": self.wall_s, "workers": self.workers,
                 "mission_wall_s_median": float(np.median(tot)) if tot else None}
 
     def text(self) -> str:
         lines = [f"campaign seed {self.spec.seed}: {len(self.rows)} missions, method "
-                 f"{self.spec.method}, {self.wall_s:.1f} s wall on {self.workers} worker(s)",
+                 f"{self.summary()['method']}, {self.wall_s:.1f} s wall on {self.workers} worker(s)",
                  "  " + ", ".join(f"{k} {v}" for k, v in self.counts().items())]
         for lt, c in self.by_lighting().items():
             lines.append(f"  {lt:9s} " + ", ".join(f"{k} {v}" for k, v in c.items()))
@@ -209,7 +210,10 @@ def run_campaign(spec: CampaignSpec, out: str | Path, workers: int = 1,
                            "n": spec.n, "method": spec.method,
                            "pinned": {k: getattr(spec, k) for k in
                                       ("inclination_deg", "azimuth_deg", "lighting", "texture")},
-                           "overrides": dict(spec.overrides), "versions": versions()}
+                           "overrides": {k: (getattr(v, "name", v) if k in ("detector",
+                                                                            "estimator") else v)
+                                         for k, v in spec.overrides},
+                           "versions": versions()}
     write_json(out / "campaign.json", json.loads(json.dumps(summary)))
     return report
 

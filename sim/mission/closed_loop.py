@@ -45,7 +45,7 @@ import math
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
@@ -163,6 +163,9 @@ class MissionSpec:
     platform's pose, the lighting and the texture above override the scene's; ``vehicle_file``
     (vehicle TOML, :mod:`laserbench.algorithms.vehicle_file`) the vehicle that flies (None:
     the paper's; ``mu`` stays this spec's).
+    The user's algorithm: ``detector`` (a :class:`~laserbench.sim.evaluate.plugins.DetectorChoice`
+    of a plugin or program, used instead of ``method``; its frames are never modulated) and
+    ``estimator`` (an ``EstimatorChoice``; None: the built-in estimator).
     """
 
     seed: int = 0
@@ -192,6 +195,8 @@ class MissionSpec:
     scene_file: str | None = None
     rig_file: str | None = None
     vehicle_file: str | None = None
+    detector: Any = None
+    estimator: Any = None
 
     def __post_init__(self):
         if not 0 <= self.inclination_deg <= 60:
@@ -221,12 +226,22 @@ class MissionSpec:
             raise BadInput("expected at least 1", field="--spp")
 
     @property
+    def detector_name(self) -> str:
+        return self.detector.name if self.detector is not None else self.method
+
+    @property
     def x_H(self) -> np.ndarray:
         return np.array([0.0, 0.0, -self.hover_z_m])
 
     def to_dict(self) -> dict:
         d = asdict(self)
         d["design"] = asdict(self.design)
+        for key in ("detector", "estimator"):  # the user's algorithm, named (absent: built-in)
+            v = getattr(self, key)
+            if v is None:
+                del d[key]
+            else:
+                d[key] = {"kind": v.kind, "name": v.name}
         return d
 
 
@@ -304,10 +319,16 @@ class SensedEstimate:
 
 def sensed_estimate(est, sigma_px: float, dots_detected: int, dots_possible: int
                     ) -> SensedEstimate:
-    """Scale the estimator's covariance by the reduced chi-square and summarise it."""
-    s2 = max(1.0, (est.rms_px / sigma_px) ** 2)
+    """Scale the estimator's covariance by the reduced chi-square and summarise it.
+
+    A user's estimator (:class:`~laserbench.sim.evaluate.plugins.PluginEstimate`) reports no
+    residual: its covariance is taken as given (scale 1); without one the sigmas are NaN and
+    the mission's uncertainty checks cannot apply (:func:`safety_verdict` says so).
+    """
+    s2 = max(1.0, (est.rms_px / sigma_px) ** 2) if math.isfinite(est.rms_px) else 1.0
     cov_t = np.asarray(est.covariance_tangent) * s2
-    lam = np.linalg.eigvalsh(cov_t[1:, 1:])
+    lam = (np.linalg.eigvalsh(cov_t[1:, 1:]) if np.all(np.isfinite(cov_t[1:, 1:]))
+           else np.array([np.nan]))
     return SensedEstimate(float(est.h), np.asarray(est.p3, float), math.degrees(est.theta),
                           math.degrees(est.phi), np.asarray(est.covariance) * s2, cov_t, s2,
                           float(math.sqrt(max(cov_t[0, 0], 0.0))),
@@ -371,11 +392,14 @@ class MissionResult:
         est = None if e is None else {
             "h": e.h, "p3": e.p3.tolist(), "theta_deg": e.theta_deg, "phi_deg": e.phi_deg,
             "covariance_h_theta_phi": _nan_none(e.covariance),
-            "covariance_tangent": e.covariance_tangent.tolist(), "chi2_scale": e.chi2_scale,
-            "sigma_h_m": e.sigma_h_m, "sigma_normal_deg": e.sigma_normal_deg,
-            "rms_px": e.rms_px, "dots_used": e.dots_used, "dots_rejected": e.dots_rejected,
+            "covariance_tangent": _nan_none(e.covariance_tangent), "chi2_scale": e.chi2_scale,
+            "sigma_h_m": _finite(e.sigma_h_m), "sigma_normal_deg": _finite(e.sigma_normal_deg),
+            "rms_px": _finite(e.rms_px), "dots_used": e.dots_used, "dots_rejected": e.dots_rejected,
             "dots_detected": e.dots_detected, "dots_possible": e.dots_possible,
             "inlier_fraction": e.inlier_fraction, "completeness": e.completeness}
+        if est is not None and not math.isfinite(e.sigma_h_m + e.sigma_normal_deg):
+            est["uncertainty"] = ("not given by the estimator: the 3-sigma checks of the safety "
+                                  "gate were not applied")
         d = {"outcome": self.outcome, "reason": self.reason,
              "frame": "world e3 down; floor z = 0; x_H = [0, 0, -hover_z_m]",
              "mission": self.spec.to_dict(), "truth": self.truth, "estimate": est,
@@ -387,6 +411,10 @@ class MissionResult:
         if timing:
             d["timing_s"] = self.timing
         return d
+
+
+def _finite(v: float) -> float | None:
+    return float(v) if math.isfinite(v) else None
 
 
 def _nan_none(a: np.ndarray) -> list:
@@ -480,8 +508,7 @@ def run_mission(spec: MissionSpec, out: str | Path | None = None,
     write_frames : write the PNG frames (campaigns may skip them).
     pictures : draw the mission's pictures.
     """
-    from laserbench.algorithms.detection import default_params, detect
-    from laserbench.algorithms.estimation import estimate as batch_estimate
+    from laserbench.sim.evaluate.plugins import DetectorChoice, EstimatorChoice, FrameInput
     from laserbench.algorithms.landing import design as design_landing
 
     from laserbench.sim.render.backend import FrameRenderer
@@ -558,21 +585,26 @@ def run_mission(spec: MissionSpec, out: str | Path | None = None,
 
     # 3. detection with the attitude the vehicle's pose source reports
     tell("detect")
-    det_params = default_params(spec.method, bandpass=spec.bandpass_fwhm_nm is not None)
     meas, dots_per_frame, Q_rep = [], [], []
     on_idx = list(range(0, n_exp - 1, 2)) if diff else list(range(n_exp))
-    for i, k in enumerate(on_idx):
-        off = images[k + 1] if diff else None
-        det = detect(images[k], method=spec.method, image_off=off, params=det_params)
-        r = rows[k]
-        R_rep = log_sense.R[r] @ exp_so3(spec.pose_noise.sigma_R * rng_pose.standard_normal(3))
-        x_rep = log_sense.x[r] + spec.pose_noise.sigma_x * rng_pose.standard_normal(3)
-        Q_rep.append(x_rep + R_rep @ offset)
-        meas.append(MeasurementFrame(i, R_rep, det.uv, det.laser,
-                                     extra={"t": round(float(log_sense.t[r]), 6),
-                                            "method": det.method,
-                                            "threshold": round(float(det.threshold), 3)}))
-        dots_per_frame.append(int(det.n))
+    with (spec.detector or DetectorChoice(spec.method)).open() as detector:
+        for i, k in enumerate(on_idx):
+            off = images[k + 1] if diff else None
+            r = rows[k]
+            R_rep = log_sense.R[r] @ exp_so3(spec.pose_noise.sigma_R
+                                             * rng_pose.standard_normal(3))
+            x_rep = log_sense.x[r] + spec.pose_noise.sigma_x * rng_pose.standard_normal(3)
+            Q_rep.append(x_rep + R_rep @ offset)
+            t_r = round(float(log_sense.t[r]), 6)
+            dots = detector(FrameInput(i, images[k], off, R_rep, {"time_s": t_r},
+                                       where=f"mission seed {spec.seed} frame {i}"),
+                            scene.rig.camera, bandpass=spec.bandpass_fwhm_nm is not None)
+            det = dots.detections
+            extra = {"t": t_r, "method": detector.name}
+            if det is not None:
+                extra["threshold"] = round(float(det.threshold), 3)
+            meas.append(MeasurementFrame(i, R_rep, dots.uv, dots.laser, extra=extra))
+            dots_per_frame.append(dots.n)
     lap("detect")
 
     # truth of the sensing window (the estimator fits one h to the whole hover)
@@ -590,7 +622,9 @@ def run_mission(spec: MissionSpec, out: str | Path | None = None,
     tell("estimate")
     sensed, reason = None, None
     try:
-        est = batch_estimate(meas, scene.rig, sigma_px=spec.sigma_px, seed=spec.seed & 0xFFFF)
+        with (spec.estimator or EstimatorChoice()).open() as estimator:
+            est = estimator(meas, scene.rig, where=f"mission seed {spec.seed}",
+                            sigma_px=spec.sigma_px, seed=spec.seed & 0xFFFF)
     except NoAnswer as exc:
         reason = f"no estimate: {exc}"
     else:
