@@ -54,13 +54,14 @@ def _bounded(kind, lo, hi, lo_open):
 # --------------------------------------------------------------------------- the user's algorithm
 # One block of flags for every job that runs a detector and/or an estimator (issue 11);
 # sim/evaluate/plugins.py holds the contracts and the loading.
-_PARAM_FLAGS = (("--threshold", number(0, 255), "threshold",
+_PARAM_FLAGS = (("--threshold", ("number", 0, 255), "threshold",
                  "DN; absolute for threshold/weighted, above background/off frame for "
                  "adaptive/difference (default: the method's; automatic k-sigma for the last two)"),
-                ("--k-sigma", number(0, 1000, lo_open=True), "k_sigma", "automatic threshold in noise sigmas"),
-                ("--min-area", integer(0, 752 * 480), "min_area", "smallest blob, px"),
-                ("--max-area", integer(1, 752 * 480), "max_area", "largest blob, px"),
-                ("--max-elongation", number(1, 1e6), "max_elongation", "blob elongation gate"))
+                ("--k-sigma", ("number", 0, 1000), "k_sigma", "automatic threshold in noise sigmas"),
+                ("--min-area", ("integer", 1, 10**7), "min_area", "smallest blob, px"),
+                ("--max-area", ("integer", 1, 10**7), "max_area", "largest blob, px"),
+                ("--max-elongation", ("number", 1, 1000), "max_elongation",
+                 "blob elongation gate"))
 
 
 def add_detector_flags(p, *, params: bool = True, method: bool = True,
@@ -73,8 +74,9 @@ def add_detector_flags(p, *, params: bool = True, method: bool = True,
                        choices=["threshold", "weighted", "adaptive", "difference"],
                        help=method_help or "built-in detector (default: threshold, the paper's)")
     if params:
-        for flag, kind, _, text in _PARAM_FLAGS:
-            g.add_argument(flag, type=kind, default=None, help=text)
+        for flag, (kind, lo, hi), _, text in _PARAM_FLAGS:
+            g.add_argument(flag, type=(number if kind == "number" else integer)(lo, hi),
+                           default=None, help=text)
         g.add_argument("--path", choices=["contours", "components"], default=None,
                        help="threshold method: cv2.findContours (the paper) or connected "
                             "components")
