@@ -106,7 +106,7 @@ def test_table_and_heatmap_are_written(tmp_path, np_rng):
     (["--lux", "10,abc"], r"field '--lux': expected float values or nominal, got 'abc'"),
     (["--lighting", "moon"], r"field '--lighting': unknown lighting preset 'moon'"),
     (["--method", "sobel"], r"field '--method': unknown method 'sobel'"),
-    (["--threshold", "threshold=300"], r"field '--threshold': expected thresholds in \[0, 255\)"),
+    (["--threshold", "threshold=300"], r"field '--threshold': expected a value in \[0, 254.999\]"),
     (["--threshold", "auto", "--method", "threshold"],
      r"field '--threshold': 'auto' \(k-sigma above background\) does not exist for the global "
      r"method 'threshold'"),
