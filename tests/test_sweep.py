@@ -116,7 +116,7 @@ def test_table_and_heatmap_are_written(tmp_path, np_rng):
      r"field '--threshold': a list for 'adaptive', which is not among the methods swept"),
     (["--average", "colour"], r"field '--average': unknown axis 'colour'"),
     (["--detector", "no_such_file.py:detect"], r"field '--detector': no such file"),
-    (["--bandpass", "-5"], r"field '--bandpass': expected a positive value"),
+    (["--bandpass", "-5"], r"field '--bandpass': expected a value in \[0.1, 500\], got -5"),
     (["--texture", "marble"], r"field 'platform.texture': unknown texture"),
 ])
 def test_sweep_cli_bad_input_is_exit_2_before_rendering(tmp_path, capsys, argv, match):
