@@ -37,6 +37,8 @@ SKY_SAMPLER = 0x632BE5AB
 SUN_SAMPLER = 0x9E3779B9
 #: Offset of the Mitsuba sampler of the second batch of laser crops.
 SECOND_CROP_BATCH = 1
+#: Key of the sensor's fixed-pattern noise (seed_sequence(fpn_seed, FIXED_PATTERN)).
+FIXED_PATTERN = 0xF1ED
 #: Key of an exposure's laser speckle pattern (seed_sequence(exposure seed, SPECKLE)).
 SPECKLE = 0x5BEC
 #: Offset of the hover experiment's calibration dataset seed from its hover seed.

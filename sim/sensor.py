@@ -24,6 +24,7 @@ Photon transfer: the variance of a flat field in DN is ``g * (mean - black) + (g
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 from dataclasses import dataclass
 
 import cv2
@@ -155,17 +156,52 @@ class Exposure:
     gain: float
 
 
+@lru_cache(maxsize=8)
+def _fixed_pattern(seed: int, shape: tuple[int, int], prnu: float, dsnu: float, row: float,
+                   col: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    from laserbench.sim.seeds import FIXED_PATTERN, seed_sequence
+
+    g = np.random.default_rng(seed_sequence(seed, FIXED_PATTERN))
+    H, W = shape
+    gain = 1.0 + prnu * g.standard_normal(shape)
+    dark = dsnu * g.standard_normal(shape)
+    offset = row * g.standard_normal((H, 1)) + col * g.standard_normal((1, W))
+    for a in (gain, dark, offset):
+        a.setflags(write=False)
+    return gain, dark, offset
+
+
+def fixed_pattern(sensor: SensorSpec, shape: tuple[int, int]
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The sensor's fixed-pattern noise, the same in every frame (seeded by ``fpn_seed``), or
+    None when it has none: per-pixel response ``1 + prnu N(0, 1)`` (H, W), dark-current offset
+    ``dsnu_e_s N(0, 1)`` e-/s (H, W), and row + column offsets in e- (H, W) added at read-out."""
+    s = sensor
+    if not (s.prnu or s.dsnu_e_s or s.row_noise_e or s.column_noise_e):
+        return None
+    return _fixed_pattern(int(s.fpn_seed), tuple(shape), s.prnu, s.dsnu_e_s, s.row_noise_e,
+                          s.column_noise_e)
+
+
 def expose(rate_e_s: np.ndarray, exposure_s: float, gain: float, sensor: SensorSpec,
            rng: np.random.Generator) -> Exposure:
     """Read out one exposure of the electron-rate image ``rate_e_s`` (H, W) in e-/s.
 
     Shot noise is Poisson in the collected electrons (signal and dark current), read noise is
     Gaussian of ``sensor.read_noise_e`` electrons, the charge saturates at the full well and
-    the DN at ``2**bits - 1``.
+    the DN at ``2**bits - 1``; the fixed pattern (:func:`fixed_pattern`) scales the signal,
+    offsets the dark current and adds row and column offsets.
     """
-    mean_e = (np.asarray(rate_e_s, dtype=float) + sensor.dark_current_e_s) * exposure_s
+    rate = np.asarray(rate_e_s, dtype=float)
+    fpn = fixed_pattern(sensor, rate.shape)
+    if fpn is None:
+        mean_e = (rate + sensor.dark_current_e_s) * exposure_s
+    else:
+        mean_e = (rate * fpn[0] + np.maximum(sensor.dark_current_e_s + fpn[1], 0.0)) * exposure_s
     collected = np.minimum(rng.poisson(np.maximum(mean_e, 0.0)).astype(float), sensor.full_well_e)
     read = collected + sensor.read_noise_e * rng.standard_normal(collected.shape)
+    if fpn is not None:
+        read = read + fpn[2]
     dn = sensor.black_level_dn + read * conversion_gain(sensor, gain)
     dn = np.clip(np.rint(dn), 0, sensor.dn_max)
     dtype = np.uint8 if sensor.bits == 8 else np.uint16

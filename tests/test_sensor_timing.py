@@ -79,3 +79,31 @@ def test_rendered_sequence_exposures_are_whole_row_times(tmp_path):
     for rec in labels:
         assert _whole_rows(rec["exposure_s"]) and _whole_rows(rec["off"]["exposure_s"])
         assert rec["gain"] in GAINS
+
+
+def test_fixed_pattern_noise_is_seeded_fixed_and_of_the_stated_size(np_rng):
+    """PRNU, DSNU and row/column offsets: the same pattern in every frame and for the same seed;
+    the mean of 64 flat frames has the spatial variance g^2 [(PRNU S)^2 + (DSNU t)^2 + row^2 +
+    col^2] plus the temporal variance over 64 (closed form; 8 %), and its row means scatter by the
+    row offsets."""
+    from laserbench.sim.sensor import expose, conversion_gain
+
+    s = SensorSpec(prnu=0.01, dsnu_e_s=2000.0, row_noise_e=30.0, column_noise_e=20.0,
+                   read_noise_e=10.0, fpn_seed=7, bits=16, full_well_e=1e6)
+    rate, t = 5e6, 2e-3  # 10000 e- of signal
+    frames = np.array([expose(np.full((128, 160), rate), t, 1.0, s, np_rng).dn
+                       for _ in range(64)], float)
+    g = conversion_gain(s, 1.0)
+    mean = frames.mean(axis=0)
+    signal = rate * t
+    temporal = g**2 * (signal + s.dark_current_e_s * t + s.read_noise_e**2) / 64 + 1 / 12 / 64
+    fixed = g**2 * ((s.prnu * signal) ** 2 + (s.dsnu_e_s * t) ** 2 + s.row_noise_e**2
+                    + s.column_noise_e**2)
+    assert mean.var() == pytest.approx(fixed + temporal, rel=0.08)
+    assert mean.mean(axis=1).var() == pytest.approx(g**2 * s.row_noise_e**2, rel=0.3)
+    again = expose(np.full((128, 160), rate), t, 1.0, s, np.random.default_rng(1)).dn.astype(float)
+    assert np.corrcoef(again.ravel(), mean.ravel())[0, 1] > 0.6  # fixed: sqrt(F/(F + T)) = 0.73
+    other = replace(s, fpn_seed=8)
+    b = np.array([expose(np.full((128, 160), rate), t, 1.0, other, np_rng).dn for _ in range(8)],
+                 float).mean(axis=0)
+    assert abs(np.corrcoef(b.ravel(), mean.ravel())[0, 1]) < 0.2

@@ -39,6 +39,11 @@ lighting = ["indoor", "sun"]
 
 #: Detectors the demo compares: the paper's global threshold, and frame differencing.
 METHODS = ("threshold", "difference")
+#: The paper's threshold as one sets it indoors, where every dot saturates at 255 DN and the
+#: floor's brightest texture reads ~160 DN at the auto-exposure target: high, with margin to
+#: both (docs/sunlight.md). At the detector's default 200 DN the sun case sits on the window's
+#: upper edge and passes by luck; set as indoors it fails, as the paper warns.
+INDOOR_THRESHOLD_DN = 230.0
 
 
 @dataclass(frozen=True)
@@ -82,6 +87,7 @@ def run_demo(out: str | Path, *, workers: int = 2, quiet: bool = False,
     from laserbench.sim.data.dataset import build_dataset, load_spec
     from laserbench.sim.data.executors import make_executor
     from laserbench.sim.evaluate.gate import Criteria, parse_expect_fail, run_gate
+    from laserbench.sim.evaluate.plugins import DetectorChoice
 
     t0 = time.perf_counter()
     out = Path(out)
@@ -104,8 +110,10 @@ def run_demo(out: str | Path, *, workers: int = 2, quiet: bool = False,
     for method in METHODS:
         # The paper (Sec. III.B) says its threshold "may need to be modified" in direct sun.
         expect = parse_expect_fail(["lighting=sun"] if method == "threshold" else [])
+        over = (("threshold", INDOOR_THRESHOLD_DN),) if method == "threshold" else ()
         reports[method] = run_gate(out / "dataset", method=method, criteria=Criteria(),
-                                   expect_fail=expect)
+                                   expect_fail=expect,
+                                   detector=DetectorChoice(method=method, overrides=over))
     summary = {m: r.to_dict() for m, r in reports.items()}
     write_json(out / "demo_results.json", summary)
     files.append(str(out / "demo_results.json"))
@@ -140,14 +148,14 @@ def _detections_picture(out: Path, reports: dict) -> Path:
         folder = Path(rep.root) / r.name
         rec = json.loads((folder / "labels.jsonl").read_text().splitlines()[0])
         img = cv2.imread(str(folder / rec["image"]), cv2.IMREAD_UNCHANGED)
-        det = detect(img, params=default_params("threshold"))
+        det = detect(img, params=default_params("threshold", threshold=INDOOR_THRESHOLD_DN))
         truth = read_truth(folder)
         ax.imshow(img, cmap="gray", vmin=0, vmax=255)
         tv = truth.visible_uv[0]
         ax.plot(tv[:, 0], tv[:, 1], "o", mfc="none", mec="lime", ms=12, label="true dot (ray cast)")
         if len(det.uv):
             ax.plot(det.uv[:, 0], det.uv[:, 1], "+", color="red", ms=9,
-                    label=f"paper's threshold detector ({len(det.uv)} blobs)")
+                    label=f"paper's threshold at {INDOOR_THRESHOLD_DN:.0f} DN ({len(det.uv)} blobs)")
         ax.set_title(f"{r.params.get('lighting')}, 20 deg concrete, h = {r.h_v:.2f} m: {r.status}")
         ax.legend(loc="lower right", fontsize=8)
         ax.set_axis_off()

@@ -265,6 +265,10 @@ class SensorSpec:
     ``(752 + horizontal_blanking_px) / pixel_clock_hz``), the gain the sensor's steps and the
     auto exposure act two frames late (:mod:`laserbench.sim.sensor_timing`); ``"continuous"``
     (the default so far) is an ideal camera of any exposure and gain, acting on the next frame.
+    Fixed-pattern noise (:func:`laserbench.sim.sensor.fixed_pattern`, seeded by ``fpn_seed``,
+    the same in every frame): ``prnu`` relative rms of the pixels' response, ``dsnu_e_s`` rms
+    of their dark current (e-/s), ``row_noise_e`` / ``column_noise_e`` rms offsets of whole rows
+    / columns (e-); all 0 by default (no datasheet value at hand).
     """
 
     qe: str = "mt9v022_mono"
@@ -283,6 +287,11 @@ class SensorSpec:
     timing: str = "continuous"
     horizontal_blanking_px: int = 94
     pixel_clock_hz: float = 26.66e6
+    prnu: float = 0.0
+    dsnu_e_s: float = 0.0
+    row_noise_e: float = 0.0
+    column_noise_e: float = 0.0
+    fpn_seed: int = 0
 
     def __post_init__(self):
         if is_file(self.qe):
@@ -306,6 +315,8 @@ class SensorSpec:
         _check(self.horizontal_blanking_px >= 0, "expected a non-negative blanking in pixel "
                "clocks", "sensor.horizontal_blanking_px")
         _check(self.pixel_clock_hz > 0, "expected a positive clock in Hz", "sensor.pixel_clock_hz")
+        for name in ("prnu", "dsnu_e_s", "row_noise_e", "column_noise_e"):
+            _check(getattr(self, name) >= 0, "expected a non-negative rms", f"sensor.{name}")
 
     @property
     def pixel_area_m2(self) -> float:
