@@ -69,6 +69,10 @@ def test_wheel_adds_only_the_laserbench_import_name(installed):
     assert {n for n in names if not n.endswith(".dist-info")} == {"laserbench"}
     assert {n for n in installed["added"] if not n.endswith(".dist-info")} == {"laserbench"}
     files = zipfile.ZipFile(installed["wheel"]).namelist()
+    # every package of the source tree is in the wheel (pyproject lists them one by one)
+    for src, pkg in (("sim", "laserbench/sim"), ("algorithms", "laserbench/algorithms")):
+        for init in (ROOT / src).rglob("__init__.py"):
+            assert f"{pkg}/{init.relative_to(ROOT / src).as_posix()}" in files, init
     for data in ("laserbench/scenes/default.toml", "laserbench/scenes/rig_default.json",
                  "laserbench/scenes/spectra/qe_mt9v022_mono.csv",
                  "laserbench/scenes/datasets/ci_small.toml"):
@@ -105,6 +109,12 @@ def test_installed_command_renders_detects_estimates_gates_exports(installed):
     gate = json.loads(_run([lb, "gate", "r", "--method", "threshold", "--json", "--quiet"],
                            cwd, env).stdout)
     assert gate["ok"] and gate["counts"]["pass"] == 1, gate
+    # the CI example's plugin gate: a user's detector file outside the package
+    (cwd / "my_detector.py").write_text(
+        (ROOT / "examples" / "plugins" / "blob_detector.py").read_text())
+    gate = json.loads(_run([lb, "gate", "r", "--detector", "my_detector.py:detect", "--json",
+                            "--quiet"], cwd, env).stdout)
+    assert gate["counts"]["pass"] + gate["counts"]["fail"] == 1
     _run([lb, "export", "r", "--format", "ros2bag", "--out", "bag", "--quiet"], cwd, env)
     assert (cwd / "bag" / "metadata.yaml").exists()
     _run([lb, "export", "r", "--format", "coco", "--out", "kp.json", "--quiet"], cwd, env)

@@ -75,11 +75,23 @@ jobs:
           --expect-fail lighting=sun
           --junit build/laserbench-gate.xml
 
+      - name: Accuracy gate of your own detector (when ci/my_detector.py exists)
+        # a Python plugin: a function detect(image, *, image_off, camera, frame) returning
+        # [{"u", "v"}, ...] per frame (see laserbench's examples/plugins/blob_detector.py);
+        # a program speaking JSON Lines works too: --detector-cmd "python ci/my_detector.py"
+        if: hashFiles('ci/my_detector.py') != ''
+        run: >
+          laserbench gate build/dataset
+          --detector ci/my_detector.py:detect
+          --rig ci/rig_calibrated.json
+          --max-h-error-pct 2.1 --max-normal-error-deg 2.2 --min-recall 0.9
+          --junit build/laserbench-gate-plugin.xml
+
       - name: Publish the gate's JUnit report
         if: always()
         uses: mikepenz/action-junit-report@v4
         with:
-          report_paths: build/laserbench-gate.xml
+          report_paths: build/laserbench-gate*.xml
           check_name: laserbench accuracy gate
 
       - name: Keep the report
@@ -87,4 +99,4 @@ jobs:
         uses: actions/upload-artifact@v4
         with:
           name: laserbench-gate
-          path: build/laserbench-gate.xml
+          path: build/laserbench-gate*.xml
