@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import fisheye
 from .frames import p3_from_angles
 from .io import Camera, Rig
 
@@ -51,7 +52,8 @@ def _model_terms(camera: Camera, x: np.ndarray, y: np.ndarray):
 
 
 def distort(camera: Camera, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """OpenCV's radial-tangential model (k1, k2, p1, p2, k3), the model of ``cv2.projectPoints``.
+    """OpenCV's radial-tangential model (k1, k2, p1, p2, k3), the model of ``cv2.projectPoints``
+    (or, for a fisheye camera, OpenCV's fisheye model, :mod:`laserbench.algorithms.fisheye`).
 
     Parameters
     ----------
@@ -63,12 +65,16 @@ def distort(camera: Camera, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, n
     x_d, y_d : (...) distorted normalised coordinates,
         ``x_d = x (1 + k1 r^2 + k2 r^4 + k3 r^6) + 2 p1 x y + p2 (r^2 + 2 x^2)`` and likewise y.
     """
+    if camera.fisheye:  # OpenCV's fisheye (equidistant) model
+        return fisheye.distort(camera.distortion, x, y)
     radial, tx, ty = _model_terms(camera, x, y)
     return x * radial + tx[0] + tx[1], y * radial + ty[0] + ty[1]
 
 
 def distortion_jacobian(camera: Camera, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """(..., 2, 2) analytic derivative d(x_d, y_d)/d(x, y) of :func:`distort` at (x, y) (...)."""
+    if camera.fisheye:
+        return fisheye.jacobian(camera.distortion, x, y)
     k1, k2, p1, p2, k3 = camera.distortion
     r2 = x * x + y * y
     rad = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
@@ -92,6 +98,8 @@ def undistort(camera: Camera, xd: np.ndarray, yd: np.ndarray) -> tuple[np.ndarra
     xd, yd = np.asarray(xd, float), np.asarray(yd, float)
     if not camera.has_distortion:
         return xd, yd
+    if camera.fisheye:  # Newton on theta_d(theta), algorithms/fisheye.py
+        return fisheye.undistort(camera.distortion, xd, yd)
     x, y = xd.copy(), yd.copy()
     for _ in range(UNDISTORT_MAX_ITERATIONS):
         radial, tx, ty = _model_terms(camera, x, y)
@@ -106,7 +114,8 @@ def undistort(camera: Camera, xd: np.ndarray, yd: np.ndarray) -> tuple[np.ndarra
 
 # --------------------------------------------------------------------------- projection
 def project(camera: Camera, X: np.ndarray, jac: bool = False):
-    """Pixel coordinates of camera-frame points, OpenCV pinhole + distortion model.
+    """Pixel coordinates of camera-frame points, OpenCV pinhole + distortion model, or OpenCV's
+    fisheye model (:mod:`laserbench.algorithms.fisheye`) when ``camera.model == "fisheye"``.
 
     Parameters
     ----------

@@ -371,6 +371,9 @@ class ExposureSequence:
 #: Render-camera pixels per real pixel along each axis on the distortion path (shrinks the
 #: resampling's own blur: the render box and the bilinear tent add (1/12 + 1/6)/s^2 px^2).
 DISTORTION_SUPERSAMPLE = 2
+#: Largest angle off the optical axis a rendered pixel may see, deg: the pinhole render pass
+#: grows as tan of it (a fisheye beyond this needs a cube-map renderer, not built).
+MAX_RENDER_FIELD_DEG = 72.0
 #: Sub-samples per real pixel along each axis in the footprint average.
 FOOTPRINT_SUBSAMPLES = 4
 
@@ -448,6 +451,15 @@ def render_camera_for(camera: Camera) -> RenderCamera:
     if camera.fx == camera.fy and not camera.has_distortion:
         return RenderCamera(camera)
     xn, yn = pixel_rays(camera)
+    # the renderer's pinhole pass must cover the whole field (a fisheye's can reach 90 deg)
+    r = np.hypot(xn, yn)
+    if not np.all(np.isfinite(r)) or np.degrees(np.arctan(r.max())) > MAX_RENDER_FIELD_DEG:
+        from laserbench.algorithms.errors import BadInput
+
+        widest = np.degrees(np.arctan(np.nanmax(r))) if np.any(np.isfinite(r)) else 90.0
+        raise BadInput(f"the lens model sees {widest:.1f} deg off the axis at the image's edge "
+                       f"(or points it cannot map); the renderer covers up to "
+                       f"{MAX_RENDER_FIELD_DEG:g} deg", field="camera")
     f = DISTORTION_SUPERSAMPLE * max(camera.fx, camera.fy)
     margin = 2.0 * DISTORTION_SUPERSAMPLE
     cx = margin - f * xn.min()

@@ -61,11 +61,16 @@ class FrameTruth:
 
 
 def project(camera: Camera, X_c: np.ndarray) -> np.ndarray:
-    """OpenCV projection of camera-frame points (n, 3) to pixels (n, 2), with distortion."""
+    """OpenCV projection of camera-frame points (n, 3) to pixels (n, 2), with distortion
+    (``cv2.projectPoints``, or ``cv2.fisheye.projectPoints`` for a fisheye camera)."""
     X_c = np.asarray(X_c, dtype=np.float64).reshape(-1, 3)
     if not camera.has_distortion:
         return np.stack([camera.cx + camera.fx * X_c[:, 0] / X_c[:, 2],
                          camera.cy + camera.fy * X_c[:, 1] / X_c[:, 2]], -1)
+    if camera.fisheye:  # OpenCV's own fisheye projection (independent of algorithms/fisheye.py)
+        uv, _ = cv2.fisheye.projectPoints(X_c.reshape(-1, 1, 3), np.zeros(3), np.zeros(3),
+                                          camera.K, np.array(camera.distortion, float))
+        return uv.reshape(-1, 2)
     uv, _ = cv2.projectPoints(X_c, np.zeros(3), np.zeros(3), camera.K, np.array(camera.distortion))
     return uv.reshape(-1, 2)
 

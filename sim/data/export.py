@@ -175,7 +175,8 @@ def write_ros2bag(root: str | os.PathLike, out: str | os.PathLike,
         P = np.hstack([K, np.zeros((3, 1))])
         return T["sensor_msgs/msg/CameraInfo"](
             header=header(ns, FRAMES["camera"]), height=s.camera.height, width=s.camera.width,
-            distortion_model="plumb_bob", d=s.distortion.astype(np.float64),
+            distortion_model="equidistant" if s.camera.fisheye else "plumb_bob",
+            d=s.distortion.astype(np.float64),
             k=K.reshape(-1).astype(np.float64), r=np.eye(3).reshape(-1),
             p=P.reshape(-1).astype(np.float64), binning_x=0, binning_y=0,
             roi=T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
