@@ -336,7 +336,7 @@ class FrameRenderer:
         self._integrator_dict = {
             "type": "laser_direct", "sky": sky, "sky_samples": sc.render.sky_samples,
             # a user's mesh may rise above its nominal plane: no analytic shortcut there
-            "skip_top": not sc.platform.mesh, "top0": float(p3[0]), "top1": float(p3[1]), "top2": float(p3[2]),
+            "skip_top": not sc.platform.mesh and not sc.vehicle.body, "top0": float(p3[0]), "top1": float(p3[1]), "top2": float(p3[2]),
             "top3": float(p3 @ c),
             "part": "direct" if ambient and sc.render.sky_spp > 0 else "all"}
         d: dict = {"type": "scene", "integrator": dict(self._integrator_dict)}
@@ -346,6 +346,8 @@ class FrameRenderer:
             if sky > 0:
                 d["sky"] = {"type": "constant",
                             "radiance": {"type": "rgb", "value": [0.0, sky, 0.0]}}
+        if ambient and sc.vehicle.body:  # it shades the ground; the lasers leave from below it
+            d["vehicle"] = self._vehicle_dict()
         for part in self.parts:
             path = Path(self._tmp.name) / f"{part.name}.ply"
             if not path.exists():
@@ -430,8 +432,25 @@ class FrameRenderer:
         self._batch_params = mi.traverse(self._batch)
         self._crop = crop
 
+    def _vehicle_dict(self) -> dict:
+        """The vehicle's body (:class:`~laserbench.sim.scene.description.VehicleSpec`) as a
+        dark diffuse mesh, placed at each pose by :meth:`_set_pose`."""
+        from types import SimpleNamespace
+
+        v, f = self.scene.vehicle.box()
+        path = Path(self._tmp.name) / "vehicle.ply"
+        _write_ply(path, SimpleNamespace(vertices=v, faces=f, uv=np.zeros((len(v), 2))))
+        return {"type": "ply", "filename": str(path), "face_normals": True,
+                "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.05] * 3}}}
+
     def _set_pose(self, pose: Pose) -> None:
         M = mi.ScalarTransform4f(camera_to_world(pose).tolist())
+        if self.scene.vehicle.body:  # the body moves with the vehicle
+            v, _ = self.scene.vehicle.box()
+            world = v @ np.asarray(pose.R).T + np.asarray(pose.position)
+            self._ambient_params["vehicle.vertex_positions"] = mi.Float(
+                world.astype(np.float32).ravel())
+            self._ambient_params.update()
         self._sensor_params["to_world"] = M
         self._sensor_params.update()
         if self._occlusion is not None:
@@ -621,7 +640,7 @@ class FrameRenderer:
             t = np.where(np.array(si.is_valid()), np.array(si.t, dtype=np.float64), np.inf)
             sid = np.zeros(len(t), np.uint8)
             for shape in self._ambient.shapes():
-                sid[np.array(si.shape == mi.ShapePtr(shape))] = ids[shape.id()]
+                sid[np.array(si.shape == mi.ShapePtr(shape))] = ids.get(shape.id(), 0)
         depth = (t * d_c[:, 2]).astype(np.float32).reshape(cam.height, cam.width)
         return depth, sid.reshape(cam.height, cam.width)
 

@@ -328,6 +328,37 @@ class SensorSpec:
 
 
 @dataclass(frozen=True)
+class VehicleSpec:
+    """The vehicle's body as a box that moves with it (body frame: b3 down, the camera at the
+    origin), above the camera and the lasers' exits, so that in sun it shades the ground.
+
+    ``body = false`` (the default so far) leaves it out. ``size_m`` is its extent along b1,
+    b2, b3; ``clearance_m`` the gap between the camera's plane (b3 = 0) and its underside. It
+    casts shadows (sun and sky) but is not seen by the camera nor blocks the lasers, whose beams
+    leave from its underside.
+    """
+
+    body: bool = False
+    size_m: tuple[float, float, float] = (0.35, 0.35, 0.06)
+    clearance_m: float = 0.005
+
+    def __post_init__(self):
+        _check(all(x > 0 for x in self.size_m), "expected positive sizes in m", "vehicle.size_m")
+        _check(self.clearance_m >= 0, "expected a non-negative clearance in m",
+               "vehicle.clearance_m")
+
+    def box(self) -> tuple[np.ndarray, np.ndarray]:
+        """Body-frame vertices (8, 3) and outward triangles (12, 3) of the box, m."""
+        sx, sy, sz = self.size_m
+        z0, z1 = -self.clearance_m - sz, -self.clearance_m
+        v = np.array([[x, y, z] for z in (z0, z1) for y in (-sy / 2, sy / 2)
+                      for x in (-sx / 2, sx / 2)])
+        f = np.array([[0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
+                      [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5]])
+        return v, f
+
+
+@dataclass(frozen=True)
 class HoverSpec:
     """Hover pose model: the vehicle holds position over the platform and drifts.
 
@@ -402,6 +433,7 @@ class Scene:
     filter: BandPass = BandPass()
     hover: HoverSpec = HoverSpec()
     render: RenderSpec = RenderSpec()
+    vehicle: VehicleSpec = VehicleSpec()
     source: str = "<defaults>"
 
     def __post_init__(self):
@@ -437,6 +469,8 @@ class Scene:
         out = {}
         for f in fields(self):
             v = getattr(self, f.name)
+            if f.name == "vehicle" and not v.body:
+                continue  # no body: manifests keep the bytes they had before the body existed
             if isinstance(v, Rig):
                 out[f.name] = v.to_dict()
             elif dataclasses.is_dataclass(v):
@@ -450,6 +484,7 @@ class Scene:
 # --------------------------------------------------------------------------- TOML
 _SECTIONS = {"platform": PlatformSpec, "floor": FloorSpec, "laser": LaserSpec,
              "optics": OpticsSpec, "sensor": SensorSpec, "filter": BandPass, "hover": HoverSpec,
+             "vehicle": VehicleSpec,
              "render": RenderSpec}
 _FILTER_KEYS = {"centre_nm": "centre_nm", "fwhm_nm": "fwhm_nm", "peak_transmission": "peak",
                 "shape": "shape", "n_eff": "n_eff", "placement": "placement", "curve": "curve"}
