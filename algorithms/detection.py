@@ -199,10 +199,6 @@ class Detections:
         return int(self.uv.shape[0])
 
     @property
-    def n_rejected(self) -> int:
-        return self.n_candidates - self.n
-
-    @property
     def laser(self) -> np.ndarray:
         """(k,) int, all -1: detectors do not know which laser made a dot."""
         return np.full(self.n, -1, dtype=int)

@@ -55,12 +55,6 @@ def log_so3(R: np.ndarray) -> np.ndarray:
     return th / (2.0 * np.sin(th)) * vee(R - R.T)
 
 
-def rotation_angle(R_a: np.ndarray, R_b: np.ndarray) -> float:
-    """Angle in rad of the rotation R_a^T R_b."""
-    c = (np.trace(np.asarray(R_a).T @ np.asarray(R_b)) - 1.0) / 2.0
-    return float(np.arccos(np.clip(c, -1.0, 1.0)))
-
-
 def is_rotation(R: np.ndarray, tol: float = 1e-6) -> bool:
     """True when R (3, 3) is orthonormal with determinant +1 within ``tol``."""
     R = np.asarray(R, dtype=float)

@@ -305,16 +305,6 @@ def predict_x(rig: Rig, x: np.ndarray, R: np.ndarray, jac: bool = False):
     return pred.uv, pred.valid, H
 
 
-def ray_image_line(rig: Rig, j: int, s: np.ndarray) -> np.ndarray:
-    """Image (u, v) (k, 2) of points r_j + s l_j of laser j's beam for distances s (k,) > 0, m.
-
-    Whatever h, p3 and R are, laser j's dot lies on this curve (a half line without distortion,
-    ending at the vanishing point of l_j as s -> infinity); it is what association gates on.
-    """
-    s = np.asarray(s, float)
-    return project(rig.camera, rig.r[j] + s[:, None] * rig.l[j])
-
-
 def ray_line_distance(rig: Rig, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Distance of dots to every laser's beam, as seen by the camera.
 

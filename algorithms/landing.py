@@ -80,8 +80,9 @@ def level_attitude(b1c: np.ndarray) -> np.ndarray:
     return np.stack([b1c, np.cross(E3, b1c), E3], -1)
 
 
-def eq38(t, x_H, x_S, v_S, t_S) -> TrajectoryPoint:
-    """Eq. (38) and its derivatives up to snap at times t (...) for batched boundary values.
+def approach_trajectory(t, x_H, x_S, v_S, t_S) -> TrajectoryPoint:
+    """Position-mode desired trajectory x_d from hover x_H to the switching point x_S, Eq. (38),
+    and its derivatives up to snap at times t (...) for batched boundary values.
 
     x_d = (v_S t_S + 3 (x_H - x_S)) (t/t_S)^4 - (v_S t_S + 4 (x_H - x_S)) (t/t_S)^3 + x_H,
     which has x_d(0) = x_H, v_d(0) = a_d(0) = 0, x_d(t_S) = x_S, v_d(t_S) = v_S. For t >= t_S
@@ -195,8 +196,8 @@ def simulate(plan: HybridPlan, state0: State, t_end: float, vehicle: Vehicle, ga
         logs["mode"] = np.empty((n + 1,) + batch, dtype=np.int8)
     # The position command of every period at once (vectorised over time).
     times = np.arange(n + 1) * dt
-    xd_all = eq38(times.reshape((-1,) + (1,) * len(batch)), plan.x_H, plan.x_S, plan.v_S,
-                  plan.t_S)
+    xd_all = approach_trajectory(times.reshape((-1,) + (1,) * len(batch)), plan.x_H, plan.x_S,
+                                 plan.v_S, plan.t_S)
     xd_all = TrajectoryPoint(*(np.broadcast_to(q, (n + 1,) + batch + (3,)) for q in
                                (xd_all.x, xd_all.v, xd_all.a, xd_all.j, xd_all.s)))
     s = state0
@@ -383,7 +384,7 @@ def _flat_switch_attitude(x_H, x_S, v_S, t_S, b1c, vehicle, gains):
     Eq. (38) would have just before t_S (zero errors: b3c from m (g e3 - x_d''), Eq. 34, and
     Omega_c from Eq. 33 by the fixed point W = Omega_c(R_c, W))."""
     B = v_S.shape[0]
-    xd = eq38(np.full(B, t_S * (1 - 1e-12)), x_H, x_S, v_S, np.full(B, t_S))
+    xd = approach_trajectory(np.full(B, t_S * (1 - 1e-12)), x_H, x_S, v_S, np.full(B, t_S))
     x = np.broadcast_to(x_S, (B, 3))
     R = np.broadcast_to(level_attitude(b1c), (B, 3, 3))
     W = np.zeros((B, 3))

@@ -446,7 +446,7 @@ class RenderCamera:
         return out / np.float32(len(self.maps))
 
 
-def render_camera_for(camera: Camera) -> RenderCamera:
+def render_camera_from_camera(camera: Camera) -> RenderCamera:
     """The :class:`RenderCamera` of ``camera`` (identity when square pixels, no distortion)."""
     if camera.fx == camera.fy and not camera.has_distortion:
         return RenderCamera(camera)

@@ -7,7 +7,7 @@ from laserbench.algorithms.control import (Gains, Integrals, attitude_error_psi,
                                 attitude_errors, position_control)
 from laserbench.algorithms.dynamics import Disturbance, State, Vehicle
 from laserbench.algorithms.frames import E3, exp_so3, hat, vee
-from laserbench.algorithms.landing import HybridPlan, eq38, level_attitude, simulate
+from laserbench.algorithms.landing import HybridPlan, approach_trajectory, level_attitude, simulate
 
 VEH, GAINS = Vehicle(), Gains()
 
@@ -80,7 +80,7 @@ def test_attitude_integral_removes_a_constant_moment():
 def _closed_loop_rhs(t, y, plan):
     """Continuous-time closed loop (controller inside the RHS) for the Omega_c check."""
     x, v, R, W, ei, eI = y[0:3], y[3:6], y[6:15].reshape(3, 3), y[15:18], y[18:21], y[21:24]
-    xd = eq38(t, plan.x_H, plan.x_S, plan.v_S, plan.t_S)
+    xd = approach_trajectory(t, plan.x_H, plan.x_S, plan.v_S, plan.t_S)
     cmd, e_x, e_v = position_control(x, v, R, W, xd, plan.b1d, Integrals(ei, eI), VEH, GAINS,
                                      delta_x_hat=np.zeros(3))  # the truth here: Delta_x = 0
     J = VEH.J_matrix
@@ -102,7 +102,7 @@ def test_omega_c_and_its_derivative_match_finite_differences_of_Rc():
 
     def command(t):
         y = sol.sol(t)
-        xd = eq38(t, plan.x_H, plan.x_S, plan.v_S, plan.t_S)
+        xd = approach_trajectory(t, plan.x_H, plan.x_S, plan.v_S, plan.t_S)
         return position_control(y[0:3], y[3:6], y[6:15].reshape(3, 3), y[15:18], xd, b1,
                                 Integrals(y[18:21], y[21:24]), VEH, GAINS, np.zeros(3))[0]
 

@@ -12,7 +12,7 @@ from laserbench.algorithms.frames import p3_from_angles
 from laserbench.algorithms.geometry import (UNDISTORT_TOL, GeneralRigModel, PaperRigModel,
                                             angles_from_l, distort, distortion_jacobian,
                                             l_from_angles, predict_dots, predict_grid,
-                                            predict_theta, predict_x, project, ray_image_line,
+                                            predict_theta, predict_x, project,
                                             ray_line_distance, triangulate, undistort,
                                             undistort_normalized)
 from laserbench.algorithms.io import Camera, Rig
@@ -205,13 +205,14 @@ def test_dots_lie_on_their_beam_image(np_rng, distorted):
         assert own.max() < 1e-6  # px: the dot is on its own beam's image
 
 
-def test_ray_image_line_passes_through_dots(np_rng):
+def test_dots_lie_on_the_image_of_their_beam(np_rng):
+    # Whatever h, p3 and R, laser j's dot is the image of r_j + s l_j (s: its beam length)
     rig = _rig(True)
     R = random_attitudes(np_rng, 3)
     pred = predict_grid(rig, 1.2, p3_from_angles(0.3, 0.3), R)
     j = 2
     for i in range(3):
-        on_line = ray_image_line(rig, j, np.array([pred.s[i, j]]))[0]
+        on_line = project(rig.camera, rig.r[j] + pred.s[i, j] * rig.l[j])
         assert np.abs(on_line - pred.uv[i, j]).max() < 1e-9
 
 

@@ -7,7 +7,7 @@ import pytest
 from laserbench.algorithms.dynamics import Vehicle
 from laserbench.algorithms.errors import BadInput
 from laserbench.algorithms.frames import E3, is_rotation, p3_from_angles
-from laserbench.algorithms.landing import (DesignParams, b1c_from_p3, desired_attitude, design, eq38,
+from laserbench.algorithms.landing import (DesignParams, b1c_from_p3, desired_attitude, design, approach_trajectory,
                                 landing_table)
 from laserbench.sim.flight.contact import Plane
 from laserbench.sim.flight.simulation import fly
@@ -15,25 +15,25 @@ from laserbench.sim.flight.simulation import fly
 from _landing_cache import MU, X_H, X_L, flown as _flown
 
 
-def test_eq38_meets_its_boundary_conditions_and_derivatives(np_rng):
+def test_approach_trajectory_meets_its_boundary_conditions_and_derivatives(np_rng):
     x_H, x_S, v_S = np_rng.normal(size=(3, 3))
     t_S = 1.7
-    p0, pS = eq38(0.0, x_H, x_S, v_S, t_S), eq38(t_S - 1e-12, x_H, x_S, v_S, t_S)
+    p0, pS = approach_trajectory(0.0, x_H, x_S, v_S, t_S), approach_trajectory(t_S - 1e-12, x_H, x_S, v_S, t_S)
     np.testing.assert_allclose(p0.x, x_H, atol=1e-14)
     np.testing.assert_allclose(p0.v, 0, atol=1e-14)
     np.testing.assert_allclose(p0.a, 0, atol=1e-14)
     np.testing.assert_allclose(pS.x, x_S, atol=1e-10)
     np.testing.assert_allclose(pS.v, v_S, atol=1e-10)
     t, h = 0.9, 1e-5
-    a, b = eq38(t - h, x_H, x_S, v_S, t_S), eq38(t + h, x_H, x_S, v_S, t_S)
-    c = eq38(t, x_H, x_S, v_S, t_S)
+    a, b = approach_trajectory(t - h, x_H, x_S, v_S, t_S), approach_trajectory(t + h, x_H, x_S, v_S, t_S)
+    c = approach_trajectory(t, x_H, x_S, v_S, t_S)
     for lo, hi, d in ((a.x, b.x, c.v), (a.v, b.v, c.a), (a.a, b.a, c.j), (a.j, b.j, c.s)):
         np.testing.assert_allclose((hi - lo) / (2 * h), d, rtol=1e-6, atol=1e-8)  # O(h^2)
 
 
-def test_eq38_stays_between_hover_and_switch_when_v_S_is_zero():
+def test_approach_trajectory_stays_between_hover_and_switch_when_v_S_is_zero():
     t = np.linspace(0, 2.0, 201)
-    x = eq38(t, np.array([0, 0, -0.7]), np.array([0.1, 0, -0.3]), np.zeros(3), 2.0).x
+    x = approach_trajectory(t, np.array([0, 0, -0.7]), np.array([0.1, 0, -0.3]), np.zeros(3), 2.0).x
     assert np.all((x[:, 2] >= -0.7 - 1e-12) & (x[:, 2] <= -0.3 + 1e-12))
 
 

@@ -124,8 +124,8 @@ def test_on_board_follows_the_tilted_board():
     spec = draw_spec(0, inclination_deg=30.0, azimuth_deg=60.0)
     from laserbench.sim.mission.closed_loop import scene_for
     pl = scene_for(spec).platform
-    from laserbench.sim.scene.meshes import tilt_rotation
-    a, b = tilt_rotation(pl)[:, 0], tilt_rotation(pl)[:, 1]
+    from laserbench.sim.scene.meshes import world_from_platform
+    a, b = world_from_platform(pl)[:, 0], world_from_platform(pl)[:, 1]
     c = pl.top_centre
     pts = np.array([c + 0.49 * a, c - 0.49 * b, c + 0.51 * a, c + 0.51 * b, c + 0.4 * (a + b)])
     assert on_board(pts, pl).tolist() == [True, True, False, False, True]

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from laserbench.algorithms.errors import BadInput
-from laserbench.sim.scene.meshes import board_part, scene_parts, tilt_rotation
+from laserbench.sim.scene.meshes import board_part, scene_parts, world_from_platform
 from laserbench.sim.scene.pose import hover_poses
 from laserbench.sim.scene.description import (PRESETS, SCENES_DIR, PlatformSpec, Scene, lighting_preset, load_scene,
                        with_overrides)
@@ -70,7 +70,7 @@ def test_overrides_replace_only_what_is_given():
 def test_board_top_face_normal_is_p3():
     """The tilted board's top face (the two triangles nearest the camera) has normal p3."""
     pl = PlatformSpec(inclination_deg=30.0, azimuth_deg=-60.0)
-    np.testing.assert_allclose(tilt_rotation(pl) @ [0, 0, 1.0], pl.p3, atol=1e-12)
+    np.testing.assert_allclose(world_from_platform(pl) @ [0, 0, 1.0], pl.p3, atol=1e-12)
     part = board_part(pl)
     tri = part.vertices[part.faces]
     n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])

@@ -11,7 +11,7 @@ from laserbench.sim.scene import spectra
 from laserbench.sim.scene.description import LaserSpec, SensorSpec, lighting_preset
 from laserbench.algorithms.geometry import distort, distortion_jacobian
 from laserbench.sim.sensor import (AutoExposure, conversion_gain, distortion_jacobian_fd, expected_dn,
-                                   expose, group_weights, render_camera_for)
+                                   expose, group_weights, render_camera_from_camera)
 from laserbench.sim.optics.filter import BandPass
 
 
@@ -128,7 +128,7 @@ def test_render_camera_maps_real_pixels_to_ideal_pixels():
     the same ray (checked through the distortion model; 1e-4 px: float32 maps)."""
     cam = Camera(width=120, height=80, fx=100.0, fy=95.0, cx=60.0, cy=41.0,
                  distortion=(-0.2, 0.05, 0.0, 0.0, 0.0))
-    rc = render_camera_for(cam)
+    rc = render_camera_from_camera(cam)
     f = rc.camera.fx
     x = (rc.map_x.astype(float) - rc.camera.cx) / f
     y = (rc.map_y.astype(float) - rc.camera.cy) / f

@@ -22,7 +22,6 @@ def add_parser(subparsers) -> None:
     p.add_argument("--sigma-px", type=number(0, 1000, lo_open=True), default=0.3,
                    help="pixel noise sigma in px")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
-    p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(run=run)
 
 

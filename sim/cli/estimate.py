@@ -19,7 +19,6 @@ def add_parser(subparsers) -> None:
     p.add_argument("--seed", type=integer(0, MAX_SEED), default=0,
                    help="seed of the association's sampling")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
-    p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(run=run)
 
 

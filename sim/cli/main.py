@@ -38,13 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for name in COMMANDS:
-        try:
-            module = importlib.import_module(f"laserbench.sim.cli.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"laserbench.sim.cli.{name}":
-                continue  # subcommand not built yet
-            raise
-        module.add_parser(sub)
+        importlib.import_module(f"laserbench.sim.cli.{name}").add_parser(sub)
     return parser
 
 

@@ -242,17 +242,10 @@ class DatasetSpec:
     inputs: tuple[tuple[str, str, str], ...] = ()
     outputs: tuple[str, ...] = ()
 
-    def input_path(self, key: str) -> str | None:
-        return next((a for k, _, a in self.inputs if k == key), None)
-
     def input_digests(self) -> dict[str, dict[str, str]]:
         """{key: {path (as written), sha256}} of the named input files."""
         return {k: {"path": w, "sha256": hashlib.sha256(Path(a).read_bytes()).hexdigest()}
                 for k, w, a in self.inputs}
-
-    @property
-    def total_frames(self) -> int:
-        return self.frames_per_sequence * len(self.sequences)
 
 
 def canonical_json(obj: Any) -> str:

@@ -69,7 +69,7 @@ def demo_spec_text(scene_file: str | Path | None = None, rig_file: str | Path | 
     return head + "".join(lines) + sep + rest
 
 
-def run_demo(out: str | Path, *, workers: int = 2, quiet: bool = False,
+def run_demo(out: str | Path, *, workers: int = 2,
              progress: Callable[[Iterable, int], Iterator] | None = None,
              scene_file: str | Path | None = None, rig_file: str | Path | None = None
              ) -> DemoResult:

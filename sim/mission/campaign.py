@@ -310,15 +310,3 @@ def errors_png(path, rows: list[dict], mu: float, gate_normal_deg: float | None 
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
-
-
-def read_table(path: str | Path) -> list[dict]:
-    """campaign.csv back into rows (numbers as numbers, empty cells as None), e.g. to re-plot."""
-    ints = {"index", "seed", "dots_used", "dots_detected"}
-    text = {"lighting", "texture", "method", "outcome", "reason"}
-    rows = []
-    with open(path, newline="") as fh:
-        for rec in csv.DictReader(fh):
-            rows.append({k: (None if v == "" else v if k in text else int(v) if k in ints
-                             else float(v)) for k, v in rec.items()})
-    return rows

@@ -466,8 +466,8 @@ def camera_pose(x: np.ndarray, R: np.ndarray, offset: np.ndarray, t: float):
 
 def on_board(points: np.ndarray, platform) -> np.ndarray:
     """(n,) whether world points (n, 3) project inside the board's top face (tilted axes)."""
-    from laserbench.sim.scene.meshes import tilt_rotation
-    Rt = tilt_rotation(platform)
+    from laserbench.sim.scene.meshes import world_from_platform
+    Rt = world_from_platform(platform)
     local = (np.asarray(points) - platform.top_centre) @ Rt
     half = np.asarray(platform.size_m) / 2.0
     return np.all(np.abs(local[:, :2]) <= half, axis=1)

@@ -58,7 +58,7 @@ from laserbench.sim.scene.pose import Pose  # noqa: E402
 from laserbench.sim.scene.description import Scene  # noqa: E402
 from laserbench.sim.scene.textures import prefilter  # noqa: E402
 from laserbench.sim.sensor import (Exposure, GroupWeights, Passes, Readout,  # noqa: E402
-                                   group_weights, render_camera_for)
+                                   group_weights, render_camera_from_camera)
 from laserbench.sim.truth import FrameTruth, TruthCaster  # noqa: E402
 from laserbench.sim.data.provenance import versions  # noqa: E402
 from laserbench.sim.seeds import (SECOND_CROP_BATCH, SEQUENCE_EXPOSURES, SEQUENCE_POSES, SKY_SAMPLER,  # noqa: E402
@@ -233,8 +233,9 @@ def _frame_matrix(z_axis: np.ndarray, origin: np.ndarray) -> np.ndarray:
     return M
 
 
-def camera_to_world(pose: Pose) -> np.ndarray:
-    """4x4 Mitsuba camera to_world [R diag(-1, -1, 1) | Q] of ``pose``."""
+def world_from_camera(pose: Pose) -> np.ndarray:
+    """4x4 Mitsuba camera-to-world transform (its ``to_world``) of ``pose``:
+    [R diag(-1, -1, 1) | Q]."""
     M = np.eye(4)
     M[:3, :3] = np.asarray(pose.R) @ np.diag([-1.0, -1.0, 1.0])
     M[:3, 3] = pose.position
@@ -290,7 +291,7 @@ class FrameRenderer:
         self.variant = select_variant(variant or scene.render.variant)
         self.parts = scene_parts(scene)
         self.caster = TruthCaster(self.parts, scene.rig, scene.platform)
-        self.render_camera = render_camera_for(scene.camera)
+        self.render_camera = render_camera_from_camera(scene.camera)
         materials = sorted({p.texture.material for p in self.parts})
         self.lasers = scene.laser_specs()
         # lasers of one wavelength share a light group (the laser channel's band weights);
@@ -444,7 +445,7 @@ class FrameRenderer:
                 "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.05] * 3}}}
 
     def _set_pose(self, pose: Pose) -> None:
-        M = mi.ScalarTransform4f(camera_to_world(pose).tolist())
+        M = mi.ScalarTransform4f(world_from_camera(pose).tolist())
         if self.scene.vehicle.body:  # the body moves with the vehicle
             v, _ = self.scene.vehicle.box()
             world = v @ np.asarray(pose.R).T + np.asarray(pose.position)
@@ -536,7 +537,7 @@ class FrameRenderer:
         offs = np.rint(centres - (c - 1) / 2.0).astype(int)
         offs[:, 0] = np.clip(offs[:, 0], 0, max(rc.width - c, 0))
         offs[:, 1] = np.clip(offs[:, 1], 0, max(rc.height - c, 0))
-        M = mi.ScalarTransform4f(camera_to_world(pose).tolist())
+        M = mi.ScalarTransform4f(world_from_camera(pose).tolist())
         for i, (ox, oy) in enumerate(offs):
             key = f"crop{i:02d}"
             self._batch_params[f"{key}.to_world"] = M

@@ -60,8 +60,9 @@ class Part:
         return trimesh.Trimesh(self.vertices, self.faces, process=False)
 
 
-def tilt_rotation(platform: PlatformSpec) -> np.ndarray:
-    """Rotation (3, 3) taking e3 to the board's p3: about k = (-sin phi, cos phi, 0) by theta."""
+def world_from_platform(platform: PlatformSpec) -> np.ndarray:
+    """Platform-to-world rotation (3, 3), taking e3 to the board's p3: about
+    k = (-sin phi, cos phi, 0) by theta."""
     th, ph = math.radians(platform.inclination_deg), math.radians(platform.azimuth_deg)
     return exp_so3(th * np.array([-math.sin(ph), math.cos(ph), 0.0]))
 
@@ -113,7 +114,7 @@ def board_part(platform: PlatformSpec) -> Part:
         box = trimesh.creation.box(extents=(a, b, t))
         local = np.asarray(box.vertices) + np.array([0.0, 0.0, t / 2])  # top at z = 0, body below
         faces = np.asarray(box.faces)
-    R = tilt_rotation(platform)
+    R = world_from_platform(platform)
     verts = local @ R.T + platform.top_centre
     if np.max(verts[:, 2]) >= 0.0:
         lowest = float(np.max(verts[:, 2]) - platform.top_centre[2])
