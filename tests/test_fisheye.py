@@ -86,10 +86,10 @@ def test_camera_json_fisheye_round_trip_and_refusals():
 
 
 def test_too_wide_a_fisheye_is_refused_before_rendering():
-    from laserbench.sim.sensor import render_camera_for
+    from laserbench.sim.sensor import render_camera_from_camera
 
     with pytest.raises(BadInput, match="off the axis"):
-        render_camera_for(_fisheye((0.0, 0.0, 0.0, 0.0), fx=120.0, fy=120.0))
+        render_camera_from_camera(_fisheye((0.0, 0.0, 0.0, 0.0), fx=120.0, fy=120.0))
 
 
 @pytest.mark.render
