@@ -41,6 +41,7 @@ import tempfile
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from laserbench.sim.render import llvm
@@ -404,6 +405,7 @@ class FrameRenderer:
             self._occ_sensor_params = mi.traverse(self._occ_sensor)
         self._laser_params = self._ambient_params
         self._crop = 0
+        self._dot_kernels, self._defocus_radius = [], 0.0
         if self.crop_mode:
             self._laser_scenes = [mi.load_dict(self._scene_dict(False, True, g))
                                   for g in range(len(self.wavelengths))]
@@ -522,11 +524,35 @@ class FrameRenderer:
     def _ensure_crop(self, r_need: float) -> None:
         """(Re)build the batch sensor when the dots need larger crops than it has."""
         rc = self.render_camera.camera
-        half = 4.0 * r_need + 3.0 * self.scene.optics.blur_sigma_px + 3.0  # cone cutoff + PSF
+        half = (4.0 * r_need + 3.0 * self.scene.optics.blur_sigma_px + 3.0  # cone cutoff + PSF
+                + self._defocus_radius)
         need = int(16 * math.ceil(2 * half / 16))
         need = min(max(need, 16), 16 * math.ceil(min(rc.width, rc.height) / 16))
         if need > self._crop:
             self._build_batch(need)
+
+    def _defocus_kernels(self, pose: Pose, truth: FrameTruth) -> list:
+        """Per laser the pillbox of its dot's defocus in render-camera px (None: in focus or no
+        focus set), and the largest radius (for the crop size)."""
+        from laserbench.sim.optics.psf import blur_circle_px, pillbox
+
+        sc = self.scene
+        self._defocus_radius = 0.0
+        if sc.optics.focus_m is None:
+            return []
+        R, Q = np.asarray(pose.R), np.asarray(pose.position)
+        scale = self.render_camera.camera.fx / sc.camera.fx  # render px per real px
+        out = []
+        for d in truth.dots:
+            z = float((np.asarray(d.hit, float) - Q) @ R[:, 2]) if d.visible else float("nan")
+            if not z > 0:
+                out.append(None)
+                continue
+            c = scale * blur_circle_px(sc.focal_length_mm, sc.optics.f_number, sc.optics.focus_m,
+                                       z, sc.sensor.pixel_pitch_um)
+            self._defocus_radius = max(self._defocus_radius, c / 2.0)
+            out.append(pillbox(c))
+        return out
 
     def _render_crops(self, pose: Pose, centres: np.ndarray, seed: int, out: np.ndarray,
                       scene=None) -> None:
@@ -549,12 +575,17 @@ class FrameRenderer:
                        dtype=np.float32)[..., 2]
         cw, ch = min(c, rc.width), min(c, rc.height)
         for i, (ox, oy) in enumerate(offs):
-            out[oy:oy + ch, ox:ox + cw] = img[:ch, i * c:i * c + cw]
+            crop = img[:ch, i * c:i * c + cw]
+            k = self._dot_kernels[i] if i < len(self._dot_kernels) else None
+            if k is not None:  # the defocus disc of this dot's distance (sim/optics/psf.py)
+                crop = cv2.filter2D(crop, -1, k, borderType=cv2.BORDER_CONSTANT)
+            out[oy:oy + ch, ox:ox + cw] = crop
 
     def _laser_crops(self, pose: Pose, truth: FrameTruth, seed: int) -> list[np.ndarray]:
         """Laser electron radiance (H_r, W_r) per wavelength group: crops around the dots, and
         a second batch around the far parts of beams split by an edge when there are any."""
         rc = self.render_camera.camera
+        self._dot_kernels = self._defocus_kernels(pose, truth)
         centres = self._crop_centres(pose, truth)
         n = self.scene.rig.n
         images = []

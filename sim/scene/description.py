@@ -233,6 +233,9 @@ class OpticsSpec:
     ``speckle = true`` puts seeded laser speckle on the dots (:mod:`laserbench.sim.optics.speckle`):
     per-pixel contrast from the f-number, wavelength and pixel pitch, ``speckle_polarisations``
     2 for a depolarising surface, 1 for one that keeps the polarisation.
+    ``focus_m``: the distance the lens is focused at; each laser dot is then blurred by the
+    thin-lens defocus disc of its distance (:mod:`laserbench.sim.optics.psf`) on top of the
+    Gaussian; None (the default so far) means no defocus.
     """
 
     focal_length_mm: float | None = None
@@ -242,6 +245,7 @@ class OpticsSpec:
     blur_sigma_px: float = 0.5
     speckle: bool = False
     speckle_polarisations: int = 2
+    focus_m: float | None = None
 
     def __post_init__(self):
         _check(self.focal_length_mm is None or self.focal_length_mm > 0,
@@ -251,6 +255,8 @@ class OpticsSpec:
         _check(self.blur_sigma_px >= 0, "expected a non-negative blur", "optics.blur_sigma_px")
         _check(self.speckle_polarisations in (1, 2), "expected 1 or 2",
                "optics.speckle_polarisations")
+        _check(self.focus_m is None or self.focus_m > 0.05, "expected a focus distance in m "
+               "(> 0.05)", "optics.focus_m")
 
 
 @dataclass(frozen=True)
