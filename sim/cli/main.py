@@ -68,8 +68,7 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # usage error (2, one line already printed) or --help (0)
         return exc.code if isinstance(exc.code, int) else 2
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    with warnings.catch_warnings(record=True) as caught:  # the filters in force stay
         code = _run(args)
     if code == 0:
         seen = set()
