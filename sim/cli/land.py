@@ -150,13 +150,10 @@ def run(args) -> int:
     if args.out:
         writable_dir(Path(args.out))
     if args.from_table:
+        from laserbench.algorithms.io import read_json
+
         path = args.from_table
-        try:
-            obj = json.loads(Path(path).read_text())
-        except OSError as exc:
-            raise BadInput(f"cannot read ({exc.strerror})", file=path) from None
-        except ValueError as exc:
-            raise BadInput(f"malformed JSON ({exc})", file=path) from None
+        obj = read_json(path)
         table = LandingTable.from_dict(obj, file=path)
         vehicle = table.vehicle  # fly the vehicle the table was made for
         d = table.lookup(p3, x_H, x_L, b1_fallback)

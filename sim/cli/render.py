@@ -13,7 +13,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--scene", metavar="FILE", help="scene TOML (default: scenes/default.toml)")
     p.add_argument("--rig", metavar="FILE", help="rig.json (camera and lasers) to render with "
                    "(default: the scene's)")
-    p.add_argument("--inclination-deg", type=number(), metavar="X", help="platform inclination, deg")
+    p.add_argument("--inclination-deg", type=number(-90, 90), metavar="X", help="platform inclination, deg")
     p.add_argument("--azimuth-deg", type=number(-360, 360), metavar="X", help="platform azimuth, deg")
     p.add_argument("--altitude", type=number(0.05, 20), metavar="H", help="hover altitude h above the "
                    "platform plane, m")

@@ -412,6 +412,8 @@ def load_spec(path: str | os.PathLike) -> DatasetSpec:
         raise BadInput("is a directory, expected a TOML file", file=file) from None
     except tomllib.TOMLDecodeError as exc:
         raise BadInput(f"malformed TOML ({exc})", file=file) from None
+    except UnicodeDecodeError:
+        raise BadInput("not UTF-8 text", file=file) from None
     except OSError as exc:
         raise BadInput(f"cannot read ({exc.strerror})", file=file) from None
     return spec_from_dict(raw, file)

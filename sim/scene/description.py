@@ -23,7 +23,8 @@ import numpy as np
 
 from laserbench.algorithms.errors import BadInput
 from laserbench.algorithms.frames import p3_from_angles
-from laserbench.algorithms.io import Rig, read_rig
+from laserbench.algorithms.io import Rig, check_number, read_rig
+from laserbench.algorithms.limits import MAX_SEED, MAX_SPP
 
 from laserbench.sim.optics.filter import BandPass
 from laserbench.sim.scene.spectra import SOURCES, is_file, read_curve
@@ -414,7 +415,10 @@ class RenderSpec:
     variant: str = "llvm_ad_rgb"
 
     def __post_init__(self):
-        _check(self.spp >= 1, "expected at least 1 sample per pixel", "render.spp")
+        _check(1 <= self.spp <= MAX_SPP, f"expected 1..{MAX_SPP} samples per pixel",
+               "render.spp")
+        for name in ("laser_spp", "sky_samples", "sky_spp"):
+            _check(getattr(self, name) <= MAX_SPP, f"expected at most {MAX_SPP}", f"render.{name}")
         _check(self.laser_spp >= 1, "expected at least 1 sample per pixel", "render.laser_spp")
         _check(self.sky_samples >= 1, "expected at least 1 sky ray", "render.sky_samples")
         _check(self.sky_spp >= 0, "expected a non-negative sample count", "render.sky_spp")
@@ -520,13 +524,12 @@ def _coerce(value: Any, default: Any, file: str, key: str) -> Any:
     if isinstance(default, int) and not isinstance(default, bool):
         if isinstance(value, bool) or not isinstance(value, int):
             raise BadInput("expected an integer", file=file, field=key)
-        return value
+        return check_number(value, file, None, key, lo=-MAX_SEED, hi=MAX_SEED, integer=True)
     if isinstance(default, float) or default is None:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise BadInput("expected a number", file=file, field=key)
-        if not math.isfinite(value):
-            raise BadInput("expected a finite number", file=file, field=key)
-        return float(value)
+        # finite and of a size no physical field of a scene comes near (1e308 refused here)
+        return check_number(value, file, None, key, lo=-1e9, hi=1e9)
     if isinstance(default, str):
         if not isinstance(value, str):
             raise BadInput("expected a string", file=file, field=key)
