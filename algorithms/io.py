@@ -224,9 +224,8 @@ def check_rotation(value: Any, file: str, line: int | None, name: str = "R") -> 
     """
     if not (isinstance(value, list) and len(value) == 3):
         raise BadInput("expected a 3x3 list of lists", file=file, line=line, field=name)
-    R = np.array([_vector(row, 3, file, line, f"{name}[{i}]", bound=1.5)  # |R_ij| <= 1
-                  for i, row in enumerate(value)])
-    if not is_rotation(R, tol=1e-4):
+    R = np.array([_vector(row, 3, file, line, f"{name}[{i}]") for i, row in enumerate(value)])
+    if np.any(np.abs(R) > 1.5) or not is_rotation(R, tol=1e-4):  # |R_ij| <= 1: no overflow
         raise BadInput("expected a rotation matrix (R^T R = I, det R = +1 within 1e-4)",
                        file=file, line=line, field=name)
     return R
