@@ -212,6 +212,7 @@ def test_measurements_reader(tmp_path, m):
 @example(m=(("h",), "replace", -1.0))
 @example(m=(("p3",), "replace", [0.0, 0.0, 0.0]))
 @example(m=(("image",), "replace", "/etc/passwd"))
+@example(m=(("dots", 0, "laser"), "replace", 9.223372036854776e+18))
 def test_labels_readers(tmp_path, m):
     from laserbench.sim.evaluate.gate import read_truth
     from laserbench.sim.evaluate.replay import read_frame_records
@@ -278,6 +279,7 @@ def _toml(obj: dict) -> str:
 @example(m=(("random", "count"), "replace", 43_000_000))
 @example(m=(("grid", "altitude", 0), "replace", HUGE))
 @example(m=(("seed",), "replace", -1))
+@example(m=(("random", "azimuth_deg", 1), "replace", -0.0))
 def test_dataset_spec_reader(tmp_path, m):
     from laserbench.sim.data.dataset import load_spec
 

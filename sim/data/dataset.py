@@ -310,6 +310,8 @@ def _draw_random(rand: Mapping[str, Any], seed: int, file: str) -> list[dict[str
                 raise BadInput("expected a range [lo, hi] of two numbers (or {choice = [...]})",
                                file=file, field=field_)
             lo, hi = (_check_value(k, v, file, "random") for v in spec)
+            if p.kind == "float":  # -0.0 -> 0.0: numpy's uniform refuses [0.0, -0.0]
+                lo, hi = lo + 0.0, hi + 0.0
             if not lo <= hi:
                 raise BadInput(f"expected lo <= hi, got [{lo}, {hi}]", file=file, field=field_)
             draws.append((k, "range", (lo, hi)))

@@ -184,7 +184,8 @@ def read_truth(folder: str | os.PathLike) -> Truth:
             if d.get("visible"):
                 uv.append([check_number(d.get("u"), file, i, f"dots[{k}].u"),
                            check_number(d.get("v"), file, i, f"dots[{k}].v")])
-                lab.append(int(check_number(d.get("laser"), file, i, f"dots[{k}].laser")))
+                lab.append(check_number(d.get("laser"), file, i, f"dots[{k}].laser", lo=0,
+                                        hi=1023, integer=True))
                 surf.append(str(d.get("surface")))
         vis.append(np.array(uv, dtype=float).reshape(-1, 2))
         labs.append(np.array(lab, dtype=int))
