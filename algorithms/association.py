@@ -35,6 +35,8 @@ from .geometry import fit_plane, predict_dots, ray_line_distance
 from .io import MeasurementFrame, Rig
 from .robust import MAD_TO_SIGMA
 
+__all__ = ["MSAC_GATE", "MSAC_CANDIDATES", "Association", "associate", "assign_to_plane"]
+
 
 #: MSAC truncation in noise scales (a 2-dof chi-square gate at p = 1e-4, as the estimator's).
 MSAC_GATE = float(np.sqrt(-2.0 * np.log(1e-4)))

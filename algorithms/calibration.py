@@ -25,6 +25,8 @@ from .errors import BadInput, NoAnswer
 from .geometry import RIG_MODELS, GeneralRigModel, RigModel, predict_dots
 from .io import MeasurementFrame, Rig
 
+__all__ = ["Calibration", "calibrate", "nominal_rig"]
+
 
 @dataclass(frozen=True, eq=False)
 class Calibration:

@@ -31,6 +31,10 @@ import numpy as np
 from .dynamics import Vehicle, _cross, _hatf
 from .frames import E3, vee
 
+__all__ = ["Gains", "Integrals", "TrajectoryPoint", "Command", "attitude_error_psi",
+           "attitude_errors", "attitude_moment", "attitude_control", "unit_vector_derivatives",
+           "position_control", "update_integrals"]
+
 
 @dataclass(frozen=True)
 class Gains:

@@ -67,6 +67,11 @@ import numpy as np
 from .errors import BadInput
 from .robust import MAD_TO_SIGMA
 
+__all__ = ["METHODS", "DetectorParams", "DEFAULT_PARAMS", "BANDPASS_PARAMS", "Detections",
+           "check_image", "robust_sigma", "local_background", "HEADROOM_SHARE", "detect_threshold",
+           "detect_weighted", "detect_adaptive", "MIN_ALIGN_RESPONSE", "align_off_frame",
+           "detect_difference", "DETECTORS", "default_params", "detect"]
+
 #: Method names accepted by :func:`detect`, in the order the CLI lists them.
 METHODS = ("threshold", "weighted", "adaptive", "difference")
 

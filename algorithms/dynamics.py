@@ -27,6 +27,9 @@ import numpy as np
 
 from .frames import E3, hat
 
+__all__ = ["G", "Vehicle", "Disturbance", "NO_DISTURBANCE", "State", "wrench_from_rotors",
+           "rotors_from_wrench", "apply_rotor_limits", "derivatives", "step", "step_renormalised"]
+
 #: Gravitational acceleration in m/s^2.
 G = 9.81
 

@@ -1,6 +1,8 @@
 """The two failures every command maps to an exit code (shared/CONVENTIONS.md)."""
 from __future__ import annotations
 
+__all__ = ["BadInput", "NoAnswer"]
+
 
 class BadInput(ValueError):
     """Unreadable or malformed input, or an impossible parameter: exit code 2.

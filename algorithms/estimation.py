@@ -40,6 +40,12 @@ from .geometry import fit_plane, predict_dots, triangulate
 from .io import MeasurementFrame, Rig
 from .robust import MAD_TO_SIGMA
 
+__all__ = ["GATE_SIGMA", "LabelledDots", "Estimate", "tangent_basis", "initial_guess", "solve",
+           "sol_rms", "angles_jacobian", "covariance_angles", "beam_components", "noise_scale",
+           "drift_scale", "laser_group_test", "laser_consensus", "GROUP_P", "GROUP_EFFECT",
+           "GROUP_OFFSET_SHARE", "MIN_LASERS", "MIN_EXPLAINED", "MAX_BLOBS_PER_LASER",
+           "MIN_EXPLAINED_CLUTTERED", "FLOOD_GATE_PX", "estimate_labelled", "estimate"]
+
 #: 2-dof chi-square gate at a false-rejection rate of 1e-4: sqrt(-2 ln 1e-4) sigma.
 GATE_SIGMA = float(np.sqrt(-2.0 * np.log(1e-4)))
 

@@ -20,6 +20,13 @@ import numpy as np
 from .errors import BadInput
 from .frames import is_rotation
 
+__all__ = ["atomic_write_bytes", "atomic_write_text", "write_json", "write_jsonl",
+           "MAX_JSON_DEPTH", "loads_json", "read_json", "check_number", "check_rotation",
+           "CAMERA_MODELS", "CAMERA_KEYS", "MAX_IMAGE_SIDE", "RIG_KEYS", "EMITTER_KEYS",
+           "LASER_KEYS", "refuse_unknown", "Camera", "read_camera", "Rig", "rig_from_dict",
+           "read_rig", "write_rig", "MeasurementFrame", "read_json_lines", "measurement_from_dict",
+           "read_measurements", "write_measurements"]
+
 
 # --------------------------------------------------------------------------- atomic writes
 _UMASK = os.umask(0)

@@ -7,6 +7,8 @@ what exceeds them would run for days or exhaust memory by accident.
 """
 from __future__ import annotations
 
+__all__ = ["MAX_FRAMES", "MAX_SPP", "MAX_WORKERS", "MAX_SEED", "MAX_CASES", "MAX_DATASET_FRAMES"]
+
 #: Frames of one render, dataset sequence, mission or sweep case.
 MAX_FRAMES = 100_000
 #: Samples per pixel of a render pass.

@@ -13,6 +13,8 @@ import numpy as np
 
 from .io import Camera, Rig
 
+__all__ = ["OUTER", "INNER", "default_rig"]
+
 #: (offset r in m, exit altitude h_e in m, sideways tilt in rad) of the two groups. The inner
 #: group's small sideways tilt moves its dots off the outer group's image lines, which keeps
 #: association unambiguous; it is the eps/delta of Eq. (20) about the other axis.

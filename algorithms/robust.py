@@ -1,6 +1,8 @@
 """Robust scale: the one home of the median-absolute-deviation to sigma factor."""
 from __future__ import annotations
 
+__all__ = ["MAD_TO_SIGMA"]
+
 #: For a normal distribution, sigma = MAD_TO_SIGMA * median |x - median x|:
 #: 1 / Phi^-1(3/4) = 1.482602..., rounded to the customary four decimals.
 MAD_TO_SIGMA = 1.4826

@@ -27,6 +27,8 @@ import numpy as np
 from .dynamics import Vehicle
 from .errors import BadInput
 
+__all__ = ["KEYS", "DEFAULT_FRICTION", "VehicleFile", "vehicle_from_dict", "read_vehicle"]
+
 #: Vehicle-file key -> (Vehicle field, description) ; ``friction`` is not a Vehicle field.
 KEYS = {
     "mass_kg": ("m", "mass, kg"),

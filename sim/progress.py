@@ -9,6 +9,8 @@ from __future__ import annotations
 import sys
 from typing import Iterable, Iterator, TextIO, TypeVar
 
+__all__ = ["T", "progress"]
+
 T = TypeVar("T")
 
 

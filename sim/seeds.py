@@ -21,6 +21,11 @@ from typing import Any
 
 import numpy as np
 
+__all__ = ["MISSION_SPEC_DRAWS", "MISSION_RUN_STREAMS", "DATASET_RANDOM_DRAWS", "SEQUENCE_POSES",
+           "SEQUENCE_EXPOSURES", "SKY_SAMPLER", "SUN_SAMPLER", "SECOND_CROP_BATCH",
+           "FIXED_PATTERN", "SPECKLE", "HOVER_CALIBRATION", "seed_sequence", "derive_seed",
+           "digest_seed", "offset_seed"]
+
 #: Salt of the draws of a closed-loop mission's spec (inclination, azimuth, platform, disturbance).
 MISSION_SPEC_DRAWS = 0x5EED
 #: Salt of a closed-loop mission's run streams (gusts, control noise, pose, sensor, render).

@@ -26,6 +26,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+__all__ = ["GAIN_UNITS", "Mt9v022Timing", "GAIN_STEPS", "quantise_gain"]
+
 #: Gain units per 1x of analog gain (R0x35).
 GAIN_UNITS = 16
 

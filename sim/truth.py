@@ -18,6 +18,8 @@ from laserbench.sim.scene.meshes import Part
 from laserbench.sim.scene.pose import Pose
 from laserbench.sim.scene.description import PlatformSpec
 
+__all__ = ["OCCLUSION_TOL_M", "DotTruth", "FrameTruth", "project", "plane_altitude", "TruthCaster"]
+
 #: Distance tolerance of the line-of-sight test, m (far below a pixel's footprint).
 OCCLUSION_TOL_M = 1e-5
 

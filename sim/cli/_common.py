@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import json
 
+__all__ = ["print_json", "number", "integer", "add_detector_flags", "add_estimator_flags",
+           "detector_choice", "estimator_choice"]
+
 
 def print_json(obj) -> None:
     print(json.dumps(obj, indent=2, allow_nan=False))

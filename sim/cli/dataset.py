@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from laserbench.sim.cli._common import MAX_WORKERS, integer
 
+__all__ = ["add_parser", "run"]
+
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(

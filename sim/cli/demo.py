@@ -5,6 +5,8 @@ from laserbench.sim.cli._common import MAX_WORKERS, integer
 
 import argparse
 
+__all__ = ["add_parser", "run"]
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser("demo", help="the main job: render, detect, estimate, score (about a minute)",

@@ -5,6 +5,8 @@ from laserbench.sim.cli._common import MAX_SEED, integer, number
 
 import math
 
+__all__ = ["add_parser", "result_dict", "run"]
+
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(

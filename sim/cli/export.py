@@ -1,6 +1,8 @@
 """``laserbench export DIR --format ros2bag|coco --out PATH``: rendered data in users' formats."""
 from __future__ import annotations
 
+__all__ = ["add_parser", "run"]
+
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from laserbench.sim.cli._common import number
 
+__all__ = ["add_parser", "run"]
+
 
 def add_parser(subparsers) -> None:
     from laserbench.sim.evaluate.paper import PAPER_MAX_E_H_M, PAPER_MAX_E_H_PCT, PAPER_MAX_E_P_DEG

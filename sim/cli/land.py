@@ -12,6 +12,8 @@ from laserbench.sim.cli._common import number
 
 import math
 
+__all__ = ["add_parser", "run"]
+
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("land", help="design and fly the hybrid landing (Sec. IV)",

@@ -17,6 +17,8 @@ from laserbench.sim.cli._common import MAX_CASES, MAX_FRAMES, MAX_SEED, MAX_SPP,
 
 import math
 
+__all__ = ["add_parser", "run"]
+
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("mission", help="end-to-end mission: hover, see, estimate, land",

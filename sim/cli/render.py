@@ -5,6 +5,8 @@ from laserbench.sim.cli._common import MAX_FRAMES, MAX_SEED, MAX_SPP, integer, n
 
 import argparse
 
+__all__ = ["add_parser", "run"]
+
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(

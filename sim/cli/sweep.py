@@ -19,6 +19,8 @@ from __future__ import annotations
 
 from laserbench.sim.cli._common import MAX_CASES, MAX_FRAMES, MAX_SEED, MAX_SPP, MAX_WORKERS, integer
 
+__all__ = ["add_parser", "parse_thresholds", "run"]
+
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("sweep", help="detector stress tests -> table + heat maps",

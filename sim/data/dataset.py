@@ -76,6 +76,13 @@ from laserbench.sim.data.safety import (TMP_PREFIX, OutputLock, file_list, fsync
 from laserbench.sim.data.provenance import versions
 from laserbench.sim.seeds import DATASET_RANDOM_DRAWS, seed_sequence
 
+__all__ = ["DATASET_FORMAT", "SEQUENCE_FILE", "Parameter", "PARAMETERS", "OUTPUTS", "Sequence",
+           "DatasetSpec", "canonical_json", "params_digest", "sequence_seed", "spec_from_dict",
+           "load_spec", "code_digest", "SequenceTask", "TaskResult", "scene_for",
+           "render_sequence", "load_base_scene", "base_scene", "run_task", "sequence_record",
+           "verify_sequence", "check_sequence", "BuildReport", "manifest", "finalize",
+           "pending_tasks", "build_dataset"]
+
 #: Version of the dataset layout (index and manifest keys), bumped on incompatible changes.
 DATASET_FORMAT = 1
 

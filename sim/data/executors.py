@@ -23,6 +23,9 @@ from typing import Any, Callable, Iterator, Sequence
 
 from laserbench.algorithms.errors import BadInput
 
+__all__ = ["EXECUTORS", "RAY_MISSING", "limit_threads", "LocalExecutor", "import_ray",
+           "RayExecutor", "make_executor"]
+
 #: Executor names of ``laserbench dataset --executor``.
 EXECUTORS = ("local", "ray")
 

@@ -62,8 +62,8 @@ import numpy as np
 from laserbench.algorithms.errors import BadInput
 from laserbench.sim.data.reader import FrameDataset, Sample
 
-__all__ = ["ENU_FROM_NED", "FLU_FROM_FRD", "FORMATS", "TOPICS", "coco_keypoints", "write_coco",
-           "write_ros2bag", "export"]
+__all__ = ["ENU_FROM_NED", "FLU_FROM_FRD", "FORMATS", "FRAMES", "TOPICS", "map_from_body",
+           "coco_keypoints", "write_coco", "write_ros2bag", "export"]
 
 #: Rotation taking world (e1 north, e2 east, e3 down) coordinates to map (ENU) coordinates.
 ENU_FROM_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])

@@ -8,6 +8,8 @@ from __future__ import annotations
 import sys
 from importlib import metadata
 
+__all__ = ["DISTRIBUTIONS", "versions"]
+
 #: Distributions whose code decides the bytes of a render, a dataset, a sweep or a plot.
 DISTRIBUTIONS = ("laserbench", "mitsuba", "drjit", "numpy", "scipy", "opencv-python-headless",
                  "trimesh", "OpenEXR", "matplotlib")

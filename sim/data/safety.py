@@ -28,6 +28,10 @@ import time
 from pathlib import Path
 from typing import Any, Callable, TypeVar
 
+__all__ = ["T", "TMP_PREFIX", "new_run_id", "lock_paths", "OutputLock", "sha256_file", "file_list",
+           "verify_files", "read_record", "PR_SET_PDEATHSIG", "die_with_parent", "remove_tree",
+           "fsync_tree", "write_folder"]
+
 T = TypeVar("T")
 
 from laserbench.algorithms.errors import BadInput

@@ -20,6 +20,9 @@ from laserbench.algorithms.errors import BadInput
 from laserbench.algorithms.io import atomic_write_text, write_json
 from laserbench.sim.evaluate.paper import PAPER_MAX_E_H_PCT, PAPER_MAX_E_P_DEG
 
+__all__ = ["DEMO_SPEC", "METHODS", "INDOOR_THRESHOLD_DN", "DemoResult", "demo_spec_text",
+           "run_demo", "write_pictures"]
+
 #: The demo's dataset spec (the format of ``laserbench dataset``, docs/datasets.md).
 DEMO_SPEC = """\
 # laserbench demo: the paper's hover experiment (Sec. V.B) indoors and in direct sun.

@@ -41,6 +41,10 @@ from laserbench.sim.data.dataset import verify_sequence
 from laserbench.sim.evaluate.matching import match_dots
 from laserbench.sim.evaluate.paper import PAPER_MAX_E_H_PCT, PAPER_MAX_E_P_DEG
 
+__all__ = ["Criteria", "ExpectFail", "parse_expect_fail", "Truth", "read_truth", "SequenceResult",
+           "measure_sequence", "read_detections", "evaluate_sequence", "GateReport",
+           "list_sequences", "run_gate", "junit_xml", "table"]
+
 #: Status names of a sequence's verdict.
 PASS, FAIL, XFAIL, XPASS = "pass", "fail", "xfail", "xpass"
 

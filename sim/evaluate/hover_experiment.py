@@ -48,6 +48,11 @@ from laserbench.sim.seeds import HOVER_CALIBRATION
 from laserbench.sim.evaluate.paper import (PAPER_HOVER_ALTITUDE_M, PAPER_MAX_E_H_M, PAPER_MAX_E_H_PCT,
                                            PAPER_MAX_E_P_DEG)
 
+__all__ = ["ErrorModel", "HoverConfig", "perturb_rig", "draw_misalignment", "perturb_attitudes",
+           "HoverData", "load_hover", "Errors", "errors_of", "CalibrationData", "load_calibration",
+           "calibrated_rig", "rig_errors", "HoverResult", "Experiment", "run_experiment",
+           "Summary", "summarize", "table", "notes", "plane_patch", "figure"]
+
 
 
 @dataclass(frozen=True)

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = ["match_dots"]
+
 
 def match_dots(uv_det: np.ndarray, uv_true: np.ndarray, radius_px: float,
                visible: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

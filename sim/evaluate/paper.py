@@ -6,6 +6,8 @@ experiment's comparison row and the demo's plot lines all read these names.
 """
 from __future__ import annotations
 
+__all__ = ["PAPER_MAX_E_H_M", "PAPER_MAX_E_H_PCT", "PAPER_MAX_E_P_DEG", "PAPER_HOVER_ALTITUDE_M"]
+
 #: Worst altitude error, m (Sec. V.B).
 PAPER_MAX_E_H_M = 0.016
 #: Worst altitude error as a percentage of h, % (1.6 cm of 0.76 m).

@@ -66,6 +66,12 @@ import numpy as np
 from laserbench.algorithms.errors import BadInput, NoAnswer
 from laserbench.algorithms.io import Camera, MeasurementFrame, Rig
 
+__all__ = ["DEFAULT_TIMEOUT_S", "load_function", "check_command", "check_timeout", "FrameInput",
+           "Dots", "dots_from_result", "Program", "Detector", "BuiltinDetector", "PythonDetector",
+           "ProgramDetector", "PluginEstimate", "estimate_from_result", "Estimator",
+           "BuiltinEstimator", "PythonEstimator", "ProgramEstimator", "DetectorChoice",
+           "EstimatorChoice"]
+
 #: Seconds an external program may take to answer one request (``--plugin-timeout``). A frame
 #: of the paper's camera is 361 kB; a detector that needs longer than this per frame could not
 #: run on the vehicle's 16 Hz camera in any case, and the first request includes the program's

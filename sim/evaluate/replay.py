@@ -24,6 +24,9 @@ from laserbench.algorithms.detection import DetectorParams, Detections, check_im
 from laserbench.algorithms.errors import BadInput
 from laserbench.algorithms.io import MeasurementFrame, check_number, check_rotation, read_json_lines
 
+__all__ = ["LABELS", "INFO_KEYS", "FrameRecord", "read_frame_records", "find_sequences",
+           "load_frame", "detect_folder", "detect_sequence", "measurement"]
+
 LABELS = "labels.jsonl"
 #: Keys of a labels record a detector may be told (what the camera driver reports).
 INFO_KEYS = ("time_s", "exposure_s", "gain")

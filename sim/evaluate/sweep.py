@@ -41,6 +41,12 @@ from laserbench.sim.evaluate.matching import match_dots
 from laserbench.sim.evaluate.paper import PAPER_MAX_E_H_PCT, PAPER_MAX_E_P_DEG
 from laserbench.sim.seeds import digest_seed, offset_seed
 
+__all__ = ["CaseFrames", "Score", "score", "GLOBAL_THRESHOLD_METHODS", "LOCAL_THRESHOLD_METHODS",
+           "DEFAULT_THRESHOLDS", "threshold_lists", "detector_grid", "score_rows", "write_csv",
+           "SPLIT_AXES", "pool", "swept_axes", "heatmap", "GEOMETRY_AXES", "SweepSpec",
+           "scene_for", "ground_lux", "RenderedLight", "render_light", "read_out", "base_scene",
+           "run_geometry", "run_sweep", "write_heatmaps"]
+
 
 
 # --------------------------------------------------------------------------- one rendered case

@@ -30,6 +30,9 @@ from laserbench.algorithms.dynamics import State, Vehicle
 from laserbench.algorithms.errors import BadInput
 from laserbench.algorithms.frames import E3, exp_so3, log_so3
 
+__all__ = ["Plane", "feet_world", "gear_clearance", "Touchdown", "interpolate_contact",
+           "SlidePath", "resolve_touchdown"]
+
 
 @dataclass(frozen=True)
 class Plane:

@@ -34,6 +34,8 @@ from laserbench.algorithms.landing import DesignParams, LandingDesign, design
 from laserbench.sim.flight.contact import Plane
 from laserbench.sim.flight.simulation import Flight, fly
 
+__all__ = ["REST_MARGIN", "MAX_OFFSET_M", "MAX_TRIES", "RestingDesign", "resting_design"]
+
 #: Default stick margin: accept |v_t|/v_n <= (1 - margin) mu.
 REST_MARGIN = 0.25
 #: Largest horizontal shift of x_S searched, m.

@@ -19,6 +19,8 @@ from laserbench.algorithms.landing import (CONTACT, FlightLog, HybridPlan, Landi
 
 from laserbench.sim.flight.contact import Plane, Touchdown, gear_clearance, interpolate_contact, resolve_touchdown
 
+__all__ = ["PoseNoise", "hover", "Flight", "fly", "trajectory_csv"]
+
 
 @dataclass(frozen=True)
 class PoseNoise:

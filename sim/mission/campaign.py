@@ -33,6 +33,9 @@ from laserbench.sim.mission.closed_loop import LIGHTINGS, OUTCOMES, MissionSpec,
 from laserbench.sim.seeds import derive_seed
 from laserbench.sim.plots.style import pyplot
 
+__all__ = ["COLUMNS", "TIMING_COLUMNS", "mission_seed", "CampaignSpec", "run_task", "table_csv",
+           "CampaignReport", "run_campaign", "outcomes_png", "errors_png", "read_table"]
+
 #: Columns of campaign.csv.
 COLUMNS = ("index", "seed", "inclination_deg", "azimuth_deg", "platform_height_m", "lighting",
            "texture", "method", "outcome", "h_true_m", "h_est_m", "e_h_m", "theta_est_deg",

@@ -60,6 +60,11 @@ from laserbench.sim.flight.contact import Plane, feet_world, gear_clearance
 from laserbench.sim.flight.simulation import PoseNoise, fly, hover
 from laserbench.sim.seeds import MISSION_RUN_STREAMS, MISSION_SPEC_DRAWS, seed_sequence
 
+__all__ = ["LIGHTINGS", "TEXTURES", "METHODS", "OUTCOMES", "DisturbanceModel", "Safety",
+           "MissionSpec", "draw_spec", "SensedEstimate", "sensed_estimate", "safety_verdict",
+           "MissionResult", "hover_gusty", "camera_pose", "on_board", "scene_for", "run_mission",
+           "write_mission"]
+
 #: Lighting presets and textures a random mission draws from (laserbench.sim.scene.description.PRESETS, MATERIALS).
 LIGHTINGS = ("indoor", "overcast", "shade", "sun")
 TEXTURES = ("plywood", "concrete", "grass", "checker", "deck")

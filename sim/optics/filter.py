@@ -39,6 +39,9 @@ import numpy as np
 from laserbench.algorithms.errors import BadInput
 from laserbench.sim.scene.spectra import WAVELENGTHS_NM, integrate
 
+__all__ = ["SHAPES", "PLACEMENTS", "TABLE_SAMPLES", "BandPass", "incidence_angles", "field_weight",
+           "FieldFactors", "field_factors", "SceneFilter", "scene_filter"]
+
 SHAPES = ("gaussian", "flat_top")
 PLACEMENTS = ("front", "behind")
 #: Pupil quadrature of the ``behind`` placement: Gauss-Legendre nodes in r^2 (area) x angles.

@@ -29,6 +29,8 @@ from functools import lru_cache
 import numpy as np
 from scipy.special import j1
 
+__all__ = ["coherence_cells", "pixel_contrast", "speckle_pattern"]
+
 
 @lru_cache(maxsize=64)
 def coherence_cells(wavelength_nm: float, f_number: float, pixel_pitch_um: float,

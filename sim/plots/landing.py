@@ -13,6 +13,8 @@ from laserbench.algorithms.frames import E3
 from laserbench.algorithms.landing import ATTITUDE, CONTACT, POSITION, FlightLog, LandingDesign
 from laserbench.sim.plots.style import pyplot
 
+__all__ = ["draw_snapshots", "snapshots_png", "timeseries_png"]
+
 
 def draw_snapshots(ax, log: FlightLog, design: LandingDesign, d_arm: float, gear_depth: float,
                    gear_half_width: float, title: str = "", every_s: float = 0.5,

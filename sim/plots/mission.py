@@ -12,6 +12,8 @@ from laserbench.algorithms.frames import E3
 from laserbench.algorithms.landing import CONTACT, FlightLog
 from laserbench.sim.plots.style import pyplot
 
+__all__ = ["flight_png", "planes_png"]
+
 
 def _slice(log: FlightLog, t0: float, t1: float) -> FlightLog:
     k = (log.t >= t0 - 1e-9) & (log.t <= t1 + 1e-9)

@@ -1,6 +1,8 @@
 """The one matplotlib set-up: figures are written to files, never shown."""
 from __future__ import annotations
 
+__all__ = ["pyplot"]
+
 
 def pyplot():
     """``matplotlib.pyplot`` on the Agg backend (renders to files; needs no display).

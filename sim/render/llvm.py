@@ -10,6 +10,8 @@ import glob
 import os
 import sys
 
+__all__ = ["find_libllvm", "configure"]
+
 
 def find_libllvm() -> str | None:
     """Path of a usable libLLVM (>= 16), or None."""

@@ -19,6 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import ndtr
 
+__all__ = ["SpotFrame", "spot_image", "textured_background", "make_frame", "random_centres"]
+
 
 @dataclass(frozen=True)
 class SpotFrame:

@@ -32,6 +32,10 @@ from laserbench.sim.scene.textures import MATERIALS
 
 from laserbench.sim.scene import SCENES_DIR  # noqa: E402  (re-exported)
 
+__all__ = ["PlatformSpec", "FloorSpec", "PRESETS", "LightingSpec", "lighting_preset", "LaserSpec",
+           "OpticsSpec", "SensorSpec", "HoverSpec", "RenderSpec", "Scene", "FILE_SUFFIXES",
+           "scene_from_dict", "load_scene", "user_scene", "with_overrides"]
+
 
 def _check(cond: bool, message: str, name: str) -> None:
     if not cond:

@@ -19,6 +19,10 @@ from laserbench.algorithms.frames import exp_so3
 from laserbench.sim.scene.description import FloorSpec, PlatformSpec, Scene
 from laserbench.sim.scene.textures import TextureMap, is_image, surface_texture
 
+__all__ = ["POST_SIDE_M", "SURFACE_IDS", "surface_id", "Part", "tilt_rotation", "MESH_SUFFIXES",
+           "FILE_TO_LOCAL", "load_mesh_file", "board_part", "post_part", "floor_part",
+           "scene_parts"]
+
 #: Side of the support post's square section, m.
 POST_SIDE_M = 0.08
 

@@ -17,6 +17,8 @@ from laserbench.algorithms.frames import rotation_from_rpy
 
 from laserbench.sim.scene.description import Scene
 
+__all__ = ["Pose", "nominal_position", "hover_poses"]
+
 
 @dataclass(frozen=True, eq=False)
 class Pose:

@@ -19,6 +19,10 @@ import numpy as np
 from laserbench.algorithms.errors import BadInput
 from laserbench.sim.scene import SCENES_DIR
 
+__all__ = ["WAVELENGTHS_NM", "K_M", "SPECTRA_DIR", "integrate", "photons_per_joule", "is_file",
+           "read_curve", "tabulated", "photopic_v", "quantum_efficiency", "reflectance_shape",
+           "blackbody", "white_led", "SOURCES", "source_shape", "scale_to_lux"]
+
 #: Wavelength grid in nm, shape (751,).
 WAVELENGTHS_NM = np.arange(350.0, 1100.0 + 0.5, 1.0)
 #: Planck constant (J s), speed of light (m/s), Boltzmann constant (J/K).

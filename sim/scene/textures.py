@@ -22,6 +22,9 @@ from laserbench.algorithms.errors import BadInput
 
 from laserbench.sim.scene.spectra import reflectance_shape
 
+__all__ = ["IMAGE_SUFFIXES", "LUMA_709", "MATERIALS", "TextureMap", "prefilter", "make_texture",
+           "is_image", "srgb_to_linear", "read_albedo_image", "surface_texture"]
+
 #: Suffixes of albedo images a surface's ``texture`` may name.
 IMAGE_SUFFIXES = (".png", ".exr")
 #: Rec. 709 / sRGB luminance weights of linear (R, G, B).
