@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = ["NEWTON_ITERATIONS", "distort", "jacobian", "undistort"]
+
 #: Newton iterations of the inverse (quadratic convergence; 1e-15 rad long before this).
 NEWTON_ITERATIONS = 20
 
