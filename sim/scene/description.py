@@ -34,7 +34,7 @@ from laserbench.sim.scene import SCENES_DIR  # noqa: E402  (re-exported)
 
 __all__ = ["PlatformSpec", "FloorSpec", "PRESETS", "LightingSpec", "lighting_preset", "LaserSpec",
            "OpticsSpec", "SensorSpec", "HoverSpec", "RenderSpec", "Scene", "FILE_SUFFIXES",
-           "scene_from_dict", "load_scene", "user_scene", "with_overrides"]
+           "scene_from_dict", "load_scene", "user_scene", "with_overrides", "VehicleSpec"]
 
 
 def _check(cond: bool, message: str, name: str) -> None:
