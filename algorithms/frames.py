@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["E3", "hat", "vee", "exp_so3", "log_so3", "rotation_angle", "is_rotation",
+__all__ = ["E3", "hat", "vee", "exp_so3", "log_so3", "is_rotation",
            "rotation_from_rpy", "p3_from_angles", "angles_from_p3", "normal_angle_between"]
 
 E3 = np.array([0.0, 0.0, 1.0])

@@ -34,7 +34,7 @@ from .io import Camera, Rig
 __all__ = ["UNDISTORT_TOL", "UNDISTORT_MAX_ITERATIONS", "distort", "distortion_jacobian",
            "undistort", "project", "undistort_normalized", "camera_rays", "on_image",
            "DotPrediction", "predict_dots", "predict_grid", "p3_angle_jacobian", "predict_x",
-           "ray_image_line", "ray_line_distance", "triangulate", "fit_plane", "l_from_angles",
+           "ray_line_distance", "triangulate", "fit_plane", "l_from_angles",
            "angles_from_l", "dl_dangles", "RigModel", "PaperRigModel", "GeneralRigModel",
            "RIG_MODELS", "predict_theta"]
 

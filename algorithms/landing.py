@@ -49,9 +49,10 @@ from .dynamics import NO_DISTURBANCE, Disturbance, State, Vehicle, apply_rotor_l
 from .errors import BadInput, NoAnswer
 from .frames import E3, angles_from_p3
 
-__all__ = ["MODE_NAMES", "b1c_from_p3", "desired_attitude", "level_attitude", "eq38", "HybridPlan",
+__all__ = ["MODE_NAMES", "b1c_from_p3", "desired_attitude", "level_attitude", "HybridPlan",
            "FlightLog", "SimResult", "simulate", "DesignParams", "LandingDesign",
-           "switching_point", "design", "TABLE_COLUMNS", "LandingTable", "landing_table"]
+           "switching_point", "design", "TABLE_COLUMNS", "LandingTable", "landing_table",
+           "approach_trajectory"]
 
 POSITION, ATTITUDE, CONTACT = 0, 1, 2
 MODE_NAMES = ("position", "attitude", "contact")

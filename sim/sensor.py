@@ -42,7 +42,7 @@ __all__ = ["GroupWeights", "spectral_weight", "group_weights", "pixel_rays", "of
            "camera_equation_factor", "blur", "conversion_gain", "expected_dn", "Exposure",
            "fixed_pattern", "expose", "AutoExposure", "Passes", "Readout", "ExposureSequence",
            "DISTORTION_SUPERSAMPLE", "FOOTPRINT_SUBSAMPLES", "distortion_jacobian_fd",
-           "area_ratio", "RenderCamera", "render_camera_for"]
+           "area_ratio", "RenderCamera", "render_camera_from_camera"]
 
 
 # --------------------------------------------------------------------------- band weights

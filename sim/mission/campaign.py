@@ -34,7 +34,7 @@ from laserbench.sim.seeds import derive_seed
 from laserbench.sim.plots.style import pyplot
 
 __all__ = ["COLUMNS", "TIMING_COLUMNS", "mission_seed", "CampaignSpec", "run_task", "table_csv",
-           "CampaignReport", "run_campaign", "outcomes_png", "errors_png", "read_table"]
+           "CampaignReport", "run_campaign", "outcomes_png", "errors_png"]
 
 #: Columns of campaign.csv.
 COLUMNS = ("index", "seed", "inclination_deg", "azimuth_deg", "platform_height_m", "lighting",

@@ -47,9 +47,9 @@ import numpy as np
 from laserbench.sim.render import llvm
 
 __all__ = ["RENDER_SCALE", "CUTOFF_IN_ALPHA_W", "PROFILE_TEXELS", "select_variant",
-           "laser_profile", "camera_to_world", "sensor_dict", "RenderedFrame", "FrameRenderer",
+           "laser_profile", "sensor_dict", "RenderedFrame", "FrameRenderer",
            "frame_record", "FrameLight", "sequence_poses", "render_frame_light", "SequenceReadout",
-           "in_order_behind", "render_sequence", "cie_y_reference"]
+           "in_order_behind", "render_sequence", "cie_y_reference", "world_from_camera"]
 
 _LIBLLVM = llvm.configure()
 import drjit as dr  # noqa: E402

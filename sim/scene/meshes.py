@@ -19,9 +19,9 @@ from laserbench.algorithms.frames import exp_so3
 from laserbench.sim.scene.description import FloorSpec, PlatformSpec, Scene
 from laserbench.sim.scene.textures import TextureMap, is_image, surface_texture
 
-__all__ = ["POST_SIDE_M", "SURFACE_IDS", "surface_id", "Part", "tilt_rotation", "MESH_SUFFIXES",
+__all__ = ["POST_SIDE_M", "SURFACE_IDS", "surface_id", "Part", "MESH_SUFFIXES",
            "FILE_TO_LOCAL", "load_mesh_file", "board_part", "post_part", "floor_part",
-           "scene_parts"]
+           "scene_parts", "world_from_platform"]
 
 #: Side of the support post's square section, m.
 POST_SIDE_M = 0.08
