@@ -18,6 +18,8 @@ import math
 
 import numpy as np
 
+__all__ = ["blur_circle_px", "pillbox"]
+
 
 def blur_circle_px(focal_length_mm: float, f_number: float, focus_m: float, depth_m: float,
                    pixel_pitch_um: float) -> float:
