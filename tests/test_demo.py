@@ -30,3 +30,12 @@ def test_cli_exit_code_2_on_a_non_empty_folder(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert str(tmp_path) in err and err.count("\n") == 1
+
+
+def test_cli_checks_plugins_before_rendering(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--detector", "no_such_plugin.py:detect",
+                 "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "field '--detector': no such file 'no_such_plugin.py'" in err and "\n" not in err
+    assert not out.exists()

@@ -141,16 +141,22 @@ def test_examples_pass_the_ci_gate(tmp_path_factory, flags):
 
 
 @pytest.mark.render
-def test_a_detector_wrong_by_3_px_fails_the_gate(tmp_path_factory):
-    # 3 px radially outward (an uncorrected lens distortion): the beams' images carry range, so
-    # the altitude moves by about f r / h^2 * 3 px = 651 * 0.15 / 0.8^2 * 3 ~ 4.6 cm... less the
-    # inner lasers' smaller baseline; the paper's 2.1 % bound is 1.7 cm
+@pytest.mark.parametrize("fn", ["radial_offset", "uniform_offset"])
+def test_a_detector_wrong_by_a_few_px_fails_the_gate(tmp_path_factory, fn):
+    # radial_offset: 3 px away from (cx, cy) (an uncorrected lens distortion); a dot's place
+    # along its beam's image carries range, about f r / h^2 = 651 * 0.15 / 0.8^2 = 150 px/m for
+    # the outer lasers, so the altitude moves by centimetres (the 2.1 % bound is 1.7 cm).
+    # uniform_offset: 4 px right; the dots leave the image lines of the beams that run along v
+    # and no plane explains enough lasers (no answer). Either must fail every sequence.
     root = ci_small_dataset(tmp_path_factory)
-    res, rep = _gate(root, "--detector", f"{WRONG}:radial_offset")
+    res, rep = _gate(root, "--detector", f"{WRONG}:{fn}")
     assert res.returncode == 1, res.stdout + res.stderr
+    assert all(s["status"] == "fail" for s in rep["sequences"])
     indoor = [s for s in rep["sequences"] if s["params"]["lighting"] == "indoor"]
-    assert all(s["status"] == "fail" for s in indoor)
-    assert all(s["e_h_pct"] is None or s["e_h_pct"] > 2.1 for s in indoor)
+    if fn == "radial_offset":
+        assert all(s["e_h_pct"] > 2.1 for s in indoor)
+    else:
+        assert all(s["e_h_pct"] is None and "no answer" in s["message"] for s in indoor)
 
 
 @pytest.mark.render
@@ -314,3 +320,24 @@ def test_campaign_method_column_names_the_plugin(tmp_path):
     assert res.returncode == 0, res.stderr
     (row,) = csv.DictReader(open(out / "campaign.csv"))
     assert row["method"] == DETECTOR
+
+
+def _doc_block(marker: str) -> str:
+    """The ```python block of docs/plugins.md that contains ``marker``."""
+    text = (ROOT / "docs" / "plugins.md").read_text()
+    blocks = text.split("```python\n")[1:]
+    (block,) = [b.split("```")[0] for b in blocks if marker in b]
+    return block
+
+
+@pytest.mark.render
+def test_the_docs_complete_examples_pass_the_ci_gate(tmp_path_factory, tmp_path):
+    root = ci_small_dataset(tmp_path_factory)
+    plugin = tmp_path / "my_detector.py"
+    plugin.write_text(_doc_block("# my_detector.py\n"))
+    program = tmp_path / "my_detector_program.py"
+    program.write_text(_doc_block("# my_detector_program.py"))
+    for flags in (("--detector", f"{plugin}:detect"), ("--detector-cmd", f"{PY} {program}")):
+        res, rep = _gate(root, *CI_FLAGS, *flags)
+        assert res.returncode == 0, res.stdout + res.stderr
+        assert sum(s["status"] == "pass" for s in rep["sequences"]) >= 2

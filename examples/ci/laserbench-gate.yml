@@ -1,12 +1,16 @@
 # Example GitHub Actions workflow for a user's repository: render a small synthetic dataset with
-# laserbench and gate the repository's detector/estimator settings on the paper's accuracy.
-# Copy to .github/workflows/laserbench-gate.yml and adapt the spec, the method and the rig.
+# laserbench and gate the repository's own detector (a Python plugin, ci/my_detector.py with
+# detect(image, *, image_off=None, camera=None, frame=None); docs/plugins.md in laserbench) on
+# the paper's accuracy. Copy to .github/workflows/laserbench-gate.yml and adapt the spec, the
+# plugin and the rig. For a compiled detector use --detector-cmd './build/my_detector'; for your
+# estimator add --estimator ci/my_estimator.py:estimate (or --estimator-cmd).
 #
 # What it does:
 #   1. installs laserbench (Mitsuba 3 with the LLVM backend; no GPU, no root needed);
 #   2. renders the dataset spec (cached between runs: the bytes are a function of the spec,
 #      its seed and the package versions, so the cache key is the spec file's hash);
-#   3. runs `laserbench gate`, which exits 1 when a sequence misses the accuracy bounds and
+#   3. runs `laserbench gate` with the plugin, which exits 1 when a sequence misses the
+#      accuracy bounds (2 when the plugin crashes, hangs or returns something malformed) and
 #      writes JUnit XML that the test-report step shows per sequence (expected failures, e.g.
 #      direct sun for the paper's threshold detector, show as skipped with their numbers).
 name: laserbench accuracy gate
@@ -69,7 +73,7 @@ jobs:
       - name: Accuracy gate
         run: >
           laserbench gate build/dataset
-          --method threshold
+          --detector ci/my_detector.py:detect
           --rig ci/rig_calibrated.json
           --max-h-error-pct 2.1 --max-normal-error-deg 2.2 --min-recall 0.9
           --expect-fail lighting=sun

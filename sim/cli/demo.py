@@ -21,6 +21,11 @@ def add_parser(sub) -> None:
     p.add_argument("--scene", metavar="FILE", help="scene TOML to render (default: the "
                    "built-in scene); the demo sets inclination, lighting, altitude, texture")
     p.add_argument("--rig", metavar="FILE", help="rig.json to render and estimate with")
+    # the user's algorithm (issue 11): gated beside the paper's and the difference detector
+    from laserbench.sim.cli._common import add_detector_flags, add_estimator_flags
+
+    add_detector_flags(p, params=False, method=False)
+    add_estimator_flags(p)
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=run)
@@ -37,11 +42,18 @@ def run(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise BadInput(f"expected at least 1 worker, got {args.workers}", field="--workers")
 
+    from laserbench.sim.cli._common import detector_choice, estimator_choice
+
+    detector = (detector_choice(args, method_flag=False, param_flags=False)
+                if args.detector or args.detector_cmd else None)
+    estimator = estimator_choice(args)
+
     def bar(items, total):
         return progress(items, total=total, desc="render", quiet=args.quiet)
 
     res = run_demo(args.out, workers=args.workers, progress=bar, scene_file=args.scene,
-                   rig_file=args.rig)
+                   rig_file=args.rig, detector=detector,
+                   estimator=estimator if estimator.kind != "builtin" else None)
     if args.json:
         print_json({"methods": {m: r.to_dict() for m, r in res.reports.items()},
                     "files": list(res.files), "render_seconds": res.render_seconds,

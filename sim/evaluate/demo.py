@@ -74,8 +74,8 @@ def demo_spec_text(scene_file: str | Path | None = None, rig_file: str | Path | 
 
 def run_demo(out: str | Path, *, workers: int = 2,
              progress: Callable[[Iterable, int], Iterator] | None = None,
-             scene_file: str | Path | None = None, rig_file: str | Path | None = None
-             ) -> DemoResult:
+             scene_file: str | Path | None = None, rig_file: str | Path | None = None,
+             detector=None, estimator=None) -> DemoResult:
     """Render the demo dataset into ``out/dataset``, gate it with each method, write pictures.
 
     Parameters
@@ -86,6 +86,9 @@ def run_demo(out: str | Path, *, workers: int = 2,
     progress : ``progress(iterable, total)`` wrapper drawing a bar (None: silent).
     scene_file, rig_file : the user's scene TOML and rig.json the demo renders (default: the
         built-in scene and the paper's rig); the demo's grid overrides inclination and lighting.
+    detector : a user's detector (:class:`~laserbench.sim.evaluate.plugins.DetectorChoice`),
+        gated beside the built-in methods (no expected failures).
+    estimator : a user's estimator (``EstimatorChoice``) every method is gated with.
     """
     from laserbench.sim.data.dataset import build_dataset, load_spec
     from laserbench.sim.data.executors import make_executor
@@ -115,8 +118,11 @@ def run_demo(out: str | Path, *, workers: int = 2,
         expect = parse_expect_fail(["lighting=sun"] if method == "threshold" else [])
         over = (("threshold", INDOOR_THRESHOLD_DN),) if method == "threshold" else ()
         reports[method] = run_gate(out / "dataset", method=method, criteria=Criteria(),
-                                   expect_fail=expect,
+                                   expect_fail=expect, estimator=estimator,
                                    detector=DetectorChoice(method=method, overrides=over))
+    if detector is not None:
+        reports[detector.name] = run_gate(out / "dataset", criteria=Criteria(),
+                                          detector=detector, estimator=estimator)
     summary = {m: r.to_dict() for m, r in reports.items()}
     write_json(out / "demo_results.json", summary)
     files.append(str(out / "demo_results.json"))

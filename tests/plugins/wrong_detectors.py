@@ -23,6 +23,11 @@ def radial_offset(image, *, image_off=None, camera=None, frame=None):
     return out
 
 
+def uniform_offset(image, *, image_off=None, camera=None, frame=None):
+    """The example detector with every dot moved 4 px right (a whole-image shift)."""
+    return [{"u": d["u"] + 4.0, "v": d["v"]} for d in blob_detector.detect(image)]
+
+
 def not_a_list(image, **kw):
     return 42
 
