@@ -521,6 +521,13 @@ def _read_text(file: str, missing: str = "no such file") -> str:
         raise BadInput(f"cannot read ({exc.strerror})", file=file) from None
 
 
+def read_json(path: str | os.PathLike, missing: str = "no such file") -> Any:
+    """The parsed JSON of a whole file (BadInput naming the file for an unreadable file,
+    malformed JSON or a NaN / infinite number); ``missing`` is the message for a missing file."""
+    file = str(path)
+    return _loads(_read_text(file, missing), file, None)
+
+
 def read_json_lines(path: str | os.PathLike, missing: str = "no such file"
                     ) -> list[tuple[int, dict]]:
     """``(line number, object)`` of every non-blank line of a JSON Lines file.

@@ -6,12 +6,23 @@ For a laser at offset r along an image axis with half-extent a px (376 along c1,
 tilted outward by angle delta, the dot over level ground at depth z sits at f (r/z + tan delta) px
 from the centre; it leaves the image at the exit altitude h_e when tan delta = a/f - r/h_e. All
 tilts are outward (no two dots cross) when h_e >= r f / a for the shorter axis.
+
+One source. The default rig is the file ``scenes/rig_default.json`` (``laserbench/scenes`` in
+an installed wheel): every preset scene names it and every render reads it, so its bytes decide
+rendered bytes. :func:`default_rig` reads it; :func:`design_rig` is the design rule above, which
+made the file (for the paper's camera it reproduces the file to rounding, 1e-15:
+tests/test_formats.py) and gives the same design for another camera.
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
-from .io import Camera, Rig
+from .io import Camera, Rig, read_rig
+
+#: The shipped default rig (camera + eight lasers, camera frame, m).
+DEFAULT_RIG_FILE = Path(__file__).resolve().parents[1] / "scenes" / "rig_default.json"
 
 __all__ = ["OUTER", "INNER", "default_rig"]
 
@@ -38,7 +49,13 @@ def _group(camera: Camera, r: float, h_exit: float, side: float) -> tuple[np.nda
     return np.array(pos), np.array(dirs)
 
 
-def default_rig(camera: Camera | None = None) -> Rig:
+def default_rig() -> Rig:
+    """The project's default rig: the paper's camera and eight lasers, read from
+    :data:`DEFAULT_RIG_FILE` (module docstring)."""
+    return read_rig(DEFAULT_RIG_FILE)
+
+
+def design_rig(camera: Camera | None = None) -> Rig:
     """The eight-laser rig of the paper's design for ``camera`` (default: the paper's camera)."""
     camera = camera or Camera()
     r_o, l_o = _group(camera, *OUTER)

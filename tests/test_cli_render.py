@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from laserbench.algorithms.io import Camera, write_rig
-from laserbench.algorithms.rigs import default_rig
+from laserbench.algorithms.rigs import design_rig
 
 pytestmark = pytest.mark.render
 
@@ -19,7 +19,7 @@ pytestmark = pytest.mark.render
 def _small_scene(tmp_path: Path) -> Path:
     """A 188 x 120 camera with the paper's field of view (fx scaled by 1/4)."""
     cam = Camera(width=188, height=120, fx=651.13 / 4, fy=651.13 / 4, cx=93.5, cy=59.5)
-    write_rig(tmp_path / "rig.json", default_rig(cam))
+    write_rig(tmp_path / "rig.json", design_rig(cam))
     toml = tmp_path / "small.toml"
     toml.write_text('name = "small"\nrig = "rig.json"\n[render]\nspp = 4\n')
     return toml

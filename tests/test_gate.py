@@ -136,7 +136,8 @@ def test_incomplete_dataset_exits_2(tmp_path):
 
 
 def test_index_naming_a_missing_sequence_exits_2(tmp_path):
-    (tmp_path / "index.jsonl").write_text('{"name": "seq0000-x", "params": {}}\n')
+    (tmp_path / "index.jsonl").write_text('{"name": "seq0000-x", "index": 0, "seed": 1, "frames": 1, '
+                                            '"params": {}}\n')
     res = laserbench("gate", str(tmp_path))
     assert res.returncode == 2
     assert f"{tmp_path / 'index.jsonl'}:1: field 'name'" in res.stderr

@@ -52,9 +52,7 @@ renders what is missing or broken, and the result is byte-identical to an uninte
 """
 from __future__ import annotations
 
-import csv
 import hashlib
-import io
 import itertools
 import json
 import math
@@ -62,19 +60,23 @@ import os
 import sys
 import time
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Mapping
 
 import numpy as np
 
 from laserbench.algorithms.errors import BadInput
-from laserbench.algorithms.io import atomic_write_text, check_number, read_json, write_json
+from laserbench.algorithms.io import check_number, read_json, write_json
 from laserbench.algorithms.limits import MAX_CASES, MAX_DATASET_FRAMES, MAX_FRAMES, MAX_SEED
 from laserbench.sim.data.safety import (TMP_PREFIX, OutputLock, file_list, fsync_tree,
                                         new_run_id, read_record, remove_tree, verify_files)
 from laserbench.sim.data.provenance import versions
 from laserbench.sim.seeds import DATASET_RANDOM_DRAWS, seed_sequence
+
+from .index import write_index
+from .sequence import SEQUENCE_FILE, SequenceRecord, canonical_json, read_sequence, \
+    write_sequence
 
 __all__ = ["DATASET_FORMAT", "SEQUENCE_FILE", "Parameter", "PARAMETERS", "OUTPUTS", "Sequence",
            "DatasetSpec", "canonical_json", "params_digest", "sequence_seed", "spec_from_dict",
@@ -85,9 +87,6 @@ __all__ = ["DATASET_FORMAT", "SEQUENCE_FILE", "Parameter", "PARAMETERS", "OUTPUT
 
 #: Version of the dataset layout (index and manifest keys), bumped on incompatible changes.
 DATASET_FORMAT = 1
-
-#: Name of the per-sequence record written next to the renderer's output.
-SEQUENCE_FILE = "sequence.json"
 
 
 # --------------------------------------------------------------------------- parameters
@@ -253,11 +252,6 @@ class DatasetSpec:
         """{key: {path (as written), sha256}} of the named input files."""
         return {k: {"path": w, "sha256": hashlib.sha256(Path(a).read_bytes()).hexdigest()}
                 for k, w, a in self.inputs}
-
-
-def canonical_json(obj: Any) -> str:
-    """Compact JSON with sorted keys: the one text a set of parameters hashes to."""
-    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
 def params_digest(params: Mapping[str, Any]) -> str:
@@ -599,8 +593,7 @@ def run_task(task: SequenceTask) -> TaskResult:
                         task.rig_file, task.outputs)
         fsync_tree(tmp)
         rec = sequence_record(seq, task.frames)
-        rec["files"] = file_list(tmp)
-        write_json(tmp / SEQUENCE_FILE, rec)  # last: the folder's certificate
+        write_sequence(tmp, replace(rec, extra={"files": file_list(tmp)}))  # last: the certificate
         fsync_tree(tmp)
         try:
             os.rename(tmp, final)  # atomic; refuses to replace a non-empty folder
@@ -616,11 +609,10 @@ def run_task(task: SequenceTask) -> TaskResult:
     return TaskResult(seq.name, task.frames, time.perf_counter() - t0, os.getpid(), code)
 
 
-def sequence_record(seq: Sequence, frames: int) -> dict[str, Any]:
+def sequence_record(seq: Sequence, frames: int) -> SequenceRecord:
     """The index line of a sequence: name, index, seed, frames, params (``sequence.json`` adds
     ``files``, see :func:`check_sequence`)."""
-    return {"name": seq.name, "index": seq.index, "seed": seq.seed, "frames": frames,
-            "params": seq.param_dict}
+    return SequenceRecord(seq.name, seq.index, seq.seed, frames, seq.param_dict)
 
 
 def verify_sequence(folder: str | os.PathLike) -> str | None:
@@ -641,7 +633,7 @@ def check_sequence(folder: str | os.PathLike, seq: Sequence, frames: int) -> str
     rec = read_record(folder / SEQUENCE_FILE)
     if rec is None:
         return f"{folder / SEQUENCE_FILE} is missing or unreadable"
-    want = sequence_record(seq, frames)
+    want = sequence_record(seq, frames).to_dict()
     if {k: rec.get(k) for k in want} != json.loads(canonical_json(want)):
         return f"{folder / SEQUENCE_FILE} records another sequence"
     return verify_files(folder, rec.get("files"))
@@ -712,7 +704,7 @@ def _check_root(spec: DatasetSpec, root: Path, resume: bool) -> None:
                        "it or choose another folder", file=str(root))
 
 
-def finalize(spec: DatasetSpec, root: Path, code: str | None = None) -> list[dict[str, Any]]:
+def finalize(spec: DatasetSpec, root: Path, code: str | None = None) -> list[SequenceRecord]:
     """Write index.jsonl, index.csv and the complete manifest from the folders on disk.
 
     Returns the index records. Raises RuntimeError when a sequence folder is missing.
@@ -722,17 +714,8 @@ def finalize(spec: DatasetSpec, root: Path, code: str | None = None) -> list[dic
         why = check_sequence(root / seq.name, seq, spec.frames_per_sequence)
         if why is not None:
             raise RuntimeError(f"{root / seq.name}: sequence incomplete after the build ({why})")
-        rec = read_record(root / seq.name / SEQUENCE_FILE)
-        records.append({k: rec[k] for k in sequence_record(seq, spec.frames_per_sequence)})
-    atomic_write_text(root / "index.jsonl", "".join(canonical_json(r) + "\n" for r in records))
-    keys = sorted({k for r in records for k in r["params"]})
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["name", "index", "seed", "frames"] + keys)
-    for r in records:
-        w.writerow([r["name"], r["index"], r["seed"], r["frames"]]
-                   + [r["params"].get(k, "") for k in keys])
-    atomic_write_text(root / "index.csv", buf.getvalue())
+        records.append(replace(read_sequence(root / seq.name), extra={}))  # no file list
+    write_index(root, records)
     write_json(root / "manifest.json", manifest(spec, complete=True, code=code))
     return records
 

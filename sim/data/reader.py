@@ -320,10 +320,10 @@ def _read_json(path: Path) -> Any:
 
 def sequence_folders(root: str | os.PathLike) -> list[Path]:
     """The render folders of ``root``: itself when it holds ``labels.jsonl``, else the
-    sequences of a dataset root (the one finder of :mod:`laserbench.sim.evaluate.replay`)."""
-    from laserbench.sim.evaluate.replay import find_sequences
+    sequences of a dataset root (the one finder, :func:`laserbench.sim.data.index.find_sequences`)."""
+    from laserbench.sim.data.index import find_sequences
 
-    return find_sequences(root)
+    return [s.folder for s in find_sequences(root)]
 
 
 def _sequence_meta(folder: Path) -> tuple[dict[str, Any], int | None]:

@@ -8,7 +8,6 @@ paper's inclinations (Sec. V.B) indoors and in direct sun.
 """
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -146,6 +145,7 @@ def _detections_picture(out: Path, reports: dict) -> Path:
 
     from laserbench.algorithms.detection import default_params, detect
     from laserbench.sim.plots.style import pyplot
+    from laserbench.sim.data.labels import read_labels
     from laserbench.sim.evaluate.gate import read_truth
 
     plt = pyplot()
@@ -155,8 +155,8 @@ def _detections_picture(out: Path, reports: dict) -> Path:
     axes = np.atleast_1d(axes)
     for ax, r in zip(axes, picks):
         folder = Path(rep.root) / r.name
-        rec = json.loads((folder / "labels.jsonl").read_text().splitlines()[0])
-        img = cv2.imread(str(folder / rec["image"]), cv2.IMREAD_UNCHANGED)
+        rec = read_labels(folder)[0]
+        img = cv2.imread(str(folder / rec.image), cv2.IMREAD_UNCHANGED)
         det = detect(img, params=default_params("threshold", threshold=INDOOR_THRESHOLD_DN))
         truth = read_truth(folder)
         ax.imshow(img, cmap="gray", vmin=0, vmax=255)

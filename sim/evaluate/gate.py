@@ -22,14 +22,13 @@ Defaults are the paper's reported worst case (Sec. V.B): 2.1 % in altitude, 2.2 
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 import time
 import xml.etree.ElementTree as ET
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator, Mapping
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -37,8 +36,9 @@ from laserbench.algorithms.errors import BadInput, NoAnswer
 from laserbench.algorithms.frames import normal_angle_between
 from laserbench.algorithms.io import (MeasurementFrame, Rig, check_number, read_json,
                                       read_json_lines, read_rig)
-from laserbench.sim.data.dataset import verify_sequence
 from laserbench.sim.evaluate.matching import match_dots
+from laserbench.sim.data.index import find_sequences
+from laserbench.sim.data.labels import FrameLabel, read_labels
 from laserbench.sim.evaluate.paper import PAPER_MAX_E_H_PCT, PAPER_MAX_E_P_DEG
 
 __all__ = ["Criteria", "ExpectFail", "parse_expect_fail", "Truth", "read_truth", "SequenceResult",
@@ -158,45 +158,22 @@ class Truth:
 
 
 def read_truth(folder: str | os.PathLike) -> Truth:
-    """Parse the truth fields ``h``, ``p3`` and ``dots[].u/v/visible`` of labels.jsonl.
+    """The truth ``h``, ``p3`` and visible ``dots`` of a sequence's labels.jsonl.
 
     Raises
     ------
     BadInput : missing file, malformed line or field (one line naming file, line and field).
     """
-    file = str(Path(folder) / "labels.jsonl")
-    hs, p3s, vis, labs, surfs = [], [], [], [], []
-    for i, rec in read_json_lines(file, "no such file (expected a render or dataset sequence "
-                                  "folder)"):
-        for key in ("h", "p3", "dots"):
-            if key not in rec:
-                raise BadInput("missing", file=file, line=i, field=key)
-        hs.append(check_number(rec["h"], file, i, "h", lo=0.0, lo_open=True))
-        p3 = rec["p3"]
-        if not (isinstance(p3, list) and len(p3) == 3):
-            raise BadInput("expected a list of 3 numbers", file=file, line=i, field="p3")
-        p3s.append([check_number(v, file, i, f"p3[{k}]") for k, v in enumerate(p3)])
-        if abs(math.hypot(*p3s[-1]) - 1.0) > 1e-3:
-            raise BadInput(f"expected a unit normal, |p3| = {math.hypot(*p3s[-1]):.4g}",
-                           file=file, line=i, field="p3")
-        if not isinstance(rec["dots"], list):
-            raise BadInput("expected a list of dots", file=file, line=i, field="dots")
-        uv, lab, surf = [], [], []
-        for k, d in enumerate(rec["dots"]):
-            if not isinstance(d, dict):
-                raise BadInput("expected a JSON object", file=file, line=i, field=f"dots[{k}]")
-            if d.get("visible"):
-                uv.append([check_number(d.get("u"), file, i, f"dots[{k}].u"),
-                           check_number(d.get("v"), file, i, f"dots[{k}].v")])
-                lab.append(check_number(d.get("laser"), file, i, f"dots[{k}].laser", lo=0,
-                                        hi=1023, integer=True))
-                surf.append(str(d.get("surface")))
-        vis.append(np.array(uv, dtype=float).reshape(-1, 2))
-        labs.append(np.array(lab, dtype=int))
-        surfs.append(np.array(surf, dtype=str))
-    if not hs:
-        raise BadInput("empty file, expected one JSON object per frame", file=file)
-    return Truth(np.array(hs), np.array(p3s), vis, labs, surfs)
+    return truth_from_labels(read_labels(folder, truth=True))
+
+
+def truth_from_labels(labels: Sequence[FrameLabel]) -> Truth:
+    """The :class:`Truth` of labels read with ``truth=True``."""
+    vis = [lab.visible_dots for lab in labels]
+    return Truth(np.array([lab.h for lab in labels]), np.array([lab.p3 for lab in labels]),
+                 [np.array([[d.u, d.v] for d in v], dtype=float).reshape(-1, 2) for v in vis],
+                 [np.array([d.laser for d in v], dtype=int) for v in vis],
+                 [np.array([str(d.surface) for d in v], dtype=str) for v in vis])
 
 
 # --------------------------------------------------------------------------- one sequence
@@ -399,66 +376,6 @@ class GateReport:
                 "sequences": [asdict(r) for r in self.results]}
 
 
-def list_sequences(root: str | os.PathLike) -> list[tuple[Path, str, dict]]:
-    """(folder, name, params) of every sequence under ``root``.
-
-    ``root`` is a dataset (``index.jsonl``) or one render/sequence folder (``labels.jsonl``).
-    """
-    root = Path(root)
-    if not root.is_dir():
-        raise BadInput("no such directory", file=str(root))
-    index = root / "index.jsonl"
-    if index.exists():
-        mpath = root / "manifest.json"
-        if mpath.exists():
-            man = read_json(mpath)
-            if not isinstance(man, dict) or man.get("complete") is not True:
-                raise BadInput("the dataset is not complete (finish it with laserbench dataset "
-                               "--resume)", file=str(mpath), field="complete")
-        out = []
-        for i, rec in read_json_lines(index):
-            name = rec.get("name")
-            if not isinstance(name, str):
-                raise BadInput("missing", file=str(index), line=i, field="name")
-            if name in ("", ".", "..") or Path(name).name != name or "\\" in name:
-                raise BadInput(f"expected a sequence folder name inside the dataset, got "
-                               f"{name[:80]!r}", file=str(index), line=i, field="name")
-            if not isinstance(rec.get("params", {}), dict):
-                raise BadInput("expected an object", file=str(index), line=i, field="params")
-            folder = root / name
-            if not folder.is_dir():
-                raise BadInput(f"sequence folder {folder} does not exist", file=str(index),
-                               line=i, field="name")
-            why = verify_sequence(folder)
-            if why is not None:
-                raise BadInput(f"sequence {name} is incomplete or corrupt: {why}",
-                               file=str(index), line=i, field="name")
-            out.append((folder, name, rec.get("params", {})))
-        if not out:
-            raise BadInput("empty index, expected one sequence per line", file=str(index))
-        return out
-    if (root / "labels.jsonl").exists():
-        params = {}
-        seq_file = root / "sequence.json"
-        if seq_file.exists():
-            rec = read_json(seq_file)
-            if not isinstance(rec, dict) or not isinstance(rec.get("params", {}), dict):
-                raise BadInput("expected a JSON object with an object 'params'",
-                               file=str(seq_file))
-            params = rec.get("params", {})
-            if "files" in rec:
-                why = verify_sequence(root)
-                if why is not None:
-                    raise BadInput(f"sequence is incomplete or corrupt: {why}",
-                                   file=str(seq_file), field="files")
-        return [(root, root.name, params)]
-    if (root / "manifest.json").exists():
-        raise BadInput("dataset has no index.jsonl: it is incomplete (finish it with "
-                       "laserbench dataset --resume)", file=str(root))
-    raise BadInput("expected a dataset (index.jsonl) or a sequence folder (labels.jsonl)",
-                   file=str(root))
-
-
 def run_gate(root: str | os.PathLike, *, method: str = "threshold",
              criteria: Criteria = Criteria(), expect_fail: tuple[ExpectFail, ...] = (),
              rig: Rig | None = None,
@@ -480,7 +397,7 @@ def run_gate(root: str | os.PathLike, *, method: str = "threshold",
         detector = DetectorChoice(method=method)
     detector.check()
     estimator = (estimator or EstimatorChoice()).check()
-    seqs = list_sequences(root)
+    seqs = [(s.folder, s.name, s.params) for s in find_sequences(root)]
     for r in expect_fail:
         if not any(r.matches(p) for _, _, p in seqs):
             values = sorted({str(p[r.key]) for _, _, p in seqs if r.key in p})

@@ -216,23 +216,25 @@ class HoverData:
 def load_hover(folder: str | Path, inclination_deg: float, method: str = "threshold"
                ) -> HoverData:
     """Detect the dots of one rendered hover folder and read its truth."""
-    import json
-
     from laserbench.algorithms.detection import default_params
     from laserbench.algorithms.io import read_rig
     from laserbench.sim.evaluate.replay import detect_folder, measurement
-    from laserbench.sim.evaluate.gate import read_truth
+    from laserbench.algorithms.errors import BadInput
+    from laserbench.sim.data.labels import labels_file, read_labels
+    from laserbench.sim.evaluate.gate import truth_from_labels
     from laserbench.sim.evaluate.matching import match_dots
 
     folder = Path(folder)
-    truth = read_truth(folder)
+    labels = read_labels(folder, truth=True)
+    truth = truth_from_labels(labels)
     frames, got, vis = [], 0, 0
     for i, (rec, det) in enumerate(detect_folder(folder, method, default_params(method))):
         frames.append(measurement(rec, det))
         g = len(match_dots(det.uv, truth.visible_uv[i], 3.0)[0])
         got, vis = got + g, vis + len(truth.visible_uv[i])
-    pos = np.array([json.loads(x)["position"] for x in
-                    (folder / "labels.jsonl").read_text().splitlines() if x.strip()])
+    if any(lab.position is None for lab in labels):
+        raise BadInput("missing", file=labels_file(folder), field="position")
+    pos = np.array([lab.position for lab in labels])
     return HoverData(inclination_deg, frames, read_rig(folder / "rig.json"), truth.h_v,
                      truth.p3_v, pos, got / vis if vis else 0.0)
 

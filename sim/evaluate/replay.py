@@ -9,7 +9,9 @@ or ``laserbench dataset``). This module reads from each record only what a vehic
 - ``image_off`` (optional): the laser-off frame of the same instant (modulated lasers);
 - ``time_s``, ``exposure_s``, ``gain`` (optional): what the camera driver reports.
 
-A dataset root holds one such folder per sequence (:func:`find_sequences`). It never reads the truth (``h``, ``p3``, the lasers' projected dots): the detector must not see it.
+A dataset root holds one such folder per sequence (:func:`laserbench.sim.data.index.find_sequences`).
+The labels are read by :func:`laserbench.sim.data.labels.read_labels`; this module never looks at
+their truth (``h``, ``p3``, the lasers' projected dots): the detector must not see it.
 """
 from __future__ import annotations
 
@@ -22,12 +24,12 @@ import numpy as np
 
 from laserbench.algorithms.detection import DetectorParams, Detections, check_image, detect
 from laserbench.algorithms.errors import BadInput
-from laserbench.algorithms.io import MeasurementFrame, check_number, check_rotation, read_json_lines
+from laserbench.algorithms.io import MeasurementFrame
+from laserbench.sim.data.labels import LABELS, read_labels
 
 __all__ = ["LABELS", "INFO_KEYS", "FrameRecord", "read_frame_records", "find_sequences",
            "load_frame", "detect_folder", "detect_sequence", "measurement"]
 
-LABELS = "labels.jsonl"
 #: Keys of a labels record a detector may be told (what the camera driver reports).
 INFO_KEYS = ("time_s", "exposure_s", "gain")
 
@@ -45,7 +47,9 @@ class FrameRecord:
 
 
 def read_frame_records(folder: str | os.PathLike) -> list[FrameRecord]:
-    """Parse ``folder/labels.jsonl`` into :class:`FrameRecord` (attitude and image paths only).
+    """What a detector may know of each frame of ``folder/labels.jsonl``: index, attitude,
+    image paths and :data:`INFO_KEYS`, from the one validated labels reader
+    (:func:`laserbench.sim.data.labels.read_labels`); the truth is not passed on.
 
     Raises
     ------
@@ -53,50 +57,21 @@ def read_frame_records(folder: str | os.PathLike) -> list[FrameRecord]:
         ``image`` (one line naming file, line and field).
     """
     folder = Path(folder)
-    if not folder.is_dir():
-        raise BadInput("no such directory", file=str(folder))
-    path = folder / LABELS
-    file = str(path)
     out = []
-    for i, rec in read_json_lines(file, "no such file (expected a render or dataset output "
-                                  "folder)"):
-        for key in ("frame", "R", "image"):
-            if key not in rec:
-                raise BadInput("missing", file=file, line=i, field=key)
-        fr = check_number(rec["frame"], file, i, "frame")
-        if fr != int(fr):
-            raise BadInput("expected an integer", file=file, line=i, field="frame")
-        R = check_rotation(rec["R"], file, i)
-        imgs = []
-        for key in ("image", "image_off"):
-            v = rec.get(key)
-            if v is None:
-                imgs.append(None)
-                continue
-            if not isinstance(v, str) or not v:
-                raise BadInput("expected a file name", file=file, line=i, field=key)
-            imgs.append(folder / v)
-        info = {k: check_number(rec[k], file, i, k) for k in INFO_KEYS if k in rec}
-        out.append(FrameRecord(int(fr), R, imgs[0], imgs[1], i, info))
-    if not out:
-        raise BadInput("empty file, expected one JSON object per frame", file=file)
+    for lab in read_labels(folder):
+        info = {k: getattr(lab, k) for k in INFO_KEYS if getattr(lab, k) is not None}
+        out.append(FrameRecord(lab.frame, lab.R, folder / lab.image,
+                               None if lab.image_off is None else folder / lab.image_off,
+                               lab.line, info))
     return out
 
 
 def find_sequences(folder: str | os.PathLike) -> list[Path]:
-    """The render folders under ``folder``: itself when it holds ``labels.jsonl`` (a
-    ``laserbench render`` output), else its sub-folders that do (a ``laserbench dataset`` root).
-    """
-    folder = Path(folder)
-    if not folder.is_dir():
-        raise BadInput("no such directory", file=str(folder))
-    if (folder / LABELS).exists():
-        return [folder]
-    subs = sorted(p for p in folder.iterdir() if p.is_dir() and (p / LABELS).exists())
-    if not subs:
-        raise BadInput(f"no {LABELS} here or in any sub-folder (expected a render or dataset "
-                       "output folder)", file=str(folder))
-    return subs
+    """The sequence folders under ``folder`` by the one rule of
+    :func:`laserbench.sim.data.index.find_sequences`."""
+    from laserbench.sim.data.index import find_sequences as find
+
+    return [s.folder for s in find(folder)]
 
 
 def load_frame(path: Path, labels_file: str, line: int, field: str) -> np.ndarray:
@@ -167,7 +142,7 @@ def detect_sequence(folder: str | os.PathLike, detector, camera=None, *, bandpas
         yield rec, detector(fi, camera, bandpass=bandpass)
 
 
-def measurement(rec: FrameRecord, det: Detections) -> MeasurementFrame:
+def measurement(rec: FrameLabel, det: Detections) -> MeasurementFrame:
     """The measurements record of one frame: attitude from the pose, dots with laser unknown."""
     return MeasurementFrame(rec.frame, rec.R, det.uv, det.laser,
                             extra={"method": det.method, "threshold": round(det.threshold, 3)})

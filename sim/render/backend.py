@@ -643,23 +643,6 @@ def _exr_bytes(channels: dict[str, np.ndarray]) -> bytes:
         return path.read_bytes()
 
 
-def frame_record(k: int, frame: RenderedFrame, image: str, off: RenderedFrame | None = None,
-                 image_off: str | None = None) -> dict:
-    """labels.jsonl record of frame ``k`` (shared/CONVENTIONS.md plus truth)."""
-    t = frame.truth
-    rec = {"frame": k, "image": image, "R": np.asarray(t.R).tolist(),
-           "position": np.asarray(t.position).tolist(), "h": t.h, "p3": np.asarray(t.p3).tolist(),
-           "dots": [d.to_dict() for d in t.dots], "time_s": frame.pose.time_s,
-           "exposure_s": frame.exposure.exposure_s, "gain": frame.exposure.gain}
-    if off is not None:
-        rec["image_off"] = image_off
-        rec["off"] = {"R": np.asarray(off.truth.R).tolist(),
-                      "position": np.asarray(off.truth.position).tolist(),
-                      "time_s": off.pose.time_s, "exposure_s": off.exposure.exposure_s,
-                      "gain": off.exposure.gain}
-    return rec
-
-
 @dataclass(frozen=True, eq=False)
 class FrameLight:
     """The rendered light of sequence frame k: the laser-on exposure and, optionally, the
@@ -724,6 +707,7 @@ class SequenceReadout:
     def __call__(self, light: FrameLight) -> dict:
         """Read out, write and label frame ``light.k``; its labels.jsonl record."""
         from laserbench.algorithms.io import atomic_write_bytes
+        from laserbench.sim.data.labels import label_record
 
         k, p = light.k, light.on
         name = f"frames/{k:06d}.png"
@@ -735,7 +719,7 @@ class SequenceReadout:
         if self.exr:
             atomic_write_bytes(self.out / f"exr/{k:06d}.exr", _exr_bytes(
                 {"sun": p.sun, "sky": p.sky, "laser": p.laser, "rate": rate}))
-        rec = frame_record(k, on, name, off, off_name)
+        rec = label_record(k, on, name, off, off_name)
         if self.depth:
             atomic_write_bytes(self.out / f"depth/{k:06d}.exr",
                                _exr_bytes({"Z": light.surfaces[0]}))
@@ -817,7 +801,8 @@ def render_sequence(scene: Scene, frames: int, seed: int, out_dir: str | Path, *
     """
     import time
 
-    from laserbench.algorithms.io import write_json, write_jsonl, write_rig
+    from laserbench.algorithms.io import write_json, write_rig
+    from laserbench.sim.data.labels import write_labels
 
     if frames < 1:
         from laserbench.algorithms.errors import BadInput
@@ -837,7 +822,7 @@ def render_sequence(scene: Scene, frames: int, seed: int, out_dir: str | Path, *
     records = in_order_behind(progress(ks) if progress else ks, render,
                               SequenceReadout(scene, seed, out, exr, depth, mask, dot_stats))
     seconds = time.perf_counter() - t0
-    write_jsonl(out / "labels.jsonl", records)
+    write_labels(out, records)
     write_rig(out / "rig.json", scene.rig)
     write_json(out / "camera.json", scene.camera.to_dict())
     man = {"scene": scene.to_dict(), "seed": int(seed), "frames": int(frames),

@@ -25,6 +25,7 @@ from laserbench.algorithms.errors import BadInput
 from laserbench.algorithms.frames import p3_from_angles
 from laserbench.algorithms.io import Rig, check_number, read_rig
 from laserbench.algorithms.limits import MAX_SEED, MAX_SPP
+from laserbench.algorithms.rigs import default_rig
 
 from laserbench.sim.optics.filter import BandPass
 from laserbench.sim.scene.spectra import SOURCES, is_file, read_curve
@@ -437,7 +438,7 @@ class Scene:
     """Everything that decides a rendered frame, except the pose and the random seed."""
 
     name: str = "default"
-    rig: Rig = field(default_factory=lambda: read_rig(SCENES_DIR / "rig_default.json"))
+    rig: Rig = field(default_factory=default_rig)
     platform: PlatformSpec = PlatformSpec()
     floor: FloorSpec = FloorSpec()
     lighting: LightingSpec = LightingSpec()
