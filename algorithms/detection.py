@@ -6,7 +6,7 @@ Every detector has one signature::
 
 ``image`` is an 8-bit monochrome frame, shape (H, W), dtype uint8, in DN (0..255); ``image_off``
 is the same scene with the lasers off (the ``difference`` method needs it, the others ignore it).
-Pixel coordinates follow shared/CONVENTIONS.md: (u, v), u right, v down, pixel centres at
+Pixel coordinates follow docs/conventions.md: (u, v), u right, v down, pixel centres at
 integers. Detectors never know which laser made a dot: association with lasers and the
 rejection of spurious blobs that survive gating belong to :mod:`laserbench.algorithms.association`.
 

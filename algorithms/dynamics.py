@@ -1,6 +1,6 @@
 """Quadrotor rigid-body model, Eqs. (1)-(4), rotor mixing, and a Lie-group integrator.
 
-Conventions (shared/CONVENTIONS.md): world e3 points down, body b3 down, R maps body to world,
+Conventions (docs/conventions.md): world e3 points down, body b3 down, R maps body to world,
 Omega (``W`` in code) is the body angular velocity. The total thrust f acts along -b3, so
 Eq. (2) reads ``m dv/dt = m g e3 - f R e3 + Delta_x``.
 

@@ -1,4 +1,4 @@
-"""The two failures every command maps to an exit code (shared/CONVENTIONS.md)."""
+"""The two failures every command maps to an exit code (docs/conventions.md)."""
 from __future__ import annotations
 
 __all__ = ["BadInput", "NoAnswer"]

@@ -1,4 +1,4 @@
-"""Frames, rotations and pixel conventions (shared/CONVENTIONS.md), each in one place.
+"""Frames, rotations and pixel conventions (docs/conventions.md), each in one place.
 
 World frame e3 points down; body and camera frames are parallel (b1 forward, b2 right, b3 down);
 R maps body to world. Ground normal p3 points down into the ground, Eq. (24).

@@ -1,7 +1,7 @@
 """Laser-dot forward model, Eqs. (13)-(16), with analytic Jacobians, and the rig parameterisations
 of Eqs. (20)-(21).
 
-Geometry (shared/CONVENTIONS.md). The camera frame is parallel to the body frame, R maps it to the
+Geometry (docs/conventions.md). The camera frame is parallel to the body frame, R maps it to the
 world, e3 points down. Laser j leaves L_j = Q + r_j along the unit l_j (camera frame). The ground
 plane holds the point x_L = Q + h e3 and has the downward unit normal p3. With q = R^T p3 (the
 normal in the camera frame), Eq. (16)

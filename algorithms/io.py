@@ -1,4 +1,5 @@
-"""File formats of shared/CONVENTIONS.md with validation: camera.json, rig.json, measurements.
+"""camera.json, rig.json and measurements JSON Lines with validation (docs/conventions.md;
+keys, units and ranges in docs/formats.md).
 
 Every reader raises :class:`laserbench.algorithms.errors.BadInput` with a one-line message naming the file,
 line and field, and what was expected. Every writer writes to a temporary name and renames, so a
@@ -471,7 +472,7 @@ def write_rig(path: str | os.PathLike, rig: Rig) -> None:
 # --------------------------------------------------------------------------- measurements
 @dataclass(frozen=True, eq=False)
 class MeasurementFrame:
-    """One frame of detected dots (shared/CONVENTIONS.md, measurements JSON Lines).
+    """One frame of detected dots (docs/formats.md, measurements JSON Lines).
 
     Attributes
     ----------

@@ -1,6 +1,6 @@
 """Hybrid landing trajectory of Sec. IV.B, its design solver and the landing table.
 
-Conventions: e3 points down (shared/CONVENTIONS.md). The paper's numerical example hovers at
+Conventions: e3 points down (docs/conventions.md). The paper's numerical example hovers at
 x_H = [0, 0, 0.7]; with e3 down that hover point is x_H = [0, 0, -0.7].
 
 The manoeuvre

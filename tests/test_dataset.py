@@ -224,3 +224,28 @@ def test_resume_refuses_a_dataset_rendered_by_other_code(tmp_path_factory, tmp_p
     spec = Path(tmp_path_factory.getbasetemp()) / "dataset_reference" / "spec.toml"
     res = laserbench("dataset", str(spec), "--out", str(copy), "--resume")
     assert res.returncode == 2 and "field 'code_sha256'" in res.stderr
+
+
+def test_si_keys_and_the_deprecated_spellings():
+    """altitude_m / exposure_s are the keys; altitude / exposure_ms still read, with one line
+    each, and keep the names and seeds an existing spec always had (they hash as written)."""
+    from laserbench.sim.data.dataset import load_base_scene, scene_for
+
+    old = {"seed": 3, "frames_per_sequence": 1, "grid": {"altitude": [0.8], "exposure_ms": [5.0]}}
+    new = {"seed": 3, "frames_per_sequence": 1, "grid": {"altitude_m": [0.8], "exposure_s": [0.005]}}
+    said: list[str] = []
+    a = spec_from_dict(old, "old.toml", warn=said.append)
+    assert len(said) == 2 and all("\n" not in m and "deprecated" in m for m in said)
+    assert "grid.altitude'" in said[0] and "altitude_m" in said[0]
+    params = {"altitude": 0.8, "exposure_ms": 5.0}
+    (seq,) = a.sequences
+    assert seq.param_dict == params and seq.name == f"seq0000-{params_digest(params)[:8]}"
+    assert seq.seed == sequence_seed(3, params)
+    said.clear()
+    b = spec_from_dict(new, "new.toml", warn=said.append)
+    assert not said
+    base = load_base_scene()
+    sa, sb = (scene_for(s.sequences[0].param_dict, base) for s in (a, b))
+    assert sa.to_dict() == sb.to_dict() and sb.sensor.exposure_s == pytest.approx(0.005)
+    with pytest.raises(BadInput, match=r"field 'grid.altitude': both altitude and altitude_m"):
+        spec_from_dict({**old, "scene": {"altitude_m": 1.0}}, "both.toml", warn=said.append)

@@ -99,7 +99,7 @@ def test_sequence_record_and_index_round_trip(tmp_path):
 
 
 @pytest.mark.parametrize("bad, match", [
-    ({"name": "../x"}, r"field 'name': expected a plain folder name"),
+    ({"name": "x/y"}, r"field 'name': expected a plain folder name"),
     ({"seed": -1}, r"field 'seed': expected an integer >= 0"),
     ({"params": [1]}, r"field 'params': expected an object"),
 ])
@@ -147,3 +147,33 @@ def test_default_rig_has_one_source():
     design = design_rig(Camera())
     assert design.camera == rig.camera and np.array_equal(design.r, rig.r)
     np.testing.assert_allclose(design.l, rig.l, rtol=0, atol=1e-15)
+
+
+def _repository_text_files() -> list[Path]:
+    root = Path(__file__).resolve().parent.parent
+    try:
+        import subprocess
+
+        names = subprocess.run(["git", "ls-files", "--cached", "--others", "--exclude-standard"],
+                               cwd=root, capture_output=True, text=True, check=True).stdout.split()
+    except (OSError, subprocess.CalledProcessError):  # not a git checkout
+        names = [str(p.relative_to(root)) for p in root.rglob("*") if p.is_file()
+                 and not any(part.startswith(".") for part in p.relative_to(root).parts)]
+    binary = (".png", ".exr", ".jpg", ".pdf", ".npz", ".ply")
+    return [root / n for n in names if not n.endswith(binary) and (root / n).is_file()]
+
+
+def test_nothing_in_the_repository_points_outside_it():
+    """Code, docs, tests and scripts refer to the project's own reference (docs/conventions.md,
+    docs/formats.md), never to a folder beside or above the checkout."""
+    import re
+
+    # parent-folder paths, the workplace's shared folder, absolute workplace paths (spelled in
+    # pieces so that this line does not match itself)
+    outside = re.compile("|".join([r"(?<![\w.])\.\./", r"\bshared" + "/", "/" + "work/"]))
+    hits = []
+    for path in _repository_text_files():
+        for i, line in enumerate(path.read_text(encoding="utf-8", errors="replace").splitlines(), 1):
+            if outside.search(line):
+                hits.append(f"{path.name}:{i}: {line.strip()[:80]}")
+    assert not hits, "\n".join(hits)

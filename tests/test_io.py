@@ -1,4 +1,4 @@
-"""Validation of the file formats in algorithms/io.py (shared/CONVENTIONS.md)."""
+"""Validation of the file formats in algorithms/io.py (docs/conventions.md)."""
 import json
 import os
 

@@ -38,7 +38,7 @@ def run(args) -> int:
     seqs = find_sequences(args.dir)
     dataset = len(seqs) > 1 or seqs[0] != Path(args.dir)
     # every labels file is validated before any image is read
-    n = sum(len(read_labels(s)) for s in seqs)
+    n = sum(len(read_frame_records(s)) for s in seqs)
     if dataset:
         out_dir = Path(args.out) if args.out else None
         if out_dir is not None and out_dir.exists() and not out_dir.is_dir():

@@ -29,7 +29,8 @@ def _finite_or_none(a):
 
 
 def result_dict(est, sigma_px: float) -> dict:
-    """The JSON record of an :class:`laserbench.algorithms.estimation.Estimate` (CONVENTIONS.md keys)."""
+    """The JSON record of an :class:`laserbench.algorithms.estimation.Estimate` (keys in
+    docs/formats.md)."""
     return {
         "h": est.h, "p3": [float(v) for v in est.p3],
         "theta_deg": math.degrees(est.theta), "phi_deg": math.degrees(est.phi),

@@ -2,7 +2,7 @@
 
 Each subcommand is a module in :mod:`laserbench.sim.cli` with ``add_parser(subparsers)`` and
 ``run(args) -> int``; heavy imports happen inside ``run`` so that ``--help`` stays fast.
-Exit codes (shared/CONVENTIONS.md): 0 success, 2 bad input, 3 no answer.
+Exit codes (docs/conventions.md): 0 success, 2 bad input, 3 no answer.
 
 :func:`main` is the one place that maps failures to exit codes (docs/reliability.md): BadInput
 -> 2, NoAnswer -> 3, any OSError (a write into a read-only folder, a full disk, a file-size

@@ -14,7 +14,7 @@ Spec (TOML, see docs/datasets.md)::
 
     [grid]                        # Cartesian product of the lists
     inclination_deg = [10, 20]
-    altitude = [0.7, 1.0]
+    altitude_m = [0.7, 1.0]
     lighting = ["indoor"]
     texture = ["plywood"]
 
@@ -125,7 +125,7 @@ _LIGHTING, _TEXTURES = _scene_choices()
 PARAMETERS: dict[str, Parameter] = {
     "inclination_deg": Parameter("float", 0.0, 79.9, doc="platform inclination theta, deg"),
     "azimuth_deg": Parameter("float", -360.0, 360.0, doc="platform azimuth phi, deg"),
-    "altitude": Parameter("float", 0.05, 20.0, doc="hover altitude h of the camera, m"),
+    "altitude_m": Parameter("float", 0.05, 20.0, doc="hover altitude h of the camera, m"),
     "lighting": Parameter("str", choices=_LIGHTING, doc="lighting preset"),
     "texture": Parameter("str", choices=_TEXTURES, doc="platform texture"),
     "texture_seed": Parameter("int", 0, 2**31 - 1, doc="seed of the platform's texture"),
@@ -135,8 +135,8 @@ PARAMETERS: dict[str, Parameter] = {
     "sun_elevation_deg": Parameter("float", 0.1, 90.0, doc="sun elevation, deg"),
     "sun_azimuth_deg": Parameter("float", -360.0, 360.0, doc="sun azimuth, deg"),
     "bandpass_fwhm_nm": Parameter("float", 0.1, 500.0, doc="optical band-pass filter FWHM, nm"),
-    "exposure_ms": Parameter("float", 0.001, 1000.0, doc="fixed exposure time (default: auto "
-                             "exposure), ms"),
+    "exposure_s": Parameter("float", 1e-6, 1.0, doc="fixed exposure time (default: auto "
+                            "exposure), s"),
     "attitude_jitter_deg": Parameter("float", 0.0, 20.0, doc="hover attitude disturbance, "
                                      "stationary std per axis, deg"),
     "position_jitter_m": Parameter("float", 0.0, 1.0, doc="hover position disturbance, "
@@ -144,6 +144,21 @@ PARAMETERS: dict[str, Parameter] = {
     "laser_off_frames": Parameter("bool", doc="also render each frame with the lasers off"),
     "spp": Parameter("int", 1, 4096, doc="samples per pixel"),
 }
+
+#: Old spellings still read: old key -> (new key, the old key's parameter). A sequence's name
+#: and seed hash its parameters as written, so an old spec keeps its bytes; writing the new key
+#: instead names and seeds its sequences afresh.
+DEPRECATED: dict[str, tuple[str, Parameter]] = {
+    "altitude": ("altitude_m", Parameter("float", 0.05, 20.0, doc="hover altitude h of the "
+                                         "camera, m (deprecated: altitude_m)")),
+    "exposure_ms": ("exposure_s", Parameter("float", 0.001, 1000.0, doc="fixed exposure time, "
+                                            "ms (deprecated: exposure_s, in s)")),
+}
+
+
+def _param(key: str) -> Parameter:
+    return PARAMETERS[key] if key in PARAMETERS else DEPRECATED[key][1]
+
 
 _TOP_KEYS = {"seed", "frames_per_sequence", "name", "scene_file", "rig_file", "scene", "grid",
              "random", "outputs"}
@@ -175,10 +190,10 @@ def _check_outputs(raw: Any, file: str) -> tuple[str, ...]:
 def _check_value(key: str, value: Any, file: str, where: str) -> Any:
     """Validate one parameter value; returns it normalised (int -> float for floats)."""
     field_ = f"{where}.{key}"
-    if key not in PARAMETERS:
+    if key not in PARAMETERS and key not in DEPRECATED:
         raise BadInput(f"unknown scene parameter, expected one of {', '.join(PARAMETERS)}",
                        file=file, field=field_)
-    p = PARAMETERS[key]
+    p = _param(key)
     if p.kind == "bool":
         if not isinstance(value, bool):
             raise BadInput(f"expected true or false ({p.doc})", file=file, field=field_)
@@ -298,9 +313,9 @@ def _draw_random(rand: Mapping[str, Any], seed: int, file: str) -> list[dict[str
     for k in sorted(set(rand) - {"count"}):
         spec = rand[k]
         field_ = f"random.{k}"
-        if k not in PARAMETERS:
+        if k not in PARAMETERS and k not in DEPRECATED:
             _check_value(k, None, file, "random")  # raises: unknown key
-        p = PARAMETERS[k]
+        p = _param(k)
         if isinstance(spec, dict):
             if set(spec) != {"choice"} or not isinstance(spec["choice"], list) or not spec["choice"]:
                 raise BadInput("expected {choice = [values...]}", file=file, field=field_)
@@ -328,7 +343,7 @@ def _draw_random(rand: Mapping[str, Any], seed: int, file: str) -> list[dict[str
         for k, how, vals in draws:
             if how == "choice":
                 d[k] = vals[int(rng.integers(len(vals)))]
-            elif PARAMETERS[k].kind == "int":
+            elif _param(k).kind == "int":
                 d[k] = int(rng.integers(vals[0], vals[1] + 1))
             else:  # rounded so that the parameters print and hash the same everywhere
                 d[k] = round(float(rng.uniform(vals[0], vals[1])), 6)
@@ -336,8 +351,30 @@ def _draw_random(rand: Mapping[str, Any], seed: int, file: str) -> list[dict[str
     return out
 
 
-def spec_from_dict(raw: Mapping[str, Any], file: str = "<spec>") -> DatasetSpec:
+def _warn_stderr(message: str) -> None:
+    sys.stderr.write(message + "\n")
+
+
+def _check_deprecated(raw: Mapping[str, Any], file: str, warn: Callable[[str], None]) -> None:
+    """One line per old key (:data:`DEPRECATED`); BadInput when a table sets both spellings."""
+    for table in ("scene", "grid", "random"):
+        keys = raw.get(table, {})
+        for old, (new, _) in DEPRECATED.items():
+            if old not in keys:
+                continue
+            if new in keys or any(new in raw.get(t, {}) for t in ("scene", "grid", "random")):
+                raise BadInput(f"both {old} and {new} given; write {new} only", file=file,
+                               field=f"{table}.{old}")
+            warn(f"{file}: field '{table}.{old}' is deprecated, write {new} "
+                 f"({PARAMETERS[new].doc}); read as before (renaming it renames and reseeds the "
+                 "sequences, which hash their parameters as written)")
+
+
+def spec_from_dict(raw: Mapping[str, Any], file: str = "<spec>",
+                   warn: Callable[[str], None] = _warn_stderr) -> DatasetSpec:
     """Validate a parsed spec and expand it into sequences (module docstring).
+
+    ``warn`` receives a one-line message per deprecated key (default: stderr).
 
     Raises
     ------
@@ -363,6 +400,7 @@ def spec_from_dict(raw: Mapping[str, Any], file: str = "<spec>") -> DatasetSpec:
             raise BadInput("expected a table", file=file, field=table)
     if "grid" not in raw and "random" not in raw:
         raise BadInput("expected a [grid] or a [random] table (or both)", file=file, field="grid")
+    _check_deprecated(raw, file, warn)
     base = {k: _check_value(k, v, file, "scene") for k, v in raw.get("scene", {}).items()}
     points: list[dict[str, Any]] = []
     if "grid" in raw:
@@ -499,7 +537,8 @@ def scene_for(params: Mapping[str, Any], base=None):
     scene = base if base is not None else load_base_scene()
     scene = with_overrides(scene, inclination_deg=params.get("inclination_deg"),
                            azimuth_deg=params.get("azimuth_deg"),
-                           altitude_m=params.get("altitude"), lighting=params.get("lighting"),
+                           altitude_m=params.get("altitude_m", params.get("altitude")),
+                           lighting=params.get("lighting"),
                            texture=params.get("texture"),
                            bandpass_fwhm_nm=params.get("bandpass_fwhm_nm"),
                            spp=params.get("spp"))
@@ -514,7 +553,9 @@ def scene_for(params: Mapping[str, Any], base=None):
         changes["hover"] = replace(scene.hover, **hover)
     if "texture_seed" in params:
         changes["platform"] = replace(scene.platform, texture_seed=int(params["texture_seed"]))
-    if "exposure_ms" in params:
+    if "exposure_s" in params:
+        changes["sensor"] = replace(scene.sensor, exposure_s=float(params["exposure_s"]))
+    elif "exposure_ms" in params:  # deprecated spelling, in ms
         changes["sensor"] = replace(scene.sensor, exposure_s=float(params["exposure_ms"]) * 1e-3)
     return replace(scene, **changes) if changes else scene
 

@@ -111,7 +111,7 @@ class ExpectFail:
 
 def parse_expect_fail(items: Iterable[str]) -> tuple[ExpectFail, ...]:
     """Parse ``--expect-fail KEY=VALUE`` arguments (KEY a scene parameter of laserbench.sim.data.dataset)."""
-    from laserbench.sim.data.dataset import PARAMETERS
+    from laserbench.sim.data.dataset import DEPRECATED, PARAMETERS
 
     out = []
     for it in items:
@@ -119,7 +119,7 @@ def parse_expect_fail(items: Iterable[str]) -> tuple[ExpectFail, ...]:
         key, value = key.strip(), value.strip()
         if not sep or not key or not value:
             raise BadInput(f"expected KEY=VALUE, got {it!r}", field="--expect-fail")
-        if key not in PARAMETERS:
+        if key not in PARAMETERS and key not in DEPRECATED:  # old datasets keep old keys
             raise BadInput(f"unknown scene parameter {key!r}, expected one of "
                            f"{', '.join(PARAMETERS)}", field="--expect-fail")
         out.append(ExpectFail(key, value))

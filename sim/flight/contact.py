@@ -3,7 +3,7 @@
 Model (documented in docs/landing.md)
 ------------------------------------
 * The plane is ``{y : p3 . (y - point) = 0}`` with p3 the unit normal pointing down into the
-  ground (shared/CONVENTIONS.md); a foot at y has penetrated when ``p3 . (y - point) >= 0``.
+  ground (docs/conventions.md); a foot at y has penetrated when ``p3 . (y - point) >= 0``.
 * The gear is four feet (``Vehicle.feet``) rigidly fixed below the centre of mass. Touchdown is
   the first instant a foot reaches the plane; the time is refined inside the integration step by
   linear interpolation of the foot's signed distance.

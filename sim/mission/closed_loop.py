@@ -37,7 +37,7 @@ A mission (docs/mission.md)
    ``max_impact_mps``, a tilt error above ``max_tilt_deg``, or the gear touched the board while
    hovering), ``aborted`` (the safety gate).
 
-Frames: world e3 down (shared/CONVENTIONS.md); the floor is z = 0; x_H = [0, 0, -hover_z_m].
+Frames: world e3 down (docs/conventions.md); the floor is z = 0; x_H = [0, 0, -hover_z_m].
 """
 from __future__ import annotations
 

@@ -31,7 +31,7 @@ angle is the laser power.
 Camera: ``to_world = [R diag(-1, -1, 1) | Q]`` (Mitsuba's camera has +x left, +y up),
 ``fov = 2 atan(W / (2 f))`` on the x axis, box pixel filter and principal-point offsets
 ``((W - 1)/2 - cx)/W``, ``((H - 1)/2 - cy)/H`` put a point at the OpenCV (u, v) of
-shared/CONVENTIONS.md (checked by tests/test_render.py). fx != fy and lens distortion go through
+docs/conventions.md (checked by tests/test_render.py). fx != fy and lens distortion go through
 an ideal square-pixel render camera and a remap (:class:`laserbench.sim.sensor.RenderCamera`).
 """
 from __future__ import annotations

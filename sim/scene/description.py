@@ -7,7 +7,7 @@ dataclass, each key one field (units in the field names: ``_m``, ``_deg``, ``_lu
 ``_e`` electrons, ``_dn`` digital numbers). Unknown keys and wrong types are bad input naming the
 file and key.
 
-World frame e3 points down (shared/CONVENTIONS.md): the floor is the plane z = 0 and everything
+World frame e3 points down (docs/conventions.md): the floor is the plane z = 0 and everything
 above it has negative z.
 """
 from __future__ import annotations
