@@ -11,7 +11,7 @@ One source. The default rig is the file ``scenes/rig_default.json`` (``laserbenc
 an installed wheel): every preset scene names it and every render reads it, so its bytes decide
 rendered bytes. :func:`default_rig` reads it; :func:`design_rig` is the design rule above, which
 made the file (for the paper's camera it reproduces the file to rounding, 1e-15:
-tests/test_formats.py) and gives the same design for another camera.
+tests/test_formats.py) and gives the same design for another camera (``default_rig(camera)``).
 """
 from __future__ import annotations
 
@@ -49,10 +49,11 @@ def _group(camera: Camera, r: float, h_exit: float, side: float) -> tuple[np.nda
     return np.array(pos), np.array(dirs)
 
 
-def default_rig() -> Rig:
-    """The project's default rig: the paper's camera and eight lasers, read from
-    :data:`DEFAULT_RIG_FILE` (module docstring)."""
-    return read_rig(DEFAULT_RIG_FILE)
+def default_rig(camera: Camera | None = None) -> Rig:
+    """The project's default rig: without ``camera``, the paper's camera and eight lasers read
+    from :data:`DEFAULT_RIG_FILE` (module docstring); with ``camera``, the same design for that
+    camera (:func:`design_rig`)."""
+    return read_rig(DEFAULT_RIG_FILE) if camera is None else design_rig(camera)
 
 
 def design_rig(camera: Camera | None = None) -> Rig:
