@@ -194,7 +194,11 @@ def _checks() -> dict[str, list[str]]:
             elif name == "BadInput" and node.args:
                 msg = text(node.args[0])
                 fld = next((text(k.value) for k in node.keywords if k.arg == "field"), None)
-            if msg and fld and "." in fld and "{" not in fld:
+            if msg and fld and "." in fld:
+                if fld.startswith("{...}."):  # f"{section}.key": a check of several tables
+                    fld = "*." + fld[len("{...}."):]
+                if "{" in fld:
+                    continue
                 msg = msg.split(", got")[0].replace("{...}", "...")
                 out.setdefault(fld, []).append(msg)
     return out
@@ -243,12 +247,16 @@ def scene_section() -> str:
             dflt = _default(v)
             if v is None:
                 kind, dflt = NONE_DEFAULTS.get(f"{section}.{key}", ("float", "none"))
-            rng = "; ".join(checks.get(f"{section}.{key}", checks.get(f"{section}.{attr}", [])))
+            rng = "; ".join(checks.get(f"{section}.{key}") or checks.get(f"{section}.{attr}")
+                            or checks.get(f"*.{key}") or [])
             if key == "preset":
                 rng, dflt = f"one of {', '.join(sorted(d.PRESETS))}; sets the other keys' " \
                             "defaults", '"indoor"'
             elif key == "texture":
-                rng = rng or f"one of {', '.join(sorted(MATERIALS))}"
+                rng = f"one of {', '.join(sorted(MATERIALS))}, or a .png / .exr albedo image"
+            elif key == "reflectance":
+                rng = (f"empty (the texture's own), one of "
+                       f"{', '.join(sorted(set(MATERIALS.values())))}, or a .csv file")
             elif f"{section}.{key}" in choices:
                 rng = "one of " + ", ".join(choices[f"{section}.{key}"])
             rows.append((_code(key), kind, rng or "-", dflt, unit_of(key) or "-"))
