@@ -3,6 +3,7 @@ sequence finder (docs/formats.md)."""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -120,9 +121,21 @@ def test_one_sequence_finder_rules(tmp_path):
     assert [(s.name, s.params) for s in got] == [("a", {"lighting": "sun"}), ("b", {})]
     # 1. a sequence folder itself
     assert [s.folder for s in find_sequences(tmp_path / "b")] == [tmp_path / "b"]
-    # 2. a complete dataset: the index decides, in its order
-    write_index(tmp_path, [SequenceRecord("b", 0, 1, 1, {"x": 1}), SequenceRecord("a", 1, 2, 1)])
+    # 2. a complete dataset: the index decides, in its order, and every listed sequence's files
+    # verify against the list in its sequence.json
+    from laserbench.sim.data.safety import file_list
+
+    recs = [SequenceRecord("b", 0, 1, 1, {"x": 1}), SequenceRecord("a", 1, 2, 1)]
+    for r in recs:
+        files = file_list(tmp_path / r.name, exclude=("sequence.json",))
+        write_sequence(tmp_path / r.name, replace(r, extra={"files": files}))
+    write_index(tmp_path, recs)
     assert [(s.name, s.params) for s in find_sequences(tmp_path)] == [("b", {"x": 1}), ("a", {})]
+    (tmp_path / "a" / "labels.jsonl").write_text("{}\n")  # changed after the build
+    with pytest.raises(BadInput, match=r"index.jsonl:2: field 'name': sequence a is incomplete"):
+        find_sequences(tmp_path)
+    for r in recs:
+        (tmp_path / r.name / "sequence.json").unlink()
     # 3. an unfinished dataset is refused, not half-read
     (tmp_path / "index.jsonl").unlink()
     (tmp_path / "manifest.json").write_text("{}")

@@ -81,18 +81,18 @@ def _verified(folder: Path, file: str, line: int | None = None, field: str | Non
                        line=line, field=field)
 
 
-def _params_of(folder: Path) -> dict:
+def _params_of(folder: Path, verify: bool) -> dict:
     """The parameters of a sequence folder (its sequence.json, verified when it lists its
     files), or {} for a plain render folder."""
     if not (folder / SEQUENCE_FILE).exists():
         return {}
     rec = read_sequence(folder)
-    if "files" in rec.extra:
+    if verify and "files" in rec.extra:
         _verified(folder, str(folder / SEQUENCE_FILE), field="files")
     return rec.params
 
 
-def find_sequences(root: str | os.PathLike) -> list[FoundSequence]:
+def find_sequences(root: str | os.PathLike, *, verify: bool = True) -> list[FoundSequence]:
     """The sequences a folder holds, by one rule, first match wins:
 
     1. ``root`` holds ``labels.jsonl``: it is one sequence (a ``laserbench render`` output or
@@ -105,16 +105,21 @@ def find_sequences(root: str | os.PathLike) -> list[FoundSequence]:
     4. the sub-folders of ``root`` (hidden ones skipped) holding ``labels.jsonl``, sorted by
        name (a folder of render outputs).
 
+    With ``verify`` (the default) a sequence whose ``sequence.json`` lists its files must have
+    them all with the recorded size and SHA-256; a lazy reader (:mod:`laserbench.sim.data.reader`)
+    passes ``verify=False`` so that opening a dataset reads no images. Which sequences are found
+    does not depend on ``verify``.
+
     Raises
     ------
     BadInput : no such folder, a bad index or sequence record, an index naming a missing
-        sequence, an unfinished dataset, or nothing found.
+        sequence, an unfinished dataset, a sequence that does not verify, or nothing found.
     """
     root = Path(root)
     if not root.is_dir():
         raise BadInput("no such directory", file=str(root))
     if (root / LABELS).exists():
-        return [FoundSequence(root, root.name, _params_of(root))]
+        return [FoundSequence(root, root.name, _params_of(root, verify))]
     index = root / INDEX_JSONL
     if index.exists():
         mpath = root / MANIFEST
@@ -129,7 +134,7 @@ def find_sequences(root: str | os.PathLike) -> list[FoundSequence]:
             if not (folder / LABELS).is_file():
                 raise BadInput(f"sequence folder {folder} does not exist or holds no {LABELS}",
                                file=str(index), line=i, field="name")
-            if (folder / SEQUENCE_FILE).exists():
+            if verify and (folder / SEQUENCE_FILE).exists():
                 _verified(folder, str(index), i, "name")
             out.append(FoundSequence(folder, rec.name, rec.params))
         return out
@@ -141,4 +146,4 @@ def find_sequences(root: str | os.PathLike) -> list[FoundSequence]:
     if not subs:
         raise BadInput(f"no {LABELS} here or in any sub-folder (expected a render or dataset "
                        "output folder)", file=str(root))
-    return [FoundSequence(p, p.name, _params_of(p)) for p in subs]
+    return [FoundSequence(p, p.name, _params_of(p, verify)) for p in subs]

@@ -323,7 +323,7 @@ def sequence_folders(root: str | os.PathLike) -> list[Path]:
     sequences of a dataset root (the one finder, :func:`laserbench.sim.data.index.find_sequences`)."""
     from laserbench.sim.data.index import find_sequences
 
-    return [s.folder for s in find_sequences(root)]
+    return [s.folder for s in find_sequences(root, verify=False)]  # lazy: no file hashing
 
 
 def _sequence_meta(folder: Path) -> tuple[dict[str, Any], int | None]:

@@ -8,7 +8,8 @@ complete sequence. Its keys (docs/formats.md):
 - ``index`` (int >= 0): position in the spec's expansion;
 - ``seed`` (int >= 0): the render seed derived from the spec seed and ``params``;
 - ``frames`` (int >= 1): frames rendered;
-- ``params`` (object): the sequence's scene parameters (docs/formats.md, dataset spec).
+- ``params`` (object): the sequence's scene parameters (docs/formats.md, dataset spec);
+- ``files`` (object, sequence.json only): size and SHA-256 of every other file of the folder.
 
 Keys this reader does not know are kept (:attr:`SequenceRecord.extra`) and written back.
 The same record, in canonical JSON, is the sequence's line of the dataset's ``index.jsonl``.
@@ -36,6 +37,9 @@ FIELDS: dict[str, str] = {
     "frames": "int >= 1: frames rendered",
     "params": "object: the sequence's scene parameters (keys of the dataset spec's [scene], "
               "[grid] and [random] tables)",
+    "files": "object (sequence.json only, not the index): {path relative to the folder: "
+             "{size (bytes), sha256}} of every other file of the sequence; it is complete only "
+             "when all of them verify (sim/data/safety.py)",
 }
 
 
