@@ -78,6 +78,9 @@ RENDER_MANIFEST_DOCS = {
     "variant": "str: the Mitsuba variant used",
     "versions": "object: versions of Python and the packages that decide the bytes",
     "units": "object: units of the EXR channels and label keys",
+    "depth": "bool (only when an extra output was asked for): depth maps written",
+    "mask": "bool (idem): surface id masks written",
+    "dot_stats": "bool (idem): per-dot statistics in the labels",
 }
 DATASET_MANIFEST_DOCS = {
     "format": "int: dataset layout version (DATASET_FORMAT)", "name": "str: the spec's name",
@@ -97,6 +100,7 @@ SPEC_TOP_DOCS = {
     "grid": "table of lists: Cartesian product of the lists",
     "random": "table: `count` draws; [lo, hi] uniform range, a list or {choice = [...]} a "
               "uniform choice",
+    "outputs": "table of booleans: extra outputs of every sequence (keys outputs.*)",
 }
 SWEEP_AXIS_DOCS = {
     "lighting": "str: lighting preset", "texture": "str: platform texture",
@@ -343,8 +347,10 @@ def render() -> str:
         "## Render folder (`laserbench render`, one dataset sequence)",
         "",
         "`frames/000000.png` (8-bit monochrome, laser on), `frames/000000_off.png` (laser off, "
-        "with laser-off frames), `exr/000000.exr` (with `--exr`), `labels.jsonl`, `rig.json`, "
-        "`camera.json` and `manifest.json`:",
+        "with laser-off frames), `exr/000000.exr` (with `--exr`), `depth/000000.exr` (channel Z, "
+        "m along the optical axis) and `mask/000000.png` (0 none, 1 platform, 2 floor, 3 "
+        "support) when asked for, `labels.jsonl`, `rig.json`, `camera.json` and "
+        "`manifest.json`:",
         "",
         _table([(_code(k), v) for k, v in RENDER_MANIFEST_DOCS.items()]),
         "",
@@ -372,7 +378,9 @@ def render() -> str:
         "",
         "## Dataset spec TOML (`laserbench dataset SPEC`, `sim/data/dataset.py`: `load_spec`)",
         "",
-        _table([(_code(k), v) for k, v in SPEC_TOP_DOCS.items()]),
+        _table([(_code(k), v) for k, v in SPEC_TOP_DOCS.items()]
+               + [(_code(f"outputs.{k}"), f"bool: {v}") for k, v in
+                  getattr(ds, "OUTPUTS", {}).items()]),
         "",
         "Scene parameters of `[scene]`, `[grid]` and `[random]` (`PARAMETERS`; the last rows are "
         "deprecated spellings, still read with a one-line message):",

@@ -21,7 +21,7 @@ R_ID = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
 
 @pytest.fixture(scope="module")
 def small_render(tmp_path_factory) -> Path:
-    """A real two-frame render (lasers on and off) on a 94 x 60 camera."""
+    """A real two-frame render (lasers on and off, every extra output) on a 94 x 60 camera."""
     from laserbench.sim.render.backend import render_sequence
     from laserbench.sim.scene.description import load_scene
 
@@ -30,7 +30,8 @@ def small_render(tmp_path_factory) -> Path:
     write_rig(tmp / "rig.json", design_rig(cam))
     (tmp / "small.toml").write_text('name = "small"\nrig = "rig.json"\n[render]\nspp = 1\n')
     out = tmp / "out"
-    render_sequence(load_scene(tmp / "small.toml"), 2, 4, out, laser_off=True)
+    render_sequence(load_scene(tmp / "small.toml"), 2, 4, out, laser_off=True, depth=True,
+                    mask=True, dot_stats=True)
     return out
 
 

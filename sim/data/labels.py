@@ -50,6 +50,12 @@ FIELDS: dict[str, str] = {
     "dots[].hit": "list of 3, m, or null: the beam's first hit point, world frame",
     "dots[].surface": "str or null: what the beam hit (platform, floor, support)",
     "dots[].visible": "bool: the dot is on the image, not occluded and on a surface",
+    "dots[].footprint": "2x2 list, px^2, or null (datasets with dot_stats only): second "
+                        "moments of the dot's laser light on the image; null when not visible",
+    "dots[].peak_e": "float, e-, or null (dot_stats only): brightest pixel's electrons",
+    "dots[].peak_dn": "float, DN, or null (dot_stats only): brightest pixel's value",
+    "dots[].saturated": "bool or null (dot_stats only): a pixel of the dot is at full well or "
+                        "full scale",
     "time_s": "float, s: exposure time stamp from the sequence start",
     "exposure_s": "float, s: integration time of the exposure",
     "gain": "float >= 1: analogue gain of the exposure",
@@ -74,11 +80,14 @@ class DotLabel:
     hit: np.ndarray | None
     surface: str | None
     visible: bool
+    stats: dict | None = None  # footprint, peak_e, peak_dn, saturated (dot_stats), as read
 
     def to_dict(self) -> dict:
-        return {"laser": self.laser, "u": self.u, "v": self.v,
-                "hit": None if self.hit is None else np.asarray(self.hit).tolist(),
-                "surface": self.surface, "visible": self.visible}
+        d = {"laser": self.laser, "u": self.u, "v": self.v,
+             "hit": None if self.hit is None else np.asarray(self.hit).tolist(),
+             "surface": self.surface, "visible": self.visible}
+        d.update(self.stats or {})
+        return d
 
 
 @dataclass(frozen=True, eq=False)
@@ -230,7 +239,30 @@ def _dot(d: Any, file: str, line: int, k: int) -> DotLabel:
     surface = d.get("surface")
     if surface is not None and not isinstance(surface, str):
         raise BadInput("expected a string or null", file=file, line=line, field=pre + "surface")
-    return DotLabel(laser, uv[0], uv[1], hit, surface, visible)
+    stats = None
+    if any(k in d for k in _STATS):
+        stats = {}
+        for k in _STATS:
+            x = d.get(k)
+            if x is None:
+                stats[k] = None
+            elif k == "footprint":
+                if not (isinstance(x, list) and len(x) == 2
+                        and all(isinstance(r, list) and len(r) == 2 for r in x)):
+                    raise BadInput("expected a 2x2 list or null", file=file, line=line,
+                                   field=pre + k)
+                stats[k] = [[check_number(v, file, line, pre + k) for v in r] for r in x]
+            elif k == "saturated":
+                if not isinstance(x, bool):
+                    raise BadInput("expected true, false or null", file=file, line=line,
+                                   field=pre + k)
+                stats[k] = x
+            else:
+                stats[k] = check_number(x, file, line, pre + k)
+    return DotLabel(laser, uv[0], uv[1], hit, surface, visible, stats)
+
+
+_STATS = ("footprint", "peak_e", "peak_dn", "saturated")
 
 
 _KNOWN = {"frame", "image", "R", "position", "h", "p3", "dots", "time_s", "exposure_s", "gain",
