@@ -264,7 +264,7 @@ def scene_section() -> str:
             elif f"{section}.{key}" in choices:
                 rng = "one of " + ", ".join(choices[f"{section}.{key}"])
             rows.append((_code(key), kind, rng or "-", dflt, unit_of(key) or "-"))
-        doc = (cls.__doc__ or "").strip().splitlines()[0].replace("``", "`")
+        doc = " ".join((cls.__doc__ or "").strip().split("\n\n")[0].split()).replace("``", "`")
         parts += [f"### `[{section}]`", "", doc, "",
                   _table(rows, ("key", "type", "range (the reader's check)", "default", "unit")),
                   ""]
