@@ -24,7 +24,7 @@ from .io import Camera, Rig, read_rig
 #: The shipped default rig (camera + eight lasers, camera frame, m).
 DEFAULT_RIG_FILE = Path(__file__).resolve().parents[1] / "scenes" / "rig_default.json"
 
-__all__ = ["OUTER", "INNER", "default_rig"]
+__all__ = ["OUTER", "INNER", "DEFAULT_RIG_FILE", "default_rig", "design_rig"]
 
 #: (offset r in m, exit altitude h_e in m, sideways tilt in rad) of the two groups. The inner
 #: group's small sideways tilt moves its dots off the outer group's image lines, which keeps

@@ -25,6 +25,9 @@ from .labels import LABELS
 from .sequence import SEQUENCE_FILE, SequenceRecord, canonical_json, read_sequence, \
     sequence_from_dict
 
+__all__ = ["INDEX_JSONL", "INDEX_CSV", "MANIFEST", "CSV_COLUMNS", "write_index", "read_index",
+           "FoundSequence", "find_sequences"]
+
 INDEX_JSONL = "index.jsonl"
 INDEX_CSV = "index.csv"
 MANIFEST = "manifest.json"

@@ -22,12 +22,15 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any, Iterable
 
 import numpy as np
 
 from laserbench.algorithms.errors import BadInput
 from laserbench.algorithms.io import check_number, check_rotation, read_json_lines, write_jsonl
+
+__all__ = ["LABELS", "FIELDS", "DotLabel", "OffExposure", "FrameLabel", "label_record",
+           "write_labels", "label_from_dict", "read_labels", "labels_file"]
 
 #: File name of the labels in a sequence folder.
 LABELS = "labels.jsonl"
@@ -342,6 +345,3 @@ def labels_file(folder: str | os.PathLike) -> str:
     return str(Path(folder) / LABELS)
 
 
-__all__: Sequence[str] = ("LABELS", "FIELDS", "DotLabel", "OffExposure", "FrameLabel",
-                          "label_record", "write_labels", "label_from_dict", "read_labels",
-                          "labels_file")

@@ -25,6 +25,9 @@ from typing import Any
 from laserbench.algorithms.errors import BadInput
 from laserbench.algorithms.io import check_number, read_json, write_json
 
+__all__ = ["SEQUENCE_FILE", "FIELDS", "canonical_json", "SequenceRecord", "check_name",
+           "sequence_from_dict", "write_sequence", "read_sequence"]
+
 #: File name of the per-sequence record written next to the renderer's output.
 SEQUENCE_FILE = "sequence.json"
 

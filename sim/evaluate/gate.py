@@ -43,7 +43,7 @@ from laserbench.sim.evaluate.paper import PAPER_MAX_E_H_PCT, PAPER_MAX_E_P_DEG
 
 __all__ = ["Criteria", "ExpectFail", "parse_expect_fail", "Truth", "read_truth", "SequenceResult",
            "measure_sequence", "read_detections", "evaluate_sequence", "GateReport",
-           "list_sequences", "run_gate", "junit_xml", "table"]
+           "truth_from_labels", "run_gate", "junit_xml", "table"]
 
 #: Status names of a sequence's verdict.
 PASS, FAIL, XFAIL, XPASS = "pass", "fail", "xfail", "xpass"

@@ -49,7 +49,7 @@ from laserbench.sim.render import llvm
 
 __all__ = ["RENDER_SCALE", "CUTOFF_IN_ALPHA_W", "PROFILE_TEXELS", "select_variant",
            "laser_profile", "sensor_dict", "RenderedFrame", "FrameRenderer",
-           "frame_record", "FrameLight", "sequence_poses", "render_frame_light", "SequenceReadout",
+           "FrameLight", "sequence_poses", "render_frame_light", "SequenceReadout",
            "in_order_behind", "render_sequence", "cie_y_reference", "world_from_camera"]
 
 _LIBLLVM = llvm.configure()
