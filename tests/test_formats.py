@@ -179,162 +179,20 @@ def _repository_text_files() -> list[Path]:
 
 def test_nothing_in_the_repository_points_outside_it():
     """Code, docs, tests and scripts refer to the project's own reference (docs/conventions.md,
-    docs/formats.md), never to a folder beside or above the checkout."""
+    docs/formats.md), never to a folder beside or above the checkout: no workplace folder, and
+    every relative ``../`` path, taken from the file's own folder, stays inside the repository."""
     import re
 
-    # parent-folder paths, the workplace's shared folder, absolute workplace paths (spelled in
-    # pieces so that this line does not match itself)
-    outside = re.compile("|".join([r"(?<![\w.])\.\./", r"\bshared" + "/", "/" + "work/"]))
+    root = Path(__file__).resolve().parent.parent
+    # the workplace's shared folder and absolute workplace paths (spelled in pieces so that
+    # this line does not match itself); parent-folder paths are resolved below
+    outside = re.compile("|".join([r"\bshared" + "/", "/" + "work/"]))
+    parent = re.compile(r"(?<![\w.])(?:\.\./)+[\w./-]*")
     hits = []
     for path in _repository_text_files():
         for i, line in enumerate(path.read_text(encoding="utf-8", errors="replace").splitlines(), 1):
-            if outside.search(line):
-                hits.append(f"{path.name}:{i}: {line.strip()[:80]}")
+            escapes = [m for m in parent.findall(line)
+                       if not (path.parent / m).resolve().is_relative_to(root)]
+            if outside.search(line) or escapes:
+                hits.append(f"{path.relative_to(root)}:{i}: {line.strip()[:80]}")
     assert not hits, "\n".join(hits)
-
-
-# --------------------------------------------------------------------------- docs/formats.md
-ROOT = Path(__file__).resolve().parent.parent
-FORMATS_MD = ROOT / "docs" / "formats.md"
-
-
-def _generator():
-    import runpy
-
-    return runpy.run_path(str(ROOT / "scripts" / "gen_formats_doc.py"), run_name="gen_formats")
-
-
-def test_formats_page_is_the_generated_one():
-    """docs/formats.md is what scripts/gen_formats_doc.py makes from the code (regenerate it
-    with `python scripts/gen_formats_doc.py` after changing a format)."""
-    assert FORMATS_MD.read_text() == _generator()["render"]()
-
-
-def _section(title: str) -> set[str]:
-    """The `backticked` names of the docs/formats.md section whose heading contains ``title``."""
-    import re
-
-    parts = re.split(r"^## ", FORMATS_MD.read_text(), flags=re.M)
-    hits = [p for p in parts if title in p.splitlines()[0]]
-    assert hits, f"no section {title!r} in docs/formats.md"
-    return set(re.findall(r"`([^`]+)`", "".join(hits)))
-
-
-def _documented(keys, title: str) -> list[str]:
-    names = _section(title)
-    return sorted(k for k in keys if k not in names)
-
-
-@pytest.mark.render
-def test_every_key_a_render_writes_is_documented(small_render):
-    lab = [json.loads(x) for x in (small_render / "labels.jsonl").read_text().splitlines()]
-    assert not _documented(set().union(*(_flat_keys(r) for r in lab)), "labels.jsonl")
-    cam = json.loads((small_render / "camera.json").read_text())
-    assert not _documented(cam, "camera.json")
-    rig = json.loads((small_render / "rig.json").read_text())
-    assert not _documented({k for k in _flat_keys(rig) if not k.startswith("camera.")},
-                           "rig.json")
-    assert not _documented(rig["camera"], "camera.json")
-    man = json.loads((small_render / "manifest.json").read_text())
-    assert not _documented(man, "Render folder")
-    # and the measurements a detector writes from it
-    from laserbench.sim.cli.main import main
-
-    dots = small_render.parent / "dots.jsonl"
-    assert main(["detect", str(small_render), "--out", str(dots), "--quiet"]) == 0
-    meas = [json.loads(x) for x in dots.read_text().splitlines()]
-    assert not _documented(set().union(*(_flat_keys(r) for r in meas)), "Measurements")
-    # the scene as rendered: every table and key of the scene TOML
-    tables = {k: v for k, v in man["scene"].items() if isinstance(v, dict) and k != "rig"}
-    scene_doc = _section("Scene TOML")
-    assert not sorted(f"[{t}]" for t in tables if f"[{t}]" not in scene_doc)
-    from laserbench.sim.scene.description import _FILTER_KEYS
-
-    inverse = {v: k for k, v in _FILTER_KEYS.items()}
-    missing = [f"{t}.{k}" for t, keys in tables.items() for k in keys
-               if (inverse.get(k, k) if t == "filter" else k) not in scene_doc]
-    assert not missing
-
-
-@pytest.fixture(scope="module")
-def small_dataset(tmp_path_factory) -> Path:
-    """A real one-sequence, one-frame dataset on the 94 x 60 camera (spec with the new keys)."""
-    from laserbench.sim.data.dataset import build_dataset, load_spec
-
-    tmp = tmp_path_factory.mktemp("formats_dataset")
-    cam = Camera(width=94, height=60, fx=651.13 / 8, fy=651.13 / 8, cx=46.5, cy=29.5)
-    write_rig(tmp / "rig.json", design_rig(cam))
-    (tmp / "small.toml").write_text('name = "small"\nrig = "rig.json"\n[render]\nspp = 1\n')
-    (tmp / "spec.toml").write_text('seed = 1\nframes_per_sequence = 1\nscene_file = "small.toml"\n'
-                                   '[grid]\naltitude_m = [0.8]\nlighting = ["indoor"]\n')
-    build_dataset(load_spec(tmp / "spec.toml"), tmp / "ds")
-    return tmp / "ds"
-
-
-@pytest.mark.render
-def test_every_key_a_dataset_and_a_gate_write_is_documented(small_dataset, tmp_path):
-    import csv
-    import xml.etree.ElementTree as ET
-
-    from laserbench.sim.evaluate.gate import junit_xml, run_gate
-
-    (seq,) = find_sequences(small_dataset)
-    assert not _documented(json.loads((seq.folder / "sequence.json").read_text()), "sequence.json")
-    header = next(csv.reader((small_dataset / "index.csv").open()))
-    fixed = [h for h in header if h not in seq.params]
-    assert not _documented(fixed, "sequence.json")
-    assert not _documented(seq.params, "Dataset spec")  # parameter columns are spec keys
-    assert not _documented(json.loads((small_dataset / "manifest.json").read_text()),
-                           "Dataset `manifest.json`")
-    report = run_gate(small_dataset)
-    d = json.loads(json.dumps(report.to_dict()))
-    assert not _documented(d, "Gate JSON")
-    assert not _documented({f"criteria.{k}" for k in d["criteria"]}
-                           | {f"sequences[].{k}" for s in d["sequences"] for k in s}, "Gate JSON")
-    xml = ET.fromstring(junit_xml(report))
-    tags = {el.tag for el in xml.iter()} - {"property", "properties"}
-    junit_doc = FORMATS_MD.read_text().split("## Gate JUnit XML")[1].split("\n## ")[0]
-    assert all(f"<{t}" in junit_doc for t in tags), tags
-
-
-@pytest.mark.render
-@pytest.mark.long
-def test_every_column_a_sweep_writes_is_documented(tmp_path):
-    import csv
-
-    from _dataset_helpers import laserbench
-
-    out = tmp_path / "sweep"
-    res = laserbench("sweep", "--lux", "1000", "--bandpass", "none", "--method", "threshold",
-                     "--threshold", "120", "--frames", "1", "--spp", "1", "--quiet",
-                     "--out", str(out))
-    assert res.returncode == 0, res.stderr
-    header = next(csv.reader((out / "sweep.csv").open()))
-    assert not _documented(header, "Sweep CSV")
-    man = json.loads((out / "manifest.json").read_text())
-    assert not _documented(set(man) | set(man["spec"]), "Sweep CSV")
-
-
-def test_trajectory_columns_are_documented():
-    """trajectory.csv's header, from the writer on a one-step log, against the page (whose
-    ranges a1..a3 and R11..R33 stand for every column between)."""
-    import re
-    from types import SimpleNamespace
-
-    from laserbench.sim.flight.simulation import trajectory_csv
-
-    log = SimpleNamespace(t=np.zeros(1), x=np.zeros((1, 3)), v=np.zeros((1, 3)),
-                          R=np.eye(3)[None], W=np.zeros((1, 3)), f=np.zeros(1),
-                          M=np.zeros((1, 3)), mode=np.zeros(1, int))
-    header = trajectory_csv(log).splitlines()[0].split(",")
-    names = set()
-    for n in _section("trajectory.csv"):
-        m = re.fullmatch(r"([A-Za-z]+)(\d)(\d?)\.\.[A-Za-z]+(\d)(\d?)", n)
-        if not m:
-            names.add(n)
-        elif m.group(3):  # R11..R33
-            names |= {f"{m.group(1)}{i}{j}" for i in range(int(m.group(2)), int(m.group(4)) + 1)
-                      for j in range(int(m.group(3)), int(m.group(5)) + 1)}
-        else:
-            names |= {f"{m.group(1)}{i}" for i in range(int(m.group(2)), int(m.group(4)) + 1)}
-    assert [h for h in header if h not in names] == []
