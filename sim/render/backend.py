@@ -249,7 +249,8 @@ class FrameRenderer:
             [scene_filter(scene)]
         self.filter = self._filters[0]
         #: per laser (n,): 1/e^2 half-angle of the beam (rad) and its apex behind the exit (m)
-        self.alpha_w = np.array([las.divergence_mrad * 1e-3 / 2.0 for las in self.lasers])
+        self.alpha_w = np.array([las.half_angle_rad for las in self.lasers])
+        self._gaussian_beam = np.array([las.beam == "gaussian" for las in self.lasers])
         self.apex_back_m = np.array([(las.exit_diameter_m / 2.0) / math.tan(a)
                                      for las, a in zip(self.lasers, self.alpha_w)])
         self._tmp = tempfile.TemporaryDirectory(prefix="laserbench-mesh-")
@@ -384,7 +385,23 @@ class FrameRenderer:
         return {"type": "ply", "filename": str(path), "face_normals": True,
                 "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.05] * 3}}}
 
-    def _set_pose(self, pose: Pose) -> None:
+    def _apex_back(self, pose: Pose, truth: FrameTruth | None) -> np.ndarray:
+        """Virtual apex distances (n,) behind the exits: the cone's, or for a Gaussian beam the
+        one whose cone has the beam's radius w(L) at the dot's distance L (the spot's profile is
+        an angle; the beam's hyperbola is matched where it lands)."""
+        back = self.apex_back_m
+        if truth is None or not self._gaussian_beam.any():
+            return back
+        back = back.copy()
+        R, Q = np.asarray(pose.R), np.asarray(pose.position)
+        for j, (las, d) in enumerate(zip(self.lasers, truth.dots)):
+            if not self._gaussian_beam[j] or not np.all(np.isfinite(d.hit)):
+                continue
+            L = float(np.linalg.norm(np.asarray(d.hit) - (Q + R @ self.scene.rig.r[j])))
+            back[j] = float(las.radius_at(L)) / math.tan(self.alpha_w[j]) - L
+        return back
+
+    def _set_pose(self, pose: Pose, truth: FrameTruth | None = None) -> None:
         M = mi.ScalarTransform4f(world_from_camera(pose).tolist())
         if self.scene.vehicle.body:  # the body moves with the vehicle
             v, _ = self.scene.vehicle.box()
@@ -401,9 +418,10 @@ class FrameRenderer:
             R, Q = np.asarray(pose.R), np.asarray(pose.position)
             rig = self.scene.rig
             params = self._laser_params_g if self.crop_mode else [self._laser_params]
+            back = self._apex_back(pose, truth)
             for j in range(rig.n):
                 d = R @ rig.l[j]
-                apex = Q + R @ rig.r[j] - self.apex_back_m[j] * d
+                apex = Q + R @ rig.r[j] - back[j] * d
                 params[self._group_of[j]][f"laser{j}.to_world"] = mi.ScalarTransform4f(
                     _frame_matrix(d, apex).tolist())
             for prm in params:
@@ -541,7 +559,9 @@ class FrameRenderer:
     def passes(self, pose: Pose, seed: int, lasers_on: bool = True,
                truth: FrameTruth | None = None) -> Passes:
         """Linear passes at ``pose``; ``seed`` (uint32) seeds Mitsuba's samplers."""
-        self._set_pose(pose)
+        if self._gaussian_beam.any() and lasers_on:  # the beams' radii at their dots
+            truth = truth or self.caster.frame(pose)
+        self._set_pose(pose, truth if lasers_on else None)
         img = mi.render(self._ambient, sensor=self._sensor, spp=self.scene.render.spp,
                         seed=int(seed) & 0xFFFFFFFF)
         arr = np.array(img, dtype=np.float32)

@@ -208,15 +208,21 @@ def lighting_preset(name: str, **overrides: Any) -> LightingSpec:
 class LaserSpec:
     """Each laser: a line at ``wavelength_nm`` of ``power_w`` with a Gaussian beam.
 
-    ``exit_diameter_m`` and ``divergence_mrad`` are 1/e^2 diameter and full angle. The beam is
-    modelled as a cone from a virtual apex behind the exit, so its 1/e^2 radius grows as
-    w(z) = exit_diameter/2 + z * divergence/2.
+    ``exit_diameter_m`` and ``divergence_mrad`` are 1/e^2 diameter and full angle. With
+    ``beam = "cone"`` (the default so far) the beam is a cone from a virtual apex behind the
+    exit, its 1/e^2 radius growing as w(z) = w0 + z theta (w0 = exit_diameter/2, theta =
+    divergence/2). ``beam = "gaussian"``: a Gaussian beam with its waist w0 at the exit,
+    ``w(z) = w0 sqrt(1 + (z / z_R)^2)``, ``z_R = w0 / theta`` (Siegman, *Lasers*, Ch. 17), with
+    ``theta = m2 lambda / (pi w0)`` when ``m2`` (the beam quality M^2) is given, else the
+    divergence's (for 3 mm and 1 mrad at 650 nm, M^2 = 3.6).
     """
 
     wavelength_nm: float = 650.0
     power_w: float = 5e-3
     exit_diameter_m: float = 3e-3
     divergence_mrad: float = 1.0
+    beam: str = "cone"
+    m2: float | None = None
 
     def __post_init__(self):
         _check(350 <= self.wavelength_nm <= 1100, "expected a wavelength in 350-1100 nm",
@@ -226,6 +232,22 @@ class LaserSpec:
                "laser.exit_diameter_m")
         _check(0 < self.divergence_mrad < 50, "expected a divergence in (0, 50) mrad",
                "laser.divergence_mrad")
+        _check(self.beam in ("cone", "gaussian"), "expected 'cone' or 'gaussian'", "laser.beam")
+        _check(self.m2 is None or self.m2 >= 1.0, "expected M^2 >= 1", "laser.m2")
+
+    @property
+    def half_angle_rad(self) -> float:
+        """Far-field 1/e^2 half-angle theta, rad (from M^2 when given with a Gaussian beam)."""
+        if self.beam == "gaussian" and self.m2 is not None:
+            return self.m2 * self.wavelength_nm * 1e-9 / (math.pi * self.exit_diameter_m / 2.0)
+        return self.divergence_mrad * 1e-3 / 2.0
+
+    def radius_at(self, z_m):
+        """1/e^2 beam radius at distance ``z_m`` from the exit, m."""
+        w0, th = self.exit_diameter_m / 2.0, self.half_angle_rad
+        if self.beam == "gaussian":
+            return np.sqrt(w0 * w0 + (np.asarray(z_m) * th) ** 2)
+        return w0 + np.asarray(z_m) * th
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,47 @@
+"""Gaussian beam (LaserSpec beam = "gaussian"): the rendered dot's size is the hyperbola
+w(L) = w0 sqrt(1 + (L theta / w0)^2) of a beam with its waist at the exit (Siegman, Lasers,
+Ch. 17), written here, not the cone's w0 + L theta; M^2 sets theta = M^2 lambda / (pi w0)."""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from laserbench.algorithms.io import Camera, Rig
+from laserbench.sim.scene.description import LaserSpec
+
+
+def test_m2_sets_the_far_field_angle():
+    las = LaserSpec(beam="gaussian", m2=3.0)
+    w0 = 1.5e-3
+    assert las.half_angle_rad == pytest.approx(3.0 * 650e-9 / (math.pi * w0), rel=1e-12)
+    assert float(las.radius_at(2.0)) == pytest.approx(math.hypot(w0, 2.0 * las.half_angle_rad))
+
+
+@pytest.mark.render
+@pytest.mark.parametrize("beam", ["cone", "gaussian"])
+def test_rendered_dot_has_the_beams_radius_at_its_distance(beam):
+    backend = pytest.importorskip("laserbench.sim.render.backend")
+    from laserbench.sim.scene.description import OpticsSpec, PlatformSpec, Scene, lighting_preset
+    from laserbench.sim.scene.pose import Pose, nominal_position
+
+    cam = Camera(width=96, height=96, fx=3000.0, fy=3000.0, cx=47.5, cy=47.5)
+    L = 1.5
+    scene = Scene(rig=Rig(cam, np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]])),
+                  lighting=lighting_preset("dark"), laser=LaserSpec(beam=beam),
+                  platform=PlatformSpec(texture="uniform", size_m=(2.0, 2.0), support=False),
+                  optics=OpticsSpec(vignetting=False, blur_sigma_px=0.0),
+                  hover=replace(Scene().hover, altitude_m=L),
+                  render=replace(Scene().render, laser_spp=64))
+    img = backend.FrameRenderer(scene).passes(Pose(np.eye(3), nominal_position(scene)),
+                                             seed=1).laser.astype(float)
+    x = np.arange(96) - 47.5
+    prof = img.sum(axis=0)
+    mx = prof @ x / prof.sum()
+    var = float(prof @ (x - mx) ** 2 / prof.sum()) - 1.0 / 12.0  # the pixel's box
+    w0, th = 1.5e-3, 0.5e-3
+    w = math.hypot(w0, L * th) if beam == "gaussian" else w0 + L * th
+    sigma_px = (w / 2.0) * cam.fx / L  # a Gaussian of 1/e^2 radius w has sigma w/2
+    assert math.sqrt(var) == pytest.approx(sigma_px, rel=0.02)
