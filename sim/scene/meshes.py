@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cached_property, lru_cache
+from functools import lru_cache
 
 import numpy as np
 import trimesh
@@ -58,10 +58,6 @@ class Part:
     faces: np.ndarray
     uv: np.ndarray
     texture: TextureMap
-
-    @cached_property
-    def trimesh(self) -> trimesh.Trimesh:
-        return trimesh.Trimesh(self.vertices, self.faces, process=False)
 
 
 def world_from_platform(platform: PlatformSpec) -> np.ndarray:

@@ -54,11 +54,6 @@ class TextureMap:
     a: np.ndarray
     tile_m: float
 
-    def reflectance_at(self, wavelength_nm: float) -> np.ndarray:
-        """(H, W) reflectance map at one wavelength (nm)."""
-        s = float(reflectance_shape(self.material, np.array([wavelength_nm]))[0])
-        return self.a * s
-
 
 def prefilter(a: np.ndarray, sigma_texels: float) -> np.ndarray:
     """Periodic Gaussian blur (std ``sigma_texels``) of a tiling map (H, W), by FFT.
