@@ -752,10 +752,10 @@ class SequenceReadout:
     def _add_dot_stats(self, rec: dict, frame: RenderedFrame) -> None:
         """Footprint, peak and saturation of the visible dots, into the label's dots (in place)."""
         from laserbench.sim.render.footprint import dot_statistics
-        from laserbench.sim.sensor import blur
 
         ro, exp = self.readout, frame.exposure
-        laser_e = blur(frame.passes.laser * ro.factor, ro.blur_sigma_px) * exp.exposure_s
+        # the laser group's electrons alone: the read-out's rate with the ambient scaled to 0
+        laser_e = ro.rate(frame.passes, True, 0.0, dtype=np.float64) * exp.exposure_s
         uv = np.array([d.uv if d.visible else (np.nan, np.nan) for d in frame.truth.dots], float)
         stats = dot_statistics(laser_e, exp.electrons, exp.dn, uv, ro.sensor.full_well_e,
                                ro.sensor.dn_max)
