@@ -21,7 +21,7 @@ class BadInput(ValueError):
         if field is not None:
             where += f"field '{field}': "
         super().__init__(where + message)
-        self.file, self.line, self.field = file, line, field
+        self.message, self.file, self.line, self.field = message, file, line, field
 
 
 class NoAnswer(RuntimeError):

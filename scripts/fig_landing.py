@@ -39,7 +39,8 @@ def main() -> None:
         fl = fly(d, veh, Plane(x_L, p3), args.mu)
         flown[th, off] = d, fl
         td = fl.touchdown
-        print(f"{th:2d} deg offset {off:+.2f} m: x_S = {np.round(d.x_S, 4)}, v_S = "
+        k_S = int(np.argmax(fl.log.t >= d.t_S))  # first period of attitude mode
+        print(f"{th:2d} deg offset {off:+.2f} m: Psi(t_S) = {fl.log.Psi[k_S]:.4f}, x_S = {np.round(d.x_S, 4)}, v_S = "
               f"{d.v_S @ d.n_h:.4f} m/s uphill, f = {d.f:.4f} N, t_S = {d.t_S} s; touchdown "
               f"t = {td.t:.4f} s, error {td.position_error_m * 1000:.2f} mm, Psi = "
               f"{td.attitude_error_psi:.2e}, |v_t|/v_n = {td.impulse_ratio:.3f} -> "

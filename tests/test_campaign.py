@@ -28,7 +28,7 @@ def test_campaign_missions_draw_the_scene_and_keep_pins():
 
 
 def test_campaign_needs_a_positive_count():
-    with pytest.raises(BadInput, match="field '--campaign'"):
+    with pytest.raises(BadInput, match="field 'n'"):
         CampaignSpec(n=0)
 
 

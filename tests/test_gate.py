@@ -58,12 +58,10 @@ def test_bad_expect_fail_is_bad_input(arg, msg):
         parse_expect_fail([arg])
 
 
-@pytest.mark.parametrize("kw, flag", [({"min_recall": 1.5}, "--min-recall"),
-                                      ({"max_h_error_pct": 0.0}, "--max-h-error-pct"),
-                                      ({"max_normal_error_deg": float("nan")},
-                                       "--max-normal-error-deg")])
-def test_impossible_thresholds_are_bad_input(kw, flag):
-    with pytest.raises(BadInput, match=flag):
+@pytest.mark.parametrize("kw", [{"min_recall": 1.5}, {"max_h_error_pct": 0.0},
+                                {"max_normal_error_deg": float("nan")}])
+def test_impossible_thresholds_are_bad_input_naming_the_field(kw):
+    with pytest.raises(BadInput, match=f"field '{next(iter(kw))}'"):
         Criteria(**kw)
 
 

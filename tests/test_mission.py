@@ -140,11 +140,11 @@ def test_draw_spec_is_deterministic_and_pins_what_is_given():
 
 
 def test_bad_mission_parameters_name_the_field():
-    with pytest.raises(BadInput, match="field '--lighting'.*unknown lighting 'moon'"):
+    with pytest.raises(BadInput, match="field 'lighting'.*unknown lighting 'moon'"):
         MissionSpec(lighting="moon")
-    with pytest.raises(BadInput, match="field '--method'"):
+    with pytest.raises(BadInput, match="field 'method'"):
         MissionSpec(method="magic")
-    with pytest.raises(BadInput, match="field '--inclination-deg'"):
+    with pytest.raises(BadInput, match="field 'inclination_deg'"):
         MissionSpec(inclination_deg=75.0)
 
 

@@ -40,8 +40,31 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for name in COMMANDS:
-        importlib.import_module(f"laserbench.sim.cli.{name}").add_parser(sub)
+        module = importlib.import_module(f"laserbench.sim.cli.{name}")
+        before = set(sub.choices)
+        module.add_parser(sub)
+        for command in set(sub.choices) - before:
+            p = sub.choices[command]
+            p.set_defaults(_flags=frozenset(s for a in p._actions for s in a.option_strings),
+                           _field_flags=getattr(module, "FIELD_FLAGS", {}))
     return parser
+
+
+def as_flag(exc: BadInput, args) -> BadInput:
+    """``exc`` naming the command's flag instead of the library's spec field.
+
+    Libraries name the fields of their specs (``max_h_error_pct``, ``n_frames``); on the command
+    line the field is the flag that sets it: the command module's ``FIELD_FLAGS`` entry, else
+    ``--`` + the field with dashes, when the command has that flag. Errors in files (``file``
+    set) keep their field: it names a key of that file.
+    """
+    field = exc.field
+    if field is None or exc.file is not None or field.startswith("-"):
+        return exc
+    flag = getattr(args, "_field_flags", {}).get(field) or "--" + field.replace("_", "-")
+    if flag not in getattr(args, "_flags", ()):
+        return exc
+    return BadInput(exc.message, line=exc.line, field=flag)
 
 
 def os_error_message(exc: OSError) -> str:
@@ -88,7 +111,7 @@ def _run(args) -> int:
         sys.stdout.flush()
         return code
     except BadInput as exc:
-        print(f"laserbench {args.command}: error: {exc}", file=sys.stderr)
+        print(f"laserbench {args.command}: error: {as_flag(exc, args)}", file=sys.stderr)
         return 2
     except NoAnswer as exc:
         print(f"laserbench {args.command}: no answer: {exc}", file=sys.stderr)

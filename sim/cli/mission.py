@@ -17,7 +17,10 @@ from laserbench.sim.cli._common import MAX_CASES, MAX_FRAMES, MAX_SEED, MAX_SPP,
 
 import math
 
-__all__ = ["add_parser", "run"]
+__all__ = ["FIELD_FLAGS", "add_parser", "run"]
+
+#: Spec fields whose flag is not ``--`` + the field with dashes (MissionSpec, CampaignSpec).
+FIELD_FLAGS = {"n_frames": "--frames", "n": "--campaign"}
 
 
 def add_parser(subparsers) -> None:

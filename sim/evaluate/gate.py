@@ -76,13 +76,13 @@ class Criteria:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise BadInput(f"expected a positive number, got {v}",
-                               field="--" + name.replace("_", "-"))
+                               field=name)
         if not 0.0 <= self.min_recall <= 1.0:
             raise BadInput(f"expected a recall in [0, 1], got {self.min_recall}",
-                           field="--min-recall")
+                           field="min_recall")
         if self.max_h_error_m is not None and not self.max_h_error_m > 0:
             raise BadInput(f"expected a positive error in m, got {self.max_h_error_m}",
-                           field="--max-h-error-m")
+                           field="max_h_error_m")
 
 
 @dataclass(frozen=True)
@@ -118,10 +118,10 @@ def parse_expect_fail(items: Iterable[str]) -> tuple[ExpectFail, ...]:
         key, sep, value = it.partition("=")
         key, value = key.strip(), value.strip()
         if not sep or not key or not value:
-            raise BadInput(f"expected KEY=VALUE, got {it!r}", field="--expect-fail")
+            raise BadInput(f"expected KEY=VALUE, got {it!r}", field="expect_fail")
         if key not in PARAMETERS and key not in DEPRECATED:  # old datasets keep old keys
             raise BadInput(f"unknown scene parameter {key!r}, expected one of "
-                           f"{', '.join(PARAMETERS)}", field="--expect-fail")
+                           f"{', '.join(PARAMETERS)}", field="expect_fail")
         out.append(ExpectFail(key, value))
     return tuple(out)
 
@@ -402,7 +402,7 @@ def run_gate(root: str | os.PathLike, *, method: str = "threshold",
         if not any(r.matches(p) for _, _, p in seqs):
             values = sorted({str(p[r.key]) for _, _, p in seqs if r.key in p})
             raise BadInput(f"{r} matches no sequence (its values here: "
-                           f"{', '.join(values) or 'none'})", field="--expect-fail")
+                           f"{', '.join(values) or 'none'})", field="expect_fail")
     dots_files: dict[str, Path] = {}
     if detections is not None:
         d = Path(detections)
@@ -412,11 +412,11 @@ def run_gate(root: str | os.PathLike, *, method: str = "threshold",
             dots_files = {name: d / f"{name}.jsonl" for _, name, _ in seqs}
         else:
             raise BadInput("expected a folder of measurements JSONL files, one NAME.jsonl per "
-                           "sequence", file=str(d), field="--detections")
+                           "sequence", file=str(d), field="detections")
         missing = [str(p) for p in dots_files.values() if not p.is_file()]
         if missing:
             raise BadInput(f"no measurements file for {len(missing)} sequence(s), e.g. "
-                           f"{missing[0]}", field="--detections")
+                           f"{missing[0]}", field="detections")
     label = "detections" if detections is not None else detector.name
     if estimator.kind != "builtin":
         label += f" + estimator {estimator.name}"

@@ -71,7 +71,7 @@ class CampaignSpec:
     def __post_init__(self):
         if isinstance(self.n, bool) or not isinstance(self.n, int) or self.n < 1:
             raise BadInput(f"expected a positive number of missions, got {self.n!r}",
-                           field="--campaign")
+                           field="n")
 
     def missions(self) -> list[MissionSpec]:
         return [draw_spec(mission_seed(self.seed, i), inclination_deg=self.inclination_deg,

@@ -206,29 +206,29 @@ class MissionSpec:
     def __post_init__(self):
         if not 0 <= self.inclination_deg <= 60:
             raise BadInput(f"expected 0..60 deg, got {self.inclination_deg}",
-                           field="--inclination-deg")
+                           field="inclination_deg")
         if not math.isfinite(self.azimuth_deg):
-            raise BadInput("expected a finite number", field="--azimuth-deg")
+            raise BadInput("expected a finite number", field="azimuth_deg")
         if self.lighting not in ("dark",) + LIGHTINGS:
             raise BadInput(f"unknown lighting {self.lighting!r}, expected one of "
-                           f"{', '.join(LIGHTINGS)}", field="--lighting")
+                           f"{', '.join(LIGHTINGS)}", field="lighting")
         if self.texture not in TEXTURES + ("uniform",) and self.scene_file is None:
             raise BadInput(f"unknown texture {self.texture!r}, expected one of "
-                           f"{', '.join(TEXTURES)}", field="--texture")
+                           f"{', '.join(TEXTURES)}", field="texture")
         if self.method not in METHODS:
             raise BadInput(f"unknown method {self.method!r}, expected one of "
-                           f"{', '.join(METHODS)}", field="--method")
+                           f"{', '.join(METHODS)}", field="method")
         if not 1 <= self.n_frames <= 1000:
-            raise BadInput(f"expected 1..1000 frames, got {self.n_frames}", field="--frames")
+            raise BadInput(f"expected 1..1000 frames, got {self.n_frames}", field="n_frames")
         if not (self.frame_rate_hz > 0 and self.settle_s >= 0 and self.align_s >= 0):
             raise BadInput("expected a positive rate and non-negative times", field="timing")
         if not self.mu > 0:
-            raise BadInput(f"must be positive, got {self.mu}", field="--mu")
+            raise BadInput(f"must be positive, got {self.mu}", field="mu")
         if not 0.05 <= self.platform_height_m < self.hover_z_m - 0.3:
             raise BadInput(f"platform height {self.platform_height_m} m must lie in 0.05 m .. "
                            f"hover height - 0.3 m", field="platform_height_m")
         if self.spp < 1:
-            raise BadInput("expected at least 1", field="--spp")
+            raise BadInput("expected at least 1", field="spp")
 
     @property
     def detector_name(self) -> str:
