@@ -22,7 +22,7 @@ import warnings
 
 from laserbench.algorithms.errors import BadInput, NoAnswer
 
-__all__ = ["COMMANDS", "build_parser", "os_error_message", "main"]
+__all__ = ["COMMANDS", "as_flag", "build_parser", "os_error_message", "main"]
 
 #: Subcommand modules, in the order ``--help`` lists them.
 COMMANDS = ["demo", "render", "detect", "estimate", "calibrate", "sweep", "dataset", "gate",
