@@ -190,3 +190,29 @@ def test_export_bad_input_is_one_line_exit_2(tiny_dataset, tmp_path):
     assert not (tmp_path / "c.json").exists()
     r = _export(str(tiny_dataset), "--format", "hdf5", "--out", str(tmp_path / "x"))
     assert r.returncode == 2 and "invalid choice" in r.stderr
+
+
+def test_fisheye_camera_info_is_equidistant(tiny_dataset, tmp_path):
+    """A fisheye camera.json (OpenCV k1..k4) goes to CameraInfo as ``equidistant`` with its
+    four coefficients (the frames are the pinhole ones: only the camera record is read)."""
+    import shutil
+
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    folder = tmp_path / "seq"
+    seq = json.loads((tiny_dataset / "index.jsonl").read_text().splitlines()[0])["name"]
+    shutil.copytree(tiny_dataset / seq, folder)
+    cam = json.loads((folder / "camera.json").read_text())
+    cam.update(model="fisheye", distortion=[0.01, -0.002, 0.0003, -0.00004])
+    (folder / "camera.json").write_text(json.dumps(cam))
+    r = _export(str(folder), "--format", "ros2bag", "--out", str(tmp_path / "bag"), "--quiet")
+    assert r.returncode == 0, r.stderr
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    with Reader(tmp_path / "bag") as reader:
+        conns = [c for c in reader.connections if c.topic == "/camera/camera_info"]
+        infos = [ts.deserialize_cdr(raw, c.msgtype) for c, _, raw in reader.messages(conns)]
+    assert len(infos) == 2
+    for info in infos:
+        assert info.distortion_model == "equidistant"
+        np.testing.assert_array_equal(info.d, cam["distortion"])

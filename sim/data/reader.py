@@ -93,8 +93,8 @@ class Sample:
     sequence : the sequence folder's name.
     folder : the sequence folder.
     frame : frame index within the sequence.
-    camera : intrinsics of the frame (``camera.K`` 3x3 px, ``camera.distortion`` OpenCV
-        k1, k2, p1, p2, k3).
+    camera : intrinsics of the frame (``camera.K`` 3x3 px, ``camera.model`` and
+        ``camera.distortion``: OpenCV k1, k2, p1, p2, k3, or k1..k4 for ``fisheye``).
     R : (3, 3) body-to-world attitude.
     position : (3,) camera position Q in the world frame, m.
     h : camera altitude above the platform plane along e3, m.
@@ -139,7 +139,8 @@ class Sample:
 
     @property
     def distortion(self) -> np.ndarray:
-        """(5,) OpenCV distortion coefficients k1, k2, p1, p2, k3."""
+        """OpenCV distortion coefficients: (5,) k1, k2, p1, p2, k3 of the pinhole model, or
+        (4,) k1..k4 of the fisheye model (``camera.model``)."""
         return np.array(self.camera.distortion, dtype=float)
 
     @property
