@@ -28,6 +28,8 @@ from __future__ import annotations
 import drjit as dr
 import mitsuba as mi
 
+__all__ = ["VARIANT", "LaserDirect"]
+
 if not mi.variant():
     raise ImportError("laserbench.sim.render.integrator needs a Mitsuba variant set first "
                       "(laserbench.sim.render.backend.select_variant)")
