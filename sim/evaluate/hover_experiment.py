@@ -161,7 +161,7 @@ def perturb_rig(rig: Rig, model: ErrorModel, rng: np.random.Generator) -> Rig:
     delta, eps = angles_from_l(rig.l)
     sig = math.radians(model.angle_sigma_deg)
     l_hat = l_from_angles(delta + rng.normal(0.0, sig, n), eps + rng.normal(0.0, sig, n))
-    return Rig(rig.camera, rig.r + dr, l_hat)
+    return rig.with_geometry(r=rig.r + dr, l=l_hat)
 
 
 def draw_misalignment(model: ErrorModel, rng: np.random.Generator) -> np.ndarray:
