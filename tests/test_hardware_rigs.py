@@ -61,7 +61,7 @@ def test_n_laser_rig_through_render_detect_estimate_gate(tmp_path, make):
     frames = [json.loads(x) for x in (out / "dots.jsonl").read_text().splitlines()]
     assert [len(f["dots"]) for f in frames] == [rig.n] * 2  # every dot found, nothing else
     r = _cli("estimate", "--rig", out / "rig.json", "--measurements", out / "dots.jsonl",
-             "--json", "--quiet")
+             "--json")
     assert r.returncode == 0, r.stderr
     est = json.loads(r.stdout)
     h_true = np.mean([rec["h"] for rec in labels])
