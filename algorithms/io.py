@@ -452,7 +452,7 @@ def rig_from_dict(d: Any, file: str = "<rig>") -> Rig:
                          f"lasers[{j}].r", bound=100.0))  # m from the camera
         lj = _vector(_require(las, "l", file, None, f"lasers[{j}]."), 3, file, None,
                      f"lasers[{j}].l")
-        nl = np.linalg.norm(lj)
+        nl = math.hypot(*lj)  # no overflow warning for 1e308 entries
         if abs(nl - 1.0) > 1e-3:
             raise BadInput(f"expected a unit direction, |l| = {nl:.4g}", file=file,
                            field=f"lasers[{j}].l")
@@ -581,7 +581,7 @@ def measurement_from_dict(rec: Any, file: str, line: int, n_lasers: int | None =
             raise BadInput("expected a positive altitude in m", file=file, line=line, field="h")
     if "p3" in rec or require_truth:
         p3 = _vector(_require(rec, "p3", file, line), 3, file, line, "p3")
-        if abs(np.linalg.norm(p3) - 1.0) > 1e-3:
+        if abs(math.hypot(*p3) - 1.0) > 1e-3:
             raise BadInput("expected a unit normal", file=file, line=line, field="p3")
     known = {"frame", "R", "dots", "h", "p3"}
     extra = {k: v for k, v in rec.items() if k not in known}
