@@ -19,6 +19,7 @@ are kept in :attr:`FrameLabel.extra` (docs/conventions.md: extra keys are allowe
 """
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -198,9 +199,9 @@ def write_labels(folder: str | os.PathLike, records: Iterable[dict]) -> Path:
 # --------------------------------------------------------------------------- reader
 def _int(v: Any, file: str, line: int, name: str, lo: int | None = 0) -> int:
     x = check_number(v, file, line, name)
-    if x != int(x) or (lo is not None and x < lo):
-        raise BadInput("expected an integer" + (f" >= {lo}" if lo is not None else ""),
-                       file=file, line=line, field=name)
+    if x != int(x) or (lo is not None and x < lo) or abs(x) > 2**31 - 1:  # fits a C int
+        raise BadInput("expected an integer" + (f" >= {lo}" if lo is not None else "")
+                       + " of at most 2^31 - 1", file=file, line=line, field=name)
     return int(x)
 
 
@@ -288,7 +289,7 @@ def label_from_dict(rec: dict, file: str, line: int, truth: bool = False) -> Fra
     if h is not None and h <= 0:
         raise BadInput("expected a positive altitude in m", file=file, line=line, field="h")
     p3 = _vec(rec["p3"], file, line, "p3") if "p3" in rec else None
-    if p3 is not None and abs(np.linalg.norm(p3) - 1.0) > 1e-3:
+    if p3 is not None and abs(math.hypot(*p3) - 1.0) > 1e-3:  # hypot: no overflow warning
         raise BadInput("expected a unit normal", file=file, line=line, field="p3")
     dots = None
     if "dots" in rec:
