@@ -231,19 +231,39 @@ def check_image(image, name: str = "image") -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- noise, background
-def robust_sigma(x: np.ndarray, clip: float = 4.0, iterations: int = 3) -> float:
-    """Standard deviation of the bulk of ``x``: sigma-clipped, started from MAD_TO_SIGMA * MAD.
+def _sorted_value(values: np.ndarray, cum: np.ndarray, k: int):
+    """The k-th smallest (0-based) of a multiset given as sorted ``values`` and cumulative counts."""
+    return values[int(np.searchsorted(cum, k, side="right"))]
 
-    The MAD alone is biased low on 8-bit data (a noise of 2 DN quantises to MAD = 1 DN, i.e.
-    1.48 DN); the clipped standard deviation of the values within ``clip`` sigma of the median
-    includes the quantisation variance 1/12 DN^2 and is not moved by the few dot pixels.
 
-    Parameters
-    ----------
-    x : array of any shape (DN). Dots cover a tiny fraction of a frame.
-    clip : half-width of the window kept at each iteration, in sigma.
-    iterations : clipping passes after the MAD start.
-    """
+def _median_of_counts(values: np.ndarray, counts: np.ndarray):
+    """np.median of the multiset (``values`` sorted ascending, ``counts`` their multiplicities):
+    the middle element, or the mean of the two middle ones for an even size, as np.median."""
+    cum = np.cumsum(counts)
+    n = int(cum[-1])
+    hi = _sorted_value(values, cum, n // 2)
+    if n % 2:
+        return hi
+    lo = _sorted_value(values, cum, n // 2 - 1)
+    return (lo + hi) / 2
+
+
+def _integer_histogram(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distinct values (ascending, float32) and counts of a 2-D integer array (uint8, int8,
+    uint16 or int16): cv2.calcHist over unit bins centred on the integers."""
+    if x.dtype == np.uint8:
+        lo, a = 0, np.ascontiguousarray(x)
+        counts = cv2.calcHist([a], [0], None, [256], [0, 256]).ravel()
+    else:
+        a = np.ascontiguousarray(x, dtype=np.float32)
+        lo, hi = (int(v) for v in cv2.minMaxLoc(a)[:2])
+        counts = cv2.calcHist([a], [0], None, [hi - lo + 1], [lo - 0.5, hi + 0.5]).ravel()
+    nz = np.flatnonzero(counts)
+    return (lo + nz).astype(np.float32), counts[nz].astype(np.int64)
+
+
+def _robust_sigma_samples(x: np.ndarray, clip: float, iterations: int) -> float:
+    """:func:`robust_sigma` on the samples themselves (any real dtype)."""
     x = np.asarray(x, dtype=np.float32).ravel()
     med = float(np.median(x))
     sigma = max(MAD_TO_SIGMA * float(np.median(np.abs(x - med))), 0.5)
@@ -256,19 +276,72 @@ def robust_sigma(x: np.ndarray, clip: float = 4.0, iterations: int = 3) -> float
     return sigma
 
 
+def _median_int(image: np.ndarray) -> float:
+    """np.median of a 2-D integer frame (uint8, int16), from its histogram (exact)."""
+    values, counts = _integer_histogram(image)
+    return float(_median_of_counts(values.astype(np.float64), counts))
+
+
+def robust_sigma(x: np.ndarray, clip: float = 4.0, iterations: int = 3) -> float:
+    """Standard deviation of the bulk of ``x``: sigma-clipped, started from MAD_TO_SIGMA * MAD.
+
+    The MAD alone is biased low on 8-bit data (a noise of 2 DN quantises to MAD = 1 DN, i.e.
+    1.48 DN); the clipped standard deviation of the values within ``clip`` sigma of the median
+    includes the quantisation variance 1/12 DN^2 and is not moved by the few dot pixels.
+
+    An integer array (the detectors' signals: frame minus an 8-bit background or off frame) is
+    reduced to its histogram first and every step works on the distinct values (a few hundred
+    instead of ~10^5 samples): the medians and the kept sets are the same as on the samples,
+    the clipped mean and spread are summed exactly in float64 (the sample path sums in float32,
+    so the two agree to float32 rounding, ~1e-7 relative).
+
+    Parameters
+    ----------
+    x : array of any shape (DN). Dots cover a tiny fraction of a frame.
+    clip : half-width of the window kept at each iteration, in sigma.
+    iterations : clipping passes after the MAD start.
+    """
+    x = np.asarray(x)
+    if not (x.dtype.kind in "iu" and x.ndim == 2 and x.size and x.dtype.itemsize <= 2):
+        return _robust_sigma_samples(x, clip, iterations)
+    values32, counts = _integer_histogram(x)
+    values = values32.astype(np.float64)
+    # the same float32 arithmetic as on the samples, applied to the distinct values
+    med = float(_median_of_counts(values32, counts))
+    dev = np.abs(values32 - med)
+    order = np.argsort(dev, kind="stable")
+    sigma = max(MAD_TO_SIGMA * float(_median_of_counts(dev[order], counts[order])), 0.5)
+    for _ in range(iterations):
+        kept = np.abs(values32 - med) <= clip * sigma
+        c = counts[kept]
+        n = int(c.sum())
+        if n < 2:
+            break
+        v = values[kept]
+        med = float(np.dot(c, v) / n)
+        sigma = max(float(np.sqrt(np.dot(c, (v - med) ** 2) / n)), 1e-6)
+    return sigma
+
+
 def local_background(image: np.ndarray, cell: int = 8, window: int = 5) -> np.ndarray:
     """Robust local background B (H, W) float32 in DN: median of ``window`` x ``window`` cell means.
 
     The frame is averaged over ``cell`` x ``cell`` cells (cv2.INTER_AREA), median-filtered over
     ``window`` cells and interpolated back. A dot covers at most a few cells of the window, so the
-    median ignores it; a lighting gradient or coarse texture is followed.
+    median ignores it; a lighting gradient or coarse texture is followed. The interpolation runs
+    on 8-bit cells, so B is integer-valued (:func:`_local_background_u8` is the same as uint8).
     """
+    return _local_background_u8(image, cell, window).astype(np.float32)
+
+
+def _local_background_u8(image: np.ndarray, cell: int, window: int) -> np.ndarray:
+    """:func:`local_background` as the (H, W) uint8 image that cv2.resize returns."""
     H, W = image.shape
     h, w = max(1, H // cell), max(1, W // cell)
     small = cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA)
     if window > 1 and min(h, w) >= window:
         small = cv2.medianBlur(small, window)
-    return cv2.resize(small, (W, H), interpolation=cv2.INTER_LINEAR).astype(np.float32)
+    return cv2.resize(small, (W, H), interpolation=cv2.INTER_LINEAR)
 
 
 # --------------------------------------------------------------------------- blob statistics
@@ -305,8 +378,8 @@ def _weighted_blobs(signal: np.ndarray, seed: np.ndarray, low: np.ndarray, raw: 
 
     Parameters
     ----------
-    signal : (H, W) float32, DN above the background (or off frame); the centroid weight is
-        ``max(signal, 0)``.
+    signal : (H, W) int16 (or float32), DN above the background (or off frame); the centroid
+        weight is ``max(signal, 0)``.
     seed : (H, W) bool, pixels above the seed threshold.
     low : (H, W) bool, pixels above the hysteresis level (a superset of ``seed``).
     raw : (H, W) uint8, the frame whose values give ``peak`` and ``saturated``.
@@ -367,6 +440,56 @@ def _hysteresis_level(threshold: float, noise: float, grow: float) -> float:
     return max(grow * threshold, 3.0 * noise, 0.5)
 
 
+def _contour_centroids(contours) -> tuple[np.ndarray, np.ndarray]:
+    """Centroids (k, 2) and bounding boxes (k, 4) (x0, y0, x1, y1 inclusive) of contours.
+
+    What cv2.moments and cv2.boundingRect give contour by contour, for all contours at once.
+    The polygon moments by Green's theorem over the closed polygon (x_i, y_i), i mod n, with
+    a_i = x_i y_{i+1} - x_{i+1} y_i:  m00 = sum a_i / 2, m10 = sum (x_i + x_{i+1}) a_i / 6,
+    m01 = sum (y_i + y_{i+1}) a_i / 6, so the centroid is (sum (x_i + x_{i+1}) a_i,
+    sum (y_i + y_{i+1}) a_i) / (3 sum a_i). A contour of zero area (one pixel, a line one
+    pixel wide: sum a_i = 0 exactly, the points are integers) takes the mean of its points.
+    """
+    pts = np.concatenate(contours).reshape(-1, 2)
+    n = np.fromiter(map(len, contours), dtype=np.intp, count=len(contours))
+    start = np.zeros(len(n), dtype=np.intp)
+    np.cumsum(n[:-1], out=start[1:])
+    nxt = np.arange(1, len(pts) + 1)
+    nxt[start + n - 1] = start  # the polygon closes on its first point
+    x, y = pts[:, 0].astype(np.float64), pts[:, 1].astype(np.float64)
+    xn, yn = x[nxt], y[nxt]
+    a = x * yn - xn * y
+    a00 = np.add.reduceat(a, start)
+    a10 = np.add.reduceat((x + xn) * a, start)
+    a01 = np.add.reduceat((y + yn) * a, start)
+    uv = np.empty((len(n), 2))
+    ok = a00 != 0
+    uv[ok, 0] = a10[ok] / (3.0 * a00[ok])
+    uv[ok, 1] = a01[ok] / (3.0 * a00[ok])
+    if not ok.all():
+        flat = ~ok
+        uv[flat, 0] = np.add.reduceat(x, start)[flat] / n[flat]
+        uv[flat, 1] = np.add.reduceat(y, start)[flat] / n[flat]
+    boxes = np.column_stack([np.minimum.reduceat(pts[:, 0], start),
+                             np.minimum.reduceat(pts[:, 1], start),
+                             np.maximum.reduceat(pts[:, 0], start),
+                             np.maximum.reduceat(pts[:, 1], start)])
+    return uv, boxes
+
+
+def _box_count_and_max(binary: np.ndarray, image: np.ndarray, boxes: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """Per box (x0, y0, x1, y1 inclusive): on pixels of ``binary`` (int) and maximum of
+    ``image`` (float), by cv2 on each box's view."""
+    area = np.empty(len(boxes), dtype=int)
+    peak = np.empty(len(boxes))
+    count, minmax = cv2.countNonZero, cv2.minMaxLoc
+    for k, (x0, y0, x1, y1) in enumerate(boxes.tolist()):
+        area[k] = count(binary[y0:y1 + 1, x0:x1 + 1])
+        peak[k] = minmax(image[y0:y1 + 1, x0:x1 + 1])[1]
+    return area, peak
+
+
 # --------------------------------------------------------------------------- the detectors
 def detect_threshold(image: np.ndarray, *, image_off=None, params: DetectorParams | None = None
                      ) -> Detections:
@@ -374,8 +497,9 @@ def detect_threshold(image: np.ndarray, *, image_off=None, params: DetectorParam
 
     Binary ``b = image > T`` (cv2.threshold, THRESH_BINARY). With ``params.path="contours"``
     each external contour of ``b`` (cv2.findContours) is one dot at its centroid
-    ``(m10/m00, m01/m00)`` from cv2.moments of the contour polygon; contours of zero area (one
-    pixel, or a line one pixel wide) take the mean of their points. With ``"components"`` the
+    ``(m10/m00, m01/m00)`` of the contour polygon (the moments cv2.moments gives, computed for
+    all contours at once by :func:`_contour_centroids`); contours of zero area (one pixel, or a
+    line one pixel wide) take the mean of their points. With ``"components"`` the
     blobs are the 8-connected components of ``b`` and the centroid is that of their pixels.
     No gating: every blob is reported (that is what the paper did).
     """
@@ -390,23 +514,14 @@ def detect_threshold(image: np.ndarray, *, image_off=None, params: DetectorParam
         uv = cents[1:].astype(float)
         area = stats[1:, cv2.CC_STAT_AREA].astype(int)
         boxes = stats[1:, :4]
+        peak = np.array([cv2.minMaxLoc(image[y:y + h, x:x + w])[1] for x, y, w, h
+                         in boxes.tolist()])
     else:
         contours, _ = cv2.findContours(binary, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
         if not contours:
             return _empty("threshold", T)
-        uv = np.empty((len(contours), 2))
-        area = np.empty(len(contours), dtype=int)
-        boxes = np.empty((len(contours), 4), dtype=int)
-        for k, c in enumerate(contours):  # one iteration per blob, as in the paper's C code
-            m = cv2.moments(c)
-            if m["m00"] > 0:
-                uv[k] = m["m10"] / m["m00"], m["m01"] / m["m00"]
-            else:
-                uv[k] = c[:, 0, :].mean(axis=0)
-            boxes[k] = cv2.boundingRect(c)
-            x, y, w, h = boxes[k]
-            area[k] = cv2.countNonZero(binary[y:y + h, x:x + w])  # blob pixels in its box
-    peak = np.array([image[y:y + h, x:x + w].max() for x, y, w, h in boxes], dtype=float)
+        uv, boxes = _contour_centroids(contours)
+        area, peak = _box_count_and_max(binary, image, boxes)
     k = uv.shape[0]
     return Detections(uv, area, peak, np.zeros(k), peak >= params.saturation, np.ones(k), k, T,
                       "threshold")
@@ -425,10 +540,11 @@ def detect_weighted(image: np.ndarray, *, image_off=None, params: DetectorParams
     seed = image > T
     if not seed.any():
         return _empty("weighted", T)
-    B = local_background(image, params.cell, params.window)
-    signal = image.astype(np.float32) - B
+    B8 = _local_background_u8(image, params.cell, params.window)
+    signal = cv2.subtract(image, B8, dtype=cv2.CV_16S)  # I - B, exact in int16
     noise = robust_sigma(signal[::4, ::4])
-    low = signal > np.maximum(params.grow * (T - B), _hysteresis_level(0.0, noise, 1.0))
+    low = signal > np.maximum(params.grow * (T - B8.astype(np.float32)),
+                              np.float32(_hysteresis_level(0.0, noise, 1.0)))
     return _weighted_blobs(signal, seed, low | seed, image, params, "weighted", T)
 
 
@@ -439,10 +555,11 @@ def _seeded_blobs(signal: np.ndarray, background: float, image: np.ndarray,
     noise = robust_sigma(signal[::2, ::2])
     T = (_auto_threshold(noise, background, params) if params.threshold is None
          else float(params.threshold))
-    seed = signal > T
+    # float32 comparisons, as on the float32 signal of the reference path
+    seed = signal > np.float32(T)
     if not seed.any():
         return _empty(method, T)
-    low = signal > _hysteresis_level(T, noise, params.grow)
+    low = signal > np.float32(_hysteresis_level(T, noise, params.grow))
     return _weighted_blobs(signal, seed, low | seed, image, params, method, T)
 
 
@@ -451,9 +568,9 @@ def detect_adaptive(image: np.ndarray, *, image_off=None, params: DetectorParams
     """Local threshold: seeds where ``I - B > T`` (B the robust local background), weighted centroids."""
     params = params or DEFAULT_PARAMS["adaptive"]
     image = check_image(image)
-    B = local_background(image, params.cell, params.window)
-    signal = image.astype(np.float32) - B
-    return _seeded_blobs(signal, float(np.median(B)), image, params, "adaptive")
+    B8 = _local_background_u8(image, params.cell, params.window)
+    signal = cv2.subtract(image, B8, dtype=cv2.CV_16S)  # I - B, exact in int16
+    return _seeded_blobs(signal, _median_int(B8), image, params, "adaptive")
 
 
 #: Smallest phase-correlation peak (cv2.phaseCorrelate's response, 0..1) trusted as a shift:
@@ -515,11 +632,11 @@ def detect_difference(image: np.ndarray, *, image_off=None, params: DetectorPara
     if params.dilate_off > 0 and moved:
         k = 2 * params.dilate_off + 1
         off = cv2.dilate(off, np.ones((k, k), np.uint8))
-    D = cv2.subtract(image.astype(np.int16), off.astype(np.int16)).astype(np.float32)
+    D = cv2.subtract(image, off, dtype=cv2.CV_16S)  # exact in int16
     if margin:  # the shifted frame's border was replicated, not seen: no difference there
         m = min(margin + params.dilate_off, min(D.shape) // 2)
         D[:m], D[-m:], D[:, :m], D[:, -m:] = 0, 0, 0, 0
-    return _seeded_blobs(D, float(np.median(off)), image, params, "difference")
+    return _seeded_blobs(D, _median_int(off), image, params, "difference")
 
 
 DETECTORS: dict[str, Callable[..., Detections]] = {

@@ -1,0 +1,78 @@
+"""The fast detectors (issue 15) find the same dots as the pre-issue-15 code.
+
+tests/_detection_reference.py is the old module, unchanged; both run on the same synthetic
+frames (sim/render/spots.py) over the cases of scripts/bench_detection.py and a few harder ones
+(flooded binary images, a lighting gradient, a moved off frame, band-pass settings), and must
+agree on every field of :class:`Detections`: dot centres within 1e-9 px, the rest exactly.
+"""
+import numpy as np
+import pytest
+
+import _detection_reference as ref
+from laserbench.algorithms import detection as new
+from laserbench.sim.render.spots import make_frame, random_centres
+
+CASES = {
+    "indoor": dict(peak_dn=400.0, background_dn=25.0, contrast=0.3),
+    "bright floor": dict(peak_dn=120.0, background_dn=150.0, contrast=0.3),
+    "gradient": dict(peak_dn=90.0, background_dn=60.0, contrast=0.2, gradient_dn=80.0),
+    "faint": dict(peak_dn=25.0, background_dn=40.0, contrast=0.1),
+    "saturated floor": dict(peak_dn=60.0, background_dn=240.0, contrast=0.1),
+}
+
+SETTINGS = [("threshold", {"path": "contours"}), ("threshold", {"path": "components"}),
+            ("threshold", {"threshold": 60.0}), ("weighted", {}), ("weighted", {"threshold": 120.0}),
+            ("adaptive", {}), ("adaptive", {"threshold": 15.0}), ("difference", {}),
+            ("difference", {"register": False})]
+
+
+def assert_same(a, b):
+    assert a.method == b.method and a.n == b.n and a.n_candidates == b.n_candidates
+    np.testing.assert_allclose(a.threshold, b.threshold, rtol=1e-6)
+    np.testing.assert_allclose(a.uv, b.uv, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(a.area, b.area)
+    np.testing.assert_array_equal(a.peak, b.peak)
+    np.testing.assert_array_equal(a.signal, b.signal)
+    np.testing.assert_array_equal(a.saturated, b.saturated)
+    np.testing.assert_allclose(a.elongation, b.elongation, rtol=1e-12)
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_fast_detectors_find_the_reference_dots(np_rng, case):
+    for _ in range(2):
+        f = make_frame(np_rng, random_centres(np_rng, 8), **CASES[case])
+        # the vehicle moved between the exposures: 3 px right, 2 px down
+        moved_off = np.roll(f.off, (2, 3), axis=(0, 1))
+        for method, over in SETTINGS:
+            for off in (f.off, moved_off):
+                if method != "difference" and off is moved_off:
+                    continue
+                a = new.detect(f.on, method=method, image_off=off,
+                               params=new.default_params(method, **over))
+                b = ref.detect(f.on, method=method, image_off=off,
+                               params=ref.default_params(method, **over))
+                assert_same(a, b)
+
+
+def test_blobs_of_every_shape_match_the_reference(np_rng):
+    # speckle: thousands of 1-pixel, line and ring-shaped blobs (zero-area contours, holes)
+    img = (np_rng.random((120, 160)) < 0.3).astype(np.uint8) * 250
+    img[40:60, 40:60] = 250
+    img[45:55, 45:55] = 0  # a ring with a dot in its hole
+    img[50, 50] = 250
+    for path in ("contours", "components"):
+        a = new.detect(img, params=new.default_params("threshold", path=path))
+        b = ref.detect(img, params=ref.default_params("threshold", path=path))
+        assert a.n > 500
+        assert_same(a, b)
+
+
+@pytest.mark.parametrize("dtype", [np.int16, np.uint8])
+def test_robust_sigma_of_integers_is_the_sample_statistic(np_rng, dtype):
+    lo = -40 if dtype == np.int16 else 0
+    for n in (9, 10, 4001):  # odd and even sizes (the median of an even size is a mean)
+        x = np.clip(np.rint(np_rng.normal(30, 3.0, (n, 1))), lo, 255).astype(dtype)
+        x[: n // 20] = 250  # a few dots
+        got = new.robust_sigma(x)
+        want = ref.robust_sigma(x)
+        assert got == pytest.approx(want, rel=1e-6)
