@@ -1,4 +1,5 @@
-"""The Mitsuba 3 backend: the only module that imports mitsuba and drjit.
+"""The Mitsuba 3 backend: with :mod:`~laserbench.sim.render.scene_dict` (the scene pieces as
+dicts) and :mod:`~laserbench.sim.render.integrator`, the only modules that import mitsuba.
 
 Three light groups in one render. Light transport is linear and the reflectance is separable
 (:mod:`laserbench.sim.scene.textures`), so the renderer runs Mitsuba's RGB variant with its three channels used
@@ -65,6 +66,9 @@ from laserbench.sim.scene.description import Scene  # noqa: E402
 from laserbench.sim.scene.textures import prefilter  # noqa: E402
 from laserbench.sim.sensor import (Exposure, GroupWeights, Passes, Readout,  # noqa: E402
                                    group_weights, render_camera_from_camera)
+from laserbench.sim.render.scene_dict import (CUTOFF_IN_ALPHA_W, PROFILE_TEXELS,  # noqa: E402
+                                              frame_matrix, laser_profile, sampler_dict,
+                                              sensor_dict, world_from_camera, write_ply)
 from laserbench.sim.truth import FrameTruth, TruthCaster  # noqa: E402
 from laserbench.sim.data.provenance import versions  # noqa: E402
 from laserbench.sim.seeds import (SECOND_CROP_BATCH, SEQUENCE_EXPOSURES, SEQUENCE_POSES, SKY_SAMPLER,  # noqa: E402
@@ -73,10 +77,6 @@ from laserbench.sim.seeds import (SECOND_CROP_BATCH, SEQUENCE_EXPOSURES, SEQUENC
 #: Electron radiances are multiplied by this before they reach Mitsuba's float32 (and divided
 #: after), keeping the values near 1.
 RENDER_SCALE = 1e-18
-#: Spot cutoff in units of the beam's 1/e^2 half-angle; exp(-2 * 16) is below float32 noise.
-CUTOFF_IN_ALPHA_W = 4.0
-#: Texels across the spot's Gaussian profile texture.
-PROFILE_TEXELS = 129
 
 _VARIANT: str | None = None
 
@@ -114,90 +114,6 @@ def _register_integrator() -> None:
 
     if integrator.VARIANT != mi.variant():
         importlib.reload(integrator)
-
-
-# --------------------------------------------------------------------------- scene pieces
-def _write_ply(path: Path, part: Part) -> None:
-    """Binary little-endian PLY with positions and texture coordinates (u, v)."""
-    v = part.vertices.astype("<f4")
-    uv = part.uv.astype("<f4")
-    header = (f"ply\nformat binary_little_endian 1.0\nelement vertex {len(v)}\n"
-              "property float x\nproperty float y\nproperty float z\n"
-              "property float u\nproperty float v\n"
-              f"element face {len(part.faces)}\nproperty list uchar int vertex_indices\n"
-              "end_header\n").encode()
-    vert = np.hstack([v, uv]).astype("<f4").tobytes()
-    faces = np.zeros(len(part.faces), dtype=[("n", "u1"), ("i", "<i4", 3)])
-    faces["n"] = 3
-    faces["i"] = part.faces
-    path.write_bytes(header + vert + faces.tobytes())
-
-
-def laser_profile(alpha_w: float) -> tuple[np.ndarray, float, float]:
-    """Gaussian spot texture and its normalisation.
-
-    Returns
-    -------
-    tex : (N, N) profile exp(-2 alpha^2 / alpha_w^2) sampled over tan-of-angle in
-        [-tan(cutoff), tan(cutoff)] on both axes (Mitsuba's spot uv mapping).
-    cutoff : cone half-angle in rad.
-    solid_angle : integral of the profile over the solid angle, sr (so I0 = P / solid_angle).
-    """
-    cutoff = CUTOFF_IN_ALPHA_W * alpha_w
-    # Mitsuba's bitmap has texel i centred at uv = (i + 0.5) / N, and the spot maps
-    # uv = 0.5 + 0.5 tan(angle) / tan(cutoff): sample the profile at those texel centres
-    t = math.tan(cutoff) * ((2.0 * np.arange(PROFILE_TEXELS) + 1.0) / PROFILE_TEXELS - 1.0)
-    tx, ty = np.meshgrid(t, t)
-    alpha = np.arctan(np.hypot(tx, ty))
-    tex = np.exp(-2.0 * (alpha / alpha_w) ** 2)
-    # solid angle: dOmega = dtx dty / (1 + tx^2 + ty^2)^(3/2), on a finer grid than the texture
-    tf = math.tan(cutoff) * np.linspace(-1.0, 1.0, 801)
-    fx, fy = np.meshgrid(tf, tf)
-    af = np.arctan(np.hypot(fx, fy))
-    prof = np.where(af < cutoff, np.exp(-2.0 * (af / alpha_w) ** 2), 0.0)
-    dA = (tf[1] - tf[0]) ** 2
-    solid = float(np.sum(prof / (1.0 + fx**2 + fy**2) ** 1.5) * dA)
-    return tex.astype(np.float32), cutoff, solid
-
-
-def _frame_matrix(z_axis: np.ndarray, origin: np.ndarray) -> np.ndarray:
-    """4x4 to_world with local +z along ``z_axis`` (any roll) and origin ``origin``."""
-    z = z_axis / np.linalg.norm(z_axis)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = np.cross(helper, z)
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    M = np.eye(4)
-    M[:3, 0], M[:3, 1], M[:3, 2], M[:3, 3] = x, y, z, origin
-    return M
-
-
-def world_from_camera(pose: Pose) -> np.ndarray:
-    """4x4 Mitsuba camera-to-world transform (its ``to_world``) of ``pose``:
-    [R diag(-1, -1, 1) | Q]."""
-    M = np.eye(4)
-    M[:3, :3] = np.asarray(pose.R) @ np.diag([-1.0, -1.0, 1.0])
-    M[:3, 3] = pose.position
-    return M
-
-
-def sensor_dict(cam: Camera, spp: int, to_world: np.ndarray) -> dict:
-    """Mitsuba perspective sensor reproducing the pinhole ``cam`` (square pixels) at ``to_world``."""
-    W, H = cam.width, cam.height
-    power_of_4 = spp >= 4 and (spp & (spp - 1)) == 0 and int(math.log2(spp)) % 2 == 0
-    return {
-        "type": "perspective",
-        "fov_axis": "x",
-        "fov": math.degrees(2.0 * math.atan(W / (2.0 * cam.fx))),
-        "principal_point_offset_x": ((W - 1) / 2.0 - cam.cx) / W,
-        "principal_point_offset_y": ((H - 1) / 2.0 - cam.cy) / H,
-        "near_clip": 1e-3,
-        "far_clip": 1e4,
-        "to_world": mi.ScalarTransform4f(to_world.tolist()),
-        "film": {"type": "hdrfilm", "width": W, "height": H, "rfilter": {"type": "box"},
-                 "pixel_format": "rgb", "component_format": "float32"},
-        "sampler": {"type": "ldsampler" if power_of_4 else "independent", "sample_count": spp},
-    }
 
 
 # --------------------------------------------------------------------------- results
@@ -292,7 +208,7 @@ class FrameRenderer:
         for part in self.parts:
             path = Path(self._tmp.name) / f"{part.name}.ply"
             if not path.exists():
-                _write_ply(path, part)
+                write_ply(path, part)
             d[part.name] = {"type": "ply", "filename": str(path), "face_normals": True,
                             "bsdf": {"type": "twosided",
                                      "bsdf": {"type": "diffuse",
@@ -362,14 +278,12 @@ class FrameRenderer:
                                     cx=(crop - 1) / 2 + i, cy=(crop - 1) / 2), 1, np.eye(4))
             del sd["sampler"]
             subs[f"crop{i:02d}"] = sd
-        spp = self.scene.render.laser_spp
-        power_of_4 = spp >= 4 and (spp & (spp - 1)) == 0 and int(math.log2(spp)) % 2 == 0
         self._batch = mi.load_dict({
             "type": "batch",
             "film": {"type": "hdrfilm", "width": crop * n, "height": crop,
                      "rfilter": {"type": "box"}, "pixel_format": "rgb",
                      "component_format": "float32"},
-            "sampler": {"type": "ldsampler" if power_of_4 else "independent", "sample_count": spp},
+            "sampler": sampler_dict(self.scene.render.laser_spp),
             **subs})
         self._batch_params = mi.traverse(self._batch)
         self._crop = crop
@@ -381,7 +295,7 @@ class FrameRenderer:
 
         v, f = self.scene.vehicle.box()
         path = Path(self._tmp.name) / "vehicle.ply"
-        _write_ply(path, SimpleNamespace(vertices=v, faces=f, uv=np.zeros((len(v), 2))))
+        write_ply(path, SimpleNamespace(vertices=v, faces=f, uv=np.zeros((len(v), 2))))
         return {"type": "ply", "filename": str(path), "face_normals": True,
                 "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.05] * 3}}}
 
@@ -423,7 +337,7 @@ class FrameRenderer:
                 d = R @ rig.l[j]
                 apex = Q + R @ rig.r[j] - back[j] * d
                 params[self._group_of[j]][f"laser{j}.to_world"] = mi.ScalarTransform4f(
-                    _frame_matrix(d, apex).tolist())
+                    frame_matrix(d, apex).tolist())
             for prm in params:
                 prm.update()
 
