@@ -275,7 +275,7 @@ def scene_section() -> str:
 def render() -> str:
     from laserbench.algorithms.io import Camera
     from laserbench.sim.data import dataset as ds
-    from laserbench.sim.data import index, labels, sequence
+    from laserbench.sim.data import export, index, labels, sequence
     from laserbench.sim.evaluate import gate, sweep
 
     from laserbench.algorithms import io as aio
@@ -408,6 +408,24 @@ def render() -> str:
         _table([(_code("criteria." + k), v) for k, v in _need(CRITERIA_DOCS, crit, "Criteria")]
                + [(_code("sequences[]." + k), v)
                   for k, v in _need(VERDICT_DOCS, verdict, "SequenceResult")]),
+        "",
+        "## Exports (`laserbench export DIR --format ros2bag|coco --out PATH`, "
+        "`sim/data/export.py`)",
+        "",
+        "`ros2bag`: a rosbag2 folder (version 8, sqlite3, CDR; ROS 2 Humble message "
+        "definitions). Frames (REP 103/105): `map` is ENU (x = e2, y = e1, z = -e3), "
+        "`base_link` is FLU (x = b1, y = -b2, z = -b3) at the aperture Q, `camera_optical` is "
+        "(c1, c2, c3), and `world_ned` and `base_link_frd` are the project's own axes. Stamps "
+        "are the labels' `time_s`; later sequences of a dataset are shifted by `time_offset_s` "
+        "(docs/datasets.md).",
+        "",
+        _table([(_code(export.TOPICS[k]), f"`{t}`", v) for k, (t, v) in
+                export.TOPIC_DOCS.items()], ("topic", "type", "content")),
+        "",
+        "`coco`: COCO keypoints JSON, one image per laser-on frame and one annotation "
+        "(category `laser_rig`) per image:",
+        "",
+        _table([(_code(k), v) for k, v in export.COCO_DOCS.items()]),
         "",
         "## Gate JUnit XML (`laserbench gate --junit FILE`: `junit_xml`)",
         "",

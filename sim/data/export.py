@@ -62,7 +62,8 @@ import numpy as np
 from laserbench.algorithms.errors import BadInput
 from laserbench.sim.data.reader import FrameDataset, Sample
 
-__all__ = ["ENU_FROM_NED", "FLU_FROM_FRD", "FORMATS", "FRAMES", "TOPICS", "map_from_body",
+__all__ = ["ENU_FROM_NED", "FLU_FROM_FRD", "FORMATS", "FRAMES", "TOPICS", "TOPIC_DOCS",
+           "COCO_DOCS", "map_from_body",
            "coco_keypoints", "write_coco", "write_ros2bag", "export"]
 
 #: Rotation taking world (e1 north, e2 east, e3 down) coordinates to map (ENU) coordinates.
@@ -79,6 +80,37 @@ TOPICS = {"image": "/camera/image_raw", "camera_info": "/camera/camera_info",
           "camera_info_off": "/camera/laser_off/camera_info",
           "pose": "/laserbench/pose", "tf": "/tf", "tf_static": "/tf_static",
           "truth": "/laserbench/truth"}
+
+#: Message type and content of each topic of :data:`TOPICS` (docs/formats.md, Exports).
+TOPIC_DOCS = {
+    "image": ("sensor_msgs/msg/Image", "the laser-on frame, mono8, frame_id camera_optical"),
+    "camera_info": ("sensor_msgs/msg/CameraInfo", "k = K; d = OpenCV k1 k2 p1 p2 k3 "
+                    "(plumb_bob) or fisheye k1..k4 (equidistant); r = I; p = [K | 0]"),
+    "image_off": ("sensor_msgs/msg/Image", "the laser-off frame of the same instant (when "
+                  "rendered), at its own time"),
+    "camera_info_off": ("sensor_msgs/msg/CameraInfo", "its camera info"),
+    "pose": ("geometry_msgs/msg/PoseStamped", "base_link (FLU, origin at the aperture Q) in "
+             "map (ENU), one per exposure"),
+    "tf": ("tf2_msgs/msg/TFMessage", "map -> base_link, one per exposure"),
+    "tf_static": ("tf2_msgs/msg/TFMessage", "map -> world_ned, base_link -> base_link_frd, "
+                  "base_link -> camera_optical (transient-local QoS)"),
+    "truth": ("std_msgs/msg/String", "JSON: the frame's labels.jsonl record plus sequence, "
+              "time_offset_s, p3_map and plane_point_map (x_L below Q, in map)"),
+}
+
+#: Keys of the COCO keypoints file beyond COCO's own (docs/formats.md, Exports).
+COCO_DOCS = {
+    "images[].file_name": "str: the laser-on PNG, relative to the exported folder",
+    "images[].laserbench": "object: sequence, frame, time_s, R, position, h, p3, K, distortion "
+                           "of the frame",
+    "annotations[].keypoints": "list of 3 n numbers: x, y, v per laser in laser order; v = 2 "
+                               "visible, 1 projected but not visible, 0 no dot (x = y = 0); "
+                               "x, y in px, pixel centres at integers (OpenCV's and COCO "
+                               "keypoints' convention)",
+    "annotations[].bbox": "list of 4, px: the tight box [x, y, w, h] of the keypoints on the "
+                          "image",
+    "categories[].keypoints": "list of str: laser_0 ... laser_{n-1}",
+}
 
 #: Frame ids of the bag (module docstring).
 FRAMES = {"world": "map", "world_ned": "world_ned", "body": "base_link",
@@ -190,10 +222,7 @@ def write_ros2bag(root: str | os.PathLike, out: str | os.PathLike,
                 orientation=quat(M)))
 
     stamps, offsets = _stamps(ds)
-    types = {"image": "sensor_msgs/msg/Image", "camera_info": "sensor_msgs/msg/CameraInfo",
-             "image_off": "sensor_msgs/msg/Image", "camera_info_off": "sensor_msgs/msg/CameraInfo",
-             "pose": "geometry_msgs/msg/PoseStamped", "tf": "tf2_msgs/msg/TFMessage",
-             "tf_static": "tf2_msgs/msg/TFMessage", "truth": "std_msgs/msg/String"}
+    types = {k: t for k, (t, _) in TOPIC_DOCS.items()}
     has_off = any(s.image_off_path is not None for s in ds)
     latched = Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE,
                   QosDurability.TRANSIENT_LOCAL, QosTime(0, 0), QosTime(0, 0),

@@ -54,12 +54,14 @@ FIELDS: dict[str, str] = {
     "dots[].hit": "list of 3, m, or null: the beam's first hit point, world frame",
     "dots[].surface": "str or null: what the beam hit (platform, floor, support)",
     "dots[].visible": "bool: the dot is on the image, not occluded and on a surface",
-    "dots[].footprint": "2x2 list, px^2, or null (datasets with dot_stats only): second "
-                        "moments of the dot's laser light on the image; null when not visible",
-    "dots[].peak_e": "float, e-, or null (dot_stats only): brightest pixel's electrons",
-    "dots[].peak_dn": "float, DN, or null (dot_stats only): brightest pixel's value",
-    "dots[].saturated": "bool or null (dot_stats only): a pixel of the dot is at full well or "
-                        "full scale",
+    "dots[].footprint": "2x2 list, px^2, or null (dot_stats only): second central moments of "
+                        "the dot's laser electrons on the sensor (noise-free, blur included); "
+                        "null when not visible",
+    "dots[].peak_e": "float, e-, or null (dot_stats only): electrons collected at the pixel "
+                     "where the laser peaks (ambient light and noise included)",
+    "dots[].peak_dn": "int, DN, or null (dot_stats only): that pixel's value",
+    "dots[].saturated": "bool or null (dot_stats only): a pixel inside the dot's 1/e^2 contour "
+                        "is at the full well or DN_max",
     "time_s": "float, s: exposure time stamp from the sequence start",
     "exposure_s": "float, s: integration time of the exposure",
     "gain": "float >= 1: analogue gain of the exposure",
