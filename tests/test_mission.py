@@ -122,8 +122,8 @@ def test_gusts_have_the_stated_std_and_correlation(np_rng):
 
 def test_on_board_follows_the_tilted_board():
     spec = draw_spec(0, inclination_deg=30.0, azimuth_deg=60.0)
-    from laserbench.sim.mission.closed_loop import scene_for
-    pl = scene_for(spec).platform
+    from laserbench.sim.mission.closed_loop import mission_scene
+    pl = mission_scene(spec).platform
     from laserbench.sim.scene.meshes import world_from_platform
     a, b = world_from_platform(pl)[:, 0], world_from_platform(pl)[:, 1]
     c = pl.top_centre
@@ -166,10 +166,10 @@ def _touchdown_gap_to_board(res) -> float:
     (the plane through the mesh's four top vertices, fitted by SVD), m."""
     from laserbench.sim.flight.contact import feet_world
     from laserbench.sim.scene.meshes import board_part
-    from laserbench.sim.mission.closed_loop import scene_for
+    from laserbench.sim.mission.closed_loop import mission_scene
     td = res.touchdown
     feet = feet_world(State(td.x, td.v, td.R, td.W), Vehicle())
-    pl = scene_for(res.spec).platform
+    pl = mission_scene(res.spec).platform
     verts = board_part(pl).vertices
     depth = (verts - pl.top_centre) @ pl.p3
     top = verts[np.argsort(depth)[:4]]

@@ -197,11 +197,11 @@ def run(args) -> int:
         raise BadInput(f"{spec.n_cases} cases, at most {MAX_CASES} allowed (the product of the "
                        "lists' lengths)", field="--lux")
     # scene overrides are validated by building each case's scene before anything renders
-    from laserbench.sim.evaluate.sweep import base_scene, scene_for
+    from laserbench.sim.evaluate.sweep import base_scene, case_scene
 
     base = base_scene(spec)
     for g in spec.geometry_cases():
-        scene_for(g, spec.spp, base)
+        case_scene(g, spec.spp, base)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise BadInput("exists and is not a directory", file=str(out), field="--out")

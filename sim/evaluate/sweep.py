@@ -44,7 +44,7 @@ from laserbench.sim.seeds import digest_seed, offset_seed
 __all__ = ["CaseFrames", "Score", "score", "GLOBAL_THRESHOLD_METHODS", "LOCAL_THRESHOLD_METHODS",
            "DEFAULT_THRESHOLDS", "threshold_lists", "detector_grid", "score_rows", "write_csv",
            "SPLIT_AXES", "pool", "swept_axes", "heatmap", "GEOMETRY_AXES", "SweepSpec",
-           "scene_for", "ground_lux", "RenderedLight", "render_light", "read_out", "base_scene",
+           "case_scene", "ground_lux", "RenderedLight", "render_light", "read_out", "base_scene",
            "run_geometry", "run_sweep", "write_heatmaps"]
 
 
@@ -445,14 +445,14 @@ class SweepSpec:
             * len(self.exposure_s)
 
 
-def scene_for(geom: dict, spp: int | None = None, base=None):
+def case_scene(geom: dict, spp: int | None = None, base=None):
     """The :class:`laserbench.sim.scene.description.Scene` of one geometry case: ``base`` (default:
-    the built-in scene) with the case's overrides."""
-    from laserbench.sim.scene.description import Scene, with_overrides
+    the built-in scene) with the case's :data:`GEOMETRY_AXES`, which are dataset parameters
+    (:func:`laserbench.sim.data.dataset.scene_for`)."""
+    from laserbench.sim.data.dataset import scene_for
+    from laserbench.sim.scene.description import Scene
 
-    return with_overrides(base or Scene(), lighting=geom["lighting"], texture=geom["texture"],
-                          altitude_m=geom["altitude_m"], inclination_deg=geom["inclination_deg"],
-                          bandpass_fwhm_nm=geom["bandpass_fwhm_nm"], spp=spp)
+    return scene_for({**{k: geom[k] for k in GEOMETRY_AXES}, "spp": spp}, base or Scene())
 
 
 def ground_lux(lighting) -> float:
@@ -486,7 +486,7 @@ def render_light(geom: dict, frames: int, seed: int, spp: int | None = None,
     from laserbench.sim.render.backend import FrameRenderer
     from laserbench.sim.sensor import Readout
 
-    scene = scene_for(geom, spp, base)
+    scene = case_scene(geom, spp, base)
     renderer = FrameRenderer(scene)
     s = digest_seed("poses", seed, geom)
     poses = hover_poses(scene, 2 * frames, np.random.default_rng(s),

@@ -62,7 +62,7 @@ from laserbench.sim.seeds import MISSION_RUN_STREAMS, MISSION_SPEC_DRAWS, seed_s
 
 __all__ = ["LIGHTINGS", "TEXTURES", "METHODS", "OUTCOMES", "DisturbanceModel", "Safety",
            "MissionSpec", "draw_spec", "SensedEstimate", "sensed_estimate", "safety_verdict",
-           "MissionResult", "hover_gusty", "camera_pose", "on_board", "scene_for", "run_mission",
+           "MissionResult", "hover_gusty", "camera_pose", "on_board", "mission_scene", "run_mission",
            "write_mission"]
 
 #: Lighting presets and textures a random mission draws from (laserbench.sim.scene.description.PRESETS, MATERIALS).
@@ -479,22 +479,24 @@ def on_board(points: np.ndarray, platform) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- the mission
-def scene_for(spec: MissionSpec):
-    """The renderer's scene of a mission (camera altitude set later by the pose itself)."""
+def mission_scene(spec: MissionSpec):
+    """The renderer's scene of a mission (camera altitude set later by the pose itself): the
+    spec's scene parameters through :func:`laserbench.sim.data.dataset.scene_for`, then the
+    mission's name, platform height and frame rate."""
     from dataclasses import replace as _r
 
-    from laserbench.sim.scene.description import Scene, user_scene, with_overrides
+    from laserbench.sim.data.dataset import scene_for
+    from laserbench.sim.scene.description import Scene, user_scene
     base = user_scene(spec.scene_file, spec.rig_file) if (spec.scene_file or spec.rig_file) \
         else Scene()
     # a user's scene keeps its own lighting (lux, spectra) and texture unless the spec changes them
     own = spec.scene_file is not None
-    sc = with_overrides(base, inclination_deg=spec.inclination_deg,
-                        azimuth_deg=spec.azimuth_deg,
-                        lighting=None if own and spec.lighting == base.lighting.preset
-                        else spec.lighting,
-                        texture=None if own and spec.texture == base.platform.texture
-                        else spec.texture, bandpass_fwhm_nm=spec.bandpass_fwhm_nm,
-                        spp=spec.spp)
+    sc = scene_for({"inclination_deg": spec.inclination_deg, "azimuth_deg": spec.azimuth_deg,
+                    "lighting": None if own and spec.lighting == base.lighting.preset
+                    else spec.lighting,
+                    "texture": None if own and spec.texture == base.platform.texture
+                    else spec.texture,
+                    "bandpass_fwhm_nm": spec.bandpass_fwhm_nm, "spp": spec.spp}, base)
     return _r(sc, name=f"mission-{spec.seed}",
               platform=_r(sc.platform, height_m=spec.platform_height_m),
               hover=_r(sc.hover, frame_rate_hz=spec.frame_rate_hz))
@@ -543,7 +545,7 @@ def run_mission(spec: MissionSpec, out: str | Path | None = None,
     offset = np.asarray(spec.camera_offset_m, float)
 
     tell("scene")
-    scene = scene_for(spec)
+    scene = mission_scene(spec)
     platform = scene.platform
     plane = Plane(platform.top_centre, platform.p3)
     renderer = FrameRenderer(scene)
