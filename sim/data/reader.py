@@ -23,7 +23,6 @@ Example::
 """
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,11 +31,12 @@ from typing import Any, Callable, Iterator, Mapping
 import numpy as np
 
 from laserbench.algorithms.errors import BadInput
-from laserbench.algorithms.io import Camera, check_number, read_camera, read_json_lines
+from laserbench.algorithms.io import Camera, read_camera, read_json
+from laserbench.sim.data.labels import FrameLabel, OffExposure, labels_file, read_labels
+from laserbench.sim.data.sequence import SEQUENCE_FILE, read_sequence
 
 __all__ = ["Dots", "OffExposure", "Sample", "FrameDataset", "sequence_folders"]
 
-LABELS = "labels.jsonl"
 
 
 @dataclass(frozen=True, eq=False)
@@ -70,17 +70,6 @@ class Dots:
 
     def __len__(self) -> int:
         return len(self.laser)
-
-
-@dataclass(frozen=True, eq=False)
-class OffExposure:
-    """The laser-off exposure rendered half a frame period after a laser-on one."""
-
-    R: np.ndarray
-    position: np.ndarray
-    time_s: float
-    exposure_s: float
-    gain: float
 
 
 @dataclass(frozen=True, eq=False)
@@ -215,108 +204,45 @@ def _load_png(path: Path) -> np.ndarray:
     return img
 
 
-# --------------------------------------------------------------------------- parsing
-def _matrix(v: Any, shape: tuple[int, ...], file: str, line: int, name: str) -> np.ndarray:
-    a = np.asarray(v, dtype=object) if isinstance(v, list) else None
-    if a is None or a.shape != shape:
-        raise BadInput(f"expected a list of shape {shape}", file=file, line=line, field=name)
-    flat = [check_number(x, file, line, name) for x in a.ravel()]
-    return np.array(flat, dtype=float).reshape(shape)
-
-
-def _number(rec: dict, key: str, file: str, line: int) -> float:
-    if key not in rec:
-        raise BadInput("missing", file=file, line=line, field=key)
-    return check_number(rec[key], file, line, key)
-
-
-def _dots(raw: Any, file: str, line: int) -> Dots:
-    if not isinstance(raw, list):
-        raise BadInput("expected a list of dots", file=file, line=line, field="dots")
-    n = len(raw)
-    laser = np.zeros(n, int)
-    uv = np.full((n, 2), np.nan)
-    hit = np.full((n, 3), np.nan)
-    vis = np.zeros(n, bool)
-    surf: list[str | None] = []
-    for k, d in enumerate(raw):
-        pre = f"dots[{k}]."
-        if not isinstance(d, dict):
-            raise BadInput("expected a JSON object", file=file, line=line, field=pre[:-1])
-        j = check_number(d.get("laser"), file, line, pre + "laser")
-        if j != int(j) or j < 0:
-            raise BadInput("expected a laser index >= 0", file=file, line=line, field=pre + "laser")
-        laser[k] = int(j)
-        if d.get("u") is not None or d.get("v") is not None:
-            uv[k] = [check_number(d.get("u"), file, line, pre + "u"),
-                     check_number(d.get("v"), file, line, pre + "v")]
-        if d.get("hit") is not None:
-            hit[k] = _matrix(d["hit"], (3,), file, line, pre + "hit")
-        if not isinstance(d.get("visible"), bool):
-            raise BadInput("expected true or false", file=file, line=line, field=pre + "visible")
-        vis[k] = d["visible"]
-        s = d.get("surface")
-        if s is not None and not isinstance(s, str):
-            raise BadInput("expected a surface name or null", file=file, line=line,
-                           field=pre + "surface")
-        surf.append(s)
+# --------------------------------------------------------------------------- samples
+def _dots(lab: FrameLabel) -> Dots:
+    """The per-laser truth of a validated label as arrays (NaN / -1 where absent)."""
+    dots = lab.dots or ()
+    n = len(dots)
+    nan2 = (np.nan, np.nan)
+    laser = np.array([d.laser for d in dots], dtype=int)
+    uv = np.array([(d.u, d.v) if d.u is not None and d.v is not None else nan2 for d in dots],
+                  dtype=float).reshape(n, 2)
+    hit = np.array([d.hit if d.hit is not None else (np.nan,) * 3 for d in dots],
+                   dtype=float).reshape(n, 3)
+    vis = np.array([d.visible for d in dots], dtype=bool)
     stats = None
-    if any("footprint" in d for d in raw):
+    if any(d.stats is not None for d in dots):
         stats = (np.full((n, 2, 2), np.nan), np.full(n, np.nan), np.full(n, -1), np.zeros(n, bool))
-        for k, d in enumerate(raw):
-            pre = f"dots[{k}]."
-            if d.get("footprint") is None:
+        for k, d in enumerate(dots):
+            st = d.stats or {}
+            if st.get("footprint") is None:
                 continue
-            stats[0][k] = _matrix(d["footprint"], (2, 2), file, line, pre + "footprint")
-            stats[1][k] = check_number(d.get("peak_e"), file, line, pre + "peak_e")
-            stats[2][k] = int(check_number(d.get("peak_dn"), file, line, pre + "peak_dn"))
-            if not isinstance(d.get("saturated"), bool):
-                raise BadInput("expected true or false", file=file, line=line,
-                               field=pre + "saturated")
-            stats[3][k] = d["saturated"]
-    return Dots(laser, uv, vis, hit, tuple(surf), *(stats or ()))
+            stats[0][k] = st["footprint"]
+            stats[1][k] = np.nan if st.get("peak_e") is None else st["peak_e"]
+            stats[2][k] = -1 if st.get("peak_dn") is None else int(st["peak_dn"])
+            stats[3][k] = bool(st.get("saturated"))
+    return Dots(laser, uv, vis, hit, tuple(d.surface for d in dots), *(stats or ()))
 
 
-def _sample(index: int, folder: Path, rec: dict, file: str, line: int, camera: Camera,
+def _sample(index: int, folder: Path, lab: FrameLabel, file: str, camera: Camera,
             params: Mapping[str, Any], seed: int | None) -> Sample:
-    fr = _number(rec, "frame", file, line)
-    if fr != int(fr):
-        raise BadInput("expected an integer", file=file, line=line, field="frame")
-    paths = []
-    for key in ("image", "image_off"):
-        v = rec.get(key)
-        if v is None and key == "image":
-            raise BadInput("missing", file=file, line=line, field=key)
-        if v is not None and (not isinstance(v, str) or not v):
-            raise BadInput("expected a file name", file=file, line=line, field=key)
-        paths.append(None if v is None else folder / v)
-    for key in ("R", "position", "p3", "dots"):
-        if key not in rec:
-            raise BadInput("missing", file=file, line=line, field=key)
-    off = None
-    if isinstance(rec.get("off"), dict):
-        o = rec["off"]
-        off = OffExposure(_matrix(o.get("R"), (3, 3), file, line, "off.R"),
-                          _matrix(o.get("position"), (3,), file, line, "off.position"),
-                          *(check_number(o.get(k), file, line, f"off.{k}")
-                            for k in ("time_s", "exposure_s", "gain")))
-    return Sample(index=index, sequence=folder.name, folder=folder, frame=int(fr),
-                  camera=camera, R=_matrix(rec["R"], (3, 3), file, line, "R"),
-                  position=_matrix(rec["position"], (3,), file, line, "position"),
-                  h=_number(rec, "h", file, line),
-                  p3=_matrix(rec["p3"], (3,), file, line, "p3"),
-                  time_s=_number(rec, "time_s", file, line),
-                  exposure_s=_number(rec, "exposure_s", file, line),
-                  gain=_number(rec, "gain", file, line), dots=_dots(rec["dots"], file, line),
-                  image_path=paths[0], image_off_path=paths[1], off=off, params=params,
-                  seed=seed, label=rec)
-
-
-def _read_json(path: Path) -> Any:
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except ValueError as exc:
-        raise BadInput(f"malformed JSON ({exc})", file=str(path)) from None
+    """A :class:`Sample` of one label read by :func:`laserbench.sim.data.labels.read_labels`
+    (``truth=True``); the exposure keys a rendered label always has are required here."""
+    for key in ("position", "time_s", "exposure_s", "gain"):
+        if getattr(lab, key) is None:
+            raise BadInput("missing", file=file, line=lab.line, field=key)
+    return Sample(index=index, sequence=folder.name, folder=folder, frame=lab.frame,
+                  camera=camera, R=lab.R, position=lab.position, h=lab.h, p3=lab.p3,
+                  time_s=lab.time_s, exposure_s=lab.exposure_s, gain=lab.gain, dots=_dots(lab),
+                  image_path=folder / lab.image,
+                  image_off_path=None if lab.image_off is None else folder / lab.image_off,
+                  off=lab.off, params=params, seed=seed, label=lab.to_dict())
 
 
 def sequence_folders(root: str | os.PathLike) -> list[Path]:
@@ -330,13 +256,13 @@ def sequence_folders(root: str | os.PathLike) -> list[Path]:
 def _sequence_meta(folder: Path) -> tuple[dict[str, Any], int | None]:
     """A sequence's parameters and seed: ``sequence.json`` of a dataset, else the render
     manifest's seed and no parameters."""
-    seq = folder / "sequence.json"
-    if seq.exists():
-        rec = _read_json(seq)
-        return dict(rec.get("params", {})), rec.get("seed")
+    if (folder / SEQUENCE_FILE).exists():
+        rec = read_sequence(folder)
+        return dict(rec.params), rec.seed
     man = folder / "manifest.json"
     if man.exists():
-        return {}, _read_json(man).get("seed")
+        m = read_json(man)
+        return {}, m.get("seed") if isinstance(m, dict) else None
     return {}, None
 
 
@@ -363,10 +289,9 @@ class FrameDataset:
             cam_file = folder / "camera.json"
             camera = read_camera(cam_file)
             params, seed = _sequence_meta(folder)
-            file = str(folder / LABELS)
-            for line, rec in read_json_lines(file):
-                samples.append(_sample(len(samples), folder, rec, file, line, camera, params,
-                                       seed))
+            file = labels_file(folder)
+            for lab in read_labels(folder, truth=True):
+                samples.append(_sample(len(samples), folder, lab, file, camera, params, seed))
         if not samples:
             raise BadInput("no frames (empty labels)", file=str(self.root))
         self._samples = samples
