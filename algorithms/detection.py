@@ -59,6 +59,7 @@ brighter (saturated) dots. :data:`BANDPASS_PARAMS` are the settings for a filter
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import lru_cache
 from typing import Callable
 
 import cv2
@@ -254,10 +255,14 @@ def _integer_histogram(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if x.dtype == np.uint8:
         lo, a = 0, np.ascontiguousarray(x)
         counts = cv2.calcHist([a], [0], None, [256], [0, 256]).ravel()
-    else:
-        a = np.ascontiguousarray(x, dtype=np.float32)
+    else:  # as uint16 (offset binary for signed data): calcHist's fast integer path
+        a = np.ascontiguousarray(x, dtype=np.int16 if x.dtype.kind == "i" else np.uint16)
         lo, hi = (int(v) for v in cv2.minMaxLoc(a)[:2])
-        counts = cv2.calcHist([a], [0], None, [hi - lo + 1], [lo - 0.5, hi + 0.5]).ravel()
+        offset = 32768 if a.dtype == np.int16 else 0
+        if offset:
+            a = a.view(np.uint16) ^ np.uint16(0x8000)  # v + 32768, exactly
+        counts = cv2.calcHist([a], [0], None, [hi - lo + 1],
+                              [lo + offset, hi + offset + 1]).ravel()
     nz = np.flatnonzero(counts)
     return (lo + nz).astype(np.float32), counts[nz].astype(np.int64)
 
@@ -477,6 +482,26 @@ def _contour_centroids(contours) -> tuple[np.ndarray, np.ndarray]:
     return uv, boxes
 
 
+#: Up to this many contours a loop over cv2.moments is faster than :func:`_contour_centroids`
+#: (numpy's per-call overhead); beyond it the vectorised moments are (a flooded binary image).
+_FEW_CONTOURS = 40
+
+
+def _few_contours(contours, binary: np.ndarray, image: np.ndarray):
+    """Centroids (k, 2), areas (k,) and peaks (k,) of a few contours, one cv2 call each: the
+    polygon moments of cv2.moments, as :func:`_contour_centroids` defines them."""
+    uv, area, peak = [], [], []
+    moments, rect, count, minmax = cv2.moments, cv2.boundingRect, cv2.countNonZero, cv2.minMaxLoc
+    for c in contours:
+        m = moments(c)
+        m00 = m["m00"]
+        uv.append((m["m10"] / m00, m["m01"] / m00) if m00 > 0 else c[:, 0, :].mean(axis=0))
+        x, y, w, h = rect(c)
+        area.append(count(binary[y:y + h, x:x + w]))
+        peak.append(minmax(image[y:y + h, x:x + w])[1])
+    return np.array(uv, dtype=float).reshape(-1, 2), np.array(area, dtype=int), np.array(peak)
+
+
 def _box_count_and_max(binary: np.ndarray, image: np.ndarray, boxes: np.ndarray
                        ) -> tuple[np.ndarray, np.ndarray]:
     """Per box (x0, y0, x1, y1 inclusive): on pixels of ``binary`` (int) and maximum of
@@ -520,8 +545,11 @@ def detect_threshold(image: np.ndarray, *, image_off=None, params: DetectorParam
         contours, _ = cv2.findContours(binary, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
         if not contours:
             return _empty("threshold", T)
-        uv, boxes = _contour_centroids(contours)
-        area, peak = _box_count_and_max(binary, image, boxes)
+        if len(contours) > _FEW_CONTOURS:
+            uv, boxes = _contour_centroids(contours)
+            area, peak = _box_count_and_max(binary, image, boxes)
+        else:
+            uv, area, peak = _few_contours(contours, binary, image)
     k = uv.shape[0]
     return Detections(uv, area, peak, np.zeros(k), peak >= params.saturation, np.ones(k), k, T,
                       "threshold")
@@ -578,6 +606,14 @@ def detect_adaptive(image: np.ndarray, *, image_off=None, params: DetectorParams
 MIN_ALIGN_RESPONSE = 0.1
 
 
+@lru_cache(maxsize=8)
+def _hann_window(shape: tuple[int, int]) -> np.ndarray:
+    """cv2.createHanningWindow of a (H, W) frame, made once per shape (read-only)."""
+    win = cv2.createHanningWindow((shape[1], shape[0]), cv2.CV_32F)
+    win.flags.writeable = False
+    return win
+
+
 def align_off_frame(off: np.ndarray, on: np.ndarray) -> tuple[np.ndarray, tuple[float, float]]:
     """Shift the laser-off frame onto the laser-on frame; returns it and the shift (du, dv) px.
 
@@ -592,8 +628,7 @@ def align_off_frame(off: np.ndarray, on: np.ndarray) -> tuple[np.ndarray, tuple[
     # the ~0.2 px bias of phaseCorrelate's sub-pixel fit
     a = cv2.resize(off, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA).astype(np.float32)
     b = cv2.resize(on, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA).astype(np.float32)
-    win = cv2.createHanningWindow((a.shape[1], a.shape[0]), cv2.CV_32F)
-    (du, dv), response = cv2.phaseCorrelate(a, b, win)
+    (du, dv), response = cv2.phaseCorrelate(a, b, _hann_window(a.shape))
     if response < MIN_ALIGN_RESPONSE:  # nothing to lock on (a featureless floor): leave it
         return off, (0.0, 0.0)
     du, dv = 2.0 * du, 2.0 * dv
