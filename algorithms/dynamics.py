@@ -339,7 +339,8 @@ def step(state: State, f: np.ndarray, M: np.ndarray, vehicle: Vehicle, dt: float
 def step_renormalised(state: State, f, M, vehicle: Vehicle, dt: float,
                       disturbance: Disturbance = NO_DISTURBANCE) -> State:
     """Baseline for the benchmark only: RK4 on the 18 entries of (x, v, R, W) with R
-    re-orthonormalised by SVD after the step (what the issue asks *not* to do)."""
+    re-orthonormalised by SVD after the step. :func:`step` integrates on SO(3) instead and needs
+    no re-orthonormalisation."""
     def F(s):
         return derivatives(s, f, M, vehicle, disturbance)
 

@@ -550,12 +550,10 @@ MIN_LASERS = 5
 #: least share of the dots the fitted plane puts on the image that must be explained.
 MIN_EXPLAINED = 0.5
 #: a frame with more blobs than this many per laser, some unlabelled, is cluttered (texture or
-#: sun through a global threshold). Among so many blobs the association may still find the
-#: right plane (all 128 dots of 16 frames with ~110 blobs each, indoors on grass), but a wrong
-#: consistent set is no longer improbable, and its residuals and covariance look as good as the
-#: right one's: 47-85 deg wrong planes with 1-deg 3-sigma bounds from 100-270 blobs per frame
-#: (docs/mission.md). What tells them apart is completeness: the right plane explains (nearly)
-#: every dot it puts on the image, the wrong ones explained 25-70 %.
+#: sun through a global threshold). Among so many blobs a wrong but self-consistent plane can fit
+#: with residuals and covariance as good as the right one's; completeness tells them apart: the
+#: right plane explains (nearly) every dot it puts on the image, a wrong one does not
+#: (MIN_EXPLAINED_CLUTTERED; the measurements are in docs/mission.md).
 MAX_BLOBS_PER_LASER = 4.0
 #: least share of its dots on the image an answer from cluttered frames must explain.
 MIN_EXPLAINED_CLUTTERED = 0.95

@@ -55,7 +55,7 @@ def _bounded(kind, lo, hi, lo_open):
 
 
 # --------------------------------------------------------------------------- the user's algorithm
-# One block of flags for every job that runs a detector and/or an estimator (issue 11);
+# One block of flags for every job that runs a detector and/or an estimator (docs/plugins.md);
 # sim/evaluate/plugins.py holds the contracts and the loading.
 _PARAM_FLAGS = (("--threshold", ("number", 0, 255), "threshold",
                  "DN; absolute for threshold/weighted, above background/off frame for "

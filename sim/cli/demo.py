@@ -21,7 +21,7 @@ def add_parser(sub) -> None:
     p.add_argument("--scene", metavar="FILE", help="scene TOML to render (default: the "
                    "built-in scene); the demo sets inclination, lighting, altitude, texture")
     p.add_argument("--rig", metavar="FILE", help="rig.json to render and estimate with")
-    # the user's algorithm (issue 11): gated beside the paper's and the difference detector
+    # the user's algorithm (docs/plugins.md): gated beside the paper's and the difference detector
     from laserbench.sim.cli._common import add_detector_flags, add_estimator_flags
 
     add_detector_flags(p, params=False, method=False)

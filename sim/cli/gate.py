@@ -35,7 +35,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--expect-fail", action="append", default=[], metavar="KEY=VALUE",
                    help="sequences whose scene parameter KEY equals VALUE are expected to fail "
                         "(reported as skipped with their numbers); repeatable")
-    # the user's algorithm (issue 11): built-in detector and parameters, plugins, programs
+    # the user's algorithm (docs/plugins.md): built-in detector and parameters, plugins, programs
     from laserbench.sim.cli._common import add_detector_flags, add_estimator_flags
 
     add_detector_flags(p)

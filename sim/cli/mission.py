@@ -34,7 +34,7 @@ def add_parser(subparsers) -> None:
                    "(default indoor; a campaign draws it)")
     p.add_argument("--texture", metavar="T", help="plywood, concrete, grass, checker, deck "
                    "(default plywood; a campaign draws it)")
-    # the user's algorithm (issue 11)
+    # the user's algorithm (docs/plugins.md)
     from laserbench.sim.cli._common import add_detector_flags, add_estimator_flags
 
     add_detector_flags(p, params=False, method_help="built-in detector: threshold (the paper's, "

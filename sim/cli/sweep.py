@@ -45,7 +45,7 @@ def add_parser(subparsers) -> None:
                    help="heat maps pool these swept axes into each cell (labelled as averages) "
                         "instead of one panel per value: lighting, texture, altitude_m, "
                         "inclination_deg, exposure")
-    # the user's algorithm (issue 11)
+    # the user's algorithm (docs/plugins.md)
     from laserbench.sim.cli._common import add_detector_flags, add_estimator_flags
 
     add_detector_flags(p, params=False, method=False)

@@ -178,7 +178,7 @@ class LightingSpec:
         for name in ("diffuse_spectrum", "sun_spectrum"):
             value = getattr(self, name)
             if is_file(value):
-                read_curve(value)  # a bad file is bad input now, naming its line
+                read_curve(value)  # a bad file is bad input when the scene is read, naming its line
                 continue
             _check(value in SOURCES, f"unknown spectrum, expected one of {sorted(SOURCES)} "
                    f"or a .csv file", f"lighting.{name}")
@@ -329,7 +329,7 @@ class SensorSpec:
 
     def __post_init__(self):
         if is_file(self.qe):
-            read_curve(self.qe, 1.0)  # a bad file is bad input now, naming its line
+            read_curve(self.qe, 1.0)  # a bad file is bad input when the scene is read, naming its line
         _check(self.pixel_pitch_um > 0, "expected a positive pitch", "sensor.pixel_pitch_um")
         _check(self.full_well_e > 0, "expected a positive full well", "sensor.full_well_e")
         _check(self.read_noise_e >= 0, "expected a non-negative read noise", "sensor.read_noise_e")
