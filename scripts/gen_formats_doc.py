@@ -443,9 +443,33 @@ def render() -> str:
         "",
         _table([(_code(k), v) for k, v in TRAJECTORY_DOCS.items()], ("column", "meaning")),
         "",
+        vehicle_section(),
+        "",
         scene_section(),
     ]
     return "\n".join(page).rstrip() + "\n"
+
+
+def vehicle_section() -> str:
+    """The vehicle TOML of ``land --vehicle`` / ``mission --vehicle`` (algorithms/vehicle_file)."""
+    from laserbench.algorithms.dynamics import Vehicle
+    from laserbench.algorithms.vehicle_file import DEFAULT_FRICTION, KEYS
+
+    v = Vehicle()
+    defaults = {"friction": DEFAULT_FRICTION, "J": [float(v.J[i][i]) for i in range(3)]}
+    rows = []
+    for key, (name, what) in KEYS.items():
+        d = defaults.get(name, defaults.get(key, getattr(v, name, None)))
+        rows.append((_code(key), what, "none (unlimited)" if d is None else _default(d)))
+    return "\n".join([
+        "## Vehicle TOML (`laserbench land --vehicle`, `laserbench mission --vehicle`: "
+        "`algorithms/vehicle_file.py`)",
+        "",
+        "Top-level keys, every one optional (the default is the paper's vehicle); unknown keys "
+        "are refused. `inertia_kg_m2` is three principal moments or a 3 x 3 symmetric positive "
+        "definite list. See docs/hardware.md.",
+        "",
+        _table(rows, ("key", "meaning", "default"))])
 
 
 def main(argv=None) -> int:

@@ -53,7 +53,9 @@ def test_labels_reader_reads_back_every_key_the_renderer_writes(small_render):
     assert [lab.to_dict() for lab in labels] == raw  # typed round trip, nothing lost
     assert all(not lab.extra for lab in labels)      # every key is known to the reader
     written = set().union(*(_flat_keys(r) for r in raw))
-    assert written == set(FIELDS)                    # and every key is documented
+    # and every key is documented (dots[].normal: platform meshes only, written and read
+    # back in tests/test_hardware_surfaces.py)
+    assert written == set(FIELDS) - {"dots[].normal"}
     assert labels[0].off is not None and labels[0].image_off.endswith("_off.png")
     assert np.allclose(labels[0].R @ labels[0].R.T, np.eye(3))
 

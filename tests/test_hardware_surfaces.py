@@ -158,6 +158,9 @@ def test_obj_platform_truth_by_independent_ray_casting(tmp_path):
              "--out", out, "--quiet")
     assert r.returncode == 0, r.stderr
     rec = json.loads((out / "labels.jsonl").read_text())
+    from laserbench.sim.data.labels import read_labels
+
+    assert read_labels(out, truth=True)[0].to_dict() == rec  # the reader keeps the normals
     rig = default_rig(HALF)
     R, Q = np.array(rec["R"]), np.array(rec["position"])
     tris = _deck_triangles(10.0, 30.0, np.array([0.0, 0.0, -0.5]))

@@ -54,6 +54,8 @@ FIELDS: dict[str, str] = {
     "dots[].hit": "list of 3, m, or null: the beam's first hit point, world frame",
     "dots[].surface": "str or null: what the beam hit (platform, floor, support)",
     "dots[].visible": "bool: the dot is on the image, not occluded and on a surface",
+    "dots[].normal": "list of 3, unit (platform meshes from a file only): normal of the facet "
+                     "the beam hit, oriented as p3 (into the surface); absent otherwise",
     "dots[].footprint": "2x2 list, px^2, or null (dot_stats only): second central moments of "
                         "the dot's laser electrons on the sensor (noise-free, blur included); "
                         "null when not visible",
@@ -265,6 +267,8 @@ def _dot(d: Any, file: str, line: int, k: int) -> DotLabel:
                 stats[k] = x
             else:
                 stats[k] = check_number(x, file, line, pre + k)
+    if d.get("normal") is not None:  # a platform mesh's facet normal: kept as written
+        stats = dict(stats or {}, normal=_vec(d["normal"], file, line, pre + "normal").tolist())
     return DotLabel(laser, uv[0], uv[1], hit, surface, visible, stats)
 
 
