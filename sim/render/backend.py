@@ -527,12 +527,17 @@ class FrameRenderer:
         surface : (H, W) uint8, :data:`laserbench.sim.scene.meshes.SURFACE_IDS` of that
             surface (0 where nothing).
         """
+        import drjit
+
         from laserbench.algorithms.geometry import camera_rays
         from laserbench.sim.scene.meshes import surface_id
 
         cam = self.scene.camera
-        vv, uu = np.mgrid[0:cam.height, 0:cam.width]
-        d_c = camera_rays(cam, np.stack([uu, vv], -1).reshape(-1, 2).astype(float))
+        d_c = getattr(self, "_pixel_rays", None)
+        if d_c is None:  # the camera's rays are fixed: undistort the pixel centres once
+            vv, uu = np.mgrid[0:cam.height, 0:cam.width]
+            d_c = self._pixel_rays = camera_rays(
+                cam, np.stack([uu, vv], -1).reshape(-1, 2).astype(float))
         d_w = d_c @ np.asarray(pose.R).T
         o = np.broadcast_to(np.asarray(pose.position, float), d_w.shape)
         ids = {p.name: surface_id(p) for p in self.parts}
@@ -541,10 +546,14 @@ class FrameRenderer:
             sid = np.array([ids[p.name] for p in self.parts] + [0], np.uint8)[owner]
         else:
             si = self._ambient.ray_intersect(mi.Ray3f(mi.Point3f(o.T), mi.Vector3f(d_w.T)))
-            t = np.where(np.array(si.is_valid()), np.array(si.t, dtype=np.float64), np.inf)
+            shapes = self._ambient.shapes()
+            hits = [si.shape == mi.ShapePtr(shape) for shape in shapes]
+            valid = si.is_valid()
+            drjit.eval(si.t, valid, *hits)  # one kernel: trace once, not once per conversion
+            t = np.where(np.array(valid), np.array(si.t, dtype=np.float64), np.inf)
             sid = np.zeros(len(t), np.uint8)
-            for shape in self._ambient.shapes():
-                sid[np.array(si.shape == mi.ShapePtr(shape))] = ids.get(shape.id(), 0)
+            for shape, hit in zip(shapes, hits):
+                sid[np.array(hit)] = ids.get(shape.id(), 0)
         depth = (t * d_c[:, 2]).astype(np.float32).reshape(cam.height, cam.width)
         return depth, sid.reshape(cam.height, cam.width)
 
