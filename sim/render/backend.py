@@ -402,26 +402,39 @@ class FrameRenderer:
             self._build_batch(need)
 
     def _defocus_kernels(self, pose: Pose, truth: FrameTruth) -> list:
-        """Per laser the pillbox of its dot's defocus in render-camera px (None: in focus or no
-        focus set), and the largest radius (for the crop size)."""
-        from laserbench.sim.optics.psf import blur_circle_px, pillbox
+        """Per laser the PSF of its dot in render-camera px, a function of the rendered crop
+        (None: in focus and no diffraction): the defocus pillbox of its distance, or with
+        ``diffraction`` the Airy pattern of its wavelength combined with that disc (OTF
+        product, :mod:`laserbench.sim.optics.psf`); and the largest defocus radius (for the
+        crop size)."""
+        from functools import partial
+
+        from laserbench.sim.optics.psf import apply_otf, blur_circle_px, pillbox
 
         sc = self.scene
         self._defocus_radius = 0.0
-        if sc.optics.focus_m is None:
+        if sc.optics.focus_m is None and not sc.optics.diffraction:
             return []
         R, Q = np.asarray(pose.R), np.asarray(pose.position)
         scale = self.render_camera.camera.fx / sc.camera.fx  # render px per real px
+        pitch = sc.sensor.pixel_pitch_um / scale  # um per render px
         out = []
-        for d in truth.dots:
+        for las, d in zip(self.lasers, truth.dots):
             z = float((np.asarray(d.hit, float) - Q) @ R[:, 2]) if d.visible else float("nan")
             if not z > 0:
                 out.append(None)
                 continue
-            c = scale * blur_circle_px(sc.focal_length_mm, sc.optics.f_number, sc.optics.focus_m,
-                                       z, sc.sensor.pixel_pitch_um)
+            c = 0.0 if sc.optics.focus_m is None else scale * blur_circle_px(
+                sc.focal_length_mm, sc.optics.f_number, sc.optics.focus_m, z,
+                sc.sensor.pixel_pitch_um)
             self._defocus_radius = max(self._defocus_radius, c / 2.0)
-            out.append(pillbox(c))
+            if sc.optics.diffraction:
+                out.append(partial(apply_otf, pitch_um=pitch, wavelength_nm=las.wavelength_nm,
+                                   f_number=sc.optics.f_number, defocus_um=c * pitch))
+                continue
+            k = pillbox(c)
+            out.append(None if k is None else
+                       partial(cv2.filter2D, ddepth=-1, kernel=k, borderType=cv2.BORDER_CONSTANT))
         return out
 
     def _render_crops(self, pose: Pose, centres: np.ndarray, seed: int, out: np.ndarray,
@@ -447,8 +460,8 @@ class FrameRenderer:
         for i, (ox, oy) in enumerate(offs):
             crop = img[:ch, i * c:i * c + cw]
             k = self._dot_kernels[i] if i < len(self._dot_kernels) else None
-            if k is not None:  # the defocus disc of this dot's distance (sim/optics/psf.py)
-                crop = cv2.filter2D(crop, -1, k, borderType=cv2.BORDER_CONSTANT)
+            if k is not None:  # this dot's defocus (and diffraction): sim/optics/psf.py
+                crop = k(np.ascontiguousarray(crop))
             out[oy:oy + ch, ox:ox + cw] = crop
 
     def _laser_crops(self, pose: Pose, truth: FrameTruth, seed: int) -> list[np.ndarray]:

@@ -257,13 +257,18 @@ class OpticsSpec:
     ``focal_length_mm``: None (the default) means ``fx x pixel pitch`` (3.907 mm for the paper's
     651.13 px at 6 um); a value given must agree with it within 1 % (checked by :class:`Scene`),
     since the camera's fx is what the renderer uses.
-    ``blur_sigma_px`` is the std of a Gaussian point-spread function (defocus, aberrations).
+    ``blur_sigma_px`` is the std of a Gaussian point-spread function applied to the whole frame:
+    the lens's blur lumped into one Gaussian, or, with ``focus_m`` and ``diffraction`` set, what
+    they leave out (aberrations, sensor crosstalk).
     ``speckle = true`` puts seeded laser speckle on the dots (:mod:`laserbench.sim.optics.speckle`):
     per-pixel contrast from the f-number, wavelength and pixel pitch, ``speckle_polarisations``
     2 for a depolarising surface, 1 for one that keeps the polarisation.
     ``focus_m``: the distance the lens is focused at; each laser dot is then blurred by the
     thin-lens defocus disc of its distance (:mod:`laserbench.sim.optics.psf`) on top of the
     Gaussian; None (the default so far) means no defocus.
+    ``diffraction = true``: each laser dot is also convolved with the Airy pattern of the f/N
+    pupil at its laser's wavelength, combined with the defocus disc through the OTF product
+    (:mod:`laserbench.sim.optics.psf`; crop mode only); false (the default so far) leaves it out.
     """
 
     focal_length_mm: float | None = None
@@ -274,6 +279,7 @@ class OpticsSpec:
     speckle: bool = False
     speckle_polarisations: int = 2
     focus_m: float | None = None
+    diffraction: bool = False
 
     def __post_init__(self):
         _check(self.focal_length_mm is None or self.focal_length_mm > 0,
