@@ -72,7 +72,7 @@ def bench_estimate(repeats: int, rng: np.random.Generator) -> dict:
                        max(5, repeats // 10))
     dn = normal_angle_between(ours.p3, p3_from_angles(fit.x[1], fit.x[2]))
     return {"task": "estimate 100 frames x 8 lasers", "ours_ms": 1e3 * t_ours,
-            "scipy_ms": 1e3 * t_sp, "speedup": t_sp / t_ours, "target_ms": 2.0,
+            "scipy_ms": 1e3 * t_sp, "speedup": t_sp / t_ours, "target_ms": 0.3,  # issue 15: <= 0.3 ms, >= 5x scipy
             "difference": f"|dh| {abs(ours.h - fit.x[0]):.1e} m, normal {dn:.1e} rad",
             "error_vs_truth": f"h {abs(ours.h - x_true[0]) / x_true[0] * 100:.3f} %, normal "
                               f"{np.rad2deg(normal_angle_between(ours.p3, p3_from_angles(*x_true[1:]))):.3f} deg"}
@@ -86,7 +86,7 @@ def bench_unlabelled(repeats: int, rng: np.random.Generator) -> dict:
     ours = estimate(frames, rig)
     t = median_time(lambda: estimate(frames, rig), max(5, repeats // 10))
     return {"task": "estimate 40 frames unlabelled (+assoc.)", "ours_ms": 1e3 * t,
-            "scipy_ms": float("nan"), "speedup": float("nan"), "target_ms": float("nan"),
+            "scipy_ms": float("nan"), "speedup": float("nan"), "target_ms": 5.0,  # issue 15
             "difference": f"{ours.dots_rejected} rejected of {ours.dots_used + ours.dots_rejected}",
             "error_vs_truth": f"h {abs(ours.h - 1.0) * 100:.3f} %, normal "
                               f"{np.rad2deg(normal_angle_between(ours.p3, p3_from_angles(*x_true[1:]))):.3f} deg"}
@@ -166,12 +166,13 @@ def main(argv=None) -> int:
             bench_calibrate(args.repeats, rng)]
     head = f"{'task':40s} {'ours ms':>9s} {'scipy ms':>9s} {'ratio':>7s} {'target':>7s}  difference / error vs truth"
     print(f"# numpy {np.__version__}, scipy {scipy.__version__}, python {platform.python_version()}, "
-          f"{platform.machine()}, {os.cpu_count()} cpu(s); medians of repeated runs")
+          f"{platform.machine()}, {os.cpu_count()} cpu(s); medians of repeated runs; load average "
+          f"{' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     print(head)
     print("-" * len(head))
     for r in rows:
         print(f"{r['task']:40s} {r['ours_ms']:9.3f} {r['scipy_ms']:9.2f} {r['speedup']:7.1f} "
-              f"{r['target_ms']:7.0f}  {r['difference']}; {r['error_vs_truth']}")
+              f"{r['target_ms']:7.1f}  {r['difference']}; {r['error_vs_truth']}")
     with open(args.out, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()
