@@ -63,9 +63,7 @@ def _finite(name, value):
 
 
 def run(args) -> int:
-    import json
     import os
-    from dataclasses import asdict
     from pathlib import Path
 
     import numpy as np
@@ -73,14 +71,10 @@ def run(args) -> int:
     from laserbench.algorithms.dynamics import Vehicle
     from laserbench.algorithms.errors import BadInput
     from laserbench.algorithms.frames import p3_from_angles
-    from laserbench.algorithms.io import atomic_write_text, write_json
-    from laserbench.algorithms.landing import TABLE_COLUMNS, DesignParams, LandingTable, design, \
-        landing_table
+    from laserbench.algorithms.landing import TABLE_COLUMNS, DesignParams, LandingTable, landing_table
     from laserbench.sim.cli._common import print_json
+    from laserbench.sim.flight.landing_job import fly_landing, landing_record, write_landing, write_table
     from laserbench.sim.progress import progress
-    from laserbench.sim.flight.contact import Plane
-    from laserbench.sim.flight.simulation import fly, trajectory_csv
-    from laserbench.sim.plots.landing import snapshots_png, timeseries_png
 
     from laserbench.algorithms.vehicle_file import DEFAULT_FRICTION, read_vehicle
 
@@ -124,12 +118,7 @@ def run(args) -> int:
                               progress=lambda it: progress(it, desc="landing table",
                                                            quiet=args.quiet))
         out = Path(args.out)
-        if out.suffix.lower() == ".csv":
-            lines = [",".join(TABLE_COLUMNS)] + [",".join(f"{v:.9g}" for v in r)
-                                                 for r in table.rows]
-            atomic_write_text(out, "\n".join(lines) + "\n")
-        else:
-            write_json(out, table.to_dict())
+        write_table(table, out)
         if args.json:
             print_json(table.to_dict())
         else:
@@ -151,60 +140,20 @@ def run(args) -> int:
     b1_fallback = (-math.sin(phi), math.cos(phi), 0.0)  # limit of Eq. (39) as theta -> 0
     if args.out:
         writable_dir(Path(args.out))
+    table = None
     if args.from_table:
         from laserbench.algorithms.io import read_json
 
-        path = args.from_table
-        obj = read_json(path)
-        table = LandingTable.from_dict(obj, file=path)
-        vehicle = table.vehicle  # fly the vehicle the table was made for
-        d = table.lookup(p3, x_H, x_L, b1_fallback)
-        flight = fly(d, vehicle, Plane(x_L, p3), args.mu)
-        chosen, rest_tries = "table", []
-    elif fixed_design:
-        rest_tries = []
-        d = design(p3, x_H, x_L, vehicle, params=params, b1_fallback=b1_fallback)
-        flight = fly(d, vehicle, Plane(x_L, p3), args.mu)
-        chosen = "paper" if args.switch_offset_m == 0.0 else "given offset"
-    else:
-        from laserbench.sim.flight.resting import REST_MARGIN, resting_design
-
-        margin = REST_MARGIN if args.rest_margin is None else args.rest_margin
-        rest = resting_design(p3, x_H, x_L, vehicle, args.mu, params=params,
-                              b1_fallback=b1_fallback, margin=margin)
-        d, flight = rest.design, rest.flight
-        args.switch_offset_m = rest.switch_offset_m
-        chosen = "resting"
-        rest_tries = [{"switch_offset_m": o, "impulse_ratio": r} for o, r in rest.tries]
-    if flight.touchdown is None:
-        from laserbench.algorithms.errors import NoAnswer
-        raise NoAnswer("the gear never reached the plane")
-    td = flight.touchdown
-    result = {
-        "frame": "world e3 down: the paper's x_H = [0, 0, 0.7] is [0, 0, -0.7] here",
-        "inclination_deg": theta, "azimuth_deg": args.azimuth_deg, "mu": args.mu,
-        "design": {"x_S": d.x_S.tolist(), "v_S": d.v_S.tolist(), "f": d.f, "t_S": d.t_S,
-                   "t_L": d.t_L, "psi_tL": d.psi_tL, "residual_m": d.residual_m,
-                   "x_H": d.x_H.tolist(), "x_L": d.x_L.tolist(), "x_T": d.x_T.tolist(),
-                   "b1c": d.b1c.tolist(), "from_table": bool(args.from_table),
-                   "chosen": chosen, "switch_offset_m": args.switch_offset_m,
-                   "rest_search": rest_tries},
-        "touchdown": td.summary(),
-    }
+        table = LandingTable.from_dict(read_json(args.from_table), file=args.from_table)
+    landing = fly_landing(p3, x_H, x_L, vehicle, args.mu, params, b1_fallback, fixed=fixed_design,
+                          table=table, rest_margin=args.rest_margin)
+    args.switch_offset_m = landing.switch_offset_m
+    d, td, chosen, rest_tries = (landing.design, landing.flight.touchdown, landing.chosen,
+                                 landing.rest_tries)
+    result = landing_record(landing, theta, args.azimuth_deg, args.mu)
     if args.out:
-        out = Path(args.out)
-        atomic_write_text(out / "trajectory.csv", trajectory_csv(flight.log))
-        tag = f"theta = {theta:g} deg, mu = {args.mu:g}: {'SLID' if td.slid else 'rest'}"
-        snapshots_png(out / "landing_snapshots.png", [(flight.log, d, tag)], vehicle.d,
-                      vehicle.gear_depth, vehicle.gear_half_width)
-        timeseries_png(out / "landing_timeseries.png", flight.log, d, tag)
-        import platform
-        result["manifest"] = {"command": "laserbench land", "args": {
-            k: v for k, v in vars(args).items() if k != "run"}, "numpy": np.__version__,
-            "python": platform.python_version(), "vehicle": asdict(vehicle),
-            "vehicle_file": args.vehicle,
-            "dt_s": params.dt}
-        write_json(out / "landing.json", result)
+        write_landing(args.out, landing, result, {k: v for k, v in vars(args).items() if k != "run"},
+                      args.vehicle, params.dt)
     if args.json:
         print_json(result)
     else:

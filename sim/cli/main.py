@@ -45,9 +45,13 @@ def build_parser() -> argparse.ArgumentParser:
         module.add_parser(sub)
         for command in set(sub.choices) - before:
             p = sub.choices[command]
-            p.set_defaults(_flags=frozenset(s for a in p._actions for s in a.option_strings),
-                           _field_flags=getattr(module, "FIELD_FLAGS", {}))
+            _FLAGS[command] = (frozenset(s for a in p._actions for s in a.option_strings),
+                               getattr(module, "FIELD_FLAGS", {}))
     return parser
+
+
+#: Per subcommand: its flags, and its module's FIELD_FLAGS (filled by :func:`build_parser`).
+_FLAGS: dict[str, tuple[frozenset, dict]] = {}
 
 
 def as_flag(exc: BadInput, args) -> BadInput:
@@ -61,8 +65,9 @@ def as_flag(exc: BadInput, args) -> BadInput:
     field = exc.field
     if field is None or exc.file is not None or field.startswith("-"):
         return exc
-    flag = getattr(args, "_field_flags", {}).get(field) or "--" + field.replace("_", "-")
-    if flag not in getattr(args, "_flags", ()):
+    flags, field_flags = _FLAGS.get(getattr(args, "command", None), (frozenset(), {}))
+    flag = field_flags.get(field) or "--" + field.replace("_", "-")
+    if flag not in flags:
         return exc
     return BadInput(exc.message, line=exc.line, field=flag)
 
