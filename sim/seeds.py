@@ -23,7 +23,7 @@ import numpy as np
 
 __all__ = ["MISSION_SPEC_DRAWS", "MISSION_RUN_STREAMS", "DATASET_RANDOM_DRAWS", "SEQUENCE_POSES",
            "SEQUENCE_EXPOSURES", "SKY_SAMPLER", "SUN_SAMPLER", "SECOND_CROP_BATCH",
-           "FIXED_PATTERN", "SPECKLE", "HOVER_CALIBRATION", "seed_sequence", "derive_seed",
+           "FIXED_PATTERN", "SPECKLE", "LASER_POWERS", "HOVER_CALIBRATION", "seed_sequence", "derive_seed",
            "digest_seed", "offset_seed"]
 
 #: Salt of the draws of a closed-loop mission's spec (inclination, azimuth, platform, disturbance).
@@ -46,6 +46,8 @@ SECOND_CROP_BATCH = 1
 FIXED_PATTERN = 0xF1ED
 #: Key of an exposure's laser speckle pattern (seed_sequence(exposure seed, SPECKLE)).
 SPECKLE = 0x5BEC
+#: Key of the per-laser power draws (seed_sequence(power_seed, LASER_POWERS)).
+LASER_POWERS = 0x9A5E
 #: Offset of the hover experiment's calibration dataset seed from its hover seed.
 HOVER_CALIBRATION = 1
 

@@ -215,6 +215,11 @@ class LaserSpec:
     ``w(z) = w0 sqrt(1 + (z / z_R)^2)``, ``z_R = w0 / theta`` (Siegman, *Lasers*, Ch. 17), with
     ``theta = m2 lambda / (pi w0)`` when ``m2`` (the beam quality M^2) is given, else the
     divergence's (for 3 mm and 1 mrad at 650 nm, M^2 = 3.6).
+    ``power_tolerance``: the relative standard deviation of the pointers' output powers (unit
+    to unit); when > 0 each laser of the rig gets ``power_w (1 + power_tolerance z_j)``, z_j
+    standard normal drawn once per rig from ``power_seed`` (:meth:`Scene.laser_specs`; the
+    same powers in every frame and sequence of that rig), clipped at 0. 0 (the default so far)
+    gives every laser its nominal power.
     """
 
     wavelength_nm: float = 650.0
@@ -223,6 +228,8 @@ class LaserSpec:
     divergence_mrad: float = 1.0
     beam: str = "cone"
     m2: float | None = None
+    power_tolerance: float = 0.0
+    power_seed: int = 0
 
     def __post_init__(self):
         _check(350 <= self.wavelength_nm <= 1100, "expected a wavelength in 350-1100 nm",
@@ -234,6 +241,9 @@ class LaserSpec:
                "laser.divergence_mrad")
         _check(self.beam in ("cone", "gaussian"), "expected 'cone' or 'gaussian'", "laser.beam")
         _check(self.m2 is None or self.m2 >= 1.0, "expected M^2 >= 1", "laser.m2")
+        _check(0.0 <= self.power_tolerance <= 0.5, "expected a relative standard deviation in "
+               "[0, 0.5]", "laser.power_tolerance")
+        _check(self.power_seed >= 0, "expected a non-negative integer seed", "laser.power_seed")
 
     @property
     def half_angle_rad(self) -> float:
@@ -498,13 +508,24 @@ class Scene:
 
     def laser_specs(self) -> tuple[LaserSpec, ...]:
         """One :class:`LaserSpec` per laser of the rig: the ``[laser]`` table with the rig.json
-        entry's own ``power_w``, ``wavelength_nm``, ``exit_diameter_m``, ``divergence_mrad``."""
+        entry's own ``power_w``, ``wavelength_nm``, ``exit_diameter_m``, ``divergence_mrad``;
+        with ``[laser] power_tolerance`` > 0 each power times its unit's seeded draw
+        ``max(0, 1 + power_tolerance z_j)`` (z = standard normals of
+        ``seed_sequence(power_seed, LASER_POWERS)``, one per laser in rig order)."""
         out = []
         for j, em in enumerate(self.rig.emitters):
             try:
                 out.append(replace(self.laser, **em) if em else self.laser)
             except BadInput as exc:
                 raise BadInput(f"laser {j}: {exc}") from None
+        tol = self.laser.power_tolerance
+        if tol > 0:
+            from laserbench.sim.seeds import LASER_POWERS, seed_sequence
+
+            z = np.random.default_rng(seed_sequence(self.laser.power_seed, LASER_POWERS)
+                                      ).standard_normal(len(out))
+            out = [replace(las, power_w=las.power_w * max(0.0, 1.0 + tol * float(zj)))
+                   for las, zj in zip(out, z)]
         return tuple(out)
 
     def to_dict(self) -> dict:
