@@ -21,7 +21,7 @@ import numpy as np
 from .errors import BadInput
 from .frames import is_rotation
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "write_json", "write_jsonl",
+__all__ = ["read_toml", "atomic_write_bytes", "atomic_write_text", "write_json", "write_jsonl",
            "MAX_JSON_DEPTH", "loads_json", "read_json", "check_number", "check_rotation",
            "CAMERA_MODELS", "CAMERA_KEYS", "MAX_IMAGE_SIDE", "RIG_KEYS", "EMITTER_KEYS",
            "LASER_KEYS", "refuse_unknown", "Camera", "read_camera", "Rig", "rig_from_dict",
@@ -173,6 +173,24 @@ def loads_json(text: str, file: str, line: int | None = None) -> Any:
 
 
 _loads = loads_json
+
+
+def read_toml(path: str | os.PathLike) -> dict:
+    """The parsed TOML of a whole file (BadInput naming the file when it is missing, unreadable,
+    not UTF-8 or malformed TOML): the one reader of scene and vehicle files."""
+    import tomllib
+
+    file = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise BadInput("no such file", file=file) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise BadInput(f"cannot read ({exc})", file=file) from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise BadInput(f"malformed TOML ({exc})", file=file) from None
 
 
 def read_json(path: str | os.PathLike, missing: str = "no such file") -> Any:

@@ -18,7 +18,6 @@ unknown keys, wrong types and impossible values are BadInput naming the file and
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,6 +25,7 @@ import numpy as np
 
 from .dynamics import Vehicle
 from .errors import BadInput
+from .io import read_toml
 
 __all__ = ["KEYS", "DEFAULT_FRICTION", "VehicleFile", "vehicle_from_dict", "read_vehicle"]
 
@@ -106,15 +106,4 @@ def vehicle_from_dict(d: dict, file: str = "<vehicle>") -> VehicleFile:
 
 def read_vehicle(path: str | Path) -> VehicleFile:
     """Read a vehicle TOML file (BadInput naming the file for anything wrong)."""
-    file = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise BadInput("no such file", file=file) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise BadInput(f"cannot read ({exc})", file=file) from None
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise BadInput(f"malformed TOML ({exc})", file=file) from None
-    return vehicle_from_dict(doc, file)
+    return vehicle_from_dict(read_toml(path), str(path))

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -23,7 +22,7 @@ import numpy as np
 
 from laserbench.algorithms.errors import BadInput
 from laserbench.algorithms.frames import p3_from_angles
-from laserbench.algorithms.io import Rig, check_number, read_rig
+from laserbench.algorithms.io import Rig, check_number, read_rig, read_toml
 from laserbench.algorithms.limits import MAX_SEED, MAX_SPP
 from laserbench.algorithms.rigs import default_rig
 
@@ -658,18 +657,7 @@ def scene_from_dict(d: dict, file: str = "<scene>", base_dir: Path | None = None
 def load_scene(path: str | Path) -> Scene:
     """Read a scene TOML file; paths inside it (``rig``) are relative to the file's folder."""
     path = Path(path)
-    file = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise BadInput("no such file", file=file) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise BadInput(f"cannot read ({exc})", file=file) from None
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise BadInput(f"malformed TOML ({exc})", file=file) from None
-    return scene_from_dict(doc, file, path.parent)
+    return scene_from_dict(read_toml(path), str(path), path.parent)
 
 
 def user_scene(scene_file: str | Path | None = None, rig_file: str | Path | None = None,
