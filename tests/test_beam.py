@@ -45,3 +45,49 @@ def test_rendered_dot_has_the_beams_radius_at_its_distance(beam):
     w = math.hypot(w0, L * th) if beam == "gaussian" else w0 + L * th
     sigma_px = (w / 2.0) * cam.fx / L  # a Gaussian of 1/e^2 radius w has sigma w/2
     assert math.sqrt(var) == pytest.approx(sigma_px, rel=0.02)
+
+
+def test_elliptical_profile_keeps_the_power_and_the_round_beam():
+    from laserbench.sim.render.scene_dict import laser_profile
+
+    tex1, cut1, sol1 = laser_profile(0.5e-3)
+    tex_e, cut_e, sol_e = laser_profile(0.5e-3, 1.0)
+    assert np.array_equal(tex1, tex_e) and cut1 == cut_e and sol1 == sol_e
+    # an ellipse of half-angles a sqrt(e), a / sqrt(e): the same solid-angle integral
+    # pi a^2 / 2 of the round Gaussian (small angles), closed form written here
+    _, _, sol3 = laser_profile(0.5e-3, 3.0)
+    assert sol3 == pytest.approx(math.pi * 0.5e-3 ** 2 / 2.0, rel=2e-3)
+    assert sol1 == pytest.approx(math.pi * 0.5e-3 ** 2 / 2.0, rel=2e-3)
+
+
+@pytest.mark.render
+def test_rendered_elliptical_dot_has_the_ellipses_second_moments():
+    """A beam of ellipticity e at orientation phi on a plane normal to it: the dot's image
+    covariance is (f/L)^2 (w/2)^2 Rot(phi) diag(e, 1/e) Rot(phi)^T (+ 1/12 px^2 of the pixel's
+    box), w the round beam's 1/e^2 radius at L (the cone's w0 + L theta)."""
+    backend = pytest.importorskip("laserbench.sim.render.backend")
+    from laserbench.sim.scene.description import OpticsSpec, PlatformSpec, Scene, lighting_preset
+    from laserbench.sim.scene.pose import Pose, nominal_position
+
+    cam = Camera(width=96, height=96, fx=3000.0, fy=3000.0, cx=47.5, cy=47.5)
+    L, e, phi = 1.5, 2.5, math.radians(30.0)
+    scene = Scene(rig=Rig(cam, np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]])),
+                  lighting=lighting_preset("dark"),
+                  laser=LaserSpec(ellipticity=e, orientation_deg=30.0),
+                  platform=PlatformSpec(texture="uniform", size_m=(2.0, 2.0), support=False),
+                  optics=OpticsSpec(vignetting=False, blur_sigma_px=0.0),
+                  hover=replace(Scene().hover, altitude_m=L),
+                  render=replace(Scene().render, laser_spp=64))
+    img = backend.FrameRenderer(scene).passes(Pose(np.eye(3), nominal_position(scene)),
+                                             seed=1).laser.astype(float)
+    v, u = np.mgrid[0:96, 0:96] - 47.5
+    tot = img.sum()
+    mu, mv = (img * u).sum() / tot, (img * v).sum() / tot
+    C = np.array([[(img * (u - mu) ** 2).sum(), (img * (u - mu) * (v - mv)).sum()],
+                  [(img * (u - mu) * (v - mv)).sum(), (img * (v - mv) ** 2).sum()]]) / tot
+    C -= np.eye(2) / 12.0
+    w = 1.5e-3 + L * 0.5e-3
+    s2 = ((w / 2.0) * cam.fx / L) ** 2
+    Rot = np.array([[math.cos(phi), -math.sin(phi)], [math.sin(phi), math.cos(phi)]])
+    want = s2 * Rot @ np.diag([e, 1.0 / e]) @ Rot.T
+    np.testing.assert_allclose(C, want, rtol=0.04, atol=0.02 * s2)

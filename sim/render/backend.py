@@ -166,6 +166,9 @@ class FrameRenderer:
         self.filter = self._filters[0]
         #: per laser (n,): 1/e^2 half-angle of the beam (rad) and its apex behind the exit (m)
         self.alpha_w = np.array([las.half_angle_rad for las in self.lasers])
+        #: per laser (n,): the beam's ellipticity (1: round) and its major axis's angle, rad
+        self._ellipticity = np.array([las.ellipticity for las in self.lasers])
+        self._orientation = np.radians([las.orientation_deg for las in self.lasers])
         self._gaussian_beam = np.array([las.beam == "gaussian" for las in self.lasers])
         self.apex_back_m = np.array([(las.exit_diameter_m / 2.0) / math.tan(a)
                                      for las, a in zip(self.lasers, self.alpha_w)])
@@ -232,7 +235,7 @@ class FrameRenderer:
         sc, w = self.scene, self.weights
         self._bitmaps = [{p.name: self._bitmap(p, g) for p in self.parts}
                          for g in range(len(self.wavelengths))]
-        profiles = [laser_profile(a) for a in self.alpha_w]
+        profiles = [laser_profile(a, e) for a, e in zip(self.alpha_w, self._ellipticity)]
         self._profile = [pr[0] for pr in profiles]
         self._cutoff = np.array([pr[1] for pr in profiles])
         solid = np.array([pr[2] for pr in profiles])
@@ -315,6 +318,19 @@ class FrameRenderer:
             back[j] = float(las.radius_at(L)) / math.tan(self.alpha_w[j]) - L
         return back
 
+    def _major_axis(self, R: np.ndarray, d: np.ndarray, j: int) -> np.ndarray | None:
+        """World direction of laser ``j``'s major axis (the spot's local x) for beam direction
+        ``d`` at camera attitude ``R``: the camera's x axis made normal to the beam, turned by
+        the orientation about the beam toward the camera's y; None for a round beam."""
+        if self._ellipticity[j] == 1.0:
+            return None
+        ref = R[:, 0] - (R[:, 0] @ d) * d
+        if np.linalg.norm(ref) < 1e-6:  # a beam along the camera's x axis
+            ref = R[:, 1] - (R[:, 1] @ d) * d
+        ref /= np.linalg.norm(ref)
+        phi = self._orientation[j]
+        return math.cos(phi) * ref + math.sin(phi) * np.cross(d, ref)
+
     def _set_pose(self, pose: Pose, truth: FrameTruth | None = None) -> None:
         M = mi.ScalarTransform4f(world_from_camera(pose).tolist())
         if self.scene.vehicle.body:  # the body moves with the vehicle
@@ -337,7 +353,7 @@ class FrameRenderer:
                 d = R @ rig.l[j]
                 apex = Q + R @ rig.r[j] - back[j] * d
                 params[self._group_of[j]][f"laser{j}.to_world"] = mi.ScalarTransform4f(
-                    frame_matrix(d, apex).tolist())
+                    frame_matrix(d, apex, self._major_axis(R, d, j)).tolist())
             for prm in params:
                 prm.update()
 
@@ -371,7 +387,7 @@ class FrameRenderer:
         a = np.cross(dirs, np.where(np.abs(dirs[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
         a /= np.linalg.norm(a, axis=1, keepdims=True)
         b = np.cross(dirs, a)
-        tan_ang = np.tan(2.0 * self.alpha_w)[:, None]
+        tan_ang = np.tan(2.0 * self.alpha_w * np.sqrt(self._ellipticity))[:, None]  # major
         edge_dirs = np.concatenate([dirs + s * tan_ang * e for e in (a, b) for s in (1, -1)])
         edge_dirs /= np.linalg.norm(edge_dirs, axis=1, keepdims=True)
         edge_hits, _, _ = self.caster.first_hits(np.tile(apex, (4, 1)), edge_dirs)

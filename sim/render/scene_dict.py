@@ -47,8 +47,10 @@ def write_ply(path: Path, part: Part) -> None:
     path.write_bytes(header + vert + faces.tobytes())
 
 
-def laser_profile(alpha_w: float) -> tuple[np.ndarray, float, float]:
-    """Gaussian spot texture and its normalisation.
+def laser_profile(alpha_w: float, ellipticity: float = 1.0) -> tuple[np.ndarray, float, float]:
+    """Gaussian spot texture and its normalisation; with ``ellipticity`` e > 1 elliptical, the
+    1/e^2 half-angle alpha_w sqrt(e) along the texture's u axis (the spot's local x) and
+    alpha_w / sqrt(e) along v.
 
     Returns
     -------
@@ -57,28 +59,34 @@ def laser_profile(alpha_w: float) -> tuple[np.ndarray, float, float]:
     cutoff : cone half-angle in rad.
     solid_angle : integral of the profile over the solid angle, sr (so I0 = P / solid_angle).
     """
-    cutoff = CUTOFF_IN_ALPHA_W * alpha_w
+    s = math.sqrt(ellipticity)
+    cutoff = CUTOFF_IN_ALPHA_W * alpha_w * s  # the major axis's
     # Mitsuba's bitmap has texel i centred at uv = (i + 0.5) / N, and the spot maps
     # uv = 0.5 + 0.5 tan(angle) / tan(cutoff): sample the profile at those texel centres
     t = math.tan(cutoff) * ((2.0 * np.arange(PROFILE_TEXELS) + 1.0) / PROFILE_TEXELS - 1.0)
     tx, ty = np.meshgrid(t, t)
-    alpha = np.arctan(np.hypot(tx, ty))
+    alpha = np.arctan(np.hypot(tx / s, ty * s))
     tex = np.exp(-2.0 * (alpha / alpha_w) ** 2)
     # solid angle: dOmega = dtx dty / (1 + tx^2 + ty^2)^(3/2), on a finer grid than the texture
     tf = math.tan(cutoff) * np.linspace(-1.0, 1.0, 801)
     fx, fy = np.meshgrid(tf, tf)
-    af = np.arctan(np.hypot(fx, fy))
-    prof = np.where(af < cutoff, np.exp(-2.0 * (af / alpha_w) ** 2), 0.0)
+    af = np.arctan(np.hypot(fx / s, fy * s))
+    prof = np.where(af < CUTOFF_IN_ALPHA_W * alpha_w, np.exp(-2.0 * (af / alpha_w) ** 2), 0.0)
     dA = (tf[1] - tf[0]) ** 2
     solid = float(np.sum(prof / (1.0 + fx**2 + fy**2) ** 1.5) * dA)
     return tex.astype(np.float32), cutoff, solid
 
 
-def frame_matrix(z_axis: np.ndarray, origin: np.ndarray) -> np.ndarray:
-    """4x4 to_world with local +z along ``z_axis`` (any roll) and origin ``origin``."""
+def frame_matrix(z_axis: np.ndarray, origin: np.ndarray,
+                 x_axis: np.ndarray | None = None) -> np.ndarray:
+    """4x4 to_world with local +z along ``z_axis`` and origin ``origin``; local +x along
+    ``x_axis`` made normal to z (None: any roll)."""
     z = z_axis / np.linalg.norm(z_axis)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = np.cross(helper, z)
+    if x_axis is None:
+        helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        x = np.cross(helper, z)
+    else:
+        x = x_axis - (x_axis @ z) * z
     x /= np.linalg.norm(x)
     y = np.cross(z, x)
     M = np.eye(4)

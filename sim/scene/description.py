@@ -214,6 +214,12 @@ class LaserSpec:
     ``w(z) = w0 sqrt(1 + (z / z_R)^2)``, ``z_R = w0 / theta`` (Siegman, *Lasers*, Ch. 17), with
     ``theta = m2 lambda / (pi w0)`` when ``m2`` (the beam quality M^2) is given, else the
     divergence's (for 3 mm and 1 mrad at 650 nm, M^2 = 3.6).
+    ``ellipticity`` e >= 1: an elliptical beam (a diode pointer without circularising optics):
+    the round beam's 1/e^2 radius scaled by sqrt(e) along the major axis and 1/sqrt(e) along
+    the minor (waist and divergence alike, so the ratio of the radii is e at every distance and
+    the diameter and divergence keys are the geometric means of the two axes);
+    ``orientation_deg``: the major axis's angle about the beam axis, from the camera's x axis
+    (projected normal to the beam) toward its y axis. e = 1 (the default) is the round beam.
     ``power_tolerance``: the relative standard deviation of the pointers' output powers (unit
     to unit); when > 0 each laser of the rig gets ``power_w (1 + power_tolerance z_j)``, z_j
     standard normal drawn once per rig from ``power_seed`` (:meth:`Scene.laser_specs`; the
@@ -227,6 +233,8 @@ class LaserSpec:
     divergence_mrad: float = 1.0
     beam: str = "cone"
     m2: float | None = None
+    ellipticity: float = 1.0
+    orientation_deg: float = 0.0
     power_tolerance: float = 0.0
     power_seed: int = 0
 
@@ -240,6 +248,10 @@ class LaserSpec:
                "laser.divergence_mrad")
         _check(self.beam in ("cone", "gaussian"), "expected 'cone' or 'gaussian'", "laser.beam")
         _check(self.m2 is None or self.m2 >= 1.0, "expected M^2 >= 1", "laser.m2")
+        _check(1.0 <= self.ellipticity <= 10.0, "expected an ellipticity (major/minor radius) "
+               "in [1, 10]", "laser.ellipticity")
+        _check(-360.0 <= self.orientation_deg <= 360.0, "expected an angle in [-360, 360] deg",
+               "laser.orientation_deg")
         _check(0.0 <= self.power_tolerance <= 0.5, "expected a relative standard deviation in "
                "[0, 0.5]", "laser.power_tolerance")
         _check(self.power_seed >= 0, "expected a non-negative integer seed", "laser.power_seed")
