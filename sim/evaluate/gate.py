@@ -300,6 +300,27 @@ def evaluate_sequence(folder: str | os.PathLike, *, method: str = "threshold",
     if len(measured) != len(truth.h):
         raise BadInput(f"{len(measured)} frames but {len(truth.h)} truth records",
                        file=str(folder / "labels.jsonl"))
+    frames, res = _score_detections(measured, truth, criteria)
+    failures = _judge_estimate(frames, rig, truth, criteria, res,
+                               estimator or BuiltinEstimator(), name, sigma_px)
+    if res["recall"] < criteria.min_recall:
+        failures.append(f"recall {res['recall']:.3f} < {criteria.min_recall}")
+    rule = next((r for r in expect_fail if r.matches(params)), None)
+    status, message = _verdict(failures, rule, _verdict_numbers(res))
+    n_frames, h_v = len(measured), truth.h_v
+    return SequenceResult(name=name, params=params, frames=n_frames, status=status,
+                          message=message, h_v=h_v, seconds=time.perf_counter() - t0,
+                          expected_failure=str(rule) if rule else None, **res)
+
+
+def _score_detections(measured: list, truth: Truth, criteria: Criteria) -> tuple[list, dict]:
+    """Detection scores of a sequence, and the frames the estimator gets.
+
+    Returns the frames with at most ``criteria.max_blobs`` detections (a flooded frame is
+    dropped, as the vehicle would) and the result fields recall (recovered / visible true dots,
+    one-to-one within ``match_px``), spurious_per_frame and flooded_frames, with the estimate's
+    fields still None.
+    """
     frames, recovered, visible, spurious, flooded = [], 0, 0, 0, 0
     for i, m in enumerate(measured):
         if len(m.laser) <= criteria.max_blobs:
@@ -310,47 +331,46 @@ def evaluate_sequence(folder: str | os.PathLike, *, method: str = "threshold",
         recovered += got
         visible += len(truth.visible_uv[i])
         spurious += len(m.uv) - got
-    n_frames = len(measured)
-    recall = recovered / visible if visible else 0.0
-    h_v, p3_v = truth.h_v, truth.p3_v
-    res: dict[str, Any] = {"recall": recall, "spurious_per_frame": spurious / n_frames,
+    res: dict[str, Any] = {"recall": recovered / visible if visible else 0.0,
+                           "spurious_per_frame": spurious / len(measured),
                            "flooded_frames": flooded,
                            "e_h_m": None, "e_h_pct": None, "e_p_deg": None, "h_est": None}
+    return frames, res
+
+
+def _judge_estimate(frames: list, rig: Rig, truth: Truth, criteria: Criteria, res: dict,
+                    estimator, name: str, sigma_px: float) -> list[str]:
+    """Estimate h and p3 from ``frames``, put e_h = h_v - h, |e_h| / h_v (%) and e_p (deg) into
+    ``res`` and return the criteria they fail (a "no answer" when there is none)."""
+    h_v, p3_v = truth.h_v, truth.p3_v
     failures = []
     try:
         if not frames:
             raise NoAnswer(f"every frame has more than {criteria.max_blobs} blobs")
-        est = (estimator or BuiltinEstimator())(frames, rig, where=f"sequence {name!r}",
-                                                sigma_px=sigma_px)
+        est = estimator(frames, rig, where=f"sequence {name!r}", sigma_px=sigma_px)
         if not (np.isfinite(est.h) and np.all(np.isfinite(est.p3))):  # never a NaN verdict
             raise NoAnswer("the estimate is not finite")
     except NoAnswer as exc:
-        failures.append(f"no answer: {exc}")
-    else:
-        e_h = h_v - est.h
-        res.update(h_est=float(est.h), e_h_m=float(e_h), e_h_pct=float(100 * abs(e_h) / h_v),
-                   e_p_deg=math.degrees(float(normal_angle_between(p3_v, est.p3))))
-        if res["e_h_pct"] > criteria.max_h_error_pct:
-            failures.append(f"|e_h| {res['e_h_pct']:.2f} % > {criteria.max_h_error_pct} %")
-        if criteria.max_h_error_m is not None and abs(e_h) > criteria.max_h_error_m:
-            failures.append(f"|e_h| {abs(e_h) * 100:.2f} cm > {criteria.max_h_error_m * 100} cm")
-        if res["e_p_deg"] > criteria.max_normal_error_deg:
-            failures.append(f"e_p {res['e_p_deg']:.2f} deg > {criteria.max_normal_error_deg} deg")
-    if recall < criteria.min_recall:
-        failures.append(f"recall {recall:.3f} < {criteria.min_recall}")
-    rule = next((r for r in expect_fail if r.matches(params)), None)
-    numbers = _verdict_numbers(res)
+        return [f"no answer: {exc}"]
+    e_h = h_v - est.h
+    res.update(h_est=float(est.h), e_h_m=float(e_h), e_h_pct=float(100 * abs(e_h) / h_v),
+               e_p_deg=math.degrees(float(normal_angle_between(p3_v, est.p3))))
+    if res["e_h_pct"] > criteria.max_h_error_pct:
+        failures.append(f"|e_h| {res['e_h_pct']:.2f} % > {criteria.max_h_error_pct} %")
+    if criteria.max_h_error_m is not None and abs(e_h) > criteria.max_h_error_m:
+        failures.append(f"|e_h| {abs(e_h) * 100:.2f} cm > {criteria.max_h_error_m * 100} cm")
+    if res["e_p_deg"] > criteria.max_normal_error_deg:
+        failures.append(f"e_p {res['e_p_deg']:.2f} deg > {criteria.max_normal_error_deg} deg")
+    return failures
+
+
+def _verdict(failures: list[str], rule, numbers: str) -> tuple[str, str]:
+    """Status (pass, fail, xfail, xpass) and message of a sequence with these failures under
+    the expected-failure ``rule`` (None: none matches)."""
     if failures:
-        status = XFAIL if rule else FAIL
         message = "; ".join(failures) + f" [{numbers}]"
-        if rule:
-            message = f"expected failure ({rule}): " + message
-    else:
-        status = XPASS if rule else PASS
-        message = numbers if not rule else f"unexpected pass ({rule}): {numbers}"
-    return SequenceResult(name=name, params=params, frames=n_frames, status=status,
-                          message=message, h_v=h_v, seconds=time.perf_counter() - t0,
-                          expected_failure=str(rule) if rule else None, **res)
+        return (XFAIL, f"expected failure ({rule}): " + message) if rule else (FAIL, message)
+    return (XPASS, f"unexpected pass ({rule}): {numbers}") if rule else (PASS, numbers)
 
 
 # --------------------------------------------------------------------------- a dataset
