@@ -91,3 +91,52 @@ def test_rendered_elliptical_dot_has_the_ellipses_second_moments():
     Rot = np.array([[math.cos(phi), -math.sin(phi)], [math.sin(phi), math.cos(phi)]])
     want = s2 * Rot @ np.diag([e, 1.0 / e]) @ Rot.T
     np.testing.assert_allclose(C, want, rtol=0.04, atol=0.02 * s2)
+
+
+@pytest.mark.render
+def test_elliptical_dot_on_a_tilted_plane_is_the_ellipse_projected():
+    """The beam's cross-section ellipse at the hit (1/e^2 radii w sqrt(e), w / sqrt(e), major
+    axis at phi from the camera's x normal to the beam) carried along the beam onto the tilted
+    plane (P = I - d n^T / (d . n)) and through the pinhole's Jacobian at the ray-cast hit:
+    image covariance J P S P^T J^T, S = (w/2)^2 (e a a^T + b b^T / e)."""
+    backend = pytest.importorskip("laserbench.sim.render.backend")
+    from laserbench.sim.scene.description import OpticsSpec, PlatformSpec, Scene, lighting_preset
+    from laserbench.sim.scene.pose import Pose, nominal_position
+
+    cam = Camera(width=96, height=96, fx=3000.0, fy=3000.0, cx=47.5, cy=47.5)
+    e, phi = 2.0, math.radians(-50.0)
+    scene = Scene(rig=Rig(cam, np.array([[0.006, -0.004, 0.0]]), np.array([[0.0, 0.0, 1.0]])),
+                  lighting=lighting_preset("dark"),
+                  laser=LaserSpec(ellipticity=e, orientation_deg=-50.0),
+                  platform=PlatformSpec(texture="uniform", size_m=(0.6, 0.6), support=False,
+                                        height_m=1.0, inclination_deg=35.0, azimuth_deg=20.0),
+                  optics=OpticsSpec(vignetting=False, blur_sigma_px=0.0),
+                  hover=replace(Scene().hover, altitude_m=1.2),
+                  render=replace(Scene().render, laser_spp=64))
+    pose = Pose(np.eye(3), nominal_position(scene))
+    r = backend.FrameRenderer(scene)
+    img = r.passes(pose, seed=1).laser.astype(float)
+    hit = np.asarray(r.truth(pose).dots[0].hit, float)
+    # the camera frame is the world's (R = I); the laser leaves at Q + r along d = +z
+    Q = np.asarray(pose.position, float)
+    exit_ = Q + np.array([0.006, -0.004, 0.0])
+    d = np.array([0.0, 0.0, 1.0])
+    L = float(np.linalg.norm(hit - exit_))
+    w = 1.5e-3 + L * 0.5e-3
+    a = np.array([math.cos(phi), math.sin(phi), 0.0])  # camera x turned by phi toward y
+    b = np.cross(d, a)
+    S = (w / 2.0) ** 2 * (e * np.outer(a, a) + np.outer(b, b) / e)
+    n = scene.platform.p3
+    P = np.eye(3) - np.outer(d, n) / (d @ n)
+    X = hit - Q
+    J = cam.fx / X[2] * np.array([[1.0, 0.0, -X[0] / X[2]], [0.0, 1.0, -X[1] / X[2]]])
+    want = J @ P @ S @ P.T @ J.T
+    v, u = np.mgrid[0:96, 0:96].astype(float)
+    tot = img.sum()
+    mu, mv = (img * u).sum() / tot, (img * v).sum() / tot
+    C = np.array([[(img * (u - mu) ** 2).sum(), (img * (u - mu) * (v - mv)).sum()],
+                  [(img * (u - mu) * (v - mv)).sum(), (img * (v - mv) ** 2).sum()]]) / tot
+    C -= np.eye(2) / 12.0
+    assert 8 < mu < 88 and 8 < mv < 88  # the whole dot is in the frame
+    np.testing.assert_allclose(C, want, rtol=0.04, atol=0.02 * np.trace(want) / 2)
+    assert abs(want[0, 1]) > 0.2 * np.trace(want) / 2  # the ellipse is tilted in the image
