@@ -172,7 +172,6 @@ def loads_json(text: str, file: str, line: int | None = None) -> Any:
     return obj
 
 
-_loads = loads_json
 
 
 def read_toml(path: str | os.PathLike) -> dict:
@@ -389,7 +388,7 @@ class Camera:
 
 def read_camera(path: str | os.PathLike) -> Camera:
     file = str(path)
-    return Camera.from_dict(_loads(_read_text(file), file, None), file)
+    return Camera.from_dict(loads_json(_read_text(file), file, None), file)
 
 
 @dataclass(frozen=True, eq=False)
@@ -480,7 +479,7 @@ def rig_from_dict(d: Any, file: str = "<rig>") -> Rig:
 
 def read_rig(path: str | os.PathLike) -> Rig:
     file = str(path)
-    return rig_from_dict(_loads(_read_text(file), file, None), file)
+    return rig_from_dict(loads_json(_read_text(file), file, None), file)
 
 
 def write_rig(path: str | os.PathLike, rig: Rig) -> None:
@@ -540,13 +539,6 @@ def _read_text(file: str, missing: str = "no such file") -> str:
         raise BadInput(f"cannot read ({exc.strerror})", file=file) from None
 
 
-def read_json(path: str | os.PathLike, missing: str = "no such file") -> Any:
-    """The parsed JSON of a whole file (BadInput naming the file for an unreadable file,
-    malformed JSON or a NaN / infinite number); ``missing`` is the message for a missing file."""
-    file = str(path)
-    return _loads(_read_text(file, missing), file, None)
-
-
 def read_json_lines(path: str | os.PathLike, missing: str = "no such file"
                     ) -> list[tuple[int, dict]]:
     """``(line number, object)`` of every non-blank line of a JSON Lines file.
@@ -559,7 +551,7 @@ def read_json_lines(path: str | os.PathLike, missing: str = "no such file"
     for i, raw in enumerate(_read_text(file, missing).splitlines(), start=1):
         if not raw.strip():
             continue
-        rec = _loads(raw, file, i)
+        rec = loads_json(raw, file, i)
         if not isinstance(rec, dict):
             raise BadInput("expected a JSON object per line", file=file, line=i)
         out.append((i, rec))

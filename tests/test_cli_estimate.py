@@ -193,7 +193,5 @@ def test_calibrate_general_model_text(capsys, files):
 
 
 def test_estimate_help_lists_options(capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(["estimate", "--help"])
-    assert exc.value.code == 0
+    assert main(["estimate", "--help"]) == 0  # main maps argparse's exit to a return code
     assert "--sigma-px" in capsys.readouterr().out

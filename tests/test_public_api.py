@@ -29,6 +29,8 @@ def test_module_declares_its_public_names(name, path):
     defined = [n.name for n in tree.body
                if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef))]
     public = [n for n in defined if not n.startswith("_")]
+    if name == "laserbench.sim.render.integrator":  # defined under a Mitsuba variant
+        importlib.import_module("laserbench.sim.render.backend").select_variant()
     module = importlib.import_module(name)
     if not hasattr(module, "__all__"):
         assert path.name == "__init__.py" and not public, f"{path}: no __all__"
