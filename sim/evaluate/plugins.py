@@ -59,7 +59,7 @@ import tempfile
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, ClassVar, Sequence
 
 import numpy as np
 
@@ -675,8 +675,37 @@ class ProgramEstimator(Estimator):
 
 
 # --------------------------------------------------------------------------- choices
+@dataclass(frozen=True, kw_only=True)
+class _UserChoice:
+    """What a detector and an estimator choice share: the user's Python ``plugin`` SPEC or
+    external ``command`` (at most one of them), and the program's per-request timeout."""
+
+    plugin: str | None = None
+    command: str | None = None
+    timeout_s: float = DEFAULT_TIMEOUT_S
+    #: The CLI flag of the plugin; the program's flag is this plus ``-cmd``.
+    FLAG: ClassVar[str] = ""
+
+    def __post_init__(self):
+        if self.plugin is not None and self.command is not None:
+            raise BadInput(f"give {self.FLAG} or {self.FLAG}-cmd, not both", field=self.FLAG)
+        check_timeout(self.timeout_s)
+
+    @property
+    def kind(self) -> str:
+        return "python" if self.plugin else "program" if self.command else "builtin"
+
+    def _check_user(self) -> bool:
+        """Load the plugin or check the program (BadInput otherwise); False for the built-in."""
+        if self.plugin is not None:
+            load_function(self.plugin, self.FLAG)
+        elif self.command is not None:
+            check_command(self.command, f"{self.FLAG}-cmd")
+        return self.kind != "builtin"
+
+
 @dataclass(frozen=True)
-class DetectorChoice:
+class DetectorChoice(_UserChoice):
     """Which detector a job runs (picklable: worker processes open their own).
 
     ``method`` and ``overrides`` (:class:`~laserbench.algorithms.detection.DetectorParams`
@@ -687,18 +716,7 @@ class DetectorChoice:
     method: str = "threshold"
     overrides: tuple = ()
     bandpass: bool | None = None
-    plugin: str | None = None
-    command: str | None = None
-    timeout_s: float = DEFAULT_TIMEOUT_S
-
-    def __post_init__(self):
-        if self.plugin is not None and self.command is not None:
-            raise BadInput("give --detector or --detector-cmd, not both", field="--detector")
-        check_timeout(self.timeout_s)
-
-    @property
-    def kind(self) -> str:
-        return "python" if self.plugin else "program" if self.command else "builtin"
+    FLAG: ClassVar[str] = "--detector"
 
     @property
     def name(self) -> str:
@@ -710,11 +728,7 @@ class DetectorChoice:
 
     def check(self) -> "DetectorChoice":
         """Everything that can be checked before a job renders (BadInput otherwise)."""
-        if self.plugin is not None:
-            load_function(self.plugin, "--detector")
-        elif self.command is not None:
-            check_command(self.command, "--detector-cmd")
-        else:
+        if not self._check_user():
             from laserbench.algorithms.detection import METHODS, default_params
 
             if self.method not in METHODS:
@@ -733,31 +747,17 @@ class DetectorChoice:
 
 
 @dataclass(frozen=True)
-class EstimatorChoice:
+class EstimatorChoice(_UserChoice):
     """Which estimator a job runs: the built-in one, a Python ``plugin`` or a ``command``."""
 
-    plugin: str | None = None
-    command: str | None = None
-    timeout_s: float = DEFAULT_TIMEOUT_S
-
-    def __post_init__(self):
-        if self.plugin is not None and self.command is not None:
-            raise BadInput("give --estimator or --estimator-cmd, not both", field="--estimator")
-        check_timeout(self.timeout_s)
-
-    @property
-    def kind(self) -> str:
-        return "python" if self.plugin else "program" if self.command else "builtin"
+    FLAG: ClassVar[str] = "--estimator"
 
     @property
     def name(self) -> str:
         return self.plugin or self.command or "builtin"
 
     def check(self) -> "EstimatorChoice":
-        if self.plugin is not None:
-            load_function(self.plugin, "--estimator")
-        elif self.command is not None:
-            check_command(self.command, "--estimator-cmd")
+        self._check_user()
         return self
 
     def open(self) -> Estimator:
