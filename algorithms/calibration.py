@@ -23,7 +23,7 @@ import numpy as np
 
 from .errors import BadInput, NoAnswer
 from .geometry import RIG_MODELS, GeneralRigModel, RigModel, predict_dots
-from .io import MeasurementFrame, Rig
+from .io import Camera, MeasurementFrame, Rig
 
 __all__ = ["Calibration", "calibrate", "nominal_rig"]
 
@@ -93,6 +93,203 @@ def _gather(frames: Sequence[MeasurementFrame], n: int):
             np.concatenate(ps))
 
 
+@dataclass(frozen=True, eq=False)
+class _Problem:
+    """The stacked calibration problem: N labelled dots over all frames, n lasers.
+
+    Attributes
+    ----------
+    mdl : rig parameterisation (``PaperRigModel`` or ``GeneralRigModel``), k per laser.
+    cam : camera intrinsics of the initial rig.
+    free : (k,) bool, parameters being estimated (the general model holds r_3, the gauge).
+    R : (N, 3, 3) vehicle attitude of each dot's frame.
+    uv : (N, 2) measured dots, px.
+    lab : (N,) laser index of each dot.
+    h : (N,) altitude of each dot's frame, m.
+    p3 : (N, 3) unit ground normal of each dot's frame.
+    w : weight 1 / sigma_px^2, px^-2 (W = w I, Eq. (23)).
+    n : number of lasers.
+    """
+
+    mdl: RigModel
+    cam: Camera
+    free: np.ndarray
+    R: np.ndarray
+    uv: np.ndarray
+    lab: np.ndarray
+    h: np.ndarray
+    p3: np.ndarray
+    w: float
+    n: int
+
+    @property
+    def kf(self) -> int:
+        """Number of free parameters per laser."""
+        return int(self.free.sum())
+
+
+def _free_parameters(mdl: RigModel) -> np.ndarray:
+    """(k,) bool mask of the parameters calibration estimates; the general model holds r_3 (the
+    gauge: sliding r_j along l_j moves no dot, module docstring)."""
+    free = np.ones(mdl.k, bool)
+    if isinstance(mdl, GeneralRigModel):
+        free[2] = False  # r_3: the gauge (module docstring)
+    return free
+
+
+def _check_dot_counts(lab: np.ndarray, n: int, kf: int) -> np.ndarray:
+    """(n,) dots per laser; raise :class:`NoAnswer` for a laser with fewer than kf / 2 dots
+    (each dot gives two equations, Eq. (22))."""
+    counts = np.bincount(lab, minlength=n)
+    short = np.flatnonzero(2 * counts < kf)
+    if short.size:
+        raise NoAnswer(f"laser(s) {short.tolist()} have too few dots to calibrate "
+                       f"({counts[short].tolist()}; need {int(np.ceil(kf / 2))})")
+    return counts
+
+
+def _evaluate(prob: _Problem, local: np.ndarray, jac: bool):
+    """Residuals, per-laser cost and (optionally) the Jacobian of Eq. (22) at ``local``.
+
+    Parameters
+    ----------
+    prob : the stacked problem.
+    local : (n, k) per-laser parameters (m, rad).
+    jac : also return the Jacobian H.
+
+    Returns
+    -------
+    res : (N, 2) measured minus predicted (u, v), px.
+    cost : (n,) 0.5 w sum |res|^2 per laser; inf for a laser with a dot behind its laser.
+    J : (N, 2, kf) d(predicted uv) / d(free parameters of the dot's laser), px per m or rad;
+        ``None`` unless ``jac``.
+    """
+    mdl, lab, n, w = prob.mdl, prob.lab, prob.n, prob.w
+    if jac:
+        r, l, dr, dl = mdl.rl(local, jac=True)
+    else:
+        r, l = mdl.rl(local)
+    pred = predict_dots(prob.cam, prob.h, prob.p3, prob.R, r[lab], l[lab], jac_rig=jac)
+    res = prob.uv - pred.uv
+    bad = ~pred.front
+    cost = 0.5 * w * np.bincount(lab, np.sum(np.where(bad[:, None], 0.0, res**2), -1),
+                                 minlength=n)
+    cost[np.bincount(lab, bad, minlength=n) > 0] = np.inf
+    if not jac:
+        return res, cost, None
+    J = (np.einsum("nij,njk->nik", pred.duv_dr, dr[lab])
+         + np.einsum("nij,njk->nik", pred.duv_dl, dl[lab]))[:, :, prob.free]  # (N, 2, kf)
+    return res, cost, J
+
+
+def _normal_equations(prob: _Problem, res: np.ndarray, J: np.ndarray):
+    """Per-laser blocks of the normal equations of Eq. (23).
+
+    Parameters
+    ----------
+    prob : the stacked problem.
+    res : (N, 2) residuals, px.
+    J : (N, 2, kf) Jacobian, px per m or rad.
+
+    Returns
+    -------
+    A : (n, kf, kf) H^T W H, one diagonal block per laser.
+    g : (n, kf) H^T W res.
+    """
+    n, kf, lab, w = prob.n, prob.kf, prob.lab, prob.w
+    A = np.zeros((n, kf, kf))
+    g = np.zeros((n, kf))
+    np.add.at(A, lab, w * np.einsum("nia,nib->nab", J, J))
+    np.add.at(g, lab, w * np.einsum("nia,ni->na", J, res))
+    return A, g
+
+
+def _gauss_newton(prob: _Problem, local: np.ndarray, max_iter: int, tol: float):
+    """Damped Gauss-Newton of Eq. (23), n independent problems side by side, each laser with its
+    own Levenberg-Marquardt damping (module docstring).
+
+    Parameters
+    ----------
+    prob : the stacked problem.
+    local : (n, k) initial per-laser parameters (m, rad); not modified.
+    max_iter : iteration limit.
+    tol : step tolerance per laser (m and rad).
+
+    Returns
+    -------
+    local : (n, k) parameters at the solution.
+    res, J : residuals (N, 2) px and Jacobian (N, 2, kf) there.
+    it : iterations run.
+    done : (n,) bool, lasers whose step fell below ``tol`` (or that could not improve).
+
+    Raises
+    ------
+    NoAnswer : the initial rig puts some dots behind their lasers.
+    """
+    n, kf, free = prob.n, prob.kf, prob.free
+    local = local.copy()
+    res, cost, J = _evaluate(prob, local, True)
+    if not np.all(np.isfinite(cost)):
+        raise NoAnswer("the initial rig puts some dots behind their lasers")
+    lam = np.full(n, 1e-3)
+    done = np.zeros(n, bool)
+    it = 0
+    eye = np.eye(kf)
+    for it in range(1, max_iter + 1):
+        A, g = _normal_equations(prob, res, J)
+        diagA = np.einsum("nii->ni", A)
+        improved = np.zeros(n, bool)
+        step = np.zeros((n, kf))
+        for _ in range(30):
+            try_mask = ~improved & ~done
+            if not try_mask.any():
+                break
+            Ad = A + lam[:, None, None] * diagA[:, :, None] * eye
+            Ad[~try_mask] = eye  # lasers not being tried get a dummy solve
+            dx = np.linalg.solve(Ad, np.where(try_mask[:, None], g, 0.0)[..., None])[..., 0]
+            trial = local.copy()
+            trial[:, free] += np.where(try_mask[:, None], dx, 0.0)
+            _, c_new, _ = _evaluate(prob, trial, False)
+            better = try_mask & (c_new <= cost)
+            step[better] = dx[better]
+            improved |= better
+            lam[try_mask & ~better] *= 4.0
+            if not (try_mask & ~better).any():
+                break
+        stalled = ~improved & ~done
+        local[:, free] += step
+        small = np.max(np.abs(step), axis=1) < tol
+        done |= (improved & small) | stalled
+        lam[improved] = np.maximum(lam[improved] / 3.0, 1e-12)
+        res, cost, J = _evaluate(prob, local, True)
+        if done.all():
+            break
+    return local, res, J, it, done
+
+
+def _covariance(prob: _Problem, res: np.ndarray, J: np.ndarray) -> np.ndarray:
+    """(P, P) covariance (H^T W H)^{-1} over Theta, Eq. (23), P = n k; block diagonal, zero rows
+    and columns for held parameters.
+
+    Raises
+    ------
+    NoAnswer : a laser's block is singular (its parameters are not observable from these frames).
+    """
+    n, k = prob.n, prob.mdl.k
+    A, _ = _normal_equations(prob, res, J)
+    ev = np.linalg.eigvalsh(A)
+    bad = np.flatnonzero(ev[:, 0] <= 1e-12 * ev[:, -1])
+    if bad.size:
+        raise NoAnswer(f"laser(s) {bad.tolist()}: parameters not observable from these frames")
+    cov_local = np.linalg.inv(A)  # (n, kf, kf)
+    idx = prob.mdl.theta_index()[:, prob.free]  # (n, kf)
+    P = n * k
+    cov = np.zeros((P, P))
+    for j in range(n):
+        cov[np.ix_(idx[j], idx[j])] = cov_local[j]
+    return cov
+
+
 def calibrate(frames: Sequence[MeasurementFrame], init: Rig, model: str = "paper",
               sigma_px: float = 0.3, max_iter: int = 100, tol: float = 1e-11) -> Calibration:
     """Estimate the rig parameters Theta from frames of known h, p3 and R, Eqs. (22)-(23).
@@ -116,96 +313,19 @@ def calibrate(frames: Sequence[MeasurementFrame], init: Rig, model: str = "paper
         raise BadInput(f"unknown rig model {model!r}, expected one of {sorted(RIG_MODELS)}",
                        field="model")
     mdl = RIG_MODELS[model].from_rig(init)
-    n, k = init.n, mdl.k
-    free = np.ones(k, bool)
-    if isinstance(mdl, GeneralRigModel):
-        free[2] = False  # r_3: the gauge (module docstring)
-    kf = int(free.sum())
+    n = init.n
+    free = _free_parameters(mdl)
     R, uv, lab, h, p3 = _gather(frames, n)
-    counts = np.bincount(lab, minlength=n)
-    short = np.flatnonzero(2 * counts < kf)
-    if short.size:
-        raise NoAnswer(f"laser(s) {short.tolist()} have too few dots to calibrate "
-                       f"({counts[short].tolist()}; need {int(np.ceil(kf / 2))})")
-    w = 1.0 / sigma_px**2
-    cam = init.camera
-
-    def evaluate(local, jac):
-        if jac:
-            r, l, dr, dl = mdl.rl(local, jac=True)
-        else:
-            r, l = mdl.rl(local)
-        pred = predict_dots(cam, h, p3, R, r[lab], l[lab], jac_rig=jac)
-        res = uv - pred.uv
-        bad = ~pred.front
-        cost = 0.5 * w * np.bincount(lab, np.sum(np.where(bad[:, None], 0.0, res**2), -1),
-                                     minlength=n)
-        cost[np.bincount(lab, bad, minlength=n) > 0] = np.inf
-        if not jac:
-            return res, cost, None
-        J = (np.einsum("nij,njk->nik", pred.duv_dr, dr[lab])
-             + np.einsum("nij,njk->nik", pred.duv_dl, dl[lab]))[:, :, free]  # (N, 2, kf)
-        return res, cost, J
-
-    def normal_equations(res, J):
-        A = np.zeros((n, kf, kf))
-        g = np.zeros((n, kf))
-        np.add.at(A, lab, w * np.einsum("nia,nib->nab", J, J))
-        np.add.at(g, lab, w * np.einsum("nia,ni->na", J, res))
-        return A, g
-
-    local = mdl.local_from_rig(init).astype(float)
-    res, cost, J = evaluate(local, True)
-    if not np.all(np.isfinite(cost)):
-        raise NoAnswer("the initial rig puts some dots behind their lasers")
-    lam = np.full(n, 1e-3)
-    done = np.zeros(n, bool)
-    it = 0
-    eye = np.eye(kf)
-    for it in range(1, max_iter + 1):
-        A, g = normal_equations(res, J)
-        diagA = np.einsum("nii->ni", A)
-        improved = np.zeros(n, bool)
-        step = np.zeros((n, kf))
-        for _ in range(30):
-            try_mask = ~improved & ~done
-            if not try_mask.any():
-                break
-            Ad = A + lam[:, None, None] * diagA[:, :, None] * eye
-            Ad[~try_mask] = eye  # lasers not being tried get a dummy solve
-            dx = np.linalg.solve(Ad, np.where(try_mask[:, None], g, 0.0)[..., None])[..., 0]
-            trial = local.copy()
-            trial[:, free] += np.where(try_mask[:, None], dx, 0.0)
-            _, c_new, _ = evaluate(trial, False)
-            better = try_mask & (c_new <= cost)
-            step[better] = dx[better]
-            improved |= better
-            lam[try_mask & ~better] *= 4.0
-            if not (try_mask & ~better).any():
-                break
-        stalled = ~improved & ~done
-        local[:, free] += step
-        small = np.max(np.abs(step), axis=1) < tol
-        done |= (improved & small) | stalled
-        lam[improved] = np.maximum(lam[improved] / 3.0, 1e-12)
-        res, cost, J = evaluate(local, True)
-        if done.all():
-            break
+    counts = _check_dot_counts(lab, n, int(free.sum()))
+    prob = _Problem(mdl=mdl, cam=init.camera, free=free, R=R, uv=uv, lab=lab, h=h, p3=p3,
+                    w=1.0 / sigma_px**2, n=n)
+    local, res, J, it, done = _gauss_newton(prob, mdl.local_from_rig(init).astype(float),
+                                            max_iter, tol)
     converged = bool(done.all())
     if not converged:
         raise NoAnswer(f"calibration did not converge in {max_iter} iterations "
                        f"(lasers {np.flatnonzero(~done).tolist()})")
-    A, _ = normal_equations(res, J)
-    ev = np.linalg.eigvalsh(A)
-    bad = np.flatnonzero(ev[:, 0] <= 1e-12 * ev[:, -1])
-    if bad.size:
-        raise NoAnswer(f"laser(s) {bad.tolist()}: parameters not observable from these frames")
-    cov_local = np.linalg.inv(A)  # (n, kf, kf)
-    idx = mdl.theta_index()[:, free]  # (n, kf)
-    P = n * k
-    cov = np.zeros((P, P))
-    for j in range(n):
-        cov[np.ix_(idx[j], idx[j])] = cov_local[j]
+    cov = _covariance(prob, res, J)
     sq = np.sum(res**2, -1)
     rms_j = np.sqrt(np.bincount(lab, sq, minlength=n) / (2 * np.maximum(counts, 1)))
     r, l = mdl.rl(local)
