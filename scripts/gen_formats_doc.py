@@ -4,7 +4,7 @@
     python scripts/gen_formats_doc.py          # rewrite docs/formats.md
     python scripts/gen_formats_doc.py --check  # exit 1 when docs/formats.md differs
 
-Key lists come from the code: the labels and sequence FIELDS of sim/data/, the dataclass
+Key lists come from the code: the labels, sequence and manifest FIELDS of sim/data/, the dataclass
 fields of the camera, scene tables, sweep scores and gate verdicts, the dataset spec's
 PARAMETERS, the CSV column constructions; ranges of scene keys come from the checks the readers
 make (the ``_check`` calls of sim/scene/description.py and sim/optics/filter.py, read with
@@ -69,28 +69,6 @@ MEASUREMENT_DOCS = {
     "method": "str (written by laserbench detect): the detector",
     "threshold": "float, DN (written by laserbench detect): the threshold it used",
 }
-RENDER_MANIFEST_DOCS = {
-    "scene": "object: the whole scene as rendered (every TOML table below, the rig as rig.json)",
-    "seed": "int: the run's seed", "frames": "int: frames rendered",
-    "laser_off_frames": "bool: laser-off frames rendered too",
-    "exr": "bool: EXR passes written (exr/000000.exr: channels sun, sky, laser in "
-           "e-/(s m^2 sr), rate in e-/s)",
-    "variant": "str: the Mitsuba variant used",
-    "versions": "object: versions of Python and the packages that decide the bytes",
-    "units": "object: units of the EXR channels and label keys",
-    "depth": "bool (only when an extra output was asked for): depth maps written",
-    "mask": "bool (idem): surface id masks written",
-    "dot_stats": "bool (idem): per-dot statistics in the labels",
-}
-DATASET_MANIFEST_DOCS = {
-    "format": "int: dataset layout version (DATASET_FORMAT)", "name": "str: the spec's name",
-    "complete": "bool: false while building, true once index.jsonl and index.csv are written",
-    "spec": "object: the spec as read", "inputs": "object: {key: {path, sha256}} of scene_file "
-    "and rig_file", "versions": "object: package versions",
-    "code_sha256": "str: SHA-256 of laserbench's own code and scenes (a resume with other code "
-                   "is refused)",
-    "frames_per_sequence": "int: frames per sequence", "sequences": "list of str: sequence names",
-}
 SPEC_TOP_DOCS = {
     "seed": "int >= 0: spec seed", "frames_per_sequence": "int >= 1: frames per sequence",
     "name": "str: label copied to the manifest (default: the file's stem)",
@@ -130,10 +108,6 @@ SWEEP_SCORE_DOCS = {
     "batch_normal_err_deg": "float, deg: e_p of that batch estimate",
 }
 SWEEP_ROW_DOCS = {"method": "str: detector", "threshold": "`auto` or float DN: its threshold"}
-SWEEP_MANIFEST_DOCS = {
-    "command": "str: the command line", "cases": "int: render cases", "rows": "int: CSV rows",
-    "versions": "object: package versions", "outputs": "list of str: the files written",
-}
 GATE_REPORT_DOCS = {
     "root": "str: the folder judged", "method": "str: detector",
     "criteria": "object: the bounds (keys criteria.*)", "ok": "bool: no sequence failed",
@@ -275,7 +249,7 @@ def scene_section() -> str:
 def render() -> str:
     from laserbench.algorithms.io import Camera
     from laserbench.sim.data import dataset as ds
-    from laserbench.sim.data import export, index, labels, sequence
+    from laserbench.sim.data import export, index, labels, manifest, sequence
     from laserbench.sim.evaluate import gate, sweep
 
     from laserbench.algorithms import io as aio
@@ -352,7 +326,7 @@ def render() -> str:
         "support) when asked for, `labels.jsonl`, `rig.json`, `camera.json` and "
         "`manifest.json`:",
         "",
-        _table([(_code(k), v) for k, v in RENDER_MANIFEST_DOCS.items()]),
+        _table([(_code(k), v) for k, v in manifest.FIELDS["render"].items()]),
         "",
         "## `sequence.json` and `index.jsonl` (`sim/data/sequence.py`, `sim/data/index.py`)",
         "",
@@ -372,9 +346,9 @@ def render() -> str:
         "folder holding only `manifest.json` is an unfinished dataset (refused); else its "
         "non-hidden sub-folders holding `labels.jsonl`, sorted.",
         "",
-        "## Dataset `manifest.json` (`sim/data/dataset.py`: `manifest`)",
+        "## Dataset `manifest.json` (`sim/data/dataset.py`: `manifest`; keys: `sim/data/manifest.py`: `FIELDS`)",
         "",
-        _table([(_code(k), v) for k, v in DATASET_MANIFEST_DOCS.items()]),
+        _table([(_code(k), v) for k, v in manifest.FIELDS["dataset"].items()]),
         "",
         "## Dataset spec TOML (`laserbench dataset SPEC`, `sim/data/dataset.py`: `load_spec`)",
         "",
@@ -397,9 +371,10 @@ def render() -> str:
         "",
         "`OUT/manifest.json` of a sweep:",
         "",
-        _table([(_code(k), v) for k, v in SWEEP_MANIFEST_DOCS.items()]
-               + [("`spec`", "object: the sweep's axes and settings, the fields of `SweepSpec`: "
-                   + ", ".join(_code(f.name) for f in dataclasses.fields(sweep.SweepSpec)))]),
+        _table([(_code(k), v + (": " + ", ".join(_code(f.name) for f in
+                                                  dataclasses.fields(sweep.SweepSpec))
+                                  if k == "spec" else ""))
+                for k, v in manifest.FIELDS["sweep"].items()]),
         "",
         "## Gate JSON (`laserbench gate --json`, `sim/evaluate/gate.py`: `GateReport.to_dict`)",
         "",

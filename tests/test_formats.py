@@ -1,5 +1,5 @@
-"""The disk formats of sim/data/: labels.jsonl, sequence.json, index.jsonl/csv and the one
-sequence finder (docs/formats.md)."""
+"""The disk formats of sim/data/: labels.jsonl, sequence.json, index.jsonl/csv, manifest.json and
+the one sequence finder (docs/formats.md)."""
 from __future__ import annotations
 
 import json
@@ -14,6 +14,7 @@ from laserbench.algorithms.io import Camera, write_rig
 from laserbench.algorithms.rigs import design_rig
 from laserbench.sim.data.index import find_sequences, read_index, write_index
 from laserbench.sim.data.labels import FIELDS, read_labels
+from laserbench.sim.data import manifest
 from laserbench.sim.data.sequence import SequenceRecord, read_sequence, write_sequence
 
 R_ID = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
@@ -198,3 +199,31 @@ def test_nothing_in_the_repository_points_outside_it():
             if outside.search(line) or escapes:
                 hits.append(f"{path.relative_to(root)}:{i}: {line.strip()[:80]}")
     assert not hits, "\n".join(hits)
+
+
+def test_render_manifest_keys_are_the_documented_ones_and_read_back(small_render):
+    """The render that asked for every extra output wrote every documented key, no other; the
+    reader returns the very object the file holds."""
+    written = json.loads((small_render / "manifest.json").read_text())
+    assert set(written) == set(manifest.FIELDS["render"])
+    assert manifest.read_manifest(small_render, "render") == written
+
+
+def test_manifest_writer_refuses_undocumented_or_missing_keys(tmp_path):
+    rec = {k: 1 for k in manifest.FIELDS["sweep"]}
+    path = manifest.write_manifest(tmp_path, rec, "sweep")
+    assert path.read_text() == json.dumps(rec, indent=2) + "\n"  # write_json's bytes
+    with pytest.raises(ValueError, match=r"undocumented keys \['typo'\]"):
+        manifest.write_manifest(tmp_path, {**rec, "typo": 0}, "sweep")
+    with pytest.raises(ValueError, match=r"missing keys \['rows'\]"):
+        manifest.write_manifest(tmp_path, {k: v for k, v in rec.items() if k != "rows"},
+                                "sweep")
+    assert json.loads(path.read_text()) == rec  # a refused write leaves the old file
+
+
+@pytest.mark.parametrize("text, match", [("[]", "expected a JSON object"),
+                                         ("{", "manifest.json")])
+def test_manifest_reader_refuses_what_is_not_an_object(tmp_path, text, match):
+    (tmp_path / "manifest.json").write_text(text)
+    with pytest.raises(BadInput, match=match):
+        manifest.read_manifest(tmp_path, "dataset")

@@ -143,7 +143,6 @@ def run(args) -> int:
 
     from laserbench.algorithms.detection import METHODS
     from laserbench.algorithms.errors import BadInput
-    from laserbench.algorithms.io import write_json
     from laserbench.sim.cli._common import print_json
     from laserbench.sim.scene.description import PRESETS
     from laserbench.sim.evaluate.sweep import SweepSpec, run_sweep, write_csv, write_heatmaps
@@ -211,9 +210,10 @@ def run(args) -> int:
     write_csv(out / "sweep.csv", rows)
     pngs = write_heatmaps(rows, out, average=average)
 
+    from laserbench.sim.data.manifest import write_manifest
     from laserbench.sim.data.provenance import versions
 
-    write_json(out / "manifest.json", {
+    write_manifest(out, {
         "command": "laserbench " + " ".join(sys.argv[1:]) if sys.argv else "laserbench sweep",
         "spec": {k: (list(v) if isinstance(v, tuple) else
                      None if v is None else v.name if k in ("detector", "estimator") else v)
@@ -221,7 +221,7 @@ def run(args) -> int:
         "average": list(average),
         "cases": spec.n_cases, "rows": len(rows),
         "versions": versions(),
-        "outputs": ["sweep.csv"] + [p.name for p in pngs]})
+        "outputs": ["sweep.csv"] + [p.name for p in pngs]}, "sweep")
     summary = {"cases": spec.n_cases, "rows": len(rows), "csv": str(out / "sweep.csv"),
                "heatmaps": [str(p) for p in pngs],
                "meets_paper_rows": {m: sum(1 for r in rows if r["method"] == m and r["meets_paper"])

@@ -67,7 +67,7 @@ from typing import Any, Callable, Iterable, Iterator, Mapping
 import numpy as np
 
 from laserbench.algorithms.errors import BadInput
-from laserbench.algorithms.io import check_number, read_json, write_json
+from laserbench.algorithms.io import check_number
 from laserbench.algorithms.limits import MAX_CASES, MAX_DATASET_FRAMES, MAX_FRAMES, MAX_SEED
 from laserbench.sim.data.safety import (TMP_PREFIX, OutputLock, file_list, fsync_tree,
                                         new_run_id, read_record, remove_tree, verify_files)
@@ -75,6 +75,7 @@ from laserbench.sim.data.provenance import versions
 from laserbench.sim.seeds import DATASET_RANDOM_DRAWS, seed_sequence
 
 from .index import write_index
+from .manifest import MANIFEST, read_manifest, write_manifest
 from .sequence import SEQUENCE_FILE, SequenceRecord, canonical_json, read_sequence, \
     write_sequence
 
@@ -723,13 +724,11 @@ def _check_root(spec: DatasetSpec, root: Path, resume: bool) -> None:
         raise BadInput("exists and is not a folder", file=str(root))
     if not root.exists() or not any(root.iterdir()):
         return
-    mpath = root / "manifest.json"
+    mpath = root / MANIFEST
     if not mpath.exists():
         raise BadInput("folder is not empty and holds no dataset manifest; choose an empty "
                        "or new folder", file=str(root))
-    old = read_json(mpath)
-    if not isinstance(old, dict):
-        raise BadInput("expected a JSON object (a dataset manifest)", file=str(mpath))
+    old = read_manifest(mpath, "dataset")
     if old.get("spec") != json.loads(spec.source):
         raise BadInput("the dataset in this folder was made from a different spec",
                        file=str(mpath), field="spec")
@@ -757,7 +756,7 @@ def finalize(spec: DatasetSpec, root: Path, code: str | None = None) -> list[Seq
             raise RuntimeError(f"{root / seq.name}: sequence incomplete after the build ({why})")
         records.append(replace(read_sequence(root / seq.name), extra={}))  # no file list
     write_index(root, records)
-    write_json(root / "manifest.json", manifest(spec, complete=True, code=code))
+    write_manifest(root, manifest(spec, complete=True, code=code), "dataset")
     return records
 
 
@@ -816,8 +815,8 @@ def _build_locked(spec, root, executor, resume, progress, run_id) -> BuildReport
     _check_root(spec, root, resume)
     code = code_digest()
     root.mkdir(parents=True, exist_ok=True)
-    if not (root / "manifest.json").exists():
-        write_json(root / "manifest.json", manifest(spec, complete=False, code=code))
+    if not (root / MANIFEST).exists():
+        write_manifest(root, manifest(spec, complete=False, code=code), "dataset")
     todo, done = pending_tasks(spec, root, run_id)
     t0 = time.perf_counter()
     frames = 0

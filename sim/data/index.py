@@ -19,18 +19,18 @@ from pathlib import Path
 from typing import Sequence
 
 from laserbench.algorithms.errors import BadInput
-from laserbench.algorithms.io import atomic_write_text, read_json, read_json_lines
+from laserbench.algorithms.io import atomic_write_text, read_json_lines
 
 from .labels import LABELS
+from .manifest import MANIFEST, read_manifest
 from .sequence import SEQUENCE_FILE, SequenceRecord, canonical_json, read_sequence, \
     sequence_from_dict
 
-__all__ = ["INDEX_JSONL", "INDEX_CSV", "MANIFEST", "CSV_COLUMNS", "write_index", "read_index",
+__all__ = ["INDEX_JSONL", "INDEX_CSV", "CSV_COLUMNS", "write_index", "read_index",
            "FoundSequence", "find_sequences"]
 
 INDEX_JSONL = "index.jsonl"
 INDEX_CSV = "index.csv"
-MANIFEST = "manifest.json"
 
 #: Fixed leading columns of index.csv (then the sorted parameter keys).
 CSV_COLUMNS = ("name", "index", "seed", "frames")
@@ -127,8 +127,8 @@ def find_sequences(root: str | os.PathLike, *, verify: bool = True) -> list[Foun
     if index.exists():
         mpath = root / MANIFEST
         if mpath.exists():
-            man = read_json(mpath)
-            if not isinstance(man, dict) or man.get("complete") is not True:
+            man = read_manifest(mpath, "dataset")
+            if man.get("complete") is not True:
                 raise BadInput("the dataset is not complete (finish it with laserbench dataset "
                                "--resume)", file=str(mpath), field="complete")
         out = []

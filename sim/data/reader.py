@@ -31,7 +31,8 @@ from typing import Any, Callable, Iterator, Mapping
 import numpy as np
 
 from laserbench.algorithms.errors import BadInput
-from laserbench.algorithms.io import Camera, read_camera, read_json
+from laserbench.algorithms.io import Camera, read_camera
+from laserbench.sim.data.manifest import MANIFEST, read_manifest
 from laserbench.sim.data.labels import FrameLabel, OffExposure, labels_file, read_labels
 from laserbench.sim.data.sequence import SEQUENCE_FILE, read_sequence
 
@@ -259,10 +260,8 @@ def _sequence_meta(folder: Path) -> tuple[dict[str, Any], int | None]:
     if (folder / SEQUENCE_FILE).exists():
         rec = read_sequence(folder)
         return dict(rec.params), rec.seed
-    man = folder / "manifest.json"
-    if man.exists():
-        m = read_json(man)
-        return {}, m.get("seed") if isinstance(m, dict) else None
+    if (folder / MANIFEST).exists():
+        return {}, read_manifest(folder, "render").get("seed")
     return {}, None
 
 

@@ -775,6 +775,7 @@ def render_sequence(scene: Scene, frames: int, seed: int, out_dir: str | Path, *
 
     from laserbench.algorithms.io import write_json, write_rig
     from laserbench.sim.data.labels import write_labels
+    from laserbench.sim.data.manifest import write_manifest
 
     if frames < 1:
         from laserbench.algorithms.errors import BadInput
@@ -807,7 +808,7 @@ def render_sequence(scene: Scene, frames: int, seed: int, out_dir: str | Path, *
         man.update({k: bool(v) for k, v in extra.items()})
         man["units"].update({"depth.Z": "m along the optical axis",
                              "dots.footprint": "px^2", "dots.peak_e": "e-"})
-    write_json(out / "manifest.json", man)
+    write_manifest(out, man, "render")
     return {"frames": frames, "seconds": seconds, "fps": frames * (2 if laser_off else 1) / seconds,
             "variant": fr.variant, "out_dir": str(out)}
 
