@@ -564,6 +564,258 @@ FLOOD_GATE_PX = 6.0
 
 
 # --------------------------------------------------------------------------- the estimator
+def _check_labelled(rig: Rig, dots: LabelledDots, sigma_px: float) -> None:
+    """Reject input :func:`estimate_labelled` cannot use.
+
+    Raises
+    ------
+    ValueError : ``sigma_px`` not positive.
+    NoAnswer : fewer than 3 dots (3 unknowns h, theta, phi, Eq. (25)).
+    BadInput : a laser index beyond the rig.
+    """
+    if not sigma_px > 0:
+        raise ValueError("sigma_px must be positive")
+    if dots.n < 3:
+        raise NoAnswer(f"too few dots: {dots.n} labelled dot(s), need at least 3")
+    if dots.laser.max() >= rig.n:
+        raise BadInput(f"laser index {int(dots.laser.max())} but the rig has {rig.n} lasers",
+                       field="laser")
+
+
+def _gate_distances(rig: Rig, dots: LabelledDots, sub: LabelledDots, sol: _Solve,
+                    all_kept: bool, sigma_px: float, cluttered: bool):
+    """Residuals of every dot against the plane of ``sol`` and their gate distances.
+
+    Parameters
+    ----------
+    rig : calibrated rig.
+    dots : all N labelled dots.
+    sub : the dots the solve used (``dots`` itself when ``all_kept``).
+    sol : the Gauss-Newton solution, Eq. (27), over ``sub``.
+    all_kept : ``sub`` is all of ``dots`` (then ``sol.res`` are the residuals of every dot).
+    sigma_px : stated pixel noise sigma, px.
+    cluttered : hold the noise scale at ``sigma_px`` and the drift scale at 0.
+
+    Returns
+    -------
+    res_all : (N, 2) measured minus predicted (u, v), px; NaN for a dot behind its laser.
+    scale : noise scale across the beams, px (:func:`noise_scale`).
+    drift : noise scale along the beams, px (:func:`drift_scale`).
+    d : (N,) distance of each residual in noise scales (anisotropic when ``drift > scale``);
+        inf for a dot behind its laser.
+    """
+    h, p3 = sol.h, sol.p3
+    if all_kept:
+        res_all = sol.res
+    else:
+        pred = predict_dots(rig.camera, h, p3, dots.R, rig.r[dots.laser], rig.l[dots.laser])
+        res_all = np.where(pred.front[:, None], dots.uv - pred.uv, np.nan)
+    scale = float(sigma_px) if cluttered else noise_scale(sol.res, sol.J, sigma_px)
+    drift = 0.0 if cluttered else drift_scale(sol.res, sol.J, sub.laser, scale)
+    if drift > scale:  # along the beams, the gate allows the vehicle's vertical drift
+        t = predict_dots(rig.camera, h, p3, dots.R, rig.r[dots.laser], rig.l[dots.laser],
+                         jac=True).duv_dh
+        along, across, _, _ = beam_components(res_all, t)
+        d = np.sqrt(np.nan_to_num((across / scale) ** 2 + (along / drift) ** 2, nan=np.inf))
+    else:
+        d = np.sqrt(np.nan_to_num(np.sum(res_all**2, -1), nan=np.inf)) / scale
+    return res_all, scale, drift, d
+
+
+def _annealed_keep(d: np.ndarray, keep: np.ndarray, excluded_dot: np.ndarray,
+                   gate_sigma: float) -> np.ndarray:
+    """(N,) bool, the dots within the annealed gate.
+
+    A fit pulled by gross outliers has a wide residual spread, so only the grossest go first;
+    the gate shrinks to ``gate_sigma`` noise scales as the fit recovers.
+
+    Parameters
+    ----------
+    d : (N,) gate distances in noise scales (:func:`_gate_distances`).
+    keep : (N,) bool, the dots of the current fit.
+    excluded_dot : (N,) bool, dots of lasers rejected as a group.
+    gate_sigma : gate in noise scales.
+    """
+    spread = np.median(d[keep]) / np.sqrt(2.0 * np.log(2.0))  # per-axis, from the 2-D median
+    return (d <= gate_sigma * max(1.0, spread)) & ~excluded_dot
+
+
+def _reject_laser_group(rig: Rig, sub: LabelledDots, sol: _Solve, scale: float,
+                        gate_sigma: float, excluded: np.ndarray):
+    """Laser group test on a stable dot set: are some lasers' dots consistently inconsistent
+    with the others' (a second surface: beams passing the platform's edge onto the floor)?
+
+    Parameters
+    ----------
+    rig : calibrated rig (n lasers).
+    sub : the dots of the fit.
+    sol : the fit over ``sub``.
+    scale : noise scale, px.
+    gate_sigma : gate in noise scales (for :func:`laser_consensus`).
+    excluded : (n,) bool, lasers already rejected; updated in place.
+
+    Returns
+    -------
+    None when no laser fails the test (:func:`laser_group_test`, thresholds ``GROUP_P``,
+    ``GROUP_EFFECT``, ``GROUP_OFFSET_SHARE``); else the restart (h, p3): the consensus plane
+    of :func:`laser_consensus` when it rejects lasers, or ``(sol.h, sol.p3)`` after rejecting
+    the laser of the largest T / threshold.
+    """
+    h, p3 = sol.h, sol.p3
+    T, m_j, share = laser_group_test(sol.res, sol.J, sub.laser, rig.n, scale, h)
+    with np.errstate(invalid="ignore"):
+        thr = chdtri(np.maximum(m_j, 1), GROUP_P)
+        bad = (T > thr) & (T > GROUP_EFFECT * m_j) & (share > GROUP_OFFSET_SHARE)
+    if not bad.any():
+        return None
+    cons = laser_consensus(rig, sub, scale, gate_sigma)
+    if cons is not None and cons[0].any():
+        excluded |= cons[0]  # the lasers off the plane most lasers agree on
+        h, p3 = cons[1], cons[2]
+    else:
+        excluded[int(np.argmax(np.where(bad, T / thr, -np.inf)))] = True
+    return h, p3
+
+
+@dataclass(frozen=True, eq=False)
+class _GatedFit:
+    """Outcome of :func:`_gated_fit`.
+
+    Attributes
+    ----------
+    sol : the last Gauss-Newton solve, Eq. (27).
+    keep : (N,) bool, the dots that solve used.
+    excluded : (n,) bool, lasers rejected as a group.
+    h, p3 : the final state, m and unit (3,) (that of ``sol`` unless the iteration limit
+        stopped a restart from the consensus plane).
+    iterations : Gauss-Newton iterations over all solves.
+    res_all : (N, 2) residuals of every dot against ``sol``, px (NaN behind a laser).
+    scale, drift : noise scales across and along the beams, px.
+    """
+
+    sol: _Solve
+    keep: np.ndarray
+    excluded: np.ndarray
+    h: float
+    p3: np.ndarray
+    iterations: int
+    res_all: np.ndarray
+    scale: float
+    drift: float
+
+
+def _gated_fit(rig: Rig, dots: LabelledDots, h: float, p3: np.ndarray, sigma_px: float,
+               gate_sigma: float, max_iter: int, cluttered: bool) -> _GatedFit:
+    """Fit, gate the dots, refit until the kept set is stable and passes the laser group test.
+
+    Parameters
+    ----------
+    rig : calibrated rig.
+    dots : the N labelled dots.
+    h, p3 : start, m and unit (3,).
+    sigma_px : pixel noise sigma, px.
+    gate_sigma : gate in noise scales.
+    max_iter : Gauss-Newton iteration limit per solve.
+    cluttered : see :func:`estimate_labelled`.
+
+    Raises
+    ------
+    NoAnswer : fewer than 3 dots left to solve with.
+    """
+    keep = np.ones(dots.n, bool)
+    excluded = np.zeros(rig.n, bool)  # lasers rejected as a group
+    iterations = 0
+    for _ in range(20 + rig.n):
+        solved_keep = keep
+        sub = dots if keep.all() else dots.subset(keep)
+        if sub.n < 3:
+            raise NoAnswer(f"too few dots after rejecting outliers: {sub.n} left, need at least 3")
+        sol = solve(rig, sub, h, p3, sigma_px, max_iter)
+        iterations += sol.iterations
+        h, p3 = sol.h, sol.p3
+        res_all, scale, drift, d = _gate_distances(rig, dots, sub, sol, bool(keep.all()),
+                                                   sigma_px, cluttered)
+        new_keep = _annealed_keep(d, keep, excluded[dots.laser], gate_sigma)
+        if new_keep.sum() < 3:
+            break
+        if np.array_equal(new_keep, keep):
+            restart = _reject_laser_group(rig, sub, sol, scale, gate_sigma, excluded)
+            if restart is None:
+                break
+            h, p3 = restart
+            new_keep = keep & ~excluded[dots.laser]
+        keep = new_keep
+    return _GatedFit(sol=sol, keep=solved_keep, excluded=excluded, h=h, p3=p3,
+                     iterations=iterations, res_all=res_all, scale=scale, drift=drift)
+
+
+def _lasers_needed(rig: Rig, dots: LabelledDots, h: float, p3: np.ndarray,
+                   min_lasers: int) -> int:
+    """Distinct lasers an answer must rest on: ``min_lasers``, or fewer where the plane (h, p3)
+    puts fewer beams on the image of any frame of ``dots`` (4 at 0.3 m)."""
+    first = np.unique(dots.frame, return_index=True)[1]
+    Rf = dots.R[first]
+    seen = predict_dots(rig.camera, h, p3, np.repeat(Rf, rig.n, axis=0),
+                        np.tile(rig.r, (len(Rf), 1)), np.tile(rig.l, (len(Rf), 1)))
+    return min(min_lasers, int(seen.valid.reshape(len(Rf), rig.n).any(0).sum()))
+
+
+def _check_fit(rig: Rig, dots: LabelledDots, fit: _GatedFit, max_iter: int, min_lasers: int,
+               cluttered: bool) -> None:
+    """Refuse a gated fit that does not answer.
+
+    Redundancy: 3 unknowns, and each dot is one constraint (along its beam's image), so with
+    fewer than ``min_lasers`` dots, or dots of fewer distinct lasers than ``min_lasers`` (or
+    than the plane puts on the image at all, :func:`_lasers_needed`), a wrong dot cannot be
+    told apart.
+
+    Raises
+    ------
+    NoAnswer : fewer than half the dots (or 3) kept, an information matrix that does not
+        determine (h, theta, phi), no convergence, or too few dots or lasers to check the answer.
+    """
+    sol, keep, excluded, h, p3 = fit.sol, fit.keep, fit.excluded, fit.h, fit.p3
+    n_kept = int(keep.sum())
+    if n_kept < max(3, 0.5 * dots.n):
+        raise NoAnswer(f"no plane fits the dots: rms {sol_rms(sol):.3g} px, "
+                       f"{n_kept} of {dots.n} dots within the gate")
+    if not _information_ok(sol.info, h):
+        raise NoAnswer(f"unobservable geometry: the {n_kept} dot(s) do not determine "
+                       "the altitude and both inclination angles")
+    if not sol.converged:
+        raise NoAnswer(f"Gauss-Newton did not converge in {max_iter} iterations")
+    lasers_used = np.unique(dots.laser[keep])
+    need = min_lasers
+    if len(lasers_used) < min_lasers and not cluttered:
+        need = _lasers_needed(rig, dots, h, p3, min_lasers)
+    if n_kept < min_lasers or len(lasers_used) < need:
+        why = (f" (laser(s) {', '.join(map(str, np.flatnonzero(excluded)))} rejected as "
+               "inconsistent with the others)" if excluded.any() else "")
+        raise NoAnswer(f"too few dots to check the answer: {n_kept} dot(s) of "
+                       f"{len(lasers_used)} distinct laser(s) fit, need at least {min_lasers} "
+                       f"dots of {need} lasers{why}")
+
+
+def _estimate_from_fit(dots: LabelledDots, fit: _GatedFit, rejected_before: int) -> Estimate:
+    """The :class:`Estimate` of a checked gated fit: (h, theta, phi) by Eq. (24)'s inverse,
+    phi = 0 at the pole (sin theta < 1e-6), covariance (H^T W H)^{-1} of Eq. (27) over (h, t)
+    and mapped to (h, theta, phi) (:func:`covariance_angles`)."""
+    sol, keep, h, p3 = fit.sol, fit.keep, fit.h, fit.p3
+    cov_t = np.linalg.inv(sol.info)
+    theta, phi = angles_from_p3(p3)
+    theta, phi = float(theta), float(phi)
+    if np.sin(theta) < 1e-6:
+        phi = 0.0
+    rms = float(np.sqrt(np.mean(sol.res**2)))
+    return Estimate(h=h, p3=p3, theta=theta, phi=phi,
+                    covariance=covariance_angles(cov_t, p3, sol.B), covariance_tangent=cov_t,
+                    tangent_basis=sol.B, rms_px=rms, iterations=fit.iterations,
+                    converged=sol.converged, dots_used=int(keep.sum()),
+                    dots_rejected=int((~keep).sum()) + rejected_before, residuals=fit.res_all,
+                    used=keep, dots=dots, noise_px=fit.scale, drift_px=fit.drift,
+                    lasers_rejected=tuple(int(j) for j in np.flatnonzero(fit.excluded)))
+
+
 def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
                       gate_sigma: float = GATE_SIGMA, max_iter: int = 50,
                       start: tuple[float, np.ndarray] | None = None,
@@ -595,103 +847,11 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
         ``min_lasers`` lasers left.
     BadInput : a laser index beyond the rig.
     """
-    if not sigma_px > 0:
-        raise ValueError("sigma_px must be positive")
-    if dots.n < 3:
-        raise NoAnswer(f"too few dots: {dots.n} labelled dot(s), need at least 3")
-    if dots.laser.max() >= rig.n:
-        raise BadInput(f"laser index {int(dots.laser.max())} but the rig has {rig.n} lasers",
-                       field="laser")
+    _check_labelled(rig, dots, sigma_px)
     h, p3 = start if start is not None else initial_guess(rig, dots)
-    keep = np.ones(dots.n, bool)
-    excluded = np.zeros(rig.n, bool)  # lasers rejected as a group
-    iterations = 0
-    scale = float(sigma_px)
-    for _ in range(20 + rig.n):
-        solved_keep = keep
-        sub = dots if keep.all() else dots.subset(keep)
-        if sub.n < 3:
-            raise NoAnswer(f"too few dots after rejecting outliers: {sub.n} left, need at least 3")
-        sol = solve(rig, sub, h, p3, sigma_px, max_iter)
-        iterations += sol.iterations
-        h, p3 = sol.h, sol.p3
-        if keep.all():
-            res_all = sol.res
-        else:
-            pred = predict_dots(rig.camera, h, p3, dots.R, rig.r[dots.laser], rig.l[dots.laser])
-            res_all = np.where(pred.front[:, None], dots.uv - pred.uv, np.nan)
-        scale = float(sigma_px) if cluttered else noise_scale(sol.res, sol.J, sigma_px)
-        drift = 0.0 if cluttered else drift_scale(sol.res, sol.J, sub.laser, scale)
-        if drift > scale:  # along the beams, the gate allows the vehicle's vertical drift
-            t = predict_dots(rig.camera, h, p3, dots.R, rig.r[dots.laser], rig.l[dots.laser],
-                             jac=True).duv_dh
-            along, across, _, _ = beam_components(res_all, t)
-            d = np.sqrt(np.nan_to_num((across / scale) ** 2 + (along / drift) ** 2, nan=np.inf))
-        else:
-            d = np.sqrt(np.nan_to_num(np.sum(res_all**2, -1), nan=np.inf)) / scale
-        # Annealed gate: a fit pulled by gross outliers has a wide residual spread, so only the
-        # grossest go first; the gate shrinks to gate_sigma noise scales as the fit recovers.
-        spread = np.median(d[keep]) / np.sqrt(2.0 * np.log(2.0))  # per-axis, from the 2-D median
-        new_keep = (d <= gate_sigma * max(1.0, spread)) & ~excluded[dots.laser]
-        if new_keep.sum() < 3:
-            break
-        if np.array_equal(new_keep, keep):
-            # stable set: are some lasers' dots consistently inconsistent with the others'?
-            # (a second surface: beams passing the platform's edge onto the floor)
-            T, m_j, share = laser_group_test(sol.res, sol.J, sub.laser, rig.n, scale, h)
-            with np.errstate(invalid="ignore"):
-                thr = chdtri(np.maximum(m_j, 1), GROUP_P)
-                bad = (T > thr) & (T > GROUP_EFFECT * m_j) & (share > GROUP_OFFSET_SHARE)
-            if not bad.any():
-                break
-            cons = laser_consensus(rig, sub, scale, gate_sigma)
-            if cons is not None and cons[0].any():
-                excluded |= cons[0]  # the lasers off the plane most lasers agree on
-                h, p3 = cons[1], cons[2]
-            else:
-                excluded[int(np.argmax(np.where(bad, T / thr, -np.inf)))] = True
-            new_keep = keep & ~excluded[dots.laser]
-        keep = new_keep
-    keep = solved_keep  # the set the last solve used
-    n_kept = int(keep.sum())
-    if n_kept < max(3, 0.5 * dots.n):
-        raise NoAnswer(f"no plane fits the dots: rms {sol_rms(sol):.3g} px, "
-                       f"{n_kept} of {dots.n} dots within the gate")
-    if not _information_ok(sol.info, h):
-        raise NoAnswer(f"unobservable geometry: the {n_kept} dot(s) do not determine "
-                       "the altitude and both inclination angles")
-    if not sol.converged:
-        raise NoAnswer(f"Gauss-Newton did not converge in {max_iter} iterations")
-    # Redundancy: 3 unknowns, and each dot is one constraint (along its beam's image), so with
-    # fewer than min_lasers dots, or dots of fewer distinct lasers than min_lasers (or than the
-    # plane puts on the image at all: 4 at 0.3 m), a wrong dot cannot be told apart.
-    lasers_used = np.unique(dots.laser[keep])
-    need = min_lasers
-    if len(lasers_used) < min_lasers and not cluttered:
-        first = np.unique(dots.frame, return_index=True)[1]
-        Rf = dots.R[first]
-        seen = predict_dots(rig.camera, h, p3, np.repeat(Rf, rig.n, axis=0),
-                            np.tile(rig.r, (len(Rf), 1)), np.tile(rig.l, (len(Rf), 1)))
-        need = min(min_lasers, int(seen.valid.reshape(len(Rf), rig.n).any(0).sum()))
-    if n_kept < min_lasers or len(lasers_used) < need:
-        why = (f" (laser(s) {', '.join(map(str, np.flatnonzero(excluded)))} rejected as "
-               "inconsistent with the others)" if excluded.any() else "")
-        raise NoAnswer(f"too few dots to check the answer: {n_kept} dot(s) of "
-                       f"{len(lasers_used)} distinct laser(s) fit, need at least {min_lasers} "
-                       f"dots of {need} lasers{why}")
-    cov_t = np.linalg.inv(sol.info)
-    theta, phi = angles_from_p3(p3)
-    theta, phi = float(theta), float(phi)
-    if np.sin(theta) < 1e-6:
-        phi = 0.0
-    rms = float(np.sqrt(np.mean(sol.res**2)))
-    return Estimate(h=h, p3=p3, theta=theta, phi=phi,
-                    covariance=covariance_angles(cov_t, p3, sol.B), covariance_tangent=cov_t,
-                    tangent_basis=sol.B, rms_px=rms, iterations=iterations,
-                    converged=sol.converged, dots_used=n_kept,
-                    dots_rejected=int((~keep).sum()) + rejected_before, residuals=res_all,
-                    used=keep, dots=dots, noise_px=scale, drift_px=drift,
-                    lasers_rejected=tuple(int(j) for j in np.flatnonzero(excluded)))
+    fit = _gated_fit(rig, dots, h, p3, sigma_px, gate_sigma, max_iter, cluttered)
+    _check_fit(rig, dots, fit, max_iter, min_lasers, cluttered)
+    return _estimate_from_fit(dots, fit, rejected_before)
 
 
 def _explained(rig: Rig, frames: Sequence[MeasurementFrame], est: Estimate,
