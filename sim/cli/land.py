@@ -63,20 +63,15 @@ def _finite(name, value):
 
 
 def run(args) -> int:
-    import os
-    from pathlib import Path
-
     import numpy as np
 
     from laserbench.algorithms.dynamics import Vehicle
     from laserbench.algorithms.errors import BadInput
-    from laserbench.algorithms.frames import p3_from_angles
-    from laserbench.algorithms.landing import TABLE_COLUMNS, DesignParams, LandingTable, landing_table
-    from laserbench.sim.cli._common import print_json
-    from laserbench.sim.flight.landing_job import fly_landing, landing_record, write_landing, write_table
-    from laserbench.sim.progress import progress
-
+    from laserbench.algorithms.landing import TABLE_COLUMNS, DesignParams
     from laserbench.algorithms.vehicle_file import DEFAULT_FRICTION, read_vehicle
+    from laserbench.sim.cli._common import print_json
+    from laserbench.sim.flight.landing_job import landing_job, table_job
+    from laserbench.sim.progress import progress
 
     vfile = read_vehicle(args.vehicle) if args.vehicle else None
     if args.mu is None:
@@ -98,31 +93,19 @@ def run(args) -> int:
                           switch_offset=args.switch_offset_m)
     vehicle = vfile.vehicle if vfile else Vehicle()
 
-    def writable_dir(path: Path) -> None:  # fail before the work, not after it
-        try:
-            path.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise BadInput(f"cannot create the output folder ({exc.strerror})",
-                           file=str(path)) from None
-        if not os.access(path, os.W_OK):
-            raise BadInput("output folder is not writable", file=str(path))
-
     if args.table:
         if not args.out:
             raise BadInput("--table needs --out FILE", field="--out")
         if not 0 < args.table_step_deg <= 35:
             raise BadInput("must be in (0, 35]", field="--table-step-deg")
-        writable_dir(Path(args.out).parent if str(Path(args.out).parent) else Path("."))
-        th = np.arange(0.0, 35.0 + 1e-9, args.table_step_deg)
-        table = landing_table(th, vehicle, params=params, hover_height_m=args.hover_height_m,
-                              progress=lambda it: progress(it, desc="landing table",
-                                                           quiet=args.quiet))
-        out = Path(args.out)
-        write_table(table, out)
+        table = table_job(vehicle, params, args.hover_height_m, args.table_step_deg, args.out,
+                          progress=lambda it: progress(it, desc="landing table",
+                                                       quiet=args.quiet))
         if args.json:
             print_json(table.to_dict())
         else:
-            print(f"landing table, {len(th)} inclinations, hover {args.hover_height_m} m -> {out}")
+            print(f"landing table, {len(table.rows)} inclinations, hover {args.hover_height_m} m "
+                  f"-> {args.out}")
             print("  ".join(f"{c:>14s}" for c in TABLE_COLUMNS))
             for r in table.rows:
                 print("  ".join(f"{v:14.5g}" for v in r))
@@ -133,35 +116,20 @@ def run(args) -> int:
     theta = _finite("--inclination-deg", args.inclination_deg)
     if not 0 <= theta <= 60:
         raise BadInput(f"must be within 0..60 deg, got {theta}", field="--inclination-deg")
-    phi = math.radians(args.azimuth_deg)
-    p3 = p3_from_angles(math.radians(theta), phi)
-    x_L = np.zeros(3)
-    x_H = np.array([0.0, 0.0, -args.hover_height_m])
-    b1_fallback = (-math.sin(phi), math.cos(phi), 0.0)  # limit of Eq. (39) as theta -> 0
-    if args.out:
-        writable_dir(Path(args.out))
-    table = None
-    if args.from_table:
-        from laserbench.algorithms.io import read_json
-
-        table = LandingTable.from_dict(read_json(args.from_table), file=args.from_table)
-    landing = fly_landing(p3, x_H, x_L, vehicle, args.mu, params, b1_fallback, fixed=fixed_design,
-                          table=table, rest_margin=args.rest_margin)
-    args.switch_offset_m = landing.switch_offset_m
-    d, td, chosen, rest_tries = (landing.design, landing.flight.touchdown, landing.chosen,
-                                 landing.rest_tries)
-    result = landing_record(landing, theta, args.azimuth_deg, args.mu)
-    if args.out:
-        write_landing(args.out, landing, result, {k: v for k, v in vars(args).items() if k != "run"},
-                      args.vehicle, params.dt)
+    landing, result = landing_job(
+        theta, args.azimuth_deg, args.hover_height_m, vehicle, args.mu, params,
+        fixed=fixed_design, table_file=args.from_table, rest_margin=args.rest_margin,
+        out=args.out, command_args={k: v for k, v in vars(args).items() if k != "run"},
+        vehicle_file=args.vehicle)
+    d, td = landing.design, landing.flight.touchdown
     if args.json:
         print_json(result)
     else:
-        o = args.switch_offset_m
+        o = landing.switch_offset_m
         shift = f"x_S shifted {abs(o):.3f} m {'downhill' if o < 0 else 'uphill'}"
-        how = {"resting": f"chosen to rest: {shift}, {len(rest_tries)} designs flown",
+        how = {"resting": f"chosen to rest: {shift}, {len(landing.rest_tries)} designs flown",
                "paper": "the paper's design", "given offset": f"{shift} as given",
-               "table": "from the table"}[chosen]
+               "table": "from the table"}[landing.chosen]
         print(f"design   ({how})")
         print(f"design   x_S = {np.round(d.x_S, 4).tolist()} m, v_S = "
               f"{np.round(d.v_S, 4).tolist()} m/s, f = {d.f:.4f} N, t_S = {d.t_S:g} s, "

@@ -1,25 +1,92 @@
 """One landing as a job: choose the design, fly it, and write what ``laserbench land`` writes.
 
 The command line (sim/cli/land.py) checks its flags and prints; this module does the work:
-:func:`write_table` (the landing table as CSV or JSON), :func:`fly_landing` (the paper's design,
+:func:`table_job` (compute and write the landing table), :func:`landing_job` (set up one plane,
+fly it, write its folder), :func:`writable_dir` (refuse an unusable output folder before the
+work), :func:`write_table` (the landing table as CSV or JSON), :func:`fly_landing` (the paper's design,
 a given switching offset, a table lookup or the resting design of sim/flight/resting.py, flown on
 the contact model of sim/flight/contact.py), :func:`landing_record` (landing.json's content) and
 :func:`write_landing` (trajectory.csv, the two pictures and landing.json).
 """
 from __future__ import annotations
 
+import math
+import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable, Iterable
 
 import numpy as np
 
-from laserbench.algorithms.errors import NoAnswer
-from laserbench.algorithms.io import atomic_write_text, write_json
+from laserbench.algorithms.errors import BadInput, NoAnswer
+from laserbench.algorithms.frames import p3_from_angles
+from laserbench.algorithms.io import atomic_write_text, read_json, write_json
 from laserbench.algorithms.landing import (TABLE_COLUMNS, DesignParams, LandingDesign, LandingTable,
-                                          design)
+                                          design, landing_table)
 
-__all__ = ["Landing", "write_table", "fly_landing", "landing_record", "write_landing"]
+__all__ = ["Landing", "writable_dir", "table_job", "landing_job", "write_table", "fly_landing",
+           "landing_record", "write_landing"]
+
+
+def writable_dir(path: str | Path) -> None:
+    """Create the folder ``path`` (and its parents) and check that it is writable, so that a bad
+    output folder fails before the work, not after it (BadInput naming the folder)."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BadInput(f"cannot create the output folder ({exc.strerror})",
+                       file=str(path)) from None
+    if not os.access(path, os.W_OK):
+        raise BadInput("output folder is not writable", file=str(path))
+
+
+def table_job(vehicle, params: DesignParams, hover_height_m: float, step_deg: float,
+              out: str | Path, progress: Callable[[Iterable], Iterable] | None = None
+              ) -> LandingTable:
+    """The landing table over inclinations 0, step_deg, ... <= 35 deg, written to ``out``
+    (:func:`write_table`); the folder of ``out`` is checked first (:func:`writable_dir`).
+
+    hover_height_m : m, hover altitude above the landing point; step_deg : deg in (0, 35]
+    (checked by the caller); progress : optional wrapper of the inclinations' iterator.
+    """
+    out = Path(out)
+    writable_dir(out.parent if str(out.parent) else Path("."))
+    th = np.arange(0.0, 35.0 + 1e-9, step_deg)
+    table = landing_table(th, vehicle, params=params, hover_height_m=hover_height_m,
+                          progress=progress)
+    write_table(table, out)
+    return table
+
+
+def landing_job(inclination_deg: float, azimuth_deg: float, hover_height_m: float, vehicle,
+                mu: float, params: DesignParams, *, fixed: bool, table_file: str | None = None,
+                rest_margin: float | None = None, out: str | Path | None = None,
+                command_args: dict | None = None, vehicle_file: str | None = None
+                ) -> tuple[Landing, dict]:
+    """One landing on the plane of inclination theta and azimuth phi (deg), from hover
+    x_H = [0, 0, -hover_height_m] (e3 down) to x_L = 0: the plane's normal p3 (Eq. 1), the
+    design chosen by :func:`fly_landing` (``table_file``: a landing table JSON to look the
+    design up in), flown; with ``out`` the folder is checked before the flight and written after
+    it (:func:`write_landing`; the manifest's ``args`` are ``command_args`` with the switching
+    offset flown). Returns the landing and landing.json's record (:func:`landing_record`).
+    """
+    phi = math.radians(azimuth_deg)
+    p3 = p3_from_angles(math.radians(inclination_deg), phi)
+    x_L = np.zeros(3)
+    x_H = np.array([0.0, 0.0, -hover_height_m])
+    b1_fallback = (-math.sin(phi), math.cos(phi), 0.0)  # limit of Eq. (39) as theta -> 0
+    if out:
+        writable_dir(out)
+    table = LandingTable.from_dict(read_json(table_file), file=table_file) if table_file \
+        else None
+    landing = fly_landing(p3, x_H, x_L, vehicle, mu, params, b1_fallback, fixed=fixed,
+                          table=table, rest_margin=rest_margin)
+    record = landing_record(landing, inclination_deg, azimuth_deg, mu)
+    if out:
+        args = {**(command_args or {}), "switch_offset_m": landing.switch_offset_m}
+        write_landing(out, landing, record, args, vehicle_file, params.dt)
+    return landing, record
 
 
 def write_table(table: LandingTable, out: str | Path) -> None:
