@@ -502,34 +502,62 @@ def mission_scene(spec: MissionSpec):
               hover=_r(sc.hover, frame_rate_hz=spec.frame_rate_hz))
 
 
-def run_mission(spec: MissionSpec, out: str | Path | None = None,
-                progress: Callable | None = None, write_frames: bool = True,
-                pictures: bool = True) -> MissionResult:
-    """Fly one mission (module docstring) and, with ``out``, write its folder.
+class _Clock:
+    """Wall time per stage (seconds, 4 decimals, summed over repeated stages) for timing.json."""
 
-    Parameters
-    ----------
-    spec : the mission.
-    out : output folder (flight log CSV, frames PNG, measurements, pictures, mission.json).
-    progress : callable(stage: str) told when each stage starts (for a status line).
-    write_frames : write the PNG frames (campaigns may skip them).
-    pictures : draw the mission's pictures.
-    """
-    from laserbench.sim.evaluate.plugins import DetectorChoice, EstimatorChoice, FrameInput
-    from laserbench.algorithms.landing import design as design_landing
+    def __init__(self):
+        self.timing: dict[str, float] = {}
+        self.t = time.perf_counter()
 
-    from laserbench.sim.render.backend import FrameRenderer
-    from laserbench.sim.sensor import Readout
-
-    tell = progress or (lambda stage: None)
-    timing: dict[str, float] = {}
-    clock = [time.perf_counter()]
-
-    def lap(name):
+    def lap(self, name: str) -> None:
         now = time.perf_counter()
-        timing[name] = round(timing.get(name, 0.0) + now - clock[0], 4)
-        clock[0] = now
+        self.timing[name] = round(self.timing.get(name, 0.0) + now - self.t, 4)
+        self.t = now
 
+
+@dataclass(eq=False)
+class _Run:
+    """What every stage of one mission shares: the spec, the vehicle and controller, the pose
+    observer, the scene and its renderer, the random streams (MISSION_RUN_STREAMS), the stage
+    callback and the clock."""
+    spec: MissionSpec
+    vehicle: Vehicle
+    gains: Gains
+    dt: float
+    observe: Any
+    offset: np.ndarray
+    scene: Any
+    plane: Plane
+    renderer: Any
+    s_gust: Any
+    rng_pose: np.random.Generator
+    rng_sensor: np.random.Generator
+    render_seed: int
+    tell: Callable[[str], None]
+    clock: _Clock
+
+
+@dataclass(eq=False)
+class _Hover:
+    """The hover and sensing window: the state and integrals at its end, the gust index, the
+    gusts of the whole flight, its log, the hover point x_H (m, e3 down), the hover heading and
+    the window's end t (s)."""
+    state: State
+    integ: Integrals | None
+    kg: int
+    gusts: Any
+    log: FlightLog
+    x_H: np.ndarray
+    b1_hover: np.ndarray
+    t_sense_end: float
+
+
+def _setup(spec: MissionSpec, tell: Callable[[str], None]) -> _Run:
+    """Seed streams, vehicle (the spec's vehicle file or the default), controller, pose
+    observer, and the scene with its renderer."""
+    from laserbench.sim.render.backend import FrameRenderer
+
+    clock = _Clock()
     ss = seed_sequence(spec.seed, MISSION_RUN_STREAMS)
     s_gust, s_ctrl, s_pose, s_sensor, s_render = ss.spawn(5)
     rng_pose, rng_sensor = np.random.default_rng(s_pose), np.random.default_rng(s_sensor)
@@ -540,26 +568,28 @@ def run_mission(spec: MissionSpec, out: str | Path | None = None,
         vehicle = read_vehicle(spec.vehicle_file).vehicle
     else:
         vehicle = Vehicle()
-    gains, dt = Gains(), spec.design.dt
     observe = spec.pose_noise.observer(np.random.default_rng(s_ctrl))
-    offset = np.asarray(spec.camera_offset_m, float)
-
     tell("scene")
     scene = mission_scene(spec)
     platform = scene.platform
-    plane = Plane(platform.top_centre, platform.p3)
-    renderer = FrameRenderer(scene)
-    lap("setup")
+    run = _Run(spec, vehicle, Gains(), spec.design.dt, observe,
+               np.asarray(spec.camera_offset_m, float), scene,
+               Plane(platform.top_centre, platform.p3), FrameRenderer(scene), s_gust, rng_pose,
+               rng_sensor, render_seed, tell, clock)
+    clock.lap("setup")
+    return run
 
-    # 1. hover, then the sensing window
-    tell("hover")
-    diff = spec.method == "difference"
-    n_exp = spec.n_frames
-    sense_s = n_exp / spec.frame_rate_hz
+
+def _hover_stage(run: _Run) -> _Hover:
+    """Stage 1: settle at x_H and hover through the sensing window in gusts, the heading
+    ramping 0 -> yaw_sweep_deg across the window."""
+    spec = run.spec
+    run.tell("hover")
+    sense_s = spec.n_frames / spec.frame_rate_hz
     t_sense_end = spec.settle_s + sense_s
     total_s = t_sense_end + spec.align_s + spec.design.t_L + 1.0
     gusts = spec.disturbance.gusts(int(math.ceil(total_s / spec.disturbance.gust_period_s)) + 2,
-                                   np.random.default_rng(s_gust))
+                                   np.random.default_rng(run.s_gust))
     x_H = spec.x_H
     b1_hover = np.array([1.0, 0.0, 0.0])
     state = State.hover(x_H, level_attitude(b1_hover))
@@ -570,125 +600,207 @@ def run_mission(spec: MissionSpec, out: str | Path | None = None,
         return np.array([math.cos(psi), math.sin(psi), 0.0])
 
     state, integ, pieces, kg = hover_gusty(x_H, heading if sweep else b1_hover, state, None, 0.0,
-                                           t_sense_end, gusts, 0, spec, vehicle, gains, observe,
-                                           dt)
-    log_sense = _concat(pieces)
-    lap("hover")
+                                           t_sense_end, gusts, 0, spec, run.vehicle, run.gains,
+                                           run.observe, run.dt)
+    run.clock.lap("hover")
+    return _Hover(state, integ, kg, gusts, _concat(pieces), x_H, b1_hover, t_sense_end)
 
-    # 2. frames from the actual poses
-    tell("render")
-    t_frames = spec.settle_s + np.arange(n_exp) / spec.frame_rate_hz
-    rows = np.minimum(np.round(t_frames / dt).astype(int), len(log_sense.t) - 1)
-    poses = [camera_pose(log_sense.x[r], log_sense.R[r], offset, log_sense.t[r]) for r in rows]
-    readout = Readout.for_scene(scene)
+
+def _render_stage(run: _Run, hov: _Hover) -> tuple[np.ndarray, list, list]:
+    """Stage 2: the frames from the flown poses (every other one laser-off for the
+    difference detector), read out by the sensor. Returns the log rows of the frames, the
+    8-bit images and the ray-cast truths."""
+    spec = run.spec
+    run.tell("render")
+    diff = spec.method == "difference"
+    t_frames = spec.settle_s + np.arange(spec.n_frames) / spec.frame_rate_hz
+    rows = np.minimum(np.round(t_frames / run.dt).astype(int), len(hov.log.t) - 1)
+    poses = [camera_pose(hov.log.x[r], hov.log.R[r], run.offset, hov.log.t[r]) for r in rows]
+    from laserbench.sim.sensor import Readout
+
+    readout = Readout.for_scene(run.scene)
     camera = readout.sequence()
     images, truths = [], []
     for k, pose in enumerate(poses):
         lasers_on = not (diff and k % 2 == 1)
-        truths.append(renderer.truth(pose))
-        passes = renderer.passes(pose, render_seed + k, lasers_on, truths[-1])
-        images.append(camera.expose(readout.rate(passes, lasers_on), rng_sensor).dn)
-    lap("render")
+        truths.append(run.renderer.truth(pose))
+        passes = run.renderer.passes(pose, run.render_seed + k, lasers_on, truths[-1])
+        images.append(camera.expose(readout.rate(passes, lasers_on), run.rng_sensor).dn)
+    run.clock.lap("render")
+    return rows, images, truths
 
-    # 3. detection with the attitude the vehicle's pose source reports
-    tell("detect")
+
+def _detect_stage(run: _Run, hov: _Hover, rows, images) -> tuple[list, list, list, list]:
+    """Stage 3: the detector on each laser-on frame with the attitude (and position) the
+    vehicle's pose source reports. Returns the measurements, dots per frame, the reported
+    aperture positions Q (m) and the laser-on frame indices."""
+    from laserbench.sim.evaluate.plugins import DetectorChoice, FrameInput
+
+    spec = run.spec
+    run.tell("detect")
+    diff = spec.method == "difference"
     meas, dots_per_frame, Q_rep = [], [], []
-    on_idx = list(range(0, n_exp - 1, 2)) if diff else list(range(n_exp))
+    on_idx = list(range(0, spec.n_frames - 1, 2)) if diff else list(range(spec.n_frames))
     with (spec.detector or DetectorChoice(spec.method)).open() as detector:
         for i, k in enumerate(on_idx):
             off = images[k + 1] if diff else None
             r = rows[k]
-            R_rep = log_sense.R[r] @ exp_so3(spec.pose_noise.sigma_R
-                                             * rng_pose.standard_normal(3))
-            x_rep = log_sense.x[r] + spec.pose_noise.sigma_x * rng_pose.standard_normal(3)
-            Q_rep.append(x_rep + R_rep @ offset)
-            t_r = round(float(log_sense.t[r]), 6)
+            R_rep = hov.log.R[r] @ exp_so3(spec.pose_noise.sigma_R
+                                           * run.rng_pose.standard_normal(3))
+            x_rep = hov.log.x[r] + spec.pose_noise.sigma_x * run.rng_pose.standard_normal(3)
+            Q_rep.append(x_rep + R_rep @ run.offset)
+            t_r = round(float(hov.log.t[r]), 6)
             dots = detector(FrameInput(i, images[k], off, R_rep, {"time_s": t_r},
                                        where=f"mission seed {spec.seed} frame {i}"),
-                            scene.rig.camera, bandpass=spec.bandpass_fwhm_nm is not None)
+                            run.scene.rig.camera, bandpass=spec.bandpass_fwhm_nm is not None)
             det = dots.detections
             extra = {"t": t_r, "method": detector.name}
             if det is not None:
                 extra["threshold"] = round(float(det.threshold), 3)
             meas.append(MeasurementFrame(i, R_rep, dots.uv, dots.laser, extra=extra))
             dots_per_frame.append(dots.n)
-    lap("detect")
+    run.clock.lap("detect")
+    return meas, dots_per_frame, Q_rep, on_idx
 
-    # truth of the sensing window (the estimator fits one h to the whole hover)
+
+def _window_truth(run: _Run, hov: _Hover, rows, truths, on_idx) -> tuple[dict, dict]:
+    """The truth of the sensing window (the estimator fits one h to the whole hover: its mean)
+    and the hover's jitter (position spread, m; tilt, deg)."""
+    platform = run.scene.platform
     h_true = float(np.mean([t.h for t in truths]))
     th_v, ph_v = angles_from_p3(platform.p3)
     truth = {"h": h_true, "p3": platform.p3.tolist(), "theta_deg": math.degrees(th_v),
              "phi_deg": math.degrees(ph_v), "platform_top_centre": platform.top_centre.tolist(),
              "visible_dots_per_frame": [int(sum(d.visible for d in truths[k].dots))
                                         for k in on_idx]}
-    xs = log_sense.x[rows]
-    tilt = np.degrees(np.arccos(np.clip(log_sense.R[rows][:, 2, 2], -1, 1)))
+    xs = hov.log.x[rows]
+    tilt = np.degrees(np.arccos(np.clip(hov.log.R[rows][:, 2, 2], -1, 1)))
     jitter = {"position_std_m": float(np.sqrt(np.mean(np.var(xs, axis=0).sum()))),
               "tilt_mean_deg": float(tilt.mean()), "tilt_max_deg": float(tilt.max())}
+    return truth, jitter
 
-    tell("estimate")
+
+def _estimate_stage(run: _Run, meas, dots_per_frame) -> tuple[SensedEstimate | None, str | None]:
+    """Stage 4: the estimator over the window's measurements, then the safety checks.
+    Returns the sensed estimate (None without an answer) and the reason to abort (None: go)."""
+    from laserbench.sim.evaluate.plugins import EstimatorChoice
+
+    spec = run.spec
+    run.tell("estimate")
     sensed, reason = None, None
     try:
         with (spec.estimator or EstimatorChoice()).open() as estimator:
-            est = estimator(meas, scene.rig, where=f"mission seed {spec.seed}",
+            est = estimator(meas, run.scene.rig, where=f"mission seed {spec.seed}",
                             sigma_px=spec.sigma_px, seed=spec.seed & 0xFFFF)
     except NoAnswer as exc:
         reason = f"no estimate: {exc}"
     else:
         sensed = sensed_estimate(est, spec.sigma_px, sum(dots_per_frame),
-                                 len(meas) * scene.rig.n)
+                                 len(meas) * run.scene.rig.n)
         reason = safety_verdict(sensed, spec.safety)
-    lap("estimate")
+    run.clock.lap("estimate")
+    return sensed, reason
 
-    phases = {"settle": [0.0, spec.settle_s], "sensing": [spec.settle_s, t_sense_end]}
-    design, touchdown = None, None
-    pieces_all = [(0.0, log_sense)]  # (offset, log)
-    outcome = "aborted"
 
-    # landing point on the estimated plane below x_H (docstring, step 5)
-    if reason is None:
-        Q_bar = np.mean(Q_rep, axis=0)
-        p3e = sensed.p3
-        s = float(p3e @ (Q_bar + sensed.h * E3 - x_H)) / p3e[2]
-        x_L = x_H + s * E3
-        tell("design")
-        try:
-            design = design_landing(p3e, x_H, x_L, vehicle, gains, spec.design,
-                                    b1_fallback=tuple(b1_hover))
-        except (NoAnswer, BadInput) as exc:
-            reason = f"no landing design for the estimate: {exc}"
-        lap("design")
+def _design_stage(run: _Run, hov: _Hover, sensed: SensedEstimate, Q_rep
+                  ) -> tuple[LandingDesign | None, str | None]:
+    """Stage 5: the landing point x_L on the estimated plane below x_H (module docstring,
+    step 5) and the hybrid landing design to it. Returns the design (None: no design) and the
+    reason to abort."""
+    from laserbench.algorithms.landing import design as design_landing
 
-    if reason is None:
-        tell("align")
-        state, integ, pa, kg = hover_gusty(x_H, design.b1c, state, integ, t_sense_end,
-                                           spec.align_s, gusts, kg, spec, vehicle, gains,
-                                           observe, dt)
-        if pa:
-            pieces_all.append((0.0, _concat(pa)))  # pieces carry absolute times
-        t_land0 = t_sense_end + spec.align_s
-        phases["align"] = [t_sense_end, t_land0]
-        lap("hover")
-        tell("land")
-        flight = fly(design, vehicle, plane, spec.mu, gains, spec.disturbance.at(gusts[kg]),
-                     observe, state0=state, integrals0=integ, dt=dt)
-        pieces_all.append((t_land0, flight.log))
-        touchdown = flight.touchdown
-        phases["landing"] = [t_land0, t_land0 + float(flight.log.t[-1])]
-        lap("land")
-        outcome, reason = _verdict(touchdown, vehicle, platform, spec)
+    Q_bar = np.mean(Q_rep, axis=0)
+    p3e = sensed.p3
+    s = float(p3e @ (Q_bar + sensed.h * E3 - hov.x_H)) / p3e[2]
+    x_L = hov.x_H + s * E3
+    run.tell("design")
+    design, reason = None, None
+    try:
+        design = design_landing(p3e, hov.x_H, x_L, run.vehicle, run.gains, run.spec.design,
+                                b1_fallback=tuple(hov.b1_hover))
+    except (NoAnswer, BadInput) as exc:
+        reason = f"no landing design for the estimate: {exc}"
+    run.clock.lap("design")
+    return design, reason
+
+
+def _land_stage(run: _Run, hov: _Hover, design: LandingDesign, pieces_all: list,
+                phases: dict) -> Any:
+    """Stage 6: align the heading to the design's b1c in a hover, then fly the landing onto the
+    platform. Appends the logs to ``pieces_all`` and the phases' times to ``phases``; returns
+    the touchdown."""
+    spec = run.spec
+    run.tell("align")
+    state, integ, pa, kg = hover_gusty(hov.x_H, design.b1c, hov.state, hov.integ,
+                                       hov.t_sense_end, spec.align_s, hov.gusts, hov.kg, spec,
+                                       run.vehicle, run.gains, run.observe, run.dt)
+    if pa:
+        pieces_all.append((0.0, _concat(pa)))  # pieces carry absolute times
+    t_land0 = hov.t_sense_end + spec.align_s
+    phases["align"] = [hov.t_sense_end, t_land0]
+    run.clock.lap("hover")
+    run.tell("land")
+    flight = fly(design, run.vehicle, run.plane, spec.mu, run.gains,
+                 spec.disturbance.at(hov.gusts[kg]), run.observe, state0=state,
+                 integrals0=integ, dt=run.dt)
+    pieces_all.append((t_land0, flight.log))
+    phases["landing"] = [t_land0, t_land0 + float(flight.log.t[-1])]
+    run.clock.lap("land")
+    return flight.touchdown
+
+
+def _hover_verdict(run: _Run, pieces_all: list, outcome: str, reason: str | None
+                   ) -> tuple[str, str | None]:
+    """Stage 7 (with :func:`_verdict` of the touchdown): a mission whose gear touched the
+    platform while hovering (sensing or aligning) crashed, whatever came after."""
     hov = _concat(pieces_all[:2])
-    if np.any(gear_clearance(State(hov.x, hov.v, hov.R, hov.W), vehicle, plane) >= 0):
-        outcome, reason = "crashed", "the gear touched the platform while hovering"
-    log = _concat(pieces_all)
+    if np.any(gear_clearance(State(hov.x, hov.v, hov.R, hov.W), run.vehicle, run.plane) >= 0):
+        return "crashed", "the gear touched the platform while hovering"
+    return outcome, reason
 
-    result = MissionResult(spec, outcome, reason, truth, sensed, design, touchdown, log, phases,
-                           dots_per_frame, jitter, timing)
+
+def run_mission(spec: MissionSpec, out: str | Path | None = None,
+                progress: Callable | None = None, write_frames: bool = True,
+                pictures: bool = True) -> MissionResult:
+    """Fly one mission (module docstring) and, with ``out``, write its folder.
+
+    The stages, in order: setup, hover (:func:`_hover_stage`), render, detect, estimate,
+    design, land, verdict and write (:func:`write_mission`).
+
+    Parameters
+    ----------
+    spec : the mission.
+    out : output folder (flight log CSV, frames PNG, measurements, pictures, mission.json).
+    progress : callable(stage: str) told when each stage starts (for a status line).
+    write_frames : write the PNG frames (campaigns may skip them).
+    pictures : draw the mission's pictures.
+    """
+    run = _setup(spec, progress or (lambda stage: None))
+    hov = _hover_stage(run)
+    rows, images, truths = _render_stage(run, hov)
+    meas, dots_per_frame, Q_rep, on_idx = _detect_stage(run, hov, rows, images)
+    truth, jitter = _window_truth(run, hov, rows, truths, on_idx)
+    sensed, reason = _estimate_stage(run, meas, dots_per_frame)
+
+    phases = {"settle": [0.0, spec.settle_s], "sensing": [spec.settle_s, hov.t_sense_end]}
+    design, touchdown = None, None
+    pieces_all = [(0.0, hov.log)]  # (offset, log)
+    outcome = "aborted"
+    if reason is None:
+        design, reason = _design_stage(run, hov, sensed, Q_rep)
+    if reason is None:
+        touchdown = _land_stage(run, hov, design, pieces_all, phases)
+        outcome, reason = _verdict(touchdown, run.vehicle, run.scene.platform, spec)
+    outcome, reason = _hover_verdict(run, pieces_all, outcome, reason)
+
+    timing = run.clock.timing
+    result = MissionResult(spec, outcome, reason, truth, sensed, design, touchdown,
+                           _concat(pieces_all), phases, dots_per_frame, jitter, timing)
     if out is not None:
-        tell("write")
-        write_mission(Path(out), result, renderer, images, meas, write_frames, pictures, timing,
-                      clock[0])
-        lap("write")
+        run.tell("write")
+        write_mission(Path(out), result, run.renderer, images, meas, write_frames, pictures,
+                      timing, run.clock.t)
+        run.clock.lap("write")
     timing["total"] = round(sum(v for k, v in timing.items() if k != "total"), 4)
     return result
 
