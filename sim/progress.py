@@ -24,7 +24,9 @@ class _LogLines:
     def write(self, text: str) -> None:
         for part in text.replace("\r", "\n").split("\n"):
             part = part.rstrip()
-            count = part.split(" [")[0]  # tqdm redraws the final count on close: one line
+            # tqdm redraws the final count on close, with a bar whose width follows the rate's
+            # text: the count alone ("5/5", or "sweep: 3" unsized) says whether it is new.
+            count = part.split("|")[-1].split(" [")[0].strip()
             if part and count != self._last:
                 self._stream.write(part + "\n")
                 self._last = count
