@@ -145,15 +145,17 @@ def run(args) -> int:
                      azimuth_deg=args.azimuth_deg, lighting=args.lighting, texture=args.texture,
                      method=args.method, **overrides)
     t0 = time.perf_counter()
+    # On a terminal the stage line is redrawn in place; in a log each stage is a line.
+    redraw = sys.stderr.isatty()
 
-    def tell(stage):
+    def tell(stage, end=""):
         if not args.quiet:
-            sys.stderr.write(f"\rmission: {stage:<9s} {time.perf_counter() - t0:5.1f}s")
+            line = f"mission: {stage:<9s} {time.perf_counter() - t0:5.1f}s"
+            sys.stderr.write(f"\r{line}{end}" if redraw else f"{line}\n")
             sys.stderr.flush()
 
     res = run_mission(spec, out=args.out, progress=tell, write_frames=not args.no_frames)
-    if not args.quiet:
-        sys.stderr.write(f"\rmission: done      {time.perf_counter() - t0:5.1f}s\n")
+    tell("done", end="\n")
     d = res.to_dict()
     if args.json:
         print_json(d)
