@@ -6,7 +6,7 @@ finish (any order; a dataset's bytes never depend on it, see :mod:`laserbench.si
 - :class:`LocalExecutor`: ``workers == 1`` runs in this process; more workers run in a
   :class:`concurrent.futures.ProcessPoolExecutor` started with ``spawn``, because Mitsuba's and
   drjit's thread pools and JIT state do not survive ``fork``. Each worker gets an equal share of
-  the cores for drjit's thread pool (:func:`limit_threads`), so two workers on two cores do not
+  the cores for drjit's thread pool (:func:`laserbench.sim.render.llvm.limit_threads`), so two workers on two cores do not
   fight over four threads. Workers die with the process that started them (SIGKILL included:
   :func:`laserbench.sim.data.safety.die_with_parent`), so a killed run leaves no orphan renders.
 - :class:`RayExecutor`: Ray (optional extra ``pip install laserbench[ray]``), imported only when
@@ -22,8 +22,9 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any, Callable, Iterator, Sequence
 
 from laserbench.algorithms.errors import BadInput
+from laserbench.sim.render.llvm import limit_threads
 
-__all__ = ["EXECUTORS", "RAY_MISSING", "limit_threads", "LocalExecutor", "import_ray",
+__all__ = ["EXECUTORS", "RAY_MISSING", "LocalExecutor", "import_ray",
            "RayExecutor", "make_executor"]
 
 #: Executor names of ``laserbench dataset --executor``.
@@ -31,20 +32,6 @@ EXECUTORS = ("local", "ray")
 
 RAY_MISSING = ("the ray executor needs Ray, which is not installed: "
                "pip install 'laserbench[ray]'")
-
-
-def limit_threads(threads: int) -> None:
-    """Give drjit's thread pool ``threads`` threads in this process (a worker's share of cores).
-
-    drjit has no environment variable for it; ``drjit.set_thread_count`` is global and may be
-    called before any variant is set.
-    """
-    from laserbench.sim.render.llvm import configure
-
-    configure()
-    import drjit
-
-    drjit.set_thread_count(int(threads))
 
 
 def _worker_init(parent_pid: int, threads: int) -> None:

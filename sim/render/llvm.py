@@ -10,7 +10,7 @@ import glob
 import os
 import sys
 
-__all__ = ["find_libllvm", "configure"]
+__all__ = ["find_libllvm", "configure", "limit_threads"]
 
 
 def find_libllvm() -> str | None:
@@ -39,3 +39,15 @@ def configure() -> str | None:
     if path:
         os.environ["DRJIT_LIBLLVM_PATH"] = path
     return path
+
+
+def limit_threads(threads: int) -> None:
+    """Give drjit's thread pool ``threads`` threads in this process (a worker's share of cores).
+
+    drjit has no environment variable for it; ``drjit.set_thread_count`` is global and may be
+    called before any variant is set. It lives here because only ``sim/render/`` imports drjit.
+    """
+    configure()
+    import drjit
+
+    drjit.set_thread_count(int(threads))
