@@ -397,7 +397,20 @@ class Program:
 
 
 # --------------------------------------------------------------------------- detectors
-class Detector:
+class _Closing:
+    """A detector or estimator is a context manager: ``with`` closes it (a program is stopped)."""
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class Detector(_Closing):
     """A detector a job runs frame by frame; use as a context manager (it may own a process)."""
 
     name = "detector"
@@ -409,14 +422,6 @@ class Detector:
     def __call__(self, fi: FrameInput, camera: Camera, *, bandpass: bool = False) -> Dots:
         raise NotImplementedError
 
-    def close(self) -> None:
-        pass
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
 
 
 class BuiltinDetector(Detector):
@@ -603,7 +608,7 @@ def _all_numbers(v: Any, n: int) -> bool:
             and all(_number(x) is not None for x in v))
 
 
-class Estimator:
+class Estimator(_Closing):
     """An estimator a job runs once per batch; raises NoAnswer for no answer."""
 
     name = "estimator"
@@ -612,14 +617,6 @@ class Estimator:
                  seed: int = 0, sigma_px: float = 0.3):
         raise NotImplementedError
 
-    def close(self) -> None:
-        pass
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
 
 
 class BuiltinEstimator(Estimator):
