@@ -39,7 +39,7 @@ from laserbench.sim.optics.filter import BandPass
 from laserbench.sim.scene.spectra import WAVELENGTHS_NM, integrate, photons_per_joule
 
 __all__ = ["GroupWeights", "spectral_weight", "group_weights", "pixel_rays", "off_axis_cos",
-           "camera_equation_factor", "blur", "conversion_gain", "expected_dn", "Exposure",
+           "camera_equation_factor", "discrete_gaussian", "blur", "conversion_gain", "expected_dn", "Exposure",
            "fixed_pattern", "expose", "AutoExposure", "Passes", "Readout", "ExposureSequence",
            "DISTORTION_SUPERSAMPLE", "FOOTPRINT_SUBSAMPLES", "distortion_jacobian_fd",
            "area_ratio", "RenderCamera", "render_camera_from_camera"]
@@ -123,12 +123,45 @@ def camera_equation_factor(camera: Camera, optics: OpticsSpec, sensor: SensorSpe
     return base * off_axis_cos(camera) ** 4 * J
 
 
+#: Largest share of the discrete Gaussian's variance its truncation may drop (the test holds
+#: the kernel's variance to sigma^2 within 1e-6).
+BLUR_VARIANCE_TAIL = 1e-9
+
+
+@lru_cache(maxsize=16)
+def discrete_gaussian(sigma_px: float) -> np.ndarray:
+    """(2R + 1,) float64 taps of Lindeberg's discrete Gaussian ``T(n, t) = e^-t I_n(t)``,
+    ``t = sigma_px^2`` (T. Lindeberg, "Scale-space for discrete signals", IEEE PAMI 12(3), 1990,
+    Eq. 19; ``I_n`` the modified Bessel function of the first kind).
+
+    It is the Gaussian of the pixel lattice: its taps sum to 1 and its variance
+    ``sum n^2 T(n, t)`` is exactly t, so two of them convolve into the one of t1 + t2 (a sampled
+    Gaussian has neither: OpenCV's 5-tap kernel at sigma 0.5 px has variance 0.215 px^2). The
+    kernel is cut at the smallest R whose tail holds under :data:`BLUR_VARIANCE_TAIL` of the
+    variance, then renormalised to sum 1.
+    """
+    from scipy.special import ive
+
+    t = float(sigma_px) ** 2
+    n = np.arange(0, int(math.ceil(8.0 * sigma_px)) + 12)
+    half = ive(n, t)  # e^-t I_n(t), n >= 0 (T is even in n)
+    tail = np.cumsum((2.0 * n**2 * half)[::-1])[::-1]  # variance carried by |m| >= n
+    r = int(np.argmax(tail < BLUR_VARIANCE_TAIL * t)) - 1
+    k = np.concatenate([half[r:0:-1], half[:r + 1]])
+    return k / k.sum()
+
+
 def blur(image: np.ndarray, sigma_px: float) -> np.ndarray:
-    """Gaussian point-spread function of std ``sigma_px`` (reflected borders); (H, W)."""
+    """Gaussian point-spread function of std ``sigma_px``, (H, W), reflected borders.
+
+    The model is a Gaussian of variance ``sigma_px^2`` on the pixel grid, applied as the
+    separable discrete Gaussian (:func:`discrete_gaussian`) whose variance is exactly that (the
+    renderer's pixel box adds its own 1/12 px^2 before it).
+    """
     if sigma_px <= 0:
         return image
-    return cv2.GaussianBlur(image, (0, 0), sigmaX=sigma_px, sigmaY=sigma_px,
-                            borderType=cv2.BORDER_REFLECT)
+    k = discrete_gaussian(float(sigma_px))
+    return cv2.sepFilter2D(image, -1, k, k, borderType=cv2.BORDER_REFLECT)
 
 
 # --------------------------------------------------------------------------- sensor readout

@@ -139,8 +139,9 @@ def test_footprint_equals_the_projected_beam(tmp_path):
         expected = sigma**2 * J @ M @ M.T @ J.T + (scene.optics.blur_sigma_px**2 + 1 / 12) * np.eye(2)
         got = s.dots.footprint[j]
         # 5 % of the trace: the affine projection leaves out the perspective and the beam's
-        # divergence across the dot, and the PSF is a sampled 5-tap kernel (cv2.GaussianBlur),
-        # whose variance at sigma = 0.5 px is 0.215 px^2, not 0.25 (measured: 1-7 % low)
+        # divergence across the dot (measured: trace -2.3 % to +1.0 %; the PSF is the discrete
+        # Gaussian of variance exactly sigma^2; with OpenCV's 5-tap kernel, 0.215 px^2 at
+        # sigma 0.5, it was -0.9 % to -4.5 %)
         np.testing.assert_allclose(got, expected, rtol=0, atol=0.05 * np.trace(expected))
         checked += 1
     assert checked >= 4

@@ -269,3 +269,44 @@ def test_exposure_sequence_settles_on_its_first_frame_at_the_target():
     fixed = ExposureSequence(SensorSpec(exposure_s=1e-3))
     exps = [fixed.expose(r * rate, np.random.default_rng(2)) for r in (1.0, 3.0, 0.1)]
     assert [(e.exposure_s, e.gain) for e in exps] == [(1e-3, 1.0)] * 3
+
+
+def _lindeberg_series(n: int, t: float, terms: int = 40) -> float:
+    """e^-t I_n(t) from the power series I_n(t) = sum_k (t/2)^(2k+n) / (k! (k+n)!), written
+    here independently of scipy's Bessel functions."""
+    return math.exp(-t) * sum((t / 2) ** (2 * k + n) / (math.factorial(k) * math.factorial(k + n))
+                              for k in range(terms))
+
+
+@pytest.mark.parametrize("sigma", [0.3, 0.5, 1.0, 1.5, 2.5])
+def test_blur_kernel_variance_is_sigma_squared(sigma):
+    """The PSF's taps sum to 1 and their discrete variance sum n^2 k_n is sigma^2 to 1e-6
+    (the model's Gaussian; OpenCV's sampled 5-tap kernel at 0.5 px gave 0.215, not 0.25), and
+    each tap is Lindeberg's e^-t I_n(t) from the power series (1e-9)."""
+    from laserbench.sim.sensor import discrete_gaussian
+
+    k = discrete_gaussian(sigma)
+    n = np.arange(k.size) - k.size // 2
+    assert k.size % 2 == 1 and np.all(k > 0)
+    assert k.sum() == pytest.approx(1.0, abs=1e-12)
+    assert float(np.sum(n * k)) == pytest.approx(0.0, abs=1e-12)
+    assert float(np.sum(n**2 * k)) == pytest.approx(sigma**2, abs=1e-6)
+    series = np.array([_lindeberg_series(abs(int(m)), sigma**2) for m in n])
+    np.testing.assert_allclose(k, series, rtol=0, atol=1e-9)
+
+
+def test_blur_of_a_point_has_the_model_variance_and_keeps_light():
+    """A one-pixel impulse blurred at sigma: total kept (1e-9), second moments sigma^2 along
+    each axis and no cross term (1e-6), and two blurs make the one of the summed variances
+    (the discrete Gaussian's semigroup, 1e-9)."""
+    from laserbench.sim.sensor import blur
+
+    img = np.zeros((61, 61))
+    img[30, 30] = 1.0
+    out = blur(img, 0.5)
+    v, u = np.mgrid[:61, :61] - 30.0
+    assert out.sum() == pytest.approx(1.0, abs=1e-9)
+    assert float((out * u**2).sum()) == pytest.approx(0.25, abs=1e-6)
+    assert float((out * v**2).sum()) == pytest.approx(0.25, abs=1e-6)
+    assert float((out * u * v).sum()) == pytest.approx(0.0, abs=1e-9)
+    np.testing.assert_allclose(blur(blur(img, 0.6), 0.8), blur(img, 1.0), rtol=0, atol=1e-9)
