@@ -3,6 +3,8 @@
 
     .venv/bin/python scripts/fig_hover.py                 # 32 frames per hover, 200 trials
     .venv/bin/python scripts/fig_hover.py --frames 8 --trials 50 --img /tmp/hover
+    .venv/bin/python scripts/fig_hover.py --scene scenes/realistic_optics.toml \
+        --out build/hover_realistic --img docs/img/hover_realistic
 
 Renders (or resumes) the hover dataset (one sequence per inclination) and the hand-held
 calibration sweep over level ground into --out through `laserbench.sim.data.dataset`, runs the paper's detector
@@ -24,7 +26,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def main(argv=None) -> int:
     from laserbench.algorithms.io import atomic_write_text
-    from laserbench.sim.cli._common import progress
+    from laserbench.sim.progress import progress
     from laserbench.sim.data.dataset import build_dataset, spec_from_dict
     from laserbench.sim.data.executors import LocalExecutor
     from laserbench.sim.evaluate.hover_experiment import (HoverConfig, figure, load_calibration, load_hover, notes,
@@ -40,11 +42,25 @@ def main(argv=None) -> int:
                     help="calibration frames per altitude")
     ap.add_argument("--trials", type=int, default=HoverConfig.trials)
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--scene", metavar="FILE", default=None,
+                    help="base scene TOML of both datasets (default: the built-in scene), e.g. "
+                         "scenes/realistic_optics.toml; use its own --out")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
 
+    scene_file = None
+    if args.scene is not None:
+        from laserbench.algorithms.errors import BadInput
+        from laserbench.sim.scene.description import user_scene
+
+        try:
+            user_scene(args.scene)  # bad input before anything renders
+        except (BadInput, OSError) as exc:
+            print(f"fig_hover: error: --scene: {exc}", file=sys.stderr)
+            return 2
+        scene_file = str(Path(args.scene).resolve())
     cfg = replace(HoverConfig(), frames=args.frames, trials=args.trials,
-                  calibration_frames=args.calibration_frames)
+                  calibration_frames=args.calibration_frames, scene_file=scene_file)
     out = Path(args.out)
     specs = {}
     for key, raw in (("hover", cfg.spec_dict()), ("calibration", cfg.calibration_spec_dict())):

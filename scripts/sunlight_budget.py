@@ -105,7 +105,8 @@ def design(field_deg: tuple[float, float], fwhm_nm: float, shape: str, placement
 
 
 def rendered(preset: str, fwhm_nm: float | None, frames: int = 2, seed: int = 0,
-             filt: BandPass | None = None, thresholds=(), timing: str = "continuous") -> dict:
+             filt: BandPass | None = None, thresholds=(), timing: str | None = "continuous",
+             scene: Scene | None = None) -> dict:
     """The same contrast measured in rendered frames (1 m over the 20 deg concrete platform).
 
     From the linear passes: laser radiance at each visible dot's brightest pixel over the
@@ -113,7 +114,8 @@ def rendered(preset: str, fwhm_nm: float | None, frames: int = 2, seed: int = 0,
     the floor's median DN and its 99.9th percentile (the brightest texture), the exposure.
     ``filt`` replaces the scene's filter (then ``fwhm_nm`` is ignored); ``thresholds``: the
     paper's threshold detector at each, scored against the truth (those meeting the paper);
-    ``timing``: the sensor's exposure model (``continuous`` or ``mt9v022``).
+    ``timing``: the sensor's exposure model (``continuous`` or ``mt9v022``; None: the scene's);
+    ``scene``: the base scene (default: the built-in one), e.g. with the opt-in optics models.
     """
     from dataclasses import replace
 
@@ -122,9 +124,9 @@ def rendered(preset: str, fwhm_nm: float | None, frames: int = 2, seed: int = 0,
 
     g = dict(lighting=preset, texture="concrete", altitude_m=1.0, inclination_deg=20.0,
              bandpass_fwhm_nm=None if filt is not None else fwhm_nm)
-    sc = Scene()
+    sc = scene if scene is not None else Scene()
     base = replace(sc, filter=filt if filt is not None else sc.filter,
-                   sensor=replace(sc.sensor, timing=timing))
+                   sensor=sc.sensor if timing is None else replace(sc.sensor, timing=timing))
     light = render_light(g, frames, seed, base=base)
     case = read_out(light, None, None, seed, g)
     ratios, peaks = [], []
@@ -202,10 +204,24 @@ def main(argv=None) -> int:
     ap.add_argument("--png", default=None, help="also plot the spectra here")
     ap.add_argument("--rendered", action="store_true",
                     help="also measure the contrast in rendered frames (renders 56 exposures)")
-    ap.add_argument("--timing", default="continuous", choices=("continuous", "mt9v022"),
-                    help="the sensor's exposure model in the rendered frames")
+    ap.add_argument("--timing", default=None, choices=("continuous", "mt9v022"),
+                    help="the sensor's exposure model in the rendered frames (default: the "
+                         "scene's; the built-in scene's is continuous)")
+    ap.add_argument("--scene", metavar="FILE", default=None,
+                    help="base scene TOML of the rendered frames (default: the built-in scene), "
+                         "e.g. scenes/realistic_optics.toml; the cases set lighting, texture, "
+                         "pose and filter")
     args = ap.parse_args(argv)
     sc = Scene()
+    if args.scene is not None:
+        from laserbench.algorithms.errors import BadInput
+        from laserbench.sim.scene.description import user_scene
+
+        try:
+            sc = user_scene(args.scene)
+        except (BadInput, OSError) as exc:
+            print(f"sunlight_budget: error: --scene: {exc}", file=sys.stderr)
+            return 2
     f = sc.filter
     print(f"Filters: peak {f.peak}, n_eff {f.n_eff}, f/{sc.optics.f_number:g}; dots at 1 m over "
           "level ground are 7.9-21.5 deg off axis.")
@@ -243,7 +259,8 @@ def main(argv=None) -> int:
         print("|---|---|---|---|---|---|---|---|")
         grid = (160.0, 180.0, 200.0, 220.0, 240.0, 250.0)
         for preset, fwhm, filt in rendered_cases(sc):
-            r = rendered(preset, fwhm, filt=filt, thresholds=grid, frames=4, timing=args.timing)
+            r = rendered(preset, fwhm, filt=filt, thresholds=grid, frames=4, timing=args.timing,
+                         scene=sc)
             ok = ", ".join(f"{t:g}" for t in r["thresholds_ok"]) or "none"
             print(f"| {preset} | {_label(r['filter_fwhm_nm'])} | {r['dot_over_floor_median']:.3g}, "
                   f"{r['dot_over_floor_min']:.3g} | {r['dot_peak_dn_min']}, "

@@ -103,3 +103,25 @@ def test_table_and_summary_report_every_case(tiny):
     rig_b = exp.rig_errors_b
     assert rig_b.shape == (3, 2) and np.all(rig_b[:, 0] > 0)
     assert rig_errors(hovers[0].rig, hovers[0].rig) == (0.0, 0.0)
+
+
+def test_hover_config_scene_file_reaches_both_datasets():
+    """A base scene (the realistic-optics one) goes into both specs and their scenes carry its
+    opt-in models; without one the specs are the default experiment's (names, seeds kept)."""
+    from laserbench.sim.data.dataset import base_scene, spec_from_dict
+    from laserbench.sim.scene.description import SCENES_DIR
+
+    path = str((SCENES_DIR / "realistic_optics.toml").resolve())
+    plain, real = HoverConfig(), HoverConfig(scene_file=path)
+    assert "scene_file" not in plain.spec_dict() and "scene_file" not in plain.calibration_spec_dict()
+    for raw_plain, raw in ((plain.spec_dict(), real.spec_dict()),
+                           (plain.calibration_spec_dict(), real.calibration_spec_dict())):
+        assert raw == {**raw_plain, "scene_file": path}
+        spec = spec_from_dict(raw, file="<test>")
+        sc = base_scene(spec)
+        assert sc.optics.speckle and sc.optics.diffraction and sc.optics.focus_m == 1.0
+        assert sc.sensor.timing == "mt9v022" and sc.vehicle.body
+        assert sc.laser.beam == "gaussian" and sc.laser.power_tolerance > 0
+        assert [s.name for s in spec.sequences] == \
+            [s.name for s in spec_from_dict(raw_plain, file="<test>").sequences]
+

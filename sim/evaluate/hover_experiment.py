@@ -111,6 +111,9 @@ class HoverConfig:
     calibration_frames : frames per calibration altitude.
     calibration_attitude_jitter_deg : attitude swing of the hand-held vehicle, std per axis, deg.
     calibration_position_jitter_m : its position wander, std per axis, m.
+    scene_file : absolute path of the base scene TOML both datasets render from (None: the
+        built-in default scene), e.g. ``scenes/realistic_optics.toml`` for the opt-in optics
+        and sensor models; the parameters above override its pose, lighting and texture.
     """
 
     inclinations_deg: tuple[float, ...] = (10.0, 20.0, 30.0)
@@ -128,10 +131,17 @@ class HoverConfig:
     calibration_frames: int = 4
     calibration_attitude_jitter_deg: float = 5.0
     calibration_position_jitter_m: float = 0.02
+    scene_file: str | None = None
+
+    def _base(self) -> dict:
+        """The spec's ``scene_file`` key when a base scene is set (absent otherwise, so the
+        default experiment's specs, names and seeds are unchanged)."""
+        return {} if self.scene_file is None else {"scene_file": str(self.scene_file)}
 
     def spec_dict(self) -> dict:
         """The dataset spec (laserbench.sim.data.dataset) of the hover renders."""
         return {"seed": self.seed, "frames_per_sequence": self.frames, "name": "hover_paper",
+                **self._base(),
                 "scene": {"altitude": self.altitude_m, "lighting": self.lighting,
                           "texture": self.texture, "spp": self.spp},
                 "grid": {"inclination_deg": [float(x) for x in self.inclinations_deg]}}
@@ -139,7 +149,7 @@ class HoverConfig:
     def calibration_spec_dict(self) -> dict:
         """The dataset spec of the calibration sweep: level ground, hand-held motion."""
         return {"seed": self.seed + HOVER_CALIBRATION, "frames_per_sequence": self.calibration_frames,
-                "name": "hover_calibration",
+                "name": "hover_calibration", **self._base(),
                 "scene": {"inclination_deg": 0.0, "lighting": self.lighting,
                           "texture": self.texture, "spp": self.spp,
                           "attitude_jitter_deg": self.calibration_attitude_jitter_deg,
@@ -485,7 +495,9 @@ def notes(exp: Experiment, config: HoverConfig) -> str:
     """The settings and the per-case summary lines printed under the table."""
     err = config.errors
     lines = [f"{config.frames} frames per hover at h = {config.altitude_m} m, {config.lighting},"
-             f" {config.texture}, spp {config.spp}, detector `{config.method}`; {config.trials} "
+             f" {config.texture}, spp {config.spp}, detector `{config.method}`, scene "
+             f"{'default' if config.scene_file is None else Path(config.scene_file).name}; "
+             f"{config.trials} "
              f"Monte Carlo trials (campaigns). Error model (1 sigma per axis): laser r "
              f"{err.r_sigma_m * 1e3:g} mm and delta/eps {err.angle_sigma_deg:g} deg (case b), "
              f"camera-body misalignment {err.misalignment_sigma_deg:g} deg, attitude noise "
