@@ -28,6 +28,7 @@ of the dots survive, no plane fits them (NoAnswer). The covariance uses the stat
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass, replace
 from typing import Sequence
 
@@ -36,7 +37,7 @@ from scipy.special import chdtri
 
 from .errors import BadInput, NoAnswer
 from .frames import angles_from_p3
-from .geometry import fit_plane, predict_dots, triangulate
+from .geometry import distort, distortion_jacobian, fit_plane, predict_dots, triangulate
 from .io import MeasurementFrame, Rig
 from .robust import MAD_TO_SIGMA
 
@@ -158,14 +159,18 @@ def tangent_basis(p3: np.ndarray) -> np.ndarray:
     Away from the pole it is (d p3/d theta, d p3/d phi / sin theta) of Eq. (24); near the pole it
     is the limit along phi = 0, i.e. (e1, e2) at p3 = e3.
     """
-    theta, phi = angles_from_p3(p3)
-    st = np.sin(theta)
+    p = np.asarray(p3, float)
+    x, y, z = float(p[0]), float(p[1]), float(p[2])
+    nrm = math.sqrt(x * x + y * y + z * z)  # angles_from_p3 of Eq. (24), on three floats
+    theta = math.acos(min(1.0, max(-1.0, z / nrm)))
+    st = math.sin(theta)
     if st > 1e-6:
-        ct, sp, cp = np.cos(theta), np.sin(phi), np.cos(phi)
+        phi = math.atan2(y / nrm, x / nrm)
+        ct, sp, cp = math.cos(theta), math.sin(phi), math.cos(phi)
         return np.array([[ct * cp, -sp], [ct * sp, cp], [-st, 0.0]])
-    b1 = np.array([1.0, 0.0, 0.0]) - p3[0] * p3
+    b1 = np.array([1.0, 0.0, 0.0]) - p[0] * p
     b1 /= np.linalg.norm(b1)
-    return np.column_stack([b1, np.cross(p3, b1)])
+    return np.column_stack([b1, np.cross(p, b1)])
 
 
 def initial_guess(rig: Rig, dots: LabelledDots) -> tuple[float, np.ndarray]:
@@ -197,23 +202,125 @@ class _Solve:
     J: np.ndarray  # (N, 2, 3) d(u, v)/d(h, t) at the solution
 
 
-def _residuals(rig: Rig, h, p3, r, l, Rr, Rl, uv, jac):
-    pred = predict_dots(rig.camera, h, p3, None, r, l, jac=jac, Rr=Rr, Rl=Rl)
-    return pred, uv - pred.uv
+class _Beams:
+    """The constant part of Eqs. (13)-(16) for N labelled dots, laid out for the iteration.
+
+    Each row is one contiguous (N,) array, so that every step of the model is a handful of
+    whole-array operations with no (N, 3) strides and no per-call set-up: r, l (3, N), the
+    lasers in the camera frame (m, unit); Rr, Rl (3, N), the same in world axes (R r, R l); u, v
+    (N,), the measured dots, px. Built once per solve (:func:`solve`).
+    """
+
+    __slots__ = ("camera", "r", "l", "Rr", "Rl", "u", "v")
+
+    def __init__(self, rig: Rig, dots: LabelledDots):
+        r, l = rig.r[dots.laser], rig.l[dots.laser]
+        self.camera = rig.camera
+        self.r, self.l = np.ascontiguousarray(r.T), np.ascontiguousarray(l.T)
+        self.Rr = np.ascontiguousarray(np.einsum("nij,nj->in", dots.R, r))
+        self.Rl = np.ascontiguousarray(np.einsum("nij,nj->in", dots.R, l))
+        self.u, self.v = np.ascontiguousarray(dots.uv[:, 0]), np.ascontiguousarray(dots.uv[:, 1])
 
 
-def _jacobian(pred, B: np.ndarray) -> np.ndarray:
-    """(2N, 3) d(u, v)/d(h, t) with t the tangent-plane coordinates of p3 along B."""
-    N = len(pred.uv)
-    J = np.empty((N, 2, 3))
-    J[:, :, 0] = pred.duv_dh
-    J[:, :, 1:] = pred.duv_dp3 @ B
-    return J.reshape(-1, 3)
+class _Model:
+    """The model of :class:`_Beams` at one plane (h, p3): Eqs. (16), (13), the projection and the
+    residuals ``ru, rv`` (px) and half the weighted cost's sum ``cost2 = |res|^2``.
+
+    ``ok`` is False where some dot is not ahead of its laser and of the camera (the model is
+    undefined there, as ``predict_dots(...).front``); then nothing else is set.
+    """
+
+    __slots__ = ("ok", "h", "p3", "alpha", "s", "iz", "x", "y", "ru", "rv", "cost2")
+
+    def __init__(self, b: _Beams, h: float, p3: np.ndarray):
+        self.h, self.p3 = h, p3
+        with np.errstate(divide="ignore", invalid="ignore"):
+            alpha = p3 @ b.Rl  # Eq. (16): alpha = (R l) . p3
+            s = (h * p3[2] - p3 @ b.Rr) / alpha  # beta / alpha
+            s_min, s_max = float(s.min()), float(s.max())
+            self.ok = s_min > 0 and s_max < np.inf  # NaN fails both
+            if not self.ok:
+                return
+            rho = b.r + s * b.l  # Eq. (13), (3, N)
+            z = rho[2]
+            self.ok = float(z.min()) > 1e-9
+            if not self.ok:
+                return
+        iz = 1.0 / z
+        x, y = rho[0] * iz, rho[1] * iz
+        cam = b.camera
+        xd, yd = distort(cam, x, y) if cam.has_distortion else (x, y)
+        ru = b.u - (cam.cx + cam.fx * xd)
+        rv = b.v - (cam.cy + cam.fy * yd)
+        self.alpha, self.s, self.iz, self.x, self.y, self.ru, self.rv = alpha, s, iz, x, y, ru, rv
+        self.cost2 = float(ru @ ru + rv @ rv)
+
+    def normal_equations(self, b: _Beams, B: np.ndarray):
+        """Rank-one rows of the Jacobian over (h, t) and the Gauss-Newton sums of Eq. (27).
+
+        Every plane moves a dot along its beam's image: d(u, v)/d(h, t) = Pl g^T, with
+        Pl = d(u, v)/ds (2,) the image of the beam direction and g (3,) = ds/d(h, t) =
+        (p3_3, B^T (h e3 - R r - s R l)) / alpha. So J^T J = sum |Pl|^2 g g^T and
+        J^T res = sum (Pl . res) g: two (3, N) products, never the (2N, 3) matrix.
+
+        Returns
+        -------
+        JtJ : (3, 3); Jtr : (3,); Pl : (2, N) px/m; G : (3, N) g of every dot.
+        """
+        iz, x, y, l = self.iz, self.x, self.y, b.l
+        dx, dy = (l[0] - x * l[2]) * iz, (l[1] - y * l[2]) * iz  # d(x, y)/ds
+        cam = b.camera
+        if cam.has_distortion:
+            D = distortion_jacobian(cam, x, y)
+            dx, dy = D[:, 0, 0] * dx + D[:, 0, 1] * dy, D[:, 1, 0] * dx + D[:, 1, 1] * dy
+        Pl = np.stack([cam.fx * dx, cam.fy * dy])
+        ia = 1.0 / self.alpha
+        ds = b.Rr + self.s * b.Rl  # -(d beta / dp3 - s d alpha / dp3) + h e3
+        G = np.empty((3, len(ia)))
+        G[0] = self.p3[2] * ia
+        G[1:] = (B.T @ ds) * -ia
+        G[1:] += (self.h * ia) * B[2][:, None]
+        q = Pl[0] * Pl[0] + Pl[1] * Pl[1]
+        a = Pl[0] * self.ru + Pl[1] * self.rv
+        return (G * q) @ G.T, G @ a, Pl, G
+
+
+def _solve3(A: list, g: list) -> list | None:
+    """x of A x = g for a 3 x 3 A (nested lists of floats), Gaussian elimination with partial
+    pivoting on Python floats (a LAPACK call costs more than the arithmetic here); None when A
+    is singular."""
+    a = [list(A[0]) + [g[0]], list(A[1]) + [g[1]], list(A[2]) + [g[2]]]
+    for c in range(3):
+        p = max(range(c, 3), key=lambda i: abs(a[i][c]))
+        piv = a[p][c]
+        if piv == 0.0 or not math.isfinite(piv):
+            return None
+        a[c], a[p] = a[p], a[c]
+        for i in range(c + 1, 3):
+            f = a[i][c] / piv
+            if f:
+                ai, ac = a[i], a[c]
+                for k in range(c, 4):
+                    ai[k] -= f * ac[k]
+    x2 = a[2][3] / a[2][2]
+    x1 = (a[1][3] - a[1][2] * x2) / a[1][1]
+    x0 = (a[0][3] - a[0][1] * x1 - a[0][2] * x2) / a[0][0]
+    out = [x0, x1, x2]
+    return out if all(map(math.isfinite, out)) else None
+
+
+def _quad3(A: list, x: list) -> float:
+    """x^T A x for a 3 x 3 A and 3-vector x (lists of floats)."""
+    return sum(x[i] * A[i][j] * x[j] for i in range(3) for j in range(3))
 
 
 def solve(rig: Rig, dots: LabelledDots, h0: float, p30: np.ndarray, sigma_px: float = 0.3,
           max_iter: int = 50, tol: float = 1e-9) -> _Solve:
     """Levenberg-Marquardt-damped Gauss-Newton, Eq. (27), on (h, p3) in the tangent plane.
+
+    The normal equations are formed directly from the Jacobian's rank-one rows
+    (:meth:`_Model.normal_equations`) and the damped 3 x 3 system is solved on floats
+    (:func:`_solve3`); the (N, 2, 3) Jacobian is only built at the solution.
 
     Parameters
     ----------
@@ -223,47 +330,44 @@ def solve(rig: Rig, dots: LabelledDots, h0: float, p30: np.ndarray, sigma_px: fl
     tol : stop when |dh| / h and |dt| (rad) of an accepted step both fall below it, or when
         the step is below 1e-3 standard deviations (dx^T H^T W H dx < 1e-6).
     """
-    r, l = rig.r[dots.laser], rig.l[dots.laser]
-    uv = dots.uv
-    Rr = np.einsum("nij,nj->ni", dots.R, r)  # fixed over the iteration
-    Rl = np.einsum("nij,nj->ni", dots.R, l)
+    b = _Beams(rig, dots)
     w = 1.0 / sigma_px**2
     h, p3 = float(h0), np.asarray(p30, float) / np.linalg.norm(p30)
-    pred, res = _residuals(rig, h, p3, r, l, Rr, Rl, uv, True)
-    if not np.all(pred.front):
+    mod = _Model(b, h, p3)
+    if not mod.ok:
         # start outside the model's domain (dot behind a laser): level ground at the median
         # depth of the triangulated dots, and below every laser's exit (so each beam hits it)
-        depth = np.einsum("ni,ni->n", dots.R[:, 2], triangulate(rig, uv, dots.laser))
+        depth = np.einsum("ni,ni->n", dots.R[:, 2], triangulate(rig, dots.uv, dots.laser))
         depth = depth[np.isfinite(depth) & (depth > 0)]
         h = float(np.median(depth)) if depth.size else 1.0
-        h, p3 = max(h, float(np.max(Rr[:, 2])) + 0.05), np.array([0, 0, 1.0])
-        pred, res = _residuals(rig, h, p3, r, l, Rr, Rl, uv, True)
-        if not np.all(pred.front):
+        h, p3 = max(h, float(np.max(b.Rr[2])) + 0.05), np.array([0, 0, 1.0])
+        mod = _Model(b, h, p3)
+        if not mod.ok:
             raise NoAnswer("no plane start puts every dot ahead of its laser")
-    cost = 0.5 * w * float(np.sum(res * res))
+    cost = 0.5 * w * mod.cost2
     lam = 1e-5
     converged = False
     it = 0
     for it in range(1, max_iter + 1):
         B = tangent_basis(p3)
-        J = _jacobian(pred, B)
-        A = w * (J.T @ J)
-        g = w * (J.T @ res.reshape(-1))
+        JtJ, Jtr, _, _ = mod.normal_equations(b, B)
+        A = (w * JtJ).tolist()
+        g = (w * Jtr).tolist()
         step_ok = False
         for _ in range(30):
-            Ad = A + lam * np.diag(np.diag(A))
-            try:
-                dx = np.linalg.solve(Ad, g)
-            except np.linalg.LinAlgError:
+            Ad = [[A[i][j] + lam * A[i][j] if i == j else A[i][j] for j in range(3)]
+                  for i in range(3)]
+            dx = _solve3(Ad, g)
+            if dx is None:
                 lam *= 10.0
                 continue
             h_new = h + dx[0]
-            p3_new = p3 + B @ dx[1:]
-            p3_new /= np.linalg.norm(p3_new)
+            p3_new = p3 + B @ np.array(dx[1:])
+            p3_new /= math.sqrt(float(p3_new @ p3_new))
             if h_new > 0 and p3_new[2] > 0:
-                pred_new, res_new = _residuals(rig, h_new, p3_new, r, l, Rr, Rl, uv, True)
-                if np.all(pred_new.front):
-                    cost_new = 0.5 * w * float(np.sum(res_new * res_new))
+                mod_new = _Model(b, h_new, p3_new)
+                if mod_new.ok:
+                    cost_new = 0.5 * w * mod_new.cost2
                     if cost_new <= cost:
                         step_ok = True
                         break
@@ -271,25 +375,24 @@ def solve(rig: Rig, dots: LabelledDots, h0: float, p30: np.ndarray, sigma_px: fl
         if not step_ok:
             # No damped step lowers the cost: a minimum to rounding error, provided the full
             # Gauss-Newton step there is statistically negligible (< 0.1 standard deviation).
-            try:
-                dx0 = np.linalg.solve(A, g)
-                converged = bool(dx0 @ A @ dx0 < 1e-2)
-            except np.linalg.LinAlgError:
-                converged = False
+            dx0 = _solve3(A, g)
+            converged = dx0 is not None and _quad3(A, dx0) < 1e-2
             break
         # stop when the step is negligible against the estimate's own spread (dx^T A dx is
         # its squared length in standard deviations), or below ``tol`` in absolute terms
-        small = (float(dx @ A @ dx) < 1e-6
-                 or (abs(dx[0]) < tol * max(h, 1e-3) and np.linalg.norm(dx[1:]) < tol))
+        small = (_quad3(A, dx) < 1e-6
+                 or (abs(dx[0]) < tol * max(h, 1e-3) and math.hypot(dx[1], dx[2]) < tol))
         rel = (cost - cost_new) <= 1e-15 * max(cost, 1e-300)
-        h, p3, pred, res, cost = h_new, p3_new, pred_new, res_new, cost_new
+        h, p3, mod, cost = h_new, p3_new, mod_new, cost_new
         lam = max(lam / 3.0, 1e-12)
         if small or rel:
             converged = True
             break
     B = tangent_basis(p3)
-    J = _jacobian(pred, B)
-    return _Solve(h, p3, w * (J.T @ J), B, res, it, converged, J.reshape(-1, 2, 3))
+    JtJ, _, Pl, G = mod.normal_equations(b, B)
+    J = Pl.T[:, :, None] * G.T[:, None, :]  # (N, 2, 3) d(u, v)/d(h, t), rank one per dot
+    res = np.column_stack([mod.ru, mod.rv])
+    return _Solve(h, p3, w * JtJ, B, res, it, converged, J)
 
 
 def sol_rms(sol: "_Solve") -> float:

@@ -1,18 +1,23 @@
 #!/usr/bin/env python3
-"""Benchmark of the estimation core against scipy.optimize.least_squares (same process, same data).
+"""Benchmark of the estimation core against its old implementation and scipy.optimize.least_squares
+(same process, same data).
 
-    .venv/bin/python scripts/bench_estimation.py [--out bench_estimation.csv] [--repeats 200]
+    .venv/bin/python scripts/bench_estimation.py [--csv bench_estimation.csv] [--repeats 200]
         [--accuracy N]
 
 Rows:
 - estimate: h, p3 from 100 frames x 8 lasers (labelled, sigma 0.3 px), closed-form start
-  included; beside it least_squares over the paper's x = (h, theta, phi) with a 2-point
+  included; beside it the estimator as it was before issue 15 (tests/_estimation_reference.py,
+  same call) and least_squares over the paper's x = (h, theta, phi) with a 2-point
   finite-difference Jacobian, started from the same closed-form start (start time not counted).
+  Goal (issue 15): <= 0.3 ms and >= 5x scipy.
 - estimate, unlabelled: 40 frames, 20 % dots missing, 2 spurious blobs per frame (association
-  included); no scipy counterpart.
+  included); beside it the old implementation (tests/_association_reference.py too); no scipy
+  counterpart. Goal: <= 5 ms.
 - calibrate: Theta (Eq. 21, 24 parameters) from 800 frames from "nominal offsets, lasers parallel
   to the optical axis"; beside it least_squares over Theta with a finite-difference Jacobian.
-Times are medians of repeated runs; "difference" compares the two answers.
+Times are medians of repeated runs (old and new interleaved, so load changes hit both alike);
+"vs old" and "vs scipy" are the differences of the answers.
 """
 from __future__ import annotations
 
@@ -31,6 +36,7 @@ from scipy.optimize import least_squares
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 
+import _estimation_reference as old_estimation  # noqa: E402  (the pre-issue-15 estimator)
 from _estimation_synth import make_frames, random_attitudes  # noqa: E402  (test data maker)
 from laserbench.algorithms.calibration import calibrate, nominal_rig  # noqa: E402
 from laserbench.algorithms.estimation import LabelledDots, estimate, initial_guess  # noqa: E402
@@ -49,12 +55,31 @@ def median_time(fn, repeats: int) -> float:
     return float(np.median(ts))
 
 
+def median_times(fns, repeats: int) -> list[float]:
+    """Median times of several callables, run interleaved (a, b, a, b, ...)."""
+    for fn in fns:
+        fn()  # warm up
+    ts = [[] for _ in fns]
+    for _ in range(repeats):
+        for t, fn in zip(ts, fns):
+            t0 = time.perf_counter()
+            fn()
+            t.append(time.perf_counter() - t0)
+    return [float(np.median(t)) for t in ts]
+
+
+def _difference(a, b_h, b_p3) -> str:
+    return f"|dh| {abs(a.h - b_h):.1e} m, normal {normal_angle_between(a.p3, b_p3):.1e} rad"
+
+
 def bench_estimate(repeats: int, rng: np.random.Generator) -> dict:
     rig = default_rig()
     x_true = np.array([1.0, np.deg2rad(20.0), np.deg2rad(50.0)])
     frames = make_frames(rig, *x_true, random_attitudes(rng, 100), rng, 0.3)
     ours = estimate(frames, rig)
-    t_ours = median_time(lambda: estimate(frames, rig), repeats)
+    old = old_estimation.estimate(frames, rig)
+    t_ours, t_old = median_times([lambda: estimate(frames, rig),
+                                  lambda: old_estimation.estimate(frames, rig)], repeats)
 
     dots = LabelledDots.from_frames(frames)
     r, l = rig.r[dots.laser], rig.l[dots.laser]
@@ -70,10 +95,12 @@ def bench_estimate(repeats: int, rng: np.random.Generator) -> dict:
     t_sp = median_time(lambda: least_squares(residual, x0, jac="2-point", method="trf",
                                              x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12),
                        max(5, repeats // 10))
-    dn = normal_angle_between(ours.p3, p3_from_angles(fit.x[1], fit.x[2]))
     return {"task": "estimate 100 frames x 8 lasers", "ours_ms": 1e3 * t_ours,
-            "scipy_ms": 1e3 * t_sp, "speedup": t_sp / t_ours, "target_ms": 0.3,  # issue 15: <= 0.3 ms, >= 5x scipy
-            "difference": f"|dh| {abs(ours.h - fit.x[0]):.1e} m, normal {dn:.1e} rad",
+            "old_ms": 1e3 * t_old, "scipy_ms": 1e3 * t_sp, "old_ratio": t_old / t_ours,
+            "scipy_ratio": t_sp / t_ours,
+            "goal": "<= 0.3 ms, >= 5x scipy",  # issue 15
+            "vs_old": _difference(ours, old.h, old.p3),
+            "vs_scipy": _difference(ours, fit.x[0], p3_from_angles(fit.x[1], fit.x[2])),
             "error_vs_truth": f"h {abs(ours.h - x_true[0]) / x_true[0] * 100:.3f} %, normal "
                               f"{np.rad2deg(normal_angle_between(ours.p3, p3_from_angles(*x_true[1:]))):.3f} deg"}
 
@@ -84,10 +111,16 @@ def bench_unlabelled(repeats: int, rng: np.random.Generator) -> dict:
     frames = make_frames(rig, *x_true, random_attitudes(rng, 40), rng, 0.3, labelled=False,
                          missing=0.2, spurious=2)
     ours = estimate(frames, rig)
-    t = median_time(lambda: estimate(frames, rig), max(5, repeats // 10))
+    old = old_estimation.estimate(frames, rig)
+    t, t_old = median_times([lambda: estimate(frames, rig),
+                             lambda: old_estimation.estimate(frames, rig)], max(5, repeats // 10))
+    same = "same" if (np.array_equal(ours.dots.laser, old.dots.laser)
+                      and np.array_equal(ours.used, old.used)) else "DIFFERENT"
     return {"task": "estimate 40 frames unlabelled (+assoc.)", "ours_ms": 1e3 * t,
-            "scipy_ms": float("nan"), "speedup": float("nan"), "target_ms": 5.0,  # issue 15
-            "difference": f"{ours.dots_rejected} rejected of {ours.dots_used + ours.dots_rejected}",
+            "old_ms": 1e3 * t_old, "scipy_ms": float("nan"), "old_ratio": t_old / t,
+            "scipy_ratio": float("nan"), "goal": "<= 5 ms",  # issue 15
+            "vs_old": f"{_difference(ours, old.h, old.p3)}, {same} labels and dots used",
+            "vs_scipy": f"{ours.dots_rejected} rejected of {ours.dots_used + ours.dots_rejected}",
             "error_vs_truth": f"h {abs(ours.h - 1.0) * 100:.3f} %, normal "
                               f"{np.rad2deg(normal_angle_between(ours.p3, p3_from_angles(*x_true[1:]))):.3f} deg"}
 
@@ -121,8 +154,9 @@ def bench_calibrate(repeats: int, rng: np.random.Generator) -> dict:
     t_sp = median_time(lambda: least_squares(residual, th0, **kw), 3)
     rig_sp = mdl.rig(fit.x)
     return {"task": "calibrate 800 frames (24 params)", "ours_ms": 1e3 * t_ours,
-            "scipy_ms": 1e3 * t_sp, "speedup": t_sp / t_ours, "target_ms": 1000.0,
-            "difference": f"|dr| {np.abs(ours.rig.r - rig_sp.r).max():.1e} m, "
+            "old_ms": float("nan"), "scipy_ms": 1e3 * t_sp, "old_ratio": float("nan"),
+            "scipy_ratio": t_sp / t_ours, "goal": "<= 1000 ms", "vs_old": "",
+            "vs_scipy": f"|dr| {np.abs(ours.rig.r - rig_sp.r).max():.1e} m, "
                           f"|dl| {np.abs(ours.rig.l - rig_sp.l).max():.1e}",
             "error_vs_truth": f"|dr| {np.abs(ours.rig.r - rig.r).max() * 1e3:.3f} mm, "
                               f"|dl| {np.rad2deg(np.abs(ours.rig.l - rig.l).max()):.4f} deg"}
@@ -154,7 +188,7 @@ def accuracy(cases: int, rng: np.random.Generator) -> list[dict]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", default=str(Path(__file__).with_suffix(".csv")),
+    ap.add_argument("--csv", "--out", dest="out", default=str(Path(__file__).with_suffix(".csv")),
                     help="CSV to write (default: next to this script)")
     ap.add_argument("--repeats", type=int, default=200, help="timed runs of the fast rows")
     ap.add_argument("--seed", type=int, default=0)
@@ -164,15 +198,17 @@ def main(argv=None) -> int:
     rng = np.random.default_rng(args.seed)
     rows = [bench_estimate(args.repeats, rng), bench_unlabelled(args.repeats, rng),
             bench_calibrate(args.repeats, rng)]
-    head = f"{'task':40s} {'ours ms':>9s} {'scipy ms':>9s} {'ratio':>7s} {'target':>7s}  difference / error vs truth"
+    head = (f"{'task':40s} {'ours ms':>8s} {'old ms':>8s} {'scipy ms':>9s} {'old/ours':>8s} "
+            f"{'scipy/ours':>10s}  {'goal':23s} vs old; vs scipy; error vs truth")
     print(f"# numpy {np.__version__}, scipy {scipy.__version__}, python {platform.python_version()}, "
           f"{platform.machine()}, {os.cpu_count()} cpu(s); medians of repeated runs; load average "
           f"{' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     print(head)
     print("-" * len(head))
     for r in rows:
-        print(f"{r['task']:40s} {r['ours_ms']:9.3f} {r['scipy_ms']:9.2f} {r['speedup']:7.1f} "
-              f"{r['target_ms']:7.1f}  {r['difference']}; {r['error_vs_truth']}")
+        print(f"{r['task']:40s} {r['ours_ms']:8.3f} {r['old_ms']:8.3f} {r['scipy_ms']:9.2f} "
+              f"{r['old_ratio']:8.1f} {r['scipy_ratio']:10.1f}  {r['goal']:23s} "
+              f"{r['vs_old'] or '-'}; {r['vs_scipy']}; {r['error_vs_truth']}")
     with open(args.out, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()

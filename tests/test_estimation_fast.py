@@ -1,0 +1,140 @@
+"""The fast estimator (issue 15) gives the answers of the old one (tests/_estimation_reference.py,
+tests/_association_reference.py, kept verbatim from before the change).
+
+Same answers means: the same dots used and rejected, the same labels from association, the same
+lasers rejected and counts, and (h, p3) within 1e-9 m and 1e-8 rad, covariance within 1e-6
+relative, residuals within 1e-5 px (1e-8 rad moves a dot by < 1e-5 px), noise and drift scales
+within 1e-9 px. Both run on the same synthetic dots (tests/_estimation_synth.py: OpenCV
+projection of ray casts; the library's forward model for the fisheye lens), and where the old
+estimator refuses (NoAnswer) the new one must refuse with the same message.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import _estimation_reference as ref
+from _estimation_synth import make_frames, random_attitudes
+from test_estimation_robust import _two_surfaces
+from laserbench.algorithms.errors import NoAnswer
+from laserbench.algorithms.estimation import estimate
+from laserbench.algorithms.frames import normal_angle_between, p3_from_angles
+from laserbench.algorithms.geometry import predict_grid
+from laserbench.algorithms.io import Camera, MeasurementFrame, Rig
+from laserbench.algorithms.rigs import default_rig
+
+# m, rad. Near its minimum the Levenberg-Marquardt loop of both tries steps of ~1e-9 rad whose
+# cost change is below the cost's rounding, so whether one is taken depends on the order of a
+# sum: either answer is the minimum to 1e-9 rad (1e-6 of the normal's standard deviation).
+H_TOL, NORMAL_TOL = 1e-9, 1e-8
+
+
+def _same(frames, rig, **kw):
+    """Run both estimators on ``frames``; assert the same answer (or the same refusal)."""
+    try:
+        old = ref.estimate(frames, rig, **kw)
+    except NoAnswer as exc:
+        with pytest.raises(NoAnswer) as new_exc:
+            estimate(frames, rig, **kw)
+        assert str(new_exc.value) == str(exc)
+        return None
+    new = estimate(frames, rig, **kw)
+    assert abs(new.h - old.h) < H_TOL
+    assert float(normal_angle_between(new.p3, old.p3)) < NORMAL_TOL
+    np.testing.assert_allclose(new.covariance_tangent, old.covariance_tangent, rtol=1e-6,
+                               atol=1e-18)
+    np.testing.assert_allclose(new.tangent_basis, old.tangent_basis, atol=1e-9)
+    np.testing.assert_array_equal(new.used, old.used)
+    np.testing.assert_array_equal(new.dots.laser, old.dots.laser)
+    np.testing.assert_array_equal(new.dots.frame, old.dots.frame)
+    np.testing.assert_array_equal(new.dots.uv, old.dots.uv)
+    np.testing.assert_allclose(new.residuals, old.residuals, rtol=0, atol=1e-5)
+    for k in ("dots_used", "dots_rejected", "dots_expected", "lasers_rejected", "frames_flooded",
+              "frames_cluttered", "converged"):
+        assert getattr(new, k) == getattr(old, k), k
+    assert abs(new.noise_px - old.noise_px) < 1e-9 and abs(new.drift_px - old.drift_px) < 1e-9
+    assert abs(new.rms_px - old.rms_px) < 1e-6
+    if np.isfinite(old.covariance[1, 1]):
+        np.testing.assert_allclose(new.covariance, old.covariance, rtol=1e-6, atol=1e-18)
+        assert abs(new.phi - old.phi) < 1e-6  # rad; phi is ill-conditioned near the pole
+    else:
+        assert not np.isfinite(new.covariance[1, 1]) and new.phi == old.phi == 0.0
+    return new
+
+
+@pytest.mark.parametrize("h,theta_deg,phi,m", [(1.0, 20.0, 0.87, 100), (0.5, 5.0, -2.0, 40),
+                                               (1.6, 35.0, 3.0, 40), (0.8, 0.0, 0.0, 20),
+                                               (0.3, 12.0, 1.0, 10)])
+def test_labelled_same_answer(np_rng, h, theta_deg, phi, m):
+    rig = default_rig()
+    frames = make_frames(rig, h, np.radians(theta_deg), phi, random_attitudes(np_rng, m),
+                         np_rng, 0.3)
+    assert _same(frames, rig) is not None
+
+
+def _model_frames(rig, h, p3, R, rng, sigma_px, labelled, spurious):
+    """Frames from the library's own forward model (for lenses tests/_estimation_synth.py's
+    OpenCV pinhole cannot make: same-answer tests need consistent dots, not independent truth)."""
+    pred = predict_grid(rig, h, p3, R)
+    frames = []
+    for i in range(len(R)):
+        lab = np.flatnonzero(pred.valid[i])
+        uv = pred.uv[i, lab] + sigma_px * rng.standard_normal((len(lab), 2))
+        uv = np.vstack([uv, rng.uniform([0, 0], [751, 479], (spurious, 2))])
+        lab = np.concatenate([lab, np.full(spurious, -1)])
+        frames.append(MeasurementFrame(i, R[i], uv, lab if labelled else np.full(len(lab), -1)))
+    return frames
+
+
+@pytest.mark.parametrize("camera", [Camera(distortion=(-0.12, 0.03, 0.0012, -0.0009, 0.004)),
+                                    Camera(distortion=(0.05, -0.02, 0.001, 0.0), model="fisheye")])
+@pytest.mark.parametrize("labelled", [True, False])
+def test_distorted_lenses_same_answer(np_rng, camera, labelled):
+    base = default_rig()
+    rig = Rig(camera, base.r, base.l)
+    frames = _model_frames(rig, 0.9, p3_from_angles(0.3, 0.4), random_attitudes(np_rng, 30),
+                           np_rng, 0.3, labelled, 0 if labelled else 2)
+    assert _same(frames, rig) is not None
+
+
+@pytest.mark.parametrize("h,theta_deg,missing,spurious,m", [
+    (1.0, 20.0, 0.2, 2, 40), (0.5, 5.0, 0.2, 2, 40), (1.6, 35.0, 0.0, 0, 40),
+    (1.2, 10.0, 0.3, 4, 25), (0.7, 0.0, 0.1, 1, 12)])
+def test_unlabelled_same_answer(np_rng, h, theta_deg, missing, spurious, m):
+    rig = default_rig()
+    frames = make_frames(rig, h, np.radians(theta_deg), 0.7, random_attitudes(np_rng, m), np_rng,
+                         0.3, labelled=False, missing=missing, spurious=spurious)
+    assert _same(frames, rig) is not None
+
+
+def test_partly_labelled_same_answer(np_rng):
+    rig = default_rig()
+    frames = make_frames(rig, 1.0, 0.3, 0.2, random_attitudes(np_rng, 30), np_rng, 0.3,
+                         labelled=False, missing=0.2, spurious=2)
+    for f in frames[::3]:  # a third of the frames keep their true labels
+        f.laser[:] = f.extra["true_laser"]
+    assert _same(frames, rig) is not None
+
+
+@pytest.mark.parametrize("labelled", [True, False])
+def test_second_surface_same_answer(np_rng, labelled):
+    rig, frames, *_ = _two_surfaces(np_rng, labelled, 1.02, p3_from_angles(np.radians(20.0), 0.4))
+    e = _same(frames, rig)
+    assert e is not None and e.lasers_rejected  # the laser group test ran and rejected
+
+
+def test_cluttered_same_answer_and_same_refusal(np_rng):
+    rig = default_rig()
+    R = random_attitudes(np_rng, 16)
+    frames = make_frames(rig, 1.0, 0.3, 0.2, R, np_rng, 0.3, labelled=False, spurious=100)
+    assert _same(frames, rig) is not None
+    frames = make_frames(rig, 1.0, 0.3, 0.2, R, np_rng, 0.3, labelled=False, missing=0.3,
+                         spurious=100)
+    assert _same(frames, rig) is None  # both refuse, with the same message
+
+
+def test_noisier_than_stated_same_answer(np_rng):
+    rig = default_rig()
+    frames = make_frames(rig, 1.0, 0.3, 0.2, random_attitudes(np_rng, 30), np_rng, 1.0,
+                         labelled=False, missing=0.1, spurious=2)
+    assert _same(frames, rig) is not None
