@@ -487,19 +487,43 @@ def _contour_centroids(contours) -> tuple[np.ndarray, np.ndarray]:
 _FEW_CONTOURS = 40
 
 
-def _few_contours(contours, binary: np.ndarray, image: np.ndarray):
-    """Centroids (k, 2), areas (k,) and peaks (k,) of a few contours, one cv2 call each: the
-    polygon moments of cv2.moments, as :func:`_contour_centroids` defines them."""
+def _polygon_centroid(points: list) -> tuple[float, float]:
+    """Centroid of the closed contour polygon given as a flat list [x0, y0, x1, y1, ...] of ints.
+
+    The moments of :func:`_contour_centroids` (Green's theorem), summed exactly in integers:
+    with a_i = x_i y_{i+1} - x_{i+1} y_i the centroid is (sum (x_i + x_{i+1}) a_i,
+    sum (y_i + y_{i+1}) a_i) / (3 sum a_i); a contour of zero area takes the mean of its points.
+    """
+    xs, ys = points[0::2], points[1::2]
+    a = a10 = a01 = 0
+    xp, yp = xs[-1], ys[-1]
+    for x, y in zip(xs, ys):
+        d = xp * y - x * yp
+        a += d
+        a10 += (xp + x) * d
+        a01 += (yp + y) * d
+        xp, yp = x, y
+    if a == 0:
+        n = len(xs)
+        return sum(xs) / n, sum(ys) / n
+    return a10 / (3 * a), a01 / (3 * a)
+
+
+def _few_contours(contours, above: np.ndarray):
+    """Centroids (k, 2), areas (k,) and peaks (k,) of a few contours: the polygon centroid
+    (:func:`_polygon_centroid`, what cv2.moments gives), the non-zero pixels of ``above`` (the
+    frame with the pixels at or below T set to 0) in the contour's bounding box and its
+    brightest pixel there, one cv2 call each."""
     uv, area, peak = [], [], []
-    moments, rect, count, minmax = cv2.moments, cv2.boundingRect, cv2.countNonZero, cv2.minMaxLoc
+    rect, count, minmax, centroid = (cv2.boundingRect, cv2.countNonZero, cv2.minMaxLoc,
+                                     _polygon_centroid)
     for c in contours:
-        m = moments(c)
-        m00 = m["m00"]
-        uv.append((m["m10"] / m00, m["m01"] / m00) if m00 > 0 else c[:, 0, :].mean(axis=0))
+        uv.append(centroid(c.ravel().tolist()))
         x, y, w, h = rect(c)
-        area.append(count(binary[y:y + h, x:x + w]))
-        peak.append(minmax(image[y:y + h, x:x + w])[1])
-    return np.array(uv, dtype=float).reshape(-1, 2), np.array(area, dtype=int), np.array(peak)
+        box = above[y:y + h, x:x + w]
+        area.append(count(box))
+        peak.append(minmax(box)[1])
+    return np.array(uv, dtype=float), np.array(area, dtype=int), np.array(peak)
 
 
 def _box_count_and_max(binary: np.ndarray, image: np.ndarray, boxes: np.ndarray
@@ -531,8 +555,8 @@ def detect_threshold(image: np.ndarray, *, image_off=None, params: DetectorParam
     params = params or DEFAULT_PARAMS["threshold"]
     image = check_image(image)
     T = 200.0 if params.threshold is None else float(params.threshold)
-    _, binary = cv2.threshold(image, T, 255, cv2.THRESH_BINARY)
     if params.path == "components":
+        _, binary = cv2.threshold(image, T, 255, cv2.THRESH_BINARY)
         n, labels, stats, cents = _label(binary, stats=True)
         if n <= 1:
             return _empty("threshold", T)
@@ -542,14 +566,18 @@ def detect_threshold(image: np.ndarray, *, image_off=None, params: DetectorParam
         peak = np.array([cv2.minMaxLoc(image[y:y + h, x:x + w])[1] for x, y, w, h
                          in boxes.tolist()])
     else:
-        contours, _ = cv2.findContours(binary, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        # the pixels above T keep their values, the others read 0 (THRESH_TOZERO; T >= 0): the
+        # same contours as the binary image, its non-zero pixels are the blobs' pixels and its
+        # maximum over a blob's box is the frame's there (the box holds a pixel above T)
+        _, above = cv2.threshold(image, T, 255, cv2.THRESH_TOZERO)
+        contours, _ = cv2.findContours(above, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
         if not contours:
             return _empty("threshold", T)
         if len(contours) > _FEW_CONTOURS:
             uv, boxes = _contour_centroids(contours)
-            area, peak = _box_count_and_max(binary, image, boxes)
+            area, peak = _box_count_and_max(above, above, boxes)
         else:
-            uv, area, peak = _few_contours(contours, binary, image)
+            uv, area, peak = _few_contours(contours, above)
     k = uv.shape[0]
     return Detections(uv, area, peak, np.zeros(k), peak >= params.saturation, np.ones(k), k, T,
                       "threshold")
