@@ -49,6 +49,15 @@ symmetric spot and leaves the centroid where it was; a blooming streak along col
 bias the estimate. Each detection carries ``saturated`` (any pixel at or above
 ``params.saturation`` DN) so a user can lower exposure or gain.
 
+Speed (issue 15)
+----------------
+The outputs are those of the straightforward whole-frame code (tests/_detection_reference.py,
+compared field by field in tests/test_detection_fast.py); only the work differs. The seeded
+detectors find where to look from the maxima of 8 x 8 px tiles, label the hysteresis blobs only
+in windows around the seeded tile groups (laid side by side in one small mosaic, one OpenCV
+call for all of them) and fall back to the whole frame when the windows would cover much of it.
+scripts/bench_detection.py times each detector beside the old code and raw OpenCV.
+
 Band-pass operation
 -------------------
 A narrow optical band-pass filter around the laser line is a property of the rendered frames
@@ -58,6 +67,7 @@ brighter (saturated) dots. :data:`BANDPASS_PARAMS` are the settings for a filter
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import Callable
@@ -377,9 +387,52 @@ def _covariance_elongation(n, sx, sy, sxx, syy, sxy) -> np.ndarray:
     return np.sqrt(lmax / lmin)
 
 
+def _blob_table(x: np.ndarray, y: np.ndarray, lab: np.ndarray, nlab: int, sv: np.ndarray,
+                sd: np.ndarray, rv: np.ndarray, params: DetectorParams, method: str,
+                threshold: float, order_key: np.ndarray | None = None) -> Detections:
+    """Gated, intensity-weighted blobs from their pixels (one home for both labelling paths).
+
+    Parameters
+    ----------
+    x, y : (m,) int, frame coordinates of every pixel of every blob; within a blob in raster
+        order (so the sums below are those of the whole-frame path, bit for bit).
+    lab : (m,) int, blob label 1..nlab-1 of each pixel (every label has a pixel).
+    sv, sd, rv : (m,) signal, seed flag and raw value of each pixel.
+    order_key : (m,) int or None; when given the blobs are listed by the smallest key of their
+        pixels (cv2.connectedComponents' label order on the whole frame), else by label.
+    """
+    seeds = np.bincount(lab, sd, minlength=nlab)[1:]
+    w = np.maximum(sv, 0.0).astype(np.float64)
+    xf, yf = x.astype(np.float64), y.astype(np.float64)
+    area = np.bincount(lab, minlength=nlab)[1:].astype(float)
+    m00 = np.bincount(lab, w, nlab)[1:]
+    m10 = np.bincount(lab, w * xf, nlab)[1:]
+    m01 = np.bincount(lab, w * yf, nlab)[1:]
+    sx, sy = np.bincount(lab, xf, nlab)[1:], np.bincount(lab, yf, nlab)[1:]
+    sxx, syy = np.bincount(lab, xf * xf, nlab)[1:], np.bincount(lab, yf * yf, nlab)[1:]
+    sxy = np.bincount(lab, xf * yf, nlab)[1:]
+    nsat = np.bincount(lab, rv >= params.saturation, nlab)[1:]
+    # per-blob maxima (and smallest keys) over the runs of one stable sort by label
+    order = np.argsort(lab, kind="stable")
+    first = np.searchsorted(lab[order], np.arange(1, nlab))
+    peak_raw = np.maximum.reduceat(rv[order], first).astype(float)
+    peak_sig = np.maximum.reduceat(sv[order], first).astype(float)
+    cand = np.flatnonzero(seeds > 0)  # components reached from a seed
+    if order_key is not None:
+        key = np.minimum.reduceat(order_key[order], first)
+        cand = cand[np.argsort(key[cand], kind="stable")]
+    elong = _covariance_elongation(area, sx, sy, sxx, syy, sxy)
+    keep = cand[(area[cand] >= params.min_area) & (area[cand] <= params.max_area)
+                & (elong[cand] <= params.max_elongation) & (peak_sig[cand] >= params.min_peak)
+                & (m00[cand] > 0)]
+    uv = np.column_stack([m10[keep] / m00[keep], m01[keep] / m00[keep]])
+    return Detections(uv, area[keep].astype(int), peak_raw[keep], m00[keep], nsat[keep] > 0,
+                      elong[keep], int(cand.size), float(threshold), method)
+
+
 def _weighted_blobs(signal: np.ndarray, seed: np.ndarray, low: np.ndarray, raw: np.ndarray,
                     params: DetectorParams, method: str, threshold: float) -> Detections:
-    """Hysteresis blobs and their intensity-weighted centroids, gated.
+    """Hysteresis blobs and their intensity-weighted centroids, gated, labelled on the frame.
 
     Parameters
     ----------
@@ -395,36 +448,121 @@ def _weighted_blobs(signal: np.ndarray, seed: np.ndarray, low: np.ndarray, raw: 
         return _empty(method, threshold)
     pts = cv2.findNonZero(low8).reshape(-1, 2)  # (m, 2) int32 (x, y) of every blob pixel
     x, y = pts[:, 0], pts[:, 1]
-    lab = labels[y, x].astype(np.intp)
-    seeds = np.bincount(lab, seed[y, x], minlength=nlab)
-    w = np.maximum(signal[y, x], 0.0).astype(np.float64)
-    xf, yf = x.astype(np.float64), y.astype(np.float64)
-    area = np.bincount(lab, minlength=nlab).astype(float)
-    m00 = np.bincount(lab, w, nlab)
-    m10 = np.bincount(lab, w * xf, nlab)
-    m01 = np.bincount(lab, w * yf, nlab)
-    sx, sy = np.bincount(lab, xf, nlab), np.bincount(lab, yf, nlab)
-    sxx, syy = np.bincount(lab, xf * xf, nlab), np.bincount(lab, yf * yf, nlab)
-    sxy = np.bincount(lab, xf * yf, nlab)
-    rv = raw[y, x]
-    nsat = np.bincount(lab, rv >= params.saturation, nlab)
-    # per-blob maxima through one sort by (label, value)
-    order = np.lexsort((rv, lab))
-    last = np.searchsorted(lab[order], np.arange(nlab), side="right") - 1
-    peak_raw = np.where(area > 0, rv[order][np.clip(last, 0, None)], 0).astype(float)
-    sv = signal[y, x]
-    order_s = np.lexsort((sv, lab))
-    last_s = np.searchsorted(lab[order_s], np.arange(nlab), side="right") - 1
-    peak_sig = np.where(area > 0, sv[order_s][np.clip(last_s, 0, None)], 0).astype(float)
+    return _blob_table(x, y, labels[y, x].astype(np.intp), nlab, signal[y, x], seed[y, x],
+                       raw[y, x], params, method, threshold)
 
-    cand = np.arange(1, nlab)[seeds[1:] > 0]  # components reached from a seed
-    elong = _covariance_elongation(area, sx, sy, sxx, syy, sxy)
-    keep = cand[(area[cand] >= params.min_area) & (area[cand] <= params.max_area)
-                & (elong[cand] <= params.max_elongation) & (peak_sig[cand] >= params.min_peak)
-                & (m00[cand] > 0)]
-    uv = np.column_stack([m10[keep] / m00[keep], m01[keep] / m00[keep]])
-    return Detections(uv, area[keep].astype(int), peak_raw[keep], m00[keep], nsat[keep] > 0,
-                      elong[keep], int(cand.size), float(threshold), method)
+
+# --------------------------------------------------------------------------- windows
+#: Side in px of the square tiles by which the seeded detectors find where to look.
+_TILE = 8
+#: The blobs are labelled in windows while there are at most this many and they cover at most
+#: _WINDOW_SHARE of the frame; beyond that (a flooded or noisy frame) on the whole frame.
+_MAX_WINDOWS = 64
+_WINDOW_SHARE = 0.25
+
+
+def _tiles_above(rowmax: np.ndarray, level: float) -> np.ndarray:
+    """(H/8, W/8) bool: the 8 x 8 tiles holding a value above ``level``, from their maxima over
+    8-row groups ``rowmax`` (H/8, W); a superset of the tiles holding a value > float32(level)
+    (integer data: v > float32(level) implies v > floor(float32(level)), the test here)."""
+    above = cv2.compare(rowmax, math.floor(float(np.float32(level))), cv2.CMP_GT)
+    return above.view(np.uint64) != 0  # a word of 8 bytes = 8 columns (0 or 255 each)
+
+
+def _row_group_max(x: np.ndarray) -> np.ndarray:
+    """(H/8, W) maxima of ``x`` over groups of 8 consecutive rows (H a multiple of 8)."""
+    for _ in range(3):
+        x = cv2.max(x[0::2], x[1::2])
+    return x
+
+
+def _merge_boxes(boxes: list) -> list:
+    """Union of overlapping boxes [x0, y0, x1, y1) until no two overlap."""
+    merged = True
+    while merged:
+        merged = False
+        out: list = []
+        for b in boxes:
+            for o in out:
+                if b[0] < o[2] and o[0] < b[2] and b[1] < o[3] and o[1] < b[3]:
+                    o[0], o[1] = min(o[0], b[0]), min(o[1], b[1])
+                    o[2], o[3] = max(o[2], b[2]), max(o[3], b[3])
+                    merged = True
+                    break
+            else:
+                out.append(list(b))
+        boxes = out
+    return boxes
+
+
+def _seeded_windows(signal: np.ndarray, seed_level: float, low_level: float):
+    """Windows (x0, y0, x1, y1) px holding every hysteresis blob that has a seed, or None.
+
+    Tiles of 8 x 8 px with a value above ``low_level`` are grouped (8-connected, on the tile
+    grid); a blob's pixels are 8-connected, so its tiles are too and it lies in one group. The
+    groups with a tile above ``seed_level`` give the windows (their boxes, merged where they
+    overlap, so that no window cuts a seeded blob of another group). A window may also hold
+    parts of unseeded blobs: they have no seed and are dropped as on the whole frame.
+    None: the frame is no multiple of 8 px, or the windows are too many or too large.
+    """
+    H, W = signal.shape
+    if H % _TILE or W % _TILE:
+        return None
+    rm = _row_group_max(signal)
+    seed_t = _tiles_above(rm, seed_level)
+    if not seed_t.any():
+        return []
+    low_t = _tiles_above(rm, low_level) | seed_t
+    n, tl, st, _ = cv2.connectedComponentsWithStats(low_t.view(np.uint8), connectivity=8,
+                                                    ltype=cv2.CV_16U)
+    groups = np.unique(tl[seed_t])
+    if groups.size > _MAX_WINDOWS:
+        return None
+    t = _TILE
+    boxes = [[x * t, y * t, (x + w) * t, (y + h) * t] for x, y, w, h in st[groups, :4].tolist()]
+    boxes = _merge_boxes(boxes)
+    if sum((b[2] - b[0]) * (b[3] - b[1]) for b in boxes) > _WINDOW_SHARE * H * W:
+        return None
+    return boxes
+
+
+def _windowed_blobs(signal: np.ndarray, seed_level: float, low_level: float, raw: np.ndarray,
+                    params: DetectorParams, method: str, threshold: float) -> Detections | None:
+    """:func:`_weighted_blobs` of ``seed = signal > seed_level``, ``low = signal > low_level |
+    seed``, labelled in windows (:func:`_seeded_windows`) laid side by side in one mosaic.
+
+    Every seeded blob lies whole in one window, the windows are separated by a column of
+    zeros, so the mosaic's blobs are the frame's; their pixels map back by each window's
+    offset and keep their raster order, and the blobs are listed in the frame's label order:
+    exactly what labelling the whole frame gives. None where :func:`_seeded_windows` gives up.
+    """
+    boxes = _seeded_windows(signal, seed_level, low_level)
+    if boxes is None:
+        return None
+    if not boxes:
+        return _empty(method, threshold)
+    widths = [b[2] - b[0] + 1 for b in boxes]  # + a column of zeros
+    mosaic = np.zeros((max(b[3] - b[1] for b in boxes), sum(widths)), signal.dtype)
+    o = 0
+    for (x0, y0, x1, y1), wd in zip(boxes, widths):
+        mosaic[:y1 - y0, o:o + wd - 1] = signal[y0:y1, x0:x1]
+        o += wd
+    f32 = np.float32
+    seed = mosaic > f32(seed_level)
+    low8 = (mosaic > f32(low_level)) | seed
+    low8 = low8.view(np.uint8)
+    nlab, labels = _label(low8, stats=False)
+    if nlab <= 1:
+        return _empty(method, threshold)
+    pts = cv2.findNonZero(low8).reshape(-1, 2)
+    xm, ym = pts[:, 0], pts[:, 1]
+    starts = np.array([b[0] for b in boxes]) - np.cumsum([0] + widths[:-1])
+    dx = np.repeat(starts, widths)
+    dy = np.repeat(np.array([b[1] for b in boxes]), widths)
+    x, y = xm + dx[xm], ym + dy[xm]
+    key = (y >> 1) * (signal.shape[1] // 2 + 1) + (x >> 1)
+    return _blob_table(x, y, labels[ym, xm].astype(np.intp), nlab, mosaic[ym, xm], seed[ym, xm],
+                       raw[y, x], params, method, threshold, order_key=key)
 
 
 #: The automatic threshold never exceeds this share of the headroom between the floor and
@@ -604,19 +742,31 @@ def detect_weighted(image: np.ndarray, *, image_off=None, params: DetectorParams
     return _weighted_blobs(signal, seed, low | seed, image, params, "weighted", T)
 
 
-def _seeded_blobs(signal: np.ndarray, background: float, image: np.ndarray,
+def _seeded_blobs(signal: np.ndarray, floor: np.ndarray, image: np.ndarray,
                   params: DetectorParams, method: str) -> Detections:
     """Blobs of a background-free ``signal``: seeds above T (given, or from the robust noise
-    and the ``background`` level), grown by hysteresis, weighted centroids on ``signal``."""
+    and the median of the ``floor`` image, the background level), grown by hysteresis,
+    weighted centroids on ``signal``; labelled in windows around the seeds where it pays."""
     noise = robust_sigma(signal[::2, ::2])
-    T = (_auto_threshold(noise, background, params) if params.threshold is None
-         else float(params.threshold))
+    if params.threshold is not None:
+        T = float(params.threshold)
+    else:
+        T = max(params.k_sigma * noise, params.min_threshold)
+        # the headroom cap of _auto_threshold binds only above HEADROOM_SHARE x (saturation -
+        # floor) for the floor's median, which is at most its maximum: the median (a
+        # histogram of the frame) is needed only when T exceeds that share for the maximum
+        if T > HEADROOM_SHARE * (params.saturation - cv2.minMaxLoc(floor)[1]):
+            T = _auto_threshold(noise, _median_int(floor), params)
+    low = _hysteresis_level(T, noise, params.grow)
+    found = _windowed_blobs(signal, T, low, image, params, method, T)
+    if found is not None:
+        return found
     # float32 comparisons, as on the float32 signal of the reference path
     seed = signal > np.float32(T)
     if not seed.any():
         return _empty(method, T)
-    low = signal > np.float32(_hysteresis_level(T, noise, params.grow))
-    return _weighted_blobs(signal, seed, low | seed, image, params, method, T)
+    return _weighted_blobs(signal, seed, (signal > np.float32(low)) | seed, image, params,
+                           method, T)
 
 
 def detect_adaptive(image: np.ndarray, *, image_off=None, params: DetectorParams | None = None
@@ -626,7 +776,7 @@ def detect_adaptive(image: np.ndarray, *, image_off=None, params: DetectorParams
     image = check_image(image)
     B8 = _local_background_u8(image, params.cell, params.window)
     signal = cv2.subtract(image, B8, dtype=cv2.CV_16S)  # I - B, exact in int16
-    return _seeded_blobs(signal, _median_int(B8), image, params, "adaptive")
+    return _seeded_blobs(signal, B8, image, params, "adaptive")
 
 
 #: Smallest phase-correlation peak (cv2.phaseCorrelate's response, 0..1) trusted as a shift:
@@ -699,7 +849,7 @@ def detect_difference(image: np.ndarray, *, image_off=None, params: DetectorPara
     if margin:  # the shifted frame's border was replicated, not seen: no difference there
         m = min(margin + params.dilate_off, min(D.shape) // 2)
         D[:m], D[-m:], D[:, :m], D[:, -m:] = 0, 0, 0, 0
-    return _seeded_blobs(D, _median_int(off), image, params, "difference")
+    return _seeded_blobs(D, off, image, params, "difference")
 
 
 DETECTORS: dict[str, Callable[..., Detections]] = {

@@ -76,3 +76,46 @@ def test_robust_sigma_of_integers_is_the_sample_statistic(np_rng, dtype):
         got = new.robust_sigma(x)
         want = ref.robust_sigma(x)
         assert got == pytest.approx(want, rel=1e-6)
+
+
+def _blobby_signal(rng, shape, n_blobs):
+    """int16 signal: noise of 3 DN plus blobs of random size and height, some on the border,
+    some touching, so that tile groups touch, nest and their boxes overlap."""
+    sig = np.rint(rng.normal(0.0, 3.0, shape)).astype(np.int16)
+    H, W = shape
+    yy, xx = np.mgrid[:H, :W]
+    for _ in range(n_blobs):
+        cx, cy = rng.uniform(-2, W + 1), rng.uniform(-2, H + 1)
+        sx, sy = rng.uniform(0.7, 6.0, 2)
+        sig += np.rint(rng.uniform(10, 120) * np.exp(-0.5 * (((xx - cx) / sx) ** 2
+                                                             + ((yy - cy) / sy) ** 2))
+                       ).astype(np.int16)
+    return sig
+
+
+@pytest.mark.parametrize("shape, n_blobs", [((96, 128), 6), ((96, 128), 25), ((480, 752), 12)])
+def test_windowed_blobs_are_the_whole_frame_blobs(np_rng, monkeypatch, shape, n_blobs):
+    # the windows (tile groups around seeds laid side by side) against labelling the frame;
+    # the limits that send a crowded frame to the whole-frame path are lifted here
+    monkeypatch.setattr(new, "_WINDOW_SHARE", 1.0)
+    monkeypatch.setattr(new, "_MAX_WINDOWS", 10**6)
+    params = new.default_params("adaptive", max_area=10**6, max_elongation=1e9)
+    taken = 0
+    for _ in range(10):
+        sig = _blobby_signal(np_rng, shape, n_blobs)
+        raw = np.clip(sig + 40, 0, 255).astype(np.uint8)
+        for T, low in ((30.0, 9.5), (60.5, 20.0), (12.0, 12.0), (15.0, 20.0)):
+            a = new._windowed_blobs(sig, T, low, raw, params, "adaptive", T)
+            seed = sig > np.float32(T)
+            b = new._weighted_blobs(sig, seed, (sig > np.float32(low)) | seed, raw, params,
+                                    "adaptive", T) if seed.any() else new._empty("adaptive", T)
+            if a is not None:
+                taken += 1
+                assert_same(a, b)
+    assert taken == 40  # the windows are what is tested, not the fallback
+
+
+def test_overlapping_boxes_merge():
+    boxes = new._merge_boxes([[0, 0, 16, 16], [40, 0, 48, 8], [8, 8, 24, 24], [20, 20, 44, 30]])
+    assert sorted(map(tuple, boxes)) == [(0, 0, 48, 30)]
+    assert new._merge_boxes([[0, 0, 8, 8], [8, 0, 16, 8]]) == [[0, 0, 8, 8], [8, 0, 16, 8]]
