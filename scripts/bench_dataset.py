@@ -1,84 +1,218 @@
 #!/usr/bin/env python3
-"""Dataset throughput: frames per second with 1 and 2 local workers (scaling), as a table.
+"""Dataset throughput and its scaling with workers (local process pool, local Ray), as a table.
 
-    .venv/bin/python scripts/bench_dataset.py                  # 4 sequences x 8 frames
+    .venv/bin/python scripts/bench_dataset.py                    # 4 sequences x 6 frames
     .venv/bin/python scripts/bench_dataset.py --sequences 2 --frames 4 --csv build/b.csv
 
-Each configuration renders the same spec (default renderer quality, 752 x 480, indoor) into a
-fresh folder; the JIT kernel cache is warmed by one throw-away frame first so that the first
-configuration does not pay for compilation. Wall time covers the whole build (worker start-up,
-scene build, rendering, PNG encoding, index and manifest), i.e. what a user waits for. The
-outputs of all configurations are compared byte for byte (they must be identical).
+Every configuration builds the same spec (default renderer quality, 752 x 480, indoor) into a
+fresh folder with ``build_dataset``; the outputs are compared byte for byte with the first row's
+(same seed => same bytes for any worker count, thread count and executor). Wall time covers
+the whole build (scene build, rendering, sensor read-out, PNG encoding, index and manifest).
+
+The honest comparison on a machine of C cores: N workers of 1 thread each against 1 worker of
+1 thread ("linear within 10 %": speed-up >= 0.9 N); and against 1 worker with all C threads
+(today's ``--workers 1``), which already renders in parallel inside one process. Rows:
+
+- ``1 worker x 1 thread``: the baseline of the speed-ups (in this process).
+- ``1 worker x C threads``: ``laserbench dataset --workers 1``.
+- ``N workers, warm pool``: a kept pool (``with LocalExecutor(N) as ex``) whose workers were
+  started, imported the renderer and rendered a throw-away frame before the clock starts; the
+  ``start-up`` column says what that took. Workers' thread shares: C / N each, re-divided among
+  the tasks still running at the end of the build.
+- ``N workers, cold``: ``laserbench dataset --workers N`` as a one-shot run pays it (worker
+  start-up, imports, JIT inside the wall time).
+- ``Ray N CPUs, warm``: a local Ray instance (``ray.init(num_cpus=N)``, Ray workers warmed like
+  the pool's) when Ray is installed (``pip install 'laserbench[ray]'``); ``start-up`` is
+  ``ray.init`` plus the warm-up.
+
+``CPU s/frame`` counts the CPU time of this process and all its descendants (pool workers;
+Ray's raylet, GCS and workers) per frame; on a loaded machine it moves less than the wall time,
+and its ratio to the 1 x 1 row says how much work parallel execution adds (at 1.00, N workers on
+N idle cores would be N times as fast, less the build's serial tail). The machine may be shared:
+report ``uptime``'s load with the figures; the ratios within one run are what matter.
 """
 from __future__ import annotations
 
 import argparse
 import csv
+import hashlib
 import io
+import os
 import shutil
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+GOAL = 0.9  # "linear within 10 %": N workers give >= 0.9 N x the 1-worker, 1-thread rate
+
+
+def _descendants_cpu() -> dict[int, float]:
+    """{pid: user + system CPU seconds} of every live descendant of this process (/proc)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    parent, cpu = {}, {}
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            f = (d / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:  # ended meanwhile
+            continue
+        parent[int(d.name)] = int(f[1])
+        cpu[int(d.name)] = (int(f[11]) + int(f[12])) / tick
+    me, out = os.getpid(), {}
+    for pid in cpu:
+        p, seen = parent.get(pid), 0
+        while p is not None and p != me and p > 1 and seen < 64:
+            p, seen = parent.get(p), seen + 1
+        if p == me:
+            out[pid] = cpu[pid]
+    return out
+
+
+class CpuClock:
+    """CPU seconds spent by this process and its descendants between :meth:`start` and
+    :meth:`stop`: this process (all threads), children reaped meanwhile (a one-shot pool's
+    workers) and live descendants (a kept pool's workers; Ray's raylet, GCS and workers).
+    Linux only (/proc); elsewhere NaN."""
+
+    def start(self) -> None:
+        import resource
+
+        self.ok = Path("/proc/self/stat").exists()
+        self.t0 = time.process_time()
+        ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+        self.c0 = ru.ru_utime + ru.ru_stime
+        self.d0 = _descendants_cpu() if self.ok else {}
+
+    def stop(self) -> float:
+        import resource
+
+        if not self.ok:
+            return float("nan")
+        ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+        d1 = _descendants_cpu()
+        return (time.process_time() - self.t0 + ru.ru_utime + ru.ru_stime - self.c0
+                + sum(v - self.d0.get(pid, 0.0) for pid, v in d1.items()))
 
 
 def digest(root: Path) -> dict[str, str]:
-    import hashlib
-
     return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
             for p in sorted(root.rglob("*")) if p.is_file()}
 
 
 def main(argv=None) -> int:
     from laserbench.algorithms.io import atomic_write_text
-    from laserbench.sim.data.dataset import build_dataset, spec_from_dict
-    from laserbench.sim.data.executors import LocalExecutor
+    from laserbench.sim.data.dataset import WORKER_PRELOAD, build_dataset, spec_from_dict
+    from laserbench.sim.data.executors import LocalExecutor, RayExecutor, available_cores
 
+    cores = available_cores()
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sequences", type=int, default=4)
-    ap.add_argument("--frames", type=int, default=8, help="frames per sequence")
-    ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--frames", type=int, default=6, help="frames per sequence")
+    ap.add_argument("--workers", type=int, default=cores,
+                    help="workers of the parallel rows (default: the cores, %(default)s)")
     ap.add_argument("--spp", type=int, default=4)
+    ap.add_argument("--no-ray", action="store_true", help="skip the Ray row")
     ap.add_argument("--csv", default=None, help="also write the table as CSV here")
     args = ap.parse_args(argv)
+    n = args.workers
 
     incl = [5.0 + 25.0 * i / max(args.sequences - 1, 1) for i in range(args.sequences)]
     raw = {"seed": 1, "frames_per_sequence": args.frames, "name": "bench",
-           "scene": {"altitude": 0.8, "lighting": "indoor", "texture": "plywood",
+           "scene": {"altitude_m": 0.8, "lighting": "indoor", "texture": "plywood",
                      "spp": args.spp},
            "grid": {"inclination_deg": [round(x, 3) for x in incl]}}
     spec = spec_from_dict(raw, file="<bench>")
     warm = spec_from_dict({**raw, "frames_per_sequence": 1,
-                           "grid": {"inclination_deg": [incl[0]]}}, file="<warm-up>")
-    rows, digests = [], []
+                           "grid": {"inclination_deg": [round(incl[0] + 0.5 * i, 3)
+                                               for i in range(n)]}},  # one per worker
+                          file="<warm-up>")
+    try:
+        import ray  # noqa: F401
+        have_ray = not args.no_ray
+    except ImportError:
+        have_ray = False
+
+    rows: list[dict] = []
     with tempfile.TemporaryDirectory(prefix="laserbench-bench-") as tmp:
-        build_dataset(warm, Path(tmp) / "warm", executor=LocalExecutor(1))
-        for w in args.workers:
-            out = Path(tmp) / f"w{w}"
+        tmp = Path(tmp)
+        ref: dict[str, str] | None = None
+
+        def run(name: str, executor, workers: int, threads: str, startup: float | None,
+                goal: bool) -> None:
+            nonlocal ref
+            out = tmp / f"row{len(rows)}"
+            clock = CpuClock()
+            clock.start()
             t0 = time.perf_counter()
-            rep = build_dataset(spec, out, executor=LocalExecutor(w))
+            rep = build_dataset(spec, out, executor=executor)
             wall = time.perf_counter() - t0
-            rows.append((w, rep.frames_rendered, wall, rep.frames_rendered / wall))
-            digests.append(digest(out))
-            shutil.rmtree(out, ignore_errors=True) if w != args.workers[0] else None
-    base = rows[0][3]
-    same = all(d == digests[0] for d in digests)
-    lines = [f"{len(spec.sequences)} sequences x {args.frames} frames, 752 x 480, spp {args.spp}"
-             f", indoor; outputs byte-identical across worker counts: {same}",
-             "| workers | frames | wall (s) | frames/s | speed-up |", "|---|---|---|---|---|"]
-    for w, n, wall, fps in rows:
-        lines.append(f"| {w} | {n} | {wall:.1f} | {fps:.2f} | {fps / base:.2f} |")
+            cpu = clock.stop()
+            d = digest(out)
+            ref = d if ref is None else ref
+            rows.append({"config": name, "workers": workers, "threads": threads,
+                         "frames": rep.frames_rendered, "wall_s": wall,
+                         "fps": rep.frames_rendered / wall, "startup_s": startup,
+                         "cpu_per_frame": cpu / rep.frames_rendered, "goal": goal,
+                         "same_bytes": d == ref, "load1": os.getloadavg()[0]})
+            shutil.rmtree(out, ignore_errors=True)
+
+        build_dataset(warm, tmp / "warm", executor=LocalExecutor(1))  # imports + kernels here
+        run("1 worker x 1 thread", LocalExecutor(1, threads=1), 1, "1", None, False)
+        run(f"1 worker x {cores} threads", LocalExecutor(1, threads=cores), 1, str(cores),
+            None, False)
+        with LocalExecutor(n, preload=WORKER_PRELOAD) as ex:
+            t0 = time.perf_counter()
+            ex.start()
+            build_dataset(warm, tmp / "warm-pool", executor=ex)
+            run(f"{n} workers, warm pool", ex, n, f"{cores // n} each", time.perf_counter() - t0,
+                True)
+        run(f"{n} workers, cold (one-shot)", LocalExecutor(n), n, f"{cores // n} each", None,
+            True)
+        if have_ray:
+            with RayExecutor(num_cpus=n, preload=WORKER_PRELOAD) as ex:
+                t0 = time.perf_counter()
+                ex.start()
+                build_dataset(warm, tmp / "warm-ray", executor=ex)
+                run(f"Ray {n} CPUs, warm", ex, n, "1 each", time.perf_counter() - t0, True)
+
+    base, cpu_base = rows[0]["fps"], rows[0]["cpu_per_frame"]
+    load = os.getloadavg()
+    lines = [f"{len(spec.sequences)} sequences x {args.frames} frames, 752 x 480, spp "
+             f"{args.spp}, indoor; {cores} cores, load average {load[0]:.2f} {load[1]:.2f} "
+             f"{load[2]:.2f}" + ("" if have_ray else "; Ray row skipped (not installed or "
+                                 "--no-ray)"),
+             "| configuration | threads | frames | wall (s) | frames/s | speed-up vs 1 x 1 | "
+             "goal | met | CPU s/frame | CPU vs 1 x 1 | start-up (s) | same bytes |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        r["speedup"] = r["fps"] / base
+        goal = GOAL * r["workers"]
+        r["goal_text"] = f">= {goal:.2f}" if r["goal"] else "-"
+        r["met"] = ("yes" if r["speedup"] >= goal else "no") if r["goal"] else "-"
+        su = "-" if r["startup_s"] is None else f"{r['startup_s']:.1f}"
+        lines.append(f"| {r['config']} | {r['threads']} | {r['frames']} | {r['wall_s']:.1f} | "
+                     f"{r['fps']:.2f} | {r['speedup']:.2f} | {r['goal_text']} | {r['met']} | "
+                     f"{r['cpu_per_frame']:.2f} | {r['cpu_per_frame'] / cpu_base:.2f} | "
+                     f"{su} | {'yes' if r['same_bytes'] else 'NO'} |")
     print("\n".join(lines))
     if args.csv:
         buf = io.StringIO()
         cw = csv.writer(buf, lineterminator="\n")
-        cw.writerow(["workers", "frames", "wall_s", "frames_per_s", "speedup"])
-        for w, n, wall, fps in rows:
-            cw.writerow([w, n, f"{wall:.3f}", f"{fps:.3f}", f"{fps / base:.3f}"])
+        cw.writerow(["configuration", "workers", "threads", "frames", "wall_s", "frames_per_s",
+                     "speedup_vs_1x1", "goal_speedup", "met", "cpu_s_per_frame",
+                     "cpu_vs_1x1", "startup_s", "same_bytes", "load1_after_row"])
+        for r in rows:
+            cw.writerow([r["config"], r["workers"], r["threads"], r["frames"],
+                         f"{r['wall_s']:.3f}", f"{r['fps']:.3f}", f"{r['speedup']:.3f}",
+                         f"{GOAL * r['workers']:.2f}" if r["goal"] else "",
+                         r["met"], f"{r['cpu_per_frame']:.3f}",
+                         f"{r['cpu_per_frame'] / cpu_base:.3f}",
+                         "" if r["startup_s"] is None else f"{r['startup_s']:.3f}",
+                         r["same_bytes"], f"{r['load1']:.2f}"])
         atomic_write_text(args.csv, buf.getvalue())
-    return 0 if same else 1
+    return 0 if all(r["same_bytes"] for r in rows) else 1
 
 
 if __name__ == "__main__":

@@ -7,7 +7,7 @@ import sys
 import pytest
 
 from laserbench.algorithms.errors import BadInput
-from laserbench.sim.data.executors import LocalExecutor, import_ray, make_executor
+from laserbench.sim.data.executors import LocalExecutor, import_ray, make_executor, thread_share
 
 from _dataset_helpers import laserbench, reference_dataset, tree_digest, write_spec
 
@@ -65,3 +65,87 @@ def test_ray_local_instance_gives_the_local_pools_bytes(tmp_path_factory, tmp_pa
                      "--workers", "2", "--quiet", timeout=600)
     assert res.returncode == 0, res.stderr[-2000:]
     assert tree_digest(out) == tree_digest(ref)
+
+
+# --------------------------------------------------------------------------- thread shares
+def _thread_counts(_x: int = 0) -> tuple[int, int]:
+    """(drjit, OpenCV) thread counts of this process."""
+    import cv2
+
+    from laserbench.sim.render.llvm import configure
+
+    configure()
+    import drjit
+
+    return int(drjit.thread_count()), int(cv2.getNumThreads())
+
+
+def _meet_then_share(count: int, measure=None):
+    """Wait until ``count`` tasks run at once, rebalance, ``measure()`` (default: the share),
+    and wait again until every task has measured (none finishes, and so frees its cores,
+    before the others have measured)."""
+    from laserbench.sim.data import executors
+
+    executors._rendezvous(count, timeout_s=60.0)
+    share = executors.rebalance_threads()
+    got = share if measure is None else measure()
+    executors._rendezvous(2 * count, timeout_s=60.0)
+    return got
+
+
+def _meet_then_counts(count: int) -> tuple[int, int]:
+    """:func:`_meet_then_share` measuring the (drjit, OpenCV) thread counts."""
+    return _meet_then_share(count, _thread_counts)
+
+
+def test_thread_share_divides_the_cores():
+    assert thread_share(2, cores=2) == 1
+    assert thread_share(1, cores=2) == 2
+    assert thread_share(3, cores=8) == 2
+    assert thread_share(4, cores=2) == 1  # never below one thread
+
+
+def test_pool_workers_run_their_share_of_drjit_and_opencv_threads():
+    share = thread_share(2)
+    with LocalExecutor(2) as ex:
+        assert ex.start() > 0
+        ex._arrived.value = 0
+        got = list(ex.map_unordered(_meet_then_counts, [2, 2]))
+    assert got == [(share, share)] * 2
+
+
+def test_shares_grow_as_tasks_run_out():
+    """Two tasks running at once get a half of the cores each; a task running alone all."""
+    with LocalExecutor(2) as ex:
+        ex.start()
+        ex._arrived.value = 0
+        assert list(ex.map_unordered(_meet_then_share, [2, 2])) == [thread_share(2)] * 2
+        ex._arrived.value = 0
+        assert list(ex.map_unordered(_meet_then_share, [1])) == [thread_share(1)]
+
+
+def test_fixed_threads_are_kept_and_one_worker_restores_its_own():
+    with LocalExecutor(2, threads=1) as ex:
+        ex.start()
+        ex._arrived.value = 0
+        assert list(ex.map_unordered(_meet_then_share, [1])) == [None]  # no rebalancing
+        ex._arrived.value = 0
+        assert list(ex.map_unordered(_meet_then_counts, [1])) == [(1, 1)]
+    before = _thread_counts()
+    assert list(LocalExecutor(1, threads=1).map_unordered(_thread_counts, [0])) == [(1, 1)]
+    assert _thread_counts() == before
+
+
+@pytest.mark.parametrize("threads", [0, -2, 1.5, True])
+def test_bad_thread_count_is_bad_input(threads):
+    with pytest.raises(BadInput, match="--threads"):
+        LocalExecutor(2, threads=threads)
+
+
+def test_a_kept_pool_serves_several_maps_with_the_same_workers():
+    with LocalExecutor(2) as ex:
+        ex.start()
+        first = {pid for _, pid in ex.map_unordered(_square_and_pid, range(4))}
+        second = {pid for _, pid in ex.map_unordered(_square_and_pid, range(4))}
+    assert len(first | second) <= 2  # the same two workers served both maps
+    assert os.getpid() not in first | second

@@ -82,9 +82,9 @@ from .sequence import SEQUENCE_FILE, SequenceRecord, canonical_json, read_sequen
 __all__ = ["DATASET_FORMAT", "SEQUENCE_FILE", "Parameter", "PARAMETERS", "OUTPUTS", "Sequence",
            "DatasetSpec", "canonical_json", "params_digest", "sequence_seed", "spec_from_dict",
            "load_spec", "code_digest", "SequenceTask", "TaskResult", "scene_for",
-           "render_sequence", "load_base_scene", "base_scene", "run_task", "sequence_record",
-           "verify_sequence", "check_sequence", "BuildReport", "manifest", "finalize",
-           "pending_tasks", "build_dataset"]
+           "render_sequence", "WORKER_PRELOAD", "load_base_scene", "base_scene", "run_task",
+           "sequence_record", "verify_sequence", "check_sequence", "BuildReport", "manifest",
+           "finalize", "pending_tasks", "build_dataset"]
 
 #: Version of the dataset layout (index and manifest keys), bumped on incompatible changes.
 DATASET_FORMAT = 1
@@ -573,12 +573,22 @@ def render_sequence(params: Mapping[str, Any], seed: int, frames: int, out_dir: 
     ``laserbench render`` output (``frames/000000.png``, ``labels.jsonl``, ``rig.json``,
     ``camera.json``, ``manifest.json``), plus the extra ``outputs`` (:data:`OUTPUTS`).
     """
+    from laserbench.sim.data.executors import rebalance_threads
     from laserbench.sim.render.backend import render_sequence as render_frames
+
+    def rebalanced(ks):  # a pool worker's thread share grows as the other tasks finish
+        for k in ks:
+            rebalance_threads()
+            yield k
 
     base = load_base_scene(scene_file, rig_file)
     render_frames(scene_for(params, base), frames, seed, out_dir,
-                  laser_off=bool(params.get("laser_off_frames", False)),
+                  laser_off=bool(params.get("laser_off_frames", False)), progress=rebalanced,
                   **{k: True for k in outputs})
+
+
+#: Modules a dataset worker imports when it starts (:meth:`LocalExecutor.start`): the renderer.
+WORKER_PRELOAD = ("laserbench.sim.render.backend",)
 
 
 def load_base_scene(scene_file: tuple[str, str] | None = None,

@@ -41,13 +41,17 @@ def configure() -> str | None:
     return path
 
 
-def limit_threads(threads: int) -> None:
-    """Give drjit's thread pool ``threads`` threads in this process (a worker's share of cores).
+def limit_threads(threads: int) -> int:
+    """Give drjit's thread pool ``threads`` threads in this process (a worker's share of cores);
+    returns the count it had before (to restore it).
 
     drjit has no environment variable for it; ``drjit.set_thread_count`` is global and may be
-    called before any variant is set. It lives here because only ``sim/render/`` imports drjit.
+    called before any variant is set, and between kernel launches. It lives here because only
+    ``sim/render/`` imports drjit.
     """
     configure()
     import drjit
 
+    previous = int(drjit.thread_count())
     drjit.set_thread_count(int(threads))
+    return previous
