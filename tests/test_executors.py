@@ -105,23 +105,27 @@ def test_thread_share_divides_the_cores():
     assert thread_share(4, cores=2) == 1  # never below one thread
 
 
-def test_pool_workers_run_their_share_of_drjit_and_opencv_threads():
-    share = thread_share(2)
+@pytest.fixture(scope="module")
+def kept_pool():
+    """One started pool of two workers for the tests below (a start costs seconds)."""
     with LocalExecutor(2) as ex:
         assert ex.start() > 0
-        ex._arrived.value = 0
-        got = list(ex.map_unordered(_meet_then_counts, [2, 2]))
+        yield ex
+
+
+def test_pool_workers_run_their_share_of_drjit_and_opencv_threads(kept_pool):
+    share = thread_share(2)
+    kept_pool._arrived.value = 0
+    got = list(kept_pool.map_unordered(_meet_then_counts, [2, 2]))
     assert got == [(share, share)] * 2
 
 
-def test_shares_grow_as_tasks_run_out():
+def test_shares_grow_as_tasks_run_out(kept_pool):
     """Two tasks running at once get a half of the cores each; a task running alone all."""
-    with LocalExecutor(2) as ex:
-        ex.start()
-        ex._arrived.value = 0
-        assert list(ex.map_unordered(_meet_then_share, [2, 2])) == [thread_share(2)] * 2
-        ex._arrived.value = 0
-        assert list(ex.map_unordered(_meet_then_share, [1])) == [thread_share(1)]
+    kept_pool._arrived.value = 0
+    assert list(kept_pool.map_unordered(_meet_then_share, [2, 2])) == [thread_share(2)] * 2
+    kept_pool._arrived.value = 0
+    assert list(kept_pool.map_unordered(_meet_then_share, [1])) == [thread_share(1)]
 
 
 def test_fixed_threads_are_kept_and_one_worker_restores_its_own():
@@ -142,10 +146,8 @@ def test_bad_thread_count_is_bad_input(threads):
         LocalExecutor(2, threads=threads)
 
 
-def test_a_kept_pool_serves_several_maps_with_the_same_workers():
-    with LocalExecutor(2) as ex:
-        ex.start()
-        first = {pid for _, pid in ex.map_unordered(_square_and_pid, range(4))}
-        second = {pid for _, pid in ex.map_unordered(_square_and_pid, range(4))}
+def test_a_kept_pool_serves_several_maps_with_the_same_workers(kept_pool):
+    first = {pid for _, pid in kept_pool.map_unordered(_square_and_pid, range(4))}
+    second = {pid for _, pid in kept_pool.map_unordered(_square_and_pid, range(4))}
     assert len(first | second) <= 2  # the same two workers served both maps
     assert os.getpid() not in first | second
