@@ -24,7 +24,7 @@ Labels that are already known are kept: such a blob may only be matched with its
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Sequence
 
 import numpy as np
@@ -77,36 +77,81 @@ def _plane_from_three(P: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     return h[ok], n[ok]
 
 
-def _predict_all(rig: Rig, h: np.ndarray, p3: np.ndarray, R: np.ndarray):
-    """Predicted dots of plane hypotheses: uv (H, m, n, 2), valid (H, m, n)."""
-    Hn, m, n = len(h), len(R), rig.n
+def _predict_all(blobs: "_Blobs", h: np.ndarray, p3: np.ndarray, sel: np.ndarray):
+    """Predicted dots of plane hypotheses in the frames ``sel``: uv (H, m', n, 2), valid
+    (H, m', n) (the frames' R r and R l are the blobs' own, computed once)."""
+    rig = blobs.rig
+    Hn, m, n = len(h), len(sel), rig.n
     N = m * n
-    Rd = np.tile(np.repeat(R, n, axis=0), (Hn, 1, 1))
+    rows = (sel[:, None] * n + np.arange(n)).reshape(-1)
+    Rr, Rl = np.tile(blobs.Rr[rows], (Hn, 1)), np.tile(blobs.Rl[rows], (Hn, 1))
     r, l = np.tile(rig.r, (Hn * m, 1)), np.tile(rig.l, (Hn * m, 1))
-    p = predict_dots(rig.camera, np.repeat(h, N), np.repeat(p3, N, axis=0), Rd, r, l)
+    p = predict_dots(rig.camera, np.repeat(h, N), np.repeat(p3, N, axis=0), None, r, l,
+                     Rr=Rr, Rl=Rl)
     return p.uv.reshape(Hn, m, n, 2), p.valid.reshape(Hn, m, n)
 
 
 @dataclass(frozen=True, eq=False)
 class _Blobs:
-    """The blobs of m frames, prepared for association.
+    """The blobs of m frames, padded to kmax per frame so that each step of the association is
+    one array operation over all frames (no per-frame Python loop).
 
     Attributes
     ----------
     frames : the m measurement frames.
     rig : calibrated rig (n lasers).
     R : (m, 3, 3) attitude of each frame.
-    Xworld : per frame (k, n, 3), blob k triangulated with beam j, world axes, m.
-    Dline : per frame (k, n), distance of blob k from the image of beam j, px.
-    uv_pad : (m, kmax, 2) blobs padded with 1e9 px, so that scoring is one array operation.
+    counts : (m,) blobs per frame.
+    uv_pad : (m, kmax, 2) blobs, px, padded with 1e9 px.
+    allowed : (m, kmax, n) blob k of frame i may be laser j's dot: a real blob, of that laser
+        when its label is known.
+    Rr, Rl : (m n, 3) R r_j and R l_j of every (frame, laser), world axes (fixed per frame).
+    Xworld : (m, kmax, n, 3) blob k triangulated with beam j, world axes, m (0 at pads); None
+        when only matching is asked for (:func:`assign_to_plane`).
+    Dline : (m, kmax, n) distance of blob k from the image of beam j, px (inf at pads); or None.
     """
 
     frames: Sequence[MeasurementFrame]
     rig: Rig
     R: np.ndarray
-    Xworld: list
-    Dline: list
+    counts: np.ndarray
     uv_pad: np.ndarray
+    allowed: np.ndarray
+    Rr: np.ndarray
+    Rl: np.ndarray
+    Xworld: np.ndarray | None = None
+    Dline: np.ndarray | None = None
+
+
+def _flat_blobs(frames: Sequence[MeasurementFrame]):
+    """All blobs of ``frames`` flattened: counts (m,), frame (K,), slot within its frame (K,),
+    uv (K, 2) px, label (K,)."""
+    counts = np.fromiter((len(f.uv) for f in frames), int, len(frames))
+    K = int(counts.sum())
+    fi = np.repeat(np.arange(len(frames)), counts)
+    slot = np.arange(K) - np.repeat(np.cumsum(counts) - counts, counts)
+    uv = np.concatenate([np.asarray(f.uv, float).reshape(-1, 2) for f in frames]) if K else \
+        np.zeros((0, 2))
+    lab = np.concatenate([np.asarray(f.laser, int).reshape(-1) for f in frames]) if K else \
+        np.zeros(0, int)
+    return counts, fi, slot, uv, lab
+
+
+def _pad_blobs(frames: Sequence[MeasurementFrame], rig: Rig, flat=None) -> _Blobs:
+    """The :class:`_Blobs` of ``frames`` without triangulation (``Xworld``, ``Dline`` None)."""
+    counts, fi, slot, uv, lab = _flat_blobs(frames) if flat is None else flat
+    m, n = len(frames), rig.n
+    kmax = int(counts.max(initial=0))
+    uv_pad = np.full((m, kmax, 2), 1e9)
+    uv_pad[fi, slot] = uv
+    lab_pad = np.full((m, kmax), -2)
+    lab_pad[fi, slot] = lab
+    allowed = (lab_pad[:, :, None] == -1) | (lab_pad[:, :, None] == np.arange(n))
+    R = np.stack([f.R for f in frames])
+    Rd = np.repeat(R, n, axis=0)
+    Rr = np.einsum("nij,nj->ni", Rd, np.tile(rig.r, (m, 1)))
+    Rl = np.einsum("nij,nj->ni", Rd, np.tile(rig.l, (m, 1)))
+    return _Blobs(frames, rig, R, counts, uv_pad, allowed, Rr, Rl)
 
 
 def _candidates(frames: Sequence[MeasurementFrame], rig: Rig, line_gate: float):
@@ -123,40 +168,32 @@ def _candidates(frames: Sequence[MeasurementFrame], rig: Rig, line_gate: float):
     cj : (C,) laser of each candidate.
     cP : (C, 3) candidate ground points (blob triangulated with the laser's beam), world
         axes, m.
-    Xworld, Dline : per frame (k, n, 3) triangulated points (m) and (k, n) distances from the
-        beam images (px) of every blob and beam.
+    blobs : the padded blobs with ``Xworld`` and ``Dline`` filled in.
 
     Raises
     ------
     NoAnswer : no blobs, or fewer than three candidates.
     """
-    n = rig.n
-    cand_f, cand_j, cand_P = [], [], []
-    Xworld = []  # per frame (k, n, 3): blob k triangulated with beam j, world axes
-    Dline = []  # per frame (k, n): distance of blob k from the image of beam j, px
-    for i, f in enumerate(frames):
-        if len(f.uv) == 0:
-            Xworld.append(np.zeros((0, n, 3)))
-            Dline.append(np.zeros((0, n)))
-            continue
-        dist, X = ray_line_distance(rig, f.uv)  # (k, n)
-        Xworld.append(X @ f.R.T)
-        Dline.append(dist)
-        ok = dist <= line_gate
-        known = f.laser >= 0
-        ok[known] = False
-        ok[np.flatnonzero(known), f.laser[known]] = np.isfinite(dist[known, f.laser[known]])
-        kk, jj = np.nonzero(ok)
-        cand_f.append(np.full(len(kk), i))
-        cand_j.append(jj)
-        cand_P.append(Xworld[i][kk, jj])
-    if not cand_f:
+    flat = _flat_blobs(frames)
+    counts, fi, slot, uv, lab = flat
+    if len(uv) == 0:
         raise NoAnswer("no dots to associate")
-    cf, cj = np.concatenate(cand_f), np.concatenate(cand_j)
-    cP = np.concatenate(cand_P)
-    if len(cf) < 3:
-        raise NoAnswer(f"too few dots near any laser's beam: {len(cf)} candidate(s), need 3")
-    return cj, cP, Xworld, Dline
+    blobs = _pad_blobs(frames, rig, flat)
+    m, n, kmax = len(frames), rig.n, blobs.uv_pad.shape[1]
+    dist, X = ray_line_distance(rig, uv)  # (K, n), every blob of every frame at once
+    Xw = np.einsum("kij,knj->kni", blobs.R[fi], X)  # X @ R^T, world axes
+    ok = dist <= line_gate
+    known = np.flatnonzero(lab >= 0)
+    ok[known] = False
+    ok[known, lab[known]] = np.isfinite(dist[known, lab[known]])
+    kk, jj = np.nonzero(ok)  # frame by frame, blob by blob: the order of the frames
+    if len(kk) < 3:
+        raise NoAnswer(f"too few dots near any laser's beam: {len(kk)} candidate(s), need 3")
+    Xworld = np.zeros((m, kmax, n, 3))
+    Xworld[fi, slot] = Xw
+    Dline = np.full((m, kmax, n), np.inf)
+    Dline[fi, slot] = dist
+    return jj, Xw[kk, jj], replace(blobs, Xworld=Xworld, Dline=Dline)
 
 
 def _plane_hypotheses(cj: np.ndarray, cP: np.ndarray, hypotheses: int,
@@ -192,15 +229,6 @@ def _plane_hypotheses(cj: np.ndarray, cP: np.ndarray, hypotheses: int,
     return h_hyp, p_hyp
 
 
-def _pad_blobs(frames: Sequence[MeasurementFrame]) -> np.ndarray:
-    """(m, kmax, 2) the blobs of every frame, px, padded with 1e9 px."""
-    kmax = max(len(f.uv) for f in frames)
-    uv_pad = np.full((len(frames), kmax, 2), 1e9)
-    for i, f in enumerate(frames):
-        uv_pad[i, :len(f.uv)] = f.uv
-    return uv_pad
-
-
 def _nearest_d2(blobs: _Blobs, h: np.ndarray, p3: np.ndarray, sel: np.ndarray):
     """Squared distance of each predicted dot (Eqs. (13)-(16)) to its nearest blob.
 
@@ -215,9 +243,14 @@ def _nearest_d2(blobs: _Blobs, h: np.ndarray, p3: np.ndarray, sel: np.ndarray):
     d2 : (H, m', n) squared distance, px^2.
     valid : (H, m', n) the predicted dot is on the image.
     """
-    uvp, valid = _predict_all(blobs.rig, h, p3, blobs.R[sel])  # (H, m', n, 2)
-    diff = uvp[:, :, :, None, :] - blobs.uv_pad[None, sel, None]
-    return np.min(np.einsum("hmnkc,hmnkc->hmnk", diff, diff), -1), valid
+    uvp, valid = _predict_all(blobs, h, p3, sel)  # (H, m', n, 2)
+    b = blobs.uv_pad[sel]  # (m', kmax, 2)
+    dx = uvp[..., 0, None] - b[None, :, None, :, 0]  # (H, m', n, kmax), u and v apart
+    dy = uvp[..., 1, None] - b[None, :, None, :, 1]  # (no (..., 2) einsum), in place
+    dx *= dx
+    dy *= dy
+    dx += dy
+    return np.min(dx, -1), valid
 
 
 def _found(blobs: _Blobs, h: np.ndarray, p3: np.ndarray, sel: np.ndarray,
@@ -254,15 +287,21 @@ def _refine(blobs: _Blobs, h: float, p3: np.ndarray, g: float, idx: np.ndarray, 
     h : m; p3 : (3,) unit; g : final gate, px; s_noise : noise scale max(sigma_px, spread), px.
     """
     spread = 0.0
-    fr = [blobs.frames[i] for i in idx]
-    Xw, Dl = [blobs.Xworld[i] for i in idx], [blobs.Dline[i] for i in idx]
+    last = None
     for _ in range(4):
-        _, matched_P, _, _, dist = _assign(fr, Xw, blobs.rig, h, p3, blobs.R[idx], g, Dl)
+        fi, ki, ji, _ = _assign(blobs, h, p3, idx, g)
+        if last is not None and len(fi) == len(last[0]) and all(map(np.array_equal, last,
+                                                                    (fi, ki, ji))):
+            break  # the same matches give the same plane and gate again: a fixed point
+        last = (fi, ki, ji)
+        fr = idx[fi]
+        matched_P = blobs.Xworld[fr, ki, ji]
         fit = fit_plane(matched_P) if len(matched_P) >= 3 else None
         if fit is None:
             break
         h, p3 = fit
         if widen:
+            dist = blobs.Dline[fr, ki, ji]
             spread = MAD_TO_SIGMA * float(np.median(dist)) if len(dist) else 0.0  # 1-D sigma
         g = min(score_gate_px, max(gate, 6.0 * spread))
     return float(h), np.asarray(p3, float), g, max(sigma_px, spread)
@@ -368,12 +407,9 @@ def associate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.
     line_gate = line_gate_px if line_gate_px is not None else max(2.0, 6.0 * sigma_px)
     gate = gate_px if gate_px is not None else max(1.5, 6.0 * sigma_px)
     rng = np.random.default_rng(seed)
-    R = np.stack([f.R for f in frames])
     m = len(frames)
-    cj, cP, Xworld, Dline = _candidates(frames, rig, line_gate)
+    cj, cP, blobs = _candidates(frames, rig, line_gate)
     h_hyp, p_hyp = _plane_hypotheses(cj, cP, hypotheses, rng)
-    blobs = _Blobs(frames=frames, rig=rig, R=R, Xworld=Xworld, Dline=Dline,
-                   uv_pad=_pad_blobs(frames))
 
     # rank every hypothesis on a sample of frames, then the best few on all of them
     sel = np.sort(rng.choice(m, size=min(m, 10), replace=False))
@@ -390,21 +426,32 @@ def associate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.
         h, p3, g, _ = _refine(blobs, *best, np.arange(m), gate, score_gate_px, sigma_px, widen)
     else:
         h, p3, g = best
-    labels, _, n_pred, n_found, _ = _assign(frames, Xworld, rig, h, p3, R, g)
-    out, rejected = _apply_labels(frames, labels)
+    match = _assign(blobs, h, p3, np.arange(m), g)
+    n_pred, n_found = match[3], len(match[0])
+    out, rejected = _apply_labels(frames, _labels(blobs, match))
     if n_found < 3:
         raise NoAnswer(f"no plane explains the dots: {n_found} of {n_pred} predicted dots found")
     return Association(out, rejected, (h, p3), n_found / max(n_pred, 1))
 
 
-def _apply_labels(frames: Sequence[MeasurementFrame], labels) -> tuple[list, int]:
-    """``frames`` with each blob's label from ``labels``; unlabelled (-1) blobs dropped, counted."""
+def _apply_labels(frames: Sequence[MeasurementFrame], lab_pad: np.ndarray) -> tuple[list, int]:
+    """``frames`` with each blob's label from ``lab_pad`` (m, kmax); unlabelled (-1) blobs
+    dropped, counted."""
     out, rejected = [], 0
-    for f, lab in zip(frames, labels):
+    for f, lab in zip(frames, lab_pad):
+        lab = lab[:len(f.uv)]
         keep = lab >= 0
-        rejected += int((~keep).sum())
+        rejected += len(lab) - int(np.count_nonzero(keep))
         out.append(MeasurementFrame(f.frame, f.R, f.uv[keep], lab[keep], f.h, f.p3, f.extra))
     return out, rejected
+
+
+def _labels(blobs: _Blobs, match) -> np.ndarray:
+    """(m, kmax) label of every blob from the matches of :func:`_assign` (-1: unmatched)."""
+    fi, ki, ji, _ = match
+    lab = np.full(blobs.uv_pad.shape[:2], -1)
+    lab[fi, ki] = ji
+    return lab
 
 
 def assign_to_plane(frames: Sequence[MeasurementFrame], rig: Rig, h: float, p3: np.ndarray,
@@ -415,48 +462,61 @@ def assign_to_plane(frames: Sequence[MeasurementFrame], rig: Rig, h: float, p3: 
     ``gate_px``; known labels are kept as constraints; unmatched blobs are dropped. The
     estimator calls it with its own (maximum-likelihood) plane to re-check the association.
     """
-    R = np.stack([f.R for f in frames])
-    labels, _, n_pred, n_found, _ = _assign(frames, None, rig, h, p3, R, gate_px)
-    out, rejected = _apply_labels(frames, labels)
-    return Association(out, rejected, (float(h), np.asarray(p3, float)), n_found / max(n_pred, 1))
+    blobs = _pad_blobs(frames, rig)
+    match = _assign(blobs, h, p3, np.arange(len(frames)), gate_px)
+    out, rejected = _apply_labels(frames, _labels(blobs, match))
+    n_pred = match[3]
+    return Association(out, rejected, (float(h), np.asarray(p3, float)),
+                       len(match[0]) / max(n_pred, 1))
 
 
-def _assign(frames, Xworld, rig, h, p3, R, gate, Dline=None):
-    """Hungarian matching of predicted dots and blobs in every frame, gated at ``gate`` px.
+def _assign(blobs: _Blobs, h: float, p3: np.ndarray, idx: np.ndarray, gate: float):
+    """Hungarian matching of predicted dots and blobs in the frames ``idx``, gated at ``gate`` px.
 
-    Returns per-frame labels (-1: rejected), the world-aligned triangulated points of the
-    matches, the number of predicted on-image dots and of matched ones, and the matches'
-    distances (px): from the blob to its beam's image when ``Dline`` (per frame (k, n), px)
-    is given, else to the predicted dot.
+    The matching minimises the sum of squared distances of the pairs within the gate after
+    first maximising their number (a pair outside costs 1e6 px^2). Where no blob is within the
+    gate of two predicted dots and no predicted dot within the gate of two blobs, that optimum
+    is every pair within the gate, so only frames with such a conflict are handed to
+    ``scipy.optimize.linear_sum_assignment`` (the same cost matrix as before).
+
+    Parameters
+    ----------
+    blobs : the prepared blobs.
+    h, p3 : the plane, m and unit (3,).
+    idx : (m',) frames to match.
+    gate : matching gate, px.
+
+    Returns
+    -------
+    fi, ki, ji : (M,) the matches: position in ``idx`` of the frame, blob, laser; ordered by
+        frame, then blob.
+    n_pred : number of predicted on-image dots in those frames.
     """
-    m, n = len(frames), rig.n
-    pred = predict_dots(rig.camera, h, p3, np.repeat(R, n, axis=0), np.tile(rig.r, (m, 1)),
-                        np.tile(rig.l, (m, 1)))
-    uvp, valid = pred.uv.reshape(m, n, 2), pred.valid.reshape(m, n)
-    labels, pts, dists = [], [], []
-    n_found = 0
+    rig, n = blobs.rig, blobs.rig.n
+    rows = (idx[:, None] * n + np.arange(n)).reshape(-1)
+    mm = len(idx)
+    pred = predict_dots(rig.camera, h, p3, None, np.tile(rig.r, (mm, 1)),
+                        np.tile(rig.l, (mm, 1)), Rr=blobs.Rr[rows], Rl=blobs.Rl[rows])
+    uvp, valid = pred.uv.reshape(mm, n, 2), pred.valid.reshape(mm, n)
+    diff = blobs.uv_pad[idx][:, :, None, :] - uvp[:, None, :, :]  # (m', kmax, n, 2)
+    d = np.sqrt(diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1])
     big = 1e6
-    for i, f in enumerate(frames):
-        lab = np.full(len(f.uv), -1)
-        if len(f.uv):
-            d = np.linalg.norm(f.uv[:, None, :] - uvp[i][None], axis=-1)  # (k, n)
-            d[:, ~valid[i]] = big
-            known = f.laser >= 0
-            if known.any():
-                mask = np.ones_like(d, bool)
-                mask[known] = False
-                mask[np.flatnonzero(known), f.laser[known]] = True
-                d[~mask] = big
-            cost = np.where(d <= gate, d * d, big)
-            rows, cols = linear_sum_assignment(cost)
-            good = cost[rows, cols] < big
-            lab[rows[good]] = cols[good]
-            if good.any() and Xworld is not None:
-                pts.append(Xworld[i][rows[good], cols[good]])
-                dd = d if Dline is None else Dline[i]
-                dists.append(dd[rows[good], cols[good]])
-            n_found += int(good.sum())
-        labels.append(lab)
-    P = np.concatenate(pts) if pts else np.zeros((0, 3))
-    D = np.concatenate(dists) if dists else np.zeros(0)
-    return labels, P, int(valid.sum()), n_found, D
+    d = np.where(blobs.allowed[idx] & valid[:, None, :], d, big)
+    within = d <= gate
+    conflict = (within.sum(2) > 1).any(1) | (within.sum(1) > 1).any(1)  # (m',)
+    if conflict.any():
+        within &= ~conflict[:, None, None]
+        fi, ki, ji = np.nonzero(within)
+        parts = [(fi, ki, ji)]
+        for i in np.flatnonzero(conflict):
+            k = blobs.counts[idx[i]]
+            cost = np.where(d[i, :k] <= gate, d[i, :k] ** 2, big)
+            r, c = linear_sum_assignment(cost)
+            good = cost[r, c] < big
+            parts.append((np.full(int(good.sum()), i), r[good], c[good]))
+        fi, ki, ji = (np.concatenate(p) for p in zip(*parts))
+        order = np.lexsort((ki, fi))
+        fi, ki, ji = fi[order], ki[order], ji[order]
+    else:
+        fi, ki, ji = np.nonzero(within)
+    return fi, ki, ji, int(valid.sum())
