@@ -85,7 +85,7 @@ def _predict_all(blobs: "_Blobs", h: np.ndarray, p3: np.ndarray, sel: np.ndarray
     N = m * n
     rows = (sel[:, None] * n + np.arange(n)).reshape(-1)
     Rr, Rl = np.tile(blobs.Rr[rows], (Hn, 1)), np.tile(blobs.Rl[rows], (Hn, 1))
-    r, l = np.tile(rig.r, (Hn * m, 1)), np.tile(rig.l, (Hn * m, 1))
+    r, l = np.tile(blobs.r[rows], (Hn, 1)), np.tile(blobs.l[rows], (Hn, 1))
     p = predict_dots(rig.camera, np.repeat(h, N), np.repeat(p3, N, axis=0), None, r, l,
                      Rr=Rr, Rl=Rl)
     return p.uv.reshape(Hn, m, n, 2), p.valid.reshape(Hn, m, n)
@@ -106,6 +106,7 @@ class _Blobs:
     allowed : (m, kmax, n) blob k of frame i may be laser j's dot: a real blob, of that laser
         when its label is known.
     Rr, Rl : (m n, 3) R r_j and R l_j of every (frame, laser), world axes (fixed per frame).
+    r, l : (m n, 3) r_j and l_j of every (frame, laser), camera frame.
     Xworld : (m, kmax, n, 3) blob k triangulated with beam j, world axes, m (0 at pads); None
         when only matching is asked for (:func:`assign_to_plane`).
     Dline : (m, kmax, n) distance of blob k from the image of beam j, px (inf at pads); or None.
@@ -119,6 +120,8 @@ class _Blobs:
     allowed: np.ndarray
     Rr: np.ndarray
     Rl: np.ndarray
+    r: np.ndarray
+    l: np.ndarray
     Xworld: np.ndarray | None = None
     Dline: np.ndarray | None = None
 
@@ -148,10 +151,10 @@ def _pad_blobs(frames: Sequence[MeasurementFrame], rig: Rig, flat=None) -> _Blob
     lab_pad[fi, slot] = lab
     allowed = (lab_pad[:, :, None] == -1) | (lab_pad[:, :, None] == np.arange(n))
     R = np.stack([f.R for f in frames])
-    Rd = np.repeat(R, n, axis=0)
-    Rr = np.einsum("nij,nj->ni", Rd, np.tile(rig.r, (m, 1)))
-    Rl = np.einsum("nij,nj->ni", Rd, np.tile(rig.l, (m, 1)))
-    return _Blobs(frames, rig, R, counts, uv_pad, allowed, Rr, Rl)
+    Rr = (R @ rig.r.T).transpose(0, 2, 1).reshape(-1, 3)  # (m n, 3): R_i r_j, frame by frame
+    Rl = (R @ rig.l.T).transpose(0, 2, 1).reshape(-1, 3)
+    return _Blobs(frames, rig, R, counts, uv_pad, allowed, Rr, Rl,
+                  np.tile(rig.r, (m, 1)), np.tile(rig.l, (m, 1)))
 
 
 def _candidates(frames: Sequence[MeasurementFrame], rig: Rig, line_gate: float):
@@ -181,7 +184,7 @@ def _candidates(frames: Sequence[MeasurementFrame], rig: Rig, line_gate: float):
     blobs = _pad_blobs(frames, rig, flat)
     m, n, kmax = len(frames), rig.n, blobs.uv_pad.shape[1]
     dist, X = ray_line_distance(rig, uv)  # (K, n), every blob of every frame at once
-    Xw = np.einsum("kij,knj->kni", blobs.R[fi], X)  # X @ R^T, world axes
+    Xw = X @ blobs.R[fi].transpose(0, 2, 1)  # (K, n, 3) X R^T: world axes
     ok = dist <= line_gate
     known = np.flatnonzero(lab >= 0)
     ok[known] = False
@@ -492,16 +495,20 @@ def _assign(blobs: _Blobs, h: float, p3: np.ndarray, idx: np.ndarray, gate: floa
         frame, then blob.
     n_pred : number of predicted on-image dots in those frames.
     """
-    rig, n = blobs.rig, blobs.rig.n
-    rows = (idx[:, None] * n + np.arange(n)).reshape(-1)
-    mm = len(idx)
-    pred = predict_dots(rig.camera, h, p3, None, np.tile(rig.r, (mm, 1)),
-                        np.tile(rig.l, (mm, 1)), Rr=blobs.Rr[rows], Rl=blobs.Rl[rows])
+    rig, n, mm = blobs.rig, blobs.rig.n, len(idx)
+    if mm == len(blobs.R):  # every frame (idx is sorted and unique): no copies
+        rows, uvb, allowed = slice(None), blobs.uv_pad, blobs.allowed
+    else:
+        rows = (idx[:, None] * n + np.arange(n)).reshape(-1)
+        uvb, allowed = blobs.uv_pad[idx], blobs.allowed[idx]
+    pred = predict_dots(rig.camera, h, p3, None, blobs.r[rows], blobs.l[rows],
+                        Rr=blobs.Rr[rows], Rl=blobs.Rl[rows])
     uvp, valid = pred.uv.reshape(mm, n, 2), pred.valid.reshape(mm, n)
-    diff = blobs.uv_pad[idx][:, :, None, :] - uvp[:, None, :, :]  # (m', kmax, n, 2)
-    d = np.sqrt(diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1])
+    du = uvb[:, :, None, 0] - uvp[:, None, :, 0]  # (m', kmax, n)
+    dv = uvb[:, :, None, 1] - uvp[:, None, :, 1]
+    d = np.sqrt(du * du + dv * dv)
     big = 1e6
-    d = np.where(blobs.allowed[idx] & valid[:, None, :], d, big)
+    d = np.where(allowed & valid[:, None, :], d, big)
     within = d <= gate
     conflict = (within.sum(2) > 1).any(1) | (within.sum(1) > 1).any(1)  # (m',)
     if conflict.any():

@@ -339,20 +339,23 @@ def ray_line_distance(rig: Rig, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     den = 1.0 - b * b
     with np.errstate(divide="ignore", invalid="ignore"):
         s = (b * dr - lr[None, :]) / den  # beam parameter
-    X = r[None] + s[..., None] * l[None]
-    front = (s > 0) & (X[..., 2] > 1e-9) & (den > 1e-12)
-    Xs = np.where(front[..., None], X, np.array([0.0, 0.0, 1.0]))
-    xy_beam = Xs[..., :2] / Xs[..., 2:3]
-    xy_dot = d[:, None, :2] / d[:, None, 2:3]
+    # one (k, n) array per coordinate (no (k, n, 3) strides until X is assembled)
+    X0, X1, X2 = (r[:, c] + s * l[:, c] for c in range(3))
+    front = (s > 0) & (X2 > 1e-9) & (den > 1e-12)
+    z = np.where(front, X2, 1.0)
+    bx, by = np.where(front, X0, 0.0) / z, np.where(front, X1, 0.0) / z
     # The closest point of the beam projects nearly onto the beam's image point closest to the
     # dot; the exact image-plane distance to the projected line is used instead (pinhole):
     # the beam's image line passes through proj(X) with direction of proj'(l).
-    dirn = l[None, :, :2] - xy_beam * l[None, :, 2:3]  # d/ds of (X + s l)_xy / z, times z
-    dirn /= np.linalg.norm(dirn, axis=-1, keepdims=True)
-    e = xy_dot - xy_beam
-    perp = e - np.sum(e * dirn, -1, keepdims=True) * dirn
-    dist = np.linalg.norm(perp, axis=-1) * np.sqrt(cam.fx * cam.fy)
-    return np.where(front, dist, np.inf), X
+    dx, dy = l[:, 0] - bx * l[:, 2], l[:, 1] - by * l[:, 2]  # d/ds of (X + s l)_xy / z, times z
+    nrm = np.sqrt(dx * dx + dy * dy)
+    dx /= nrm
+    dy /= nrm
+    ex, ey = (d[:, 0] / d[:, 2])[:, None] - bx, (d[:, 1] / d[:, 2])[:, None] - by
+    along = ex * dx + ey * dy
+    px, py = ex - along * dx, ey - along * dy
+    dist = np.sqrt(px * px + py * py) * np.sqrt(cam.fx * cam.fy)
+    return np.where(front, dist, np.inf), np.stack([X0, X1, X2], -1)
 
 
 def triangulate(rig: Rig, uv: np.ndarray, laser: np.ndarray) -> np.ndarray:
