@@ -51,6 +51,15 @@ __all__ = ["GATE_SIGMA", "LabelledDots", "Estimate", "tangent_basis", "initial_g
 GATE_SIGMA = float(np.sqrt(-2.0 * np.log(1e-4)))
 
 
+def _frame_arrays(frames: Sequence[MeasurementFrame]):
+    """The dots of m frames flattened, one pass: counts (m,), laser (K,) int, uv (K, 2) px and
+    the frames' attitudes R (m, 3, 3)."""
+    counts = np.fromiter((len(f.laser) for f in frames), int, len(frames))
+    lab = np.concatenate([f.laser for f in frames]).astype(int, copy=False)
+    uv = np.concatenate([f.uv for f in frames]).reshape(-1, 2)
+    return counts, lab, uv, np.stack([f.R for f in frames])
+
+
 @dataclass(frozen=True, eq=False)
 class LabelledDots:
     """Dots with known lasers, flattened over frames.
@@ -77,13 +86,17 @@ class LabelledDots:
         """The labelled dots of ``frames`` (dots with ``laser == -1`` are left out)."""
         if not frames:
             return cls(np.zeros((0, 3, 3)), np.zeros((0, 2)), np.zeros(0, int), np.zeros(0, int))
-        counts = np.array([len(f.laser) for f in frames])
-        lab = np.concatenate([f.laser for f in frames]).astype(int)
-        uv = np.concatenate([f.uv for f in frames]).reshape(-1, 2)
-        fi = np.repeat(np.arange(len(frames)), counts)
+        return cls._from_arrays(*_frame_arrays(frames))
+
+    @classmethod
+    def _from_arrays(cls, counts, lab, uv, R) -> "LabelledDots":
+        """From :func:`_frame_arrays`' flattened frames."""
+        fi = np.repeat(np.arange(len(counts)), counts)
         keep = lab >= 0
-        R = np.stack([f.R for f in frames])[fi[keep]]
-        return cls(R, uv[keep], lab[keep], fi[keep])
+        if keep.all():
+            return cls(R[fi], uv, lab, fi)
+        fi = fi[keep]
+        return cls(R[fi], uv[keep], lab[keep], fi)
 
     def subset(self, keep: np.ndarray) -> "LabelledDots":
         return LabelledDots(self.R[keep], self.uv[keep], self.laser[keep], self.frame[keep])
@@ -221,6 +234,14 @@ class _Beams:
         self.Rl = np.ascontiguousarray(np.einsum("nij,nj->in", dots.R, l))
         self.u, self.v = np.ascontiguousarray(dots.uv[:, 0]), np.ascontiguousarray(dots.uv[:, 1])
 
+    def subset(self, keep: np.ndarray) -> "_Beams":
+        """The beams of the dots ``keep`` (bool (N,)), as ``LabelledDots.subset``."""
+        out = object.__new__(_Beams)
+        out.camera = self.camera
+        out.r, out.l, out.Rr, out.Rl = (a[:, keep] for a in (self.r, self.l, self.Rr, self.Rl))
+        out.u, out.v = self.u[keep], self.v[keep]
+        return out
+
 
 class _Model:
     """The model of :class:`_Beams` at one plane (h, p3): Eqs. (16), (13), the projection and the
@@ -315,7 +336,7 @@ def _quad3(A: list, x: list) -> float:
 
 
 def solve(rig: Rig, dots: LabelledDots, h0: float, p30: np.ndarray, sigma_px: float = 0.3,
-          max_iter: int = 50, tol: float = 1e-9) -> _Solve:
+          max_iter: int = 50, tol: float = 1e-9, beams: _Beams | None = None) -> _Solve:
     """Levenberg-Marquardt-damped Gauss-Newton, Eq. (27), on (h, p3) in the tangent plane.
 
     The normal equations are formed directly from the Jacobian's rank-one rows
@@ -329,8 +350,9 @@ def solve(rig: Rig, dots: LabelledDots, h0: float, p30: np.ndarray, sigma_px: fl
     sigma_px : pixel noise; W = I / sigma^2.
     tol : stop when |dh| / h and |dt| (rad) of an accepted step both fall below it, or when
         the step is below 1e-3 standard deviations (dx^T H^T W H dx < 1e-6).
+    beams : ``_Beams(rig, dots)`` when the caller has it already.
     """
-    b = _Beams(rig, dots)
+    b = _Beams(rig, dots) if beams is None else beams
     w = 1.0 / sigma_px**2
     h, p3 = float(h0), np.asarray(p30, float) / np.linalg.norm(p30)
     mod = _Model(b, h, p3)
@@ -828,16 +850,18 @@ def _gated_fit(rig: Rig, dots: LabelledDots, h: float, p3: np.ndarray, sigma_px:
     keep = np.ones(dots.n, bool)
     excluded = np.zeros(rig.n, bool)  # lasers rejected as a group
     iterations = 0
+    beams = _Beams(rig, dots)
     for _ in range(20 + rig.n):
         solved_keep = keep
-        sub = dots if keep.all() else dots.subset(keep)
+        all_kept = bool(keep.all())
+        sub, sub_beams = (dots, beams) if all_kept else (dots.subset(keep), beams.subset(keep))
         if sub.n < 3:
             raise NoAnswer(f"too few dots after rejecting outliers: {sub.n} left, need at least 3")
-        sol = solve(rig, sub, h, p3, sigma_px, max_iter)
+        sol = solve(rig, sub, h, p3, sigma_px, max_iter, beams=sub_beams)
         iterations += sol.iterations
         h, p3 = sol.h, sol.p3
-        res_all, scale, drift, d = _gate_distances(rig, dots, sub, sol, bool(keep.all()),
-                                                   sigma_px, cluttered)
+        res_all, scale, drift, d = _gate_distances(rig, dots, sub, sol, all_kept, sigma_px,
+                                                   cluttered)
         new_keep = _annealed_keep(d, keep, excluded[dots.laser], gate_sigma)
         if new_keep.sum() < 3:
             break
@@ -958,12 +982,13 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
 
 
 def _explained(rig: Rig, frames: Sequence[MeasurementFrame], est: Estimate,
-               min_explained: float, why: str = "") -> Estimate:
+               min_explained: float, why: str = "", R: np.ndarray | None = None) -> int:
     """Count the dots the fitted plane puts on the image of ``frames`` and those it explains.
 
     A wrong plane through a few wrongly associated dots (or through texture) explains its own
     dots and few of the others it predicts; the right one explains all but the missed dots.
-    Raises NoAnswer below ``min_explained``; else returns ``est`` with ``dots_expected`` set.
+    Raises NoAnswer below ``min_explained``; else returns the count of dots expected (for
+    ``Estimate.dots_expected``). ``R`` : (m, 3, 3) the frames' attitudes, when known.
     """
     m, n = len(frames), rig.n
     used = np.zeros((m, n), bool)
@@ -972,14 +997,14 @@ def _explained(rig: Rig, frames: Sequence[MeasurementFrame], est: Estimate,
     fi, lj = np.nonzero(~used)
     expected = explained
     if fi.size:
-        R = np.stack([f.R for f in frames])
+        R = np.stack([f.R for f in frames]) if R is None else R
         pred = predict_dots(rig.camera, est.h, est.p3, R[fi], rig.r[lj], rig.l[lj])
         expected += int(np.count_nonzero(pred.valid))
     if explained < min_explained * expected:
         raise NoAnswer(f"the plane explains {explained} of the {expected} dots it puts on the "
                        f"image ({100 * explained / max(expected, 1):.1f} % < "
                        f"{100 * min_explained:.0f} %{why}): the dots do not determine one plane")
-    return replace(est, dots_expected=expected)
+    return expected
 
 
 def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3,
@@ -1017,8 +1042,10 @@ def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3
     """
     frames = list(frames)
     cam = rig.camera
-    counts = np.array([len(f.laser) for f in frames], int)
-    labels = np.concatenate([f.laser for f in frames]) if frames else np.zeros(0, int)
+    if frames:
+        counts, labels, uv, R = _frame_arrays(frames)
+    else:
+        counts, labels, uv, R = np.zeros(0, int), np.zeros(0, int), np.zeros((0, 2)), None
     # per frame: has unlabelled blobs (one bincount, not a numpy call per frame)
     unlabelled = np.bincount(np.repeat(np.arange(len(frames)), counts), weights=labels < 0,
                              minlength=len(frames)) > 0
@@ -1033,6 +1060,7 @@ def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3
     if flooded:
         frames = [f for f, x in zip(frames, keep) if x]
         labels = labels[np.repeat(keep, counts)]
+        R = R[keep]
     n_cluttered = 0 if max_blobs_per_laser is None else int(np.sum(
         unlabelled[keep] & (counts[keep] > max_blobs_per_laser * rig.n)))
     cluttered = n_cluttered > 0
@@ -1041,16 +1069,17 @@ def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3
     need = min_explained_cluttered if cluttered else min_explained
 
     def finish(est: Estimate) -> Estimate:
-        est = _explained(rig, frames, est, need,
-                         f"; {n_cluttered} frame(s) cluttered with more than "
-                         f"{max_blobs_per_laser:g} blobs per laser" if cluttered else "")
-        return replace(est, frames_flooded=flooded, frames_cluttered=n_cluttered,
-                       dots_rejected=est.dots_rejected + blobs_flooded)
+        expected = _explained(rig, frames, est, need,
+                              f"; {n_cluttered} frame(s) cluttered with more than "
+                              f"{max_blobs_per_laser:g} blobs per laser" if cluttered else "", R)
+        return replace(est, dots_expected=expected, frames_flooded=flooded,
+                       frames_cluttered=n_cluttered, dots_rejected=est.dots_rejected + blobs_flooded)
 
     if np.all(labels >= 0):
-        return finish(estimate_labelled(rig, LabelledDots.from_frames(frames), sigma_px,
-                                        gate_sigma, max_iter, min_lasers=min_lasers,
-                                        cluttered=cluttered))
+        dots = (LabelledDots.from_frames(frames) if flooded
+                else LabelledDots._from_arrays(counts, labels, uv, R))
+        return finish(estimate_labelled(rig, dots, sigma_px, gate_sigma, max_iter,
+                                        min_lasers=min_lasers, cluttered=cluttered))
     from .association import assign_to_plane, associate
 
     assoc = associate(frames, rig, sigma_px=sigma_px, seed=seed, widen=not cluttered)

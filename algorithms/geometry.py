@@ -364,18 +364,17 @@ def triangulate(rig: Rig, uv: np.ndarray, laser: np.ndarray) -> np.ndarray:
     Each is the midpoint of the shortest segment between the camera ray through the dot and the
     laser's beam (two lines' closest points).
     """
-    d = camera_rays(rig.camera, uv)
-    r, l = rig.r[laser], rig.l[laser]
-    b = np.einsum("ki,ki->k", d, l)
-    w = -r  # camera origin minus beam origin
-    # minimise |t d - (r + s l)|^2 over t, s
-    dd, ll = 1.0, 1.0
-    dw, lw = np.einsum("ki,ki->k", d, w), np.einsum("ki,ki->k", l, w)
-    den = dd * ll - b * b
+    d = camera_rays(rig.camera, uv).T  # (3, k): one contiguous row per coordinate
+    r, l = rig.r.T[:, laser], rig.l.T[:, laser]
+    b = d[0] * l[0] + d[1] * l[1] + d[2] * l[2]
+    # minimise |t d - (r + s l)|^2 over t, s (|d| = |l| = 1; w = -r, camera minus beam origin)
+    dw = -(d[0] * r[0] + d[1] * r[1] + d[2] * r[2])
+    lw = -(l[0] * r[0] + l[1] * r[1] + l[2] * r[2])
+    den = 1.0 - b * b
     den = np.where(np.abs(den) < 1e-15, 1e-15, den)
-    t = (b * lw - ll * dw) / den
-    s = (dd * lw - b * dw) / den
-    return 0.5 * (t[:, None] * d + r + s[:, None] * l)
+    t = (b * lw - dw) / den
+    s = (lw - b * dw) / den
+    return (0.5 * (t * d + r + s * l)).T
 
 
 def fit_plane(points_world: np.ndarray) -> tuple[float, np.ndarray] | None:
@@ -389,10 +388,14 @@ def fit_plane(points_world: np.ndarray) -> tuple[float, np.ndarray] | None:
     if len(P) < 3:
         return None
     c = P.mean(0)
-    _, sv, Vt = np.linalg.svd(P - c, full_matrices=False)
+    # the right singular vectors of P - c are the eigenvectors of the 3 x 3 scatter matrix
+    # (one small eigen-problem instead of an (N, 3) SVD); its eigenvalues are sv^2
+    Q = P - c
+    ev, V = np.linalg.eigh(Q.T @ Q)
+    sv = np.sqrt(np.maximum(ev[::-1], 0.0))
     if sv[1] < 1e-6 * max(sv[0], 1e-12):
         return None
-    p3 = Vt[2]
+    p3 = V[:, 0]
     if p3[2] < 0:
         p3 = -p3
     if p3[2] < 1e-3:

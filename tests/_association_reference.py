@@ -3,7 +3,8 @@
 tests/test_estimation_fast.py checks that :mod:`laserbench.algorithms.association` gives the same
 answers as this module, and scripts/bench_estimation.py times both in the same run. Not a
 second home of the estimator: nothing but those two uses it. Below is the old module
-unchanged except for its imports (the old association and estimator call each other).
+unchanged except for its imports (the old association and estimator call each other, and
+the old geometry helpers come from tests/_geometry_reference.py).
 
 Original docstring:
 
@@ -40,7 +41,8 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from laserbench.algorithms.errors import NoAnswer
-from laserbench.algorithms.geometry import fit_plane, predict_dots, ray_line_distance
+from laserbench.algorithms.geometry import predict_dots
+from _geometry_reference import fit_plane, ray_line_distance
 from laserbench.algorithms.io import MeasurementFrame, Rig
 from laserbench.algorithms.robust import MAD_TO_SIGMA
 

@@ -3,7 +3,8 @@
 tests/test_estimation_fast.py checks that :mod:`laserbench.algorithms.estimation` gives the same
 answers as this module, and scripts/bench_estimation.py times both in the same run. Not a
 second home of the estimator: nothing but those two uses it. Below is the old module
-unchanged except for its imports (the old association and estimator call each other).
+unchanged except for its imports (the old association and estimator call each other, and
+the old geometry helpers come from tests/_geometry_reference.py).
 
 Original docstring:
 
@@ -45,7 +46,8 @@ from scipy.special import chdtri
 
 from laserbench.algorithms.errors import BadInput, NoAnswer
 from laserbench.algorithms.frames import angles_from_p3
-from laserbench.algorithms.geometry import fit_plane, predict_dots, triangulate
+from laserbench.algorithms.geometry import predict_dots
+from _geometry_reference import fit_plane, triangulate
 from laserbench.algorithms.io import MeasurementFrame, Rig
 from laserbench.algorithms.robust import MAD_TO_SIGMA
 

@@ -138,3 +138,32 @@ def test_noisier_than_stated_same_answer(np_rng):
     frames = make_frames(rig, 1.0, 0.3, 0.2, random_attitudes(np_rng, 30), np_rng, 1.0,
                          labelled=False, missing=0.1, spurious=2)
     assert _same(frames, rig) is not None
+
+
+@pytest.mark.parametrize("camera", [Camera(), Camera(distortion=(-0.12, 0.03, 0.0012, -0.0009, 0.004))])
+def test_geometry_helpers_same_as_before(np_rng, camera):
+    # ray_line_distance, triangulate and fit_plane were rewritten (issue 15) for speed
+    import _geometry_reference as old_geometry
+    from laserbench.algorithms import geometry
+    base = default_rig()
+    rig = Rig(camera, base.r, base.l)
+    uv = np_rng.uniform([0, 0], [751, 479], (300, 2))
+    d_new, X_new = geometry.ray_line_distance(rig, uv)
+    d_old, X_old = old_geometry.ray_line_distance(rig, uv)
+    np.testing.assert_array_equal(np.isfinite(d_new), np.isfinite(d_old))
+    fin = np.isfinite(d_old)
+    np.testing.assert_allclose(d_new[fin], d_old[fin], rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(X_new, X_old, rtol=1e-12, atol=1e-12)
+    lab = np_rng.integers(0, rig.n, len(uv))
+    np.testing.assert_allclose(geometry.triangulate(rig, uv, lab),
+                               old_geometry.triangulate(rig, uv, lab), rtol=1e-12, atol=1e-12)
+    for theta in (0.0, 0.3, 1.0):  # plane fits through noisy points of tilted planes
+        p3 = p3_from_angles(theta, 0.4)
+        P = np_rng.uniform(-0.5, 0.5, (50, 3))
+        P -= np.outer(P @ p3, p3)
+        P += 1.2 * np.array([0, 0, 1.0]) + 1e-3 * np_rng.standard_normal(P.shape)
+        h_new, p_new = geometry.fit_plane(P)
+        h_old, p_old = old_geometry.fit_plane(P)
+        assert abs(h_new - h_old) < 1e-12 and float(normal_angle_between(p_new, p_old)) < 1e-12
+    line = np.outer(np.linspace(0, 1, 10), [1.0, 2.0, 0.5]) + [0, 0, 1.0]
+    assert geometry.fit_plane(line) is None and old_geometry.fit_plane(line) is None
