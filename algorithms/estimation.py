@@ -27,6 +27,7 @@ of the dots survive, no plane fits them (NoAnswer). The covariance uses the stat
 """
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from dataclasses import dataclass, replace
@@ -36,10 +37,9 @@ import numpy as np
 from scipy.special import chdtri
 
 from .errors import BadInput, NoAnswer
-from .frames import angles_from_p3
 from .geometry import distort, distortion_jacobian, fit_plane, predict_dots, triangulate
 from .io import MeasurementFrame, Rig
-from .robust import MAD_TO_SIGMA
+from .robust import MAD_TO_SIGMA, median
 
 __all__ = ["GATE_SIGMA", "LabelledDots", "Estimate", "tangent_basis", "initial_guess", "solve",
            "sol_rms", "angles_jacobian", "covariance_angles", "beam_components", "noise_scale",
@@ -166,6 +166,15 @@ class Estimate:
 
 
 # --------------------------------------------------------------------------- pieces
+def _angles(p3: np.ndarray) -> tuple[float, float]:
+    """:func:`laserbench.algorithms.frames.angles_from_p3` (the inverse of Eq. (24)) for one p3,
+    on Python floats: (theta, phi) in rad. The solver asks for it every iteration, where numpy's
+    per-call cost on three numbers would be most of the work."""
+    x, y, z = float(p3[0]), float(p3[1]), float(p3[2])
+    nrm = math.sqrt(x * x + y * y + z * z)
+    return math.acos(min(1.0, max(-1.0, z / nrm))), math.atan2(y / nrm, x / nrm)
+
+
 def tangent_basis(p3: np.ndarray) -> np.ndarray:
     """Orthonormal (3, 2) basis of the plane perpendicular to unit p3.
 
@@ -173,12 +182,9 @@ def tangent_basis(p3: np.ndarray) -> np.ndarray:
     is the limit along phi = 0, i.e. (e1, e2) at p3 = e3.
     """
     p = np.asarray(p3, float)
-    x, y, z = float(p[0]), float(p[1]), float(p[2])
-    nrm = math.sqrt(x * x + y * y + z * z)  # angles_from_p3 of Eq. (24), on three floats
-    theta = math.acos(min(1.0, max(-1.0, z / nrm)))
+    theta, phi = _angles(p)
     st = math.sin(theta)
     if st > 1e-6:
-        phi = math.atan2(y / nrm, x / nrm)
         ct, sp, cp = math.cos(theta), math.sin(phi), math.cos(phi)
         return np.array([[ct * cp, -sp], [ct * sp, cp], [-st, 0.0]])
     b1 = np.array([1.0, 0.0, 0.0]) - p[0] * p
@@ -424,8 +430,8 @@ def sol_rms(sol: "_Solve") -> float:
 
 def _information_ok(info: np.ndarray, h: float) -> bool:
     """The geometry is observable: (H^T W H) is well conditioned once h is scaled to 1."""
-    S = np.diag([h, 1.0, 1.0])
-    ev = np.linalg.eigvalsh(S @ info @ S)
+    S = np.array([h, 1.0, 1.0])
+    ev = np.linalg.eigvalsh(info * S[:, None] * S[None, :])
     return bool(ev[0] > 1e-10 * ev[-1] and ev[0] > 0)
 
 
@@ -496,14 +502,27 @@ def noise_scale(res: np.ndarray, J: np.ndarray, sigma_px: float) -> float:
     sigma_px : stated pixel noise, px (the lower bound).
     """
     _, across, _, ok = beam_components(res, J[:, :, 0])
-    if not ok.any():
-        return float(sigma_px)
-    across = across[ok]
+    return _noise_scale(across, ok, sigma_px)
+
+
+@functools.lru_cache(maxsize=4096)
+def _chi2_isf(dof: int, p: float) -> float:
+    """Chi-square quantile with ``dof`` degrees of freedom exceeded with probability ``p``
+    (``chdtri``; cached: the gates ask for the same few on every call)."""
+    return float(chdtri(dof, p))
+
+
+def _noise_scale(across: np.ndarray, ok: np.ndarray, sigma_px: float) -> float:
+    """:func:`noise_scale` from the across-beam residual components (``beam_components``)."""
+    if not ok.all():
+        if not ok.any():
+            return float(sigma_px)
+        across = across[ok]
     # the stated sigma stands unless the across-beam residuals reject it (chi-square, p 1e-3);
     # a median of a handful of dots would otherwise widen the gates by chance
-    if float(np.sum((across / sigma_px) ** 2)) <= chdtri(len(across), 1e-3):
+    if float(np.sum((across / sigma_px) ** 2)) <= _chi2_isf(len(across), 1e-3):
         return float(sigma_px)
-    return max(float(sigma_px), MAD_TO_SIGMA * float(np.median(np.abs(across))))
+    return max(float(sigma_px), MAD_TO_SIGMA * median(np.abs(across)))
 
 
 def drift_scale(res: np.ndarray, J: np.ndarray, laser: np.ndarray, scale_px: float) -> float:
@@ -524,10 +543,14 @@ def drift_scale(res: np.ndarray, J: np.ndarray, laser: np.ndarray, scale_px: flo
     scale_px : noise scale, px.
     """
     along, _, _, ok = beam_components(res, J[:, :, 0])
-    a = along[ok]
-    if len(a) <= 3 or float(np.sum((a / scale_px) ** 2)) <= chdtri(len(a) - 3, 1e-3):
+    return _drift_scale(along, ok, laser, scale_px)
+
+
+def _drift_scale(along: np.ndarray, ok: np.ndarray, laser: np.ndarray, scale_px: float) -> float:
+    """:func:`drift_scale` from the along-beam residual components (``beam_components``)."""
+    a, lab = (along, laser) if ok.all() else (along[ok], laser[ok])
+    if len(a) <= 3 or float(np.sum((a / scale_px) ** 2)) <= _chi2_isf(len(a) - 3, 1e-3):
         return 0.0
-    lab = laser[ok]
     mads = [MAD_TO_SIGMA * np.median(np.abs(a[lab == j] - np.median(a[lab == j])))
             for j in np.unique(lab) if np.sum(lab == j) >= 3]
     return float(np.median(mads)) if mads else 0.0
@@ -572,9 +595,16 @@ def laser_group_test(res: np.ndarray, J: np.ndarray, laser: np.ndarray, n_lasers
     g = t[:, 0, None] * J[:, 0] + t[:, 1, None] * J[:, 1]  # (N, 3)
     w = 1.0 / scale_px**2
     # per-laser sums of g g^T, g a, a^2, the count, a and g in one product
-    O = (laser[None, :] == np.arange(n_lasers)[:, None]).astype(float)  # (n, N)
-    cols = np.concatenate([(g[:, :, None] * g[:, None, :]).reshape(-1, 9), g * a[:, None],
-                           (a * a)[:, None], np.ones((len(a), 1)), a[:, None], g], axis=1)
+    N = len(a)
+    O = np.zeros((n_lasers, N))  # (n, N) one-hot of the lasers
+    O[laser, np.arange(N)] = 1.0
+    cols = np.empty((N, 18))
+    cols[:, :9] = (g[:, :, None] * g[:, None, :]).reshape(-1, 9)
+    cols[:, 9:12] = g * a[:, None]
+    cols[:, 12] = a * a
+    cols[:, 13] = 1.0
+    cols[:, 14] = a
+    cols[:, 15:] = g
     sums = O @ cols
     Gj, ga, aa, m = sums[:, :9].reshape(-1, 3, 3), sums[:, 9:12], sums[:, 12], sums[:, 13]
     sa, sg = sums[:, 14], sums[:, 15:18]
@@ -735,15 +765,22 @@ def _gate_distances(rig: Rig, dots: LabelledDots, sub: LabelledDots, sol: _Solve
     else:
         pred = predict_dots(rig.camera, h, p3, dots.R, rig.r[dots.laser], rig.l[dots.laser])
         res_all = np.where(pred.front[:, None], dots.uv - pred.uv, np.nan)
-    scale = float(sigma_px) if cluttered else noise_scale(sol.res, sol.J, sigma_px)
-    drift = 0.0 if cluttered else drift_scale(sol.res, sol.J, sub.laser, scale)
+    if cluttered:
+        scale, drift = float(sigma_px), 0.0
+    else:
+        along, across, _, ok = beam_components(sol.res, sol.J[:, :, 0])
+        scale = _noise_scale(across, ok, sigma_px)
+        drift = _drift_scale(along, ok, sub.laser, scale)
     if drift > scale:  # along the beams, the gate allows the vehicle's vertical drift
         t = predict_dots(rig.camera, h, p3, dots.R, rig.r[dots.laser], rig.l[dots.laser],
                          jac=True).duv_dh
         along, across, _, _ = beam_components(res_all, t)
         d = np.sqrt(np.nan_to_num((across / scale) ** 2 + (along / drift) ** 2, nan=np.inf))
     else:
-        d = np.sqrt(np.nan_to_num(np.sum(res_all**2, -1), nan=np.inf)) / scale
+        d2 = res_all[:, 0] * res_all[:, 0] + res_all[:, 1] * res_all[:, 1]
+        if not np.isfinite(d2).all():
+            d2 = np.nan_to_num(d2, nan=np.inf)
+        d = np.sqrt(d2) / scale
     return res_all, scale, drift, d
 
 
@@ -761,7 +798,7 @@ def _annealed_keep(d: np.ndarray, keep: np.ndarray, excluded_dot: np.ndarray,
     excluded_dot : (N,) bool, dots of lasers rejected as a group.
     gate_sigma : gate in noise scales.
     """
-    spread = np.median(d[keep]) / np.sqrt(2.0 * np.log(2.0))  # per-axis, from the 2-D median
+    spread = median(d if keep.all() else d[keep]) / np.sqrt(2.0 * np.log(2.0))  # per-axis
     return (d <= gate_sigma * max(1.0, spread)) & ~excluded_dot
 
 
@@ -911,15 +948,15 @@ def _check_fit(rig: Rig, dots: LabelledDots, fit: _GatedFit, max_iter: int, min_
                        "the altitude and both inclination angles")
     if not sol.converged:
         raise NoAnswer(f"Gauss-Newton did not converge in {max_iter} iterations")
-    lasers_used = np.unique(dots.laser[keep])
+    n_lasers_used = int(np.count_nonzero(np.bincount(dots.laser[keep], minlength=rig.n)))
     need = min_lasers
-    if len(lasers_used) < min_lasers and not cluttered:
+    if n_lasers_used < min_lasers and not cluttered:
         need = _lasers_needed(rig, dots, h, p3, min_lasers)
-    if n_kept < min_lasers or len(lasers_used) < need:
+    if n_kept < min_lasers or n_lasers_used < need:
         why = (f" (laser(s) {', '.join(map(str, np.flatnonzero(excluded)))} rejected as "
                "inconsistent with the others)" if excluded.any() else "")
         raise NoAnswer(f"too few dots to check the answer: {n_kept} dot(s) of "
-                       f"{len(lasers_used)} distinct laser(s) fit, need at least {min_lasers} "
+                       f"{n_lasers_used} distinct laser(s) fit, need at least {min_lasers} "
                        f"dots of {need} lasers{why}")
 
 
@@ -929,9 +966,8 @@ def _estimate_from_fit(dots: LabelledDots, fit: _GatedFit, rejected_before: int)
     and mapped to (h, theta, phi) (:func:`covariance_angles`)."""
     sol, keep, h, p3 = fit.sol, fit.keep, fit.h, fit.p3
     cov_t = np.linalg.inv(sol.info)
-    theta, phi = angles_from_p3(p3)
-    theta, phi = float(theta), float(phi)
-    if np.sin(theta) < 1e-6:
+    theta, phi = _angles(p3)
+    if math.sin(theta) < 1e-6:
         phi = 0.0
     rms = float(np.sqrt(np.mean(sol.res**2)))
     return Estimate(h=h, p3=p3, theta=theta, phi=phi,

@@ -167,3 +167,15 @@ def test_geometry_helpers_same_as_before(np_rng, camera):
         assert abs(h_new - h_old) < 1e-12 and float(normal_angle_between(p_new, p_old)) < 1e-12
     line = np.outer(np.linspace(0, 1, 10), [1.0, 2.0, 0.5]) + [0, 0, 1.0]
     assert geometry.fit_plane(line) is None and old_geometry.fit_plane(line) is None
+
+
+def test_scalar_angles_are_frames_angles(np_rng):
+    # estimation._angles is frames.angles_from_p3 on floats (the solver's per-iteration form)
+    from laserbench.algorithms.estimation import _angles
+    from laserbench.algorithms.frames import angles_from_p3
+    p = np_rng.standard_normal((200, 3))
+    p[:, 2] = np.abs(p[:, 2])
+    p[:3] = [[0, 0, 1.0], [1e-9, 0, 1.0], [0.3, -0.2, 0.0]]
+    for q in p:
+        th, ph = angles_from_p3(q)
+        assert np.allclose(_angles(q), (th, ph), rtol=0, atol=1e-15)
