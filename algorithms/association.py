@@ -107,6 +107,8 @@ class _Blobs:
         when its label is known.
     Rr, Rl : (m n, 3) R r_j and R l_j of every (frame, laser), world axes (fixed per frame).
     r, l : (m n, 3) r_j and l_j of every (frame, laser), camera frame.
+    fi, slot, uv : (K,), (K,), (K, 2) every blob's frame, place in it and pixel position (px),
+        frame by frame.
     Xworld : (m, kmax, n, 3) blob k triangulated with beam j, world axes, m (0 at pads); None
         when only matching is asked for (:func:`assign_to_plane`).
     Dline : (m, kmax, n) distance of blob k from the image of beam j, px (inf at pads); or None.
@@ -122,6 +124,9 @@ class _Blobs:
     Rl: np.ndarray
     r: np.ndarray
     l: np.ndarray
+    fi: np.ndarray
+    slot: np.ndarray
+    uv: np.ndarray
     Xworld: np.ndarray | None = None
     Dline: np.ndarray | None = None
 
@@ -154,7 +159,7 @@ def _pad_blobs(frames: Sequence[MeasurementFrame], rig: Rig, flat=None) -> _Blob
     Rr = (R @ rig.r.T).transpose(0, 2, 1).reshape(-1, 3)  # (m n, 3): R_i r_j, frame by frame
     Rl = (R @ rig.l.T).transpose(0, 2, 1).reshape(-1, 3)
     return _Blobs(frames, rig, R, counts, uv_pad, allowed, Rr, Rl,
-                  np.tile(rig.r, (m, 1)), np.tile(rig.l, (m, 1)))
+                  np.tile(rig.r, (m, 1)), np.tile(rig.l, (m, 1)), fi, slot, uv)
 
 
 def _candidates(frames: Sequence[MeasurementFrame], rig: Rig, line_gate: float):
@@ -369,15 +374,15 @@ def _best_by_msac(blobs: _Blobs, h_hyp: np.ndarray, p_hyp: np.ndarray, cands: li
     -------
     (h, p3, g) of the winner: m, unit (3,), gate px.
     """
-    best_cost, best = np.inf, None
-    for t, g0 in itertools.product(cands, (score_gate_px, gate)):
-        h, p3, g, s_noise = _refine(blobs, h_hyp[t], p_hyp[t], g0, sel, gate, score_gate_px,
-                                    sigma_px, widen)
-        d2, valid = _nearest_d2(blobs, np.array([h]), p3[None], sel)
-        cost = float(np.sum(np.minimum(d2 / s_noise**2, MSAC_GATE**2)[valid]))
-        if cost < best_cost:
-            best_cost, best = cost, (h, p3, g)
-    return best
+    refined = [_refine(blobs, h_hyp[t], p_hyp[t], g0, sel, gate, score_gate_px, sigma_px, widen)
+               for t, g0 in itertools.product(cands, (score_gate_px, gate))]
+    # every refined plane's nearest-blob distances in one call; the first least cost wins
+    d2, valid = _nearest_d2(blobs, np.array([r[0] for r in refined]),
+                            np.array([r[1] for r in refined]), sel)
+    costs = [float(np.sum(np.minimum(d2[i] / r[3]**2, MSAC_GATE**2)[valid[i]]))
+             for i, r in enumerate(refined)]
+    h, p3, g, _ = refined[int(np.argmin(costs))]
+    return h, p3, g
 
 
 def associate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3,
@@ -431,22 +436,23 @@ def associate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.
         h, p3, g = best
     match = _assign(blobs, h, p3, np.arange(m), g)
     n_pred, n_found = match[3], len(match[0])
-    out, rejected = _apply_labels(frames, _labels(blobs, match))
+    out, rejected = _apply_labels(blobs, _labels(blobs, match))
     if n_found < 3:
         raise NoAnswer(f"no plane explains the dots: {n_found} of {n_pred} predicted dots found")
     return Association(out, rejected, (h, p3), n_found / max(n_pred, 1))
 
 
-def _apply_labels(frames: Sequence[MeasurementFrame], lab_pad: np.ndarray) -> tuple[list, int]:
-    """``frames`` with each blob's label from ``lab_pad`` (m, kmax); unlabelled (-1) blobs
-    dropped, counted."""
-    out, rejected = [], 0
-    for f, lab in zip(frames, lab_pad):
-        lab = lab[:len(f.uv)]
-        keep = lab >= 0
-        rejected += len(lab) - int(np.count_nonzero(keep))
-        out.append(MeasurementFrame(f.frame, f.R, f.uv[keep], lab[keep], f.h, f.p3, f.extra))
-    return out, rejected
+def _apply_labels(blobs: "_Blobs", lab_pad: np.ndarray) -> tuple[list, int]:
+    """The blobs' frames with each blob's label from ``lab_pad`` (m, kmax); unlabelled (-1)
+    blobs dropped, counted (one mask over all blobs, then one split)."""
+    frames, m = blobs.frames, len(blobs.frames)
+    lab = lab_pad[blobs.fi, blobs.slot]
+    keep = lab >= 0
+    splits = np.cumsum(np.bincount(blobs.fi[keep], minlength=m))[:-1]
+    uvs, labs = np.split(blobs.uv[keep], splits), np.split(lab[keep], splits)
+    out = [MeasurementFrame(f.frame, f.R, uv, lb, f.h, f.p3, f.extra)
+           for f, uv, lb in zip(frames, uvs, labs)]
+    return out, len(lab) - int(np.count_nonzero(keep))
 
 
 def _labels(blobs: _Blobs, match) -> np.ndarray:
@@ -467,7 +473,7 @@ def assign_to_plane(frames: Sequence[MeasurementFrame], rig: Rig, h: float, p3: 
     """
     blobs = _pad_blobs(frames, rig)
     match = _assign(blobs, h, p3, np.arange(len(frames)), gate_px)
-    out, rejected = _apply_labels(frames, _labels(blobs, match))
+    out, rejected = _apply_labels(blobs, _labels(blobs, match))
     n_pred = match[3]
     return Association(out, rejected, (float(h), np.asarray(p3, float)),
                        len(match[0]) / max(n_pred, 1))

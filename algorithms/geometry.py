@@ -167,11 +167,19 @@ def undistort_normalized(camera: Camera, uv: np.ndarray) -> np.ndarray:
     return np.stack(xy, -1)
 
 
+def _ray_rows(camera: Camera, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The three coordinates (each (...)) of :func:`camera_rays`: (x, y, 1) / |(x, y, 1)| for
+    the undistorted normalised (x, y) of :func:`undistort_normalized`."""
+    uv = np.asarray(uv, float)
+    x, y = undistort(camera, (uv[..., 0] - camera.cx) / camera.fx,
+                     (uv[..., 1] - camera.cy) / camera.fy)
+    n = np.sqrt(x * x + y * y + 1.0)
+    return x / n, y / n, 1.0 / n
+
+
 def camera_rays(camera: Camera, uv: np.ndarray) -> np.ndarray:
     """Unit camera-frame directions (..., 3) of the rays through pixels uv (..., 2)."""
-    xy = undistort_normalized(camera, uv)
-    d = np.concatenate([xy, np.ones(xy.shape[:-1] + (1,))], -1)
-    return d / np.linalg.norm(d, axis=-1, keepdims=True)
+    return np.stack(_ray_rows(camera, uv), -1)
 
 
 def on_image(camera: Camera, uv: np.ndarray) -> np.ndarray:
@@ -364,8 +372,8 @@ def triangulate(rig: Rig, uv: np.ndarray, laser: np.ndarray) -> np.ndarray:
     Each is the midpoint of the shortest segment between the camera ray through the dot and the
     laser's beam (two lines' closest points).
     """
-    d = camera_rays(rig.camera, uv).T  # (3, k): one contiguous row per coordinate
-    r, l = rig.r.T[:, laser], rig.l.T[:, laser]
+    d = _ray_rows(rig.camera, uv)  # one contiguous (k,) row per coordinate
+    r, l = rig.r[laser].T, rig.l[laser].T
     b = d[0] * l[0] + d[1] * l[1] + d[2] * l[2]
     # minimise |t d - (r + s l)|^2 over t, s (|d| = |l| = 1; w = -r, camera minus beam origin)
     dw = -(d[0] * r[0] + d[1] * r[1] + d[2] * r[2])
@@ -374,7 +382,7 @@ def triangulate(rig: Rig, uv: np.ndarray, laser: np.ndarray) -> np.ndarray:
     den = np.where(np.abs(den) < 1e-15, 1e-15, den)
     t = (b * lw - dw) / den
     s = (lw - b * dw) / den
-    return (0.5 * (t * d + r + s * l)).T
+    return np.stack([0.5 * (t * d[c] + r[c] + s * l[c]) for c in range(3)], -1)
 
 
 def fit_plane(points_world: np.ndarray) -> tuple[float, np.ndarray] | None:
