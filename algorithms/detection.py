@@ -779,9 +779,10 @@ def detect_adaptive(image: np.ndarray, *, image_off=None, params: DetectorParams
     return _seeded_blobs(signal, B8, image, params, "adaptive")
 
 
-#: Smallest phase-correlation peak (cv2.phaseCorrelate's response, 0..1) trusted as a shift:
-#: textured floors give 0.5-0.99, pure noise ~0.02.
-MIN_ALIGN_RESPONSE = 0.1
+#: Smallest phase-correlation peak (cv2.phaseCorrelate's response, ~0..1, of the mean-free 1/8
+#: resolution frames of :func:`align_off_frame`) trusted as a shift: textured floors give ~1,
+#: pure noise 0.04-0.09 (at half resolution, as before issue 15, 0.5-0.99 and ~0.02-0.06).
+MIN_ALIGN_RESPONSE = 0.2
 
 
 @lru_cache(maxsize=8)
@@ -792,28 +793,90 @@ def _hann_window(shape: tuple[int, int]) -> np.ndarray:
     return win
 
 
+def _area_pyramid(img: np.ndarray, levels: int) -> list[np.ndarray]:
+    """``img`` and its ``levels`` successive halvings (cv2.INTER_AREA: 2 x 2 means)."""
+    out = [img]
+    for _ in range(levels):
+        out.append(cv2.resize(out[-1], None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA))
+    return out
+
+
+#: Gauss-Newton steps of the Lucas-Kanade refinement of :func:`align_off_frame`.
+ALIGN_ITERATIONS = 3
+#: Gaussian blur (sigma, px of the refinement's level) of both frames before the refinement:
+#: bilinear resampling smooths the shifted frame only, which biases an unblurred fit towards
+#: whole pixels by ~0.1 px (full resolution); blurred, the fit is within ~0.06 px rms.
+ALIGN_BLUR = 1.0
+#: Residuals beyond this multiple of their mean magnitude are clipped in the refinement (the
+#: laser dots are in one frame only).
+ALIGN_CLIP = 3.0
+
+
+def _refine_shift(off: np.ndarray, on: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Lucas-Kanade refinement of the translation ``d`` (2,) px with ``on(x) = off(x - d)``.
+
+    Both frames blurred by :data:`ALIGN_BLUR`, Gauss-Newton on sum_x [on(x) - off(x - d)]^2 with the gradient g of ``on`` (Sobel, px^-1)
+    as the Jacobian (inverse compositional): each step d <- d - H^-1 sum g r, H = sum g g^T,
+    r = on - off(x - d) (bilinear) over the frame less a margin of the shift plus 2 px, with
+    residuals clipped at :data:`ALIGN_CLIP` times their mean magnitude (the dots, present in
+    ``on`` only, would pull the shift). Returns ``d`` unchanged when ``on`` has no texture.
+    """
+    A = cv2.GaussianBlur(off.astype(np.float32), (0, 0), ALIGN_BLUR)
+    B = cv2.GaussianBlur(on.astype(np.float32), (0, 0), ALIGN_BLUR)
+    m = int(np.ceil(np.abs(d).max())) + 2
+    if min(B.shape) <= 2 * m + 4:
+        return d
+    crop = (slice(m, -m), slice(m, -m))
+    gx = cv2.Sobel(B, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)[crop].ravel()
+    gy = cv2.Sobel(B, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)[crop].ravel()
+    hxx, hxy, hyy = float(gx @ gx), float(gx @ gy), float(gy @ gy)
+    det = hxx * hyy - hxy * hxy
+    if not det > 1e-9 * max(hxx * hyy, 1e-30):
+        return d
+    size = (B.shape[1], B.shape[0])
+    du, dv = float(d[0]), float(d[1])
+    for _ in range(ALIGN_ITERATIONS):
+        w = cv2.warpAffine(A, np.float32([[1.0, 0.0, du], [0.0, 1.0, dv]]), size,
+                           flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        r = (B[crop] - w[crop]).ravel()
+        c = ALIGN_CLIP * float(np.abs(r).mean())
+        if c > 0:
+            np.clip(r, -c, c, out=r)
+        bx, by = float(gx @ r), float(gy @ r)
+        du -= (hyy * bx - hxy * by) / det
+        dv -= (hxx * by - hxy * bx) / det
+    return np.array([du, dv])
+
+
 def align_off_frame(off: np.ndarray, on: np.ndarray) -> tuple[np.ndarray, tuple[float, float]]:
     """Shift the laser-off frame onto the laser-on frame; returns it and the shift (du, dv) px.
 
     The two exposures are taken at different instants (half a frame period apart), and the
     hovering vehicle's motion moves the scene by a few pixels in between (3-9 px in the
-    renderer's hover model at 1 m). A global translation is estimated by phase correlation
-    (cv2.phaseCorrelate with a Hann window); the laser dots cover a few dozen pixels and do not
-    bias it. The frame is resampled bilinearly, borders replicated. Needs frames of at least
-    8 x 8 px.
+    renderer's hover model at 1 m). A global translation is found coarse to fine: phase
+    correlation (cv2.phaseCorrelate, Hann window) at 1/8 resolution, which locks on from any
+    shift up to a quarter of the frame, then :func:`_refine_shift` (Lucas-Kanade) at 1/4
+    resolution, accurate to ~0.05 px rms on textured floors (tests/test_detection.py); the laser
+    dots do not bias the phase correlation and are clipped in the refinement. The frame is
+    resampled bilinearly, borders replicated. Smaller frames use fewer levels.
     """
-    # at half resolution: ten times faster (376 x 240 has a quick DFT) and as accurate, within
-    # the ~0.2 px bias of phaseCorrelate's sub-pixel fit
-    a = cv2.resize(off, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA).astype(np.float32)
-    b = cv2.resize(on, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA).astype(np.float32)
+    coarse = 0
+    while coarse < 3 and min(off.shape) >> (coarse + 1) >= 32:
+        coarse += 1
+    fine = min(2, coarse)
+    po, pn = _area_pyramid(off, coarse), _area_pyramid(on, coarse)
+    a, b = po[coarse].astype(np.float32), pn[coarse].astype(np.float32)
+    a -= a.mean()  # mean-free: a flat floor would otherwise correlate through its window
+    b -= b.mean()
     (du, dv), response = cv2.phaseCorrelate(a, b, _hann_window(a.shape))
     if response < MIN_ALIGN_RESPONSE:  # nothing to lock on (a featureless floor): leave it
         return off, (0.0, 0.0)
-    du, dv = 2.0 * du, 2.0 * dv
+    d = _refine_shift(po[fine], pn[fine], np.array([du, dv]) * 2.0 ** (coarse - fine))
+    du, dv = (float(v) for v in d * 2.0 ** fine)
     M = np.float32([[1.0, 0.0, du], [0.0, 1.0, dv]])
     out = cv2.warpAffine(off, M, (off.shape[1], off.shape[0]), flags=cv2.INTER_LINEAR,
                          borderMode=cv2.BORDER_REPLICATE)
-    return out, (float(du), float(dv))
+    return out, (du, dv)
 
 
 def detect_difference(image: np.ndarray, *, image_off=None, params: DetectorParams | None = None

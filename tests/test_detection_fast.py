@@ -4,7 +4,10 @@ tests/_detection_reference.py is the old module, unchanged; both run on the same
 frames (sim/render/spots.py) over the cases of scripts/bench_detection.py and a few harder ones
 (flooded binary images, a lighting gradient, a moved off frame, band-pass settings), and must
 agree on every field of :class:`Detections`: dot centres within 1e-9 px, the rest exactly.
+The one change of method, the registration of the difference detector's off frame, is tested
+against the true dot centres instead (the old detector beside it).
 """
+import cv2
 import numpy as np
 import pytest
 
@@ -38,7 +41,11 @@ def assert_same(a, b):
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_fast_detectors_find_the_reference_dots(np_rng, case):
+def test_fast_detectors_find_the_reference_dots(np_rng, monkeypatch, case):
+    # the registration of the off frame changed (coarse-to-fine Lucas-Kanade instead of phase
+    # correlation, test_registered_difference_finds_the_true_dots_as_the_old_one): given the
+    # old registration, everything else must be the same
+    monkeypatch.setattr(new, "align_off_frame", ref.align_off_frame)
     for _ in range(2):
         f = make_frame(np_rng, random_centres(np_rng, 8), **CASES[case])
         # the vehicle moved between the exposures: 3 px right, 2 px down
@@ -76,6 +83,43 @@ def test_robust_sigma_of_integers_is_the_sample_statistic(np_rng, dtype):
         got = new.robust_sigma(x)
         want = ref.robust_sigma(x)
         assert got == pytest.approx(want, rel=1e-6)
+
+
+def _shifted(img, du, dv):
+    M = np.float32([[1, 0, du], [0, 1, dv]])
+    return cv2.warpAffine(img, M, (img.shape[1], img.shape[0]), flags=cv2.INTER_LINEAR,
+                          borderMode=cv2.BORDER_REPLICATE)
+
+
+def _truth_score(d, centres):
+    """(dots found within 1 px of a true centre, their squared errors, spurious detections)."""
+    if d.n == 0:
+        return 0, [], 0
+    dist = np.linalg.norm(centres[:, None] - d.uv[None], axis=2)
+    near = dist.min(axis=1)
+    return int(np.sum(near < 1.0)), list(near[near < 1.0] ** 2), int(np.sum(dist.min(axis=0) > 1.0))
+
+
+@pytest.mark.parametrize("case", ["indoor", "bright floor", "gradient", "faint"])
+def test_registered_difference_finds_the_true_dots_as_the_old_one(np_rng, case):
+    # the old detector (phase correlation at half resolution) and the new one (phase
+    # correlation at 1/8, Lucas-Kanade at 1/4) against the true centres, the off frame moved
+    # by a random sub-pixel shift of up to 6 px (hover motion between the two exposures)
+    found, sq, spurious = {"new": 0, "ref": 0}, {"new": [], "ref": []}, {"new": 0, "ref": 0}
+    for _ in range(8):
+        f = make_frame(np_rng, random_centres(np_rng, 8), **CASES[case])
+        off = _shifted(f.off, *np_rng.uniform(-6, 6, 2))
+        for name, mod in (("new", new), ("ref", ref)):
+            n, e, s = _truth_score(mod.detect(f.on, method="difference", image_off=off),
+                                   f.centres)
+            found[name] += n
+            sq[name] += e
+            spurious[name] += s
+    # faint dots sit at the threshold: a 2 % change in the noise estimate moves a few of them
+    assert found["new"] >= found["ref"] - max(2, 0.05 * found["ref"])
+    assert spurious["new"] <= spurious["ref"] + 1
+    rms = {k: np.sqrt(np.mean(v)) for k, v in sq.items()}
+    assert rms["new"] <= 1.05 * rms["ref"] + 0.01, rms
 
 
 def _blobby_signal(rng, shape, n_blobs):
