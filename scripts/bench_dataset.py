@@ -16,8 +16,10 @@ The honest comparison on a machine of C cores: N workers of 1 thread each agains
 - ``1 worker x 1 thread``: the baseline of the speed-ups (in this process).
 - ``1 worker x C threads``: ``laserbench dataset --workers 1``.
 - ``N workers, warm pool``: a kept pool (``with LocalExecutor(N) as ex``) whose workers were
-  started, imported the renderer and rendered a throw-away frame before the clock starts; the
-  ``start-up`` column says what that took. Workers' thread shares: C / N each, re-divided among
+  started, imported the renderer and rendered a throw-away frame each (``ex.start(warm)``,
+  :func:`laserbench.sim.data.dataset.warm_up`) before the clock starts; the ``start-up`` column
+  says what that took. (This process rendered the same throw-away frame before the one-worker
+  rows.) Workers' thread shares: C / N each, re-divided among
   the tasks still running at the end of the build.
 - ``N workers, cold``: ``laserbench dataset --workers N`` as a one-shot run pays it (worker
   start-up, imports, JIT inside the wall time).
@@ -42,6 +44,7 @@ import shutil
 import sys
 import tempfile
 import time
+from functools import partial
 from pathlib import Path
 
 GOAL = 0.9  # "linear within 10 %": N workers give >= 0.9 N x the 1-worker, 1-thread rate
@@ -103,7 +106,8 @@ def digest(root: Path) -> dict[str, str]:
 
 def main(argv=None) -> int:
     from laserbench.algorithms.io import atomic_write_text
-    from laserbench.sim.data.dataset import WORKER_PRELOAD, build_dataset, spec_from_dict
+    from laserbench.sim.data.dataset import WORKER_PRELOAD, build_dataset, spec_from_dict, \
+        warm_up
     from laserbench.sim.data.executors import LocalExecutor, RayExecutor, available_cores
 
     cores = available_cores()
@@ -124,10 +128,6 @@ def main(argv=None) -> int:
                      "spp": args.spp},
            "grid": {"inclination_deg": [round(x, 3) for x in incl]}}
     spec = spec_from_dict(raw, file="<bench>")
-    warm = spec_from_dict({**raw, "frames_per_sequence": 1,
-                           "grid": {"inclination_deg": [round(incl[0] + 0.5 * i, 3)
-                                               for i in range(n)]}},  # one per worker
-                          file="<warm-up>")
     try:
         import ray  # noqa: F401
         have_ray = not args.no_ray
@@ -158,24 +158,18 @@ def main(argv=None) -> int:
                          "same_bytes": d == ref, "load1": os.getloadavg()[0]})
             shutil.rmtree(out, ignore_errors=True)
 
-        build_dataset(warm, tmp / "warm", executor=LocalExecutor(1))  # imports + kernels here
+        warm = partial(warm_up, spec)  # a throw-away frame: imports and kernels
+        warm()  # in this process, for the one-worker rows
         run("1 worker x 1 thread", LocalExecutor(1, threads=1), 1, "1", None, False)
         run(f"1 worker x {cores} threads", LocalExecutor(1, threads=cores), 1, str(cores),
             None, False)
         with LocalExecutor(n, preload=WORKER_PRELOAD) as ex:
-            t0 = time.perf_counter()
-            ex.start()
-            build_dataset(warm, tmp / "warm-pool", executor=ex)
-            run(f"{n} workers, warm pool", ex, n, f"{cores // n} each", time.perf_counter() - t0,
-                True)
+            run(f"{n} workers, warm pool", ex, n, f"{cores // n} each", ex.start(warm), True)
         run(f"{n} workers, cold (one-shot)", LocalExecutor(n), n, f"{cores // n} each", None,
             True)
         if have_ray:
             with RayExecutor(num_cpus=n, preload=WORKER_PRELOAD) as ex:
-                t0 = time.perf_counter()
-                ex.start()
-                build_dataset(warm, tmp / "warm-ray", executor=ex)
-                run(f"Ray {n} CPUs, warm", ex, n, "1 each", time.perf_counter() - t0, True)
+                run(f"Ray {n} CPUs, warm", ex, n, "1 each", ex.start(warm), True)
 
     base, cpu_base = rows[0]["fps"], rows[0]["cpu_per_frame"]
     load = os.getloadavg()

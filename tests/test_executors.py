@@ -142,7 +142,7 @@ def test_fixed_threads_are_kept_and_one_worker_restores_its_own():
 
 @pytest.mark.parametrize("threads", [0, -2, 1.5, True])
 def test_bad_thread_count_is_bad_input(threads):
-    with pytest.raises(BadInput, match="--threads"):
+    with pytest.raises(BadInput, match="threads"):
         LocalExecutor(2, threads=threads)
 
 

@@ -82,7 +82,7 @@ from .sequence import SEQUENCE_FILE, SequenceRecord, canonical_json, read_sequen
 __all__ = ["DATASET_FORMAT", "SEQUENCE_FILE", "Parameter", "PARAMETERS", "OUTPUTS", "Sequence",
            "DatasetSpec", "canonical_json", "params_digest", "sequence_seed", "spec_from_dict",
            "load_spec", "code_digest", "SequenceTask", "TaskResult", "scene_for",
-           "render_sequence", "WORKER_PRELOAD", "load_base_scene", "base_scene", "run_task",
+           "render_sequence", "WORKER_PRELOAD", "warm_up", "load_base_scene", "base_scene", "run_task",
            "sequence_record", "verify_sequence", "check_sequence", "BuildReport", "manifest",
            "finalize", "pending_tasks", "build_dataset"]
 
@@ -589,6 +589,18 @@ def render_sequence(params: Mapping[str, Any], seed: int, frames: int, out_dir: 
 
 #: Modules a dataset worker imports when it starts (:meth:`LocalExecutor.start`): the renderer.
 WORKER_PRELOAD = ("laserbench.sim.render.backend",)
+
+
+def warm_up(spec: "DatasetSpec", frames: int = 1) -> None:
+    """Render ``frames`` throw-away frames of ``spec``'s first sequence into a temporary folder,
+    so that this process (a worker) has imported the renderer and compiled its kernels before a
+    timed build (:meth:`laserbench.sim.data.executors.LocalExecutor.start`'s ``warm``)."""
+    import tempfile
+
+    seq = spec.sequences[0]
+    with tempfile.TemporaryDirectory(prefix="laserbench-warm-") as tmp:
+        render_sequence(seq.param_dict, seq.seed, frames, Path(tmp), *_input_pairs(spec),
+                        spec.outputs)
 
 
 def load_base_scene(scene_file: tuple[str, str] | None = None,

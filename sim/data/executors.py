@@ -131,15 +131,18 @@ def _run_in_pool(fn: Callable[[Any], Any], task: Any) -> Any:
             _POOL["left"].value -= 1
 
 
-def _rendezvous(count: int, timeout_s: float = 120.0) -> int:
+def _rendezvous(count: int, timeout_s: float = 120.0,
+                warm: Callable[[], Any] | None = None) -> int:
     """Start-up probe: wait until ``count`` probes have arrived (at most ``timeout_s``), so that
-    ``count`` probes run on ``count`` distinct workers; returns this worker's pid."""
+    ``count`` probes run on ``count`` distinct workers, then ``warm()``; returns the pid."""
     arrived = _POOL["arrived"]
     with arrived.get_lock():
         arrived.value += 1
     t_end = time.monotonic() + timeout_s
     while arrived.value < count and time.monotonic() < t_end:
         time.sleep(0.005)
+    if warm is not None:
+        warm()
     return os.getpid()
 
 
@@ -169,7 +172,7 @@ class LocalExecutor:
         if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int)
                                     or threads < 1):
             raise BadInput(f"expected a positive number of threads, got {threads!r}",
-                           field="--threads")
+                           field="threads")
         self.workers = workers
         self.threads = threads
         self.preload = tuple(preload)
@@ -197,17 +200,21 @@ class LocalExecutor:
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
 
-    def start(self) -> float:
-        """Start every worker of the pool (imports and ``preload`` included) and keep it until
-        :meth:`close`; returns the seconds it took (0 for one worker, which needs no pool)."""
-        if self.workers == 1:
-            return 0.0
+    def start(self, warm: Callable[[], Any] | None = None) -> float:
+        """Start every worker of the pool (imports and ``preload`` included), run ``warm()``
+        (picklable; e.g. a throw-away render that compiles the kernels) once in each, and keep
+        the pool until :meth:`close`; returns the seconds it took. With one worker, ``warm()``
+        runs in this process."""
         t0 = time.perf_counter()
+        if self.workers == 1:
+            if warm is not None:
+                warm()
+            return time.perf_counter() - t0
         self._keep = True
         pool = self._open(self.workers)
         with self._lock:
             self._arrived.value = 0
-            pids = {f.result() for f in [pool.submit(_rendezvous, self.workers)
+            pids = {f.result() for f in [pool.submit(_rendezvous, self.workers, 120.0, warm)
                                          for _ in range(self.workers)]}
         if len(pids) != self.workers:
             raise RuntimeError(f"started {len(pids)} of {self.workers} workers")
@@ -315,16 +322,18 @@ class RayExecutor:
     def _threads(self) -> int:
         return max(1, int(self.cpus_per_task))
 
-    def start(self) -> float:
-        """Start (or join) Ray and import ``preload`` in as many workers as it has CPUs for
-        tasks; returns the seconds it took. The instance stays up until :meth:`close`."""
+    def start(self, warm: Callable[[], Any] | None = None) -> float:
+        """Start (or join) Ray, import ``preload`` and run ``warm()`` in as many workers as it
+        has CPUs for tasks; returns the seconds it took. The instance stays up until
+        :meth:`close`."""
         t0 = time.perf_counter()
         self._keep = True
         self._started = self._ensure_init() or self._started
         slots = max(1, int(self.ray.cluster_resources().get("CPU", 1) // self.cpus_per_task))
         remote = self.ray.remote(num_cpus=self.cpus_per_task, max_retries=0)(_ray_warm)
         # each probe holds its CPU for a moment, so that the probes land on distinct workers
-        self.ray.get([remote.remote(self.preload, self._threads()) for _ in range(slots)])
+        self.ray.get([remote.remote(self.preload, self._threads(), warm)
+                      for _ in range(slots)])
         return time.perf_counter() - t0
 
     def close(self) -> None:
@@ -359,11 +368,14 @@ class RayExecutor:
                 self.close()
 
 
-def _ray_warm(preload: tuple[str, ...], threads: int) -> int:
-    """Ray start-up probe: take the thread share, import ``preload``, hold the CPU briefly."""
+def _ray_warm(preload: tuple[str, ...], threads: int, warm: Callable[[], Any] | None) -> int:
+    """Ray start-up probe: take the thread share, import ``preload``, ``warm()``, and hold the
+    CPU briefly (so that the probes land on distinct workers)."""
     set_thread_share(threads)
     for name in preload:
         importlib.import_module(name)
+    if warm is not None:
+        warm()
     time.sleep(0.2)
     return os.getpid()
 
