@@ -8,6 +8,7 @@ are in :mod:`laserbench.sim.render.backend`'s docstring.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -47,6 +48,7 @@ def write_ply(path: Path, part: Part) -> None:
     path.write_bytes(header + vert + faces.tobytes())
 
 
+@lru_cache(maxsize=32)  # the rig's lasers share a beam, a dataset worker's sequences a rig
 def laser_profile(alpha_w: float, ellipticity: float = 1.0) -> tuple[np.ndarray, float, float]:
     """Gaussian spot texture and its normalisation; with ``ellipticity`` e > 1 elliptical, the
     1/e^2 half-angle alpha_w sqrt(e) along the texture's u axis (the spot's local x) and
@@ -74,7 +76,9 @@ def laser_profile(alpha_w: float, ellipticity: float = 1.0) -> tuple[np.ndarray,
     prof = np.where(af < CUTOFF_IN_ALPHA_W * alpha_w, np.exp(-2.0 * (af / alpha_w) ** 2), 0.0)
     dA = (tf[1] - tf[0]) ** 2
     solid = float(np.sum(prof / (1.0 + fx**2 + fy**2) ** 1.5) * dA)
-    return tex.astype(np.float32), cutoff, solid
+    tex = tex.astype(np.float32)
+    tex.flags.writeable = False  # shared by the cache's callers
+    return tex, cutoff, solid
 
 
 def frame_matrix(z_axis: np.ndarray, origin: np.ndarray,

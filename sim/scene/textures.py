@@ -123,9 +123,14 @@ _GENERATORS = {"plywood": (_plywood, 1024, 1.0), "concrete": (_concrete, 512, 2.
                "deck": (_deck, 1024, 1.12), "uniform": (lambda rng, n: np.ones((n, n)), 4, 1.0)}
 
 
+@lru_cache(maxsize=8)
 def make_texture(name: str, seed: int, tile_m: float | None = None,
                  resolution: int | None = None) -> TextureMap:
     """Generate texture ``name`` from ``seed``.
+
+    Cached per process (the 8 latest maps, about 4 MB each; the map is read-only): a dataset
+    worker renders sequence after sequence on the same textures, and the FFTs of a 1024^2 map
+    cost about a third of a second.
 
     Parameters
     ----------
@@ -146,8 +151,9 @@ def make_texture(name: str, seed: int, tile_m: float | None = None,
     rng = np.random.default_rng(seed)
     a = np.asarray(gen(rng, n), dtype=float)
     s_max = float(np.max(reflectance_shape(MATERIALS[name])))
-    a = np.clip(a, 0.0, 1.0 / s_max)  # keep reflectance <= 1 at every wavelength
-    return TextureMap(name, MATERIALS[name], a.astype(np.float32), tile)
+    a = np.clip(a, 0.0, 1.0 / s_max).astype(np.float32)  # reflectance <= 1 at every wavelength
+    a.flags.writeable = False  # shared by the cache's callers
+    return TextureMap(name, MATERIALS[name], a, tile)
 
 
 def is_image(texture: str) -> bool:
