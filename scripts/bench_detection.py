@@ -1,21 +1,31 @@
 #!/usr/bin/env python3
 """Frames per second per core of each detector on 752 x 480 frames; prints a table, writes CSV.
 
-    .venv/bin/python scripts/bench_detection.py [--frames 200] [--csv scripts/bench_detection.csv]
+    .venv/bin/python scripts/bench_detection.py [--frames 40] [--repeat 5] [--csv PATH]
 
 OpenCV runs on one thread (cv2.setNumThreads(1)) so the numbers are per core. The frames are
-synthetic (sim/render/spots.py): eight saturated dots on a dark textured floor (indoors, the paper's
-case) and the same dots on a bright floor (outdoors) where the threshold binary image fills
-with texture blobs. The paper's path (cv2.findContours + cv2.moments) and the
-connected-components path (cv2.connectedComponentsWithStats) of the threshold method run in the
-same process on the same frames. The paper ran its detector at 16 frames/s on the on-board
-computer next to the flight controller.
+synthetic (sim/render/spots.py): eight saturated dots on a dark textured floor (indoors, the
+paper's case) and the same dots on a bright floor (outdoors) where the threshold binary image
+fills with texture blobs; the difference detector's off frame is moved by a random sub-pixel
+shift of up to 6 px (hover motion between the exposures). The paper ran its detector at 16
+frames/s on the on-board computer next to the flight controller.
 
-Each row is timed beside its baseline in the same run: the pre-issue-15 detectors
-(tests/_detection_reference.py, the old code kept unchanged) on the same frames, and for the
-paper's method raw OpenCV alone (cv2.threshold + cv2.findContours + cv2.moments of each
-contour, no per-dot statistics), with the issue-15 goal. The "same dots" column says whether
-both paths found the same dots (centres within 1e-9 px) on every frame.
+Each row is timed beside its baselines in the same run, on the same frames, best of
+``--repeat`` passes:
+
+* old: the pre-issue-15 detectors (tests/_detection_reference.py, the old code unchanged);
+* raw cv2: the OpenCV calls of the method on the whole frame and nothing else (no Python per
+  blob, no statistics): for the paper's method cv2.threshold + cv2.findContours + cv2.moments
+  of each contour (issue 15's "raw OpenCV"); for the others the background (cv2.resize /
+  cv2.medianBlur / cv2.resize), the registration (cv2.phaseCorrelate at half resolution,
+  cv2.warpAffine, cv2.dilate), cv2.subtract, the seed/hysteresis masks and
+  cv2.connectedComponentsWithStats;
+* goal: issue 15's target (threshold >= 10,000, adaptive and difference >= 2,000 frames/s).
+
+"agree" compares new and old detections frame by frame: "same" when every field matched
+(centres within 1e-9 px); otherwise the largest centre difference of the dots both found
+within 1 px and the total difference in dot count (only the difference detector's registration
+changed method, tests/test_detection_fast.py).
 """
 from __future__ import annotations
 
@@ -36,7 +46,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 import _detection_reference as reference  # noqa: E402  (the old detectors, the baseline)
 from laserbench.algorithms.detection import default_params, detect  # noqa: E402
-from laserbench.sim.render.spots import make_frame, random_centres  # noqa: E402
+from laserbench.sim.render.spots import SpotFrame, make_frame, random_centres  # noqa: E402
 
 CASES = {
     # name: make_frame keyword arguments
@@ -44,57 +54,98 @@ CASES = {
     "bright floor": dict(peak_dn=120.0, background_dn=150.0, contrast=0.3),
 }
 
+MAX_SHIFT_PX = 6.0  # motion of the scene between the on and off exposures
+
+
+def _background(im):
+    small = cv2.resize(im, (im.shape[1] // 8, im.shape[0] // 8), interpolation=cv2.INTER_AREA)
+    return cv2.resize(cv2.medianBlur(small, 5), (im.shape[1], im.shape[0]),
+                      interpolation=cv2.INTER_LINEAR)
+
+
+def _components(mask):
+    return cv2.connectedComponentsWithStats(mask, connectivity=8, ltype=cv2.CV_16U)
+
+
+def raw_threshold(f):
+    _, b = cv2.threshold(f.on, 200, 255, cv2.THRESH_BINARY)
+    for c in cv2.findContours(b, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]:
+        cv2.moments(c)
+
+
+def raw_components(f):
+    _components(cv2.threshold(f.on, 200, 255, cv2.THRESH_BINARY)[1])
+
+
+def raw_weighted(f):
+    s = cv2.subtract(f.on, _background(f.on), dtype=cv2.CV_16S)
+    cv2.threshold(f.on, 200, 255, cv2.THRESH_BINARY)
+    _components(cv2.compare(s, 18, cv2.CMP_GT))
+
+
+def raw_adaptive(f):
+    s = cv2.subtract(f.on, _background(f.on), dtype=cv2.CV_16S)
+    cv2.compare(s, 30, cv2.CMP_GT)
+    _components(cv2.compare(s, 15, cv2.CMP_GT))
+
+
+def raw_difference(f):
+    half = [cv2.resize(x, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA).astype(np.float32)
+            for x in (f.off, f.on)]
+    (du, dv), _ = cv2.phaseCorrelate(half[0], half[1])
+    off = cv2.warpAffine(f.off, np.float32([[1, 0, 2 * du], [0, 1, 2 * dv]]),
+                         (f.off.shape[1], f.off.shape[0]), flags=cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_REPLICATE)
+    d = cv2.subtract(f.on, cv2.dilate(off, np.ones((3, 3), np.uint8)), dtype=cv2.CV_16S)
+    cv2.compare(d, 30, cv2.CMP_GT)
+    _components(cv2.compare(d, 15, cv2.CMP_GT))
+
+
 VARIANTS = [
-    # label, method, parameter overrides, issue-15 goal in frames/s (None: no goal)
-    ("threshold (paper: findContours)", "threshold", {"path": "contours"}, 10_000),
-    ("threshold (connectedComponents)", "threshold", {"path": "components"}, None),
-    ("weighted", "weighted", {}, None),
-    ("adaptive", "adaptive", {}, 2_000),
-    ("difference", "difference", {}, 2_000),
+    # label, method, parameter overrides, raw OpenCV baseline, issue-15 goal (frames/s)
+    ("threshold (paper: findContours)", "threshold", {"path": "contours"}, raw_threshold, 10_000),
+    ("threshold (connectedComponents)", "threshold", {"path": "components"}, raw_components,
+     None),
+    ("weighted", "weighted", {}, raw_weighted, None),
+    ("adaptive", "adaptive", {}, raw_adaptive, 2_000),
+    ("difference", "difference", {}, raw_difference, 2_000),
 ]
 
 
-def raw_opencv(frames, threshold: float, repeat: int) -> float:
-    """Frames/s of cv2.threshold + cv2.findContours + cv2.moments per contour, nothing else."""
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        for f in frames:
-            _, b = cv2.threshold(f.on, threshold, 255, cv2.THRESH_BINARY)
-            for c in cv2.findContours(b, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)[0]:
-                cv2.moments(c)
-        best = min(best, time.perf_counter() - t0)
-    return len(frames) / best
-
-
-def same_dots(frames, method, over) -> bool:
-    """Both paths found the same dots (centres within 1e-9 px) on every frame."""
+def agreement(frames, method, over) -> str:
+    """"same" when new and old detections agree on every field, else the largest centre
+    difference (px) of the dots both found within 1 px and the total dot-count difference."""
+    worst, dn, same = 0.0, 0, True
     for f in frames:
         a = detect(f.on, method=method, image_off=f.off, params=default_params(method, **over))
         b = reference.detect(f.on, method=method, image_off=f.off,
                              params=reference.default_params(method, **over))
-        if a.n != b.n or not np.allclose(a.uv, b.uv, rtol=0, atol=1e-9):
-            return False
-    return True
+        dn += a.n - b.n
+        if a.n != b.n or not np.allclose(a.uv, b.uv, rtol=0, atol=1e-9) or \
+                not np.array_equal(a.area, b.area):
+            same = False
+        if a.n and b.n:
+            dist = np.linalg.norm(a.uv[:, None] - b.uv[None], axis=2).min(axis=1)
+            if (dist < 1.0).any():
+                worst = max(worst, float(dist[dist < 1.0].max()))
+    return "same" if same else f"{worst:.3f} px, {dn:+d} dots"
 
 
-def bench(detect_fn, frames, method, params, repeat: int) -> tuple[float, float]:
-    """Frames/s (best of ``repeat`` passes over ``frames``) and mean dots per frame."""
+def timed(fn, frames, repeat: int) -> float:
+    """Frames/s of ``fn(frame)``, best of ``repeat`` passes over ``frames``."""
     best = np.inf
-    n = 0
     for _ in range(repeat):
         t0 = time.perf_counter()
-        n = 0
         for f in frames:
-            n += detect_fn(f.on, method=method, image_off=f.off, params=params).n
+            fn(f)
         best = min(best, time.perf_counter() - t0)
-    return len(frames) / best, n / len(frames)
+    return len(frames) / best
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--frames", type=int, default=200, help="distinct frames per case")
-    ap.add_argument("--repeat", type=int, default=3, help="passes; the best is reported")
+    ap.add_argument("--frames", type=int, default=40, help="distinct frames per case")
+    ap.add_argument("--repeat", type=int, default=5, help="passes; the best is reported")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--csv", default=str(Path(__file__).with_suffix(".csv")),
                     help="CSV to write (default: next to this script)")
@@ -103,33 +154,47 @@ def main(argv=None) -> int:
     rng = np.random.default_rng(args.seed)
     rows = []
     for case, kw in CASES.items():
-        frames = [make_frame(rng, random_centres(rng, 8), **kw) for _ in range(args.frames)]
-        raw = raw_opencv(frames, default_params("threshold").threshold, args.repeat)
-        for label, method, over, goal in VARIANTS:
-            fps, dots = bench(detect, frames, method, default_params(method, **over), args.repeat)
-            old, _ = bench(reference.detect, frames, method,
-                           reference.default_params(method, **over), args.repeat)
+        frames = []
+        for _ in range(args.frames):
+            f = make_frame(rng, random_centres(rng, 8), **kw)
+            M = np.float32([[1, 0, 0], [0, 1, 0]])
+            M[:, 2] = rng.uniform(-MAX_SHIFT_PX, MAX_SHIFT_PX, 2)
+            off = cv2.warpAffine(f.off, M, (f.off.shape[1], f.off.shape[0]),
+                                 flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            frames.append(SpotFrame(f.on, off, f.centres))
+        for label, method, over, raw_fn, goal in VARIANTS:
+            p_new = default_params(method, **over)
+            p_old = reference.default_params(method, **over)
+            fps = timed(lambda f: detect(f.on, method=method, image_off=f.off, params=p_new),
+                        frames, args.repeat)
+            old = timed(lambda f: reference.detect(f.on, method=method, image_off=f.off,
+                                                   params=p_old), frames, args.repeat)
+            raw = timed(raw_fn, frames, args.repeat)
+            dots = np.mean([detect(f.on, method=method, image_off=f.off, params=p_new).n
+                            for f in frames])
             rows.append({"case": case, "detector": label, "frames_per_s": round(fps, 1),
                          "old_frames_per_s": round(old, 1), "speedup": round(fps / old, 2),
-                         "raw_opencv_frames_per_s": round(raw, 1) if goal == 10_000 else "",
-                         "goal_frames_per_s": goal or "", "ms_per_frame": round(1e3 / fps, 3),
-                         "dots_per_frame": round(dots, 2),
-                         "same_dots": same_dots(frames, method, over)})
+                         "raw_opencv_frames_per_s": round(raw, 1),
+                         "goal_frames_per_s": goal or "",
+                         "share_of_goal": round(fps / goal, 2) if goal else "",
+                         "ms_per_frame": round(1e3 / fps, 3), "dots_per_frame": round(dots, 2),
+                         "agreement": agreement(frames, method, over)})
     load = os.getloadavg()
     print(f"# {platform.processor() or platform.machine()}, OpenCV {cv2.__version__}, "
           f"1 thread, 752 x 480, {args.frames} frames, best of {args.repeat}; load average "
           f"{load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} cpu(s)")
-    print(f"| {'case':<12} | {'detector':<32} | {'frames/s':>9} | {'old':>7} | {'x':>5} | "
-          f"{'raw cv2':>7} | {'goal':>6} | {'ms/frame':>8} | {'dots/frame':>10} | same |")
-    print(f"|{'-' * 14}|{'-' * 34}|{'-' * 11}|{'-' * 9}|{'-' * 7}|{'-' * 9}|{'-' * 8}|"
-          f"{'-' * 10}|{'-' * 12}|------|")
+    print(f"| {'case':<12} | {'detector':<32} | {'frames/s':>8} | {'old':>6} | {'x':>5} | "
+          f"{'raw cv2':>7} | {'goal':>6} | {'of goal':>7} | {'ms/frame':>8} | {'dots':>7} | "
+          f"{'agree':<20} |")
+    print(f"|{'-' * 14}|{'-' * 34}|{'-' * 10}|{'-' * 8}|{'-' * 7}|{'-' * 9}|{'-' * 8}|"
+          f"{'-' * 9}|{'-' * 10}|{'-' * 9}|{'-' * 22}|")
     for r in rows:
-        raw = f"{r['raw_opencv_frames_per_s']:.0f}" if r["raw_opencv_frames_per_s"] else "-"
         goal = f"{r['goal_frames_per_s']}" if r["goal_frames_per_s"] else "-"
-        print(f"| {r['case']:<12} | {r['detector']:<32} | {r['frames_per_s']:>9.0f} | "
-              f"{r['old_frames_per_s']:>7.0f} | {r['speedup']:>5.1f} | {raw:>7} | {goal:>6} | "
-              f"{r['ms_per_frame']:>8.3f} | {r['dots_per_frame']:>10.2f} | "
-              f"{'yes' if r['same_dots'] else 'NO':>4} |")
+        share = f"{r['share_of_goal']:.2f}" if r["share_of_goal"] != "" else "-"
+        print(f"| {r['case']:<12} | {r['detector']:<32} | {r['frames_per_s']:>8.0f} | "
+              f"{r['old_frames_per_s']:>6.0f} | {r['speedup']:>5.1f} | "
+              f"{r['raw_opencv_frames_per_s']:>7.0f} | {goal:>6} | {share:>7} | "
+              f"{r['ms_per_frame']:>8.3f} | {r['dots_per_frame']:>7.2f} | {r['agreement']:<20} |")
     if args.csv:
         with open(args.csv, "w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=list(rows[0]))
