@@ -4,7 +4,9 @@
     python3 scripts/dev.py demo     # create .venv/, install laserbench, run `laserbench demo`
     python3 scripts/dev.py test     # create .venv/, install laserbench[test,ray], run the test suite
 
-Any further arguments go to `laserbench demo` or to pytest. The install is skipped when
+Any further arguments go to `laserbench demo` or to pytest. The tests run in one pytest-xdist
+worker per core (`-n auto`, tests handed out as workers free up); pass `-n 0` (or any `-n`) to
+choose otherwise. The install is skipped when
 pyproject.toml has not changed since the last one (a stamp file in .venv/).
 """
 from __future__ import annotations
@@ -53,7 +55,11 @@ def main(argv: list[str]) -> int:
     elif what == "run":
         cmd = [str(BIN / "laserbench")] + rest
     else:
-        cmd = [str(PY), "-m", "pytest", "-q"] + rest
+        # The suite is mostly one thread per test: one worker per core halves its wall time on
+        # two cores. An -n of the caller's (or -p no:xdist) wins.
+        parallel = [] if any(a.startswith("-n") or a == "no:xdist" for a in rest) else [
+            "-n", "auto", "--dist", "worksteal"]
+        cmd = [str(PY), "-m", "pytest", "-q"] + parallel + rest
     return subprocess.call(cmd, cwd=ROOT)
 
 
