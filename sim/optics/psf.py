@@ -40,9 +40,10 @@ half-width, below 1 %).
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
-from scipy.special import j0, j1
+from scipy.special import j0, j1, roots_legendre
 
 __all__ = ["blur_circle_px", "pillbox", "diffraction_mtf", "disc_otf", "otf", "radial_psf",
            "encircled_energy", "apply_otf"]
@@ -91,10 +92,21 @@ def otf(nu: np.ndarray, wavelength_nm: float, f_number: float, defocus_um: float
     return h * disc_otf(nu, defocus_um) if defocus_um > 0 else h
 
 
+@lru_cache(maxsize=4)
+def _legendre(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Legendre nodes and weights on [-1, 1], computed once per ``n``. scipy's
+    ``roots_legendre`` is O(n) at large n; numpy's ``leggauss`` solves an n x n eigenproblem
+    (1.2 s against 43 s at n = 4000 on a loaded 2-core machine; same nodes to 2e-16)."""
+    t, w = roots_legendre(n)
+    t.setflags(write=False)
+    w.setflags(write=False)
+    return t, w
+
+
 def _frequency_nodes(wavelength_nm: float, f_number: float, n: int = 4000):
     """Gauss-Legendre nodes and weights on [0, nu_c] (H of (P4) is zero beyond)."""
     nu_c = 1.0 / (wavelength_nm * 1e-3 * f_number)
-    t, w = np.polynomial.legendre.leggauss(n)
+    t, w = _legendre(n)
     return 0.5 * nu_c * (t + 1.0), 0.5 * nu_c * w
 
 
