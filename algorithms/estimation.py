@@ -94,9 +94,9 @@ class LabelledDots:
         fi = np.repeat(np.arange(len(counts)), counts)
         keep = lab >= 0
         if keep.all():
-            return cls(R[fi], uv, lab, fi)
+            return cls(np.take(R, fi, axis=0), uv, lab, fi)
         fi = fi[keep]
-        return cls(R[fi], uv[keep], lab[keep], fi)
+        return cls(np.take(R, fi, axis=0), uv[keep], lab[keep], fi)
 
     def subset(self, keep: np.ndarray) -> "LabelledDots":
         return LabelledDots(self.R[keep], self.uv[keep], self.laser[keep], self.frame[keep])
@@ -233,11 +233,12 @@ class _Beams:
     __slots__ = ("camera", "r", "l", "Rr", "Rl", "u", "v")
 
     def __init__(self, rig: Rig, dots: LabelledDots):
-        r, l = rig.r[dots.laser], rig.l[dots.laser]
         self.camera = rig.camera
-        self.r, self.l = np.ascontiguousarray(r.T), np.ascontiguousarray(l.T)
-        self.Rr = np.ascontiguousarray(np.einsum("nij,nj->in", dots.R, r))
-        self.Rl = np.ascontiguousarray(np.einsum("nij,nj->in", dots.R, l))
+        # np.take: a quarter of the cost of fancy indexing on these sizes
+        self.r, self.l = np.take(rig.r.T, dots.laser, axis=1), np.take(rig.l.T, dots.laser, axis=1)
+        RT = np.ascontiguousarray(dots.R.transpose(1, 2, 0))  # (3, 3, N): R_ij of every dot
+        self.Rr = RT[:, 0] * self.r[0] + RT[:, 1] * self.r[1] + RT[:, 2] * self.r[2]
+        self.Rl = RT[:, 0] * self.l[0] + RT[:, 1] * self.l[1] + RT[:, 2] * self.l[2]
         self.u, self.v = np.ascontiguousarray(dots.uv[:, 0]), np.ascontiguousarray(dots.uv[:, 1])
 
     def subset(self, keep: np.ndarray) -> "_Beams":
@@ -1082,12 +1083,17 @@ def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3
         counts, labels, uv, R = _frame_arrays(frames)
     else:
         counts, labels, uv, R = np.zeros(0, int), np.zeros(0, int), np.zeros((0, 2)), None
-    # per frame: has unlabelled blobs (one bincount, not a numpy call per frame)
-    unlabelled = np.bincount(np.repeat(np.arange(len(frames)), counts), weights=labels < 0,
-                             minlength=len(frames)) > 0
     flood_blobs = cam.width * cam.height / (np.pi * FLOOD_GATE_PX**2)
-    is_flooded = unlabelled & (counts >= flood_blobs)
-    flooded, blobs_flooded = int(is_flooded.sum()), int(counts[is_flooded].sum())
+    all_labelled = not labels.size or int(labels.min()) >= 0
+    if all_labelled:  # no frame is flooded or cluttered
+        unlabelled = is_flooded = np.zeros(len(frames), bool)
+        flooded = blobs_flooded = 0
+    else:
+        # per frame: has unlabelled blobs (one bincount, not a numpy call per frame)
+        unlabelled = np.bincount(np.repeat(np.arange(len(frames)), counts), weights=labels < 0,
+                                 minlength=len(frames)) > 0
+        is_flooded = unlabelled & (counts >= flood_blobs)
+        flooded, blobs_flooded = int(is_flooded.sum()), int(counts[is_flooded].sum())
     if flooded and flooded == len(frames):
         raise NoAnswer(f"flooded: all {len(frames)} frame(s) have more than {flood_blobs:.0f} "
                        f"blobs (median {np.median(counts):.0f}): chance alone puts one within "
@@ -1097,7 +1103,7 @@ def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3
         frames = [f for f, x in zip(frames, keep) if x]
         labels = labels[np.repeat(keep, counts)]
         R = R[keep]
-    n_cluttered = 0 if max_blobs_per_laser is None else int(np.sum(
+    n_cluttered = 0 if max_blobs_per_laser is None or all_labelled else int(np.sum(
         unlabelled[keep] & (counts[keep] > max_blobs_per_laser * rig.n)))
     cluttered = n_cluttered > 0
     if len(labels) < 3:
@@ -1111,7 +1117,7 @@ def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3
         return replace(est, dots_expected=expected, frames_flooded=flooded,
                        frames_cluttered=n_cluttered, dots_rejected=est.dots_rejected + blobs_flooded)
 
-    if np.all(labels >= 0):
+    if all_labelled:
         dots = (LabelledDots.from_frames(frames) if flooded
                 else LabelledDots._from_arrays(counts, labels, uv, R))
         return finish(estimate_labelled(rig, dots, sigma_px, gate_sigma, max_iter,
