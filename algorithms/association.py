@@ -33,7 +33,7 @@ from scipy.optimize import linear_sum_assignment
 from .errors import NoAnswer
 from .geometry import fit_plane, predict_dots, ray_line_distance
 from .io import MeasurementFrame, Rig
-from .robust import MAD_TO_SIGMA
+from .robust import MAD_TO_SIGMA, median
 
 __all__ = ["MSAC_GATE", "MSAC_CANDIDATES", "Association", "associate", "assign_to_plane"]
 
@@ -82,12 +82,9 @@ def _predict_all(blobs: "_Blobs", h: np.ndarray, p3: np.ndarray, sel: np.ndarray
     (H, m', n) (the frames' R r and R l are the blobs' own, computed once)."""
     rig = blobs.rig
     Hn, m, n = len(h), len(sel), rig.n
-    N = m * n
     rows = (sel[:, None] * n + np.arange(n)).reshape(-1)
-    Rr, Rl = np.tile(blobs.Rr[rows], (Hn, 1)), np.tile(blobs.Rl[rows], (Hn, 1))
-    r, l = np.tile(blobs.r[rows], (Hn, 1)), np.tile(blobs.l[rows], (Hn, 1))
-    p = predict_dots(rig.camera, np.repeat(h, N), np.repeat(p3, N, axis=0), None, r, l,
-                     Rr=Rr, Rl=Rl)
+    p = predict_dots(rig.camera, np.asarray(h, float)[:, None], np.asarray(p3, float)[:, None],
+                     None, blobs.r[rows], blobs.l[rows], Rr=blobs.Rr[rows], Rl=blobs.Rl[rows])
     return p.uv.reshape(Hn, m, n, 2), p.valid.reshape(Hn, m, n)
 
 
@@ -252,13 +249,18 @@ def _nearest_d2(blobs: _Blobs, h: np.ndarray, p3: np.ndarray, sel: np.ndarray):
     valid : (H, m', n) the predicted dot is on the image.
     """
     uvp, valid = _predict_all(blobs, h, p3, sel)  # (H, m', n, 2)
-    b = blobs.uv_pad[sel]  # (m', kmax, 2)
-    dx = uvp[..., 0, None] - b[None, :, None, :, 0]  # (H, m', n, kmax), u and v apart
-    dy = uvp[..., 1, None] - b[None, :, None, :, 1]  # (no (..., 2) einsum), in place
-    dx *= dx
-    dy *= dy
-    dx += dy
-    return np.min(dx, -1), valid
+    b = blobs.uv_pad[sel].transpose(1, 0, 2)  # (kmax, m', 2)
+    # (kmax, H, m', n), u and v apart and in place; the minimum over the blobs is then over
+    # the leading axis (elementwise over whole slices, not along a short inner axis)
+    d2 = np.empty(uvp.shape[:-1])
+    for c in range(0, len(h), 16):  # 16 planes at a time: the arrays stay in cache
+        dx = uvp[None, c:c + 16, ..., 0] - b[:, None, :, None, 0]
+        dy = uvp[None, c:c + 16, ..., 1] - b[:, None, :, None, 1]
+        dx *= dx
+        dy *= dy
+        dx += dy
+        np.min(dx, 0, out=d2[c:c + 16])
+    return d2, valid
 
 
 def _found(blobs: _Blobs, h: np.ndarray, p3: np.ndarray, sel: np.ndarray,
@@ -269,21 +271,23 @@ def _found(blobs: _Blobs, h: np.ndarray, p3: np.ndarray, sel: np.ndarray,
     return (d2 <= score_gate_px**2) & valid
 
 
-def _refine(blobs: _Blobs, h: float, p3: np.ndarray, g: float, idx: np.ndarray, gate: float,
-            score_gate_px: float, sigma_px: float, widen: bool):
-    """Refine a plane: assign, refit by SVD on the triangulated points, four times.
+def _refine(blobs: _Blobs, h: np.ndarray, p3: np.ndarray, g: np.ndarray, idx: np.ndarray,
+            gate: float, score_gate_px: float, sigma_px: float, widen: bool) -> list:
+    """Refine planes: assign, refit by SVD on the triangulated points, four times.
 
     After each refit the gate shrinks to max(gate, 6 x the robust spread of the matches), at
     most ``score_gate_px``, so noisier data than sigma keeps its dots. The spread is that of
     the matched blobs' distances from their beams' images: no plane changes it, so dots on a
     second surface (the floor behind a platform), which a plane mixing both surfaces misses by
-    several px along their beams, cannot widen the gate.
+    several px along their beams, cannot widen the gate. A plane whose matches repeat has
+    reached its fixed point (the same matches give the same plane and gate again) and stops.
+    The C planes refine side by side, one matching call per round (:func:`_assign_many`).
 
     Parameters
     ----------
     blobs : the prepared blobs.
-    h, p3 : start plane, m and unit (3,).
-    g : starting matching gate, px.
+    h, p3 : (C,) start planes' altitudes, m, and (C, 3) unit normals.
+    g : (C,) starting matching gates, px.
     idx : (m',) indices of the frames used.
     gate : smallest gate, px.
     score_gate_px : largest gate, px.
@@ -292,27 +296,41 @@ def _refine(blobs: _Blobs, h: float, p3: np.ndarray, g: float, idx: np.ndarray, 
 
     Returns
     -------
-    h : m; p3 : (3,) unit; g : final gate, px; s_noise : noise scale max(sigma_px, spread), px.
+    Per plane (h, p3, g, s_noise): m; (3,) unit; final gate, px; noise scale
+    max(sigma_px, spread), px.
     """
-    spread = 0.0
-    last = None
+    C = len(h)
+    h, p3, g = list(h), [np.asarray(p, float) for p in p3], [float(x) for x in g]
+    spread = [0.0] * C
+    last = [None] * C
+    active = list(range(C))
     for _ in range(4):
-        fi, ki, ji, _ = _assign(blobs, h, p3, idx, g)
-        if last is not None and len(fi) == len(last[0]) and all(map(np.array_equal, last,
-                                                                    (fi, ki, ji))):
-            break  # the same matches give the same plane and gate again: a fixed point
-        last = (fi, ki, ji)
-        fr = idx[fi]
-        matched_P = blobs.Xworld[fr, ki, ji]
-        fit = fit_plane(matched_P) if len(matched_P) >= 3 else None
-        if fit is None:
+        if not active:
             break
-        h, p3 = fit
-        if widen:
-            dist = blobs.Dline[fr, ki, ji]
-            spread = MAD_TO_SIGMA * float(np.median(dist)) if len(dist) else 0.0  # 1-D sigma
-        g = min(score_gate_px, max(gate, 6.0 * spread))
-    return float(h), np.asarray(p3, float), g, max(sigma_px, spread)
+        matches = _assign_many(blobs, np.array([h[c] for c in active], float),
+                               np.array([p3[c] for c in active]), idx,
+                               np.array([g[c] for c in active]))
+        still = []
+        for c, (fi, ki, ji, _) in zip(active, matches):
+            prev = last[c]
+            if prev is not None and len(fi) == len(prev[0]) and all(
+                    map(np.array_equal, prev, (fi, ki, ji))):
+                continue  # a fixed point
+            last[c] = (fi, ki, ji)
+            fr = idx[fi]
+            matched_P = blobs.Xworld[fr, ki, ji]
+            fit = fit_plane(matched_P) if len(matched_P) >= 3 else None
+            if fit is None:
+                continue
+            h[c], p3[c] = fit
+            if widen:
+                dist = blobs.Dline[fr, ki, ji]
+                spread[c] = MAD_TO_SIGMA * median(dist) if len(dist) else 0.0  # 1-D sigma
+            g[c] = min(score_gate_px, max(gate, 6.0 * spread[c]))
+            still.append(c)
+        active = still
+    return [(float(h[c]), np.asarray(p3[c], float), g[c], max(sigma_px, spread[c]))
+            for c in range(C)]
 
 
 def _msac_candidates(top: np.ndarray, s_top: np.ndarray, s: np.ndarray, f_sel: np.ndarray,
@@ -374,8 +392,10 @@ def _best_by_msac(blobs: _Blobs, h_hyp: np.ndarray, p_hyp: np.ndarray, cands: li
     -------
     (h, p3, g) of the winner: m, unit (3,), gate px.
     """
-    refined = [_refine(blobs, h_hyp[t], p_hyp[t], g0, sel, gate, score_gate_px, sigma_px, widen)
-               for t, g0 in itertools.product(cands, (score_gate_px, gate))]
+    pairs = list(itertools.product(cands, (score_gate_px, gate)))
+    t = np.array([p[0] for p in pairs])
+    refined = _refine(blobs, h_hyp[t], p_hyp[t], np.array([p[1] for p in pairs]), sel, gate,
+                      score_gate_px, sigma_px, widen)
     # every refined plane's nearest-blob distances in one call; the first least cost wins
     d2, valid = _nearest_d2(blobs, np.array([r[0] for r in refined]),
                             np.array([r[1] for r in refined]), sel)
@@ -431,7 +451,8 @@ def associate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.
     cands = _msac_candidates(top, s_top, s, f_sel, len(sel))
     best = _best_by_msac(blobs, h_hyp, p_hyp, cands, sel, gate, score_gate_px, sigma_px, widen)
     if len(sel) < m:
-        h, p3, g, _ = _refine(blobs, *best, np.arange(m), gate, score_gate_px, sigma_px, widen)
+        h, p3, g, _ = _refine(blobs, np.array([best[0]]), best[1][None], np.array([best[2]]),
+                              np.arange(m), gate, score_gate_px, sigma_px, widen)[0]
     else:
         h, p3, g = best
     match = _assign(blobs, h, p3, np.arange(m), g)
@@ -480,7 +501,15 @@ def assign_to_plane(frames: Sequence[MeasurementFrame], rig: Rig, h: float, p3: 
 
 
 def _assign(blobs: _Blobs, h: float, p3: np.ndarray, idx: np.ndarray, gate: float):
-    """Hungarian matching of predicted dots and blobs in the frames ``idx``, gated at ``gate`` px.
+    """:func:`_assign_many` for one plane: (fi, ki, ji, n_pred)."""
+    return _assign_many(blobs, np.array([float(h)]), np.asarray(p3, float)[None], idx,
+                        np.array([float(gate)]))[0]
+
+
+def _assign_many(blobs: _Blobs, h: np.ndarray, p3: np.ndarray, idx: np.ndarray,
+                 gate: np.ndarray) -> list:
+    """Hungarian matching of predicted dots and blobs in the frames ``idx``, gated at ``gate``
+    px, for several planes at once (one forward-model call for all of them).
 
     The matching minimises the sum of squared distances of the pairs within the gate after
     first maximising their number (a pair outside costs 1e6 px^2). Where no blob is within the
@@ -491,45 +520,49 @@ def _assign(blobs: _Blobs, h: float, p3: np.ndarray, idx: np.ndarray, gate: floa
     Parameters
     ----------
     blobs : the prepared blobs.
-    h, p3 : the plane, m and unit (3,).
-    idx : (m',) frames to match.
-    gate : matching gate, px.
+    h : (C,) the planes' altitudes, m; p3 : (C, 3) their unit normals.
+    idx : (m',) frames to match (sorted, unique).
+    gate : (C,) matching gate of each plane, px.
 
     Returns
     -------
-    fi, ki, ji : (M,) the matches: position in ``idx`` of the frame, blob, laser; ordered by
-        frame, then blob.
-    n_pred : number of predicted on-image dots in those frames.
+    Per plane (fi, ki, ji, n_pred): the matches (M,) as position in ``idx`` of the frame, blob
+    and laser, ordered by frame, then blob; and the number of predicted on-image dots.
     """
-    rig, n, mm = blobs.rig, blobs.rig.n, len(idx)
+    rig, n, mm, C = blobs.rig, blobs.rig.n, len(idx), len(h)
     if mm == len(blobs.R):  # every frame (idx is sorted and unique): no copies
         rows, uvb, allowed = slice(None), blobs.uv_pad, blobs.allowed
     else:
         rows = (idx[:, None] * n + np.arange(n)).reshape(-1)
         uvb, allowed = blobs.uv_pad[idx], blobs.allowed[idx]
-    pred = predict_dots(rig.camera, h, p3, None, blobs.r[rows], blobs.l[rows],
-                        Rr=blobs.Rr[rows], Rl=blobs.Rl[rows])
-    uvp, valid = pred.uv.reshape(mm, n, 2), pred.valid.reshape(mm, n)
-    du = uvb[:, :, None, 0] - uvp[:, None, :, 0]  # (m', kmax, n)
-    dv = uvb[:, :, None, 1] - uvp[:, None, :, 1]
+    pred = predict_dots(rig.camera, h[:, None], p3[:, None], None, blobs.r[rows],
+                        blobs.l[rows], Rr=blobs.Rr[rows], Rl=blobs.Rl[rows])  # (C, m' n)
+    uvp, valid = pred.uv.reshape(C, mm, 1, n, 2), pred.valid.reshape(C, mm, n)
+    du = uvb[None, :, :, None, 0] - uvp[..., 0]  # (C, m', kmax, n)
+    dv = uvb[None, :, :, None, 1] - uvp[..., 1]
     d = np.sqrt(du * du + dv * dv)
     big = 1e6
-    d = np.where(allowed & valid[:, None, :], d, big)
-    within = d <= gate
-    conflict = (within.sum(2) > 1).any(1) | (within.sum(1) > 1).any(1)  # (m',)
+    d = np.where(allowed[None] & valid[:, :, None, :], d, big)
+    within = d <= gate[:, None, None, None]
+    conflict = (within.sum(3) > 1).any(2) | (within.sum(2) > 1).any(2)  # (C, m')
     if conflict.any():
-        within &= ~conflict[:, None, None]
-        fi, ki, ji = np.nonzero(within)
-        parts = [(fi, ki, ji)]
-        for i in np.flatnonzero(conflict):
+        within &= ~conflict[:, :, None, None]
+        parts = [np.nonzero(within)]
+        for c, i in zip(*np.nonzero(conflict)):
             k = blobs.counts[idx[i]]
-            cost = np.where(d[i, :k] <= gate, d[i, :k] ** 2, big)
-            r, c = linear_sum_assignment(cost)
-            good = cost[r, c] < big
-            parts.append((np.full(int(good.sum()), i), r[good], c[good]))
-        fi, ki, ji = (np.concatenate(p) for p in zip(*parts))
-        order = np.lexsort((ki, fi))
-        fi, ki, ji = fi[order], ki[order], ji[order]
+            cost = np.where(d[c, i, :k] <= gate[c], d[c, i, :k] ** 2, big)
+            r, col = linear_sum_assignment(cost)
+            good = cost[r, col] < big
+            parts.append((np.full(int(good.sum()), c), np.full(int(good.sum()), i), r[good],
+                          col[good]))
+        ci, fi, ki, ji = (np.concatenate(p) for p in zip(*parts))
+        order = np.lexsort((ki, fi, ci))
+        ci, fi, ki, ji = ci[order], fi[order], ki[order], ji[order]
     else:
-        fi, ki, ji = np.nonzero(within)
-    return fi, ki, ji, int(valid.sum())
+        ci, fi, ki, ji = np.nonzero(within)
+    n_pred = valid.reshape(C, -1).sum(1)
+    if C == 1:
+        return [(fi, ki, ji, int(n_pred[0]))]
+    cut = np.searchsorted(ci, np.arange(1, C))
+    return [(a, b, c, int(p)) for a, b, c, p in zip(np.split(fi, cut), np.split(ki, cut),
+                                                   np.split(ji, cut), n_pred)]

@@ -226,7 +226,9 @@ def predict_dots(camera: Camera, h: float, p3: np.ndarray, R: np.ndarray | None,
     ----------
     camera : intrinsics.
     h : altitude of the camera above the plane along e3, m; scalar, or (N,) one plane per dot.
-    p3 : (3,) unit downward ground normal, world frame; or (N, 3) one per dot.
+    p3 : (3,) unit downward ground normal, world frame; or (N, 3) one per dot. Without
+        Jacobians, h (H, 1) and p3 (H, 1, 3) give H planes at once over the same N dots
+        (every output then has the leading shape (H, N)).
     R : (N, 3, 3) body-to-world attitude of each dot's frame (may be None when ``Rr`` and ``Rl``
         are given and ``jac_rig`` is False).
     r, l : (N, 3) laser position (m) and unit direction of each dot's laser, camera frame.
@@ -250,13 +252,13 @@ def predict_dots(camera: Camera, h: float, p3: np.ndarray, R: np.ndarray | None,
         alpha = Rl @ p3
         beta = h * p3[2] - Rr @ p3
     else:
-        alpha = np.einsum("ni,ni->n", Rl, p3)
-        beta = h * p3[:, 2] - np.einsum("ni,ni->n", Rr, p3)
+        alpha = np.einsum("...i,...i->...", Rl, p3)
+        beta = h * p3[..., 2] - np.einsum("...i,...i->...", Rr, p3)
     with np.errstate(divide="ignore", invalid="ignore"):
         s = beta / alpha
-    rho = r + s[:, None] * l  # Eq. (13)
-    front = (s > 0) & (rho[:, 2] > 1e-9) & np.isfinite(s)
-    rho_safe = np.where(front[:, None], rho, np.array([0.0, 0.0, 1.0]))
+    rho = r + s[..., None] * l  # Eq. (13)
+    front = (s > 0) & (rho[..., 2] > 1e-9) & np.isfinite(s)
+    rho_safe = np.where(front[..., None], rho, np.array([0.0, 0.0, 1.0]))
     if not (jac or jac_rig):
         uv = project(camera, rho_safe)
         return DotPrediction(uv, rho, s, front & on_image(camera, uv), front)
