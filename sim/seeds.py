@@ -23,7 +23,7 @@ import numpy as np
 
 __all__ = ["MISSION_SPEC_DRAWS", "MISSION_RUN_STREAMS", "DATASET_RANDOM_DRAWS", "SEQUENCE_POSES",
            "SEQUENCE_EXPOSURES", "SKY_SAMPLER", "SUN_SAMPLER", "SECOND_CROP_BATCH",
-           "FIXED_PATTERN", "SPECKLE", "LASER_POWERS", "HOVER_CALIBRATION", "seed_sequence", "derive_seed",
+           "FIXED_PATTERN", "SPECKLE", "LASER_POWERS", "HOVER_CALIBRATION", "BAKE_SKY", "seed_sequence", "derive_seed",
            "digest_seed", "offset_seed"]
 
 #: Salt of the draws of a closed-loop mission's spec (inclination, azimuth, platform, disturbance).
@@ -50,6 +50,8 @@ SPECKLE = 0x5BEC
 LASER_POWERS = 0x9A5E
 #: Offset of the hover experiment's calibration dataset seed from its hover seed.
 HOVER_CALIBRATION = 1
+#: Key of the ambient bake's sky-lattice shifts (seed_sequence(0, BAKE_SKY): one bake per scene).
+BAKE_SKY = 0xBA4E
 
 
 def seed_sequence(base: int, *keys: int) -> np.random.SeedSequence:

@@ -42,6 +42,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--spp", type=integer(1, MAX_SPP), metavar="N",
                    help="samples per pixel of the ambient pass "
                    "(scene default 4; the laser crops keep render.laser_spp)")
+    p.add_argument("--device", choices=("auto", "cpu", "cuda"), default=None,
+                   help="render on the CPU (Mitsuba LLVM) or an NVIDIA GPU (Mitsuba CUDA); "
+                   "auto (the scene's default): the GPU when a usable one exists")
     p.add_argument("--overwrite", action="store_true",
                    help="replace a non-empty output folder (default: refuse it)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -67,7 +70,13 @@ def run(args: argparse.Namespace) -> int:
     from laserbench.sim.scene.meshes import scene_parts
 
     scene_parts(scene)  # geometry errors are bad input before anything is written
-    from laserbench.sim.render.backend import render_sequence
+    from dataclasses import replace
+
+    from laserbench.sim.render.backend import render_sequence, resolve_variant
+
+    if args.device:
+        scene = replace(scene, render=replace(scene.render, device=args.device))
+    resolve_variant(scene.render.variant, scene.render.device)  # no GPU: bad input, now
 
     bar = (lambda it: progress(it, total=args.frames, desc="render", quiet=args.quiet))
     from laserbench.sim.data.safety import write_folder

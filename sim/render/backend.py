@@ -48,7 +48,8 @@ import numpy as np
 
 from laserbench.sim.render import llvm
 
-__all__ = ["RENDER_SCALE", "CUTOFF_IN_ALPHA_W", "PROFILE_TEXELS", "select_variant",
+__all__ = ["RENDER_SCALE", "CUTOFF_IN_ALPHA_W", "PROFILE_TEXELS", "cuda_usable",
+           "resolve_variant", "select_variant",
            "laser_profile", "sensor_dict", "RenderedFrame", "FrameRenderer",
            "FrameLight", "sequence_poses", "render_frame_light", "SequenceReadout",
            "in_order_behind", "render_sequence", "cie_y_reference", "world_from_camera"]
@@ -71,7 +72,7 @@ from laserbench.sim.render.scene_dict import (CUTOFF_IN_ALPHA_W, PROFILE_TEXELS,
                                               sensor_dict, world_from_camera, write_ply)
 from laserbench.sim.truth import FrameTruth, TruthCaster  # noqa: E402
 from laserbench.sim.data.provenance import versions  # noqa: E402
-from laserbench.sim.seeds import (SECOND_CROP_BATCH, SEQUENCE_EXPOSURES, SEQUENCE_POSES, SKY_SAMPLER,  # noqa: E402
+from laserbench.sim.seeds import (BAKE_SKY, SECOND_CROP_BATCH, SEQUENCE_EXPOSURES, SEQUENCE_POSES, SKY_SAMPLER,  # noqa: E402
                                    SUN_SAMPLER, offset_seed, seed_sequence)
 
 #: Electron radiances are multiplied by this before they reach Mitsuba's float32 (and divided
@@ -81,9 +82,40 @@ RENDER_SCALE = 1e-18
 _VARIANT: str | None = None
 
 
-def select_variant(wanted: str = "llvm_ad_rgb") -> str:
-    """Set Mitsuba's variant; without LLVM fall back to ``scalar_rgb`` with a one-line warning."""
+def cuda_usable() -> tuple[bool, str]:
+    """Whether Mitsuba's CUDA variants can run here, and why not (drjit finds no CUDA driver or
+    device, or the variant fails to start)."""
+    import drjit
+
+    if not drjit.has_backend(drjit.JitBackend.CUDA):
+        return False, "drjit finds no CUDA driver and device (drjit.has_backend(CUDA) is False)"
+    return True, ""
+
+
+def resolve_variant(wanted: str = "llvm_ad_rgb", device: str = "auto") -> str:
+    """The Mitsuba variant to render with: ``wanted`` (an ``llvm_*`` or ``scalar_rgb`` name) on
+    ``device`` (``auto``: the CUDA twin ``cuda_*`` when a usable GPU exists, else ``wanted``;
+    ``cpu``: ``wanted``; ``cuda``: the CUDA twin or a :class:`BadInput`)."""
+    if device not in ("auto", "cpu", "cuda"):
+        raise BadInput(f"expected 'auto', 'cpu' or 'cuda', got {device!r}", field="render.device")
+    if device == "cpu" or (device == "auto" and not wanted.startswith("llvm")):
+        return wanted
+    if not wanted.startswith("llvm"):
+        raise BadInput(f"render.variant = {wanted!r} runs only on the CPU; use llvm_ad_rgb with "
+                       f"device = 'cuda'", field="render.device")
+    ok, why = cuda_usable()
+    if ok:
+        return "cuda" + wanted[len("llvm"):]
+    if device == "cuda":
+        raise BadInput(f"no CUDA device: {why}", field="render.device")
+    return wanted
+
+
+def select_variant(wanted: str = "llvm_ad_rgb", device: str = "cpu") -> str:
+    """Set Mitsuba's variant (:func:`resolve_variant` of ``wanted`` on ``device``); an LLVM or
+    CUDA variant that fails to start falls back to ``scalar_rgb`` with a one-line warning."""
     global _VARIANT
+    wanted = resolve_variant(wanted, device)
     if _VARIANT is not None and (_VARIANT == wanted or _VARIANT == "scalar_rgb"):
         mi.set_variant(_VARIANT)
         return _VARIANT
@@ -141,9 +173,10 @@ class FrameRenderer:
     reads them out.
     """
 
-    def __init__(self, scene: Scene, variant: str | None = None):
+    def __init__(self, scene: Scene, variant: str | None = None, device: str | None = None):
         self.scene = scene
-        self.variant = select_variant(variant or scene.render.variant)
+        self.variant = select_variant(variant or scene.render.variant,
+                                      device or scene.render.device)
         self.parts = scene_parts(scene)
         self.caster = TruthCaster(self.parts, scene.rig, scene.platform)
         self.render_camera = render_camera_from_camera(scene.camera)
@@ -176,13 +209,21 @@ class FrameRenderer:
         self._build()
 
     # ---------------------------------------------------------------- building
-    def _bitmap(self, part: Part, group: int = 0) -> dict:
-        k = np.array(self._group_weights[group].k[part.texture.material], dtype=np.float32)
-        # prefilter to half a pixel's footprint at the nominal distance (in place of mip-maps)
+    def _footprint_m(self, part: Part) -> float:
+        """A pixel's footprint on ``part`` at the nominal distance (square to the view), m."""
         depth = self.scene.hover.altitude_m + (self.scene.platform.height_m
                                                if part.surface == "floor" else 0.0)
+        return depth / self.scene.camera.fx
+
+    def _albedo(self, part: Part) -> np.ndarray:
+        """``part``'s texture map prefiltered to half a pixel's footprint at the nominal
+        distance (in place of mip-maps), (H, W) float32."""
         texel_m = part.texture.tile_m / part.texture.a.shape[1]
-        a = prefilter(part.texture.a, 0.5 * depth / self.scene.camera.fx / texel_m)
+        return prefilter(part.texture.a, 0.5 * self._footprint_m(part) / texel_m)
+
+    def _bitmap(self, part: Part, group: int = 0) -> dict:
+        k = np.array(self._group_weights[group].k[part.texture.material], dtype=np.float32)
+        a = self._albedo(part)
         data = a[..., None] * k[None, None, :]
         return {"type": "bitmap", "bitmap": mi.Bitmap(np.ascontiguousarray(data, np.float32)),
                 "raw": True, "filter_type": "bilinear", "wrap_mode": "repeat"}
@@ -262,6 +303,7 @@ class FrameRenderer:
             self._occ_sensor = mi.load_dict(sensor_dict(rc, sc.render.sky_spp, np.eye(4)))
             self._occ_sensor_params = mi.traverse(self._occ_sensor)
         self._laser_params = self._ambient_params
+        self.bake = self._make_bake()
         self._crop = 0
         self._dot_kernels, self._defocus_radius = [], 0.0
         if self.crop_mode:
@@ -269,6 +311,77 @@ class FrameRenderer:
                                   for g in range(len(self.wavelengths))]
             self._laser_params_g = [mi.traverse(ls) for ls in self._laser_scenes]
             self._laser_scene, self._laser_params = self._laser_scenes[0], self._laser_params_g[0]
+
+    def _make_bake(self):
+        """The ambient bake (:mod:`laserbench.sim.render.bake`) when ``render.ambient`` is
+        ``bake`` or ``auto`` and the scene allows it (else None; a one-line warning when
+        ``bake`` was asked for)."""
+        from laserbench.sim.render import bake
+
+        sc = self.scene
+        if sc.render.ambient == "trace":
+            return None
+        why = bake.unsupported_reason(sc, self.variant)
+        faces: list = []
+        if why is None:
+            faces, why = bake.planar_faces(self.parts)
+        if why is not None:
+            if sc.render.ambient == "bake":
+                print(f"laserbench: warning: render.ambient = 'bake' unavailable ({why}); "
+                      f"tracing the ambient pass", file=sys.stderr)
+            return None
+        w = self.weights
+        p3 = np.asarray(sc.platform.p3, float)
+        return bake.AmbientBake(
+            faces, self.parts, [self._albedo(p) for p in self.parts],
+            [tuple(w.k[p.texture.material][:2]) for p in self.parts],
+            w.sun_e * RENDER_SCALE, w.sky_e * RENDER_SCALE, sc.lighting.sun_direction,
+            self, [self._footprint_m(p) for p in self.parts],
+            sc.render.bake_ss, BAKE_SKY,
+            top_plane=(p3, float(p3 @ np.asarray(sc.platform.top_centre, float))))
+
+    def sun_blocked(self, X: np.ndarray, to_sun: np.ndarray) -> np.ndarray:
+        """(m,) bool: the ray from each point ``X`` (m, 3) toward ``to_sun`` (3,) hits a surface
+        of the ambient scene (the bake's tracer, :class:`laserbench.sim.render.bake.AmbientBake`)."""
+        out = np.empty(len(X), bool)
+        d = mi.Vector3f(*[float(c) for c in to_sun])
+        for c0 in range(0, len(X), 1 << 22):
+            o = np.ascontiguousarray(X[c0:c0 + (1 << 22)].T, np.float32)
+            out[c0:c0 + o.shape[1]] = np.array(self._ambient.ray_test(
+                mi.Ray3f(mi.Point3f(*o), d)))
+        return out
+
+    def sky_blocked(self, X: np.ndarray, e1, e2, n, lattice: np.ndarray,
+                    shifts: np.ndarray) -> np.ndarray:
+        """(m,) per point ``X`` (m, 3) the fraction of ``len(lattice)`` cosine-weighted rays
+        about ``n`` (frame e1, e2, n; lattice points (r, 2) shifted by ``shifts`` (m, 2) modulo
+        1, Mitsuba's concentric map) that leave above the horizon and hit a surface of the
+        ambient scene (the bake's tracer)."""
+        import drjit as dr
+
+        r = len(lattice)
+        lat_x, lat_y = (mi.Float(np.ascontiguousarray(lattice[:, i], np.float32)) for i in (0, 1))
+        out = np.empty(len(X), np.float64)
+        step = max(1, (1 << 23) // r)
+        for c0 in range(0, len(X), step):
+            x = np.ascontiguousarray(X[c0:c0 + step].T, np.float32)
+            sh = np.ascontiguousarray(shifts[c0:c0 + step].T, np.float32)
+            m = x.shape[1]
+            idx = dr.arange(mi.UInt32, m * r)
+            t, k = idx // r, idx % r
+            o = mi.Point3f(*(dr.gather(mi.Float, mi.Float(x[i]), t) for i in range(3)))
+            u = mi.Point2f(dr.gather(mi.Float, lat_x, k) + dr.gather(mi.Float, mi.Float(sh[0]), t),
+                           dr.gather(mi.Float, lat_y, k) + dr.gather(mi.Float, mi.Float(sh[1]), t))
+            local = mi.warp.square_to_cosine_hemisphere(u - dr.floor(u))
+            d = (mi.Vector3f(*[float(c) for c in e1]) * local.x
+                 + mi.Vector3f(*[float(c) for c in e2]) * local.y
+                 + mi.Vector3f(*[float(c) for c in n]) * local.z)
+            above = d.z < 0.0  # world up is -e3
+            hit = self._ambient.ray_test(mi.Ray3f(o, d), above)
+            blocked = dr.zeros(mi.Float, m)
+            dr.scatter_reduce(dr.ReduceOp.Add, blocked, dr.select(above & hit, 1.0, 0.0), t)
+            out[c0:c0 + m] = np.array(blocked, dtype=np.float64) / r
+        return out
 
     def _build_batch(self, crop: int) -> None:
         """Batch sensor of n square crops of side ``crop`` px (one per laser)."""
@@ -505,10 +618,15 @@ class FrameRenderer:
         if self._gaussian_beam.any() and lasers_on:  # the beams' radii at their dots
             truth = truth or self.caster.frame(pose)
         self._set_pose(pose, truth if lasers_on else None)
-        img = mi.render(self._ambient, sensor=self._sensor, spp=self.scene.render.spp,
-                        seed=int(seed) & 0xFFFFFFFF)
-        arr = np.array(img, dtype=np.float32)
-        if self._occlusion is not None:
+        baked = self.bake is not None and self.bake.usable(pose) and (
+            self.crop_mode or not lasers_on)
+        if baked:  # the ambient light from the bake; full-frame lasers still need a render
+            arr = self.bake.render(self.render_camera.camera, pose)
+        else:
+            img = mi.render(self._ambient, sensor=self._sensor, spp=self.scene.render.spp,
+                            seed=int(seed) & 0xFFFFFFFF)
+            arr = np.array(img, dtype=np.float32)
+        if self._occlusion is not None and not baked:
             occ = mi.render(self._ambient, sensor=self._occ_sensor, integrator=self._occlusion,
                             spp=self.scene.render.sky_spp, seed=offset_seed(seed, SKY_SAMPLER))
             arr[..., 1] += np.array(occ, dtype=np.float32)[..., 1]

@@ -459,6 +459,14 @@ class RenderSpec:
     ambient pass) minus an occlusion correction traced in its own pass at ``sky_spp`` camera
     samples per pixel with ``sky_samples`` occlusion rays each (lattice sizes 3, 5, 8, 13, 21
     stratify best); ``sky_spp = 0`` traces them within the ambient pass instead, at ``spp``.
+    ``ambient``: ``trace`` renders the ambient pass with Mitsuba every frame at ``spp``;
+    ``bake`` bakes the static sun and sky irradiance on the planar faces once per renderer and
+    warps it per frame on ``bake_ss x bake_ss`` regular sub-samples per pixel
+    (:mod:`laserbench.sim.render.bake`; a scene it cannot take is traced, with a warning);
+    ``auto`` bakes where the scene allows and traces silently elsewhere (a vehicle body, a
+    user's mesh, the scalar variant).
+    ``device``: ``auto`` renders on an NVIDIA GPU (Mitsuba's CUDA variant) when one is usable,
+    else on the CPU (LLVM); ``cpu`` / ``cuda`` force one.
     """
 
     spp: int = 4
@@ -467,6 +475,9 @@ class RenderSpec:
     sky_samples: int = 3
     sky_spp: int = 0
     variant: str = "llvm_ad_rgb"
+    ambient: str = "auto"
+    bake_ss: int = 2
+    device: str = "auto"
 
     def __post_init__(self):
         _check(1 <= self.spp <= MAX_SPP, f"expected 1..{MAX_SPP} samples per pixel",
@@ -480,6 +491,12 @@ class RenderSpec:
                "render.laser_mode")
         _check(self.variant in ("llvm_ad_rgb", "scalar_rgb"), "expected llvm_ad_rgb or scalar_rgb",
                "render.variant")
+        _check(self.ambient in ("auto", "trace", "bake"), "expected 'auto', 'trace' or 'bake'",
+               "render.ambient")
+        _check(1 <= self.bake_ss <= 8, "expected 1..8 sub-samples per pixel axis",
+               "render.bake_ss")
+        _check(self.device in ("auto", "cpu", "cuda"), "expected 'auto', 'cpu' or 'cuda'",
+               "render.device")
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,0 +1,478 @@
+"""The ambient pass from a per-sequence bake: irradiance baked once on the scene's planar faces,
+each frame an image-space warp (``render.ambient = "bake"``).
+
+Model (the same as the traced ambient pass of :mod:`laserbench.sim.render.integrator`): every
+surface is Lambertian, the sun is a ``directional`` light and the sky / room light uniform
+radiance over the upper hemisphere, both static during a sequence. The light leaving a surface
+point x toward the camera is then independent of the camera's pose::
+
+    L_sun(x) = a(x) k_sun / pi * E_sun * max(0, n . s) * V_sun(x)
+    L_sky(x) = a(x) k_sky * X_sky * ((1 + cos tilt) / 2 - O(x))
+
+with a(x) the texture's (prefiltered) map, k the band-weighted reflectance of its material,
+V_sun the sun's visibility and O the cosine-weighted fraction of the upper hemisphere blocked
+by the scene (the sky's occlusion; the analytic horizon term ``(1 + cos tilt)/2`` as in the
+integrator). ``V_sun max(0, n . s)`` and ``(1 + cos tilt)/2 - O`` are baked once per renderer
+on a grid in each planar face's own coordinates, by ray tests against the same Mitsuba scene
+the traced pass uses (:class:`laserbench.sim.render.backend.FrameRenderer` supplies them):
+the sun's at a quarter of a pixel's footprint at the nominal distance (one ray per texel),
+the sky's on a coarser grid (:data:`SKY_TEXEL_M`, :data:`SKY_RAYS` lattice-stratified cosine
+rays per texel; it varies smoothly). The albedo map stays the tiling texture.
+
+Each frame: a pinhole camera sees a plane through a homography, so every front-facing face is
+drawn by OpenCV warps (bilinear, as Mitsuba's bitmap) of its albedo tile and its two bakes, on
+``ss x ss`` regular sub-samples per pixel, composited in painter's order (floor, then the other
+parts in reverse order of :func:`laserbench.sim.scene.meshes.scene_parts`: the support under the
+board, the board over both; valid while the camera is above the board's top plane, checked per
+frame) and box-averaged to pixels: the traced pass's box pixel filter with a regular
+``ss x ss`` rule in place of random samples, so the pass has no sampling noise at all.
+
+Limits: faces must be planar convex polygons with affine texture coordinates (the built-in
+board, post and floor are; a user's platform mesh is not accepted), no vehicle body (its shadow
+moves with the pose), pinhole render camera (distortion is the usual radiometric remap after
+it). The floor's bake covers the board's and post's sun shadow and sky occlusion out to
+:data:`SKY_MARGIN_IN_HEIGHTS` times the tallest part's height; beyond it the floor is open sky
+(the occlusion left out there is below 2e-4 of the sky term for the default board).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from laserbench.sim.seeds import seed_sequence
+
+__all__ = ["TILE", "SUN_TEXEL_IN_FOOTPRINTS", "SKY_TEXEL_M", "SKY_RAYS", "SKY_MARGIN_IN_HEIGHTS", "MAX_BAKE_TEXELS",
+           "MAX_TILED_TEXELS", "Face",
+           "planar_faces", "unsupported_reason", "AmbientBake"]
+
+#: Texel of the sun-visibility bake in pixel footprints at the nominal distance (a shadow's
+#: edge, a step, lands within half a texel of its place).
+SUN_TEXEL_IN_FOOTPRINTS = 0.25
+#: Texel of the sky-occlusion bake, m (the occlusion varies smoothly away from contact lines).
+SKY_TEXEL_M = 0.03
+#: Cosine-weighted occlusion rays per sky texel (a Fibonacci lattice, randomly shifted per texel).
+SKY_RAYS = 610
+#: The floor's bake extends this many times the tallest part's height around the parts.
+SKY_MARGIN_IN_HEIGHTS = 6.0
+#: Side of a bake tile, texels (bakes fill tile by tile as frames see them).
+TILE = 64
+#: Largest texel count of one face's sun bake; beyond it the texel grows (said by ``texel_m``).
+MAX_BAKE_TEXELS = 24_000_000
+#: Largest albedo map tiled out for one face's warp (else OpenCV's slower wrapping border).
+MAX_TILED_TEXELS = 16_000_000
+
+
+@dataclass(frozen=True, eq=False)
+class Face:
+    """One planar convex face of a part, in its own plane coordinates.
+
+    Attributes
+    ----------
+    part : index of the part (into the renderer's parts).
+    origin, e1, e2, n : (3,) a point of the plane and its orthonormal in-plane axes and outward
+        normal (world frame; ``e1 x e2 = n``).
+    polygon : (k, 2) the face's convex outline in (s, t) plane coordinates, m.
+    uv_affine : (2, 3) texture coordinates ``uv = uv_affine @ (s, t, 1)``.
+    """
+
+    part: int
+    origin: np.ndarray
+    e1: np.ndarray
+    e2: np.ndarray
+    n: np.ndarray
+    polygon: np.ndarray
+    uv_affine: np.ndarray
+
+    def world(self, st: np.ndarray) -> np.ndarray:
+        """World points (..., 3) of plane coordinates ``st`` (..., 2)."""
+        return self.origin + st[..., :1] * self.e1 + st[..., 1:2] * self.e2
+
+
+def planar_faces(parts) -> tuple[list[Face], str | None]:
+    """The parts' triangles grouped into planar convex faces; (faces, None) or ([], reason)."""
+    faces: list[Face] = []
+    for pi, part in enumerate(parts):
+        v = np.asarray(part.vertices, float)
+        tri = v[np.asarray(part.faces)]
+        nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        area2 = np.linalg.norm(nrm, axis=1)
+        if np.any(area2 <= 0):
+            return [], f"part {part.name} has degenerate triangles"
+        nrm /= area2[:, None]
+        off = np.einsum("ij,ij->i", nrm, tri[:, 0])
+        used = np.zeros(len(tri), bool)
+        for i in range(len(tri)):
+            if used[i]:
+                continue
+            same = (~used & (np.einsum("ij,j->i", nrm, nrm[i]) > 1 - 1e-9)
+                    & (np.abs(off - off[i]) < 1e-7))
+            used |= same
+            n = nrm[i]
+            e1 = tri[i, 1] - tri[i, 0]
+            e1 /= np.linalg.norm(e1)
+            e2 = np.cross(n, e1)
+            idx = np.unique(np.asarray(part.faces)[same])
+            st = np.stack([(v[idx] - tri[i, 0]) @ e1, (v[idx] - tri[i, 0]) @ e2], 1)
+            hull = cv2.convexHull(st.astype(np.float32)).reshape(-1, 2).astype(float)
+            hull_area = 0.5 * abs(np.sum(hull[:, 0] * np.roll(hull[:, 1], -1)
+                                         - np.roll(hull[:, 0], -1) * hull[:, 1]))
+            if abs(hull_area - 0.5 * area2[same].sum()) > 1e-6 * max(hull_area, 1e-12) + 1e-12:
+                return [], f"part {part.name} has a non-convex planar face"
+            A = np.column_stack([st, np.ones(len(st))])
+            M, *_ = np.linalg.lstsq(A, np.asarray(part.uv, float)[idx], rcond=None)
+            if np.max(np.abs(A @ M - np.asarray(part.uv, float)[idx])) > 1e-6:
+                return [], f"part {part.name} has texture coordinates not affine over a face"
+            faces.append(Face(pi, tri[i, 0].copy(), e1, e2, n, hull, M.T.copy()))
+    return faces, None
+
+
+def unsupported_reason(scene, variant: str) -> str | None:
+    """Why ``scene`` cannot use the bake (None: it can)."""
+    if variant == "scalar_rgb":
+        return "the scalar variant has no vectorised ray tests"
+    if scene.platform.mesh:
+        return "a user's platform mesh (faces not known planar and convex)"
+    if scene.vehicle.body:
+        return "the vehicle body's shadow moves with the pose"
+    return None
+
+
+def _fib_lattice(n: int) -> np.ndarray:
+    """(n, 2) Fibonacci lattice points in [0, 1)^2 (n a Fibonacci number >= 3)."""
+    fib = [1, 2]
+    while fib[-1] < n:
+        fib.append(fib[-1] + fib[-2])
+    if fib[-1] != n:
+        raise ValueError(f"{n} is not a Fibonacci number")
+    k = np.arange(n)
+    return np.stack([k / n, (k * fib[-2] % n) / n], 1)
+
+
+class _Grid:
+    """A bake on a regular grid of texel centres ``lo + texel * (i, j)`` over a face's region,
+    filled lazily in square tiles of :data:`TILE` texels as frames need them, or a constant.
+
+    ``fill(st (m, 2), tile_key) -> (m,)`` computes the values at plane points; ``tile_key``
+    seeds any randomness, so a texel's value does not depend on which frames came first.
+    """
+
+    def __init__(self, lo: np.ndarray, hi: np.ndarray, texel: float, cap: int, fill=None,
+                 const: float | None = None):
+        ext = np.maximum(hi - lo, texel)
+        while np.prod(np.ceil(ext / texel) + 1) > cap:
+            texel *= 1.25
+        self.texel = texel
+        self.shape = (int(math.ceil(ext[1] / texel)) + 1, int(math.ceil(ext[0] / texel)) + 1)
+        self.lo = np.asarray(lo, float)
+        self.const = None if const is None else float(const)
+        self.fill = fill
+        self.values: np.ndarray | None = None
+        self.done = np.zeros((-(-self.shape[0] // TILE), -(-self.shape[1] // TILE)), bool)
+
+    def ensure(self, st_lo: np.ndarray | None = None, st_hi: np.ndarray | None = None) -> None:
+        """Bake the tiles covering plane coordinates [st_lo, st_hi] (None: all), with one texel
+        and tile of margin for the bilinear look-up."""
+        if self.const is not None:
+            return
+        ny, nx = self.done.shape
+        if st_lo is None:
+            ty, tx = slice(0, ny), slice(0, nx)
+        else:
+            i0 = np.floor((np.asarray(st_lo) - self.lo) / self.texel) - 1
+            i1 = np.ceil((np.asarray(st_hi) - self.lo) / self.texel) + 1
+            t0 = np.clip(np.floor(i0 / TILE), 0, [nx, ny]).astype(int)
+            t1 = np.clip(np.floor(i1 / TILE) + 1, 0, [nx, ny]).astype(int)
+            ty, tx = slice(t0[1], t1[1]), slice(t0[0], t1[0])
+        todo = np.argwhere(~self.done[ty, tx]) + [ty.start, tx.start]
+        if not len(todo):
+            return
+        if self.values is None:
+            self.values = np.zeros(self.shape, np.float32)
+        pts, where = [], []
+        for j, i in todo:
+            ys = np.arange(j * TILE, min((j + 1) * TILE, self.shape[0]))
+            xs = np.arange(i * TILE, min((i + 1) * TILE, self.shape[1]))
+            gx, gy = np.meshgrid(xs, ys)
+            pts.append(np.stack([self.lo[0] + self.texel * gx, self.lo[1] + self.texel * gy],
+                                -1).reshape(-1, 2))
+            where.append((ys, xs, int(j * self.done.shape[1] + i)))
+        vals = self.fill(pts, [w[2] for w in where])
+        for (ys, xs, _), v in zip(where, vals):
+            self.values[ys[0]:ys[-1] + 1, xs[0]:xs[-1] + 1] = v.reshape(len(ys), len(xs))
+        self.done[todo[:, 0], todo[:, 1]] = True
+
+    def from_plane(self) -> np.ndarray:
+        """(3, 3) plane coordinates (s, t, 1) -> texel index coordinates (x, y, 1)."""
+        return np.array([[1 / self.texel, 0, -self.lo[0] / self.texel],
+                         [0, 1 / self.texel, -self.lo[1] / self.texel], [0, 0, 1.0]])
+
+
+class AmbientBake:
+    """The baked ambient light of one scene and its per-frame warp (module docstring).
+
+    Parameters
+    ----------
+    faces : the scene's planar faces (:func:`planar_faces`).
+    parts : the parts (for names and textures); ``albedo`` : per part the prefiltered map (H, W)
+        the traced pass's bitmap holds (before the material's k).
+    k : per part (k_sun, k_sky) band-weighted reflectance.
+    sun_e, sky_e : the sun's irradiance (facing it) and the sky's radiance, in the render's
+        scaled electron units; ``sun_dir``: (3,) direction the sunlight travels.
+    tracer : the ray tests against the ambient scene: ``sun_blocked(X (m, 3), to_sun (3,))``
+        -> (m,) bool and ``sky_blocked(X, e1, e2, n, lattice (r, 2), shifts (m, 2))`` -> (m,)
+        the fraction of r cosine-weighted rays about n (lattice points shifted per point,
+        concentric map) that leave above the horizon and hit something.
+    footprint_m : per part a pixel's footprint at the nominal distance, m (the sun bake's
+        texel is :data:`SUN_TEXEL_IN_FOOTPRINTS` of it).
+    ss : regular sub-samples per pixel axis.
+    seed : :class:`numpy.random.SeedSequence` entropy of the sky lattice's per-texel shifts
+        (one stream per face and tile).
+    """
+
+    def __init__(self, faces, parts, albedo, k, sun_e, sky_e, sun_dir, tracer, footprint_m, ss,
+                 seed, top_plane=None):
+        self.faces, self.parts, self.ss = faces, parts, int(ss)
+        self.albedo = [np.ascontiguousarray(a, np.float32) for a in albedo]
+        self.k = k
+        self.sun_e, self.sky_e = float(sun_e), float(sky_e)
+        self.to_sun = -np.asarray(sun_dir, float) / np.linalg.norm(sun_dir)
+        self.top_plane = top_plane  # (p3, offset): the camera must be above it
+        order = sorted(range(len(faces)), key=lambda i: (parts[faces[i].part].name != "floor",
+                                                        -faces[i].part))
+        self.order = order
+        self._tiled: dict = {}
+        self.sun = [None] * len(faces)
+        self.sky = [None] * len(faces)
+        self.open_sky = [0.5 * (1.0 - f.n[2]) for f in faces]  # world up is -e3
+        self.open_sun = [max(0.0, float(f.n @ self.to_sun)) for f in faces]
+        self._bake(tracer, footprint_m, seed)
+
+    # ---------------------------------------------------------------- the bake
+    def _region(self, f: Face) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(sun lo, sun hi, sky lo, sky hi) of face ``f``'s bakes in its plane coordinates."""
+        lo, hi = f.polygon.min(0), f.polygon.max(0)
+        if self.parts[f.part].name != "floor":
+            return lo, hi, lo, hi
+        others = np.vstack([p.vertices for p in self.parts if p.name != "floor"])
+        rel = others - f.origin
+        above = np.maximum(rel @ f.n, 0.0)  # height over the floor plane (n is up)
+        foot = np.stack([rel @ f.e1, rel @ f.e2], 1)
+        s_n = float(self.to_sun @ f.n)
+        pts = [foot]
+        if s_n > 1e-6 and self.sun_e > 0:  # the shadow of every vertex along the sunlight
+            shadow = others - (above / s_n)[:, None] * self.to_sun[None]
+            rel_s = shadow - f.origin
+            pts.append(np.stack([rel_s @ f.e1, rel_s @ f.e2], 1))
+        pts = np.vstack(pts)
+        margin = 0.02
+        sun_lo, sun_hi = pts.min(0) - margin, pts.max(0) + margin
+        m = SKY_MARGIN_IN_HEIGHTS * float(above.max())
+        sky_lo, sky_hi = foot.min(0) - m, foot.max(0) + m
+        return (np.maximum(sun_lo, lo), np.minimum(sun_hi, hi),
+                np.maximum(sky_lo, lo), np.minimum(sky_hi, hi))
+
+    def _open(self, f: Face) -> bool:
+        """Nothing of the scene lies on the outer side of face ``f``'s plane (the board's top):
+        its sun visibility is 1 and its sky the horizon term alone, without rays."""
+        v = np.vstack([p.vertices for p in self.parts])
+        return bool(np.all((v - f.origin) @ f.n <= 1e-9))
+
+    def _bake(self, tracer, footprint_m, seed) -> None:
+        """Set up every face's two bakes (filled lazily, :meth:`_Grid.ensure`)."""
+        eps = 1e-5  # ray origins this far off the surface
+        lattice = _fib_lattice(SKY_RAYS)
+        for i, f in enumerate(self.faces):
+            sun_lo, sun_hi, sky_lo, sky_hi = self._region(f)
+            texel = SUN_TEXEL_IN_FOOTPRINTS * footprint_m[f.part]
+            open_face = self._open(f)
+            if self.sun_e <= 0 or self.open_sun[i] <= 0 or open_face:
+                const = self.open_sun[i] if self.sun_e > 0 else 0.0
+                self.sun[i] = _Grid(sun_lo, sun_hi, texel, MAX_BAKE_TEXELS, const=const)
+            else:  # one shadow ray per texel centre
+                def sun_fill(pts, _keys, f=f, i=i):
+                    X = f.world(np.vstack(pts)) + eps * f.n
+                    v = np.where(tracer.sun_blocked(X, self.to_sun), 0.0, self.open_sun[i])
+                    return np.split(v, np.cumsum([len(p) for p in pts])[:-1])
+                self.sun[i] = _Grid(sun_lo, sun_hi, texel, MAX_BAKE_TEXELS, fill=sun_fill)
+            if self.sky_e <= 0 or open_face:
+                const = self.open_sky[i] if self.sky_e > 0 else 0.0
+                self.sky[i] = _Grid(sky_lo, sky_hi, SKY_TEXEL_M, MAX_BAKE_TEXELS, const=const)
+            else:  # the horizon term minus the cosine-weighted occlusion
+                def sky_fill(pts, keys, f=f, i=i):
+                    X = f.world(np.vstack(pts)) + eps * f.n
+                    shifts = np.vstack([np.random.default_rng(
+                        seed_sequence(seed, i, k)).random((len(p), 2)) for p, k in zip(pts, keys)])
+                    v = self.open_sky[i] - tracer.sky_blocked(X, f.e1, f.e2, f.n, lattice, shifts)
+                    return np.split(v, np.cumsum([len(p) for p in pts])[:-1])
+                self.sky[i] = _Grid(sky_lo, sky_hi, SKY_TEXEL_M, MAX_BAKE_TEXELS, fill=sky_fill)
+
+    # ---------------------------------------------------------------- per frame
+    def usable(self, pose) -> bool:
+        """Whether the painter's order holds at ``pose`` (camera above the board's top plane)."""
+        if self.top_plane is None:
+            return True
+        p3, off = self.top_plane
+        return float(p3 @ np.asarray(pose.position, float)) < off - 1e-6
+
+    def render(self, camera, pose) -> np.ndarray:
+        """(H, W, 3) float32 ambient passes (sun, sky, 0) of the pinhole ``camera`` at ``pose``,
+        in the scaled units of the traced pass."""
+        W, H, ss = camera.width, camera.height, self.ss
+        R, Q = np.asarray(pose.R, float), np.asarray(pose.position, float)
+        K = np.array([[camera.fx, 0, camera.cx], [0, camera.fx, camera.cy], [0, 0, 1.0]])
+        # sub-sample grid coordinates (X, Y) -> render pixel (u, v): u = (X + 0.5)/ss - 0.5
+        S = np.array([[1 / ss, 0, 0.5 / ss - 0.5], [0, 1 / ss, 0.5 / ss - 0.5], [0, 0, 1.0]])
+        Sinv = np.linalg.inv(S)
+        Hs, Ws = H * ss, W * ss
+        polys = {}
+        for i in self.order:
+            f = self.faces[i]
+            if float(f.n @ (Q - f.origin)) <= 0.0:  # back-facing (or edge-on)
+                continue
+            P = f.world(f.polygon)
+            Xc = (P - Q) @ R
+            Xc = _clip_near(Xc, 1e-4)
+            if len(Xc) < 3:
+                continue
+            uvh = Xc @ K.T
+            px = uvh[:, :2] / uvh[:, 2:]
+            sub = px @ Sinv[:2, :2].T + Sinv[:2, 2]
+            if (sub.min(0) > [Ws, Hs]).any() or (sub.max(0) < 0).any():
+                continue
+            sub = _clip_box(sub, -2.0 * Ws - 2.0 * Hs, 3.0 * Ws + 2.0 * Hs)
+            if len(sub) < 3:
+                continue
+            x0 = int(max(math.floor(sub[:, 0].min()), 0))
+            y0 = int(max(math.floor(sub[:, 1].min()), 0))
+            x1 = int(min(math.ceil(sub[:, 0].max()) + 1, Ws))
+            y1 = int(min(math.ceil(sub[:, 1].max()) + 1, Hs))
+            polys[i] = (x0, y0, x1, y1, sub)
+        lights = [(c, e) for c, e in ((0, self.sun_e), (1, self.sky_e)) if e > 0]
+        planes = {c: np.zeros((Hs, Ws), np.float32) for c, _ in lights}
+        for i, (x0, y0, x1, y1, sub) in polys.items():  # painter's order: later ones cover
+            if x1 <= x0 or y1 <= y0 or not lights:
+                continue
+            mask = _convex_mask(sub, x0, y0, x1, y1)
+            if not mask.any():
+                continue
+            f = self.faces[i]
+            # face plane (s, t, 1) -> render pixel: K [R^T e1, R^T e2, R^T (o - Q)]
+            Hf = K @ np.column_stack([R.T @ f.e1, R.T @ f.e2, R.T @ (f.origin - Q)])
+            T = np.array([[1, 0, x0], [0, 1, y0], [0, 0, 1.0]])
+            dst_to_plane = np.linalg.inv(Hf) @ S @ T  # ROI sub-sample -> (s, t, 1)
+            size = (x1 - x0, y1 - y0)
+            corners = np.array([[0, 0, 1], [size[0], 0, 1], [0, size[1], 1],
+                                [size[0], size[1], 1.0]]) @ dst_to_plane.T
+            if np.all(corners[:, 2] > 0):  # the ROI's footprint on the plane
+                st = corners[:, :2] / corners[:, 2:]
+                for g in (self.sun[i], self.sky[i]):
+                    g.ensure(st.min(0), st.max(0))
+            else:  # the ROI reaches the plane's horizon
+                for g in (self.sun[i], self.sky[i]):
+                    g.ensure()
+            a = self._albedo_warp(f, dst_to_plane, size)
+            for c, e in lights:
+                g, open_value = (self.sun[i], self.open_sun[i]) if c == 0 else \
+                    (self.sky[i], self.open_sky[i])
+                scale = self.k[f.part][c] * e / (math.pi if c == 0 else 1.0)
+                if g.const is not None:
+                    val = cv2.multiply(a, float(scale * g.const))
+                else:
+                    val = cv2.multiply(a, _warp(g, dst_to_plane, size, open_value),
+                                       scale=float(scale))
+                cv2.copyTo(val, mask, planes[c][y0:y1, x0:x1])
+        out = np.zeros((H, W, 3), np.float32)
+        for c, plane in planes.items():
+            out[..., c] = plane if ss == 1 else cv2.resize(plane, (W, H),
+                                                           interpolation=cv2.INTER_AREA)
+        return out
+
+    def _albedo_warp(self, f: Face, dst_to_plane: np.ndarray, size) -> np.ndarray:
+        """The face's albedo map (repeating) at the ROI's sub-samples (Mitsuba's bitmap lookup:
+        texel centre i at uv = (i + 0.5)/N, bilinear, wrap). The map is tiled out to the texels
+        the ROI needs (OpenCV's wrapping border is slow), up to :data:`MAX_TILED_TEXELS`."""
+        a = self.albedo[f.part]
+        h, w = a.shape
+        to_tex = np.array([[w, 0, -0.5], [0, h, -0.5], [0, 0, 1.0]]) @ np.vstack(
+            [f.uv_affine, [0, 0, 1.0]])
+        M = to_tex @ dst_to_plane
+        corners = np.array([[0, 0, 1], [size[0], 0, 1], [0, size[1], 1], [size[0], size[1], 1.0]])
+        c = corners @ M.T
+        if np.all(c[:, 2] > 0):
+            c = c[:, :2] / c[:, 2:]
+            lo = np.floor((c.min(0) - 2) / [w, h])
+            hi = np.floor((c.max(0) + 2) / [w, h])
+            n = (hi - lo + 1).astype(int)
+            if n[0] * n[1] * w * h <= MAX_TILED_TEXELS:
+                key = (f.part, int(n[0]), int(n[1]))
+                tiled = self._tiled.get(key)
+                if tiled is None:
+                    tiled = self._tiled[key] = np.tile(a, (int(n[1]), int(n[0])))
+                M = np.array([[1, 0, -w * lo[0]], [0, 1, -h * lo[1]], [0, 0, 1.0]]) @ M
+                return cv2.warpPerspective(tiled, M, size,
+                                           flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                           borderMode=cv2.BORDER_REPLICATE)
+        # whole tiles off the middle of the ROI keep OpenCV's fixed-point coordinates small
+        c = M @ np.array([size[0] / 2, size[1] / 2, 1.0])
+        c = c[:2] / c[2]
+        M = np.array([[1, 0, -w * math.floor(c[0] / w)], [0, 1, -h * math.floor(c[1] / h)],
+                      [0, 0, 1.0]]) @ M
+        return cv2.warpPerspective(a, M, size, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                   borderMode=cv2.BORDER_WRAP)
+
+
+def _warp(g: _Grid, dst_to_plane: np.ndarray, size, outside: float) -> np.ndarray | float:
+    """Bake ``g`` at the ROI's sub-samples (bilinear; ``outside`` beyond its region)."""
+    if g.const is not None:
+        return np.float32(g.const)
+    M = g.from_plane() @ dst_to_plane
+    return cv2.warpPerspective(g.values, M, size, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                               borderMode=cv2.BORDER_CONSTANT, borderValue=float(outside))
+
+
+def _convex_mask(P: np.ndarray, x0: int, y0: int, x1: int, y1: int) -> np.ndarray:
+    """(y1 - y0, x1 - x0) uint8: 1 where the sample point (x, y) (integer coordinates, the
+    sub-sample centres) lies inside the convex polygon P (k, 2): x in [x_left, x_right) of the
+    polygon's span on row y (OpenCV's fillPoly marks every pixel the polygon touches)."""
+    y = np.arange(y0, y1, dtype=float)[:, None]
+    p, q = P, np.roll(P, -1, axis=0)
+    lo_y, hi_y = np.minimum(p[:, 1], q[:, 1]), np.maximum(p[:, 1], q[:, 1])
+    cross = (y >= lo_y) & (y < hi_y)
+    dy = np.where(hi_y > lo_y, q[:, 1] - p[:, 1], 1.0)
+    x = p[:, 0] + (y - p[:, 1]) * (q[:, 0] - p[:, 0]) / dy
+    xl = np.where(cross, x, np.inf).min(axis=1)
+    xr = np.where(cross, x, -np.inf).max(axis=1)
+    cols = np.arange(x0, x1, dtype=float)[None, :]
+    return ((cols >= xl[:, None]) & (cols < xr[:, None])).view(np.uint8)
+
+
+def _clip(P: np.ndarray, axis: int, bound: float, sign: float) -> np.ndarray:
+    """Convex polygon (k, d) clipped to sign * (x[axis] - bound) >= 0 (Sutherland-Hodgman)."""
+    out = []
+    k = len(P)
+    for j in range(k):
+        a, b = P[j], P[(j + 1) % k]
+        da, db = sign * (a[axis] - bound), sign * (b[axis] - bound)
+        if da >= 0:
+            out.append(a)
+        if (da >= 0) != (db >= 0):
+            out.append(a + (da / (da - db)) * (b - a))
+    return np.array(out).reshape(-1, P.shape[1])
+
+
+def _clip_near(P: np.ndarray, z_near: float) -> np.ndarray:
+    """Convex polygon (k, 3) in camera coordinates clipped to z >= z_near."""
+    return _clip(P, 2, z_near, 1.0)
+
+
+def _clip_box(P: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """Convex polygon (k, 2) clipped to the square [lo, hi]^2 (keeps fixed-point coordinates
+    small without changing what lies on the image)."""
+    for axis in (0, 1):
+        P = _clip(P, axis, lo, 1.0)
+        if len(P):
+            P = _clip(P, axis, hi, -1.0)
+    return P

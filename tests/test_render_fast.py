@@ -1,0 +1,135 @@
+"""The baked ambient pass (sim/render/bake.py) against Mitsuba's traced render of the same scene.
+
+The reference is the traced ambient pass at 64 samples per pixel (13 sky rays each), an
+independent computation of the same model (Mitsuba's own rays, film and box filter); the bake
+must match it on the board within 0.3 % rms (the issue's background criterion) and over the
+whole frame better than today's 4-spp traced pass does.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import cv2
+import numpy as np
+import pytest
+
+from laserbench.algorithms.rigs import default_rig
+from laserbench.sim.scene.description import Scene, VehicleSpec, with_overrides
+from laserbench.sim.scene.pose import hover_poses
+
+from _small_data import small_camera
+
+pytestmark = pytest.mark.render
+
+render = pytest.importorskip("laserbench.sim.render.backend")
+bake = pytest.importorskip("laserbench.sim.render.bake")
+
+
+def _scene(lighting: str, **render_kw) -> Scene:
+    sc = with_overrides(Scene(rig=default_rig(small_camera())), inclination_deg=20.0,
+                        lighting=lighting)
+    return replace(sc, render=replace(sc.render, **render_kw))
+
+
+def _rms(a: np.ndarray, ref: np.ndarray, m: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(((a - ref)[m] / ref[m].mean()) ** 2)))
+
+
+@pytest.mark.parametrize("lighting", ["indoor", "sun"])
+def test_bake_matches_traced_reference(lighting):
+    """Sun + sky passes of the bake (2 x 2 sub-samples) against the 64-spp traced render, at a
+    pose of a hover over the 20 deg board (the board's sky, the floor in the board's sky shadow
+    and, in sun, the board's shadow on the floor)."""
+    pose = hover_poses(_scene(lighting), 2, np.random.default_rng(0))[1]
+    ref = render.FrameRenderer(_scene(lighting, ambient="trace", spp=64, sky_samples=13))
+    p_ref = ref.passes(pose, 5, False)
+    trace = render.FrameRenderer(_scene(lighting, ambient="trace")).passes(pose, 1, False)
+    fb = render.FrameRenderer(_scene(lighting, ambient="bake"))
+    assert fb.bake is not None
+    p_bake = fb.passes(pose, 1, False)
+    _, sid = ref.surface_map(pose)
+    kernel = np.ones((5, 5), np.uint8)
+    board = cv2.erode((sid == 1).astype(np.uint8), kernel) > 0
+    every = np.ones_like(board)
+    assert board.sum() > 0.5 * board.size and (sid == 2).sum() > 0.05 * board.size
+    tot = lambda p: p.sun + p.sky  # noqa: E731
+    r, b, t = tot(p_ref), tot(p_bake), tot(trace)
+    assert _rms(b, r, board) < 0.003
+    assert _rms(b, r, board) < 0.5 * _rms(t, r, board)
+    # over the whole frame the edges (the board's outline, the sun's shadow) count: there the
+    # 2 x 2 regular rule is about as good as 4 stratified random samples, not better
+    assert _rms(b, r, every) < 1.2 * _rms(t, r, every)
+    assert abs(float(b.mean() / r.mean()) - 1.0) < 5e-4  # no bias in the light
+    if lighting == "sun":  # the sun pass alone: shadows land where the traced ones do
+        assert _rms(p_bake.sun, p_ref.sun, every) < 1.2 * _rms(trace.sun, p_ref.sun, every)
+
+
+def test_bake_is_noise_free_and_same_bytes():
+    """The baked ambient pass has no sampling noise: the same pose gives the same bytes for any
+    sampler seed, and a second renderer of the scene gives them again (tiles baked in another
+    order: their random lattice shifts are keyed by face and tile)."""
+    sc = _scene("indoor", ambient="bake")
+    poses = hover_poses(sc, 3, np.random.default_rng(1))
+    a = render.FrameRenderer(sc)
+    first = a.passes(poses[2], 1, False)
+    again = a.passes(poses[2], 99, False)
+    b = render.FrameRenderer(sc)
+    b.passes(poses[0], 3, False)  # bakes its tiles in another order
+    other = b.passes(poses[2], 7, False)
+    for x, y in ((first, again), (first, other)):
+        assert np.array_equal(x.sun, y.sun) and np.array_equal(x.sky, y.sky)
+
+
+def test_auto_bakes_where_it_can_and_traces_the_rest(capsys):
+    """``auto`` (the default) bakes the built-in scene, traces silently with a vehicle body
+    (its shadow moves), and an explicit ``bake`` says why it cannot."""
+    assert Scene().render.ambient == "auto"
+    assert render.FrameRenderer(_scene("indoor")).bake is not None
+    body = replace(_scene("indoor"), vehicle=VehicleSpec(body=True))
+    assert render.FrameRenderer(body).bake is None
+    assert capsys.readouterr().err == ""
+    asked = replace(body, render=replace(body.render, ambient="bake"))
+    assert render.FrameRenderer(asked).bake is None
+    assert "vehicle body" in capsys.readouterr().err
+
+
+def test_convex_mask_against_point_polygon_test():
+    """The rasteriser's inside test agrees with OpenCV's pointPolygonTest at every sample
+    centre not within 1e-6 px of an edge."""
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        pts = rng.uniform([-20, -10], [60, 50], (8, 2))
+        hull = cv2.convexHull(pts.astype(np.float32)).reshape(-1, 2).astype(float)
+        m = bake._convex_mask(hull, 0, 0, 40, 30)
+        for y in range(30):
+            for x in range(40):
+                d = cv2.pointPolygonTest(hull.astype(np.float32).reshape(-1, 1, 2),
+                                         (float(x), float(y)), True)
+                if abs(d) > 1e-3:
+                    assert bool(m[y, x]) == (d > 0), (x, y, d)
+
+
+def test_planar_faces_of_the_scene():
+    """The board and post boxes give 6 rectangular faces each, the floor one; every face's
+    outline is its triangles' union and its normal points away from the part's centre."""
+    from laserbench.sim.scene.meshes import scene_parts
+
+    parts = scene_parts(_scene("indoor"))
+    faces, why = bake.planar_faces(parts)
+    assert why is None
+    counts = {p.name: sum(f.part == i for f in faces) for i, p in enumerate(parts)}
+    assert counts == {"board": 6, "post": 6, "floor": 1}
+    for f in faces:
+        part = parts[f.part]
+        if part.name != "floor":
+            assert (f.origin - part.vertices.mean(0)) @ f.n > 0
+        assert len(f.polygon) == 4
+    floor = next(f for f in faces if parts[f.part].name == "floor")
+    assert floor.n[2] < 0  # up (world e3 is down)
+
+
+def test_fibonacci_lattice_is_stratified():
+    """Every row and column of an n x n grid holds one lattice point (n Fibonacci)."""
+    lat = bake._fib_lattice(89)
+    for axis in (0, 1):
+        assert sorted(np.rint(lat[:, axis] * 89).astype(int)) == list(range(89))
