@@ -1,42 +1,54 @@
-"""Benchmark of ``laserbench render``'s renderer: frames per second and the centroid noise the
-render quality leaves, for the default quality and baselines, in one run.
+"""Benchmark of ``laserbench render``'s renderer: frames per second, the background error against
+a 64-spp reference and the centroid noise the render quality leaves, old and new path in one run.
 
 Usage::
 
-    .venv/bin/python scripts/bench_render.py [--frames 20] [--repeats 8] [--csv out.csv]
+    .venv/bin/python scripts/bench_render.py [--frames 20] [--repeats 6] [--csv out.csv]
 
-Configurations (all 752 x 480, default scene indoors at h = 1 m, 20 deg board):
-- ``full-frame lasers``: the laser light rendered over the whole frame at the ambient spp
-  (the baseline: what a single render of every light gives);
-- ``crop lasers (default)``: lasers only in crops around the ray-cast dots (16 spp there),
-  ambient 4 spp;
-- ``crop lasers, ambient 1 spp``: the fast setting toward 32 frames/s.
+Configurations (all 752 x 480, default scene indoors at h = 1 m, 20 deg board, lasers in crops
+around the ray-cast dots at 16 spp):
 
-Frames/s counts one full exposure (render + sensor + truth + PNG encoding), measured over
-``--frames`` consecutive hover frames after one warm-up frame, the configurations interleaved
-frame by frame so that they share the machine's (fluctuating) load; ``cpu s/fr`` is the
-process CPU time per frame (all render threads), which on an idle 2-core machine bounds the
-wall time per frame from below by about cpu/2. Centroid noise: the same pose
-is rendered ``--repeats`` times with different sampler seeds and no sensor noise; the std of
-each dot's intensity-weighted centroid of the laser pass over those seeds is the noise the
-render leaves (averaged over dots), and the mean offset from the ray-cast truth its bias.
+- ``trace 4 spp (old default)``: the ambient (sun + sky) pass traced by Mitsuba every frame at
+  4 samples per pixel (``render.ambient = "trace"``), the baseline;
+- ``bake 2x2 (new default)``: the ambient light baked once per renderer on the planar faces and
+  warped per frame on 2 x 2 regular sub-samples per pixel (``ambient = "auto"``,
+  sim/render/bake.py);
+- ``bake 3x3``: the same on 3 x 3 sub-samples.
+
+Frames/s counts one full exposure (truth, render, sensor read-out, PNG encoding), measured over
+``--frames`` consecutive hover frames after one warm-up frame (which compiles the kernels and
+bakes the tiles it sees), the configurations interleaved frame by frame so that they share the
+machine's (fluctuating) load; ``cpu s/fr`` is the process CPU time per frame (all threads), which
+on an idle 2-core machine bounds the wall time per frame from below by about cpu/2. ``bake s``
+is the wall time of the warm-up frame beyond a later frame's (the bake of what it saw).
+
+Background error: the ambient passes (sun + sky, lasers off) at one pose against the traced pass
+at 64 spp with 13 sky rays per sample, relative rms over the board (eroded by 2 px) and over
+the whole frame (board edge, floor in the board's sky shadow). Centroid noise: the same pose is
+rendered ``--repeats`` times with different sampler seeds and no sensor noise; the std of each
+dot's intensity-weighted centroid of the laser pass over those seeds (averaged over dots), and
+the mean offset from the ray-cast truth its bias. The rows ``render_sequence`` time the CLI's
+path (read-out and PNG writing overlapped with rendering) on an already built renderer.
+``--profile`` adds the new default's CPU ms per frame by stage.
 """
 from __future__ import annotations
 
 import argparse
 import csv
 import os
-import sys
+import tempfile
 import time
 from dataclasses import replace
 
+import cv2
 import numpy as np
 
+from laserbench.sim.render import backend as R
+from laserbench.sim.scene.description import Scene, with_overrides
+from laserbench.sim.scene.pose import hover_poses
+from laserbench.sim.sensor import Readout
 
-from laserbench.sim.render import backend as R  # noqa: E402
-from laserbench.sim.scene.pose import hover_poses  # noqa: E402
-from laserbench.sim.scene.description import Scene, with_overrides  # noqa: E402
-from laserbench.sim.sensor import Readout  # noqa: E402
+GOAL_FPS, GOAL_ERR, GOAL_NOISE = 32.0, 0.003, 0.01
 
 
 def centroid(img, uv, half=7):
@@ -50,13 +62,17 @@ class Config:
     """One renderer set-up being timed; frames of all configs are interleaved so that every
     config sees the same (shared, fluctuating) machine load."""
 
-    def __init__(self, name, scene, frames):
-        self.name, self.scene = name, scene
+    def __init__(self, name, scene, poses):
+        self.name, self.scene, self.poses = name, scene, poses
         self.fr = R.FrameRenderer(scene)
-        self.poses = hover_poses(scene, frames + 1, np.random.default_rng(0))
         self.readout = Readout.for_scene(scene)
         self.camera = self.readout.sequence()
-        self.camera.auto.settle(self.readout.rate(self.fr.passes(self.poses[0], 0)))  # warm-up: compiles kernels
+        w0 = time.perf_counter()
+        self.camera.auto.settle(self.readout.rate(self.fr.passes(poses[0], 0)))  # warm-up
+        self.first = time.perf_counter() - w0
+        w0 = time.perf_counter()
+        self.fr.passes(poses[0], 1)
+        self.bake_s = self.first - (time.perf_counter() - w0)
         self.wall = self.cpu = 0.0
 
     def frame(self, k):
@@ -68,6 +84,11 @@ class Config:
         R._png_bytes(ex.dn)
         self.wall += time.perf_counter() - w0
         self.cpu += time.process_time() - c0
+
+    def background_error(self, pose, ref, regions):
+        p = self.fr.passes(pose, 11, False)
+        light = p.sun + p.sky
+        return [float(np.sqrt(np.mean(((light - ref)[m] / ref[m].mean()) ** 2))) for m in regions]
 
     def centroid_stats(self, repeats):
         pose = self.poses[1]
@@ -81,54 +102,115 @@ class Config:
         return noise, bias
 
 
+def profile(c: Config, frames: int) -> dict:
+    """CPU ms per frame of each stage of config ``c`` (ambient, laser crops, read-out, PNG,
+    truth), one stage at a time over ``frames`` frames."""
+    fr, out = c.fr, {}
+    truths = [fr.truth(p) for p in c.poses[1:frames + 1]]
+
+    def cpu(fn):
+        c0 = time.process_time()
+        for k, (p, t) in enumerate(zip(c.poses[1:frames + 1], truths)):
+            fn(k, p, t)
+        return (time.process_time() - c0) / frames * 1e3
+
+    out["truth"] = cpu(lambda k, p, t: fr.truth(p))
+    if fr.bake is not None:
+        out["ambient (bake warp)"] = cpu(lambda k, p, t: fr.bake.render(fr.render_camera.camera, p))
+    else:
+        import mitsuba as mi
+
+        out["ambient (traced)"] = cpu(lambda k, p, t: (fr._set_pose(p), np.array(mi.render(
+            fr._ambient, sensor=fr._sensor, spp=c.scene.render.spp, seed=k))))
+    out["laser crops"] = cpu(lambda k, p, t: (fr._set_pose(p, t), fr._laser_crops(p, t, k)))
+    passes = fr.passes(c.poses[1], 1)
+    out["sensor read-out"] = cpu(lambda k, p, t: c.camera.expose(c.readout.rate(passes),
+                                                                 np.random.default_rng(k)))
+    dn = c.camera.expose(c.readout.rate(passes), np.random.default_rng(0)).dn
+    out["PNG"] = cpu(lambda k, p, t: R._png_bytes(dn))
+    out["whole passes()"] = cpu(lambda k, p, t: fr.passes(p, k, True, t))
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--frames", type=int, default=20)
-    ap.add_argument("--repeats", type=int, default=8)
+    ap.add_argument("--repeats", type=int, default=6)
     ap.add_argument("--csv", default=None)
+    ap.add_argument("--profile", action="store_true")
     args = ap.parse_args(argv)
     base = with_overrides(Scene(), inclination_deg=20.0)
+    r = base.render
     configs = [
-        ("full-frame lasers", replace(base, render=replace(base.render, laser_mode="full"))),
-        ("crop lasers (default)", base),
-        ("crop lasers, ambient 1 spp", replace(base, render=replace(base.render, spp=1))),
+        ("trace 4 spp (old default)", replace(base, render=replace(r, ambient="trace"))),
+        ("bake 2x2 (new default)", base),
+        ("bake 3x3", replace(base, render=replace(r, bake_ss=3))),
     ]
     load0 = os.getloadavg()[0]
-    runs = [Config(n, s, args.frames) for n, s in configs]
+    poses = hover_poses(base, args.frames + 1, np.random.default_rng(0))
+    runs = [Config(n, s, poses) for n, s in configs]
     for k in range(1, args.frames + 1):
         for c in runs:
             c.frame(k)
+    # the 64-spp reference of the background, and the regions it is scored on
+    ref_fr = R.FrameRenderer(replace(base, render=replace(r, ambient="trace", spp=64,
+                                                          sky_samples=13)))
+    pose = poses[1]
+    p_ref = ref_fr.passes(pose, 5, False)
+    ref = p_ref.sun + p_ref.sky
+    _, sid = ref_fr.surface_map(pose)
+    board = cv2.erode((sid == 1).astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    regions = (board, np.ones_like(board))
     rows = []
     for c in runs:
         noise, bias = c.centroid_stats(args.repeats)
-        r = c.scene.render
-        rows.append({"config": c.name, "spp": r.spp,
-                     "laser_spp": r.laser_spp if r.laser_mode == "crop" else r.spp,
+        err_board, err_all = c.background_error(pose, ref, regions)
+        rows.append({"config": c.name, "ambient": c.fr.bake is not None and "bake" or "trace",
                      "fps": args.frames / c.wall, "cpu_s_per_frame": c.cpu / args.frames,
-                     "centroid_noise_px": noise, "centroid_bias_px": bias, "variant": c.fr.variant})
-    # the CLI's path: render_sequence overlaps the read-out and file writing with rendering
-    import tempfile
+                     "bake_s": c.bake_s if c.fr.bake is not None else 0.0,
+                     "bg_err_board": err_board, "bg_err_frame": err_all,
+                     "centroid_noise_px": noise, "centroid_bias_px": bias,
+                     "variant": c.fr.variant})
     seq_rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for c, label in ((runs[1], "default"), (runs[2], "ambient 1 spp")):
+        for c in runs[:2]:
             R.render_sequence(c.scene, 1, 0, os.path.join(tmp, "warm"), renderer=c.fr)
             w0, c0 = time.perf_counter(), time.process_time()
-            R.render_sequence(c.scene, args.frames, 1, os.path.join(tmp, label), renderer=c.fr)
-            seq_rows.append((c, label, args.frames / (time.perf_counter() - w0),
+            R.render_sequence(c.scene, args.frames, 1, os.path.join(tmp, c.name), renderer=c.fr)
+            seq_rows.append((c, args.frames / (time.perf_counter() - w0),
                              (time.process_time() - c0) / args.frames))
-    print(f"load average (1 min) before / after: {load0:.2f} / {os.getloadavg()[0]:.2f} "
-          f"on {os.cpu_count()} cores shared with other jobs")
-    print(f"{'config':30s} {'spp':>4s} {'laser':>6s} {'frames/s':>9s} {'cpu s/fr':>9s} "
-          f"{'noise px':>9s} {'bias px':>8s}")
-    for r in rows:
-        print(f"{r['config']:30s} {r['spp']:4d} {r['laser_spp']:6d} {r['fps']:9.2f} "
-              f"{r['cpu_s_per_frame']:9.3f} {r['centroid_noise_px']:9.4f} {r['centroid_bias_px']:8.4f}")
-    for c, label, fps, cpu in seq_rows:
-        row = next(r for r in rows if r["config"] == c.name)
-        print(f"{'render_sequence (' + label + ', writes PNGs; read-out overlapped)':60s} "
-              f"{fps:9.2f} {cpu:9.3f}")
-        rows.append({**row, "config": f"render_sequence {label}", "fps": fps,
-                     "cpu_s_per_frame": cpu})
+    load1 = os.getloadavg()[0]
+    print(f"load average (1 min) before / after: {load0:.2f} / {load1:.2f} on "
+          f"{os.cpu_count()} cores shared with other jobs; {args.frames} frames, "
+          f"{args.repeats} seeds; variant {runs[0].fr.variant}")
+    head = (f"{'config':34s} {'frames/s':>9s} {'cpu s/fr':>9s} {'bake s':>7s} {'bg err board':>13s} "
+            f"{'bg err frame':>13s} {'noise px':>9s} {'bias px':>8s}")
+    print(head)
+    for row in rows:
+        print(f"{row['config']:34s} {row['fps']:9.2f} {row['cpu_s_per_frame']:9.3f} "
+              f"{row['bake_s']:7.2f} {100 * row['bg_err_board']:12.3f}% "
+              f"{100 * row['bg_err_frame']:12.3f}% {row['centroid_noise_px']:9.4f} "
+              f"{row['centroid_bias_px']:8.4f}")
+    for c, fps, cpu in seq_rows:
+        row = next(x for x in rows if x["config"] == c.name)
+        label = f"render_sequence, {c.name.split(' (')[0]}"
+        print(f"{label:34s} {fps:9.2f} {cpu:9.3f}")
+        rows.append({**row, "config": label, "fps": fps, "cpu_s_per_frame": cpu})
+    print(f"{'goal':34s} {GOAL_FPS:9.1f} {'':9s} {'':7s} {100 * GOAL_ERR:12.3f}% {'':13s} "
+          f"{GOAL_NOISE:9.4f}")
+    new = next(x for x in rows if x["config"] == "render_sequence, bake 2x2")
+    old = next(x for x in rows if x["config"] == "render_sequence, trace 4 spp")
+    print(f"new / old frames/s through render_sequence: {new['fps'] / old['fps']:.2f}x; "
+          f"goal {GOAL_FPS:g} frames/s {'met' if new['fps'] >= GOAL_FPS else 'missed'} at "
+          f"this load")
+    for row in rows:
+        row.update(goal_fps=GOAL_FPS, goal_bg_err_board=GOAL_ERR, goal_noise_px=GOAL_NOISE,
+                   load_before=load0, load_after=load1)
+    if args.profile:
+        prof = profile(runs[1], min(args.frames, 10))
+        print("CPU ms per frame by stage, new default:")
+        for k, v in prof.items():
+            print(f"  {k:24s} {v:8.1f}")
     if args.csv:
         with open(args.csv, "w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=list(rows[0]))
