@@ -14,6 +14,8 @@ The honest comparison on a machine of C cores: N workers of 1 thread each agains
 (today's ``--workers 1``), which already renders in parallel inside one process. Rows:
 
 - ``1 worker x 1 thread``: the baseline of the speed-ups (in this process).
+- ``1 worker x C threads, no scene caches (before)``: as the next row, but every sequence
+  generates its textures and laser profiles afresh, as before the per-process caches.
 - ``1 worker x C threads``: ``laserbench dataset --workers 1``.
 - ``N workers, warm pool``: a kept pool (``with LocalExecutor(N) as ex``) whose workers were
   started, imported the renderer and rendered a throw-away frame each (``ex.start(warm)``,
@@ -44,6 +46,7 @@ import shutil
 import sys
 import tempfile
 import time
+from contextlib import contextmanager
 from functools import partial
 from pathlib import Path
 
@@ -97,6 +100,22 @@ class CpuClock:
         d1 = _descendants_cpu()
         return (time.process_time() - self.t0 + ru.ru_utime + ru.ru_stime - self.c0
                 + sum(v - self.d0.get(pid, 0.0) for pid, v in d1.items()))
+
+
+@contextmanager
+def without_scene_caches():
+    """The scene build as before the per-process caches (textures and laser profiles generated
+    afresh for every sequence), in this process: the same-run baseline of what they save."""
+    from laserbench.sim.render import backend
+    from laserbench.sim.scene import textures
+
+    saved = textures.make_texture, backend.laser_profile
+    textures.make_texture = textures.make_texture.__wrapped__
+    backend.laser_profile = backend.laser_profile.__wrapped__
+    try:
+        yield
+    finally:
+        textures.make_texture, backend.laser_profile = saved
 
 
 def digest(root: Path) -> dict[str, str]:
@@ -161,6 +180,9 @@ def main(argv=None) -> int:
         warm = partial(warm_up, spec)  # a throw-away frame: imports and kernels
         warm()  # in this process, for the one-worker rows
         run("1 worker x 1 thread", LocalExecutor(1, threads=1), 1, "1", None, False)
+        with without_scene_caches():
+            run(f"1 worker x {cores} threads, no scene caches (before)",
+                LocalExecutor(1, threads=cores), 1, str(cores), None, False)
         run(f"1 worker x {cores} threads", LocalExecutor(1, threads=cores), 1, str(cores),
             None, False)
         with LocalExecutor(n, preload=WORKER_PRELOAD) as ex:
