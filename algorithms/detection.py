@@ -802,7 +802,7 @@ def _area_pyramid(img: np.ndarray, levels: int) -> list[np.ndarray]:
 
 
 #: Gauss-Newton steps of the Lucas-Kanade refinement of :func:`align_off_frame`.
-ALIGN_ITERATIONS = 3
+ALIGN_ITERATIONS = 2
 #: Gaussian blur (sigma, px of the refinement's level) of both frames before the refinement:
 #: bilinear resampling smooths the shifted frame only, which biases an unblurred fit towards
 #: whole pixels by ~0.1 px (full resolution); blurred, the fit is within ~0.06 px rms.
@@ -821,8 +821,9 @@ def _refine_shift(off: np.ndarray, on: np.ndarray, d: np.ndarray) -> np.ndarray:
     residuals clipped at :data:`ALIGN_CLIP` times their mean magnitude (the dots, present in
     ``on`` only, would pull the shift). Returns ``d`` unchanged when ``on`` has no texture.
     """
-    A = cv2.GaussianBlur(off.astype(np.float32), (0, 0), ALIGN_BLUR)
-    B = cv2.GaussianBlur(on.astype(np.float32), (0, 0), ALIGN_BLUR)
+    k = 2 * int(np.ceil(2.0 * ALIGN_BLUR)) + 1  # +-2 sigma: the kernel's tails are noise
+    A = cv2.GaussianBlur(off.astype(np.float32), (k, k), ALIGN_BLUR)
+    B = cv2.GaussianBlur(on.astype(np.float32), (k, k), ALIGN_BLUR)
     m = int(np.ceil(np.abs(d).max())) + 2
     if min(B.shape) <= 2 * m + 4:
         return d
@@ -834,14 +835,16 @@ def _refine_shift(off: np.ndarray, on: np.ndarray, d: np.ndarray) -> np.ndarray:
     if not det > 1e-9 * max(hxx * hyy, 1e-30):
         return d
     size = (B.shape[1], B.shape[0])
+    Bc = np.ascontiguousarray(B[crop])
     du, dv = float(d[0]), float(d[1])
     for _ in range(ALIGN_ITERATIONS):
         w = cv2.warpAffine(A, np.float32([[1.0, 0.0, du], [0.0, 1.0, dv]]), size,
                            flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        r = (B[crop] - w[crop]).ravel()
-        c = ALIGN_CLIP * float(np.abs(r).mean())
+        r = cv2.subtract(Bc, w[crop])
+        c = ALIGN_CLIP * cv2.norm(r, cv2.NORM_L1) / r.size
         if c > 0:
             np.clip(r, -c, c, out=r)
+        r = r.ravel()
         bx, by = float(gx @ r), float(gy @ r)
         du -= (hyy * bx - hxy * by) / det
         dv -= (hxx * by - hxy * bx) / det
