@@ -230,10 +230,11 @@ class _Beams:
     (N,), the measured dots, px. Built once per solve (:func:`solve`).
     """
 
-    __slots__ = ("camera", "r", "l", "Rr", "Rl", "u", "v")
+    __slots__ = ("camera", "distorted", "r", "l", "Rr", "Rl", "u", "v")
 
     def __init__(self, rig: Rig, dots: LabelledDots):
         self.camera = rig.camera
+        self.distorted = rig.camera.has_distortion
         # np.take: a quarter of the cost of fancy indexing on these sizes
         self.r, self.l = np.take(rig.r.T, dots.laser, axis=1), np.take(rig.l.T, dots.laser, axis=1)
         RT = np.ascontiguousarray(dots.R.transpose(1, 2, 0))  # (3, 3, N): R_ij of every dot
@@ -244,7 +245,7 @@ class _Beams:
     def subset(self, keep: np.ndarray) -> "_Beams":
         """The beams of the dots ``keep`` (bool (N,)), as ``LabelledDots.subset``."""
         out = object.__new__(_Beams)
-        out.camera = self.camera
+        out.camera, out.distorted = self.camera, self.distorted
         out.r, out.l, out.Rr, out.Rl = (a[:, keep] for a in (self.r, self.l, self.Rr, self.Rl))
         out.u, out.v = self.u[keep], self.v[keep]
         return out
@@ -277,7 +278,7 @@ class _Model:
         iz = 1.0 / z
         x, y = rho[0] * iz, rho[1] * iz
         cam = b.camera
-        xd, yd = distort(cam, x, y) if cam.has_distortion else (x, y)
+        xd, yd = distort(cam, x, y) if b.distorted else (x, y)
         ru = b.u - (cam.cx + cam.fx * xd)
         rv = b.v - (cam.cy + cam.fy * yd)
         self.alpha, self.s, self.iz, self.x, self.y, self.ru, self.rv = alpha, s, iz, x, y, ru, rv
@@ -298,10 +299,12 @@ class _Model:
         iz, x, y, l = self.iz, self.x, self.y, b.l
         dx, dy = (l[0] - x * l[2]) * iz, (l[1] - y * l[2]) * iz  # d(x, y)/ds
         cam = b.camera
-        if cam.has_distortion:
+        if b.distorted:
             D = distortion_jacobian(cam, x, y)
             dx, dy = D[:, 0, 0] * dx + D[:, 0, 1] * dy, D[:, 1, 0] * dx + D[:, 1, 1] * dy
-        Pl = np.stack([cam.fx * dx, cam.fy * dy])
+        Pl = np.empty((2, len(dx)))
+        np.multiply(dx, cam.fx, out=Pl[0])
+        np.multiply(dy, cam.fy, out=Pl[1])
         ia = 1.0 / self.alpha
         ds = b.Rr + self.s * b.Rl  # -(d beta / dp3 - s d alpha / dp3) + h e3
         G = np.empty((3, len(ia)))
@@ -314,25 +317,18 @@ class _Model:
 
 
 def _solve3(A: list, g: list) -> list | None:
-    """x of A x = g for a 3 x 3 A (nested lists of floats), Gaussian elimination with partial
-    pivoting on Python floats (a LAPACK call costs more than the arithmetic here); None when A
-    is singular."""
-    a = [list(A[0]) + [g[0]], list(A[1]) + [g[1]], list(A[2]) + [g[2]]]
-    for c in range(3):
-        p = max(range(c, 3), key=lambda i: abs(a[i][c]))
-        piv = a[p][c]
-        if piv == 0.0 or not math.isfinite(piv):
-            return None
-        a[c], a[p] = a[p], a[c]
-        for i in range(c + 1, 3):
-            f = a[i][c] / piv
-            if f:
-                ai, ac = a[i], a[c]
-                for k in range(c, 4):
-                    ai[k] -= f * ac[k]
-    x2 = a[2][3] / a[2][2]
-    x1 = (a[1][3] - a[1][2] * x2) / a[1][1]
-    x0 = (a[0][3] - a[0][1] * x1 - a[0][2] * x2) / a[0][0]
+    """x of A x = g for a 3 x 3 A (nested lists of floats) by Cramer's rule on Python floats (a
+    LAPACK call costs more than the arithmetic here; the damped normal matrices are well
+    conditioned, and a step is only taken if it lowers the cost); None when A is singular."""
+    (a, b, c), (d, e, f), (p, q, r) = A
+    c0, c1, c2 = e * r - f * q, f * p - d * r, d * q - e * p  # cofactors of the first row
+    det = a * c0 + b * c1 + c * c2
+    if det == 0.0 or not math.isfinite(det):
+        return None
+    g0, g1, g2 = g
+    x0 = (g0 * c0 + b * (f * g2 - g1 * r) + c * (g1 * q - e * g2)) / det
+    x1 = (a * (g1 * r - f * g2) + g0 * c1 + c * (d * g2 - g1 * p)) / det
+    x2 = (a * (e * g2 - g1 * q) + b * (g1 * p - d * g2) + g0 * c2) / det
     out = [x0, x1, x2]
     return out if all(map(math.isfinite, out)) else None
 
