@@ -152,7 +152,7 @@ def _pad_blobs(frames: Sequence[MeasurementFrame], rig: Rig, flat=None) -> _Blob
     lab_pad = np.full((m, kmax), -2)
     lab_pad[fi, slot] = lab
     allowed = (lab_pad[:, :, None] == -1) | (lab_pad[:, :, None] == np.arange(n))
-    R = np.stack([f.R for f in frames])
+    R = np.array([f.R for f in frames], float)
     Rr = (R @ rig.r.T).transpose(0, 2, 1).reshape(-1, 3)  # (m n, 3): R_i r_j, frame by frame
     Rl = (R @ rig.l.T).transpose(0, 2, 1).reshape(-1, 3)
     return _Blobs(frames, rig, R, counts, uv_pad, allowed, Rr, Rl,

@@ -57,7 +57,7 @@ def _frame_arrays(frames: Sequence[MeasurementFrame]):
     counts = np.fromiter((len(f.laser) for f in frames), int, len(frames))
     lab = np.concatenate([f.laser for f in frames]).astype(int, copy=False)
     uv = np.concatenate([f.uv for f in frames]).reshape(-1, 2)
-    return counts, lab, uv, np.stack([f.R for f in frames])
+    return counts, lab, uv, np.array([f.R for f in frames], float)  # (np.stack costs 2x)
 
 
 @dataclass(frozen=True, eq=False)
@@ -616,14 +616,16 @@ def laser_group_test(res: np.ndarray, J: np.ndarray, laser: np.ndarray, n_lasers
         return T, m, share
     # delta_j = -(A - A_j)^{-1} b_j; with e = a - g.delta_j on laser j's dots:
     # c_j = sum g e = ga - Gj delta,  e.e = aa - 2 delta.ga + delta^T Gj delta
-    delta = -np.linalg.solve(Gm[testable], ga[testable][:, :, None])[:, :, 0]
-    Gd = np.einsum("jkl,jl->jk", Gj[testable], delta)
-    c = ga[testable] - Gd
-    ee = aa[testable] - 2.0 * np.sum(delta * ga[testable], 1) + np.sum(delta * Gd, 1)
+    t_ = slice(None) if testable.all() else testable  # views, not copies, when all are
+    ga_t = ga[t_]
+    delta = -np.linalg.solve(Gm[t_], ga_t[:, :, None])[:, :, 0]
+    Gd = np.einsum("jkl,jl->jk", Gj[t_], delta)
+    c = ga_t - Gd
+    ee = aa[t_] - 2.0 * np.sum(delta * ga_t, 1) + np.sum(delta * Gd, 1)
     Ginv_c = np.linalg.solve(G, c.T).T  # w^2 c^T A^{-1} c = w c^T G^{-1} c
-    T[testable] = w * (ee - np.sum(c * Ginv_c, 1))
-    se = sa[testable] - np.sum(sg[testable] * delta, 1)  # sum of laser j's deleted residuals
-    share[testable] = se**2 / np.maximum(m[testable] * ee, 1e-300)
+    T[t_] = w * (ee - np.sum(c * Ginv_c, 1))
+    se = sa[t_] - np.sum(sg[t_] * delta, 1)  # sum of laser j's deleted residuals
+    share[t_] = se**2 / np.maximum(m[t_] * ee, 1e-300)
     return T, m, share
 
 
@@ -823,7 +825,7 @@ def _reject_laser_group(rig: Rig, sub: LabelledDots, sol: _Solve, scale: float,
     h, p3 = sol.h, sol.p3
     T, m_j, share = laser_group_test(sol.res, sol.J, sub.laser, rig.n, scale, h)
     with np.errstate(invalid="ignore"):
-        thr = chdtri(np.maximum(m_j, 1), GROUP_P)
+        thr = np.array([_chi2_isf(int(k), GROUP_P) for k in np.maximum(m_j, 1)])
         bad = (T > thr) & (T > GROUP_EFFECT * m_j) & (share > GROUP_OFFSET_SHARE)
     if not bad.any():
         return None

@@ -397,13 +397,14 @@ def fit_plane(points_world: np.ndarray) -> tuple[float, np.ndarray] | None:
     P = np.asarray(points_world, float)
     if len(P) < 3:
         return None
-    c = P.mean(0)
+    c = P.sum(0) / len(P)
     # the right singular vectors of P - c are the eigenvectors of the 3 x 3 scatter matrix
-    # (one small eigen-problem instead of an (N, 3) SVD); its eigenvalues are sv^2
+    # (one small eigen-problem instead of an (N, 3) SVD); its eigenvalues are sv^2, so
+    # sv_2 < 1e-6 max(sv_1, 1e-12) (singular values descending) reads ev_1 < 1e-12 max(ev_2, 1e-24)
     Q = P - c
     ev, V = np.linalg.eigh(Q.T @ Q)
-    sv = np.sqrt(np.maximum(ev[::-1], 0.0))
-    if sv[1] < 1e-6 * max(sv[0], 1e-12):
+    ev1, ev2 = float(ev[1]), float(ev[2])
+    if max(ev1, 0.0) < 1e-12 * max(ev2, 1e-24):
         return None
     p3 = V[:, 0]
     if p3[2] < 0:

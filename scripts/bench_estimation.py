@@ -3,7 +3,7 @@
 (same process, same data).
 
     .venv/bin/python scripts/bench_estimation.py [--csv bench_estimation.csv] [--repeats 200]
-        [--accuracy N]
+        [--accuracy N] [--breakdown]
 
 Rows:
 - estimate: h, p3 from 100 frames x 8 lasers (labelled, sigma 0.3 px), closed-form start
@@ -162,6 +162,37 @@ def bench_calibrate(repeats: int, rng: np.random.Generator) -> dict:
                               f"|dl| {np.rad2deg(np.abs(ours.rig.l - rig.l).max()):.4f} deg"}
 
 
+def breakdown(repeats: int, rng: np.random.Generator) -> list[tuple[str, float]]:
+    """Where the labelled estimate's time goes: each stage of ``estimate`` timed on its own
+    (medians, ms), on the data of the first row."""
+    from laserbench.algorithms import estimation as E
+    rig = default_rig()
+    frames = make_frames(rig, 1.0, np.deg2rad(20.0), np.deg2rad(50.0), random_attitudes(rng, 100),
+                         rng, 0.3)
+    dots = LabelledDots.from_frames(frames)
+    h, p3 = initial_guess(rig, dots)
+    beams = E._Beams(rig, dots)
+    sol = E.solve(rig, dots, h, p3, beams=beams)
+    fit = E._gated_fit(rig, dots, h, p3, 0.3, E.GATE_SIGMA, 50, False)
+    est = E._estimate_from_fit(dots, fit, 0)
+    stages = [
+        ("flatten the frames (LabelledDots)", lambda: LabelledDots.from_frames(frames)),
+        ("closed-form start (triangulate, plane)", lambda: initial_guess(rig, dots)),
+        ("beam constants (R r, R l)", lambda: E._Beams(rig, dots)),
+        ("Gauss-Newton, Eq. (27) (3 model, 3 normal eqs)",
+         lambda: E.solve(rig, dots, h, p3, beams=beams)),
+        ("dot gate (noise, drift scales)",
+         lambda: E._gate_distances(rig, dots, dots, sol, True, 0.3, False)),
+        ("laser group test", lambda: E._reject_laser_group(rig, dots, sol, 0.3, E.GATE_SIGMA,
+                                                           np.zeros(rig.n, bool))),
+        ("checks + Estimate (covariance)", lambda: (E._check_fit(rig, dots, fit, 50, 5, False),
+                                                    E._estimate_from_fit(dots, fit, 0))),
+        ("dots the plane explains", lambda: E._explained(rig, frames, est, 0.5)),
+        ("whole estimate", lambda: estimate(frames, rig)),
+    ]
+    return [(name, 1e3 * median_time(fn, repeats)) for name, fn in stages]
+
+
 def accuracy(cases: int, rng: np.random.Generator) -> list[dict]:
     """The issue's accuracy statement: 40 frames, 8 lasers, sigma 0.3 px, 3 deg attitude jitter,
     h 0.5-1.6 m, theta 0-35 deg; labelled, and unlabelled with 20 % missing + 2 blobs/frame."""
@@ -194,6 +225,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--accuracy", type=int, default=0, metavar="N",
                     help="also run the accuracy statement over N random cases per row")
+    ap.add_argument("--breakdown", action="store_true",
+                    help="also time each stage of the labelled estimate (where the time goes)")
     args = ap.parse_args(argv)
     rng = np.random.default_rng(args.seed)
     rows = [bench_estimate(args.repeats, rng), bench_unlabelled(args.repeats, rng),
@@ -214,6 +247,11 @@ def main(argv=None) -> int:
         w.writeheader()
         w.writerows(rows)
     print(f"wrote {args.out}", file=sys.stderr)
+    if args.breakdown:
+        print()
+        print(f"{'labelled estimate, stage (run alone)':48s} {'ms':>7s}")
+        for name, ms in breakdown(args.repeats, rng):
+            print(f"{name:48s} {ms:7.3f}")
     if args.accuracy:
         acc = accuracy(args.accuracy, rng)
         print()
