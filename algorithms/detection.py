@@ -307,8 +307,8 @@ def robust_sigma(x: np.ndarray, clip: float = 4.0, iterations: int = 3) -> float
     An integer array (the detectors' signals: frame minus an 8-bit background or off frame) is
     reduced to its histogram first and every step works on the distinct values (a few hundred
     instead of ~10^5 samples): the medians and the kept sets are the same as on the samples,
-    the clipped mean and spread are summed exactly in float64 (the sample path sums in float32,
-    so the two agree to float32 rounding, ~1e-7 relative).
+    the clipped mean is summed exactly in float64 and the spread from exact sums of v and v^2
+    (the sample path sums in float32, so the two agree to float32 rounding, ~1e-7 relative).
 
     Parameters
     ----------
@@ -326,15 +326,24 @@ def robust_sigma(x: np.ndarray, clip: float = 4.0, iterations: int = 3) -> float
     dev = np.abs(values32 - med)
     order = np.argsort(dev, kind="stable")
     sigma = max(MAD_TO_SIGMA * float(_median_of_counts(dev[order], counts[order])), 0.5)
+    # the kept values are a run of the sorted distinct values (|v - med| is V-shaped in v, in
+    # float32 too): their count and sums are differences of cumulative sums (exact integers)
+    c0 = np.concatenate(([0], np.cumsum(counts)))
+    cv = counts * values
+    c1 = np.concatenate(([0.0], np.cumsum(cv)))
+    c2 = np.concatenate(([0.0], np.cumsum(cv * values)))
     for _ in range(iterations):
-        kept = np.abs(values32 - med) <= clip * sigma
-        c = counts[kept]
-        n = int(c.sum())
+        run = np.flatnonzero(np.abs(values32 - med) <= clip * sigma)
+        if run.size == 0:
+            break
+        i0, i1 = int(run[0]), int(run[-1]) + 1
+        n = int(c0[i1] - c0[i0])
         if n < 2:
             break
-        v = values[kept]
-        med = float(np.dot(c, v) / n)
-        sigma = max(float(np.sqrt(np.dot(c, (v - med) ** 2) / n)), 1e-6)
+        s1 = float(c1[i1] - c1[i0])
+        med = s1 / n
+        # sum c (v - med)^2 = s2 - med s1: the same variance to ~1e-14 relative
+        sigma = max(float(np.sqrt(max(float(c2[i1] - c2[i0]) - med * s1, 0.0) / n)), 1e-6)
     return sigma
 
 
@@ -684,9 +693,10 @@ def detect_threshold(image: np.ndarray, *, image_off=None, params: DetectorParam
 
     Binary ``b = image > T`` (cv2.threshold, THRESH_BINARY). With ``params.path="contours"``
     each external contour of ``b`` (cv2.findContours) is one dot at its centroid
-    ``(m10/m00, m01/m00)`` of the contour polygon (the moments cv2.moments gives, computed for
-    all contours at once by :func:`_contour_centroids`); contours of zero area (one pixel, or a
-    line one pixel wide) take the mean of their points. With ``"components"`` the
+    ``(m10/m00, m01/m00)`` of the contour polygon (the moments cv2.moments gives, summed in
+    integers contour by contour by :func:`_polygon_centroid`, or for many contours at once by
+    :func:`_contour_centroids`); contours of zero area (one pixel, or a line one pixel wide)
+    take the mean of their points. With ``"components"`` the
     blobs are the 8-connected components of ``b`` and the centroid is that of their pixels.
     No gating: every blob is reported (that is what the paper did).
     """
