@@ -24,7 +24,7 @@ Labels that are already known are kept: such a blob may only be matched with its
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Sequence
 
 import numpy as np
@@ -54,12 +54,15 @@ class Association:
     rejected : number of blobs dropped (no laser fits them).
     start : (h, p3) of the refined plane hypothesis, m and unit (3,), a start for the estimator.
     inlier_fraction : share of predicted on-image dots that found a blob.
+    blobs : the input frames' blobs as prepared for matching (private; handed back to
+        :func:`assign_to_plane` so that it need not prepare them again).
     """
 
     frames: list[MeasurementFrame]
     rejected: int
     start: tuple[float, np.ndarray]
     inlier_fraction: float
+    blobs: "_Blobs | None" = field(default=None, repr=False)
 
 
 def _plane_from_three(P: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
@@ -460,7 +463,7 @@ def associate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.
     out, rejected = _apply_labels(blobs, _labels(blobs, match))
     if n_found < 3:
         raise NoAnswer(f"no plane explains the dots: {n_found} of {n_pred} predicted dots found")
-    return Association(out, rejected, (h, p3), n_found / max(n_pred, 1))
+    return Association(out, rejected, (h, p3), n_found / max(n_pred, 1), blobs)
 
 
 def _apply_labels(blobs: "_Blobs", lab_pad: np.ndarray) -> tuple[list, int]:
@@ -485,14 +488,16 @@ def _labels(blobs: _Blobs, match) -> np.ndarray:
 
 
 def assign_to_plane(frames: Sequence[MeasurementFrame], rig: Rig, h: float, p3: np.ndarray,
-                    gate_px: float) -> Association:
+                    gate_px: float, blobs: "_Blobs | None" = None) -> Association:
     """Label the blobs of ``frames`` with the dots a known plane (h, p3) predicts.
 
     Per frame, a Hungarian matching of the predicted on-image dots and the blobs, gated at
     ``gate_px``; known labels are kept as constraints; unmatched blobs are dropped. The
-    estimator calls it with its own (maximum-likelihood) plane to re-check the association.
+    estimator calls it with its own (maximum-likelihood) plane to re-check the association,
+    passing ``Association.blobs`` of the same frames and rig (else they are prepared here).
     """
-    blobs = _pad_blobs(frames, rig)
+    if blobs is None or blobs.frames is not frames or blobs.rig is not rig:
+        blobs = _pad_blobs(frames, rig)
     match = _assign(blobs, h, p3, np.arange(len(frames)), gate_px)
     out, rejected = _apply_labels(blobs, _labels(blobs, match))
     n_pred = match[3]

@@ -1130,7 +1130,7 @@ def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3
     # the association's own SVD plane; refit if it finds more dots. The gate follows the robust
     # noise scale (not the rms, which dots of a second surface inflate).
     gate = max(1.5, 6.0 * sigma_px, 6.0 * est.noise_px, gate_sigma * est.drift_px)
-    again = assign_to_plane(frames, rig, est.h, est.p3, gate)
+    again = assign_to_plane(frames, rig, est.h, est.p3, gate, assoc.blobs)
     n_again = sum(len(f.laser) for f in again.frames)
     if n_again > est.dots_used:
         try:
