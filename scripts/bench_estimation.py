@@ -55,8 +55,10 @@ def median_time(fn, repeats: int) -> float:
     return float(np.median(ts))
 
 
-def median_times(fns, repeats: int) -> list[float]:
-    """Median times of several callables, run interleaved (a, b, a, b, ...)."""
+def median_times(fns, repeats: int, best: list | None = None) -> list[float]:
+    """Median times of several callables, run interleaved (a, b, a, b, ...); their best
+    (least) times are appended to ``best`` when given (on a loaded machine the best times
+    are the steadier comparison)."""
     for fn in fns:
         fn()  # warm up
     ts = [[] for _ in fns]
@@ -65,6 +67,8 @@ def median_times(fns, repeats: int) -> list[float]:
             t0 = time.perf_counter()
             fn()
             t.append(time.perf_counter() - t0)
+    if best is not None:
+        best.extend(float(np.min(t)) for t in ts)
     return [float(np.median(t)) for t in ts]
 
 
@@ -78,9 +82,6 @@ def bench_estimate(repeats: int, rng: np.random.Generator) -> dict:
     frames = make_frames(rig, *x_true, random_attitudes(rng, 100), rng, 0.3)
     ours = estimate(frames, rig)
     old = old_estimation.estimate(frames, rig)
-    t_ours, t_old = median_times([lambda: estimate(frames, rig),
-                                  lambda: old_estimation.estimate(frames, rig)], repeats)
-
     dots = LabelledDots.from_frames(frames)
     r, l = rig.r[dots.laser], rig.l[dots.laser]
 
@@ -90,14 +91,17 @@ def bench_estimate(repeats: int, rng: np.random.Generator) -> dict:
 
     h0, p30 = initial_guess(rig, dots)
     x0 = np.array([h0, *map(float, angles_from_p3(p30))])
-    fit = least_squares(residual, x0, jac="2-point", method="trf", x_scale="jac",
-                        xtol=1e-12, ftol=1e-12, gtol=1e-12)
-    t_sp = median_time(lambda: least_squares(residual, x0, jac="2-point", method="trf",
-                                             x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12),
-                       max(5, repeats // 10))
+    kw = dict(jac="2-point", method="trf", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    fit = least_squares(residual, x0, **kw)
+    best = []
+    t_ours, t_old, t_sp = median_times([lambda: estimate(frames, rig),
+                                        lambda: old_estimation.estimate(frames, rig),
+                                        lambda: least_squares(residual, x0, **kw)], repeats, best)
+
     return {"task": "estimate 100 frames x 8 lasers", "ours_ms": 1e3 * t_ours,
             "old_ms": 1e3 * t_old, "scipy_ms": 1e3 * t_sp, "old_ratio": t_old / t_ours,
-            "scipy_ratio": t_sp / t_ours,
+            "scipy_ratio": t_sp / t_ours, "ours_best_ms": 1e3 * best[0],
+            "old_best_ms": 1e3 * best[1], "scipy_best_ms": 1e3 * best[2],
             "goal": "<= 0.3 ms, >= 5x scipy",  # issue 15
             "vs_old": _difference(ours, old.h, old.p3),
             "vs_scipy": _difference(ours, fit.x[0], p3_from_angles(fit.x[1], fit.x[2])),
@@ -112,13 +116,17 @@ def bench_unlabelled(repeats: int, rng: np.random.Generator) -> dict:
                          missing=0.2, spurious=2)
     ours = estimate(frames, rig)
     old = old_estimation.estimate(frames, rig)
+    best = []
     t, t_old = median_times([lambda: estimate(frames, rig),
-                             lambda: old_estimation.estimate(frames, rig)], max(5, repeats // 10))
+                             lambda: old_estimation.estimate(frames, rig)], max(5, repeats // 10),
+                            best)
     same = "same" if (np.array_equal(ours.dots.laser, old.dots.laser)
                       and np.array_equal(ours.used, old.used)) else "DIFFERENT"
     return {"task": "estimate 40 frames unlabelled (+assoc.)", "ours_ms": 1e3 * t,
             "old_ms": 1e3 * t_old, "scipy_ms": float("nan"), "old_ratio": t_old / t,
-            "scipy_ratio": float("nan"), "goal": "<= 5 ms",  # issue 15
+            "scipy_ratio": float("nan"), "ours_best_ms": 1e3 * best[0],
+            "old_best_ms": 1e3 * best[1], "scipy_best_ms": float("nan"),
+            "goal": "<= 5 ms",  # issue 15
             "vs_old": f"{_difference(ours, old.h, old.p3)}, {same} labels and dots used",
             "vs_scipy": f"{ours.dots_rejected} rejected of {ours.dots_used + ours.dots_rejected}",
             "error_vs_truth": f"h {abs(ours.h - 1.0) * 100:.3f} %, normal "
@@ -155,18 +163,20 @@ def bench_calibrate(repeats: int, rng: np.random.Generator) -> dict:
     rig_sp = mdl.rig(fit.x)
     return {"task": "calibrate 800 frames (24 params)", "ours_ms": 1e3 * t_ours,
             "old_ms": float("nan"), "scipy_ms": 1e3 * t_sp, "old_ratio": float("nan"),
-            "scipy_ratio": t_sp / t_ours, "goal": "<= 1000 ms", "vs_old": "",
+            "scipy_ratio": t_sp / t_ours, "ours_best_ms": float("nan"), "old_best_ms": float("nan"),
+            "scipy_best_ms": float("nan"), "goal": "<= 1000 ms", "vs_old": "",
             "vs_scipy": f"|dr| {np.abs(ours.rig.r - rig_sp.r).max():.1e} m, "
                           f"|dl| {np.abs(ours.rig.l - rig_sp.l).max():.1e}",
             "error_vs_truth": f"|dr| {np.abs(ours.rig.r - rig.r).max() * 1e3:.3f} mm, "
                               f"|dl| {np.rad2deg(np.abs(ours.rig.l - rig.l).max()):.4f} deg"}
 
 
-def breakdown(repeats: int, rng: np.random.Generator) -> list[tuple[str, float]]:
+def breakdown(repeats: int, seed: int) -> list[tuple[str, float]]:
     """Where the labelled estimate's time goes: each stage of ``estimate`` timed on its own
-    (medians, ms), on the data of the first row."""
+    (medians, ms), on the data of the first row (the same seed)."""
     from laserbench.algorithms import estimation as E
     rig = default_rig()
+    rng = np.random.default_rng(seed)
     frames = make_frames(rig, 1.0, np.deg2rad(20.0), np.deg2rad(50.0), random_attitudes(rng, 100),
                          rng, 0.3)
     dots = LabelledDots.from_frames(frames)
@@ -242,6 +252,13 @@ def main(argv=None) -> int:
         print(f"{r['task']:40s} {r['ours_ms']:8.3f} {r['old_ms']:8.3f} {r['scipy_ms']:9.2f} "
               f"{r['old_ratio']:8.1f} {r['scipy_ratio']:10.1f}  {r['goal']:23s} "
               f"{r['vs_old'] or '-'}; {r['vs_scipy']}; {r['error_vs_truth']}")
+    for r in rows:
+        if np.isfinite(r["ours_best_ms"]):
+            print(f"  best of the runs, {r['task']}: ours {r['ours_best_ms']:.3f} ms, old "
+                  f"{r['old_best_ms']:.3f} ms ({r['old_best_ms'] / r['ours_best_ms']:.1f}x)"
+                  + (f", scipy {r['scipy_best_ms']:.3f} ms "
+                     f"({r['scipy_best_ms'] / r['ours_best_ms']:.1f}x)"
+                     if np.isfinite(r["scipy_best_ms"]) else ""))
     with open(args.out, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()
@@ -250,7 +267,7 @@ def main(argv=None) -> int:
     if args.breakdown:
         print()
         print(f"{'labelled estimate, stage (run alone)':48s} {'ms':>7s}")
-        for name, ms in breakdown(args.repeats, rng):
+        for name, ms in breakdown(args.repeats, args.seed):
             print(f"{name:48s} {ms:7.3f}")
     if args.accuracy:
         acc = accuracy(args.accuracy, rng)
