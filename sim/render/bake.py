@@ -32,7 +32,7 @@ board, post and floor are; a user's platform mesh is not accepted), no vehicle b
 moves with the pose), pinhole render camera (distortion is the usual radiometric remap after
 it). The floor's bake covers the board's and post's sun shadow and sky occlusion out to
 :data:`SKY_MARGIN_IN_HEIGHTS` times the tallest part's height; beyond it the floor is open sky
-(the occlusion left out there is below 2e-4 of the sky term for the default board).
+(the occlusion left out there is below 0.1 % of the sky term for the default board).
 """
 from __future__ import annotations
 
@@ -408,9 +408,12 @@ class AmbientBake:
             n = (hi - lo + 1).astype(int)
             if n[0] * n[1] * w * h <= MAX_TILED_TEXELS:
                 key = (f.part, int(n[0]), int(n[1]))
-                tiled = self._tiled.get(key)
+                tiled = self._tiled.pop(key, None)
                 if tiled is None:
-                    tiled = self._tiled[key] = np.tile(a, (int(n[1]), int(n[0])))
+                    tiled = np.tile(a, (int(n[1]), int(n[0])))
+                self._tiled[key] = tiled  # most recent last; a few kept (altitude changes)
+                while len(self._tiled) > 4:
+                    self._tiled.pop(next(iter(self._tiled)))
                 M = np.array([[1, 0, -w * lo[0]], [0, 1, -h * lo[1]], [0, 0, 1.0]]) @ M
                 return cv2.warpPerspective(tiled, M, size,
                                            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
