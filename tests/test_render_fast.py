@@ -133,3 +133,25 @@ def test_fibonacci_lattice_is_stratified():
     lat = bake._fib_lattice(89)
     for axis in (0, 1):
         assert sorted(np.rint(lat[:, axis] * 89).astype(int)) == list(range(89))
+
+
+def test_cli_spp_traces_the_ambient_pass(tmp_path):
+    """``laserbench render --spp N`` asks for the traced pass at N samples (a bake has none);
+    without it the manifest's scene carries the default ``ambient = "auto"``."""
+    import json
+    import subprocess
+    import sys
+
+    from laserbench.algorithms.io import write_rig
+
+    write_rig(tmp_path / "rig.json", default_rig(small_camera()))
+    toml = tmp_path / "small.toml"
+    toml.write_text('name = "small"\nrig = "rig.json"\n')
+    for extra, want in ((["--spp", "1"], "trace"), ([], "auto")):
+        out = tmp_path / f"out{len(extra)}"
+        r = subprocess.run([sys.executable, "-m", "laserbench.sim.cli.main", "render", "--scene",
+                            str(toml), "--out", str(out), "--quiet", *extra],
+                           capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+        man = json.loads((out / "manifest.json").read_text())
+        assert man["scene"]["render"]["ambient"] == want

@@ -40,8 +40,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--laser-off-frames", action="store_true",
                    help="after each frame, an exposure with the lasers off (image_off)")
     p.add_argument("--spp", type=integer(1, MAX_SPP), metavar="N",
-                   help="samples per pixel of the ambient pass "
-                   "(scene default 4; the laser crops keep render.laser_spp)")
+                   help="trace the ambient pass with Mitsuba at N samples per pixel "
+                   "(default: the scene's render.ambient, baked where possible; the laser "
+                   "crops keep render.laser_spp)")
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default=None,
                    help="render on the CPU (Mitsuba LLVM) or an NVIDIA GPU (Mitsuba CUDA); "
                    "auto (the scene's default): the GPU when a usable one exists")
@@ -76,6 +77,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.device:
         scene = replace(scene, render=replace(scene.render, device=args.device))
+    if args.spp is not None:  # samples per pixel are the traced ambient pass's (a bake has none)
+        scene = replace(scene, render=replace(scene.render, ambient="trace"))
     resolve_variant(scene.render.variant, scene.render.device)  # no GPU: bad input, now
 
     bar = (lambda it: progress(it, total=args.frames, desc="render", quiet=args.quiet))
