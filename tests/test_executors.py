@@ -151,3 +151,22 @@ def test_a_kept_pool_serves_several_maps_with_the_same_workers(kept_pool):
     second = {pid for _, pid in kept_pool.map_unordered(_square_and_pid, range(4))}
     assert len(first | second) <= 2  # the same two workers served both maps
     assert os.getpid() not in first | second
+
+
+@pytest.mark.long  # a Ray instance takes 10-20 s to start here
+def test_ray_tasks_run_at_their_cpu_share_and_a_kept_instance_stops_on_exit():
+    ray = pytest.importorskip("ray", reason="Ray not installed (pip install 'laserbench[ray]')")
+    from laserbench.sim.data.executors import RayExecutor
+
+    if ray.is_initialized():
+        pytest.skip("a Ray instance already runs in this process")
+    from laserbench.sim.render.llvm import limit_threads
+
+    # Ray's workers cannot import this test module: library functions as the tasks
+    with RayExecutor(num_cpus=2, cpus_per_task=1) as ex:
+        assert ex.start() > 0
+        # limit_threads returns the drjit thread count the task ran with before it
+        assert list(ex.map_unordered(limit_threads, [1, 1])) == [1, 1]
+        assert ray.is_initialized()  # kept between maps
+        assert sorted(ex.map_unordered(abs, [-2, 3])) == [2, 3]
+    assert not ray.is_initialized()
