@@ -23,8 +23,10 @@ The honest comparison on a machine of C cores: N workers of 1 thread each agains
   says what that took. (This process rendered the same throw-away frame before the one-worker
   rows.) Workers' thread shares: C / N each, re-divided among
   the tasks still running at the end of the build.
-- ``N workers, cold``: ``laserbench dataset --workers N`` as a one-shot run pays it (worker
-  start-up, imports, JIT inside the wall time).
+- ``command, --workers 1`` and ``command, --workers N``: ``laserbench dataset`` as a user runs
+  it, in a fresh interpreter: start-up, imports, worker processes and first compiles are inside
+  the wall time (the honest pair for a one-shot build; start-up is amortised only over larger
+  datasets).
 - ``Ray N CPUs, warm``: a local Ray instance (``ray.init(num_cpus=N)``, Ray workers warmed like
   the pool's) when Ray is installed (``pip install 'laserbench[ray]'``); ``start-up`` is
   ``ray.init`` plus the warm-up.
@@ -41,8 +43,10 @@ import argparse
 import csv
 import hashlib
 import io
+import json
 import os
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -118,6 +122,19 @@ def without_scene_caches():
         textures.make_texture, backend.laser_profile = saved
 
 
+def spec_toml(raw: dict) -> str:
+    """The bench's spec dict as TOML (numbers, strings and lists of numbers only)."""
+    def val(v):
+        if isinstance(v, list):
+            return "[" + ", ".join(val(x) for x in v) + "]"
+        return json.dumps(v) if isinstance(v, str) else repr(v)
+
+    top = [f"{k} = {val(v)}" for k, v in raw.items() if not isinstance(v, dict)]
+    tables = [f"\n[{k}]\n" + "\n".join(f"{kk} = {val(vv)}" for kk, vv in v.items())
+              for k, v in raw.items() if isinstance(v, dict)]
+    return "\n".join(top) + "\n" + "\n".join(tables) + "\n"
+
+
 def digest(root: Path) -> dict[str, str]:
     return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
             for p in sorted(root.rglob("*")) if p.is_file()}
@@ -137,6 +154,9 @@ def main(argv=None) -> int:
                     help="workers of the parallel rows (default: the cores, %(default)s)")
     ap.add_argument("--spp", type=int, default=4)
     ap.add_argument("--no-ray", action="store_true", help="skip the Ray row")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="builds per row, the fastest kept (on a loaded machine: the one the "
+                         "other jobs disturbed least)")
     ap.add_argument("--csv", default=None, help="also write the table as CSV here")
     args = ap.parse_args(argv)
     n = args.workers
@@ -158,24 +178,46 @@ def main(argv=None) -> int:
         tmp = Path(tmp)
         ref: dict[str, str] | None = None
 
+        spec_file = tmp / "bench.toml"
+        spec_file.write_text(spec_toml(raw))
+
         def run(name: str, executor, workers: int, threads: str, startup: float | None,
                 goal: bool) -> None:
+            """One row: ``executor`` builds the spec (an int: the command with that many
+            --workers, in a fresh interpreter), ``--repeat`` times; the fastest build counts."""
+            best = None
+            for _ in range(args.repeat):
+                got = once(executor)
+                best = got if best is None or got[1] < best[1] else best
+            frames, wall, cpu, d = best
             nonlocal ref
+            ref = d if ref is None else ref
+            rows.append({"config": name, "workers": workers, "threads": threads,
+                         "frames": frames, "wall_s": wall, "fps": frames / wall,
+                         "startup_s": startup, "cpu_per_frame": cpu / frames, "goal": goal,
+                         "same_bytes": d == ref, "load1": os.getloadavg()[0]})
+
+        def once(executor) -> tuple[int, float, float, dict[str, str]]:
+            """(frames, wall s, CPU s, digest) of one build."""
             out = tmp / f"row{len(rows)}"
             clock = CpuClock()
             clock.start()
             t0 = time.perf_counter()
-            rep = build_dataset(spec, out, executor=executor)
+            if isinstance(executor, int):
+                res = subprocess.run([sys.executable, "-m", "laserbench.sim.cli.main", "dataset",
+                                      str(spec_file), "--out", str(out), "--workers",
+                                      str(executor), "--quiet", "--json"],
+                                     capture_output=True, text=True)
+                if res.returncode != 0:
+                    raise SystemExit(f"laserbench dataset failed: {res.stderr.strip()[-500:]}")
+                frames = json.loads(res.stdout)["frames_rendered"]
+            else:
+                frames = build_dataset(spec, out, executor=executor).frames_rendered
             wall = time.perf_counter() - t0
             cpu = clock.stop()
             d = digest(out)
-            ref = d if ref is None else ref
-            rows.append({"config": name, "workers": workers, "threads": threads,
-                         "frames": rep.frames_rendered, "wall_s": wall,
-                         "fps": rep.frames_rendered / wall, "startup_s": startup,
-                         "cpu_per_frame": cpu / rep.frames_rendered, "goal": goal,
-                         "same_bytes": d == ref, "load1": os.getloadavg()[0]})
             shutil.rmtree(out, ignore_errors=True)
+            return frames, wall, cpu, d
 
         warm = partial(warm_up, spec)  # a throw-away frame: imports and kernels
         warm()  # in this process, for the one-worker rows
@@ -187,8 +229,8 @@ def main(argv=None) -> int:
             None, False)
         with LocalExecutor(n, preload=WORKER_PRELOAD) as ex:
             run(f"{n} workers, warm pool", ex, n, f"{cores // n} each", ex.start(warm), True)
-        run(f"{n} workers, cold (one-shot)", LocalExecutor(n), n, f"{cores // n} each", None,
-            True)
+        run("command, --workers 1", 1, 1, str(cores), None, False)
+        run(f"command, --workers {n}", n, n, f"{cores // n} each", None, False)
         if have_ray:
             with RayExecutor(num_cpus=n, preload=WORKER_PRELOAD) as ex:
                 run(f"Ray {n} CPUs, warm", ex, n, "1 each", ex.start(warm), True)
