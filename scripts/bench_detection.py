@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Frames per second per core of each detector on 752 x 480 frames; prints a table, writes CSV.
 
-    .venv/bin/python scripts/bench_detection.py [--frames 40] [--repeat 5] [--csv PATH]
+    .venv/bin/python scripts/bench_detection.py [--frames 40] [--repeat 7] [--csv PATH]
 
 OpenCV runs on one thread (cv2.setNumThreads(1)) so the numbers are per core. The frames are
 synthetic (sim/render/spots.py): eight saturated dots on a dark textured floor (indoors, the
@@ -11,7 +11,7 @@ shift of up to 6 px (hover motion between the exposures). The paper ran its dete
 frames/s on the on-board computer next to the flight controller.
 
 Each row is timed beside its baselines in the same run, on the same frames, best of
-``--repeat`` passes:
+``--repeat`` passes, the passes of new, old and raw alternating:
 
 * old: the pre-issue-15 detectors (tests/_detection_reference.py, the old code unchanged);
 * raw cv2: the OpenCV calls of the method on the whole frame and nothing else (no Python per
@@ -131,21 +131,23 @@ def agreement(frames, method, over) -> str:
     return "same" if same else f"{worst:.3f} px, {dn:+d} dots"
 
 
-def timed(fn, frames, repeat: int) -> float:
-    """Frames/s of ``fn(frame)``, best of ``repeat`` passes over ``frames``."""
-    best = np.inf
+def timed(fns, frames, repeat: int) -> list[float]:
+    """Frames/s of each ``fn(frame)``, best of ``repeat`` passes over ``frames``; the passes of
+    the functions alternate, so that a change of the machine's load reaches all of them."""
+    best = [np.inf] * len(fns)
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        for f in frames:
-            fn(f)
-        best = min(best, time.perf_counter() - t0)
-    return len(frames) / best
+        for i, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            for f in frames:
+                fn(f)
+            best[i] = min(best[i], time.perf_counter() - t0)
+    return [len(frames) / b for b in best]
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--frames", type=int, default=40, help="distinct frames per case")
-    ap.add_argument("--repeat", type=int, default=5, help="passes; the best is reported")
+    ap.add_argument("--repeat", type=int, default=7, help="passes; the best is reported")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--csv", default=str(Path(__file__).with_suffix(".csv")),
                     help="CSV to write (default: next to this script)")
@@ -165,11 +167,10 @@ def main(argv=None) -> int:
         for label, method, over, raw_fn, goal in VARIANTS:
             p_new = default_params(method, **over)
             p_old = reference.default_params(method, **over)
-            fps = timed(lambda f: detect(f.on, method=method, image_off=f.off, params=p_new),
-                        frames, args.repeat)
-            old = timed(lambda f: reference.detect(f.on, method=method, image_off=f.off,
-                                                   params=p_old), frames, args.repeat)
-            raw = timed(raw_fn, frames, args.repeat)
+            fps, old, raw = timed(
+                [lambda f: detect(f.on, method=method, image_off=f.off, params=p_new),
+                 lambda f: reference.detect(f.on, method=method, image_off=f.off, params=p_old),
+                 raw_fn], frames, args.repeat)
             dots = np.mean([detect(f.on, method=method, image_off=f.off, params=p_new).n
                             for f in frames])
             rows.append({"case": case, "detector": label, "frames_per_s": round(fps, 1),
