@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Frames per second per core of each detector on 752 x 480 frames; prints a table, writes CSV.
 
-    .venv/bin/python scripts/bench_detection.py [--frames 40] [--repeat 7] [--csv PATH]
+    .venv/bin/python scripts/bench_detection.py [--frames 40] [--repeat 7] [--csv PATH] [--breakdown]
 
 OpenCV runs on one thread (cv2.setNumThreads(1)) so the numbers are per core. The frames are
 synthetic (sim/render/spots.py): eight saturated dots on a dark textured floor (indoors, the
@@ -144,17 +144,73 @@ def timed(fns, frames, repeat: int) -> list[float]:
     return [len(frames) / b for b in best]
 
 
+def breakdown(frames, repeat: int) -> list[tuple[str, str, float]]:
+    """Per-stage time (us, best over frames and passes) of the adaptive and difference
+    detectors at their defaults: what is left of them, stage by stage."""
+    from laserbench.algorithms import detection as det
+
+    pa, pd = det.default_params("adaptive"), det.default_params("difference")
+
+    def best(fn, args):
+        t = np.inf
+        for _ in range(repeat):
+            for a in args:
+                t0 = time.perf_counter()
+                fn(a)
+                t = min(t, time.perf_counter() - t0)
+        return 1e6 * t
+
+    on = [f.on for f in frames]
+    bg = [det._local_background_u8(im, pa.cell, pa.window) for im in on]
+    sig = [cv2.subtract(im, b, dtype=cv2.CV_16S) for im, b in zip(on, bg)]
+    noise = det.robust_sigma(sig[0][::2, ::2])
+    T = max(pa.k_sigma * noise, pa.min_threshold)
+    low = det._hysteresis_level(T, noise, pa.grow)
+    aligned = [det.align_off_frame(f.off, f.on)[0] for f in frames]
+    k = np.ones((3, 3), np.uint8)
+    rows = [
+        ("adaptive", "total", best(lambda im: det.detect(im, method="adaptive", params=pa), on)),
+        ("adaptive", "background B (resize, median, resize)",
+         best(lambda im: det._local_background_u8(im, pa.cell, pa.window), on)),
+        ("adaptive", "I - B (cv2.subtract)", best(lambda i: cv2.subtract(on[i], bg[i],
+                                                                   dtype=cv2.CV_16S),
+                                                  range(len(on)))),
+        ("adaptive", "robust noise (histogram)", best(lambda x: det.robust_sigma(x[::2, ::2]),
+                                                      sig)),
+        ("adaptive", "windows (8x8 tile maxima, groups)",
+         best(lambda x: det._seeded_windows(x, T, low), sig)),
+        ("adaptive", "windows + blobs (mosaic, labels, moments)",
+         best(lambda i: det._windowed_blobs(sig[i], T, low, on[i], pa, "adaptive", T),
+              range(len(on)))),
+        ("difference", "total", best(lambda f: det.detect(f.on, method="difference",
+                                                          image_off=f.off, params=pd), frames)),
+        ("difference", "registration (align_off_frame)",
+         best(lambda f: det.align_off_frame(f.off, f.on), frames)),
+        ("difference", "  of which the full-frame warpAffine",
+         best(lambda f: cv2.warpAffine(f.off, np.float32([[1, 0, 2.3], [0, 1, -1.7]]),
+                                       (f.off.shape[1], f.off.shape[0]),
+                                       flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE),
+              frames)),
+        ("difference", "dilate + subtract", best(lambda i: cv2.subtract(
+            on[i], cv2.dilate(aligned[i], k), dtype=cv2.CV_16S), range(len(on)))),
+    ]
+    return rows
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--frames", type=int, default=40, help="distinct frames per case")
     ap.add_argument("--repeat", type=int, default=7, help="passes; the best is reported")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--breakdown", action="store_true",
+                    help="also print the adaptive and difference detectors' time per stage")
     ap.add_argument("--csv", default=str(Path(__file__).with_suffix(".csv")),
                     help="CSV to write (default: next to this script)")
     args = ap.parse_args(argv)
     cv2.setNumThreads(1)
     rng = np.random.default_rng(args.seed)
     rows = []
+    frames_by_case = {}
     for case, kw in CASES.items():
         frames = []
         for _ in range(args.frames):
@@ -164,6 +220,7 @@ def main(argv=None) -> int:
             off = cv2.warpAffine(f.off, M, (f.off.shape[1], f.off.shape[0]),
                                  flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
             frames.append(SpotFrame(f.on, off, f.centres))
+        frames_by_case[case] = frames
         for label, method, over, raw_fn, goal in VARIANTS:
             p_new = default_params(method, **over)
             p_old = reference.default_params(method, **over)
@@ -196,6 +253,10 @@ def main(argv=None) -> int:
               f"{r['old_frames_per_s']:>6.0f} | {r['speedup']:>5.1f} | "
               f"{r['raw_opencv_frames_per_s']:>7.0f} | {goal:>6} | {share:>7} | "
               f"{r['ms_per_frame']:>8.3f} | {r['dots_per_frame']:>7.2f} | {r['agreement']:<20} |")
+    if args.breakdown:
+        print(f"\n# time per stage, indoor frames, best single call (us)")
+        for method, stage, us in breakdown(frames_by_case["indoor"], args.repeat):
+            print(f"| {method:<10} | {stage:<42} | {us:>8.1f} |")
     if args.csv:
         with open(args.csv, "w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=list(rows[0]))
