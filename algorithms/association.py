@@ -358,14 +358,22 @@ def _msac_candidates(top: np.ndarray, s_top: np.ndarray, s: np.ndarray, f_sel: n
     """
     cands = [int(top[int(np.argmax(s_top))])]
     lasers_of = np.sum(f_sel, axis=1) * 2 >= n_sel  # (H, n)
-    seen = {lasers_of[cands[0]].tobytes()}
-    for t in np.argsort(-s, kind="stable"):
-        if s[t] < 0.5 * s.max() or len(cands) >= MSAC_CANDIDATES:
+    order = np.argsort(-s, kind="stable")
+    order = order[s[order] >= 0.5 * s.max()]  # the loop below stops at the first one under
+    if lasers_of.shape[1] <= 62:  # each set of lasers as one integer (bit j: laser j)
+        code = lasers_of.astype(np.int64) @ (np.int64(1) << np.arange(lasers_of.shape[1]))
+        keys = code.tolist()
+        seen = {keys[cands[0]]}
+        ordered = zip(order.tolist(), code[order].tolist())
+    else:
+        seen = {lasers_of[cands[0]].tobytes()}
+        ordered = ((int(t), lasers_of[t].tobytes()) for t in order)
+    for t, key in ordered:
+        if len(cands) >= MSAC_CANDIDATES:
             break
-        key = lasers_of[t].tobytes()
         if key not in seen:
             seen.add(key)
-            cands.append(int(t))
+            cands.append(t)
     return cands
 
 

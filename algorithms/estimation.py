@@ -219,6 +219,8 @@ class _Solve:
     iterations: int
     converged: bool
     J: np.ndarray  # (N, 2, 3) d(u, v)/d(h, t) at the solution
+    Pl: np.ndarray | None = None  # (2, N), G (3, N): J[i] = outer(Pl[:, i], G[:, i])
+    G: np.ndarray | None = None
 
 
 class _Beams:
@@ -417,7 +419,7 @@ def solve(rig: Rig, dots: LabelledDots, h0: float, p30: np.ndarray, sigma_px: fl
     JtJ, _, Pl, G = mod.normal_equations(b, B)
     J = Pl.T[:, :, None] * G.T[:, None, :]  # (N, 2, 3) d(u, v)/d(h, t), rank one per dot
     res = np.column_stack([mod.ru, mod.rv])
-    return _Solve(h, p3, w * JtJ, B, res, it, converged, J)
+    return _Solve(h, p3, w * JtJ, B, res, it, converged, J, Pl, G)
 
 
 def sol_rms(sol: "_Solve") -> float:
@@ -590,19 +592,42 @@ def laser_group_test(res: np.ndarray, J: np.ndarray, laser: np.ndarray, n_lasers
     """
     a, _, t, _ = beam_components(res, J[:, :, 0])
     g = t[:, 0, None] * J[:, 0] + t[:, 1, None] * J[:, 1]  # (N, 3)
+    return _group_test(a, g.T, laser, n_lasers, scale_px, h)
+
+
+def _beam_terms(sol: "_Solve"):
+    """:func:`beam_components` of a solve's residuals, and the rows g (3, N) of
+    :func:`laser_group_test`, from the rank-one Jacobian J_i = Pl_i G_i^T of :func:`solve`:
+    t_i = J_i[:, 0] = G_0i Pl_i, so the unit t is sign(G_0i) Pl_i / |Pl_i| and
+    g_i = t^T J_i = sign(G_0i) |Pl_i| G_i (contiguous rows, no (N, 2, 3) slicing).
+
+    Returns along, across (N,), ok (N,) (t != 0) and g (3, N).
+    """
+    Pl, G, res = sol.Pl, sol.G, sol.res
+    nP = np.sqrt(Pl[0] * Pl[0] + Pl[1] * Pl[1])
+    ok = nP * np.abs(G[0]) > 0
+    f = np.where(ok, np.sign(G[0]), 0.0) / np.where(ok, nP, 1.0)
+    u0, u1 = Pl[0] * f, Pl[1] * f
+    ru, rv = res[:, 0], res[:, 1]
+    return ru * u0 + rv * u1, rv * u0 - ru * u1, ok, (f * nP * nP) * G
+
+
+def _group_test(a: np.ndarray, g: np.ndarray, laser: np.ndarray, n_lasers: int, scale_px: float,
+                h: float):
+    """:func:`laser_group_test` from the along-beam residuals a (N,) and the rows g (3, N)."""
     w = 1.0 / scale_px**2
     # per-laser sums of g g^T, g a, a^2, the count, a and g in one product
     N = len(a)
     O = np.zeros((n_lasers, N))  # (n, N) one-hot of the lasers
     O[laser, np.arange(N)] = 1.0
-    cols = np.empty((N, 18))
-    cols[:, :9] = (g[:, :, None] * g[:, None, :]).reshape(-1, 9)
-    cols[:, 9:12] = g * a[:, None]
-    cols[:, 12] = a * a
-    cols[:, 13] = 1.0
-    cols[:, 14] = a
-    cols[:, 15:] = g
-    sums = O @ cols
+    cols = np.empty((18, N))
+    cols[:9] = (g[:, None, :] * g[None, :, :]).reshape(9, N)
+    cols[9:12] = g * a
+    cols[12] = a * a
+    cols[13] = 1.0
+    cols[14] = a
+    cols[15:] = g
+    sums = O @ cols.T
     Gj, ga, aa, m = sums[:, :9].reshape(-1, 3, 3), sums[:, 9:12], sums[:, 12], sums[:, 13]
     sa, sg = sums[:, 14], sums[:, 15:18]
     G = Gj.sum(0)
@@ -767,7 +792,10 @@ def _gate_distances(rig: Rig, dots: LabelledDots, sub: LabelledDots, sol: _Solve
     if cluttered:
         scale, drift = float(sigma_px), 0.0
     else:
-        along, across, _, ok = beam_components(sol.res, sol.J[:, :, 0])
+        if sol.Pl is None:
+            along, across, _, ok = beam_components(sol.res, sol.J[:, :, 0])
+        else:
+            along, across, ok, _ = _beam_terms(sol)
         scale = _noise_scale(across, ok, sigma_px)
         drift = _drift_scale(along, ok, sub.laser, scale)
     if drift > scale:  # along the beams, the gate allows the vehicle's vertical drift
@@ -823,7 +851,11 @@ def _reject_laser_group(rig: Rig, sub: LabelledDots, sol: _Solve, scale: float,
     the laser of the largest T / threshold.
     """
     h, p3 = sol.h, sol.p3
-    T, m_j, share = laser_group_test(sol.res, sol.J, sub.laser, rig.n, scale, h)
+    if sol.Pl is None:
+        T, m_j, share = laser_group_test(sol.res, sol.J, sub.laser, rig.n, scale, h)
+    else:
+        along, _, _, g = _beam_terms(sol)
+        T, m_j, share = _group_test(along, g, sub.laser, rig.n, scale, h)
     with np.errstate(invalid="ignore"):
         thr = np.array([_chi2_isf(int(k), GROUP_P) for k in np.maximum(m_j, 1)])
         bad = (T > thr) & (T > GROUP_EFFECT * m_j) & (share > GROUP_OFFSET_SHARE)

@@ -179,3 +179,29 @@ def test_scalar_angles_are_frames_angles(np_rng):
     for q in p:
         th, ph = angles_from_p3(q)
         assert np.allclose(_angles(q), (th, ph), rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("camera", [Camera(), Camera(distortion=(-0.12, 0.03, 0.0012, -0.0009, 0.004))])
+def test_rank_one_beam_terms_equal_the_jacobians(np_rng, camera):
+    # solve() keeps J_i = Pl_i G_i^T; the gate and the group test read the beam directions and
+    # the group test's rows from (Pl, G): they must equal what beam_components gives from J
+    from laserbench.algorithms import estimation as E
+    base = default_rig()
+    rig = Rig(camera, base.r, base.l)
+    frames = _model_frames(rig, 0.9, p3_from_angles(0.3, 0.4), random_attitudes(np_rng, 20),
+                           np_rng, 0.3, True, 0)
+    dots = E.LabelledDots.from_frames(frames)
+    sol = E.solve(rig, dots, *E.initial_guess(rig, dots))
+    np.testing.assert_allclose(sol.J, sol.Pl.T[:, :, None] * sol.G.T[:, None, :], rtol=1e-15)
+    along, across, ok, g = E._beam_terms(sol)
+    a_ref, c_ref, t, ok_ref = E.beam_components(sol.res, sol.J[:, :, 0])
+    g_ref = t[:, 0, None] * sol.J[:, 0] + t[:, 1, None] * sol.J[:, 1]
+    np.testing.assert_array_equal(ok, ok_ref)
+    np.testing.assert_allclose(along, a_ref, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(across, c_ref, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(g.T, g_ref, rtol=1e-12, atol=1e-9)
+    T, m, share = E.laser_group_test(sol.res, sol.J, dots.laser, rig.n, 0.3, sol.h)
+    T2, m2, share2 = E._group_test(along, g, dots.laser, rig.n, 0.3, sol.h)
+    np.testing.assert_allclose(T2, T, rtol=1e-9)
+    np.testing.assert_array_equal(m2, m)
+    np.testing.assert_allclose(share2, share, rtol=1e-9, atol=1e-12)
