@@ -375,7 +375,7 @@ def triangulate(rig: Rig, uv: np.ndarray, laser: np.ndarray) -> np.ndarray:
     laser's beam (two lines' closest points).
     """
     d = _ray_rows(rig.camera, uv)  # one contiguous (k,) row per coordinate
-    r, l = rig.r[laser].T, rig.l[laser].T
+    r, l = np.take(rig.r, laser, axis=0).T, np.take(rig.l, laser, axis=0).T
     b = d[0] * l[0] + d[1] * l[1] + d[2] * l[2]
     # minimise |t d - (r + s l)|^2 over t, s (|d| = |l| = 1; w = -r, camera minus beam origin)
     dw = -(d[0] * r[0] + d[1] * r[1] + d[2] * r[2])
@@ -397,7 +397,7 @@ def fit_plane(points_world: np.ndarray) -> tuple[float, np.ndarray] | None:
     P = np.asarray(points_world, float)
     if len(P) < 3:
         return None
-    c = P.sum(0) / len(P)
+    c = (np.ones(len(P)) @ P) / len(P)  # the centroid (a product: axis-0 sums are slow)
     # the right singular vectors of P - c are the eigenvectors of the 3 x 3 scatter matrix
     # (one small eigen-problem instead of an (N, 3) SVD); its eigenvalues are sv^2, so
     # sv_2 < 1e-6 max(sv_1, 1e-12) (singular values descending) reads ev_1 < 1e-12 max(ev_2, 1e-24)

@@ -205,3 +205,21 @@ def test_rank_one_beam_terms_equal_the_jacobians(np_rng, camera):
     np.testing.assert_allclose(T2, T, rtol=1e-9)
     np.testing.assert_array_equal(m2, m)
     np.testing.assert_allclose(share2, share, rtol=1e-9, atol=1e-12)
+
+
+def test_predict_dots_many_planes_by_broadcasting(np_rng):
+    # the association's multi-plane calls: h (H, 1), p3 (H, 1, 3) over the same N dots must
+    # give, plane by plane, what one call per plane gives
+    from laserbench.algorithms.geometry import predict_dots
+    rig = default_rig()
+    R = random_attitudes(np_rng, 5)
+    Rd = np.repeat(R, rig.n, axis=0)
+    r, l = np.tile(rig.r, (5, 1)), np.tile(rig.l, (5, 1))
+    h = np_rng.uniform(0.3, 2.0, 7)
+    p3 = p3_from_angles(np_rng.uniform(0, 0.8, 7), np_rng.uniform(-np.pi, np.pi, 7))
+    many = predict_dots(rig.camera, h[:, None], p3[:, None], Rd, r, l)
+    for i in range(7):
+        one = predict_dots(rig.camera, h[i], p3[i], Rd, r, l)
+        np.testing.assert_allclose(many.uv[i], one.uv, rtol=1e-13, atol=1e-9)
+        np.testing.assert_array_equal(many.valid[i], one.valid)
+        np.testing.assert_array_equal(many.front[i], one.front)
