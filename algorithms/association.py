@@ -480,10 +480,10 @@ def _apply_labels(blobs: "_Blobs", lab_pad: np.ndarray) -> tuple[list, int]:
     frames, m = blobs.frames, len(blobs.frames)
     lab = lab_pad[blobs.fi, blobs.slot]
     keep = lab >= 0
-    splits = np.cumsum(np.bincount(blobs.fi[keep], minlength=m))[:-1]
-    uvs, labs = np.split(blobs.uv[keep], splits), np.split(lab[keep], splits)
-    out = [MeasurementFrame(f.frame, f.R, uv, lb, f.h, f.p3, f.extra)
-           for f, uv, lb in zip(frames, uvs, labs)]
+    ends = np.cumsum(np.bincount(blobs.fi[keep], minlength=m)).tolist()
+    uv, lab_k = blobs.uv[keep], lab[keep]
+    out = [MeasurementFrame(f.frame, f.R, uv[a:b], lab_k[a:b], f.h, f.p3, f.extra)
+           for f, a, b in zip(frames, [0] + ends[:-1], ends)]
     return out, len(lab) - int(np.count_nonzero(keep))
 
 
@@ -576,6 +576,5 @@ def _assign_many(blobs: _Blobs, h: np.ndarray, p3: np.ndarray, idx: np.ndarray,
     n_pred = valid.reshape(C, -1).sum(1)
     if C == 1:
         return [(fi, ki, ji, int(n_pred[0]))]
-    cut = np.searchsorted(ci, np.arange(1, C))
-    return [(a, b, c, int(p)) for a, b, c, p in zip(np.split(fi, cut), np.split(ki, cut),
-                                                   np.split(ji, cut), n_pred)]
+    cut = [0] + np.searchsorted(ci, np.arange(1, C)).tolist() + [len(ci)]
+    return [(fi[a:b], ki[a:b], ji[a:b], int(p)) for a, b, p in zip(cut[:-1], cut[1:], n_pred)]
