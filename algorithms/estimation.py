@@ -221,6 +221,7 @@ class _Solve:
     J: np.ndarray  # (N, 2, 3) d(u, v)/d(h, t) at the solution
     Pl: np.ndarray | None = None  # (2, N), G (3, N): J[i] = outer(Pl[:, i], G[:, i])
     G: np.ndarray | None = None
+    terms: tuple | None = None  # _beam_terms of this solve (along, across, ok, g)
 
 
 class _Beams:
@@ -419,7 +420,7 @@ def solve(rig: Rig, dots: LabelledDots, h0: float, p30: np.ndarray, sigma_px: fl
     JtJ, _, Pl, G = mod.normal_equations(b, B)
     J = Pl.T[:, :, None] * G.T[:, None, :]  # (N, 2, 3) d(u, v)/d(h, t), rank one per dot
     res = np.column_stack([mod.ru, mod.rv])
-    return _Solve(h, p3, w * JtJ, B, res, it, converged, J, Pl, G)
+    return _Solve(h, p3, w * JtJ, B, res, it, converged, J, Pl, G, _beam_terms(Pl, G, res))
 
 
 def sol_rms(sol: "_Solve") -> float:
@@ -595,15 +596,18 @@ def laser_group_test(res: np.ndarray, J: np.ndarray, laser: np.ndarray, n_lasers
     return _group_test(a, g.T, laser, n_lasers, scale_px, h)
 
 
-def _beam_terms(sol: "_Solve"):
+def _beam_terms(Pl: np.ndarray, G: np.ndarray, res: np.ndarray):
     """:func:`beam_components` of a solve's residuals, and the rows g (3, N) of
     :func:`laser_group_test`, from the rank-one Jacobian J_i = Pl_i G_i^T of :func:`solve`:
     t_i = J_i[:, 0] = G_0i Pl_i, so the unit t is sign(G_0i) Pl_i / |Pl_i| and
     g_i = t^T J_i = sign(G_0i) |Pl_i| G_i (contiguous rows, no (N, 2, 3) slicing).
 
+    Parameters
+    ----------
+    Pl : (2, N), G : (3, N) the factors of the solve's Jacobian; res : (N, 2) its residuals, px.
+
     Returns along, across (N,), ok (N,) (t != 0) and g (3, N).
     """
-    Pl, G, res = sol.Pl, sol.G, sol.res
     nP = np.sqrt(Pl[0] * Pl[0] + Pl[1] * Pl[1])
     ok = nP * np.abs(G[0]) > 0
     f = np.where(ok, np.sign(G[0]), 0.0) / np.where(ok, nP, 1.0)
@@ -792,10 +796,10 @@ def _gate_distances(rig: Rig, dots: LabelledDots, sub: LabelledDots, sol: _Solve
     if cluttered:
         scale, drift = float(sigma_px), 0.0
     else:
-        if sol.Pl is None:
+        if sol.terms is None:
             along, across, _, ok = beam_components(sol.res, sol.J[:, :, 0])
         else:
-            along, across, ok, _ = _beam_terms(sol)
+            along, across, ok, _ = sol.terms
         scale = _noise_scale(across, ok, sigma_px)
         drift = _drift_scale(along, ok, sub.laser, scale)
     if drift > scale:  # along the beams, the gate allows the vehicle's vertical drift
@@ -851,10 +855,10 @@ def _reject_laser_group(rig: Rig, sub: LabelledDots, sol: _Solve, scale: float,
     the laser of the largest T / threshold.
     """
     h, p3 = sol.h, sol.p3
-    if sol.Pl is None:
+    if sol.terms is None:
         T, m_j, share = laser_group_test(sol.res, sol.J, sub.laser, rig.n, scale, h)
     else:
-        along, _, _, g = _beam_terms(sol)
+        along, _, _, g = sol.terms
         T, m_j, share = _group_test(along, g, sub.laser, rig.n, scale, h)
     with np.errstate(invalid="ignore"):
         thr = np.array([_chi2_isf(int(k), GROUP_P) for k in np.maximum(m_j, 1)])
