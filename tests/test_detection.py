@@ -253,9 +253,37 @@ def test_align_off_frame_recovers_a_known_shift(np_rng):
     f = make_frame(np_rng, random_centres(np_rng, 8), background_dn=100.0, contrast=0.3)
     off = _shifted(f.off, -3.4, 2.2)  # the scene moved by (-3.4, 2.2) px before the off exposure
     _, (du, dv) = align_off_frame(off, f.on)
-    # cv2.phaseCorrelate's sub-pixel peak fit is biased by up to ~0.2 px (the dilation of the
-    # off frame absorbs that)
-    assert du == pytest.approx(3.4, abs=0.25) and dv == pytest.approx(-2.2, abs=0.25)
+    # coarse phase correlation, then Lucas-Kanade on blurred quarter-resolution frames: a few
+    # hundredths of a pixel on a textured floor (the phase correlation alone was biased by up to
+    # ~0.3 px towards whole pixels)
+    assert du == pytest.approx(3.4, abs=0.1) and dv == pytest.approx(-2.2, abs=0.1)
+
+
+@pytest.mark.parametrize("floor", [dict(peak_dn=400.0, background_dn=25.0, contrast=0.3),
+                                   dict(peak_dn=120.0, background_dn=150.0, contrast=0.3),
+                                   dict(peak_dn=25.0, background_dn=40.0, contrast=0.1),
+                                   dict(peak_dn=90.0, background_dn=60.0, contrast=0.2,
+                                        gradient_dn=80.0)])
+def test_align_off_frame_is_accurate_for_any_hover_shift(np_rng, floor):
+    # shifts up to 9 px (the hover model's range at 1 m), whole and sub-pixel, dots in the on
+    # frame only: within 0.15 px each and 0.08 px rms (measured 0.02-0.06 px rms)
+    from laserbench.algorithms.detection import align_off_frame
+
+    err = []
+    for k in range(8):
+        f = make_frame(np_rng, random_centres(np_rng, 8), **floor)
+        du, dv = np_rng.uniform(-9, 9, 2) if k % 2 else np_rng.integers(-5, 6, 2).astype(float)
+        _, (eu, ev) = align_off_frame(_shifted(f.off, -du, -dv), f.on)
+        err.append(np.hypot(eu - du, ev - dv))
+    assert max(err) < 0.15 and np.sqrt(np.mean(np.square(err))) < 0.08, err
+
+
+def test_align_off_frame_leaves_a_featureless_frame(np_rng):
+    from laserbench.algorithms.detection import align_off_frame
+
+    f = make_frame(np_rng, np.zeros((0, 2)), background_dn=60.0, contrast=0.0, read_noise_dn=2.0)
+    out, shift = align_off_frame(f.off, f.on)
+    assert shift == (0.0, 0.0) and out is f.off
 
 
 def test_difference_survives_motion_between_the_two_exposures(np_rng):
