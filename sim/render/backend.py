@@ -525,8 +525,9 @@ class FrameRenderer:
         rc = self.render_camera.camera
         half = (4.0 * r_need + 3.0 * self.scene.optics.blur_sigma_px + 3.0  # cone cutoff + PSF
                 + self._defocus_radius)
-        need = int(16 * math.ceil(2 * half / 16))
-        need = min(max(need, 16), 16 * math.ceil(min(rc.width, rc.height) / 16))
+        # whole multiples of 4 px (each rebuild compiles a kernel; the crops only grow)
+        need = int(4 * math.ceil(2 * half / 4))
+        need = min(max(need, 16), 4 * math.ceil(min(rc.width, rc.height) / 4))
         if need > self._crop:
             self._build_batch(need)
 
