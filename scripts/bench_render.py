@@ -3,7 +3,7 @@ a 64-spp reference and the centroid noise the render quality leaves, old and new
 
 Usage::
 
-    .venv/bin/python scripts/bench_render.py [--frames 20] [--repeats 6] [--csv out.csv]
+    .venv/bin/python scripts/bench_render.py [--frames 20] [--repeats 16] [--csv out.csv] [--profile]
 
 Configurations (all 752 x 480, default scene indoors at h = 1 m, 20 deg board, lasers in crops
 around the ray-cast dots at 16 spp):
@@ -135,7 +135,7 @@ def profile(c: Config, frames: int) -> dict:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--frames", type=int, default=20)
-    ap.add_argument("--repeats", type=int, default=6)
+    ap.add_argument("--repeats", type=int, default=16)
     ap.add_argument("--csv", default=None)
     ap.add_argument("--profile", action="store_true")
     args = ap.parse_args(argv)
@@ -183,8 +183,8 @@ def main(argv=None):
     print(f"load average (1 min) before / after: {load0:.2f} / {load1:.2f} on "
           f"{os.cpu_count()} cores shared with other jobs; {args.frames} frames, "
           f"{args.repeats} seeds; variant {runs[0].fr.variant}")
-    head = (f"{'config':34s} {'frames/s':>9s} {'cpu s/fr':>9s} {'bake s':>7s} {'bg err board':>13s} "
-            f"{'bg err frame':>13s} {'noise px':>9s} {'bias px':>8s}")
+    head = (f"{'config':34s} {'frames/s':>9s} {'cpu s/fr':>9s} {'bake s':>7s} "
+            f"{'bg err board':>13s} {'bg err frame':>13s} {'noise px':>9s} {'bias px':>8s}")
     print(head)
     for row in rows:
         print(f"{row['config']:34s} {row['fps']:9.2f} {row['cpu_s_per_frame']:9.3f} "

@@ -342,7 +342,7 @@ class FrameRenderer:
 
     def sun_blocked(self, X: np.ndarray, to_sun: np.ndarray) -> np.ndarray:
         """(m,) bool: the ray from each point ``X`` (m, 3) toward ``to_sun`` (3,) hits a surface
-        of the ambient scene (the bake's tracer, :class:`laserbench.sim.render.bake.AmbientBake`)."""
+        of the ambient scene (the tracer of :class:`laserbench.sim.render.bake.AmbientBake`)."""
         out = np.empty(len(X), bool)
         d = mi.Vector3f(*[float(c) for c in to_sun])
         for c0 in range(0, len(X), 1 << 22):

@@ -44,9 +44,9 @@ import numpy as np
 
 from laserbench.sim.seeds import seed_sequence
 
-__all__ = ["TILE", "SUN_TEXEL_IN_FOOTPRINTS", "SKY_TEXEL_M", "SKY_RAYS", "SKY_MARGIN_IN_HEIGHTS", "MAX_BAKE_TEXELS",
-           "MAX_TILED_TEXELS", "Face",
-           "planar_faces", "unsupported_reason", "AmbientBake"]
+__all__ = ["TILE", "SUN_TEXEL_IN_FOOTPRINTS", "SKY_TEXEL_M", "SKY_RAYS", "SKY_MARGIN_IN_HEIGHTS",
+           "MAX_BAKE_TEXELS", "MAX_TILED_TEXELS", "Face", "planar_faces", "unsupported_reason",
+           "AmbientBake"]
 
 #: Texel of the sun-visibility bake in pixel footprints at the nominal distance (a shadow's
 #: edge, a step, lands within half a texel of its place).
