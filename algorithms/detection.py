@@ -29,8 +29,9 @@ Methods
     capped so that a saturated dot stays above it. Weighted centroids and gating as above.
 ``difference``
     Lasers modulated: one frame with and one without, half a frame period apart. The off frame
-    is aligned to the on frame (phase correlation: the vehicle moved a few pixels in between)
-    and dilated by a pixel; seeds where ``D = I_on - I_off' > T``, ``T`` by default ``k_sigma``
+    is aligned to the on frame (a global translation, coarse phase correlation refined by
+    Lucas-Kanade, :func:`align_off_frame`: the vehicle moved a few pixels in between) and
+    dilated by a pixel; seeds where ``D = I_on - I_off' > T``, ``T`` by default ``k_sigma``
     times the robust spread of ``D`` (the frames' noise plus what the alignment leaves), capped
     as above. Weighted centroids of ``D`` and gating. Where the background alone saturates the
     sensor both frames read 255 and ``D = 0``: no method recovers a dot under a saturated
@@ -115,7 +116,7 @@ class DetectorParams:
         the median over ``window`` x ``window`` cells of the cell means).
     window : odd number of cells of the background median.
     register : ``difference`` only: align the laser-off frame to the laser-on frame (global
-        translation by phase correlation) before subtracting.
+        translation, :func:`align_off_frame`) before subtracting.
     dilate_off : ``difference`` only: replace the (aligned) off frame by its local maximum over
         a (2 r + 1)^2 window, r in px, so that residual misalignment leaves no positive edges.
     """
