@@ -147,14 +147,19 @@ def test_a_detector_wrong_by_a_few_px_fails_the_gate(tmp_path_factory, fn):
     # along its beam's image carries range, about f r / h^2 = 651 * 0.15 / 0.8^2 = 150 px/m for
     # the outer lasers, so the altitude moves by centimetres (the 2.1 % bound is 1.7 cm).
     # uniform_offset: 4 px right; the dots leave the image lines of the beams that run along v
-    # and no plane explains enough lasers (no answer). Either must fail every sequence.
+    # and no plane explains enough lasers (no answer). Either must fail every sequence. The
+    # radial offset fails either way: the altitude off by centimetres, or the outer lasers
+    # rejected as inconsistent with the inner ones (no answer); which of the two a sequence
+    # shows depends on its frames' noise (both happen on ci_small's frames).
     root = ci_small_dataset(tmp_path_factory)
     res, rep = _gate(root, "--detector", f"{WRONG}:{fn}")
     assert res.returncode == 1, res.stdout + res.stderr
     assert all(s["status"] == "fail" for s in rep["sequences"])
     indoor = [s for s in rep["sequences"] if s["params"]["lighting"] == "indoor"]
     if fn == "radial_offset":
-        assert all(s["e_h_pct"] > 2.1 for s in indoor)
+        assert all((s["e_h_pct"] is None and "rejected as inconsistent" in s["message"])
+                   or s["e_h_pct"] > 2.1 for s in rep["sequences"])
+        assert any(s["e_h_pct"] is not None for s in rep["sequences"])
     else:
         assert all(s["e_h_pct"] is None and "no answer" in s["message"] for s in indoor)
 
