@@ -34,7 +34,8 @@ Left out: aberrations (the read-out's Gaussian ``blur_sigma_px`` stands for them
 sensor's crosstalk: with ``diffraction`` on it should hold those alone), their dependence on
 field and focus, the pupil's vignetting of the disc off axis, the laser's spectral width (one
 line), and diffraction and defocus of the background texture (the ambient gets the Gaussian
-only). The light the Airy tail carries beyond a dot's crop is dropped (1 - EE at the crop's
+only: measured by scripts/ambient_diffraction.py, the Airy PSF would change the sunlit
+texture's pixel contrast by 0.1-1.3 % and its 99.9th percentile by 0.1-0.5 %; docs/sensor.md). The light the Airy tail carries beyond a dot's crop is dropped (1 - EE at the crop's
 half-width, below 1 %).
 """
 from __future__ import annotations
