@@ -19,8 +19,9 @@ Thread shares. A worker's drjit thread pool and OpenCV's get the same share of t
 ``cv2.setNumThreads``). When fewer tasks are left than workers (the tail of a build, or fewer
 sequences than workers), the pool's workers re-divide the cores among the tasks still running:
 a task calls :func:`rebalance_threads` between frames and its share grows as the others finish.
-The thread count changes no bytes (tests/test_executors.py). NumPy's BLAS is left alone: the
-per-frame work multiplies only small (n x 3) matrices, below OpenBLAS's threading threshold.
+The thread count changes no bytes (tests/test_dataset_workers.py). Ray tasks keep the share
+of their ``cpus_per_task``. NumPy's BLAS is left alone: the per-frame work multiplies only
+small (n x 3) matrices, below OpenBLAS's threading threshold.
 
 Warm pools. Used as a context manager (``with LocalExecutor(2) as ex:``), a pool keeps its
 workers, their imports and their compiled kernels across :meth:`LocalExecutor.map_unordered`
