@@ -162,8 +162,14 @@ def test_disk_full_is_exit_2_then_resume_finishes(reference, tmp_path):
     """``ulimit -f`` (a file-size limit, as a full disk: the write fails with EFBIG)."""
     spec, ref = reference
     out = tmp_path / "out"
+    # The limit sits just below the smallest frame of the reference build, so the first PNG
+    # cannot be written while the small files before it (manifest, scene copies) can.
+    frames = [p.stat().st_size for p in ref.rglob("*.png")]
+    small = [p.stat().st_size for p in ref.rglob("*.json")]
+    limit = min(frames) - 1
+    assert max(small) < limit, (max(small), limit)
     r = _run("dataset", str(spec), "--out", str(out), "--quiet",
-             prefix=("prlimit", "--fsize=12000", "--"))
+             prefix=("prlimit", f"--fsize={limit}", "--"))
     assert r.returncode == 2, r.stderr
     assert "File too large" in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
