@@ -58,3 +58,28 @@ def test_campaign_table_is_reproducible_from_its_seed(tmp_path):
     assert table_csv([again]).splitlines()[1] == table.splitlines()[2]
     assert (tmp_path / "a" / "campaign_outcomes.png").stat().st_size > 0
     assert sum(report.counts().values()) == 2
+
+
+@pytest.mark.parametrize("campaign_seed", [3, 2016])
+def test_every_drawn_mission_clears_the_floor(campaign_seed):
+    """A campaign's drawn height is raised where the tilted board would reach the floor (the
+    draw of campaign 3's first mission did; the whole campaign stopped with exit 2), and only
+    there: the raised height is the board's clearance plus the margin, checked against the
+    board's own vertices."""
+    from laserbench.sim.mission.closed_loop import BOARD_CLEARANCE_M, draw_spec, mission_scene
+    from laserbench.sim.scene.meshes import board_part
+
+    raised = 0
+    for i in range(60):
+        spec = draw_spec(mission_seed(campaign_seed, i), random_scene=True)
+        platform = mission_scene(spec).platform
+        part = board_part(platform)  # raises BadInput if the board reaches the floor
+        gap = -float(part.vertices[:, 2].max())  # e3 down: the floor is z = 0
+        assert gap > 0.0 and 0.30 <= spec.platform_height_m <= 0.60 + 1e-12
+        if abs(gap - BOARD_CLEARANCE_M) < 1e-9:
+            raised += 1
+    assert campaign_seed != 3 or raised >= 1
+    # a height the caller gives is the caller's: too low stays an error, not a silent raise
+    with pytest.raises(BadInput, match="reaches the floor"):
+        board_part(mission_scene(draw_spec(1, inclination_deg=30.0,
+                                           platform_height_m=0.30)).platform)

@@ -61,7 +61,7 @@ from laserbench.sim.flight.simulation import PoseNoise, fly, hover
 from laserbench.sim.seeds import MISSION_RUN_STREAMS, MISSION_SPEC_DRAWS, seed_sequence
 
 __all__ = ["LIGHTINGS", "TEXTURES", "METHODS", "OUTCOMES", "DisturbanceModel", "Safety",
-           "MissionSpec", "draw_spec", "SensedEstimate", "sensed_estimate", "safety_verdict",
+           "MissionSpec", "BOARD_CLEARANCE_M", "draw_spec", "SensedEstimate", "sensed_estimate", "safety_verdict",
            "MissionResult", "hover_gusty", "camera_pose", "on_board", "mission_scene", "run_mission",
            "write_mission"]
 
@@ -250,13 +250,19 @@ class MissionSpec:
         return d
 
 
+#: Least gap between a drawn mission's tilted board and the floor, m.
+BOARD_CLEARANCE_M = 0.01
+
+
 def draw_spec(seed: int, *, inclination_deg: float | None = None,
               azimuth_deg: float | None = None, lighting: str | None = None,
               texture: str | None = None, method: str = "threshold", random_scene: bool = False,
               **overrides) -> MissionSpec:
     """The :class:`MissionSpec` of ``seed``: what is not given is drawn from the seed.
 
-    Always drawn: platform height U(0.30, 0.60) m, the constant disturbances
+    Always drawn: platform height U(0.30, 0.60) m (raised to 1 cm above the least height at
+    which the tilted board clears the floor, where the draw is lower: a 0.6 m board at 30 deg
+    needs 0.364 m; a height given in ``overrides`` is kept as given), the constant disturbances
     Delta_x ~ N(0, 0.2 N) per axis, Delta_R ~ N(0, 0.003 N m) per axis. Drawn when not given:
     inclination U(0, 30) deg, azimuth U(0, 360) deg; with ``random_scene`` also the lighting
     (uniform over :data:`LIGHTINGS`) and the texture (uniform over :data:`TEXTURES`), otherwise
@@ -283,7 +289,16 @@ def draw_spec(seed: int, *, inclination_deg: float | None = None,
         base["lighting"] = lighting or user.lighting.preset
         base["texture"] = texture or user.platform.texture
     base.update(overrides)
-    return MissionSpec(**base)
+    spec = MissionSpec(**base)
+    if "platform_height_m" not in overrides:
+        from dataclasses import replace as _r
+
+        from laserbench.sim.scene.meshes import board_clearance_m
+
+        least = board_clearance_m(mission_scene(spec).platform) + BOARD_CLEARANCE_M
+        if spec.platform_height_m < least:
+            spec = _r(spec, platform_height_m=least)
+    return spec
 
 
 # --------------------------------------------------------------------------- results

@@ -20,7 +20,7 @@ from laserbench.sim.scene.description import FloorSpec, PlatformSpec, Scene
 from laserbench.sim.scene.textures import TextureMap, is_image, surface_texture
 
 __all__ = ["POST_SIDE_M", "SURFACE_IDS", "surface_id", "Part", "MESH_SUFFIXES",
-           "FILE_TO_LOCAL", "load_mesh_file", "board_part", "post_part", "floor_part",
+           "FILE_TO_LOCAL", "load_mesh_file", "board_clearance_m", "board_part", "post_part", "floor_part",
            "scene_parts", "world_from_platform"]
 
 #: Side of the support post's square section, m.
@@ -102,18 +102,29 @@ def _image_uv(local_xy: np.ndarray, lo: np.ndarray, extent: np.ndarray,
     return (local_xy - lo) / step
 
 
+def _board_local(platform: PlatformSpec) -> tuple[np.ndarray, np.ndarray]:
+    """The board's vertices (n, 3) in its local frame (top face at z = 0) and faces (m, 3)."""
+    if platform.mesh:
+        v_file, faces = load_mesh_file(platform.mesh)
+        return (v_file * platform.mesh_scale) @ FILE_TO_LOCAL.T, faces
+    a, b = platform.size_m
+    t = platform.thickness_m
+    box = trimesh.creation.box(extents=(a, b, t))
+    local = np.asarray(box.vertices) + np.array([0.0, 0.0, t / 2])  # top at z = 0, body below
+    return local, np.asarray(box.faces)
+
+
+def board_clearance_m(platform: PlatformSpec) -> float:
+    """The least ``platform.height_m`` (m) at which the tilted board stays above the floor:
+    how far its lowest point sits below the top face's centre."""
+    local, _ = _board_local(platform)
+    return float(np.max((local @ world_from_platform(platform).T)[:, 2]))
+
+
 def board_part(platform: PlatformSpec) -> Part:
     """The board: a box a x b x t whose top face (local z = 0) is the landing plane, or the
     user's mesh (``platform.mesh``) placed the same way."""
-    a, b = platform.size_m
-    t = platform.thickness_m
-    if platform.mesh:
-        v_file, faces = load_mesh_file(platform.mesh)
-        local = (v_file * platform.mesh_scale) @ FILE_TO_LOCAL.T
-    else:
-        box = trimesh.creation.box(extents=(a, b, t))
-        local = np.asarray(box.vertices) + np.array([0.0, 0.0, t / 2])  # top at z = 0, body below
-        faces = np.asarray(box.faces)
+    local, faces = _board_local(platform)
     R = world_from_platform(platform)
     verts = local @ R.T + platform.top_centre
     if np.max(verts[:, 2]) >= 0.0:
@@ -129,6 +140,7 @@ def board_part(platform: PlatformSpec) -> Part:
         uv = (local[:, :2] - lo) / extent
         tile = float(max(extent))
     else:
+        a, b = platform.size_m
         uv = np.stack([local[:, 0] / a + 0.5, local[:, 1] / b + 0.5], axis=1)
         tile = max(a, b)
     tex = surface_texture(platform.texture, platform.texture_seed, platform.reflectance, tile)
