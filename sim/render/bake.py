@@ -24,7 +24,8 @@ drawn by OpenCV warps (bilinear, as Mitsuba's bitmap) of its albedo tile and its
 ``ss x ss`` regular sub-samples per pixel, composited in painter's order (floor, then the other
 parts in reverse order of :func:`laserbench.sim.scene.meshes.scene_parts`: the support under the
 board, the board over both; valid while the camera is above the board's top plane, checked per
-frame) and box-averaged to pixels: the traced pass's box pixel filter with a regular
+frame; drawn nearest first, each face only where no nearer one is, in image tiles of
+:data:`CULL_TILE` sub-samples that it shows in) and box-averaged to pixels: the traced pass's box pixel filter with a regular
 ``ss x ss`` rule in place of random samples, so the pass has no sampling noise at all.
 
 Limits: faces must be planar convex polygons with affine texture coordinates (the built-in
@@ -45,7 +46,7 @@ import numpy as np
 from laserbench.sim.seeds import seed_sequence
 
 __all__ = ["TILE", "SUN_TEXEL_IN_FOOTPRINTS", "SKY_TEXEL_M", "SKY_RAYS", "SKY_MARGIN_IN_HEIGHTS",
-           "MAX_BAKE_TEXELS", "MAX_TILED_TEXELS", "Face", "planar_faces", "unsupported_reason",
+           "MAX_BAKE_TEXELS", "MAX_TILED_TEXELS", "CULL_TILE", "Face", "planar_faces", "unsupported_reason",
            "AmbientBake"]
 
 #: Texel of the sun-visibility bake in pixel footprints at the nominal distance (a shadow's
@@ -57,6 +58,9 @@ SKY_TEXEL_M = 0.03
 SKY_RAYS = 610
 #: The floor's bake extends this many times the tallest part's height around the parts.
 SKY_MARGIN_IN_HEIGHTS = 6.0
+#: Side of the image tiles a face is warped in, sub-samples (tiles where a nearer face covers
+#: it are skipped: most of the floor behind the board).
+CULL_TILE = 256
 #: Side of a bake tile, texels (bakes fill tile by tile as frames see them).
 TILE = 64
 #: Largest texel count of one face's sun bake; beyond it the texel grows (said by ``texel_m``).
@@ -352,53 +356,80 @@ class AmbientBake:
             polys[i] = (x0, y0, x1, y1, sub)
         lights = [(c, e) for c, e in ((0, self.sun_e), (1, self.sky_e)) if e > 0]
         planes = {c: np.zeros((Hs, Ws), np.float32) for c, _ in lights}
-        for i, (x0, y0, x1, y1, sub) in polys.items():  # painter's order: later ones cover
+        cover = np.zeros((Hs, Ws), bool)  # sub-samples a nearer face already owns
+        for i, (x0, y0, x1, y1, sub) in reversed(list(polys.items())):  # nearest first
             if x1 <= x0 or y1 <= y0 or not lights:
                 continue
-            mask = _convex_mask(sub, x0, y0, x1, y1)
+            inside = _convex_mask(sub, x0, y0, x1, y1).view(bool)
+            mask = inside & ~cover[y0:y1, x0:x1]  # what this face shows
+            cover[y0:y1, x0:x1] |= inside
             if not mask.any():
                 continue
             f = self.faces[i]
             # face plane (s, t, 1) -> render pixel: K [R^T e1, R^T e2, R^T (o - Q)]
             Hf = K @ np.column_stack([R.T @ f.e1, R.T @ f.e2, R.T @ (f.origin - Q)])
-            T = np.array([[1, 0, x0], [0, 1, y0], [0, 0, 1.0]])
-            dst_to_plane = np.linalg.inv(Hf) @ S @ T  # ROI sub-sample -> (s, t, 1)
-            size = (x1 - x0, y1 - y0)
-            corners = np.array([[0, 0, 1], [size[0], 0, 1], [0, size[1], 1],
-                                [size[0], size[1], 1.0]]) @ dst_to_plane.T
-            if np.all(corners[:, 2] > 0):  # the ROI's footprint on the plane
-                st = corners[:, :2] / corners[:, 2:]
-                for g in (self.sun[i], self.sky[i]):
-                    g.ensure(st.min(0), st.max(0))
-            else:  # the ROI reaches the plane's horizon
-                for g in (self.sun[i], self.sky[i]):
-                    g.ensure()
-            a = self._albedo_warp(f, dst_to_plane, size)
-            for c, e in lights:
-                g, open_value = (self.sun[i], self.open_sun[i]) if c == 0 else \
-                    (self.sky[i], self.open_sky[i])
-                scale = self.k[f.part][c] * e / (math.pi if c == 0 else 1.0)
-                if g.const is not None:
-                    val = cv2.multiply(a, float(scale * g.const))
-                else:
-                    val = cv2.multiply(a, _warp(g, dst_to_plane, size, open_value),
-                                       scale=float(scale))
-                cv2.copyTo(val, mask, planes[c][y0:y1, x0:x1])
+            sub_to_plane = np.linalg.inv(Hf) @ S  # sub-sample (X, Y, 1) -> (s, t, 1)
+            src = self._albedo_source(f, sub_to_plane @ _offset(x0, y0), (x1 - x0, y1 - y0))
+            # warp only the tiles of the ROI where it shows (the floor behind the board)
+            for ty in range(y0, y1, CULL_TILE):
+                for tx in range(x0, x1, CULL_TILE):
+                    m = mask[ty - y0:ty - y0 + CULL_TILE, tx - x0:tx - x0 + CULL_TILE]
+                    if m.any():
+                        self._draw(i, sub_to_plane, src, (tx, ty, tx + m.shape[1],
+                                                          ty + m.shape[0]),
+                                   m.view(np.uint8), lights, planes)
         out = np.zeros((H, W, 3), np.float32)
         for c, plane in planes.items():
             out[..., c] = plane if ss == 1 else cv2.resize(plane, (W, H),
                                                            interpolation=cv2.INTER_AREA)
         return out
 
-    def _albedo_warp(self, f: Face, dst_to_plane: np.ndarray, size) -> np.ndarray:
-        """The face's albedo map (repeating) at the ROI's sub-samples (Mitsuba's bitmap lookup:
-        texel centre i at uv = (i + 0.5)/N, bilinear, wrap). The map is tiled out to the texels
-        the ROI needs (OpenCV's wrapping border is slow), up to :data:`MAX_TILED_TEXELS`."""
+    def _draw(self, i, sub_to_plane, src, rect, mask, lights, planes) -> None:
+        """Face ``i``'s light at the sub-samples of ``rect`` = (x0, y0, x1, y1) where ``mask``
+        (uint8, the rect's shape) is set, into ``planes`` (one per light); ``sub_to_plane``
+        (3, 3) maps sub-samples to the face's plane, ``src`` is its :meth:`_albedo_source`."""
+        x0, y0, x1, y1 = rect
+        f = self.faces[i]
+        dst_to_plane = sub_to_plane @ _offset(x0, y0)  # rect sub-sample -> (s, t, 1)
+        size = (x1 - x0, y1 - y0)
+        corners = np.array([[0, 0, 1], [size[0], 0, 1], [0, size[1], 1],
+                            [size[0], size[1], 1.0]]) @ dst_to_plane.T
+        if np.all(corners[:, 2] > 0):  # the rect's footprint on the plane
+            st = corners[:, :2] / corners[:, 2:]
+            for g in (self.sun[i], self.sky[i]):
+                g.ensure(st.min(0), st.max(0))
+        else:  # the rect reaches the plane's horizon
+            for g in (self.sun[i], self.sky[i]):
+                g.ensure()
+        amap, shift, border = src
+        a = cv2.warpPerspective(amap, shift @ self._to_texel(f) @ dst_to_plane, size,
+                                flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=border)
+        for c, e in lights:
+            g, open_value = (self.sun[i], self.open_sun[i]) if c == 0 else \
+                (self.sky[i], self.open_sky[i])
+            scale = self.k[f.part][c] * e / (math.pi if c == 0 else 1.0)
+            if g.const is not None:
+                val = cv2.multiply(a, float(scale * g.const))
+            else:
+                val = cv2.multiply(a, _warp(g, dst_to_plane, size, open_value),
+                                   scale=float(scale))
+            cv2.copyTo(val, mask, planes[c][y0:y1, x0:x1])
+
+    def _to_texel(self, f: Face) -> np.ndarray:
+        """(3, 3) plane coordinates (s, t, 1) -> texel coordinates of face ``f``'s albedo map
+        (Mitsuba's bitmap lookup: texel centre i at uv = (i + 0.5)/N)."""
+        h, w = self.albedo[f.part].shape
+        return np.array([[w, 0, -0.5], [0, h, -0.5], [0, 0, 1.0]]) @ np.vstack(
+            [f.uv_affine, [0, 0, 1.0]])
+
+    def _albedo_source(self, f: Face, dst_to_plane: np.ndarray, size):
+        """(map, shift (3, 3), border) to warp face ``f``'s repeating albedo over an ROI: the map
+        tiled out to the texels the ROI needs (OpenCV's wrapping border is slow), up to
+        :data:`MAX_TILED_TEXELS`, else the map itself with a wrapping border; ``shift`` (whole
+        tiles) keeps OpenCV's fixed-point coordinates small."""
         a = self.albedo[f.part]
         h, w = a.shape
-        to_tex = np.array([[w, 0, -0.5], [0, h, -0.5], [0, 0, 1.0]]) @ np.vstack(
-            [f.uv_affine, [0, 0, 1.0]])
-        M = to_tex @ dst_to_plane
+        M = self._to_texel(f) @ dst_to_plane
         corners = np.array([[0, 0, 1], [size[0], 0, 1], [0, size[1], 1], [size[0], size[1], 1.0]])
         c = corners @ M.T
         if np.all(c[:, 2] > 0):
@@ -414,17 +445,18 @@ class AmbientBake:
                 self._tiled[key] = tiled  # most recent last; a few kept (altitude changes)
                 while len(self._tiled) > 4:
                     self._tiled.pop(next(iter(self._tiled)))
-                M = np.array([[1, 0, -w * lo[0]], [0, 1, -h * lo[1]], [0, 0, 1.0]]) @ M
-                return cv2.warpPerspective(tiled, M, size,
-                                           flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                                           borderMode=cv2.BORDER_REPLICATE)
-        # whole tiles off the middle of the ROI keep OpenCV's fixed-point coordinates small
+                shift = np.array([[1, 0, -w * lo[0]], [0, 1, -h * lo[1]], [0, 0, 1.0]])
+                return tiled, shift, cv2.BORDER_REPLICATE
         c = M @ np.array([size[0] / 2, size[1] / 2, 1.0])
         c = c[:2] / c[2]
-        M = np.array([[1, 0, -w * math.floor(c[0] / w)], [0, 1, -h * math.floor(c[1] / h)],
-                      [0, 0, 1.0]]) @ M
-        return cv2.warpPerspective(a, M, size, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                                   borderMode=cv2.BORDER_WRAP)
+        shift = np.array([[1, 0, -w * math.floor(c[0] / w)], [0, 1, -h * math.floor(c[1] / h)],
+                          [0, 0, 1.0]])
+        return a, shift, cv2.BORDER_WRAP
+
+
+def _offset(x0: int, y0: int) -> np.ndarray:
+    """(3, 3) translation by (x0, y0): a rect's own pixel coordinates to the image's."""
+    return np.array([[1, 0, x0], [0, 1, y0], [0, 0, 1.0]])
 
 
 def _warp(g: _Grid, dst_to_plane: np.ndarray, size, outside: float) -> np.ndarray | float:
