@@ -413,8 +413,11 @@ DISTORTION_SUPERSAMPLE = 2
 #: Largest angle off the optical axis a rendered pixel may see, deg: the pinhole render pass
 #: grows as tan of it (a fisheye beyond this needs a cube-map renderer, not built).
 MAX_RENDER_FIELD_DEG = 72.0
-#: Sub-samples per real pixel along each axis in the footprint average.
-FOOTPRINT_SUBSAMPLES = 4
+#: Sub-samples per real pixel along each axis in the footprint average. 4 left a sharp dot
+#: (no blur) 25 deg off the axis of a fisheye 1-2 % short of its light (aliasing of the
+#: bilinear samples where the footprint spans more than two render pixels); 6 leaves <= 0.5 %
+#: (tests/test_distortion.py). Used only by cameras with distortion or fx != fy.
+FOOTPRINT_SUBSAMPLES = 6
 
 
 def distortion_jacobian_fd(camera: Camera, x: np.ndarray, y: np.ndarray, step: float = 1e-6

@@ -93,3 +93,43 @@ def test_dot_light_is_conserved_and_centred_under_distortion(direction):
         assert np.linalg.norm(c - uv) < 0.05, (dist, c, uv)
         totals.append(win.sum())
     assert totals[1] == pytest.approx(totals[0], rel=0.02)
+
+
+FISHEYE = (-0.03, 0.01, -0.002, 0.0005)
+
+
+@pytest.mark.parametrize("direction", [(0.45, 0.2), (-0.4, -0.25)])
+def test_fisheye_dot_light_is_conserved_and_centred(direction):
+    """The same for OpenCV's fisheye (equidistant) model, 25-26 deg off the axis, where its
+    r = f theta (1 + k1 theta^2 + ...) differs from the pinhole's f tan(theta) by 7-8 %: the
+    dot's total electron rate equals the pinhole camera's (2 %) and its centroid sits on
+    ``cv2.fisheye.projectPoints`` of the ray-cast hit (0.05 px)."""
+    l = np.array([direction[0], direction[1], 1.0])
+    l /= np.linalg.norm(l)
+    totals = []
+    for model, dist in (("pinhole", (0.0,) * 5), ("fisheye", FISHEYE)):
+        cam = Camera(width=320, height=240, fx=300.0, fy=300.0, cx=159.5, cy=119.5,
+                     distortion=dist, model=model)
+        scene = Scene(rig=Rig(cam, np.array([[0.003, 0.002, 0.0]]), l[None]),
+                      lighting=lighting_preset("dark"),
+                      platform=PlatformSpec(texture="uniform", size_m=(4.0, 4.0), support=False),
+                      optics=OpticsSpec(vignetting=False, blur_sigma_px=0.0),
+                      render=replace(Scene().render, spp=16, laser_spp=64))
+        fr = render.FrameRenderer(scene)
+        pose = Pose(np.eye(3), nominal_position(scene))
+        truth = fr.truth(pose).dots[0]
+        rate = Readout.for_scene(scene).rate(fr.passes(pose, seed=5)).astype(float)
+        p = (np.asarray(truth.hit, float) - pose.position).reshape(1, 1, 3)
+        if model == "fisheye":
+            uv, _ = cv2.fisheye.projectPoints(p, np.zeros(3), np.zeros(3), cam.K,
+                                              np.array(dist))
+        else:
+            uv, _ = cv2.projectPoints(p, np.zeros(3), np.zeros(3), cam.K, np.zeros(5))
+        uv = uv.reshape(2)
+        u0, v0 = (int(round(c)) for c in uv)
+        win = rate[v0 - 15:v0 + 16, u0 - 15:u0 + 16]
+        vv, uu = np.mgrid[v0 - 15:v0 + 16, u0 - 15:u0 + 16]
+        c = np.array([np.sum(win * uu), np.sum(win * vv)]) / win.sum()
+        assert np.linalg.norm(c - uv) < 0.05, (model, c, uv)
+        totals.append(win.sum())
+    assert totals[1] == pytest.approx(totals[0], rel=0.02)
