@@ -63,35 +63,51 @@ def test_flat_field_has_cos4_times_the_lens_area_ratio():
     assert J.max() > 1.1  # the test means something: the corners gather more than a pixel
 
 
+def _dot_rate(cam: Camera, direction) -> tuple[float, np.ndarray, np.ndarray]:
+    """(total electron rate, rate-weighted centroid (2,), ray-cast hit relative to the camera
+    (3,)) of one laser dot in ``direction`` (x, y per unit z) on a uniform board, dark room,
+    no vignetting or blur, 31 x 31 px window around OpenCV's projection (``_project``)."""
+    l = np.array([direction[0], direction[1], 1.0])
+    l /= np.linalg.norm(l)
+    scene = Scene(rig=Rig(cam, np.array([[0.003, 0.002, 0.0]]), l[None]),
+                  lighting=lighting_preset("dark"),
+                  platform=PlatformSpec(texture="uniform", size_m=(4.0, 4.0), support=False),
+                  optics=OpticsSpec(vignetting=False, blur_sigma_px=0.0),
+                  render=replace(Scene().render, spp=16, laser_spp=64))
+    fr = render.FrameRenderer(scene)
+    pose = Pose(np.eye(3), nominal_position(scene))
+    hit = np.asarray(fr.truth(pose).dots[0].hit, float) - pose.position
+    rate = Readout.for_scene(scene).rate(fr.passes(pose, seed=5)).astype(float)
+    u0, v0 = (int(round(c)) for c in _project(cam, hit))
+    win = rate[v0 - 15:v0 + 16, u0 - 15:u0 + 16]
+    vv, uu = np.mgrid[v0 - 15:v0 + 16, u0 - 15:u0 + 16]
+    c = np.array([np.sum(win * uu), np.sum(win * vv)]) / win.sum()
+    return float(win.sum()), c, hit
+
+
+def _project(cam: Camera, p: np.ndarray) -> np.ndarray:
+    """OpenCV's projection (2,) of the camera-frame point ``p`` (3,) for either lens model."""
+    p = p.reshape(1, 1, 3)
+    if cam.model == "fisheye":
+        uv, _ = cv2.fisheye.projectPoints(p, np.zeros(3), np.zeros(3), cam.K,
+                                          np.array(cam.distortion))
+    else:
+        uv, _ = cv2.projectPoints(p, np.zeros(3), np.zeros(3), cam.K, np.array(cam.distortion))
+    return uv.reshape(2)
+
+
 @pytest.mark.parametrize("direction", [(0.25, 0.15), (-0.3, 0.05)])
 def test_dot_light_is_conserved_and_centred_under_distortion(direction):
     """A laser dot far off axis: its total electron rate is the same with and without barrel
     distortion (2 %), and its rate-weighted centroid sits on OpenCV's projection of the ray-cast
     hit point (0.05 px)."""
-    l = np.array([direction[0], direction[1], 1.0])
-    l /= np.linalg.norm(l)
     totals = []
     for dist in ((0.0,) * 5, BARREL):
         cam = Camera(width=320, height=240, fx=400.0, fy=400.0, cx=159.5, cy=119.5,
                      distortion=dist)
-        scene = Scene(rig=Rig(cam, np.array([[0.003, 0.002, 0.0]]), l[None]),
-                      lighting=lighting_preset("dark"),
-                      platform=PlatformSpec(texture="uniform", size_m=(4.0, 4.0), support=False),
-                      optics=OpticsSpec(vignetting=False, blur_sigma_px=0.0),
-                      render=replace(Scene().render, spp=16, laser_spp=64))
-        fr = render.FrameRenderer(scene)
-        pose = Pose(np.eye(3), nominal_position(scene))
-        truth = fr.truth(pose).dots[0]
-        rate = Readout.for_scene(scene).rate(fr.passes(pose, seed=5)).astype(float)
-        uv, _ = cv2.projectPoints(np.asarray(truth.hit, float)[None] - pose.position, np.zeros(3),
-                                  np.zeros(3), cam.K, np.array(cam.distortion))
-        uv = uv.reshape(2)
-        u0, v0 = (int(round(c)) for c in uv)
-        win = rate[v0 - 15:v0 + 16, u0 - 15:u0 + 16]
-        vv, uu = np.mgrid[v0 - 15:v0 + 16, u0 - 15:u0 + 16]
-        c = np.array([np.sum(win * uu), np.sum(win * vv)]) / win.sum()
-        assert np.linalg.norm(c - uv) < 0.05, (dist, c, uv)
-        totals.append(win.sum())
+        total, c, hit = _dot_rate(cam, direction)
+        assert np.linalg.norm(c - _project(cam, hit)) < 0.05, (dist, c)
+        totals.append(total)
     assert totals[1] == pytest.approx(totals[0], rel=0.02)
 
 
@@ -104,32 +120,11 @@ def test_fisheye_dot_light_is_conserved_and_centred(direction):
     r = f theta (1 + k1 theta^2 + ...) differs from the pinhole's f tan(theta) by 7-8 %: the
     dot's total electron rate equals the pinhole camera's (2 %) and its centroid sits on
     ``cv2.fisheye.projectPoints`` of the ray-cast hit (0.05 px)."""
-    l = np.array([direction[0], direction[1], 1.0])
-    l /= np.linalg.norm(l)
     totals = []
     for model, dist in (("pinhole", (0.0,) * 5), ("fisheye", FISHEYE)):
         cam = Camera(width=320, height=240, fx=300.0, fy=300.0, cx=159.5, cy=119.5,
                      distortion=dist, model=model)
-        scene = Scene(rig=Rig(cam, np.array([[0.003, 0.002, 0.0]]), l[None]),
-                      lighting=lighting_preset("dark"),
-                      platform=PlatformSpec(texture="uniform", size_m=(4.0, 4.0), support=False),
-                      optics=OpticsSpec(vignetting=False, blur_sigma_px=0.0),
-                      render=replace(Scene().render, spp=16, laser_spp=64))
-        fr = render.FrameRenderer(scene)
-        pose = Pose(np.eye(3), nominal_position(scene))
-        truth = fr.truth(pose).dots[0]
-        rate = Readout.for_scene(scene).rate(fr.passes(pose, seed=5)).astype(float)
-        p = (np.asarray(truth.hit, float) - pose.position).reshape(1, 1, 3)
-        if model == "fisheye":
-            uv, _ = cv2.fisheye.projectPoints(p, np.zeros(3), np.zeros(3), cam.K,
-                                              np.array(dist))
-        else:
-            uv, _ = cv2.projectPoints(p, np.zeros(3), np.zeros(3), cam.K, np.zeros(5))
-        uv = uv.reshape(2)
-        u0, v0 = (int(round(c)) for c in uv)
-        win = rate[v0 - 15:v0 + 16, u0 - 15:u0 + 16]
-        vv, uu = np.mgrid[v0 - 15:v0 + 16, u0 - 15:u0 + 16]
-        c = np.array([np.sum(win * uu), np.sum(win * vv)]) / win.sum()
-        assert np.linalg.norm(c - uv) < 0.05, (model, c, uv)
-        totals.append(win.sum())
+        total, c, hit = _dot_rate(cam, direction)
+        assert np.linalg.norm(c - _project(cam, hit)) < 0.05, (model, c)
+        totals.append(total)
     assert totals[1] == pytest.approx(totals[0], rel=0.02)
