@@ -39,8 +39,8 @@ from laserbench.sim.optics.filter import BandPass
 from laserbench.sim.scene.spectra import WAVELENGTHS_NM, integrate, photons_per_joule
 
 __all__ = ["GroupWeights", "spectral_weight", "group_weights", "pixel_rays", "off_axis_cos",
-           "camera_equation_factor", "discrete_gaussian", "blur", "conversion_gain", "expected_dn", "Exposure",
-           "fixed_pattern", "expose", "AutoExposure", "Passes", "Readout", "ExposureSequence",
+           "camera_equation_factor", "discrete_gaussian", "blur", "conversion_gain", "expected_dn",
+           "Exposure", "fixed_pattern", "expose", "AutoExposure", "Passes", "Readout", "ExposureSequence",
            "DISTORTION_SUPERSAMPLE", "FOOTPRINT_SUBSAMPLES", "distortion_jacobian_fd",
            "area_ratio", "RenderCamera", "render_camera_from_camera"]
 

@@ -191,8 +191,8 @@ class LocalExecutor:
         self._left, self._arrived = ctx.Value("i", 0), ctx.Value("i", 0)
         self._pool = ProcessPoolExecutor(
             max_workers=workers, mp_context=ctx, initializer=_worker_init,
-            initargs=(os.getpid(), workers, available_cores(), self.threads, self._left, self._arrived,
-                      self.preload))
+            initargs=(os.getpid(), workers, available_cores(), self.threads, self._left,
+                      self._arrived, self.preload))
         self._pool_workers = workers
         return self._pool
 
@@ -254,9 +254,9 @@ class LocalExecutor:
             finally:
                 for fut in pending:
                     fut.cancel()
-                if not self._keep:
-                    self._close()
-                elif pending:  # an error or an abandoned iteration: no task may keep running
+                # a one-shot pool closes; a kept one too after an error or an abandoned
+                # iteration (no task may keep running)
+                if not self._keep or pending:
                     self._close()
         finally:
             self._lock.release()
