@@ -36,8 +36,9 @@ from typing import Sequence
 import numpy as np
 from scipy.special import chdtri
 
+from . import _kernels
 from .errors import BadInput, NoAnswer
-from .geometry import distort, distortion_jacobian, fit_plane, predict_dots, triangulate
+from .geometry import fit_plane, predict_dots, triangulate
 from .io import MeasurementFrame, Rig
 from .robust import MAD_TO_SIGMA, median
 
@@ -218,26 +219,29 @@ class _Solve:
     res: np.ndarray  # (N, 2)
     iterations: int
     converged: bool
-    J: np.ndarray  # (N, 2, 3) d(u, v)/d(h, t) at the solution
-    Pl: np.ndarray | None = None  # (2, N), G (3, N): J[i] = outer(Pl[:, i], G[:, i])
-    G: np.ndarray | None = None
-    terms: tuple | None = None  # _beam_terms of this solve (along, across, ok, g)
+    Pl: np.ndarray  # (2, N), G (3, N): J[i] = outer(Pl[:, i], G[:, i])
+    G: np.ndarray
+    terms: tuple  # _beam_terms of this solve (along, across, ok, g)
+
+    @property
+    def J(self) -> np.ndarray:
+        """(N, 2, 3) d(u, v)/d(h, t) at the solution, rank one per dot: Pl_i G_i^T."""
+        return self.Pl.T[:, :, None] * self.G.T[:, None, :]
 
 
 class _Beams:
-    """The constant part of Eqs. (13)-(16) for N labelled dots, laid out for the iteration.
+    """The constant part of Eqs. (13)-(16) for N labelled dots, laid out for the compiled loops
+    (:mod:`laserbench.algorithms._kernels`).
 
-    Each row is one contiguous (N,) array, so that every step of the model is a handful of
-    whole-array operations with no (N, 3) strides and no per-call set-up: r, l (3, N), the
-    lasers in the camera frame (m, unit); Rr, Rl (3, N), the same in world axes (R r, R l); u, v
-    (N,), the measured dots, px. Built once per solve (:func:`solve`).
+    Each row is one contiguous (N,) array: r, l (3, N), the lasers in the camera frame (m,
+    unit); Rr, Rl (3, N), the same in world axes (R r, R l); u, v (N,), the measured dots, px;
+    and the packed camera (``_kernels.camera_params``). Built once per gated fit.
     """
 
-    __slots__ = ("camera", "distorted", "r", "l", "Rr", "Rl", "u", "v")
+    __slots__ = ("cam", "kind", "k", "r", "l", "Rr", "Rl", "u", "v")
 
     def __init__(self, rig: Rig, dots: LabelledDots):
-        self.camera = rig.camera
-        self.distorted = rig.camera.has_distortion
+        self.cam, self.kind, self.k = _kernels.camera_params(rig.camera)
         # np.take: a quarter of the cost of fancy indexing on these sizes
         self.r, self.l = np.take(rig.r.T, dots.laser, axis=1), np.take(rig.l.T, dots.laser, axis=1)
         RT = np.ascontiguousarray(dots.R.transpose(1, 2, 0))  # (3, 3, N): R_ij of every dot
@@ -248,106 +252,29 @@ class _Beams:
     def subset(self, keep: np.ndarray) -> "_Beams":
         """The beams of the dots ``keep`` (bool (N,)), as ``LabelledDots.subset``."""
         out = object.__new__(_Beams)
-        out.camera, out.distorted = self.camera, self.distorted
+        out.cam, out.kind, out.k = self.cam, self.kind, self.k
         out.r, out.l, out.Rr, out.Rl = (a[:, keep] for a in (self.r, self.l, self.Rr, self.Rl))
         out.u, out.v = self.u[keep], self.v[keep]
         return out
 
-
-class _Model:
-    """The model of :class:`_Beams` at one plane (h, p3): Eqs. (16), (13), the projection and the
-    residuals ``ru, rv`` (px) and half the weighted cost's sum ``cost2 = |res|^2``.
-
-    ``ok`` is False where some dot is not ahead of its laser and of the camera (the model is
-    undefined there, as ``predict_dots(...).front``); then nothing else is set.
-    """
-
-    __slots__ = ("ok", "h", "p3", "alpha", "s", "iz", "x", "y", "ru", "rv", "cost2")
-
-    def __init__(self, b: _Beams, h: float, p3: np.ndarray):
-        self.h, self.p3 = h, p3
-        with np.errstate(divide="ignore", invalid="ignore"):
-            alpha = p3 @ b.Rl  # Eq. (16): alpha = (R l) . p3
-            s = (h * p3[2] - p3 @ b.Rr) / alpha  # beta / alpha
-            s_min, s_max = float(s.min()), float(s.max())
-            self.ok = s_min > 0 and s_max < np.inf  # NaN fails both
-            if not self.ok:
-                return
-            rho = b.r + s * b.l  # Eq. (13), (3, N)
-            z = rho[2]
-            self.ok = float(z.min()) > 1e-9
-            if not self.ok:
-                return
-        iz = 1.0 / z
-        x, y = rho[0] * iz, rho[1] * iz
-        cam = b.camera
-        xd, yd = distort(cam, x, y) if b.distorted else (x, y)
-        ru = b.u - (cam.cx + cam.fx * xd)
-        rv = b.v - (cam.cy + cam.fy * yd)
-        self.alpha, self.s, self.iz, self.x, self.y, self.ru, self.rv = alpha, s, iz, x, y, ru, rv
-        self.cost2 = float(ru @ ru + rv @ rv)
-
-    def normal_equations(self, b: _Beams, B: np.ndarray):
-        """Rank-one rows of the Jacobian over (h, t) and the Gauss-Newton sums of Eq. (27).
-
-        Every plane moves a dot along its beam's image: d(u, v)/d(h, t) = Pl g^T, with
-        Pl = d(u, v)/ds (2,) the image of the beam direction and g (3,) = ds/d(h, t) =
-        (p3_3, B^T (h e3 - R r - s R l)) / alpha. So J^T J = sum |Pl|^2 g g^T and
-        J^T res = sum (Pl . res) g: two (3, N) products, never the (2N, 3) matrix.
-
-        Returns
-        -------
-        JtJ : (3, 3); Jtr : (3,); Pl : (2, N) px/m; G : (3, N) g of every dot.
-        """
-        iz, x, y, l = self.iz, self.x, self.y, b.l
-        dx, dy = (l[0] - x * l[2]) * iz, (l[1] - y * l[2]) * iz  # d(x, y)/ds
-        cam = b.camera
-        if b.distorted:
-            D = distortion_jacobian(cam, x, y)
-            dx, dy = D[:, 0, 0] * dx + D[:, 0, 1] * dy, D[:, 1, 0] * dx + D[:, 1, 1] * dy
-        Pl = np.empty((2, len(dx)))
-        np.multiply(dx, cam.fx, out=Pl[0])
-        np.multiply(dy, cam.fy, out=Pl[1])
-        ia = 1.0 / self.alpha
-        ds = b.Rr + self.s * b.Rl  # -(d beta / dp3 - s d alpha / dp3) + h e3
-        G = np.empty((3, len(ia)))
-        G[0] = self.p3[2] * ia
-        G[1:] = (B.T @ ds) * -ia
-        G[1:] += (self.h * ia) * B[2][:, None]
-        q = Pl[0] * Pl[0] + Pl[1] * Pl[1]
-        a = Pl[0] * self.ru + Pl[1] * self.rv
-        return (G * q) @ G.T, G @ a, Pl, G
-
-
-def _solve3(A: list, g: list) -> list | None:
-    """x of A x = g for a 3 x 3 A (nested lists of floats) by Cramer's rule on Python floats (a
-    LAPACK call costs more than the arithmetic here; the damped normal matrices are well
-    conditioned, and a step is only taken if it lowers the cost); None when A is singular."""
-    (a, b, c), (d, e, f), (p, q, r) = A
-    c0, c1, c2 = e * r - f * q, f * p - d * r, d * q - e * p  # cofactors of the first row
-    det = a * c0 + b * c1 + c * c2
-    if det == 0.0 or not math.isfinite(det):
-        return None
-    g0, g1, g2 = g
-    x0 = (g0 * c0 + b * (f * g2 - g1 * r) + c * (g1 * q - e * g2)) / det
-    x1 = (a * (g1 * r - f * g2) + g0 * c1 + c * (d * g2 - g1 * p)) / det
-    x2 = (a * (e * g2 - g1 * q) + b * (g1 * p - d * g2) + g0 * c2) / det
-    out = [x0, x1, x2]
-    return out if all(map(math.isfinite, out)) else None
-
-
-def _quad3(A: list, x: list) -> float:
-    """x^T A x for a 3 x 3 A and 3-vector x (lists of floats)."""
-    return sum(x[i] * A[i][j] * x[j] for i in range(3) for j in range(3))
+    def args(self) -> tuple:
+        """The arrays of the kernels' signature after (h, p3)."""
+        return self.r, self.l, self.Rr, self.Rl, self.u, self.v, self.cam, self.kind, self.k
 
 
 def solve(rig: Rig, dots: LabelledDots, h0: float, p30: np.ndarray, sigma_px: float = 0.3,
           max_iter: int = 50, tol: float = 1e-9, beams: _Beams | None = None) -> _Solve:
     """Levenberg-Marquardt-damped Gauss-Newton, Eq. (27), on (h, p3) in the tangent plane.
 
-    The normal equations are formed directly from the Jacobian's rank-one rows
-    (:meth:`_Model.normal_equations`) and the damped 3 x 3 system is solved on floats
-    (:func:`_solve3`); the (N, 2, 3) Jacobian is only built at the solution.
+    Each iteration forms the normal equations from the Jacobian's rank-one rows: every plane
+    moves a dot along its beam's image, d(u, v)/d(h, t) = Pl g^T, with Pl = d(u, v)/ds (2,) the
+    image of the beam direction and g (3,) = ds/d(h, t) = (p3_3, B^T (h e3 - R r - s R l)) /
+    alpha, so J^T J = sum |Pl|^2 g g^T and J^T res = sum (Pl . res) g; the damped 3 x 3 system
+    (A + lam diag A) dx = J^T W res is solved by Cramer's rule (the damped normal matrices are
+    well conditioned, and a step is only taken if it lowers the cost). A step is accepted when
+    it does not increase the cost (else lam x 4, at most 30 tries); lam / 3 after a step. The
+    loop runs compiled (:func:`laserbench.algorithms._kernels.lm_solve`); the (N, 2, 3)
+    Jacobian is only formed on request (``_Solve.J``).
 
     Parameters
     ----------
@@ -355,72 +282,29 @@ def solve(rig: Rig, dots: LabelledDots, h0: float, p30: np.ndarray, sigma_px: fl
     h0, p30 : start, m and unit (3,).
     sigma_px : pixel noise; W = I / sigma^2.
     tol : stop when |dh| / h and |dt| (rad) of an accepted step both fall below it, or when
-        the step is below 1e-3 standard deviations (dx^T H^T W H dx < 1e-6).
+        the step is below 1e-3 standard deviations (dx^T H^T W H dx < 1e-6); when no damped
+        step lowers the cost, converged means the full step is below 0.1 standard deviation.
     beams : ``_Beams(rig, dots)`` when the caller has it already.
     """
     b = _Beams(rig, dots) if beams is None else beams
     w = 1.0 / sigma_px**2
-    h, p3 = float(h0), np.asarray(p30, float) / np.linalg.norm(p30)
-    mod = _Model(b, h, p3)
-    if not mod.ok:
+    args = b.args()
+    p30 = np.asarray(p30, float)
+    status, h, p3, it, converged = _kernels.lm_solve(float(h0), p30, *args, w, max_iter, tol)
+    if status < 0:
         # start outside the model's domain (dot behind a laser): level ground at the median
         # depth of the triangulated dots, and below every laser's exit (so each beam hits it)
         depth = np.einsum("ni,ni->n", dots.R[:, 2], triangulate(rig, dots.uv, dots.laser))
         depth = depth[np.isfinite(depth) & (depth > 0)]
         h = float(np.median(depth)) if depth.size else 1.0
-        h, p3 = max(h, float(np.max(b.Rr[2])) + 0.05), np.array([0, 0, 1.0])
-        mod = _Model(b, h, p3)
-        if not mod.ok:
+        h = max(h, float(np.max(b.Rr[2])) + 0.05)
+        status, h, p3, it, converged = _kernels.lm_solve(h, np.array([0, 0, 1.0]), *args, w,
+                                                         max_iter, tol)
+        if status < 0:
             raise NoAnswer("no plane start puts every dot ahead of its laser")
-    cost = 0.5 * w * mod.cost2
-    lam = 1e-5
-    converged = False
-    it = 0
-    for it in range(1, max_iter + 1):
-        B = tangent_basis(p3)
-        JtJ, Jtr, _, _ = mod.normal_equations(b, B)
-        A = (w * JtJ).tolist()
-        g = (w * Jtr).tolist()
-        step_ok = False
-        for _ in range(30):
-            Ad = [[A[i][j] + lam * A[i][j] if i == j else A[i][j] for j in range(3)]
-                  for i in range(3)]
-            dx = _solve3(Ad, g)
-            if dx is None:
-                lam *= 10.0
-                continue
-            h_new = h + dx[0]
-            p3_new = p3 + B @ np.array(dx[1:])
-            p3_new /= math.sqrt(float(p3_new @ p3_new))
-            if h_new > 0 and p3_new[2] > 0:
-                mod_new = _Model(b, h_new, p3_new)
-                if mod_new.ok:
-                    cost_new = 0.5 * w * mod_new.cost2
-                    if cost_new <= cost:
-                        step_ok = True
-                        break
-            lam *= 4.0
-        if not step_ok:
-            # No damped step lowers the cost: a minimum to rounding error, provided the full
-            # Gauss-Newton step there is statistically negligible (< 0.1 standard deviation).
-            dx0 = _solve3(A, g)
-            converged = dx0 is not None and _quad3(A, dx0) < 1e-2
-            break
-        # stop when the step is negligible against the estimate's own spread (dx^T A dx is
-        # its squared length in standard deviations), or below ``tol`` in absolute terms
-        small = (_quad3(A, dx) < 1e-6
-                 or (abs(dx[0]) < tol * max(h, 1e-3) and math.hypot(dx[1], dx[2]) < tol))
-        rel = (cost - cost_new) <= 1e-15 * max(cost, 1e-300)
-        h, p3, mod, cost = h_new, p3_new, mod_new, cost_new
-        lam = max(lam / 3.0, 1e-12)
-        if small or rel:
-            converged = True
-            break
-    B = tangent_basis(p3)
-    JtJ, _, Pl, G = mod.normal_equations(b, B)
-    J = Pl.T[:, :, None] * G.T[:, None, :]  # (N, 2, 3) d(u, v)/d(h, t), rank one per dot
-    res = np.column_stack([mod.ru, mod.rv])
-    return _Solve(h, p3, w * JtJ, B, res, it, converged, J, Pl, G, _beam_terms(Pl, G, res))
+    B, JtJ, Pl, G, res = _kernels.solution_rows(h, p3, *args)
+    return _Solve(float(h), p3, w * JtJ, B, res, int(it), bool(converged), Pl, G,
+                  _beam_terms(Pl, G, res))
 
 
 def sol_rms(sol: "_Solve") -> float:
@@ -606,56 +490,19 @@ def _beam_terms(Pl: np.ndarray, G: np.ndarray, res: np.ndarray):
     ----------
     Pl : (2, N), G : (3, N) the factors of the solve's Jacobian; res : (N, 2) its residuals, px.
 
-    Returns along, across (N,), ok (N,) (t != 0) and g (3, N).
+    Returns along, across (N,), ok (N,) (t != 0) and g (3, N) (compiled,
+    :func:`laserbench.algorithms._kernels.beam_terms`).
     """
-    nP = np.sqrt(Pl[0] * Pl[0] + Pl[1] * Pl[1])
-    ok = nP * np.abs(G[0]) > 0
-    f = np.where(ok, np.sign(G[0]), 0.0) / np.where(ok, nP, 1.0)
-    u0, u1 = Pl[0] * f, Pl[1] * f
-    ru, rv = res[:, 0], res[:, 1]
-    return ru * u0 + rv * u1, rv * u0 - ru * u1, ok, (f * nP * nP) * G
+    return _kernels.beam_terms(Pl, G, np.ascontiguousarray(res))
 
 
 def _group_test(a: np.ndarray, g: np.ndarray, laser: np.ndarray, n_lasers: int, scale_px: float,
                 h: float):
-    """:func:`laser_group_test` from the along-beam residuals a (N,) and the rows g (3, N)."""
-    w = 1.0 / scale_px**2
-    # per-laser sums of g g^T, g a, a^2, the count, a and g in one product
-    N = len(a)
-    O = np.zeros((n_lasers, N))  # (n, N) one-hot of the lasers
-    O[laser, np.arange(N)] = 1.0
-    cols = np.empty((18, N))
-    cols[:9] = (g[:, None, :] * g[None, :, :]).reshape(9, N)
-    cols[9:12] = g * a
-    cols[12] = a * a
-    cols[13] = 1.0
-    cols[14] = a
-    cols[15:] = g
-    sums = O @ cols.T
-    Gj, ga, aa, m = sums[:, :9].reshape(-1, 3, 3), sums[:, 9:12], sums[:, 12], sums[:, 13]
-    sa, sg = sums[:, 14], sums[:, 15:18]
-    G = Gj.sum(0)
-    Gm = G[None] - Gj
-    S = np.array([h, 1.0, 1.0])
-    ev = np.linalg.eigvalsh(Gm * S[None, :, None] * S[None, None, :])
-    testable = (m > 0) & (ev[:, 0] > 1e-9 * np.trace(G * S[:, None] * S[None, :]))
-    T = np.full(n_lasers, np.nan)
-    share = np.full(n_lasers, np.nan)
-    if not testable.any():
-        return T, m, share
-    # delta_j = -(A - A_j)^{-1} b_j; with e = a - g.delta_j on laser j's dots:
-    # c_j = sum g e = ga - Gj delta,  e.e = aa - 2 delta.ga + delta^T Gj delta
-    t_ = slice(None) if testable.all() else testable  # views, not copies, when all are
-    ga_t = ga[t_]
-    delta = -np.linalg.solve(Gm[t_], ga_t[:, :, None])[:, :, 0]
-    Gd = np.einsum("jkl,jl->jk", Gj[t_], delta)
-    c = ga_t - Gd
-    ee = aa[t_] - 2.0 * np.sum(delta * ga_t, 1) + np.sum(delta * Gd, 1)
-    Ginv_c = np.linalg.solve(G, c.T).T  # w^2 c^T A^{-1} c = w c^T G^{-1} c
-    T[t_] = w * (ee - np.sum(c * Ginv_c, 1))
-    se = sa[t_] - np.sum(sg[t_] * delta, 1)  # sum of laser j's deleted residuals
-    share[t_] = se**2 / np.maximum(m[t_] * ee, 1e-300)
-    return T, m, share
+    """:func:`laser_group_test` from the along-beam residuals a (N,) and the rows g (3, N)
+    (compiled, :func:`laserbench.algorithms._kernels.group_test`)."""
+    return _kernels.group_test(np.ascontiguousarray(a, float), np.ascontiguousarray(g, float),
+                               np.ascontiguousarray(laser, np.int64), int(n_lasers),
+                               float(scale_px), float(h))
 
 
 def laser_consensus(rig: Rig, dots: LabelledDots, scale_px: float, gate_sigma: float

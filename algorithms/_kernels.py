@@ -1,0 +1,400 @@
+"""Compiled loops of the estimator (issue 15): the model of Eqs. (13)-(16), the Gauss-Newton
+loop of Eq. (27) and the laser group test, one pass over the dots each.
+
+Why compiled: at the estimator's sizes (hundreds of dots) every numpy call costs more in set-up
+than in arithmetic, and the loops below make ~300 of them per estimate. The formulas are those
+of their numpy homes, written out per dot:
+
+- :func:`project_rows` is :func:`laserbench.algorithms.geometry.predict_dots` (Eqs. (13)-(16),
+  the OpenCV pinhole + radial-tangential or fisheye model of ``geometry.distort``) for one
+  plane; ``tests/test_estimation_kernels.py`` checks it, and the Jacobian rows, against
+  ``predict_dots`` and ``distortion_jacobian`` to 1e-12.
+- :func:`tangent_basis3` is :func:`laserbench.algorithms.estimation.tangent_basis`.
+- :func:`lm_solve` is the loop the docstring of :func:`laserbench.algorithms.estimation.solve`
+  describes (Levenberg-Marquardt-damped Gauss-Newton on (h, p3) in the tangent plane, Cramer's
+  3 x 3 solve, the same acceptance and stopping rules).
+- :func:`group_test` is :func:`laserbench.algorithms.estimation.laser_group_test` from the
+  along-beam residuals and rows g.
+
+The camera is passed packed (:func:`camera_params`): ``cam`` = (fx, fy, cx, cy, width,
+height), ``kind`` 0 (no distortion), 1 (OpenCV radial-tangential k1, k2, p1, p2, k3) or
+2 (OpenCV fisheye k1..k4), ``k`` (5,) the coefficients (zero-padded).
+
+This module imports numba and numpy only (``algorithms`` never imports ``sim`` or Mitsuba).
+"""
+from __future__ import annotations
+
+import functools
+import math
+
+import numba
+import numpy as np
+
+__all__ = ["camera_params", "project_rows", "tangent_basis3", "lm_solve", "solution_rows",
+           "beam_terms", "group_test"]
+
+_JIT = dict(cache=True, nogil=True, error_model="numpy")  # x / 0 -> inf or NaN, as numpy
+
+
+@functools.lru_cache(maxsize=64)
+def camera_params(camera) -> tuple[np.ndarray, int, np.ndarray]:
+    """(cam (6,), kind, k (5,)) of a :class:`laserbench.algorithms.io.Camera` (cached per
+    camera: it is frozen and hashable)."""
+    cam = np.array([camera.fx, camera.fy, camera.cx, camera.cy, camera.width, camera.height],
+                   float)
+    kind = 2 if camera.fisheye else (1 if camera.has_distortion else 0)
+    k = np.zeros(5)
+    k[:len(camera.distortion)] = camera.distortion
+    cam.setflags(write=False)
+    k.setflags(write=False)
+    return cam, kind, k
+
+
+# --------------------------------------------------------------------------- lens models
+@numba.njit(**_JIT)
+def _distort(kind, k, x, y):
+    """geometry.distort at one point: (x_d, y_d)."""
+    if kind == 0:
+        return x, y
+    if kind == 1:  # OpenCV radial-tangential (geometry._model_terms)
+        k1, k2, p1, p2, k3 = k[0], k[1], k[2], k[3], k[4]
+        r2 = x * x + y * y
+        radial = 1 + k1 * r2 + k2 * r2 ** 2 + k3 * r2 ** 3
+        return (x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x),
+                y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y)
+    # OpenCV fisheye (fisheye.distort)
+    r = math.hypot(x, y)
+    th = math.atan(r)
+    t2 = th * th
+    td = th * (1.0 + t2 * (k[0] + t2 * (k[1] + t2 * (k[2] + t2 * k[3]))))
+    s = td / r if r > 1e-12 else 1.0
+    return s * x, s * y
+
+
+@numba.njit(**_JIT)
+def _distort_jac(kind, k, x, y):
+    """geometry.distortion_jacobian at one point: (D00, D01, D11) (D10 = D01)."""
+    if kind == 1:
+        k1, k2, p1, p2, k3 = k[0], k[1], k[2], k[3], k[4]
+        r2 = x * x + y * y
+        rad = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        drad = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
+        return (rad + 2.0 * x * x * drad + 2.0 * p1 * y + 6.0 * p2 * x,
+                2.0 * x * y * drad + 2.0 * p1 * x + 2.0 * p2 * y,
+                rad + 2.0 * y * y * drad + 6.0 * p1 * y + 2.0 * p2 * x)
+    # fisheye.jacobian
+    r = math.hypot(x, y)
+    th = math.atan(r)
+    t2 = th * th
+    td = th * (1.0 + t2 * (k[0] + t2 * (k[1] + t2 * (k[2] + t2 * k[3]))))
+    dtd = 1.0 + t2 * (3.0 * k[0] + t2 * (5.0 * k[1] + t2 * (7.0 * k[2] + t2 * 9.0 * k[3])))
+    if r < 1e-6:
+        s, dsr = 1.0, 2.0 * (k[0] - 1.0 / 3.0)
+    else:
+        s, dsr = td / r, (dtd / (1.0 + r * r) * r - td) / r ** 3
+    return s + dsr * x * x, dsr * x * y, s + dsr * y * y
+
+
+# --------------------------------------------------------------------------- Eqs. (13)-(16)
+@numba.njit(**_JIT)
+def project_rows(h, p3, r, l, Rr, Rl, cam, kind, k, uv_out, s_out, front_out):
+    """Eqs. (13)-(16) for N dots and one plane (h, p3), as ``predict_dots`` (without
+    Jacobians): writes uv (N, 2) px, s (N,) m and front (N,) (s > 0, finite, rho_3 > 1e-9)
+    into the outputs; returns the count of dots ``valid`` (front and on the image).
+
+    r, l, Rr, Rl : (3, N) rows of the lasers (camera frame) and of R r, R l (world axes).
+    """
+    fx, fy, cx, cy, W, H = cam[0], cam[1], cam[2], cam[3], cam[4], cam[5]
+    nvalid = 0
+    for i in range(r.shape[1]):
+        alpha = p3[0] * Rl[0, i] + p3[1] * Rl[1, i] + p3[2] * Rl[2, i]
+        beta = h * p3[2] - (p3[0] * Rr[0, i] + p3[1] * Rr[1, i] + p3[2] * Rr[2, i])
+        s = beta / alpha
+        s_out[i] = s
+        z = r[2, i] + s * l[2, i]
+        front = s > 0 and z > 1e-9 and s < math.inf
+        front_out[i] = front
+        if not front:  # predict_dots projects (0, 0, 1) there
+            x, y = 0.0, 0.0
+        else:
+            iz = 1.0 / z
+            x, y = (r[0, i] + s * l[0, i]) * iz, (r[1, i] + s * l[1, i]) * iz
+        if kind != 0:
+            x, y = _distort(kind, k, x, y)
+        u, v = cx + fx * x, cy + fy * y
+        uv_out[i, 0], uv_out[i, 1] = u, v
+        if front and u >= -0.5 and u <= W - 0.5 and v >= -0.5 and v <= H - 0.5:
+            nvalid += 1
+    return nvalid
+
+
+@numba.njit(**_JIT)
+def tangent_basis3(p3):
+    """estimation.tangent_basis: orthonormal (3, 2) basis perpendicular to unit p3."""
+    nrm = math.sqrt(p3[0] * p3[0] + p3[1] * p3[1] + p3[2] * p3[2])
+    theta = math.acos(min(1.0, max(-1.0, p3[2] / nrm)))
+    phi = math.atan2(p3[1] / nrm, p3[0] / nrm)
+    st = math.sin(theta)
+    B = np.empty((3, 2))
+    if st > 1e-6:
+        ct, sp, cp = math.cos(theta), math.sin(phi), math.cos(phi)
+        B[0, 0], B[0, 1] = ct * cp, -sp
+        B[1, 0], B[1, 1] = ct * sp, cp
+        B[2, 0], B[2, 1] = -st, 0.0
+        return B
+    b0, b1, b2 = 1.0 - p3[0] * p3[0], -p3[0] * p3[1], -p3[0] * p3[2]
+    nb = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+    b0, b1, b2 = b0 / nb, b1 / nb, b2 / nb
+    B[0, 0], B[1, 0], B[2, 0] = b0, b1, b2
+    B[0, 1] = p3[1] * b2 - p3[2] * b1
+    B[1, 1] = p3[2] * b0 - p3[0] * b2
+    B[2, 1] = p3[0] * b1 - p3[1] * b0
+    return B
+
+
+@numba.njit(**_JIT)
+def _cost2(h, p3, r, l, Rr, Rl, u, v, cam, kind, k):
+    """(ok, |res|^2) of the model at (h, p3): ok False where some dot is not ahead of its laser
+    and of the camera (estimation._Model)."""
+    fx, fy, cx, cy = cam[0], cam[1], cam[2], cam[3]
+    c2 = 0.0
+    for i in range(r.shape[1]):
+        alpha = p3[0] * Rl[0, i] + p3[1] * Rl[1, i] + p3[2] * Rl[2, i]
+        beta = h * p3[2] - (p3[0] * Rr[0, i] + p3[1] * Rr[1, i] + p3[2] * Rr[2, i])
+        if alpha == 0.0:
+            return False, 0.0
+        s = beta / alpha
+        if not (s > 0 and s < math.inf):
+            return False, 0.0
+        z = r[2, i] + s * l[2, i]
+        if not z > 1e-9:
+            return False, 0.0
+        iz = 1.0 / z
+        x, y = (r[0, i] + s * l[0, i]) * iz, (r[1, i] + s * l[1, i]) * iz
+        if kind != 0:
+            x, y = _distort(kind, k, x, y)
+        ru, rv = u[i] - (cx + fx * x), v[i] - (cy + fy * y)
+        c2 += ru * ru + rv * rv
+    return True, c2
+
+
+@numba.njit(**_JIT)
+def _rows(h, p3, B, r, l, Rr, Rl, u, v, cam, kind, k, Pl, G, res, JtJ, Jtr):
+    """The rank-one Jacobian rows d(u, v)/d(h, t) = Pl g^T of every dot at (h, p3) and the
+    Gauss-Newton sums J^T J = sum |Pl|^2 g g^T, J^T res = sum (Pl . res) g (estimation.solve's
+    docstring): fills Pl (2, N), G (3, N), res (N, 2), JtJ (3, 3), Jtr (3,). The model must be
+    defined at (h, p3) (_cost2 ok)."""
+    fx, fy, cx, cy = cam[0], cam[1], cam[2], cam[3]
+    for a in range(3):
+        Jtr[a] = 0.0
+        for b in range(3):
+            JtJ[a, b] = 0.0
+    for i in range(r.shape[1]):
+        alpha = p3[0] * Rl[0, i] + p3[1] * Rl[1, i] + p3[2] * Rl[2, i]
+        beta = h * p3[2] - (p3[0] * Rr[0, i] + p3[1] * Rr[1, i] + p3[2] * Rr[2, i])
+        s = beta / alpha
+        iz = 1.0 / (r[2, i] + s * l[2, i])
+        x, y = (r[0, i] + s * l[0, i]) * iz, (r[1, i] + s * l[1, i]) * iz
+        dx, dy = (l[0, i] - x * l[2, i]) * iz, (l[1, i] - y * l[2, i]) * iz  # d(x, y)/ds
+        if kind != 0:
+            d00, d01, d11 = _distort_jac(kind, k, x, y)
+            dx, dy = d00 * dx + d01 * dy, d01 * dx + d11 * dy
+            x, y = _distort(kind, k, x, y)
+        ru, rv = u[i] - (cx + fx * x), v[i] - (cy + fy * y)
+        res[i, 0], res[i, 1] = ru, rv
+        P0, P1 = dx * fx, dy * fy
+        Pl[0, i], Pl[1, i] = P0, P1
+        ia = 1.0 / alpha
+        ds0, ds1, ds2 = Rr[0, i] + s * Rl[0, i], Rr[1, i] + s * Rl[1, i], Rr[2, i] + s * Rl[2, i]
+        g0 = p3[2] * ia
+        g1 = -(B[0, 0] * ds0 + B[1, 0] * ds1 + B[2, 0] * ds2) * ia + h * ia * B[2, 0]
+        g2 = -(B[0, 1] * ds0 + B[1, 1] * ds1 + B[2, 1] * ds2) * ia + h * ia * B[2, 1]
+        G[0, i], G[1, i], G[2, i] = g0, g1, g2
+        q = P0 * P0 + P1 * P1
+        a = P0 * ru + P1 * rv
+        JtJ[0, 0] += q * g0 * g0
+        JtJ[0, 1] += q * g0 * g1
+        JtJ[0, 2] += q * g0 * g2
+        JtJ[1, 1] += q * g1 * g1
+        JtJ[1, 2] += q * g1 * g2
+        JtJ[2, 2] += q * g2 * g2
+        Jtr[0] += a * g0
+        Jtr[1] += a * g1
+        Jtr[2] += a * g2
+    JtJ[1, 0], JtJ[2, 0], JtJ[2, 1] = JtJ[0, 1], JtJ[0, 2], JtJ[1, 2]
+
+
+@numba.njit(**_JIT)
+def _solve3(A, g, lam, out):
+    """x of (A + lam diag(A)) x = g by Cramer's rule (estimation's damped 3 x 3 step); False
+    when singular or not finite."""
+    a, b, c = A[0, 0] * (1.0 + lam), A[0, 1], A[0, 2]
+    d, e, f = A[1, 0], A[1, 1] * (1.0 + lam), A[1, 2]
+    p, q, r = A[2, 0], A[2, 1], A[2, 2] * (1.0 + lam)
+    c0, c1, c2 = e * r - f * q, f * p - d * r, d * q - e * p
+    det = a * c0 + b * c1 + c * c2
+    if det == 0.0 or not math.isfinite(det):
+        return False
+    g0, g1, g2 = g[0], g[1], g[2]
+    out[0] = (g0 * c0 + b * (f * g2 - g1 * r) + c * (g1 * q - e * g2)) / det
+    out[1] = (a * (g1 * r - f * g2) + g0 * c1 + c * (d * g2 - g1 * p)) / det
+    out[2] = (a * (e * g2 - g1 * q) + b * (g1 * p - d * g2) + g0 * c2) / det
+    return math.isfinite(out[0]) and math.isfinite(out[1]) and math.isfinite(out[2])
+
+
+@numba.njit(**_JIT)
+def _quad3(A, x):
+    s = 0.0
+    for i in range(3):
+        for j in range(3):
+            s += x[i] * A[i, j] * x[j]
+    return s
+
+
+@numba.njit(**_JIT)
+def lm_solve(h, p3, r, l, Rr, Rl, u, v, cam, kind, k, w, max_iter, tol):
+    """Levenberg-Marquardt-damped Gauss-Newton, Eq. (27), on (h, p3) in the tangent plane (the
+    loop of estimation.solve).
+
+    Returns (status, h, p3 (3,), iterations, converged): status -1 when the model is undefined
+    at the start (a dot behind its laser), else 0.
+    """
+    N = r.shape[1]
+    p = p3 / math.sqrt(p3[0] * p3[0] + p3[1] * p3[1] + p3[2] * p3[2])
+    ok, c2 = _cost2(h, p, r, l, Rr, Rl, u, v, cam, kind, k)
+    if not ok:
+        return -1, h, p, 0, False
+    cost = 0.5 * w * c2
+    lam = 1e-5
+    converged = False
+    it = 0
+    Pl, G, res = np.empty((2, N)), np.empty((3, N)), np.empty((N, 2))
+    JtJ, Jtr, A, g = np.empty((3, 3)), np.empty(3), np.empty((3, 3)), np.empty(3)
+    dx, p_new = np.empty(3), np.empty(3)
+    for it in range(1, max_iter + 1):
+        B = tangent_basis3(p)
+        _rows(h, p, B, r, l, Rr, Rl, u, v, cam, kind, k, Pl, G, res, JtJ, Jtr)
+        for a in range(3):
+            g[a] = w * Jtr[a]
+            for b in range(3):
+                A[a, b] = w * JtJ[a, b]
+        step_ok = False
+        h_new, cost_new = h, cost
+        for _ in range(30):
+            if not _solve3(A, g, lam, dx):
+                lam *= 10.0
+                continue
+            h_new = h + dx[0]
+            for a in range(3):
+                p_new[a] = p[a] + (B[a, 0] * dx[1] + B[a, 1] * dx[2])
+            nn = math.sqrt(p_new[0] * p_new[0] + p_new[1] * p_new[1] + p_new[2] * p_new[2])
+            for a in range(3):
+                p_new[a] /= nn
+            if h_new > 0 and p_new[2] > 0:
+                ok, c2 = _cost2(h_new, p_new, r, l, Rr, Rl, u, v, cam, kind, k)
+                if ok:
+                    cost_new = 0.5 * w * c2
+                    if cost_new <= cost:
+                        step_ok = True
+                        break
+            lam *= 4.0
+        if not step_ok:
+            # no damped step lowers the cost: a minimum to rounding, provided the full step
+            # there is statistically negligible (< 0.1 standard deviation)
+            converged = _solve3(A, g, 0.0, dx) and _quad3(A, dx) < 1e-2
+            break
+        small = (_quad3(A, dx) < 1e-6
+                 or (abs(dx[0]) < tol * max(h, 1e-3) and math.hypot(dx[1], dx[2]) < tol))
+        rel = (cost - cost_new) <= 1e-15 * max(cost, 1e-300)
+        h, cost = h_new, cost_new
+        p = p_new.copy()
+        lam = max(lam / 3.0, 1e-12)
+        if small or rel:
+            converged = True
+            break
+    return 0, h, p, it, converged
+
+
+@numba.njit(**_JIT)
+def solution_rows(h, p3, r, l, Rr, Rl, u, v, cam, kind, k):
+    """At a solution (h, p3): (B (3, 2), JtJ (3, 3), Pl (2, N), G (3, N), res (N, 2)), the
+    tangent basis, the Gauss-Newton sum J^T J and the rank-one Jacobian rows and residuals."""
+    N = r.shape[1]
+    B = tangent_basis3(p3)
+    Pl, G, res = np.empty((2, N)), np.empty((3, N)), np.empty((N, 2))
+    JtJ, Jtr = np.empty((3, 3)), np.empty(3)
+    _rows(h, p3, B, r, l, Rr, Rl, u, v, cam, kind, k, Pl, G, res, JtJ, Jtr)
+    return B, JtJ, Pl, G, res
+
+
+@numba.njit(**_JIT)
+def beam_terms(Pl, G, res):
+    """estimation._beam_terms: along, across (N,), ok (N,) and g (3, N) from the rank-one
+    Jacobian J_i = Pl_i G_i^T and the residuals (N, 2)."""
+    N = Pl.shape[1]
+    along, across, ok, g = np.empty(N), np.empty(N), np.empty(N, np.bool_), np.empty((3, N))
+    for i in range(N):
+        nP = math.sqrt(Pl[0, i] * Pl[0, i] + Pl[1, i] * Pl[1, i])
+        o = nP * abs(G[0, i]) > 0
+        ok[i] = o
+        f = (1.0 if G[0, i] > 0 else -1.0) / nP if o else 0.0
+        u0, u1 = Pl[0, i] * f, Pl[1, i] * f
+        ru, rv = res[i, 0], res[i, 1]
+        along[i] = ru * u0 + rv * u1
+        across[i] = rv * u0 - ru * u1
+        fn = f * nP * nP
+        g[0, i], g[1, i], g[2, i] = fn * G[0, i], fn * G[1, i], fn * G[2, i]
+    return along, across, ok, g
+
+
+@numba.njit(**_JIT)
+def group_test(a, g, laser, n_lasers, scale_px, h):
+    """estimation._group_test (laser_group_test from the along-beam residuals a (N,) and the
+    rows g (3, N)): (T, m, share), each (n_lasers,)."""
+    w = 1.0 / scale_px ** 2
+    Gj = np.zeros((n_lasers, 3, 3))
+    ga, sg = np.zeros((n_lasers, 3)), np.zeros((n_lasers, 3))
+    aa, m, sa = np.zeros(n_lasers), np.zeros(n_lasers), np.zeros(n_lasers)
+    for i in range(len(a)):
+        j = laser[i]
+        ai = a[i]
+        for p in range(3):
+            gp = g[p, i]
+            for q in range(3):
+                Gj[j, p, q] += gp * g[q, i]
+            ga[j, p] += gp * ai
+            sg[j, p] += gp
+        aa[j] += ai * ai
+        m[j] += 1.0
+        sa[j] += ai
+    Gs = np.zeros((3, 3))
+    for j in range(n_lasers):
+        Gs += Gj[j]
+    S = np.array([h, 1.0, 1.0])
+    tr = 0.0
+    for p in range(3):
+        tr += Gs[p, p] * S[p] * S[p]
+    T = np.full(n_lasers, np.nan)
+    share = np.full(n_lasers, np.nan)
+    Gm = np.empty((3, 3))
+    Gms = np.empty((3, 3))
+    for j in range(n_lasers):
+        if not m[j] > 0:
+            continue
+        for p in range(3):
+            for q in range(3):
+                Gm[p, q] = Gs[p, q] - Gj[j, p, q]
+                Gms[p, q] = Gm[p, q] * S[p] * S[q]
+        if not np.linalg.eigvalsh(Gms)[0] > 1e-9 * tr:
+            continue
+        # delta_j = -(A - A_j)^{-1} b_j; with e = a - g.delta_j on laser j's dots:
+        # c_j = sum g e = ga - Gj delta,  e.e = aa - 2 delta.ga + delta^T Gj delta
+        delta = -np.linalg.solve(Gm, ga[j].copy())
+        Gd = Gj[j] @ delta
+        c = ga[j] - Gd
+        ee = aa[j] - 2.0 * np.sum(delta * ga[j]) + np.sum(delta * Gd)
+        Ginv_c = np.linalg.solve(Gs, c)
+        T[j] = w * (ee - np.sum(c * Ginv_c))
+        se = sa[j] - np.sum(sg[j] * delta)
+        share[j] = se ** 2 / max(m[j] * ee, 1e-300)
+    return T, m, share

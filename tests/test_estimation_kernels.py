@@ -1,0 +1,88 @@
+"""The compiled loops (algorithms/_kernels.py, issue 15) inline the formulas of the numpy homes:
+each is checked here against that home to 1e-12 (the forward model and its Jacobian against
+geometry.predict_dots, which rests on geometry.distort / distortion_jacobian and is itself
+checked against finite differences and OpenCV; the tangent basis against
+estimation.tangent_basis)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from _estimation_synth import random_attitudes
+from laserbench.algorithms import _kernels as K
+from laserbench.algorithms.estimation import tangent_basis
+from laserbench.algorithms.frames import p3_from_angles
+from laserbench.algorithms.geometry import predict_dots
+from laserbench.algorithms.io import Camera, Rig
+from laserbench.algorithms.rigs import default_rig
+
+CAMERAS = [Camera(), Camera(distortion=(-0.12, 0.03, 0.0012, -0.0009, 0.004)),
+           Camera(distortion=(0.05, -0.02, 0.001, 0.0), model="fisheye"),
+           Camera(distortion=(0.0, 0.0, 0.0, 0.0), model="fisheye")]
+
+
+def _rows_of(rig, R):
+    """The kernels' (3, N) rows of every (frame, laser) pair of attitudes R (m, 3, 3)."""
+    m = len(R)
+    Rd = np.repeat(R, rig.n, axis=0)
+    r, l = np.tile(rig.r, (m, 1)), np.tile(rig.l, (m, 1))
+    Rr, Rl = np.einsum("nij,nj->ni", Rd, r), np.einsum("nij,nj->ni", Rd, l)
+    return Rd, r, l, [np.ascontiguousarray(a.T) for a in (r, l, Rr, Rl)]
+
+
+@pytest.mark.parametrize("camera", CAMERAS, ids=["pinhole", "radtan", "fisheye", "fisheye0"])
+def test_forward_model_and_jacobian_rows_equal_predict_dots(np_rng, camera):
+    base = default_rig()
+    rig = Rig(camera, base.r, base.l)
+    cam, kind, k = K.camera_params(camera)
+    R = random_attitudes(np_rng, 30, 10.0)
+    Rd, r, l, rows = _rows_of(rig, R)
+    checked = 0
+    for h, theta, phi in ((0.9, 0.3, 0.4), (2.5, 0.0, 0.0), (0.4, 0.6, -2.0)):
+        p3 = p3_from_angles(theta, phi)
+        ref = predict_dots(camera, h, p3, Rd, r, l, jac=True)
+        N = len(Rd)
+        uv, s, front = np.empty((N, 2)), np.empty(N), np.empty(N, bool)
+        nvalid = K.project_rows(h, p3, *rows, cam, kind, k, uv, s, front)
+        np.testing.assert_array_equal(front, ref.front)
+        assert nvalid == int(ref.valid.sum())
+        np.testing.assert_allclose(uv[front], ref.uv[front], rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(s[front], ref.s[front], rtol=1e-12)
+        if not front.all():
+            continue
+        # Jacobian rows: d(u, v)/d(h, t) = Pl g^T against predict_dots' (duv_dh, duv_dp3 B)
+        uv_meas = ref.uv + np_rng.standard_normal(ref.uv.shape)
+        u, v = np.ascontiguousarray(uv_meas[:, 0]), np.ascontiguousarray(uv_meas[:, 1])
+        B, JtJ, Pl, G, res = K.solution_rows(h, p3, *rows, u, v, cam, kind, k)
+        J = Pl.T[:, :, None] * G.T[:, None, :]
+        J_ref = np.concatenate([ref.duv_dh[:, :, None], ref.duv_dp3 @ B], axis=2)
+        scale = np.abs(J_ref).max()
+        np.testing.assert_allclose(J, J_ref, rtol=1e-12, atol=1e-12 * scale)
+        np.testing.assert_allclose(res, uv_meas - ref.uv, rtol=0, atol=1e-9)
+        Jf = J.reshape(-1, 3)
+        np.testing.assert_allclose(JtJ, Jf.T @ Jf, rtol=1e-12, atol=1e-12 * np.abs(JtJ).max())
+        np.testing.assert_allclose(B, tangent_basis(p3), rtol=0, atol=1e-15)
+        checked += 1
+    assert checked >= 2  # the Jacobian was compared on at least two planes
+
+
+def test_tangent_basis_kernel_is_tangent_basis(np_rng):
+    p = np_rng.standard_normal((300, 3))
+    p[:, 2] = np.abs(p[:, 2]) + 1e-3
+    p[:4] = [[0, 0, 1.0], [1e-9, -2e-9, 1.0], [0.3, -0.2, 1e-3], [-1e-7, 0.0, 1.0]]
+    for q in p / np.linalg.norm(p, axis=1, keepdims=True):
+        B = K.tangent_basis3(q)
+        np.testing.assert_allclose(B, tangent_basis(q), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(B.T @ B, np.eye(2), atol=1e-12)
+        np.testing.assert_allclose(q @ B, 0.0, atol=1e-12)
+
+
+def test_model_undefined_start_is_reported(np_rng):
+    # a plane above the lasers' exits puts every dot behind its laser: status -1, no answer made
+    rig = default_rig()
+    cam, kind, k = K.camera_params(rig.camera)
+    _, _, _, rows = _rows_of(rig, random_attitudes(np_rng, 3))
+    N = rows[0].shape[1]
+    status, *_ = K.lm_solve(-0.5, np.array([0, 0, 1.0]), *rows, np.full(N, 300.0),
+                            np.full(N, 200.0), cam, kind, k, 11.1, 50, 1e-9)
+    assert status == -1
