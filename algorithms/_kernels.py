@@ -31,7 +31,7 @@ import numba
 import numpy as np
 
 __all__ = ["camera_params", "project_rows", "tangent_basis3", "lm_solve", "solution_rows",
-           "beam_terms", "group_test"]
+           "beam_terms", "group_test", "triangulate_rows", "plane_eig", "beam_rows"]
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy")  # x / 0 -> inf or NaN, as numpy
 
@@ -398,3 +398,85 @@ def group_test(a, g, laser, n_lasers, scale_px, h):
         se = sa[j] - np.sum(sg[j] * delta)
         share[j] = se ** 2 / max(m[j] * ee, 1e-300)
     return T, m, share
+
+
+# --------------------------------------------------------------------------- closed-form start
+@numba.njit(**_JIT)
+def triangulate_rows(d0, d1, d2, r, l, laser, R):
+    """geometry.triangulate: the midpoint of the shortest segment between the camera ray d_k
+    (unit, camera frame) and the beam r_j + s l_j of laser j = ``laser[k]``, for k dots.
+
+    d0, d1, d2 : (k,) the ray's coordinates; r, l : (n, 3) the rig; laser : (k,) int.
+    R : (k, 3, 3) attitudes to rotate each point to world axes, or (0, 3, 3) for none.
+
+    Returns X (k, 3), m (camera frame, or world axes with R).
+    """
+    K = len(d0)
+    X = np.empty((K, 3))
+    rot = R.shape[0] == K and K > 0
+    for i in range(K):
+        j = laser[i]
+        a0, a1, a2 = d0[i], d1[i], d2[i]
+        r0, r1, r2 = r[j, 0], r[j, 1], r[j, 2]
+        l0, l1, l2 = l[j, 0], l[j, 1], l[j, 2]
+        b = a0 * l0 + a1 * l1 + a2 * l2
+        # minimise |t d - (r + s l)|^2 over t, s (|d| = |l| = 1; w = -r)
+        dw = -(a0 * r0 + a1 * r1 + a2 * r2)
+        lw = -(l0 * r0 + l1 * r1 + l2 * r2)
+        den = 1.0 - b * b
+        if abs(den) < 1e-15:
+            den = 1e-15
+        t = (b * lw - dw) / den
+        s = (lw - b * dw) / den
+        x0 = 0.5 * (t * a0 + r0 + s * l0)
+        x1 = 0.5 * (t * a1 + r1 + s * l1)
+        x2 = 0.5 * (t * a2 + r2 + s * l2)
+        if rot:
+            X[i, 0] = R[i, 0, 0] * x0 + R[i, 0, 1] * x1 + R[i, 0, 2] * x2
+            X[i, 1] = R[i, 1, 0] * x0 + R[i, 1, 1] * x1 + R[i, 1, 2] * x2
+            X[i, 2] = R[i, 2, 0] * x0 + R[i, 2, 1] * x1 + R[i, 2, 2] * x2
+        else:
+            X[i, 0], X[i, 1], X[i, 2] = x0, x1, x2
+    return X
+
+
+@numba.njit(**_JIT)
+def plane_eig(P):
+    """geometry.fit_plane's eigen-problem: the centroid c (3,) of points P (k, 3) and the
+    eigenvalues (ascending) and eigenvectors (columns) of their scatter (P - c)^T (P - c)."""
+    K = P.shape[0]
+    c = np.zeros(3)
+    for i in range(K):
+        for a in range(3):
+            c[a] += P[i, a]
+    c /= K
+    C = np.zeros((3, 3))
+    for i in range(K):
+        q0, q1, q2 = P[i, 0] - c[0], P[i, 1] - c[1], P[i, 2] - c[2]
+        C[0, 0] += q0 * q0
+        C[0, 1] += q0 * q1
+        C[0, 2] += q0 * q2
+        C[1, 1] += q1 * q1
+        C[1, 2] += q1 * q2
+        C[2, 2] += q2 * q2
+    C[1, 0], C[2, 0], C[2, 1] = C[0, 1], C[0, 2], C[1, 2]
+    ev, V = np.linalg.eigh(C)
+    return c, ev, V
+
+
+@numba.njit(**_JIT)
+def beam_rows(R, laser, r, l, uv):
+    """estimation._Beams: r, l, Rr = R r, Rl = R l (each (3, N)) and u, v (N,) of N dots with
+    attitudes R (N, 3, 3), lasers ``laser`` (N,) of the rig r, l (n, 3) and pixels uv (N, 2)."""
+    N = len(laser)
+    rr, ll, Rr, Rl = np.empty((3, N)), np.empty((3, N)), np.empty((3, N)), np.empty((3, N))
+    u, v = np.empty(N), np.empty(N)
+    for i in range(N):
+        j = laser[i]
+        for a in range(3):
+            rr[a, i], ll[a, i] = r[j, a], l[j, a]
+        for a in range(3):
+            Rr[a, i] = R[i, a, 0] * r[j, 0] + R[i, a, 1] * r[j, 1] + R[i, a, 2] * r[j, 2]
+            Rl[a, i] = R[i, a, 0] * l[j, 0] + R[i, a, 1] * l[j, 1] + R[i, a, 2] * l[j, 2]
+        u[i], v[i] = uv[i, 0], uv[i, 1]
+    return rr, ll, Rr, Rl, u, v

@@ -199,8 +199,7 @@ def initial_guess(rig: Rig, dots: LabelledDots) -> tuple[float, np.ndarray]:
     Falls back to level ground (p3 = e3, h = median depth along e3) when the points do not span
     a plane.
     """
-    X = triangulate(rig, dots.uv, dots.laser)  # camera frame
-    Pw = np.einsum("nij,nj->ni", dots.R, X)
+    Pw = triangulate(rig, dots.uv, dots.laser, dots.R)  # world axes
     fit = fit_plane(Pw)
     if fit is not None:
         return fit
@@ -242,12 +241,9 @@ class _Beams:
 
     def __init__(self, rig: Rig, dots: LabelledDots):
         self.cam, self.kind, self.k = _kernels.camera_params(rig.camera)
-        # np.take: a quarter of the cost of fancy indexing on these sizes
-        self.r, self.l = np.take(rig.r.T, dots.laser, axis=1), np.take(rig.l.T, dots.laser, axis=1)
-        RT = np.ascontiguousarray(dots.R.transpose(1, 2, 0))  # (3, 3, N): R_ij of every dot
-        self.Rr = RT[:, 0] * self.r[0] + RT[:, 1] * self.r[1] + RT[:, 2] * self.r[2]
-        self.Rl = RT[:, 0] * self.l[0] + RT[:, 1] * self.l[1] + RT[:, 2] * self.l[2]
-        self.u, self.v = np.ascontiguousarray(dots.uv[:, 0]), np.ascontiguousarray(dots.uv[:, 1])
+        self.r, self.l, self.Rr, self.Rl, self.u, self.v = _kernels.beam_rows(
+            np.ascontiguousarray(dots.R, float), np.ascontiguousarray(dots.laser, np.int64),
+            rig.r, rig.l, np.ascontiguousarray(dots.uv, float))
 
     def subset(self, keep: np.ndarray) -> "_Beams":
         """The beams of the dots ``keep`` (bool (N,)), as ``LabelledDots.subset``."""
@@ -286,7 +282,10 @@ def solve(rig: Rig, dots: LabelledDots, h0: float, p30: np.ndarray, sigma_px: fl
         step lowers the cost, converged means the full step is below 0.1 standard deviation.
     beams : ``_Beams(rig, dots)`` when the caller has it already.
     """
-    b = _Beams(rig, dots) if beams is None else beams
+    if beams is None:
+        _check_labelled(rig, dots, sigma_px)
+        beams = _Beams(rig, dots)
+    b = beams
     w = 1.0 / sigma_px**2
     args = b.args()
     p30 = np.asarray(p30, float)
@@ -294,7 +293,7 @@ def solve(rig: Rig, dots: LabelledDots, h0: float, p30: np.ndarray, sigma_px: fl
     if status < 0:
         # start outside the model's domain (dot behind a laser): level ground at the median
         # depth of the triangulated dots, and below every laser's exit (so each beam hits it)
-        depth = np.einsum("ni,ni->n", dots.R[:, 2], triangulate(rig, dots.uv, dots.laser))
+        depth = triangulate(rig, dots.uv, dots.laser, dots.R)[:, 2]
         depth = depth[np.isfinite(depth) & (depth > 0)]
         h = float(np.median(depth)) if depth.size else 1.0
         h = max(h, float(np.max(b.Rr[2])) + 0.05)
@@ -527,7 +526,7 @@ def laser_consensus(rig: Rig, dots: LabelledDots, scale_px: float, gate_sigma: f
     k = len(present)
     if k < 4:
         return None
-    Pw = np.einsum("nij,nj->ni", dots.R, triangulate(rig, dots.uv, dots.laser))
+    Pw = triangulate(rig, dots.uv, dots.laser, dots.R)
     O = (dots.laser[None, :] == present[:, None]).astype(float)  # (k, N)
     cnt, S1 = O.sum(1), O @ Pw
     S2 = np.einsum("jn,ni,nk->jik", O, Pw, Pw)

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import fisheye
+from . import _kernels, fisheye
 from .frames import p3_from_angles
 from .io import Camera, Rig
 
@@ -368,23 +368,32 @@ def ray_line_distance(rig: Rig, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return np.where(front, dist, np.inf), np.stack([X0, X1, X2], -1)
 
 
-def triangulate(rig: Rig, uv: np.ndarray, laser: np.ndarray) -> np.ndarray:
+def triangulate(rig: Rig, uv: np.ndarray, laser: np.ndarray,
+                R: np.ndarray | None = None) -> np.ndarray:
     """Camera-frame 3-D points (k, 3), m, of dots uv (k, 2) made by lasers ``laser`` (k,).
 
     Each is the midpoint of the shortest segment between the camera ray through the dot and the
-    laser's beam (two lines' closest points).
+    laser's beam (two lines' closest points): with d the unit ray, minimise |t d - (r + s l)|^2
+    over t and s. With ``R`` (k, 3, 3) the points are rotated to world axes (R X). One compiled
+    pass over the dots (:func:`laserbench.algorithms._kernels.triangulate_rows`).
     """
-    d = _ray_rows(rig.camera, uv)  # one contiguous (k,) row per coordinate
-    r, l = np.take(rig.r, laser, axis=0).T, np.take(rig.l, laser, axis=0).T
-    b = d[0] * l[0] + d[1] * l[1] + d[2] * l[2]
-    # minimise |t d - (r + s l)|^2 over t, s (|d| = |l| = 1; w = -r, camera minus beam origin)
-    dw = -(d[0] * r[0] + d[1] * r[1] + d[2] * r[2])
-    lw = -(l[0] * r[0] + l[1] * r[1] + l[2] * r[2])
-    den = 1.0 - b * b
-    den = np.where(np.abs(den) < 1e-15, 1e-15, den)
-    t = (b * lw - dw) / den
-    s = (lw - b * dw) / den
-    return np.stack([0.5 * (t * d[c] + r[c] + s * l[c]) for c in range(3)], -1)
+    laser = np.asarray(laser, np.int64).reshape(-1)
+    if laser.size and not (0 <= int(laser.min()) and int(laser.max()) < rig.n):
+        raise IndexError(f"laser index out of range for a rig of {rig.n} lasers")
+    d0, d1, d2 = _ray_rows(rig.camera, uv)
+    Rk = _NO_ROTATION if R is None else np.ascontiguousarray(R, float).reshape(-1, 3, 3)
+    return _kernels.triangulate_rows(np.ascontiguousarray(d0).reshape(-1),
+                                     np.ascontiguousarray(d1).reshape(-1),
+                                     np.ascontiguousarray(d2).reshape(-1),
+                                     _c(rig.r), _c(rig.l), laser, Rk)
+
+
+_NO_ROTATION = np.zeros((0, 3, 3))
+
+
+def _c(a: np.ndarray) -> np.ndarray:
+    """``a`` as a C-contiguous float array (no copy when it is one)."""
+    return np.ascontiguousarray(a, float)
 
 
 def fit_plane(points_world: np.ndarray) -> tuple[float, np.ndarray] | None:
@@ -397,12 +406,10 @@ def fit_plane(points_world: np.ndarray) -> tuple[float, np.ndarray] | None:
     P = np.asarray(points_world, float)
     if len(P) < 3:
         return None
-    c = (np.ones(len(P)) @ P) / len(P)  # the centroid (a product: axis-0 sums are slow)
     # the right singular vectors of P - c are the eigenvectors of the 3 x 3 scatter matrix
     # (one small eigen-problem instead of an (N, 3) SVD); its eigenvalues are sv^2, so
     # sv_2 < 1e-6 max(sv_1, 1e-12) (singular values descending) reads ev_1 < 1e-12 max(ev_2, 1e-24)
-    Q = P - c
-    ev, V = np.linalg.eigh(Q.T @ Q)
+    c, ev, V = _kernels.plane_eig(_c(P))
     ev1, ev2 = float(ev[1]), float(ev[2])
     if max(ev1, 0.0) < 1e-12 * max(ev2, 1e-24):
         return None
