@@ -24,10 +24,11 @@ Photon transfer: the variance of a flat field in DN is ``g * (mean - black) + (g
 from __future__ import annotations
 
 import math
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from dataclasses import dataclass
 
 import cv2
+import numba
 import numpy as np
 
 from laserbench.algorithms.geometry import distort, undistort
@@ -36,6 +37,7 @@ from laserbench.algorithms.io import Camera
 from laserbench.sim.scene import spectra
 from laserbench.sim.scene.description import LaserSpec, LightingSpec, OpticsSpec, SensorSpec
 from laserbench.sim.optics.filter import BandPass
+from laserbench.sim.poisson import PD_MIN_MEAN, fast_deviate, inversion, pd_tail
 from laserbench.sim.scene.spectra import WAVELENGTHS_NM, integrate, photons_per_joule
 
 __all__ = ["GroupWeights", "spectral_weight", "group_weights", "pixel_rays", "off_axis_cos",
@@ -230,21 +232,69 @@ def expose(rate_e_s: np.ndarray, exposure_s: float, gain: float, sensor: SensorS
     Gaussian of ``sensor.read_noise_e`` electrons, the charge saturates at the full well and
     the DN at ``2**bits - 1``; the fixed pattern (:func:`fixed_pattern`) scales the signal,
     offsets the dark current and adds row and column offsets.
+
+    The draws, in this order from ``rng``: (H W) standard normals and (H W) uniforms, the first
+    draws of each pixel's Poisson deviate (:mod:`laserbench.sim.poisson`, exact), (H W)
+    standard normals of the read noise, then the Poisson deviates' rare further draws in pixel
+    order. One compiled loop (:func:`_read_out`) does the arithmetic, in float64 per pixel.
     """
-    rate = np.asarray(rate_e_s, dtype=float)
+    rate = np.asarray(rate_e_s)
+    if rate.dtype not in (np.float32, np.float64):
+        rate = rate.astype(np.float64)
+    rate = np.ascontiguousarray(rate)
     fpn = fixed_pattern(sensor, rate.shape)
-    if fpn is None:
-        mean_e = (rate + sensor.dark_current_e_s) * exposure_s
-    else:
-        mean_e = (rate * fpn[0] + np.maximum(sensor.dark_current_e_s + fpn[1], 0.0)) * exposure_s
-    collected = np.minimum(rng.poisson(np.maximum(mean_e, 0.0)).astype(float), sensor.full_well_e)
-    read = collected + sensor.read_noise_e * rng.standard_normal(collected.shape)
-    if fpn is not None:
-        read = read + fpn[2]
-    dn = sensor.black_level_dn + read * conversion_gain(sensor, gain)
-    dn = np.clip(np.rint(dn), 0, sensor.dn_max)
-    dtype = np.uint8 if sensor.bits == 8 else np.uint16
-    return Exposure(dn.astype(dtype), collected.astype(np.float32), exposure_s, gain)
+    n = rate.size
+    z_shot = rng.standard_normal(n)
+    u_shot = rng.random(n)
+    z_read = rng.standard_normal(n)
+    dn = np.empty(rate.shape, np.uint8 if sensor.bits == 8 else np.uint16)
+    electrons = np.empty(rate.shape, np.float32)
+    none = np.zeros(1)
+    prnu, dark, offset = ((none, none, none) if fpn is None else
+                          (fpn[0].reshape(-1), fpn[1].reshape(-1), (fpn[2]).reshape(-1)))
+    _read_out(rate.reshape(-1), float(exposure_s), float(sensor.dark_current_e_s),
+              fpn is not None, prnu, dark, offset, float(sensor.full_well_e),
+              float(sensor.read_noise_e), float(conversion_gain(sensor, gain)),
+              float(sensor.black_level_dn), float(sensor.dn_max), z_shot, u_shot, z_read, rng,
+              dn.reshape(-1), electrons.reshape(-1))
+    return Exposure(dn, electrons, exposure_s, gain)
+
+
+@numba.njit(cache=True, nogil=True)
+def _read_out(rate, exposure_s, dark_e_s, has_fpn, prnu, dark, offset, full_well, read_noise_e,
+              dn_per_e, black_dn, dn_max, z_shot, u_shot, z_read, rng, dn, electrons):
+    """:func:`expose`'s arithmetic on flat (N,) arrays: mean electrons, Poisson deviate, full
+    well, read noise, row/column offsets, conversion gain, black level, rounding to even and
+    clipping into ``dn``; the clipped electrons into ``electrons``."""
+    n = rate.size
+    collected = np.empty(n)
+    slow = np.zeros(n, np.bool_)
+    for i in range(n):  # mean electrons and the common case of the Poisson deviate (branch-free)
+        if has_fpn:
+            mean = (rate[i] * prnu[i] + max(dark_e_s + dark[i], 0.0)) * exposure_s
+        else:
+            mean = (rate[i] + dark_e_s) * exposure_s
+        mean = max(mean, 0.0)
+        k, ok = fast_deviate(mean, z_shot[i], u_shot[i])
+        collected[i] = k
+        slow[i] = not ok
+    for i in range(n):  # the rest: small means by inversion, PD's slow steps
+        if slow[i]:
+            if has_fpn:
+                mean = (rate[i] * prnu[i] + max(dark_e_s + dark[i], 0.0)) * exposure_s
+            else:
+                mean = (rate[i] + dark_e_s) * exposure_s
+            mean = max(mean, 0.0)
+            collected[i] = (inversion(mean, u_shot[i]) if mean < PD_MIN_MEAN else
+                            pd_tail(mean, z_shot[i], u_shot[i], rng))
+    for i in range(n):  # read-out
+        e = min(collected[i], full_well)
+        electrons[i] = e
+        read = e + read_noise_e * z_read[i]
+        if has_fpn:
+            read = read + offset[i]
+        v = np.rint(black_dn + read * dn_per_e)
+        dn[i] = min(max(v, 0.0), dn_max)
 
 
 class AutoExposure:
@@ -372,14 +422,36 @@ class Readout:
         dtype : precision of the result: float32 is the passes' (and the EXR rate channel's),
             used by ``render`` and the mission; the sweep's rescaled read-outs keep float64.
         """
+        if np.dtype(dtype) == np.float32:  # one compiled pass, then the float32 blur
+            out = np.empty(self.factor.shape, np.float32)
+            _radiance_rate(passes.sun, passes.sky, passes.laser, float(ambient_scale),
+                           bool(lasers_on), self._factor32, out)
+            return blur(out, self.blur_sigma_px)
         radiance = ambient_scale * (passes.sun + passes.sky)
         if lasers_on:
             radiance = radiance + passes.laser
         return blur(radiance * self.factor, self.blur_sigma_px).astype(dtype, copy=False)
 
+    @cached_property
+    def _factor32(self) -> np.ndarray:
+        return np.ascontiguousarray(self.factor, np.float32)
+
     def sequence(self, sensor: SensorSpec | None = None) -> "ExposureSequence":
         """A fresh :class:`ExposureSequence` on this read-out's sensor (or on ``sensor``)."""
         return ExposureSequence(self.sensor if sensor is None else sensor)
+
+
+@numba.njit(cache=True, nogil=True)
+def _radiance_rate(sun, sky, laser, ambient_scale, lasers_on, factor, out):
+    """``out = (s (L_sun + L_sky) [+ L_laser]) F`` in float32, (H, W) (strided passes allowed)."""
+    H, W = out.shape
+    s = np.float32(ambient_scale)
+    for i in range(H):
+        for j in range(W):
+            r = s * (sun[i, j] + sky[i, j])
+            if lasers_on:
+                r = r + laser[i, j]
+            out[i, j] = r * factor[i, j]
 
 
 class ExposureSequence:

@@ -714,10 +714,16 @@ def _frame_seeds(seed: int, k: int, on: bool) -> tuple[int, np.random.Generator]
     return int(mi_seed.generate_state(1)[0]), np.random.default_rng(noise)
 
 
-def _png_bytes(image: np.ndarray) -> bytes:
-    import cv2
+#: PNG parameters of the camera frames: the Up filter and Huffman-only deflate (a noisy frame
+#: has few repeated strings to find; on the default scene's frames 15 % smaller and faster than
+#: OpenCV's default Sub filter + RLE, the same pixels; scripts/bench_readout.py). Masks, long runs
+#: of one value, keep OpenCV's default (``()``).
+FRAME_PNG = (cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_UP,
+             cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY)
 
-    ok, buf = cv2.imencode(".png", image)
+
+def _png_bytes(image: np.ndarray, params: tuple = FRAME_PNG) -> bytes:
+    ok, buf = cv2.imencode(".png", image, list(params))
     if not ok:
         raise RuntimeError("PNG encoding failed")
     return buf.tobytes()
@@ -815,7 +821,7 @@ class SequenceReadout:
             atomic_write_bytes(self.out / f"depth/{k:06d}.exr",
                                _exr_bytes({"Z": light.surfaces[0]}))
         if self.mask:
-            atomic_write_bytes(self.out / f"mask/{k:06d}.png", _png_bytes(light.surfaces[1]))
+            atomic_write_bytes(self.out / f"mask/{k:06d}.png", _png_bytes(light.surfaces[1], ()))
         if self.dot_stats:
             self._add_dot_stats(rec, on)
         return rec

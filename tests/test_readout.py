@@ -1,0 +1,167 @@
+"""The fast sensor read-out (sim/sensor.py expose, sim/poisson.py, Readout.rate, the frame PNG)
+against independent truth (scipy's Poisson law, the photon-transfer closed form) and against the
+frozen old path (tests/_readout_reference.py)."""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from scipy import stats
+
+import _readout_reference as old
+from laserbench.algorithms.io import Camera
+from laserbench.sim.poisson import poisson
+from laserbench.sim.render.backend import FRAME_PNG, _png_bytes
+from laserbench.sim.scene.description import OpticsSpec, SensorSpec
+from laserbench.sim.sensor import Passes, Readout, conversion_gain, expose
+
+CHI2_P_MIN = 1e-4  # the tests' seeds are fixed: a p below this is a wrong law, not bad luck
+
+
+def _chi2_p(samples: np.ndarray, mu: float) -> float:
+    """p-value of Pearson's chi-square of integer ``samples`` against Poisson(mu) (bins with
+    at least 5 expected, the two tails pooled)."""
+    lo, hi = (int(x) for x in stats.poisson.ppf([1e-4, 1 - 1e-4], mu))
+    ks = np.arange(lo, hi + 1)
+    obs = np.array([np.sum(samples < lo)] + [np.sum(samples == k) for k in ks]
+                   + [np.sum(samples > hi)], float)
+    p = np.concatenate([[stats.poisson.cdf(lo - 1, mu)], stats.poisson.pmf(ks, mu),
+                        [stats.poisson.sf(hi, mu)]])
+    exp = p * samples.size
+    keep = exp >= 5
+    obs = np.append(obs[keep], obs[~keep].sum())
+    exp = np.append(exp[keep], exp[~keep].sum())
+    if exp[-1] < 5:
+        obs, exp = obs[:-1], exp[:-1]
+    chi = float(np.sum((obs - exp) ** 2 / exp))
+    return float(stats.chi2.sf(chi, obs.size - 1))
+
+
+# 9.99 / 10 straddle the switch from inversion to PD; 10.5 - 14 send ~10 % through PD's
+# quotient and hat steps, 1e4 is the sensor's bright end
+@pytest.mark.parametrize("mu", [0.05, 0.7, 3.0, 9.99, 10.0, 10.5, 14.0, 37.0, 250.0, 1e4])
+def test_poisson_sampler_is_the_poisson_law(mu):
+    """Chi-square of 300k deviates against scipy.stats.poisson, mean and variance within 5
+    standard errors of mu."""
+    x = poisson(np.full(300_000, mu), np.random.default_rng(int(mu * 1000) + 1))
+    assert np.all(x == np.floor(x)) and np.all(x >= 0)
+    assert _chi2_p(x, mu) > CHI2_P_MIN
+    n = x.size
+    assert abs(x.mean() - mu) < 5 * np.sqrt(mu / n)
+    # var of the sample variance of a Poisson: (mu + 2 mu^2 (n/(n-1))) / n ~ (mu + 2 mu^2) / n
+    assert abs(x.var(ddof=1) - mu) < 5 * np.sqrt((mu + 2 * mu * mu) / n)
+
+
+def test_poisson_sampler_mixed_means_and_zero():
+    """Each pixel gets its own mean's law (a mix of means in one call, zeros give 0)."""
+    mu = np.tile([0.0, 2.5, 12.0, 800.0], 100_000)
+    x = poisson(mu, np.random.default_rng(5))
+    assert np.all(x[mu == 0] == 0)
+    for m in (2.5, 12.0, 800.0):
+        assert _chi2_p(x[mu == m], m) > CHI2_P_MIN
+
+
+def test_expose_electrons_are_poisson_through_the_whole_read_out():
+    """With no read noise the collected electrons of a flat field are Poisson((rate + dark) t),
+    at small and large means (the kernel's own switch and fast path)."""
+    s = SensorSpec(read_noise_e=0.0, dark_current_e_s=100.0)
+    t = 1e-3
+    for mean in (0.4, 6.0, 11.0, 3000.0):
+        rate = np.full((400, 500), mean / t - s.dark_current_e_s, np.float32)
+        ex = expose(rate, t, 1.0, s, np.random.default_rng(int(mean * 10)))
+        e = ex.electrons.astype(float).ravel()
+        assert _chi2_p(e, mean) > CHI2_P_MIN
+
+
+def test_expose_dn_is_the_old_arithmetic_of_its_electrons():
+    """Given the collected electrons, the DN are the old path's formula exactly: black level,
+    conversion gain, row/column offsets, round half to even, clip (no read noise so that the
+    electrons fix the DN), and the electrons are clipped at the full well."""
+    s = SensorSpec(read_noise_e=0.0, black_level_dn=3.0, full_well_e=9000.0, row_noise_e=40.0,
+                   column_noise_e=25.0, prnu=0.01, fpn_seed=4)
+    rng = np.random.default_rng(2)
+    rate = rng.uniform(0.0, 2.5e6, (120, 160))
+    gain = 1.7
+    ex = expose(rate, 4e-3, gain, s, np.random.default_rng(3))
+    e = ex.electrons.astype(float)
+    assert e.max() == s.full_well_e and np.all(e == np.floor(e))
+    from laserbench.sim.sensor import fixed_pattern
+
+    offset = fixed_pattern(s, rate.shape)[2]
+    dn = np.clip(np.rint(s.black_level_dn + (e + offset) * conversion_gain(s, gain)), 0,
+                 s.dn_max).astype(np.uint8)
+    np.testing.assert_array_equal(ex.dn, dn)
+
+
+@pytest.mark.parametrize("bits", [8, 12])
+def test_expose_matches_the_old_path_in_law(bits):
+    """On a frame of many levels (dark to saturated, with fixed pattern) the new and old paths
+    give the same distribution of DN per level: mean within 5 standard errors, variance within
+    6 %, and both on the photon-transfer closed form g^2 (mean_e + sigma_r^2) + 1/12."""
+    s = SensorSpec(bits=bits, dsnu_e_s=20.0, fpn_seed=1)
+    levels = np.array([0.0, 1e3, 1e4, 1e5, 5e5, 1e6, 2e6, 4e6, 1e8])  # e-/s
+    rate = np.repeat(levels, 4000).reshape(len(levels), 4000)
+    t, gain = 4e-3, 1.0
+    g = conversion_gain(s, gain)
+    ex_new = expose(rate, t, gain, s, np.random.default_rng(7))
+    ex_old = old.expose(rate, t, gain, s, np.random.default_rng(7))
+    new, ref = ex_new.dn.astype(float), ex_old.dn.astype(float)
+    for i, lv in enumerate(levels):
+        a, b = new[i], ref[i]
+        se = np.sqrt((a.var() + b.var()) / a.size) + 1e-9
+        assert abs(a.mean() - b.mean()) < 5 * se + 1e-9, (bits, lv)
+        mean_e = (lv + s.dark_current_e_s) * t
+        sd_dn = g * np.sqrt(mean_e + s.read_noise_e ** 2)
+        # the 1/12 of rounding holds from ~1 DN of noise up; away from the clips at 0 and DN_max
+        if sd_dn >= 1.0 and 5 * sd_dn < g * mean_e < s.dn_max - 5 * sd_dn:
+            closed = sd_dn ** 2 + 1 / 12
+            for v in (a.var(ddof=1), b.var(ddof=1)):
+                assert v == pytest.approx(closed, rel=0.06)
+        if lv >= 1e8:  # saturated: every pixel's charge at the full well in both
+            assert np.all(ex_new.electrons[i] == s.full_well_e)
+            assert np.all(ex_old.electrons[i] == s.full_well_e)
+
+
+def test_expose_same_seed_same_bytes_and_dtype_does_not_matter():
+    """One seed gives one frame, whether the rate arrives as float32 or float64; another seed
+    another frame."""
+    s = SensorSpec()
+    rate = np.random.default_rng(0).uniform(0, 3e6, (48, 64)).astype(np.float32)
+    a = expose(rate, 4e-3, 1.0, s, np.random.default_rng(9))
+    b = expose(rate.astype(np.float64), 4e-3, 1.0, s, np.random.default_rng(9))
+    c = expose(rate, 4e-3, 1.0, s, np.random.default_rng(10))
+    assert np.array_equal(a.dn, b.dn) and np.array_equal(a.electrons, b.electrons)
+    assert not np.array_equal(a.dn, c.dn)
+
+
+def test_rate_float32_is_the_old_float64_rate_to_float32_rounding():
+    """The float32 compiled rate equals the old float64 product and blur to 1e-6 (relative to
+    the frame's peak), with and without lasers and with an ambient scale."""
+    cam = Camera(width=96, height=64, fx=60.0, fy=60.0, cx=47.5, cy=31.5)
+    ro = Readout.of(cam, OpticsSpec(blur_sigma_px=0.7), SensorSpec())
+    rng = np.random.default_rng(4)
+    arr = rng.uniform(0, 1e13, (64, 96, 3)).astype(np.float32)  # strided views, as passes()
+    p = Passes(arr[..., 0], arr[..., 1], arr[..., 2])
+    for on, scale in ((True, 1.0), (False, 1.0), (True, 0.3)):
+        a = ro.rate(p, on, scale)
+        b = old.rate(ro, p, on, scale)
+        assert a.dtype == np.float32
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-6 * float(b.max()))
+    np.testing.assert_array_equal(ro.rate(p, True, 0.5, dtype=np.float64),
+                                  old.rate(ro, p, True, 0.5, dtype=np.float64))
+
+
+def test_frame_png_decodes_to_the_same_pixels_and_masks_keep_the_default():
+    """The frame PNG (FRAME_PNG) holds exactly the frame's pixels, 8 and 16 bits; a mask
+    written with () is OpenCV's default encoding, byte for byte."""
+    s = SensorSpec()
+    rate = np.random.default_rng(1).uniform(0, 3e6, (120, 160))
+    for bits, dtype in ((8, np.uint8), (12, np.uint16)):
+        dn = expose(rate, 4e-3, 1.0, SensorSpec(bits=bits), np.random.default_rng(1)).dn
+        assert dn.dtype == dtype
+        back = cv2.imdecode(np.frombuffer(_png_bytes(dn), np.uint8), cv2.IMREAD_UNCHANGED)
+        np.testing.assert_array_equal(back, dn)
+    mask = (rate > 2e6).astype(np.uint8)
+    assert _png_bytes(mask, ()) == old.png_bytes(mask)
+    assert FRAME_PNG  # the frames' parameters are set (Up filter, Huffman-only deflate)
+    del s
