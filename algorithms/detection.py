@@ -68,7 +68,6 @@ brighter (saturated) dots. :data:`BANDPASS_PARAMS` are the settings for a filter
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import Callable
@@ -76,6 +75,7 @@ from typing import Callable
 import cv2
 import numpy as np
 
+from . import _detect_kernels as _kernels
 from .errors import BadInput
 from .robust import MAD_TO_SIGMA
 
@@ -397,47 +397,18 @@ def _covariance_elongation(n, sx, sy, sxx, syy, sxy) -> np.ndarray:
     return np.sqrt(lmax / lmin)
 
 
-def _blob_table(x: np.ndarray, y: np.ndarray, lab: np.ndarray, nlab: int, sv: np.ndarray,
-                sd: np.ndarray, rv: np.ndarray, params: DetectorParams, method: str,
-                threshold: float, order_key: np.ndarray | None = None) -> Detections:
-    """Gated, intensity-weighted blobs from their pixels (one home for both labelling paths).
-
-    Parameters
-    ----------
-    x, y : (m,) int, frame coordinates of every pixel of every blob; within a blob in raster
-        order (so the sums below are those of the whole-frame path, bit for bit).
-    lab : (m,) int, blob label 1..nlab-1 of each pixel (every label has a pixel).
-    sv, sd, rv : (m,) signal, seed flag and raw value of each pixel.
-    order_key : (m,) int or None; when given the blobs are listed by the smallest key of their
-        pixels (cv2.connectedComponents' label order on the whole frame), else by label.
-    """
-    seeds = np.bincount(lab, sd, minlength=nlab)[1:]
-    w = np.maximum(sv, 0.0).astype(np.float64)
-    xf, yf = x.astype(np.float64), y.astype(np.float64)
-    area = np.bincount(lab, minlength=nlab)[1:].astype(float)
-    m00 = np.bincount(lab, w, nlab)[1:]
-    m10 = np.bincount(lab, w * xf, nlab)[1:]
-    m01 = np.bincount(lab, w * yf, nlab)[1:]
-    sx, sy = np.bincount(lab, xf, nlab)[1:], np.bincount(lab, yf, nlab)[1:]
-    sxx, syy = np.bincount(lab, xf * xf, nlab)[1:], np.bincount(lab, yf * yf, nlab)[1:]
-    sxy = np.bincount(lab, xf * yf, nlab)[1:]
-    nsat = np.bincount(lab, rv >= params.saturation, nlab)[1:]
-    # per-blob maxima (and smallest keys) over the runs of one stable sort by label
-    order = np.argsort(lab, kind="stable")
-    first = np.searchsorted(lab[order], np.arange(1, nlab))
-    peak_raw = np.maximum.reduceat(rv[order], first).astype(float)
-    peak_sig = np.maximum.reduceat(sv[order], first).astype(float)
-    cand = np.flatnonzero(seeds > 0)  # components reached from a seed
-    if order_key is not None:
-        key = np.minimum.reduceat(order_key[order], first)
-        cand = cand[np.argsort(key[cand], kind="stable")]
+def _blob_table(stats: np.ndarray, keys: np.ndarray, params: DetectorParams, method: str,
+                threshold: float) -> Detections:
+    """Gated, intensity-weighted blobs from the sums of :func:`_detect_kernels.blob_sums`
+    (one row per seeded blob), listed by ``keys`` (the whole frame's label order)."""
+    st = stats[np.argsort(keys, kind="stable")]
+    area, m00, m10, m01, sx, sy, sxx, syy, sxy, nsat, peak_raw, peak_sig = st.T
     elong = _covariance_elongation(area, sx, sy, sxx, syy, sxy)
-    keep = cand[(area[cand] >= params.min_area) & (area[cand] <= params.max_area)
-                & (elong[cand] <= params.max_elongation) & (peak_sig[cand] >= params.min_peak)
-                & (m00[cand] > 0)]
+    keep = ((area >= params.min_area) & (area <= params.max_area)
+            & (elong <= params.max_elongation) & (peak_sig >= params.min_peak) & (m00 > 0))
     uv = np.column_stack([m10[keep] / m00[keep], m01[keep] / m00[keep]])
     return Detections(uv, area[keep].astype(int), peak_raw[keep], m00[keep], nsat[keep] > 0,
-                      elong[keep], int(cand.size), float(threshold), method)
+                      elong[keep], int(st.shape[0]), float(threshold), method)
 
 
 def _weighted_blobs(signal: np.ndarray, seed: np.ndarray, low: np.ndarray, raw: np.ndarray,
@@ -446,133 +417,48 @@ def _weighted_blobs(signal: np.ndarray, seed: np.ndarray, low: np.ndarray, raw: 
 
     Parameters
     ----------
-    signal : (H, W) int16 (or float32), DN above the background (or off frame); the centroid
-        weight is ``max(signal, 0)``.
+    signal : (H, W) int16, DN above the background (or off frame); the centroid weight is
+        ``max(signal, 0)``.
     seed : (H, W) bool, pixels above the seed threshold.
     low : (H, W) bool, pixels above the hysteresis level (a superset of ``seed``).
     raw : (H, W) uint8, the frame whose values give ``peak`` and ``saturated``.
     """
-    low8 = low.view(np.uint8) if low.dtype == np.bool_ else low.astype(np.uint8)
-    nlab, labels = _label(low8, stats=False)
-    if nlab <= 1:
-        return _empty(method, threshold)
-    pts = cv2.findNonZero(low8).reshape(-1, 2)  # (m, 2) int32 (x, y) of every blob pixel
-    x, y = pts[:, 0], pts[:, 1]
-    return _blob_table(x, y, labels[y, x].astype(np.intp), nlab, signal[y, x], seed[y, x],
-                       raw[y, x], params, method, threshold)
+    H, W = signal.shape
+    stats, keys = _kernels.blob_sums(low.view(np.uint8), 0.0, seed.view(np.uint8), 0.0, signal,
+                                     raw, np.array([[0, 0, W, H]]), params.saturation,
+                                     W // 2 + 1)
+    return _blob_table(stats, keys, params, method, threshold)
 
 
 # --------------------------------------------------------------------------- windows
-#: Side in px of the square tiles by which the seeded detectors find where to look.
-_TILE = 8
-#: The blobs are labelled in windows while there are at most this many and they cover at most
-#: _WINDOW_SHARE of the frame; beyond that (a flooded or noisy frame) on the whole frame.
-_MAX_WINDOWS = 64
-_WINDOW_SHARE = 0.25
-
-
-def _tiles_above(rowmax: np.ndarray, level: float) -> np.ndarray:
-    """(H/8, W/8) bool: the 8 x 8 tiles holding a value above ``level``, from their maxima over
-    8-row groups ``rowmax`` (H/8, W); a superset of the tiles holding a value > float32(level)
-    (integer data: v > float32(level) implies v > floor(float32(level)), the test here)."""
-    above = cv2.compare(rowmax, math.floor(float(np.float32(level))), cv2.CMP_GT)
-    return above.view(np.uint64) != 0  # a word of 8 bytes = 8 columns (0 or 255 each)
-
-
-def _row_group_max(x: np.ndarray) -> np.ndarray:
-    """(H/8, W) maxima of ``x`` over groups of 8 consecutive rows (H a multiple of 8)."""
-    for _ in range(3):
-        x = cv2.max(x[0::2], x[1::2])
-    return x
-
-
-def _merge_boxes(boxes: list) -> list:
-    """Union of overlapping boxes [x0, y0, x1, y1) until no two overlap."""
-    merged = True
-    while merged:
-        merged = False
-        out: list = []
-        for b in boxes:
-            for o in out:
-                if b[0] < o[2] and o[0] < b[2] and b[1] < o[3] and o[1] < b[3]:
-                    o[0], o[1] = min(o[0], b[0]), min(o[1], b[1])
-                    o[2], o[3] = max(o[2], b[2]), max(o[3], b[3])
-                    merged = True
-                    break
-            else:
-                out.append(list(b))
-        boxes = out
-    return boxes
-
-
-def _seeded_windows(signal: np.ndarray, seed_level: float, low_level: float):
-    """Windows (x0, y0, x1, y1) px holding every hysteresis blob that has a seed, or None.
-
-    Tiles of 8 x 8 px with a value above ``low_level`` are grouped (8-connected, on the tile
-    grid); a blob's pixels are 8-connected, so its tiles are too and it lies in one group. The
-    groups with a tile above ``seed_level`` give the windows (their boxes, merged where they
-    overlap, so that no window cuts a seeded blob of another group). A window may also hold
-    parts of unseeded blobs: they have no seed and are dropped as on the whole frame.
-    None: the frame is no multiple of 8 px, or the windows are too many or too large.
-    """
-    H, W = signal.shape
-    if H % _TILE or W % _TILE:
-        return None
-    rm = _row_group_max(signal)
-    seed_t = _tiles_above(rm, seed_level)
-    if not seed_t.any():
-        return []
-    low_t = _tiles_above(rm, low_level) | seed_t
-    n, tl, st, _ = cv2.connectedComponentsWithStats(low_t.view(np.uint8), connectivity=8,
-                                                    ltype=cv2.CV_16U)
-    groups = np.unique(tl[seed_t])
-    if groups.size > _MAX_WINDOWS:
-        return None
-    t = _TILE
-    boxes = [[x * t, y * t, (x + w) * t, (y + h) * t] for x, y, w, h in st[groups, :4].tolist()]
-    boxes = _merge_boxes(boxes)
-    if sum((b[2] - b[0]) * (b[3] - b[1]) for b in boxes) > _WINDOW_SHARE * H * W:
-        return None
-    return boxes
+#: Side in px of the square tiles by which the detectors find where to look.
+_TILE = 8  # fixed: _detect_kernels.tile_flags reads 8 columns as one word
+#: Blobs are labelled in windows around their tiles while there are at most this many windows
+#: and they cover at most _WINDOW_SHARE of the frame; beyond that (a flooded or noisy frame)
+#: on the whole frame.
+_MAX_WINDOWS = 1024
+_WINDOW_SHARE = 0.5
 
 
 def _windowed_blobs(signal: np.ndarray, seed_level: float, low_level: float, raw: np.ndarray,
-                    params: DetectorParams, method: str, threshold: float) -> Detections | None:
-    """:func:`_weighted_blobs` of ``seed = signal > seed_level``, ``low = signal > low_level |
-    seed``, labelled in windows (:func:`_seeded_windows`) laid side by side in one mosaic.
+                    params: DetectorParams, method: str, threshold: float) -> Detections:
+    """:func:`_weighted_blobs` of ``seed = signal > float32(seed_level)``, ``low = signal >
+    float32(low_level) | seed`` (float32 levels, as the reference's float32 signal had).
 
-    Every seeded blob lies whole in one window, the windows are separated by a column of
-    zeros, so the mosaic's blobs are the frame's; their pixels map back by each window's
-    offset and keep their raster order, and the blobs are listed in the frame's label order:
-    exactly what labelling the whole frame gives. None where :func:`_seeded_windows` gives up.
+    The blobs are labelled only in windows around the 8 x 8 px tiles above the levels
+    (:func:`_detect_kernels.tile_windows`: every seeded blob lies whole in one window), or on
+    the whole frame when the windows would be too many or too large. Either way the blobs, their
+    sums and their order are those of labelling the whole frame.
     """
-    boxes = _seeded_windows(signal, seed_level, low_level)
-    if boxes is None:
-        return None
-    if not boxes:
-        return _empty(method, threshold)
-    widths = [b[2] - b[0] + 1 for b in boxes]  # + a column of zeros
-    mosaic = np.zeros((max(b[3] - b[1] for b in boxes), sum(widths)), signal.dtype)
-    o = 0
-    for (x0, y0, x1, y1), wd in zip(boxes, widths):
-        mosaic[:y1 - y0, o:o + wd - 1] = signal[y0:y1, x0:x1]
-        o += wd
-    f32 = np.float32
-    seed = mosaic > f32(seed_level)
-    low8 = (mosaic > f32(low_level)) | seed
-    low8 = low8.view(np.uint8)
-    nlab, labels = _label(low8, stats=False)
-    if nlab <= 1:
-        return _empty(method, threshold)
-    pts = cv2.findNonZero(low8).reshape(-1, 2)
-    xm, ym = pts[:, 0], pts[:, 1]
-    starts = np.array([b[0] for b in boxes]) - np.cumsum([0] + widths[:-1])
-    dx = np.repeat(starts, widths)
-    dy = np.repeat(np.array([b[1] for b in boxes]), widths)
-    x, y = xm + dx[xm], ym + dy[xm]
-    key = (y >> 1) * (signal.shape[1] // 2 + 1) + (x >> 1)
-    return _blob_table(x, y, labels[ym, xm].astype(np.intp), nlab, mosaic[ym, xm], seed[ym, xm],
-                       raw[y, x], params, method, threshold, order_key=key)
+    H, W = signal.shape
+    seed_l, low_l = float(np.float32(seed_level)), float(np.float32(low_level))
+    boxes, ok = _kernels.tile_windows(_kernels.tile_flags(signal, seed_l, low_l), _TILE, H, W,
+                                      _MAX_WINDOWS, _WINDOW_SHARE)
+    if not ok:
+        boxes = np.array([[0, 0, W, H]])
+    stats, keys = _kernels.blob_sums(signal, low_l, signal, seed_l, signal, raw, boxes,
+                                     params.saturation, W // 2 + 1)
+    return _blob_table(stats, keys, params, method, threshold)
 
 
 #: The automatic threshold never exceeds this share of the headroom between the floor and
@@ -593,98 +479,43 @@ def _hysteresis_level(threshold: float, noise: float, grow: float) -> float:
     return max(grow * threshold, 3.0 * noise, 0.5)
 
 
-def _contour_centroids(contours) -> tuple[np.ndarray, np.ndarray]:
-    """Centroids (k, 2) and bounding boxes (k, 4) (x0, y0, x1, y1 inclusive) of contours.
+#: The paper's detector finds its contours in windows around the tiles above T while there are
+#: at most this many and they cover at most _CONTOUR_SHARE of the frame (else the whole frame).
+_MAX_CONTOUR_WINDOWS = 4096
+_CONTOUR_SHARE = 0.5
 
-    What cv2.moments and cv2.boundingRect give contour by contour, for all contours at once.
-    The polygon moments by Green's theorem over the closed polygon (x_i, y_i), i mod n, with
-    a_i = x_i y_{i+1} - x_{i+1} y_i:  m00 = sum a_i / 2, m10 = sum (x_i + x_{i+1}) a_i / 6,
-    m01 = sum (y_i + y_{i+1}) a_i / 6, so the centroid is (sum (x_i + x_{i+1}) a_i,
-    sum (y_i + y_{i+1}) a_i) / (3 sum a_i). A contour of zero area (one pixel, a line one
-    pixel wide: sum a_i = 0 exactly, the points are integers) takes the mean of its points.
+
+def _threshold_contours(image: np.ndarray, T: float):
+    """Centroids (k, 2), areas (k,) and peaks (k,) of the external contours of ``image > T``, in
+    cv2.findContours' order on the whole frame; None when there are none.
+
+    The binary image is made and searched only in windows around the 8 x 8 px tiles holding a
+    pixel above T (:func:`_detect_kernels.tile_windows`: each blob, and each blob in the hole of
+    another, lies whole in one window, and the pixels just outside a window are at or below T),
+    laid side by side in one mosaic for one cv2.findContours call; its contours map back to the
+    frame by each window's offset and are listed as on the whole frame (descending raster
+    index of their first point). A crowded frame is searched whole. The statistics are
+    :func:`_detect_kernels.contour_stats` (cv2.moments' polygon centroid, the box's pixels
+    above T and brightest pixel).
     """
+    H, W = image.shape
+    boxes, ok = _kernels.tile_windows(_kernels.tile_flags(image, T, T), _TILE, H, W,
+                                      _MAX_CONTOUR_WINDOWS, _CONTOUR_SHARE)
+    if ok:
+        if not len(boxes):
+            return None
+        binary, dx, dy = _kernels.threshold_mosaic(image, T, boxes)
+    else:
+        _, binary = cv2.threshold(image, T, 255, cv2.THRESH_BINARY)
+        dx = dy = np.zeros(W, dtype=np.int64)
+    contours, _ = cv2.findContours(binary, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    if not contours:
+        return None
     pts = np.concatenate(contours).reshape(-1, 2)
-    n = np.fromiter(map(len, contours), dtype=np.intp, count=len(contours))
-    start = np.zeros(len(n), dtype=np.intp)
-    np.cumsum(n[:-1], out=start[1:])
-    nxt = np.arange(1, len(pts) + 1)
-    nxt[start + n - 1] = start  # the polygon closes on its first point
-    x, y = pts[:, 0].astype(np.float64), pts[:, 1].astype(np.float64)
-    xn, yn = x[nxt], y[nxt]
-    a = x * yn - xn * y
-    a00 = np.add.reduceat(a, start)
-    a10 = np.add.reduceat((x + xn) * a, start)
-    a01 = np.add.reduceat((y + yn) * a, start)
-    uv = np.empty((len(n), 2))
-    ok = a00 != 0
-    uv[ok, 0] = a10[ok] / (3.0 * a00[ok])
-    uv[ok, 1] = a01[ok] / (3.0 * a00[ok])
-    if not ok.all():
-        flat = ~ok
-        uv[flat, 0] = np.add.reduceat(x, start)[flat] / n[flat]
-        uv[flat, 1] = np.add.reduceat(y, start)[flat] / n[flat]
-    boxes = np.column_stack([np.minimum.reduceat(pts[:, 0], start),
-                             np.minimum.reduceat(pts[:, 1], start),
-                             np.maximum.reduceat(pts[:, 0], start),
-                             np.maximum.reduceat(pts[:, 1], start)])
-    return uv, boxes
-
-
-#: Up to this many contours a loop over cv2.moments is faster than :func:`_contour_centroids`
-#: (numpy's per-call overhead); beyond it the vectorised moments are (a flooded binary image).
-_FEW_CONTOURS = 40
-
-
-def _polygon_centroid(points: list) -> tuple[float, float]:
-    """Centroid of the closed contour polygon given as a flat list [x0, y0, x1, y1, ...] of ints.
-
-    The moments of :func:`_contour_centroids` (Green's theorem), summed exactly in integers:
-    with a_i = x_i y_{i+1} - x_{i+1} y_i the centroid is (sum (x_i + x_{i+1}) a_i,
-    sum (y_i + y_{i+1}) a_i) / (3 sum a_i); a contour of zero area takes the mean of its points.
-    """
-    xs, ys = points[0::2], points[1::2]
-    a = a10 = a01 = 0
-    xp, yp = xs[-1], ys[-1]
-    for x, y in zip(xs, ys):
-        d = xp * y - x * yp
-        a += d
-        a10 += (xp + x) * d
-        a01 += (yp + y) * d
-        xp, yp = x, y
-    if a == 0:
-        n = len(xs)
-        return sum(xs) / n, sum(ys) / n
-    return a10 / (3 * a), a01 / (3 * a)
-
-
-def _few_contours(contours, above: np.ndarray):
-    """Centroids (k, 2), areas (k,) and peaks (k,) of a few contours: the polygon centroid
-    (:func:`_polygon_centroid`, what cv2.moments gives), the non-zero pixels of ``above`` (the
-    frame with the pixels at or below T set to 0) in the contour's bounding box and its
-    brightest pixel there, one cv2 call each."""
-    uv, area, peak = [], [], []
-    rect, count, minmax, centroid = (cv2.boundingRect, cv2.countNonZero, cv2.minMaxLoc,
-                                     _polygon_centroid)
-    for c in contours:
-        uv.append(centroid(c.ravel().tolist()))
-        x, y, w, h = rect(c)
-        box = above[y:y + h, x:x + w]
-        area.append(count(box))
-        peak.append(minmax(box)[1])
-    return np.array(uv, dtype=float), np.array(area, dtype=int), np.array(peak)
-
-
-def _box_count_and_max(binary: np.ndarray, image: np.ndarray, boxes: np.ndarray
-                       ) -> tuple[np.ndarray, np.ndarray]:
-    """Per box (x0, y0, x1, y1 inclusive): on pixels of ``binary`` (int) and maximum of
-    ``image`` (float), by cv2 on each box's view."""
-    area = np.empty(len(boxes), dtype=int)
-    peak = np.empty(len(boxes))
-    count, minmax = cv2.countNonZero, cv2.minMaxLoc
-    for k, (x0, y0, x1, y1) in enumerate(boxes.tolist()):
-        area[k] = count(binary[y0:y1 + 1, x0:x1 + 1])
-        peak[k] = minmax(image[y0:y1 + 1, x0:x1 + 1])[1]
-    return area, peak
+    lengths = np.fromiter(map(len, contours), dtype=np.int64, count=len(contours))
+    uv, area, peak, key = _kernels.contour_stats(image, T, pts, lengths, dx, dy)
+    order = np.argsort(-key)
+    return uv[order], area[order], peak[order]
 
 
 # --------------------------------------------------------------------------- the detectors
@@ -695,9 +526,9 @@ def detect_threshold(image: np.ndarray, *, image_off=None, params: DetectorParam
     Binary ``b = image > T`` (cv2.threshold, THRESH_BINARY). With ``params.path="contours"``
     each external contour of ``b`` (cv2.findContours) is one dot at its centroid
     ``(m10/m00, m01/m00)`` of the contour polygon (the moments cv2.moments gives, summed in
-    integers contour by contour by :func:`_polygon_centroid`, or for many contours at once by
-    :func:`_contour_centroids`); contours of zero area (one pixel, or a line one pixel wide)
-    take the mean of their points. With ``"components"`` the
+    integers, :func:`_threshold_contours`, which searches only windows around the pixels above
+    T and finds the whole frame's contours); contours of zero area (one pixel, or a line one
+    pixel wide) take the mean of their points. With ``"components"`` the
     blobs are the 8-connected components of ``b`` and the centroid is that of their pixels.
     No gating: every blob is reported (that is what the paper did).
     """
@@ -715,18 +546,10 @@ def detect_threshold(image: np.ndarray, *, image_off=None, params: DetectorParam
         peak = np.array([cv2.minMaxLoc(image[y:y + h, x:x + w])[1] for x, y, w, h
                          in boxes.tolist()])
     else:
-        # the pixels above T keep their values, the others read 0 (THRESH_TOZERO; T >= 0): the
-        # same contours as the binary image, its non-zero pixels are the blobs' pixels and its
-        # maximum over a blob's box is the frame's there (the box holds a pixel above T)
-        _, above = cv2.threshold(image, T, 255, cv2.THRESH_TOZERO)
-        contours, _ = cv2.findContours(above, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        if not contours:
+        found = _threshold_contours(image, T)
+        if found is None:
             return _empty("threshold", T)
-        if len(contours) > _FEW_CONTOURS:
-            uv, boxes = _contour_centroids(contours)
-            area, peak = _box_count_and_max(above, above, boxes)
-        else:
-            uv, area, peak = _few_contours(contours, above)
+        uv, area, peak = found
     k = uv.shape[0]
     return Detections(uv, area, peak, np.zeros(k), peak >= params.saturation, np.ones(k), k, T,
                       "threshold")
@@ -769,15 +592,7 @@ def _seeded_blobs(signal: np.ndarray, floor: np.ndarray, image: np.ndarray,
         if T > HEADROOM_SHARE * (params.saturation - cv2.minMaxLoc(floor)[1]):
             T = _auto_threshold(noise, _median_int(floor), params)
     low = _hysteresis_level(T, noise, params.grow)
-    found = _windowed_blobs(signal, T, low, image, params, method, T)
-    if found is not None:
-        return found
-    # float32 comparisons, as on the float32 signal of the reference path
-    seed = signal > np.float32(T)
-    if not seed.any():
-        return _empty(method, T)
-    return _weighted_blobs(signal, seed, (signal > np.float32(low)) | seed, image, params,
-                           method, T)
+    return _windowed_blobs(signal, T, low, image, params, method, T)
 
 
 def detect_adaptive(image: np.ndarray, *, image_off=None, params: DetectorParams | None = None

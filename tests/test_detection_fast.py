@@ -137,29 +137,103 @@ def _blobby_signal(rng, shape, n_blobs):
     return sig
 
 
-@pytest.mark.parametrize("shape, n_blobs", [((96, 128), 6), ((96, 128), 25), ((480, 752), 12)])
+@pytest.mark.parametrize("shape, n_blobs", [((96, 128), 6), ((96, 128), 25), ((480, 752), 12),
+                                            ((101, 133), 25)])
 def test_windowed_blobs_are_the_whole_frame_blobs(np_rng, monkeypatch, shape, n_blobs):
-    # the windows (tile groups around seeds laid side by side) against labelling the frame;
-    # the limits that send a crowded frame to the whole-frame path are lifted here
+    # the windows (tile groups around seeds) against the old code's labelling of the frame
+    # (cv2.connectedComponents); the limit that sends a crowded frame to the whole frame is
+    # lifted here
     monkeypatch.setattr(new, "_WINDOW_SHARE", 1.0)
-    monkeypatch.setattr(new, "_MAX_WINDOWS", 10**6)
     params = new.default_params("adaptive", max_area=10**6, max_elongation=1e9)
     taken = 0
     for _ in range(10):
         sig = _blobby_signal(np_rng, shape, n_blobs)
         raw = np.clip(sig + 40, 0, 255).astype(np.uint8)
         for T, low in ((30.0, 9.5), (60.5, 20.0), (12.0, 12.0), (15.0, 20.0)):
+            H, W = shape
+            flags = new._kernels.tile_flags(sig, np.float32(T), np.float32(low))
+            boxes, ok = new._kernels.tile_windows(flags, 8, H, W, 10**6, 1.0)
+            assert ok
+            taken += bool(len(boxes)) and sum((x1 - x0) * (y1 - y0) for x0, y0, x1, y1 in boxes
+                                              ) < H * W
             a = new._windowed_blobs(sig, T, low, raw, params, "adaptive", T)
             seed = sig > np.float32(T)
-            b = new._weighted_blobs(sig, seed, (sig > np.float32(low)) | seed, raw, params,
-                                    "adaptive", T) if seed.any() else new._empty("adaptive", T)
-            if a is not None:
-                taken += 1
-                assert_same(a, b)
-    assert taken == 40  # the windows are what is tested, not the fallback
+            b = ref._weighted_blobs(sig.astype(np.float32), seed, (sig > np.float32(low)) | seed,
+                                    raw, params, "adaptive", T)
+            assert_same(a, b)
+    assert taken >= 10  # windows smaller than the frame are what is tested
 
 
 def test_overlapping_boxes_merge():
-    boxes = new._merge_boxes([[0, 0, 16, 16], [40, 0, 48, 8], [8, 8, 24, 24], [20, 20, 44, 30]])
-    assert sorted(map(tuple, boxes)) == [(0, 0, 48, 30)]
-    assert new._merge_boxes([[0, 0, 8, 8], [8, 0, 16, 8]]) == [[0, 0, 8, 8], [8, 0, 16, 8]]
+    boxes = new._kernels.merge_boxes(np.array([[0, 0, 16, 16], [40, 0, 48, 8], [8, 8, 24, 24],
+                                               [20, 20, 44, 30]]))
+    assert sorted(map(tuple, boxes.tolist())) == [(0, 0, 48, 30)]
+    touching = new._kernels.merge_boxes(np.array([[0, 0, 8, 8], [8, 0, 16, 8]]))
+    assert sorted(map(tuple, touching.tolist())) == [(0, 0, 8, 8), (8, 0, 16, 8)]
+
+
+def _disc(img, cx, cy, r, value):
+    yy, xx = np.ogrid[:img.shape[0], :img.shape[1]]
+    img[(xx - cx) ** 2 + (yy - cy) ** 2 <= r * r] = value
+
+
+def _window_stress_frames(rng, shape):
+    """Frames that stress the windows of the paper's detector: dots cut by the frame's edges
+    and corners, dots that touch across tile borders (8-connected only diagonally), a large
+    saturated blob, a ring around a dot in its hole, an empty frame, a frame all above T."""
+    H, W = shape
+    base = np.clip(rng.normal(30, 4, shape), 0, 255).astype(np.uint8)
+    frames = []
+    f = base.copy()  # corners and edges
+    for cx, cy in ((0, 0), (W - 1, 0), (0, H - 1), (W - 1, H - 1), (W // 2, 0), (0, H // 2),
+                   (W - 1, H // 3), (W // 3, H - 1)):
+        _disc(f, cx, cy, 2.5, 255)
+    frames.append(f)
+    f = base.copy()  # blobs meeting at tile corners and borders
+    f[7, 7] = f[8, 8] = 250  # diagonal neighbours across a tile corner: one blob
+    f[15, 20:28] = 250  # a line along a tile border
+    f[16, 27:35] = 250  # touching it diagonally across another tile
+    f[40:41, 7:9] = 250  # two pixels either side of a tile border
+    f[30, 39] = f[32, 41] = 250  # near, not touching, across a tile corner
+    frames.append(f)
+    f = base.copy()  # a large saturated blob, dots around it, a ring with a dot in its hole
+    _disc(f, W * 0.4, H * 0.5, min(H, W) * 0.2, 255)
+    _disc(f, W * 0.4 + min(H, W) * 0.2 + 2, H * 0.5, 1.5, 255)
+    _disc(f, W * 0.8, H * 0.3, 20, 255)
+    _disc(f, W * 0.8, H * 0.3, 15, 30)
+    _disc(f, W * 0.8, H * 0.3, 2, 255)
+    frames.append(f)
+    frames.append(base.copy())  # empty
+    frames.append(np.full(shape, 240, np.uint8))  # all above T
+    f = np.full(shape, 240, np.uint8)  # all above T but a few holes and a dark column
+    f[10:20, 10:20] = 0
+    f[:, W // 2] = 0
+    frames.append(f)
+    for p in (0.002, 0.02, 0.3):  # speckle from sparse (windows) to dense (whole frame)
+        frames.append(np.where(rng.random(shape) < p, 250, base).astype(np.uint8))
+    return frames
+
+
+@pytest.mark.parametrize("shape", [(480, 752), (101, 133), (64, 64), (45, 47)])
+def test_threshold_windows_find_the_whole_frame_contours(np_rng, shape):
+    # the paper's detector searches windows around the tiles above T: it must report the whole
+    # frame's contours, in the whole frame's order, with the same areas and peaks
+    windowed = 0
+    for img in _window_stress_frames(np_rng, shape):
+        boxes, ok = new._kernels.tile_windows(new._kernels.tile_flags(img, 200.0, 200.0), 8,
+                                              *shape, 4096, 0.5)
+        windowed += ok and len(boxes) > 0
+        for T in (200.0, 29.5):
+            a = new.detect(img, params=new.default_params("threshold", threshold=T))
+            b = ref.detect(img, params=ref.default_params("threshold", threshold=T))
+            assert_same(a, b)
+    assert windowed >= 2  # the windows are what is tested, not only the whole-frame path
+
+
+@pytest.mark.parametrize("method", ["adaptive", "weighted"])
+def test_seeded_windows_find_the_whole_frame_blobs(np_rng, method):
+    for shape in ((480, 752), (101, 133)):
+        for img in _window_stress_frames(np_rng, shape):
+            a = new.detect(img, method=method)
+            b = ref.detect(img, method=method)
+            assert_same(a, b)
