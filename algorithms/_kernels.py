@@ -31,7 +31,8 @@ import numba
 import numpy as np
 
 __all__ = ["camera_params", "project_rows", "tangent_basis3", "lm_solve", "solution_rows",
-           "beam_terms", "group_test", "triangulate_rows", "plane_eig", "beam_rows"]
+           "beam_terms", "group_test", "nearest_d2", "assign_distances", "triangulate_rows", "plane_fit", "matched_fit", "ray_line_rows",
+           "beam_rows"]
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy")  # x / 0 -> inf or NaN, as numpy
 
@@ -97,6 +98,27 @@ def _distort_jac(kind, k, x, y):
 
 # --------------------------------------------------------------------------- Eqs. (13)-(16)
 @numba.njit(**_JIT)
+def _dot(h, p0, p1, p2, r0, r1, r2, l0, l1, l2, Rr0, Rr1, Rr2, Rl0, Rl1, Rl2, cam, kind, k):
+    """Eqs. (13)-(16) for one dot and one plane (h, p3 = (p0, p1, p2)): (front, s, u, v, on
+    image); where not front, (u, v) is the projection of (0, 0, 1), as in predict_dots."""
+    alpha = p0 * Rl0 + p1 * Rl1 + p2 * Rl2  # Eq. (16): alpha = (R l) . p3
+    beta = h * p2 - (p0 * Rr0 + p1 * Rr1 + p2 * Rr2)
+    s = beta / alpha
+    z = r2 + s * l2  # Eq. (13): rho = r + s l
+    front = s > 0 and z > 1e-9 and s < math.inf
+    if not front:
+        x, y = 0.0, 0.0
+    else:
+        iz = 1.0 / z
+        x, y = (r0 + s * l0) * iz, (r1 + s * l1) * iz
+    if kind != 0:
+        x, y = _distort(kind, k, x, y)
+    u, v = cam[2] + cam[0] * x, cam[3] + cam[1] * y
+    on = u >= -0.5 and u <= cam[4] - 0.5 and v >= -0.5 and v <= cam[5] - 0.5
+    return front, s, u, v, on
+
+
+@numba.njit(**_JIT)
 def project_rows(h, p3, r, l, Rr, Rl, cam, kind, k, uv_out, s_out, front_out):
     """Eqs. (13)-(16) for N dots and one plane (h, p3), as ``predict_dots`` (without
     Jacobians): writes uv (N, 2) px, s (N,) m and front (N,) (s > 0, finite, rho_3 > 1e-9)
@@ -104,28 +126,120 @@ def project_rows(h, p3, r, l, Rr, Rl, cam, kind, k, uv_out, s_out, front_out):
 
     r, l, Rr, Rl : (3, N) rows of the lasers (camera frame) and of R r, R l (world axes).
     """
-    fx, fy, cx, cy, W, H = cam[0], cam[1], cam[2], cam[3], cam[4], cam[5]
     nvalid = 0
     for i in range(r.shape[1]):
-        alpha = p3[0] * Rl[0, i] + p3[1] * Rl[1, i] + p3[2] * Rl[2, i]
-        beta = h * p3[2] - (p3[0] * Rr[0, i] + p3[1] * Rr[1, i] + p3[2] * Rr[2, i])
-        s = beta / alpha
-        s_out[i] = s
-        z = r[2, i] + s * l[2, i]
-        front = s > 0 and z > 1e-9 and s < math.inf
-        front_out[i] = front
-        if not front:  # predict_dots projects (0, 0, 1) there
-            x, y = 0.0, 0.0
-        else:
-            iz = 1.0 / z
-            x, y = (r[0, i] + s * l[0, i]) * iz, (r[1, i] + s * l[1, i]) * iz
-        if kind != 0:
-            x, y = _distort(kind, k, x, y)
-        u, v = cx + fx * x, cy + fy * y
+        front, s, u, v, on = _dot(h, p3[0], p3[1], p3[2], r[0, i], r[1, i], r[2, i], l[0, i],
+                                  l[1, i], l[2, i], Rr[0, i], Rr[1, i], Rr[2, i], Rl[0, i],
+                                  Rl[1, i], Rl[2, i], cam, kind, k)
+        s_out[i], front_out[i] = s, front
         uv_out[i, 0], uv_out[i, 1] = u, v
-        if front and u >= -0.5 and u <= W - 0.5 and v >= -0.5 and v <= H - 0.5:
+        if front and on:
             nvalid += 1
     return nvalid
+
+
+# --------------------------------------------------------------------------- association
+@numba.njit(**_JIT)
+def nearest_d2(h, p3, sel, r, l, Rr, Rl, uv_pad, cam, kind, k):
+    """Squared distance of each predicted dot to its nearest blob (association._nearest_d2).
+
+    h (H,), p3 (H, 3) : plane hypotheses; sel (m',) int : frames used; r, l, Rr, Rl (m n, 3) :
+    every (frame, laser) pair's rows, frame by frame; uv_pad (m, kmax, 2) : blobs, padded.
+    Returns d2 (H, m', n) px^2 (over every slot, pads included) and valid (H, m', n).
+    """
+    H, M, kmax = len(h), len(sel), uv_pad.shape[1]
+    n = r.shape[0] // uv_pad.shape[0]
+    d2 = np.empty((H, M, n))
+    valid = np.empty((H, M, n), np.bool_)
+    for c in range(H):
+        p0, p1, p2 = p3[c, 0], p3[c, 1], p3[c, 2]
+        for i in range(M):
+            f = sel[i]
+            for j in range(n):
+                q = f * n + j
+                front, s, u, v, on = _dot(h[c], p0, p1, p2, r[q, 0], r[q, 1], r[q, 2], l[q, 0],
+                                          l[q, 1], l[q, 2], Rr[q, 0], Rr[q, 1], Rr[q, 2],
+                                          Rl[q, 0], Rl[q, 1], Rl[q, 2], cam, kind, k)
+                valid[c, i, j] = front and on
+                best = math.inf
+                for b in range(kmax):
+                    du, dv = u - uv_pad[f, b, 0], v - uv_pad[f, b, 1]
+                    dd = du * du + dv * dv
+                    if dd < best:
+                        best = dd
+                d2[c, i, j] = best
+    return d2, valid
+
+
+@numba.njit(**_JIT)
+def assign_distances(h, p3, idx, gate, r, l, Rr, Rl, uv_pad, allowed, cam, kind, k):
+    """The distances and gated pairs of association._assign_many for C planes in frames idx.
+
+    Returns
+    -------
+    d : (C, m', kmax, n) distance of blob k to the predicted dot of laser j, px (1e6 where the
+        pair is not allowed or the dot not valid).
+    conflict : (C, m') some blob is within the gate of two predicted dots, or a predicted dot
+        within the gate of two blobs.
+    n_pred : (C,) predicted valid dots.
+    ci, fi, ki, ji : (M,) the pairs within the gate in the frames without a conflict, in the
+        order of np.nonzero over (C, m', kmax, n).
+    """
+    C, M, kmax = len(h), len(idx), uv_pad.shape[1]
+    n = r.shape[0] // uv_pad.shape[0]
+    big = 1e6
+    d = np.empty((C, M, kmax, n))
+    conflict = np.zeros((C, M), np.bool_)
+    n_pred = np.zeros(C, np.int64)
+    pu, pv, pval = np.empty(n), np.empty(n), np.empty(n, np.bool_)
+    cnt_k = np.empty(kmax, np.int64)
+    cnt_j = np.empty(n, np.int64)
+    total = 0
+    for c in range(C):
+        p0, p1, p2 = p3[c, 0], p3[c, 1], p3[c, 2]
+        g = gate[c]
+        for i in range(M):
+            f = idx[i]
+            for j in range(n):
+                q = f * n + j
+                front, s, u, v, on = _dot(h[c], p0, p1, p2, r[q, 0], r[q, 1], r[q, 2], l[q, 0],
+                                          l[q, 1], l[q, 2], Rr[q, 0], Rr[q, 1], Rr[q, 2],
+                                          Rl[q, 0], Rl[q, 1], Rl[q, 2], cam, kind, k)
+                pu[j], pv[j], pval[j] = u, v, front and on
+                if front and on:
+                    n_pred[c] += 1
+            cnt_j[:] = 0
+            for b in range(kmax):
+                cnt_k[b] = 0
+                for j in range(n):
+                    if allowed[f, b, j] and pval[j]:
+                        du, dv = uv_pad[f, b, 0] - pu[j], uv_pad[f, b, 1] - pv[j]
+                        dd = math.sqrt(du * du + dv * dv)
+                    else:
+                        dd = big
+                    d[c, i, b, j] = dd
+                    if dd <= g:
+                        cnt_k[b] += 1
+                        cnt_j[j] += 1
+                        total += 1
+                if cnt_k[b] > 1:
+                    conflict[c, i] = True
+            for j in range(n):
+                if cnt_j[j] > 1:
+                    conflict[c, i] = True
+    ci, fi = np.empty(total, np.int64), np.empty(total, np.int64)
+    ki, ji = np.empty(total, np.int64), np.empty(total, np.int64)
+    t = 0
+    for c in range(C):
+        for i in range(M):
+            if conflict[c, i]:
+                continue
+            for b in range(kmax):
+                for j in range(n):
+                    if d[c, i, b, j] <= gate[c]:
+                        ci[t], fi[t], ki[t], ji[t] = c, i, b, j
+                        t += 1
+    return d, conflict, n_pred, ci[:t], fi[:t], ki[:t], ji[:t]
 
 
 @numba.njit(**_JIT)
@@ -441,13 +555,25 @@ def triangulate_rows(d0, d1, d2, r, l, laser, R):
 
 
 @numba.njit(**_JIT)
-def plane_eig(P):
-    """geometry.fit_plane's eigen-problem: the centroid c (3,) of points P (k, 3) and the
-    eigenvalues (ascending) and eigenvectors (columns) of their scatter (P - c)^T (P - c)."""
+def plane_fit(P):
+    """geometry.fit_plane: (ok, h, p3) of the plane through points P (k, 3), world axes.
+
+    The right singular vectors of P - c (c the centroid) are the eigenvectors of the 3 x 3
+    scatter matrix (one small eigen-problem instead of a (k, 3) SVD); its eigenvalues are the
+    squared singular values, so sv_2 < 1e-6 max(sv_1, 1e-12) (singular values descending)
+    reads ev_1 < 1e-12 max(ev_2, 1e-24). p3 is the eigenvector of the least eigenvalue,
+    pointing down; h = p3 . c / p3_3. Not ok: fewer than 3 points, a non-finite one, collinear
+    points, p3_3 < 1e-3, or h not positive and finite.
+    """
     K = P.shape[0]
+    p3 = np.zeros(3)
+    if K < 3:
+        return False, math.nan, p3
     c = np.zeros(3)
     for i in range(K):
         for a in range(3):
+            if not math.isfinite(P[i, a]):
+                return False, math.nan, p3
             c[a] += P[i, a]
     c /= K
     C = np.zeros((3, 3))
@@ -461,7 +587,87 @@ def plane_eig(P):
         C[2, 2] += q2 * q2
     C[1, 0], C[2, 0], C[2, 1] = C[0, 1], C[0, 2], C[1, 2]
     ev, V = np.linalg.eigh(C)
-    return c, ev, V
+    if max(ev[1], 0.0) < 1e-12 * max(ev[2], 1e-24):
+        return False, math.nan, p3
+    sign = -1.0 if V[2, 0] < 0 else 1.0
+    for a in range(3):
+        p3[a] = sign * V[a, 0]
+    if p3[2] < 1e-3:
+        return False, math.nan, p3
+    h = (p3[0] * c[0] + p3[1] * c[1] + p3[2] * c[2]) / p3[2]
+    if not (h > 0 and math.isfinite(h)):
+        return False, math.nan, p3
+    return True, h, p3
+
+
+@numba.njit(**_JIT)
+def matched_fit(Xworld, Dline, idx, fi, ki, ji):
+    """association._refine's refit: the plane (plane_fit) through the triangulated points
+    Xworld[idx[fi], ki, ji] (Xworld (m, kmax, n, 3)) of M matches, and the median of their
+    distances Dline[idx[fi], ki, ji] from their beams' images (px; NaN when M = 0).
+
+    Returns (ok, h, p3 (3,), median).
+    """
+    M = len(fi)
+    P = np.empty((M, 3))
+    dist = np.empty(M)
+    for t in range(M):
+        f, b, j = idx[fi[t]], ki[t], ji[t]
+        for a in range(3):
+            P[t, a] = Xworld[f, b, j, a]
+        dist[t] = Dline[f, b, j]
+    ok, h, p3 = plane_fit(P)
+    med = np.median(dist) if M > 0 else math.nan
+    return ok, h, p3, med
+
+
+@numba.njit(**_JIT)
+def ray_line_rows(d, r, l, fxy, R):
+    """geometry.ray_line_distance: for every dot k (unit camera ray d[k], (K, 3)) and laser j
+    (r, l (n, 3)) the closest points of the ray t d and the beam r + s l, and the distance of
+    the dot from the beam's image in the normalised image plane times f = sqrt(fx fy) = ``fxy``.
+
+    R : (K, 3, 3) attitudes to rotate the points to world axes, or (0, 3, 3) for none.
+    Returns dist (K, n) px (inf where s <= 0, the point is behind the camera or the lines are
+    parallel) and X (K, n, 3), m.
+    """
+    K, n = d.shape[0], r.shape[0]
+    dist = np.empty((K, n))
+    X = np.empty((K, n, 3))
+    rot = R.shape[0] == K and K > 0
+    for i in range(K):
+        d0, d1, d2 = d[i, 0], d[i, 1], d[i, 2]
+        ex0, ey0 = d0 / d2, d1 / d2
+        for j in range(n):
+            r0, r1, r2 = r[j, 0], r[j, 1], r[j, 2]
+            l0, l1, l2 = l[j, 0], l[j, 1], l[j, 2]
+            # closest points of t d (camera ray) and r + s l (beam): min |t d - r - s l|^2
+            b = d0 * l0 + d1 * l1 + d2 * l2
+            dr = d0 * r0 + d1 * r1 + d2 * r2
+            lr = l0 * r0 + l1 * r1 + l2 * r2
+            den = 1.0 - b * b
+            s = (b * dr - lr) / den
+            X0, X1, X2 = r0 + s * l0, r1 + s * l1, r2 + s * l2
+            if rot:
+                X[i, j, 0] = R[i, 0, 0] * X0 + R[i, 0, 1] * X1 + R[i, 0, 2] * X2
+                X[i, j, 1] = R[i, 1, 0] * X0 + R[i, 1, 1] * X1 + R[i, 1, 2] * X2
+                X[i, j, 2] = R[i, 2, 0] * X0 + R[i, 2, 1] * X1 + R[i, 2, 2] * X2
+            else:
+                X[i, j, 0], X[i, j, 1], X[i, j, 2] = X0, X1, X2
+            if not (s > 0 and X2 > 1e-9 and den > 1e-12):
+                dist[i, j] = math.inf
+                continue
+            # the beam's image line passes through proj(X) with the direction of proj'(l)
+            bx, by = X0 / X2, X1 / X2
+            dx, dy = l0 - bx * l2, l1 - by * l2
+            nrm = math.sqrt(dx * dx + dy * dy)
+            dx /= nrm
+            dy /= nrm
+            ex, ey = ex0 - bx, ey0 - by
+            along = ex * dx + ey * dy
+            px, py = ex - along * dx, ey - along * dy
+            dist[i, j] = math.sqrt(px * px + py * py) * fxy
+    return dist, X
 
 
 @numba.njit(**_JIT)

@@ -30,10 +30,11 @@ from typing import Sequence
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from . import _kernels
 from .errors import NoAnswer
-from .geometry import fit_plane, predict_dots, ray_line_distance
+from .geometry import ray_line_distance
 from .io import MeasurementFrame, Rig
-from .robust import MAD_TO_SIGMA, median
+from .robust import MAD_TO_SIGMA
 
 __all__ = ["MSAC_GATE", "MSAC_CANDIDATES", "Association", "associate", "assign_to_plane"]
 
@@ -78,17 +79,6 @@ def _plane_from_three(P: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         h = d / n[:, 2]
     ok &= (n[:, 2] > 0.3) & (h > 0) & np.isfinite(h)  # inclination < ~72 deg, plane below Q
     return h[ok], n[ok]
-
-
-def _predict_all(blobs: "_Blobs", h: np.ndarray, p3: np.ndarray, sel: np.ndarray):
-    """Predicted dots of plane hypotheses in the frames ``sel``: uv (H, m', n, 2), valid
-    (H, m', n) (the frames' R r and R l are the blobs' own, computed once)."""
-    rig = blobs.rig
-    Hn, m, n = len(h), len(sel), rig.n
-    rows = (sel[:, None] * n + np.arange(n)).reshape(-1)
-    p = predict_dots(rig.camera, np.asarray(h, float)[:, None], np.asarray(p3, float)[:, None],
-                     None, blobs.r[rows], blobs.l[rows], Rr=blobs.Rr[rows], Rl=blobs.Rl[rows])
-    return p.uv.reshape(Hn, m, n, 2), p.valid.reshape(Hn, m, n)
 
 
 @dataclass(frozen=True, eq=False)
@@ -188,8 +178,7 @@ def _candidates(frames: Sequence[MeasurementFrame], rig: Rig, line_gate: float):
         raise NoAnswer("no dots to associate")
     blobs = _pad_blobs(frames, rig, flat)
     m, n, kmax = len(frames), rig.n, blobs.uv_pad.shape[1]
-    dist, X = ray_line_distance(rig, uv)  # (K, n), every blob of every frame at once
-    Xw = X @ blobs.R[fi].transpose(0, 2, 1)  # (K, n, 3) X R^T: world axes
+    dist, Xw = ray_line_distance(rig, uv, blobs.R[fi])  # (K, n), (K, n, 3) world axes
     ok = dist <= line_gate
     known = np.flatnonzero(lab >= 0)
     ok[known] = False
@@ -238,7 +227,8 @@ def _plane_hypotheses(cj: np.ndarray, cP: np.ndarray, hypotheses: int,
 
 
 def _nearest_d2(blobs: _Blobs, h: np.ndarray, p3: np.ndarray, sel: np.ndarray):
-    """Squared distance of each predicted dot (Eqs. (13)-(16)) to its nearest blob.
+    """Squared distance of each predicted dot (Eqs. (13)-(16)) to its nearest blob (one
+    compiled pass, :func:`laserbench.algorithms._kernels.nearest_d2`).
 
     Parameters
     ----------
@@ -251,19 +241,11 @@ def _nearest_d2(blobs: _Blobs, h: np.ndarray, p3: np.ndarray, sel: np.ndarray):
     d2 : (H, m', n) squared distance, px^2.
     valid : (H, m', n) the predicted dot is on the image.
     """
-    uvp, valid = _predict_all(blobs, h, p3, sel)  # (H, m', n, 2)
-    b = blobs.uv_pad[sel].transpose(1, 0, 2)  # (kmax, m', 2)
-    # (kmax, H, m', n), u and v apart and in place; the minimum over the blobs is then over
-    # the leading axis (elementwise over whole slices, not along a short inner axis)
-    d2 = np.empty(uvp.shape[:-1])
-    for c in range(0, len(h), 16):  # 16 planes at a time: the arrays stay in cache
-        dx = uvp[None, c:c + 16, ..., 0] - b[:, None, :, None, 0]
-        dy = uvp[None, c:c + 16, ..., 1] - b[:, None, :, None, 1]
-        dx *= dx
-        dy *= dy
-        dx += dy
-        np.min(dx, 0, out=d2[c:c + 16])
-    return d2, valid
+    cam, kind, k = _kernels.camera_params(blobs.rig.camera)
+    return _kernels.nearest_d2(np.ascontiguousarray(h, float).reshape(-1),
+                               np.ascontiguousarray(p3, float).reshape(-1, 3),
+                               np.ascontiguousarray(sel, np.int64), blobs.r, blobs.l, blobs.Rr,
+                               blobs.Rl, blobs.uv_pad, cam, kind, k)
 
 
 def _found(blobs: _Blobs, h: np.ndarray, p3: np.ndarray, sel: np.ndarray,
@@ -320,15 +302,14 @@ def _refine(blobs: _Blobs, h: np.ndarray, p3: np.ndarray, g: np.ndarray, idx: np
                     map(np.array_equal, prev, (fi, ki, ji))):
                 continue  # a fixed point
             last[c] = (fi, ki, ji)
-            fr = idx[fi]
-            matched_P = blobs.Xworld[fr, ki, ji]
-            fit = fit_plane(matched_P) if len(matched_P) >= 3 else None
-            if fit is None:
+            # the SVD plane of the matched points and the median of their distances from
+            # their beams' images, one compiled pass (geometry.fit_plane's plane)
+            ok, hc, pc, med = _kernels.matched_fit(blobs.Xworld, blobs.Dline, idx, fi, ki, ji)
+            if not ok:
                 continue
-            h[c], p3[c] = fit
+            h[c], p3[c] = float(hc), pc
             if widen:
-                dist = blobs.Dline[fr, ki, ji]
-                spread[c] = MAD_TO_SIGMA * median(dist) if len(dist) else 0.0  # 1-D sigma
+                spread[c] = MAD_TO_SIGMA * float(med)  # 1-D sigma
             g[c] = min(score_gate_px, max(gate, 6.0 * spread[c]))
             still.append(c)
         active = still
@@ -542,28 +523,19 @@ def _assign_many(blobs: _Blobs, h: np.ndarray, p3: np.ndarray, idx: np.ndarray,
     Per plane (fi, ki, ji, n_pred): the matches (M,) as position in ``idx`` of the frame, blob
     and laser, ordered by frame, then blob; and the number of predicted on-image dots.
     """
-    rig, n, mm, C = blobs.rig, blobs.rig.n, len(idx), len(h)
-    if mm == len(blobs.R):  # every frame (idx is sorted and unique): no copies
-        rows, uvb, allowed = slice(None), blobs.uv_pad, blobs.allowed
-    else:
-        rows = (idx[:, None] * n + np.arange(n)).reshape(-1)
-        uvb, allowed = blobs.uv_pad[idx], blobs.allowed[idx]
-    pred = predict_dots(rig.camera, h[:, None], p3[:, None], None, blobs.r[rows],
-                        blobs.l[rows], Rr=blobs.Rr[rows], Rl=blobs.Rl[rows])  # (C, m' n)
-    uvp, valid = pred.uv.reshape(C, mm, 1, n, 2), pred.valid.reshape(C, mm, n)
-    du = uvb[None, :, :, None, 0] - uvp[..., 0]  # (C, m', kmax, n)
-    dv = uvb[None, :, :, None, 1] - uvp[..., 1]
-    d = np.sqrt(du * du + dv * dv)
-    big = 1e6
-    d = np.where(allowed[None] & valid[:, :, None, :], d, big)
-    within = d <= gate[:, None, None, None]
-    conflict = (within.sum(3) > 1).any(2) | (within.sum(2) > 1).any(2)  # (C, m')
+    C = len(h)
+    cam, kind, k = _kernels.camera_params(blobs.rig.camera)
+    gate = np.ascontiguousarray(gate, float).reshape(-1)
+    d, conflict, n_pred, ci, fi, ki, ji = _kernels.assign_distances(
+        np.ascontiguousarray(h, float).reshape(-1), np.ascontiguousarray(p3, float).reshape(-1, 3),
+        np.ascontiguousarray(idx, np.int64), gate, blobs.r, blobs.l, blobs.Rr, blobs.Rl,
+        blobs.uv_pad, blobs.allowed, cam, kind, k)  # d (C, m', kmax, n)
     if conflict.any():
-        within &= ~conflict[:, :, None, None]
-        parts = [np.nonzero(within)]
+        big = 1e6
+        parts = [(ci, fi, ki, ji)]
         for c, i in zip(*np.nonzero(conflict)):
-            k = blobs.counts[idx[i]]
-            cost = np.where(d[c, i, :k] <= gate[c], d[c, i, :k] ** 2, big)
+            kb = blobs.counts[idx[i]]
+            cost = np.where(d[c, i, :kb] <= gate[c], d[c, i, :kb] ** 2, big)
             r, col = linear_sum_assignment(cost)
             good = cost[r, col] < big
             parts.append((np.full(int(good.sum()), c), np.full(int(good.sum()), i), r[good],
@@ -571,9 +543,6 @@ def _assign_many(blobs: _Blobs, h: np.ndarray, p3: np.ndarray, idx: np.ndarray,
         ci, fi, ki, ji = (np.concatenate(p) for p in zip(*parts))
         order = np.lexsort((ki, fi, ci))
         ci, fi, ki, ji = ci[order], fi[order], ki[order], ji[order]
-    else:
-        ci, fi, ki, ji = np.nonzero(within)
-    n_pred = valid.reshape(C, -1).sum(1)
     if C == 1:
         return [(fi, ki, ji, int(n_pred[0]))]
     cut = [0] + np.searchsorted(ci, np.arange(1, C)).tolist() + [len(ci)]

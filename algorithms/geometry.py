@@ -322,7 +322,8 @@ def predict_x(rig: Rig, x: np.ndarray, R: np.ndarray, jac: bool = False):
     return pred.uv, pred.valid, H
 
 
-def ray_line_distance(rig: Rig, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def ray_line_distance(rig: Rig, uv: np.ndarray,
+                      R: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Distance of dots to every laser's beam, as seen by the camera.
 
     For each dot k and laser j the closest points of the camera ray through uv_k and the beam
@@ -332,40 +333,19 @@ def ray_line_distance(rig: Rig, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     Parameters
     ----------
     uv : (k, 2) dots, px.
+    R : optional (k, 3, 3) attitudes: X is then rotated to world axes (R X).
 
     Returns
     -------
     dist_px : (k, n) distance of dot k to the image of beam j, px (inf where the closest point
         is behind the laser, s <= 0, or behind the camera).
-    X : (k, n, 3) triangulated dot: the point of beam j closest to the camera ray, camera frame, m.
+    X : (k, n, 3) triangulated dot: the point of beam j closest to the camera ray, camera frame
+        (world axes with ``R``), m. One compiled pass (:func:`laserbench.algorithms._kernels.ray_line_rows`).
     """
     cam = rig.camera
-    d = camera_rays(cam, uv)  # (k, 3) unit
-    r, l = rig.r, rig.l  # (n, 3)
-    # Closest points of t d (camera ray) and r + s l (beam): minimise |t d - r - s l|^2.
-    b = d @ l.T  # (k, n)  d.l
-    dr = d @ r.T  # d.r
-    lr = np.einsum("ni,ni->n", l, r)  # l.r
-    den = 1.0 - b * b
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = (b * dr - lr[None, :]) / den  # beam parameter
-    # one (k, n) array per coordinate (no (k, n, 3) strides until X is assembled)
-    X0, X1, X2 = (r[:, c] + s * l[:, c] for c in range(3))
-    front = (s > 0) & (X2 > 1e-9) & (den > 1e-12)
-    z = np.where(front, X2, 1.0)
-    bx, by = np.where(front, X0, 0.0) / z, np.where(front, X1, 0.0) / z
-    # The closest point of the beam projects nearly onto the beam's image point closest to the
-    # dot; the exact image-plane distance to the projected line is used instead (pinhole):
-    # the beam's image line passes through proj(X) with direction of proj'(l).
-    dx, dy = l[:, 0] - bx * l[:, 2], l[:, 1] - by * l[:, 2]  # d/ds of (X + s l)_xy / z, times z
-    nrm = np.sqrt(dx * dx + dy * dy)
-    dx /= nrm
-    dy /= nrm
-    ex, ey = (d[:, 0] / d[:, 2])[:, None] - bx, (d[:, 1] / d[:, 2])[:, None] - by
-    along = ex * dx + ey * dy
-    px, py = ex - along * dx, ey - along * dy
-    dist = np.sqrt(px * px + py * py) * np.sqrt(cam.fx * cam.fy)
-    return np.where(front, dist, np.inf), np.stack([X0, X1, X2], -1)
+    d = camera_rays(cam, uv).reshape(-1, 3)  # (k, 3) unit
+    Rk = _NO_ROTATION if R is None else _c(R).reshape(-1, 3, 3)
+    return _kernels.ray_line_rows(_c(d), _c(rig.r), _c(rig.l), float(np.sqrt(cam.fx * cam.fy)), Rk)
 
 
 def triangulate(rig: Rig, uv: np.ndarray, laser: np.ndarray,
@@ -401,27 +381,11 @@ def fit_plane(points_world: np.ndarray) -> tuple[float, np.ndarray] | None:
 
     Returns (h, p3) with p3 pointing down (p3_3 > 0) and h = p3 . c / p3_3, or None when the
     points do not span a plane below the camera (fewer than 3, collinear, or the plane is not
-    crossed by e3 below Q).
+    crossed by e3 below Q). The normal is the eigenvector of the least eigenvalue of the points'
+    3 x 3 scatter matrix (compiled, :func:`laserbench.algorithms._kernels.plane_fit`).
     """
-    P = np.asarray(points_world, float)
-    if len(P) < 3:
-        return None
-    # the right singular vectors of P - c are the eigenvectors of the 3 x 3 scatter matrix
-    # (one small eigen-problem instead of an (N, 3) SVD); its eigenvalues are sv^2, so
-    # sv_2 < 1e-6 max(sv_1, 1e-12) (singular values descending) reads ev_1 < 1e-12 max(ev_2, 1e-24)
-    c, ev, V = _kernels.plane_eig(_c(P))
-    ev1, ev2 = float(ev[1]), float(ev[2])
-    if max(ev1, 0.0) < 1e-12 * max(ev2, 1e-24):
-        return None
-    p3 = V[:, 0]
-    if p3[2] < 0:
-        p3 = -p3
-    if p3[2] < 1e-3:
-        return None
-    h = float(p3 @ c / p3[2])
-    if not (h > 0 and np.isfinite(h)):
-        return None
-    return h, p3
+    ok, h, p3 = _kernels.plane_fit(_c(points_world).reshape(-1, 3))
+    return (float(h), p3) if ok else None
 
 
 # --------------------------------------------------------------------------- Eqs. (20)-(21)
