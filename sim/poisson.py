@@ -2,21 +2,23 @@
 
 numpy's ``Generator.poisson`` (Hoermann's PTRS) costs ~40 ns a deviate when every pixel has its
 own mean: its set-up (a square root and a logarithm) is redone per call and its acceptance test
-is a branch the processor mispredicts. This module draws the same law faster from the caller's
-``numpy.random.Generator`` (a seed still gives one stream), in numba loops:
+is a branch the processor mispredicts half the time. This module draws the same law faster from the caller's
+``numpy.random.Generator`` (a seed still gives one stream), in numba loops, from two raw 64-bit
+words of its bit generator per deviate (drawn in bulk) and, on the rare slow paths, further draws:
 
 - ``mu >= 10``: Ahrens & Dieter's algorithm PD (J. H. Ahrens, U. Dieter, "Computer generation of
   Poisson deviates from modified normal distributions", ACM TOMS 8(2), 1982, 163-179). Step N
-  draws a normal T, ``G = mu + sqrt(mu) T``, ``K = floor(G)``; step I accepts when
-  ``K >= floor(mu - 1.1484)``, step S when ``6 mu^2 U >= (mu - K)^3`` for a uniform U. With T and
-  U drawn in bulk beforehand, both tests are one branch-free expression (:func:`fast_deviate`),
-  so the common case vectorises. The rest (about 0.2 % of the deviates at the sensor's
-  thousands of electrons, ~10 % near mu = 10) go through the exact quotient (step Q) and
+  draws a normal T (the first word, :mod:`laserbench.sim.ziggurat`), ``G = mu + sqrt(mu) T``,
+  ``K = floor(G)``; step I accepts when ``K >= floor(mu - 1.1484)``, step S when
+  ``6 mu^2 U >= (mu - K)^3`` for the uniform U of the second word. Both tests are one branch-free
+  expression (:func:`fast_deviate`). The rest (about 0.2 % of the deviates at the sensor's
+  thousands of electrons, ~10 % near mu = 10, plus the ~1.5 % of words the ziggurat's fast path
+  rejects) are finished by :func:`slow_deviate`: PD's exact quotient (step Q) and
   double-exponential hat (steps E, H) tests of :func:`pd_tail` against the Poisson
   probabilities ``p_K = py exp(px)``, evaluated with Stirling's series to ``1/(360 K^3)``
   (error below ``1/(1260 K^5)`` < 1e-8 for K >= 10) and ``log1p`` where the paper uses a degree-7
   polynomial;
-- ``mu < 10``: inversion by sequential search from ``p_0 = exp(-mu)`` with the bulk uniform.
+- ``mu < 10``: inversion by sequential search from ``p_0 = exp(-mu)`` with the uniform.
 
 Both are exact samplers of the Poisson law (to double-precision rounding of its probabilities);
 tests/test_readout.py checks them with chi-square tests against ``scipy.stats.poisson`` at means
@@ -29,7 +31,9 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["PD_MIN_MEAN", "fast_deviate", "pd_tail", "inversion", "poisson_deviate", "poisson"]
+from laserbench.sim.ziggurat import FI, KI, WI, fast_normal, slow_normal, uniform_of
+
+__all__ = ["PD_MIN_MEAN", "fast_deviate", "slow_deviate", "pd_tail", "inversion", "poisson"]
 
 #: Means from which algorithm PD is used (the paper's case A); inversion below.
 PD_MIN_MEAN = 10.0
@@ -38,14 +42,38 @@ _INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def fast_deviate(mu: float, z: float, u: float) -> tuple[float, bool]:
-    """Steps N, I and S of PD for ``mu`` >= 10 with the normal ``z`` and uniform ``u``:
-    ``(K, accepted)``, branch-free (``accepted`` is False for ``mu`` < 10 too)."""
+def fast_deviate(mu: float, wz, wu, ki, wi) -> tuple[float, bool]:
+    """Steps N, I and S of PD for ``mu`` >= 10 from two 64-bit words (int64): ``wz`` gives the
+    normal (:func:`~laserbench.sim.ziggurat.fast_normal`), ``wu`` the uniform. ``(K, accepted)``,
+    branch-free; not accepted for ``mu`` < 10, for a normal the ziggurat's fast path rejected,
+    and for PD's slow steps (all finished by :func:`slow_deviate`)."""
+    z, ok_z = fast_normal(wz, ki, wi)
+    u = uniform_of(wu)
     g = mu + math.sqrt(mu) * z
     k = np.floor(g)
     dk = mu - k
     ok = (k >= np.floor(mu - 1.1484)) | (6.0 * mu * mu * u >= dk * dk * dk)
-    return k, ok & (g >= 0.0) & (mu >= PD_MIN_MEAN)
+    return k, ok & ok_z & (g >= 0.0) & (mu >= PD_MIN_MEAN)
+
+
+@numba.njit(cache=True, nogil=True)
+def slow_deviate(mu: float, wz, wu, ki, wi, fi, rng) -> float:
+    """The deviate of mean ``mu`` >= 0 from the words ``wz``, ``wu`` whatever path it takes
+    (inversion below :data:`PD_MIN_MEAN`, the ziggurat's and PD's slow steps), further draws
+    from ``rng``."""
+    u = uniform_of(wu)
+    if mu < PD_MIN_MEAN:
+        return inversion(mu, u)
+    z, ok_z = fast_normal(wz, ki, wi)
+    if not ok_z:
+        z = slow_normal(wz, ki, wi, fi, rng)
+    g = mu + math.sqrt(mu) * z
+    if g >= 0.0:
+        k = math.floor(g)
+        dk = mu - k
+        if k >= math.floor(mu - 1.1484) or 6.0 * mu * mu * u >= dk * dk * dk:
+            return k
+    return pd_tail(mu, z, u, rng)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -116,33 +144,22 @@ def inversion(mu: float, u: float) -> float:
 
 
 @numba.njit(cache=True, nogil=True)
-def poisson_deviate(mu: float, z: float, u: float, rng) -> float:
-    """One Poisson deviate of mean ``mu`` >= 0 (a whole number, as a float).
-
-    ``z`` (a standard normal) and ``u`` (a uniform on [0, 1)) are this deviate's own first
-    draws, drawn in bulk by the caller; the rare further draws come from ``rng``.
-    """
-    if mu < PD_MIN_MEAN:
-        return inversion(mu, u)
-    k, ok = fast_deviate(mu, z, u)
-    return k if ok else pd_tail(mu, z, u, rng)
-
-
-@numba.njit(cache=True, nogil=True)
-def _poisson_fill(mu, z, u, rng, out):
+def _poisson_fill(mu, words, ki, wi, fi, rng, out):
     for i in range(mu.size):
-        out[i] = poisson_deviate(mu[i], z[i], u[i], rng)
+        k, ok = fast_deviate(mu[i], words[2 * i], words[2 * i + 1], ki, wi)
+        if not ok:
+            k = slow_deviate(mu[i], words[2 * i], words[2 * i + 1], ki, wi, fi, rng)
+        out[i] = k
 
 
 def poisson(mu: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """Poisson deviates (float64, the shape of ``mu``) of the means ``mu`` >= 0.
 
-    Draws, in this order: ``mu.size`` standard normals, ``mu.size`` uniforms (numpy's bulk
-    samplers), then what the slow paths (:func:`pd_tail`) need, in element order.
+    Draws, in this order: two raw 64-bit words per element from ``rng``'s bit generator (a
+    normal's and a uniform's), then what the slow paths need, in element order.
     """
     mu = np.ascontiguousarray(mu, dtype=np.float64)
-    z = rng.standard_normal(mu.size)
-    u = rng.random(mu.size)
+    words = rng.bit_generator.random_raw(2 * mu.size).view(np.int64)
     out = np.empty(mu.shape)
-    _poisson_fill(mu.reshape(-1), z, u, rng, out.reshape(-1))
+    _poisson_fill(mu.reshape(-1), words, KI, WI, FI, rng, out.reshape(-1))
     return out

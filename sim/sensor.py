@@ -37,7 +37,8 @@ from laserbench.algorithms.io import Camera
 from laserbench.sim.scene import spectra
 from laserbench.sim.scene.description import LaserSpec, LightingSpec, OpticsSpec, SensorSpec
 from laserbench.sim.optics.filter import BandPass
-from laserbench.sim.poisson import PD_MIN_MEAN, fast_deviate, inversion, pd_tail
+from laserbench.sim.poisson import fast_deviate, slow_deviate
+from laserbench.sim.ziggurat import FI, KI, WI, fast_normal, slow_normal
 from laserbench.sim.scene.spectra import WAVELENGTHS_NM, integrate, photons_per_joule
 
 __all__ = ["GroupWeights", "spectral_weight", "group_weights", "pixel_rays", "off_axis_cos",
@@ -233,9 +234,10 @@ def expose(rate_e_s: np.ndarray, exposure_s: float, gain: float, sensor: SensorS
     the DN at ``2**bits - 1``; the fixed pattern (:func:`fixed_pattern`) scales the signal,
     offsets the dark current and adds row and column offsets.
 
-    The draws, in this order from ``rng``: (H W) standard normals and (H W) uniforms, the first
-    draws of each pixel's Poisson deviate (:mod:`laserbench.sim.poisson`, exact), (H W)
-    standard normals of the read noise, then the Poisson deviates' rare further draws in pixel
+    The draws, in this order from ``rng``: three raw 64-bit words per pixel of its bit
+    generator (the normal and uniform of the pixel's Poisson deviate,
+    :mod:`laserbench.sim.poisson`, exact; the read noise's normal,
+    :mod:`laserbench.sim.ziggurat`), then the rare further draws of their slow paths in pixel
     order. One compiled loop (:func:`_read_out`) does the arithmetic, in float64 per pixel.
     """
     rate = np.asarray(rate_e_s)
@@ -243,58 +245,50 @@ def expose(rate_e_s: np.ndarray, exposure_s: float, gain: float, sensor: SensorS
         rate = rate.astype(np.float64)
     rate = np.ascontiguousarray(rate)
     fpn = fixed_pattern(sensor, rate.shape)
-    n = rate.size
-    z_shot = rng.standard_normal(n)
-    u_shot = rng.random(n)
-    z_read = rng.standard_normal(n)
+    words = rng.bit_generator.random_raw(3 * rate.size).view(np.int64)
     dn = np.empty(rate.shape, np.uint8 if sensor.bits == 8 else np.uint16)
     electrons = np.empty(rate.shape, np.float32)
     none = np.zeros(1)
     prnu, dark, offset = ((none, none, none) if fpn is None else
-                          (fpn[0].reshape(-1), fpn[1].reshape(-1), (fpn[2]).reshape(-1)))
+                          (fpn[0].reshape(-1), fpn[1].reshape(-1), fpn[2].reshape(-1)))
     _read_out(rate.reshape(-1), float(exposure_s), float(sensor.dark_current_e_s),
               fpn is not None, prnu, dark, offset, float(sensor.full_well_e),
               float(sensor.read_noise_e), float(conversion_gain(sensor, gain)),
-              float(sensor.black_level_dn), float(sensor.dn_max), z_shot, u_shot, z_read, rng,
+              float(sensor.black_level_dn), float(sensor.dn_max), words, KI, WI, FI, rng,
               dn.reshape(-1), electrons.reshape(-1))
     return Exposure(dn, electrons, exposure_s, gain)
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _mean_e(rate, i, exposure_s, dark_e_s, has_fpn, prnu, dark):
+    """Mean collected electrons of pixel i (signal and dark current, the fixed pattern's
+    response and dark offset), >= 0."""
+    if has_fpn:
+        mean = (rate[i] * prnu[i] + max(dark_e_s + dark[i], 0.0)) * exposure_s
+    else:
+        mean = (rate[i] + dark_e_s) * exposure_s
+    return max(mean, 0.0)
+
+
 @numba.njit(cache=True, nogil=True)
 def _read_out(rate, exposure_s, dark_e_s, has_fpn, prnu, dark, offset, full_well, read_noise_e,
-              dn_per_e, black_dn, dn_max, z_shot, u_shot, z_read, rng, dn, electrons):
+              dn_per_e, black_dn, dn_max, words, ki, wi, fi, rng, dn, electrons):
     """:func:`expose`'s arithmetic on flat (N,) arrays: mean electrons, Poisson deviate, full
-    well, read noise, row/column offsets, conversion gain, black level, rounding to even and
-    clipping into ``dn``; the clipped electrons into ``electrons``."""
-    n = rate.size
-    collected = np.empty(n)
-    slow = np.zeros(n, np.bool_)
-    for i in range(n):  # mean electrons and the common case of the Poisson deviate (branch-free)
-        if has_fpn:
-            mean = (rate[i] * prnu[i] + max(dark_e_s + dark[i], 0.0)) * exposure_s
-        else:
-            mean = (rate[i] + dark_e_s) * exposure_s
-        mean = max(mean, 0.0)
-        k, ok = fast_deviate(mean, z_shot[i], u_shot[i])
-        collected[i] = k
-        slow[i] = not ok
-    for i in range(n):  # the rest: small means by inversion, PD's slow steps
-        if slow[i]:
-            if has_fpn:
-                mean = (rate[i] * prnu[i] + max(dark_e_s + dark[i], 0.0)) * exposure_s
-            else:
-                mean = (rate[i] + dark_e_s) * exposure_s
-            mean = max(mean, 0.0)
-            collected[i] = (inversion(mean, u_shot[i]) if mean < PD_MIN_MEAN else
-                            pd_tail(mean, z_shot[i], u_shot[i], rng))
-    for i in range(n):  # read-out
-        e = min(collected[i], full_well)
+    well, read noise, row/column offsets, conversion gain, black level, rounding half to even
+    and clipping into ``dn``; the clipped electrons into ``electrons``. ``words`` (3 N,) int64:
+    each pixel's Poisson normal, Poisson uniform and read-noise normal words."""
+    for i in range(rate.size):
+        mean = _mean_e(rate, i, exposure_s, dark_e_s, has_fpn, prnu, dark)
+        k, ok = fast_deviate(mean, words[3 * i], words[3 * i + 1], ki, wi)
+        if not ok:  # small means by inversion, the slow steps of PD and of the ziggurat
+            k = slow_deviate(mean, words[3 * i], words[3 * i + 1], ki, wi, fi, rng)
+        z, ok_z = fast_normal(words[3 * i + 2], ki, wi)
+        if not ok_z:
+            z = slow_normal(words[3 * i + 2], ki, wi, fi, rng)
+        e = min(k, full_well)
         electrons[i] = e
-        read = e + read_noise_e * z_read[i]
-        if has_fpn:
-            read = read + offset[i]
-        v = np.rint(black_dn + read * dn_per_e)
-        dn[i] = min(max(v, 0.0), dn_max)
+        read = e + read_noise_e * z + (offset[i] if has_fpn else 0.0)
+        dn[i] = min(max(np.rint(black_dn + read * dn_per_e), 0.0), dn_max)
 
 
 class AutoExposure:

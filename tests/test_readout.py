@@ -165,3 +165,21 @@ def test_frame_png_decodes_to_the_same_pixels_and_masks_keep_the_default():
     assert _png_bytes(mask, ()) == old.png_bytes(mask)
     assert FRAME_PNG  # the frames' parameters are set (Up filter, Huffman-only deflate)
     del s
+
+
+def test_ziggurat_normal_is_the_standard_normal_law():
+    """2M deviates: Kolmogorov-Smirnov against scipy's normal, mean, variance and kurtosis within
+    5 standard errors, and the tail beyond the base layer's edge R (the exponential path) and
+    beyond 2 (wedges) at their probabilities within 5 standard errors."""
+    from laserbench.sim.ziggurat import KI, R, standard_normal
+
+    n = 2_000_000
+    x = standard_normal(n, np.random.default_rng(11))
+    assert stats.kstest(x, "norm").pvalue > CHI2_P_MIN
+    assert abs(x.mean()) < 5 / np.sqrt(n)
+    assert abs(x.var() - 1) < 5 * np.sqrt(2 / n)
+    assert abs(np.mean(x ** 4) - 3) < 5 * np.sqrt(96 / n)
+    for edge in (2.0, R, 4.0):
+        p = 2 * stats.norm.sf(edge)
+        assert abs(np.mean(np.abs(x) > edge) - p) < 5 * np.sqrt(p / n) + 1e-9, edge
+    assert 0.98 < (KI.astype(float) / 2 ** 52).mean() < 0.99  # the fast path's share

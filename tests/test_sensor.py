@@ -17,13 +17,14 @@ from laserbench.sim.optics.filter import BandPass
 
 def test_photon_transfer_line(np_rng):
     """Variance vs mean of flat fields follows var = g mean + (g sigma_r)^2 + 1/12 in DN:
-    slope within 3 % of the conversion gain (sampling error of 64x64 px variances), intercept
-    within 0.05 DN^2."""
+    slope within 3 % of the conversion gain, intercept within 0.05 DN^2. On 256 x 256 px fields
+    the slope's sampling std is 0.45 % and the intercept's 0.008 DN^2 (60 seeds, old and new
+    sampler alike), so the bounds are ~6 sigma; 64 x 64 px fields (1.7 %) failed 7 % of seeds."""
     s = SensorSpec(read_noise_e=30.0, dark_current_e_s=0.0, gain=2.0)
     g = conversion_gain(s, s.gain)
     means, variances = [], []
     for t in np.linspace(1e-3, 1.4e-2, 12):
-        frame = expose(np.full((64, 64), 5e5), t, s.gain, s, np_rng).dn.astype(float)
+        frame = expose(np.full((256, 256), 5e5), t, s.gain, s, np_rng).dn.astype(float)
         means.append(frame.mean())
         variances.append(frame.var(ddof=1))
     slope, intercept = np.polyfit(means, variances, 1)
