@@ -31,32 +31,25 @@ def _max_row(buf, row):
 
 
 @_jit
+def band_max(x):
+    """(ceil(H / 8), W) column maxima of ``x`` (H, W) over bands of 8 rows (the last may be
+    shorter): vectorised loops, no allocation per band."""
+    H, W = x.shape
+    out = np.empty(((H + 7) // 8, W), x.dtype)
+    for y in range(H):
+        if y & 7 == 0:
+            _copy_row(out[y >> 3], x[y])
+        else:
+            _max_row(out[y >> 3], x[y])
+    return out
+
+
+@_jit
 def tile_flags(x, seed_level, low_level):
     """(ceil(H / 8), ceil(W / 8)) uint8 flags of the 8 x 8 px tiles of ``x`` (H, W): bit 0 set
     where the tile holds a value above ``seed_level``, bit 1 where one above ``low_level`` (the
-    last row and column of tiles may be partial).
-
-    One pass: the column maxima of each band of 8 rows (vectorised loops, no allocation per
-    band), compared with the levels, 8 columns read as one 64-bit word.
-    """
-    H, W = x.shape
-    th, tw, tw8 = (H + 7) // 8, (W + 7) // 8, W // 8
-    out = np.zeros((th, tw), np.uint8)
-    buf = np.empty(W, x.dtype)
-    c0 = np.zeros(8 * tw, np.uint8)
-    c1 = np.zeros(8 * tw, np.uint8)
-    w0, w1 = c0.view(np.uint64), c1.view(np.uint64)
-    for ty in range(th):
-        y0 = ty * 8
-        _copy_row(buf, x[y0])
-        for y in range(y0 + 1, min(y0 + 8, H)):
-            _max_row(buf, x[y])
-        for i in range(W):
-            c0[i] = buf[i] > seed_level
-            c1[i] = buf[i] > low_level
-        for j in range(tw):
-            out[ty, j] = (w0[j] != 0) | ((w1[j] != 0) << 1)
-    return out
+    last row and column of tiles may be partial). One pass over ``x`` (:func:`band_max`)."""
+    return flags_from_bands(band_max(x), seed_level, low_level)
 
 
 @_jit
@@ -320,3 +313,131 @@ def blob_sums(low_img, low_level, seed_img, seed_level, signal, raw, boxes, satu
                 keys[nb] = key
                 nb += 1
     return stats[:nb].copy(), keys[:nb].copy()
+
+
+@_jit
+def cell_means(image, cell):
+    """(H // cell, W // cell) uint8 means of the cell x cell px cells of ``image`` (H, W) uint8,
+    rounded half to even: what cv2.resize(..., INTER_AREA) gives when the frame is a whole
+    number of cells and ``cell`` a power of two (the mean is then exact in float32)."""
+    H, W = image.shape
+    h, w = H // cell, W // cell
+    out = np.empty((h, w), np.uint8)
+    acc = np.empty(W, np.uint32)
+    inv = 1.0 / (cell * cell)
+    for cy in range(h):
+        y0 = cy * cell
+        _copy_row(acc, image[y0])
+        for y in range(y0 + 1, y0 + cell):
+            row = image[y]
+            for i in range(W):
+                acc[i] += row[i]
+        for cx in range(w):
+            s = 0
+            for i in range(cx * cell, cx * cell + cell):
+                s += acc[i]
+            out[cy, cx] = np.uint8(np.rint(s * inv))
+    return out
+
+
+@_jit
+def background_rows(cells, xi0, xi1, xa0, xa1):
+    """The horizontal pass of cv2.resize(cells, ..., INTER_LINEAR) for 8-bit images: each cell
+    row resampled to the frame's W columns with the fixed-point taps ``xi0, xi1, xa0, xa1``
+    (``detection._linear_taps``), S = c[xi0] xa0 + c[xi1] xa1, kept as S >> 4 (h, W) int16
+    (what the vertical pass multiplies)."""
+    h = cells.shape[0]
+    W = xi0.shape[0]
+    out = np.empty((h, W), np.int16)
+    for r in range(h):
+        c = cells[r]
+        row = out[r]
+        for i in range(W):
+            row[i] = (np.int32(c[xi0[i]]) * xa0[i] + np.int32(c[xi1[i]]) * xa1[i]) >> 4
+    return out
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _background_row(rows, y, yi0, yi1, yb0, yb1, x0, x1, out):
+    """Row y, columns x0..x1-1, of the background (the vertical pass of cv2's INTER_LINEAR on
+    8-bit images: B = ((b0 t0) >> 16 + (b1 t1) >> 16 + 2) >> 2, t the rows' S >> 4) into
+    ``out[:x1 - x0]``."""
+    t0, t1 = rows[yi0[y]], rows[yi1[y]]
+    b0, b1 = np.int32(yb0[y]), np.int32(yb1[y])
+    for i in range(x0, x1):
+        out[i - x0] = (((b0 * np.int32(t0[i])) >> 16) + ((b1 * np.int32(t1[i])) >> 16) + 2) >> 2
+
+
+@_jit
+def background_stats(image, rows, yi0, yi1, yb0, yb1):
+    """One pass over the frame of the signal ``image - B`` (B from :func:`background_rows` and
+    the row taps, not stored): (the column maxima of the signal over bands of 8 rows
+    (ceil(H / 8), W) int16, for :func:`flags_from_bands`; the histogram (511,) int64 of the
+    signal at even rows and columns, bin = value + 255; the maximum of B)."""
+    H, W = image.shape
+    bands = np.empty(((H + 7) // 8, W), np.int16)
+    hist = np.zeros((4, 512), np.int64)
+    brow = np.empty(W, np.int16)
+    sig = np.empty(W, np.int16)
+    bmax = 0
+    for y in range(H):
+        _background_row(rows, y, yi0, yi1, yb0, yb1, 0, W, brow)
+        src = image[y]
+        m = 0
+        for i in range(W):
+            sig[i] = np.int16(src[i]) - brow[i]
+            m = max(m, brow[i])
+        bmax = max(bmax, m)
+        if y & 7 == 0:
+            _copy_row(bands[y >> 3], sig)
+        else:
+            _max_row(bands[y >> 3], sig)
+        if y & 1 == 0:
+            for i in range(0, W - 6, 8):  # four interleaved histograms: no store-to-load stall
+                hist[0, sig[i] + 255] += 1
+                hist[1, sig[i + 2] + 255] += 1
+                hist[2, sig[i + 4] + 255] += 1
+                hist[3, sig[i + 6] + 255] += 1
+            for i in range(((W - 6 + 7) // 8) * 8 if W > 6 else 0, W, 2):
+                hist[0, sig[i] + 255] += 1
+    total = hist[0, :511] + hist[1, :511] + hist[2, :511] + hist[3, :511]
+    return bands, total, bmax
+
+
+@_jit
+def background_fill(image, rows, yi0, yi1, yb0, yb1, boxes, signal, B):
+    """Write the signal ``image - B`` (int16) into ``signal`` (H, W) and, when ``B`` is (H, W)
+    too, the background, inside the windows ``boxes`` (k, 4) [x0, y0, x1, y1) only."""
+    write_b = B.shape[0] == image.shape[0]
+    brow = np.empty(image.shape[1], np.int16)
+    for k in range(boxes.shape[0]):
+        x0, y0, x1, y1 = boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3]
+        for y in range(y0, y1):
+            _background_row(rows, y, yi0, yi1, yb0, yb1, x0, x1, brow)
+            src, dst = image[y], signal[y]
+            for i in range(x0, x1):
+                dst[i] = np.int16(src[i]) - brow[i - x0]
+            if write_b:
+                out = B[y]
+                for i in range(x0, x1):
+                    out[i] = brow[i - x0]
+
+
+@_jit
+def flags_from_bands(bands, seed_level, low_level):
+    """:func:`tile_flags` from the column maxima of each band of 8 rows (``bands`` (th, W)):
+    8 columns compared with each level and read as one 64-bit word."""
+    th, W = bands.shape
+    tw = (W + 7) // 8
+    out = np.zeros((th, tw), np.uint8)
+    c0 = np.zeros(8 * tw, np.uint8)
+    c1 = np.zeros(8 * tw, np.uint8)
+    w0, w1 = c0.view(np.uint64), c1.view(np.uint64)
+    for ty in range(th):
+        b = bands[ty]
+        for i in range(W):
+            c0[i] = b[i] > seed_level
+            c1[i] = b[i] > low_level
+        for j in range(tw):
+            out[ty, j] = (w0[j] != 0) | ((w1[j] != 0) << 1)
+    return out

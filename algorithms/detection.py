@@ -320,7 +320,13 @@ def robust_sigma(x: np.ndarray, clip: float = 4.0, iterations: int = 3) -> float
     x = np.asarray(x)
     if not (x.dtype.kind in "iu" and x.ndim == 2 and x.size and x.dtype.itemsize <= 2):
         return _robust_sigma_samples(x, clip, iterations)
-    values32, counts = _integer_histogram(x)
+    return _robust_sigma_of_counts(*_integer_histogram(x), clip, iterations)
+
+
+def _robust_sigma_of_counts(values32: np.ndarray, counts: np.ndarray, clip: float = 4.0,
+                            iterations: int = 3) -> float:
+    """:func:`robust_sigma` of the multiset of distinct ``values32`` (ascending, float32) with
+    multiplicities ``counts`` (int64, all > 0)."""
     values = values32.astype(np.float64)
     # the same float32 arithmetic as on the samples, applied to the distinct values
     med = float(_median_of_counts(values32, counts))
@@ -352,21 +358,83 @@ def local_background(image: np.ndarray, cell: int = 8, window: int = 5) -> np.nd
     """Robust local background B (H, W) float32 in DN: median of ``window`` x ``window`` cell means.
 
     The frame is averaged over ``cell`` x ``cell`` cells (cv2.INTER_AREA), median-filtered over
-    ``window`` cells and interpolated back. A dot covers at most a few cells of the window, so the
-    median ignores it; a lighting gradient or coarse texture is followed. The interpolation runs
-    on 8-bit cells, so B is integer-valued (:func:`_local_background_u8` is the same as uint8).
+    ``window`` cells and interpolated back (cv2.INTER_LINEAR). A dot covers at most a few cells
+    of the window, so the median ignores it; a lighting gradient or coarse texture is followed.
+    The interpolation runs on 8-bit cells, so B is integer-valued.
     """
-    return _local_background_u8(image, cell, window).astype(np.float32)
+    return _Background(image, cell, window).whole(want_b=True)[1].astype(np.float32)
 
 
-def _local_background_u8(image: np.ndarray, cell: int, window: int) -> np.ndarray:
-    """:func:`local_background` as the (H, W) uint8 image that cv2.resize returns."""
+def _background_cells(image: np.ndarray, cell: int, window: int) -> np.ndarray:
+    """The median-filtered cell means of :func:`local_background` (h, w) uint8."""
     H, W = image.shape
     h, w = max(1, H // cell), max(1, W // cell)
-    small = cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA)
+    if H % cell == 0 and W % cell == 0 and cell & (cell - 1) == 0:
+        small = _kernels.cell_means(image, cell)  # what cv2.INTER_AREA gives, in one pass
+    else:
+        small = cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA)
     if window > 1 and min(h, w) >= window:
         small = cv2.medianBlur(small, window)
-    return cv2.resize(small, (W, H), interpolation=cv2.INTER_LINEAR)
+    return small
+
+
+@lru_cache(maxsize=32)
+def _linear_taps(src: int, dst: int, clamp: bool) -> tuple[np.ndarray, ...]:
+    """Fixed-point taps of cv2.resize(..., INTER_LINEAR) along one axis, ``src`` -> ``dst`` px.
+
+    Output pixel d samples f = (d + 0.5) src / dst - 0.5 (float32), s = floor(f), weights
+    round(2048 (1 - (f - s))) and round(2048 (f - s)) on pixels s and s + 1 clamped to the
+    image; columns (``clamp``) put weight 2048 on the edge pixel where s < 0 or s >= src - 1,
+    rows keep both weights on the clamped pixels. What OpenCV 5.1 computes for 8-bit images
+    (tests/test_detection_fast.py compares with cv2.resize). Returns (i0, i1, a0, a1) int32.
+    """
+    f = ((np.arange(dst) + 0.5) * (1.0 / (dst / src)) - 0.5).astype(np.float32)
+    s = np.floor(f)
+    f = (f - s).astype(np.float32)
+    s = s.astype(np.int64)
+    if clamp:
+        lo, hi = s < 0, s >= src - 1
+        f[lo | hi] = 0.0
+        s[lo] = 0
+        s[hi] = src - 1
+    one, scale = np.float32(1.0), np.float32(2048.0)
+    a0 = np.rint((one - f) * scale).astype(np.int32)
+    a1 = np.rint(f * scale).astype(np.int32)
+    i0, i1 = np.clip(s, 0, src - 1), np.clip(s + 1, 0, src - 1)
+    taps = tuple(np.ascontiguousarray(t, dtype=np.int32) for t in (i0, i1, a0, a1))
+    for t in taps:
+        t.flags.writeable = False
+    return taps
+
+
+class _Background:
+    """The local background B of a frame (:func:`local_background`) and the signal I - B,
+    computed where they are needed (:mod:`._detect_kernels`): one pass over the frame for the
+    signal's band maxima (``bands``), its histogram at even rows and columns (``hist``, values
+    -255..255) and B's maximum (``bmax``); the signal (and B) themselves only in windows."""
+
+    def __init__(self, image: np.ndarray, cell: int, window: int):
+        self.image = image
+        cells = _background_cells(image, cell, window)
+        H, W = image.shape
+        h, w = cells.shape
+        self.rows = _kernels.background_rows(cells, *_linear_taps(w, W, True))
+        self.ytaps = _linear_taps(h, H, False)
+        self.bands, self.hist, bmax = _kernels.background_stats(image, self.rows, *self.ytaps)
+        self.bmax = int(bmax)
+
+    def fill(self, boxes: np.ndarray, want_b: bool = False):
+        """(signal (H, W) int16, B (H, W) uint8 or None) written inside ``boxes`` only (their
+        pixels elsewhere are undefined)."""
+        signal = np.empty(self.image.shape, np.int16)
+        B = np.empty(self.image.shape if want_b else (1, 1), np.uint8)
+        _kernels.background_fill(self.image, self.rows, *self.ytaps, boxes, signal, B)
+        return signal, (B if want_b else None)
+
+    def whole(self, want_b: bool = False):
+        """(signal, B or None) on the whole frame."""
+        H, W = self.image.shape
+        return self.fill(np.array([[0, 0, W, H]]), want_b)
 
 
 # --------------------------------------------------------------------------- blob statistics
@@ -440,22 +508,30 @@ _MAX_WINDOWS = 1024
 _WINDOW_SHARE = 0.5
 
 
-def _windowed_blobs(signal: np.ndarray, seed_level: float, low_level: float, raw: np.ndarray,
-                    params: DetectorParams, method: str, threshold: float) -> Detections:
+def _windowed_blobs(signal, seed_level: float, low_level: float, raw: np.ndarray,
+                    params: DetectorParams, method: str, threshold: float,
+                    bands: np.ndarray | None = None) -> Detections:
     """:func:`_weighted_blobs` of ``seed = signal > float32(seed_level)``, ``low = signal >
     float32(low_level) | seed`` (float32 levels, as the reference's float32 signal had).
 
-    The blobs are labelled only in windows around the 8 x 8 px tiles above the levels
-    (:func:`_detect_kernels.tile_windows`: every seeded blob lies whole in one window), or on
-    the whole frame when the windows would be too many or too large. Either way the blobs, their
-    sums and their order are those of labelling the whole frame.
+    ``signal``: (H, W) int16, or a function of the windows (k, 4) [x0, y0, x1, y1) px that
+    returns it, written at least inside them (:meth:`_Background.fill`); ``bands``: its column
+    maxima over bands of 8 rows (computed from ``signal`` when None). The blobs are labelled only
+    in windows around the 8 x 8 px tiles above the levels (:func:`_detect_kernels.tile_windows`:
+    every seeded blob lies whole in one window), or on the whole frame when the windows would be
+    too many or too large. Either way the blobs, their sums and their order are those of
+    labelling the whole frame.
     """
-    H, W = signal.shape
+    H, W = raw.shape
     seed_l, low_l = float(np.float32(seed_level)), float(np.float32(low_level))
-    boxes, ok = _kernels.tile_windows(_kernels.tile_flags(signal, seed_l, low_l), _TILE, H, W,
-                                      _MAX_WINDOWS, _WINDOW_SHARE)
+    if bands is None:
+        bands = _kernels.band_max(signal)
+    boxes, ok = _kernels.tile_windows(_kernels.flags_from_bands(bands, seed_l, low_l), _TILE, H,
+                                      W, _MAX_WINDOWS, _WINDOW_SHARE)
     if not ok:
         boxes = np.array([[0, 0, W, H]])
+    if callable(signal):
+        signal = signal(boxes)
     stats, keys = _kernels.blob_sums(signal, low_l, signal, seed_l, signal, raw, boxes,
                                      params.saturation, W // 2 + 1)
     return _blob_table(stats, keys, params, method, threshold)
@@ -568,20 +644,28 @@ def detect_weighted(image: np.ndarray, *, image_off=None, params: DetectorParams
     seed = image > T
     if not seed.any():
         return _empty("weighted", T)
-    B8 = _local_background_u8(image, params.cell, params.window)
-    signal = cv2.subtract(image, B8, dtype=cv2.CV_16S)  # I - B, exact in int16
+    signal, B8 = _Background(image, params.cell, params.window).whole(want_b=True)
     noise = robust_sigma(signal[::4, ::4])
     low = signal > np.maximum(params.grow * (T - B8.astype(np.float32)),
                               np.float32(_hysteresis_level(0.0, noise, 1.0)))
     return _weighted_blobs(signal, seed, low | seed, image, params, "weighted", T)
 
 
-def _seeded_blobs(signal: np.ndarray, floor: np.ndarray, image: np.ndarray,
-                  params: DetectorParams, method: str) -> Detections:
+def _seeded_blobs(signal, bands: np.ndarray, hist: np.ndarray, floor_max: float,
+                  floor_median: Callable[[], float], image: np.ndarray, params: DetectorParams,
+                  method: str) -> Detections:
     """Blobs of a background-free ``signal``: seeds above T (given, or from the robust noise
-    and the median of the ``floor`` image, the background level), grown by hysteresis,
-    weighted centroids on ``signal``; labelled in windows around the seeds where it pays."""
-    noise = robust_sigma(signal[::2, ::2])
+    and the median of the floor image, the background level), grown by hysteresis, weighted
+    centroids on ``signal``; labelled in windows around the seeds where it pays.
+
+    ``signal``: an array or a function of windows (:func:`_windowed_blobs`); ``bands``: the
+    signal's column maxima over bands of 8 rows; ``hist``: (511,) counts of the
+    signal's values -255..255 at even rows and columns (the robust noise is that of
+    ``signal[::2, ::2]``); ``floor_max``, ``floor_median()``: the floor image's maximum and
+    median (the median is computed only where the headroom cap can bind).
+    """
+    nz = np.flatnonzero(hist)
+    noise = _robust_sigma_of_counts((nz - 255).astype(np.float32), hist[nz])
     if params.threshold is not None:
         T = float(params.threshold)
     else:
@@ -589,10 +673,10 @@ def _seeded_blobs(signal: np.ndarray, floor: np.ndarray, image: np.ndarray,
         # the headroom cap of _auto_threshold binds only above HEADROOM_SHARE x (saturation -
         # floor) for the floor's median, which is at most its maximum: the median (a
         # histogram of the frame) is needed only when T exceeds that share for the maximum
-        if T > HEADROOM_SHARE * (params.saturation - cv2.minMaxLoc(floor)[1]):
-            T = _auto_threshold(noise, _median_int(floor), params)
+        if T > HEADROOM_SHARE * (params.saturation - floor_max):
+            T = _auto_threshold(noise, floor_median(), params)
     low = _hysteresis_level(T, noise, params.grow)
-    return _windowed_blobs(signal, T, low, image, params, method, T)
+    return _windowed_blobs(signal, T, low, image, params, method, T, bands)
 
 
 def detect_adaptive(image: np.ndarray, *, image_off=None, params: DetectorParams | None = None
@@ -600,9 +684,10 @@ def detect_adaptive(image: np.ndarray, *, image_off=None, params: DetectorParams
     """Local threshold: seeds where ``I - B > T`` (B the robust local background), weighted centroids."""
     params = params or DEFAULT_PARAMS["adaptive"]
     image = check_image(image)
-    B8 = _local_background_u8(image, params.cell, params.window)
-    signal = cv2.subtract(image, B8, dtype=cv2.CV_16S)  # I - B, exact in int16
-    return _seeded_blobs(signal, B8, image, params, "adaptive")
+    bg = _Background(image, params.cell, params.window)
+    return _seeded_blobs(lambda boxes: bg.fill(boxes)[0], bg.bands, bg.hist, bg.bmax,
+                         lambda: _median_int(bg.whole(want_b=True)[1]), image, params,
+                         "adaptive")
 
 
 #: Smallest phase-correlation peak (cv2.phaseCorrelate's response, ~0..1, of the mean-free 1/8
@@ -741,7 +826,12 @@ def detect_difference(image: np.ndarray, *, image_off=None, params: DetectorPara
     if margin:  # the shifted frame's border was replicated, not seen: no difference there
         m = min(margin + params.dilate_off, min(D.shape) // 2)
         D[:m], D[-m:], D[:, :m], D[:, -m:] = 0, 0, 0, 0
-    return _seeded_blobs(D, off, image, params, "difference")
+    half = D[::2, ::2]
+    values, counts = _integer_histogram(half)
+    hist = np.zeros(511, dtype=np.int64)
+    hist[values.astype(np.intp) + 255] = counts
+    return _seeded_blobs(D, _kernels.band_max(D), hist, cv2.minMaxLoc(off)[1],
+                         lambda: _median_int(off), image, params, "difference")
 
 
 DETECTORS: dict[str, Callable[..., Detections]] = {
