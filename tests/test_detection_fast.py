@@ -237,3 +237,20 @@ def test_seeded_windows_find_the_whole_frame_blobs(np_rng, method):
             a = new.detect(img, method=method)
             b = ref.detect(img, method=method)
             assert_same(a, b)
+
+
+@pytest.mark.parametrize("shape", [(480, 752), (101, 133), (45, 47), (64, 64), (16, 24)])
+@pytest.mark.parametrize("cell, window", [(8, 5), (4, 3), (5, 1)])
+def test_local_background_is_opencvs(np_rng, shape, cell, window):
+    # the compiled cell means and up-sampling against cv2.resize (INTER_AREA, medianBlur,
+    # INTER_LINEAR) themselves, on noise and on a saturated, steep scene
+    H, W = shape
+    h, w = max(1, H // cell), max(1, W // cell)
+    for img in (np_rng.integers(0, 256, shape).astype(np.uint8),
+                np.clip(np.add.outer(np.arange(H) * 3.0, np.arange(W) * 2.0), 0, 255
+                        ).astype(np.uint8)):
+        small = cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA)
+        if window > 1 and min(h, w) >= window:
+            small = cv2.medianBlur(small, window)
+        want = cv2.resize(small, (W, H), interpolation=cv2.INTER_LINEAR)
+        np.testing.assert_array_equal(new.local_background(img, cell, window), want)
