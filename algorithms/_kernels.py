@@ -32,7 +32,7 @@ import numpy as np
 
 __all__ = ["camera_params", "project_rows", "tangent_basis3", "lm_solve", "solution_rows",
            "beam_terms", "group_test", "nearest_d2", "assign_distances", "triangulate_rows", "plane_fit", "matched_fit", "ray_line_rows",
-           "beam_rows"]
+           "beam_rows", "eigvalsh3", "inv3"]
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy")  # x / 0 -> inf or NaN, as numpy
 
@@ -140,14 +140,16 @@ def project_rows(h, p3, r, l, Rr, Rl, cam, kind, k, uv_out, s_out, front_out):
 
 # --------------------------------------------------------------------------- association
 @numba.njit(**_JIT)
-def nearest_d2(h, p3, sel, r, l, Rr, Rl, uv_pad, cam, kind, k):
+def nearest_d2(h, p3, sel, r, l, Rr, Rl, uv_pad, counts, cam, kind, k):
     """Squared distance of each predicted dot to its nearest blob (association._nearest_d2).
 
     h (H,), p3 (H, 3) : plane hypotheses; sel (m',) int : frames used; r, l, Rr, Rl (m n, 3) :
-    every (frame, laser) pair's rows, frame by frame; uv_pad (m, kmax, 2) : blobs, padded.
-    Returns d2 (H, m', n) px^2 (over every slot, pads included) and valid (H, m', n).
+    every (frame, laser) pair's rows, frame by frame; uv_pad (m, kmax, 2) : blobs, padded;
+    counts (m,) : blobs per frame.
+    Returns d2 (H, m', n) px^2 (inf where the predicted dot is not valid, or its frame has no
+    blob) and valid (H, m', n).
     """
-    H, M, kmax = len(h), len(sel), uv_pad.shape[1]
+    H, M = len(h), len(sel)
     n = r.shape[0] // uv_pad.shape[0]
     d2 = np.empty((H, M, n))
     valid = np.empty((H, M, n), np.bool_)
@@ -162,7 +164,7 @@ def nearest_d2(h, p3, sel, r, l, Rr, Rl, uv_pad, cam, kind, k):
                                           Rl[q, 0], Rl[q, 1], Rl[q, 2], cam, kind, k)
                 valid[c, i, j] = front and on
                 best = math.inf
-                for b in range(kmax):
+                for b in range(counts[f] if front and on else 0):
                     du, dv = u - uv_pad[f, b, 0], v - uv_pad[f, b, 1]
                     dd = du * du + dv * dv
                     if dd < best:
@@ -686,3 +688,17 @@ def beam_rows(R, laser, r, l, uv):
             Rl[a, i] = R[i, a, 0] * l[j, 0] + R[i, a, 1] * l[j, 1] + R[i, a, 2] * l[j, 2]
         u[i], v[i] = uv[i, 0], uv[i, 1]
     return rr, ll, Rr, Rl, u, v
+
+
+# --------------------------------------------------------------------------- 3 x 3 algebra
+@numba.njit(**_JIT)
+def eigvalsh3(A):
+    """np.linalg.eigvalsh of a symmetric (3, 3) matrix (ascending), without numpy's per-call
+    set-up."""
+    return np.linalg.eigvalsh(A)
+
+
+@numba.njit(**_JIT)
+def inv3(A):
+    """np.linalg.inv of a (3, 3) matrix (LAPACK getrf / getri), without numpy's per-call set-up."""
+    return np.linalg.inv(A)

@@ -238,14 +238,14 @@ def _nearest_d2(blobs: _Blobs, h: np.ndarray, p3: np.ndarray, sel: np.ndarray):
 
     Returns
     -------
-    d2 : (H, m', n) squared distance, px^2.
+    d2 : (H, m', n) squared distance, px^2 (inf where the dot is not valid or no blob is seen).
     valid : (H, m', n) the predicted dot is on the image.
     """
     cam, kind, k = _kernels.camera_params(blobs.rig.camera)
     return _kernels.nearest_d2(np.ascontiguousarray(h, float).reshape(-1),
                                np.ascontiguousarray(p3, float).reshape(-1, 3),
                                np.ascontiguousarray(sel, np.int64), blobs.r, blobs.l, blobs.Rr,
-                               blobs.Rl, blobs.uv_pad, cam, kind, k)
+                               blobs.Rl, blobs.uv_pad, blobs.counts, cam, kind, k)
 
 
 def _found(blobs: _Blobs, h: np.ndarray, p3: np.ndarray, sel: np.ndarray,

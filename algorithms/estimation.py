@@ -55,10 +55,15 @@ GATE_SIGMA = float(np.sqrt(-2.0 * np.log(1e-4)))
 def _frame_arrays(frames: Sequence[MeasurementFrame]):
     """The dots of m frames flattened, one pass: counts (m,), laser (K,) int, uv (K, 2) px and
     the frames' attitudes R (m, 3, 3)."""
-    counts = np.fromiter((len(f.laser) for f in frames), int, len(frames))
-    lab = np.concatenate([f.laser for f in frames]).astype(int, copy=False)
+    labs = [f.laser for f in frames]
+    counts = np.fromiter(map(len, labs), np.int64, len(frames))
+    lab = np.concatenate(labs).astype(np.int64, copy=False)
     uv = np.concatenate([f.uv for f in frames]).reshape(-1, 2)
-    return counts, lab, uv, np.array([f.R for f in frames], float)  # (np.stack costs 2x)
+    Rs = [f.R for f in frames]
+    R = np.concatenate(Rs).reshape(-1, 3, 3)  # a third of np.array's cost on 100 (3, 3)
+    if len(R) != len(Rs) or R.dtype != np.float64:  # some R not (3, 3) floats: as before
+        R = np.array(Rs, float)
+    return counts, lab, uv, R
 
 
 @dataclass(frozen=True, eq=False)
@@ -314,7 +319,7 @@ def sol_rms(sol: "_Solve") -> float:
 def _information_ok(info: np.ndarray, h: float) -> bool:
     """The geometry is observable: (H^T W H) is well conditioned once h is scaled to 1."""
     S = np.array([h, 1.0, 1.0])
-    ev = np.linalg.eigvalsh(info * S[:, None] * S[None, :])
+    ev = _kernels.eigvalsh3(np.ascontiguousarray(info * S[:, None] * S[None, :]))
     return bool(ev[0] > 1e-10 * ev[-1] and ev[0] > 0)
 
 
@@ -324,14 +329,15 @@ def angles_jacobian(p3: np.ndarray, B: np.ndarray) -> np.ndarray | None:
     d theta = -d p3_3 / sin theta and d phi = (p3_1 d p3_2 - p3_2 d p3_1) / sin^2 theta with
     d p3 = B dt; at the pole (sin theta < 1e-6) theta and phi have no derivative.
     """
-    st2 = p3[0] ** 2 + p3[1] ** 2
+    p1, p2 = float(p3[0]), float(p3[1])
+    st2 = p1 * p1 + p2 * p2
     if st2 < 1e-12:
         return None
-    st = np.sqrt(st2)
-    G = np.eye(3)
-    G[1, 1:] = np.array([0.0, 0.0, -1.0 / st]) @ B
-    G[2, 1:] = np.array([-p3[1], p3[0], 0.0]) / st2 @ B
-    return G
+    st = math.sqrt(st2)
+    B = np.asarray(B, float)
+    return np.array([[1.0, 0.0, 0.0], [0.0, -B[2, 0] / st, -B[2, 1] / st],
+                     [0.0, (p1 * B[1, 0] - p2 * B[0, 0]) / st2,
+                      (p1 * B[1, 1] - p2 * B[0, 1]) / st2]])
 
 
 def covariance_angles(cov_t: np.ndarray, p3: np.ndarray, B: np.ndarray) -> np.ndarray:
@@ -846,7 +852,7 @@ def _estimate_from_fit(dots: LabelledDots, fit: _GatedFit, rejected_before: int)
     phi = 0 at the pole (sin theta < 1e-6), covariance (H^T W H)^{-1} of Eq. (27) over (h, t)
     and mapped to (h, theta, phi) (:func:`covariance_angles`)."""
     sol, keep, h, p3 = fit.sol, fit.keep, fit.h, fit.p3
-    cov_t = np.linalg.inv(sol.info)
+    cov_t = _kernels.inv3(sol.info)
     theta, phi = _angles(p3)
     if math.sin(theta) < 1e-6:
         phi = 0.0
