@@ -16,12 +16,14 @@ frames):
 * ``label + write``: the labels record and the atomic write of the PNG (the same code in
   both paths);
 * ``SequenceReadout``: the whole per-frame read-out of ``render_sequence`` (new path only:
-  :class:`laserbench.sim.render.backend.SequenceReadout` on the laser-on frame).
+  :class:`laserbench.sim.render.backend.SequenceReadout` on the laser-on exposure: seeds, rate,
+  exposure, PNG, atomic write, label record).
 
 Old: the pre-issue-15 code, frozen in tests/_readout_reference.py (numpy's Poisson of float64
 means and float64 arithmetic, the float64 product and blur, OpenCV's default PNG parameters).
 New: sim/sensor.py (the exact Poisson sampler of sim/poisson.py and the read-out in one
-compiled loop; the float32 rate in one compiled pass) and backend.FRAME_PNG. The same seed
+compiled loop; the float32 rate in one compiled pass) and sim/png.py (the Up filter, zlib-ng's
+Huffman-only deflate). The same seed
 gives other noise draws in the two paths (tests/test_readout.py checks the law, not the bytes).
 The goal (issue 15's render row): read-out + PNG <= 12 ms CPU per frame.
 """
@@ -29,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import os
 import sys
 import tempfile
@@ -93,11 +96,12 @@ def main(argv=None):
     times = {p: {st: [] for st in stages} for p in ("old", "new")}
     sizes = {p: [] for p in ("old", "new")}
     whole = []
+    light_on = dataclasses.replace(light, off=None, truth_off=None, pose_off=None)
     with tempfile.TemporaryDirectory(prefix="bench-readout-") as tmp:
         sr = R.SequenceReadout(scene, 0, Path(tmp) / "seq", False)
         for p, fn in (("old", old_path), ("new", new_path)):  # warm-up (numba's cache load)
             fn(light.on, True, np.random.default_rng(0))
-        sr(light)
+        sr(light_on)
         for k in range(args.frames):
             passes, on = frames[k % 2]
             for p, fn in (("old", old_path), ("new", new_path)):
@@ -112,7 +116,7 @@ def main(argv=None):
                 if k < 2:  # the PNG holds the same pixels
                     back = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)
                     assert np.array_equal(back, ex.dn), f"{p} PNG does not decode to its frame"
-            whole.append(cpu_ms(lambda: sr(light))[0])
+            whole.append(cpu_ms(lambda: sr(light_on))[0])
     load1 = os.getloadavg()[0]
     med = {p: {st: float(np.median(v)) for st, v in times[p].items()} for p in times}
     print(f"load average (1 min) before / after: {load0:.2f} / {load1:.2f} on {os.cpu_count()} "

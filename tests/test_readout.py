@@ -11,7 +11,7 @@ from scipy import stats
 import _readout_reference as old
 from laserbench.algorithms.io import Camera
 from laserbench.sim.poisson import poisson
-from laserbench.sim.render.backend import FRAME_PNG, _png_bytes
+from laserbench.sim.render.backend import _png_bytes
 from laserbench.sim.scene.description import OpticsSpec, SensorSpec
 from laserbench.sim.sensor import Passes, Readout, conversion_gain, expose
 
@@ -152,19 +152,45 @@ def test_rate_float32_is_the_old_float64_rate_to_float32_rounding():
 
 
 def test_frame_png_decodes_to_the_same_pixels_and_masks_keep_the_default():
-    """The frame PNG (FRAME_PNG) holds exactly the frame's pixels, 8 and 16 bits; a mask
-    written with () is OpenCV's default encoding, byte for byte."""
-    s = SensorSpec()
+    """The frame PNG (sim/png.py) holds exactly the frame's pixels, 8 and 16 bits, read back by
+    OpenCV's libpng (which checks the chunks' CRCs); it is smaller than OpenCV's default
+    encoding of a noisy frame; a mask written with () is OpenCV's default, byte for byte."""
     rate = np.random.default_rng(1).uniform(0, 3e6, (120, 160))
     for bits, dtype in ((8, np.uint8), (12, np.uint16)):
         dn = expose(rate, 4e-3, 1.0, SensorSpec(bits=bits), np.random.default_rng(1)).dn
         assert dn.dtype == dtype
-        back = cv2.imdecode(np.frombuffer(_png_bytes(dn), np.uint8), cv2.IMREAD_UNCHANGED)
+        png = _png_bytes(dn)
+        back = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)
         np.testing.assert_array_equal(back, dn)
+        assert back.dtype == dtype
+        if bits == 8:
+            assert len(png) < len(old.png_bytes(dn))
     mask = (rate > 2e6).astype(np.uint8)
     assert _png_bytes(mask, ()) == old.png_bytes(mask)
-    assert FRAME_PNG  # the frames' parameters are set (Up filter, Huffman-only deflate)
-    del s
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (1, 37), (29, 1), (64, 96)])
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16])
+def test_png_encoder_round_trips_any_grey_image(shape, dtype):
+    """Full-range random pixels (every byte value, in both bytes of 16-bit) and a corrupted
+    byte: the image comes back exactly; a flipped bit in the IDAT data is caught by libpng."""
+    from laserbench.sim.png import encode_grey
+
+    img = np.random.default_rng(3).integers(0, np.iinfo(dtype).max + 1, shape, dtype=dtype)
+    png = encode_grey(img)
+    back = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)
+    np.testing.assert_array_equal(back.reshape(shape), img)
+    bad = bytearray(png)
+    bad[png.index(b"IDAT") + 8] ^= 0x10
+    assert cv2.imdecode(np.frombuffer(bytes(bad), np.uint8), cv2.IMREAD_UNCHANGED) is None
+
+
+def test_png_encoder_rejects_what_it_cannot_write():
+    from laserbench.sim.png import encode_grey
+
+    for bad in (np.zeros((4, 4), np.float32), np.zeros((4, 4, 3), np.uint8)):
+        with pytest.raises(ValueError, match="uint8 or uint16"):
+            encode_grey(bad)
 
 
 def test_ziggurat_normal_is_the_standard_normal_law():

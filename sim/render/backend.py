@@ -714,15 +714,13 @@ def _frame_seeds(seed: int, k: int, on: bool) -> tuple[int, np.random.Generator]
     return int(mi_seed.generate_state(1)[0]), np.random.default_rng(noise)
 
 
-#: PNG parameters of the camera frames: the Up filter and Huffman-only deflate (a noisy frame
-#: has few repeated strings to find; on the default scene's frames 15 % smaller and faster than
-#: OpenCV's default Sub filter + RLE, the same pixels; scripts/bench_readout.py). Masks, long runs
-#: of one value, keep OpenCV's default (``()``).
-FRAME_PNG = (cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_UP,
-             cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY)
+def _png_bytes(image: np.ndarray, params: tuple | None = None) -> bytes:
+    """PNG bytes of a camera frame (:func:`laserbench.sim.png.encode_grey`), or with OpenCV's
+    ``params`` (``()`` for masks, long runs of one value, which OpenCV's default compresses best)."""
+    if params is None:
+        from laserbench.sim.png import encode_grey
 
-
-def _png_bytes(image: np.ndarray, params: tuple = FRAME_PNG) -> bytes:
+        return encode_grey(image)
     ok, buf = cv2.imencode(".png", image, list(params))
     if not ok:
         raise RuntimeError("PNG encoding failed")
