@@ -466,7 +466,8 @@ def beam_terms(Pl, G, res):
 @numba.njit(**_JIT)
 def group_test(a, g, laser, n_lasers, scale_px, h):
     """estimation._group_test (laser_group_test from the along-beam residuals a (N,) and the
-    rows g (3, N)): (T, m, share), each (n_lasers,)."""
+    rows g (3, N)): (T, m, share), each (n_lasers,). The 3 x 3 systems are solved by Cramer's
+    rule (:func:`_solve3`; the testable ones are well conditioned by the test before them)."""
     w = 1.0 / scale_px ** 2
     Gj = np.zeros((n_lasers, 3, 3))
     ga, sg = np.zeros((n_lasers, 3)), np.zeros((n_lasers, 3))
@@ -493,25 +494,40 @@ def group_test(a, g, laser, n_lasers, scale_px, h):
     T = np.full(n_lasers, np.nan)
     share = np.full(n_lasers, np.nan)
     Gm = np.empty((3, 3))
-    Gms = np.empty((3, 3))
+    delta, Gd, Ginv_c, c = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     for j in range(n_lasers):
         if not m[j] > 0:
             continue
         for p in range(3):
             for q in range(3):
                 Gm[p, q] = Gs[p, q] - Gj[j, p, q]
-                Gms[p, q] = Gm[p, q] * S[p] * S[q]
-        if not np.linalg.eigvalsh(Gms)[0] > 1e-9 * tr:
+        # testable: the least eigenvalue of S Gm S exceeds 1e-9 trace(S G S), i.e.
+        # S Gm S - 1e-9 trace I is positive definite (its leading minors are positive)
+        tau = 1e-9 * tr
+        m00 = Gm[0, 0] * S[0] * S[0] - tau
+        m01, m02 = Gm[0, 1] * S[0] * S[1], Gm[0, 2] * S[0] * S[2]
+        m11, m12 = Gm[1, 1] * S[1] * S[1] - tau, Gm[1, 2] * S[1] * S[2]
+        m22 = Gm[2, 2] * S[2] * S[2] - tau
+        minor2 = m00 * m11 - m01 * m01
+        det = m00 * (m11 * m22 - m12 * m12) - m01 * (m01 * m22 - m12 * m02) \
+            + m02 * (m01 * m12 - m11 * m02)
+        if not (m00 > 0 and minor2 > 0 and det > 0):
             continue
         # delta_j = -(A - A_j)^{-1} b_j; with e = a - g.delta_j on laser j's dots:
         # c_j = sum g e = ga - Gj delta,  e.e = aa - 2 delta.ga + delta^T Gj delta
-        delta = -np.linalg.solve(Gm, ga[j].copy())
-        Gd = Gj[j] @ delta
-        c = ga[j] - Gd
-        ee = aa[j] - 2.0 * np.sum(delta * ga[j]) + np.sum(delta * Gd)
-        Ginv_c = np.linalg.solve(Gs, c)
-        T[j] = w * (ee - np.sum(c * Ginv_c))
-        se = sa[j] - np.sum(sg[j] * delta)
+        if not _solve3(Gm, ga[j], 0.0, delta):
+            continue
+        for p in range(3):
+            delta[p] = -delta[p]
+        for p in range(3):
+            Gd[p] = Gj[j, p, 0] * delta[0] + Gj[j, p, 1] * delta[1] + Gj[j, p, 2] * delta[2]
+            c[p] = ga[j, p] - Gd[p]
+        ee = aa[j] - 2.0 * (delta[0] * ga[j, 0] + delta[1] * ga[j, 1] + delta[2] * ga[j, 2]) \
+            + (delta[0] * Gd[0] + delta[1] * Gd[1] + delta[2] * Gd[2])
+        if not _solve3(Gs, c, 0.0, Ginv_c):
+            continue
+        T[j] = w * (ee - (c[0] * Ginv_c[0] + c[1] * Ginv_c[1] + c[2] * Ginv_c[2]))
+        se = sa[j] - (sg[j, 0] * delta[0] + sg[j, 1] * delta[1] + sg[j, 2] * delta[2])
         share[j] = se ** 2 / max(m[j] * ee, 1e-300)
     return T, m, share
 

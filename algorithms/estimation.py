@@ -313,7 +313,8 @@ def solve(rig: Rig, dots: LabelledDots, h0: float, p30: np.ndarray, sigma_px: fl
 
 def sol_rms(sol: "_Solve") -> float:
     """RMS of the residual components of a solve, px."""
-    return float(np.sqrt(np.mean(sol.res**2)))
+    r = sol.res.reshape(-1)
+    return math.sqrt(float(r @ r) / r.size)
 
 
 def _information_ok(info: np.ndarray, h: float) -> bool:
@@ -856,7 +857,7 @@ def _estimate_from_fit(dots: LabelledDots, fit: _GatedFit, rejected_before: int)
     theta, phi = _angles(p3)
     if math.sin(theta) < 1e-6:
         phi = 0.0
-    rms = float(np.sqrt(np.mean(sol.res**2)))
+    rms = sol_rms(sol)
     return Estimate(h=h, p3=p3, theta=theta, phi=phi,
                     covariance=covariance_angles(cov_t, p3, sol.B), covariance_tangent=cov_t,
                     tangent_basis=sol.B, rms_px=rms, iterations=fit.iterations,
