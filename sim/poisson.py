@@ -3,8 +3,9 @@
 numpy's ``Generator.poisson`` (Hoermann's PTRS) costs ~40 ns a deviate when every pixel has its
 own mean: its set-up (a square root and a logarithm) is redone per call and its acceptance test
 is a branch the processor mispredicts half the time. This module draws the same law faster from the caller's
-``numpy.random.Generator`` (a seed still gives one stream), in numba loops, from two raw 64-bit
-words of its bit generator per deviate (drawn in bulk) and, on the rare slow paths, further draws:
+``numpy.random.Generator`` (a seed still gives one stream), in numba loops, from two 64-bit words
+per deviate (:mod:`laserbench.sim.xoshiro`, seeded by the Generator) and, on the rare slow paths,
+further draws of the Generator:
 
 - ``mu >= 10``: Ahrens & Dieter's algorithm PD (J. H. Ahrens, U. Dieter, "Computer generation of
   Poisson deviates from modified normal distributions", ACM TOMS 8(2), 1982, 163-179). Step N
@@ -31,6 +32,7 @@ import math
 import numba
 import numpy as np
 
+from laserbench.sim.xoshiro import next_word, seed_state
 from laserbench.sim.ziggurat import FI, KI, WI, fast_normal, slow_normal, uniform_of
 
 __all__ = ["PD_MIN_MEAN", "fast_deviate", "slow_deviate", "pd_tail", "inversion", "poisson"]
@@ -41,7 +43,7 @@ PD_MIN_MEAN = 10.0
 _INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def fast_deviate(mu: float, wz, wu, ki, wi) -> tuple[float, bool]:
     """Steps N, I and S of PD for ``mu`` >= 10 from two 64-bit words (int64): ``wz`` gives the
     normal (:func:`~laserbench.sim.ziggurat.fast_normal`), ``wu`` the uniform. ``(K, accepted)``,
@@ -144,22 +146,23 @@ def inversion(mu: float, u: float) -> float:
 
 
 @numba.njit(cache=True, nogil=True)
-def _poisson_fill(mu, words, ki, wi, fi, rng, out):
+def _poisson_fill(mu, state, ki, wi, fi, rng, out):
     for i in range(mu.size):
-        k, ok = fast_deviate(mu[i], words[2 * i], words[2 * i + 1], ki, wi)
+        w_z, w_u = next_word(state), next_word(state)
+        k, ok = fast_deviate(mu[i], w_z, w_u, ki, wi)
         if not ok:
-            k = slow_deviate(mu[i], words[2 * i], words[2 * i + 1], ki, wi, fi, rng)
+            k = slow_deviate(mu[i], w_z, w_u, ki, wi, fi, rng)
         out[i] = k
 
 
 def poisson(mu: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """Poisson deviates (float64, the shape of ``mu``) of the means ``mu`` >= 0.
 
-    Draws, in this order: two raw 64-bit words per element from ``rng``'s bit generator (a
-    normal's and a uniform's), then what the slow paths need, in element order.
+    Draws: two 64-bit words per element (a normal's and a uniform's) from a xoshiro256**
+    stream seeded by ``rng`` (:mod:`laserbench.sim.xoshiro`), then what the slow paths need
+    from ``rng``, in element order.
     """
     mu = np.ascontiguousarray(mu, dtype=np.float64)
-    words = rng.bit_generator.random_raw(2 * mu.size).view(np.int64)
     out = np.empty(mu.shape)
-    _poisson_fill(mu.reshape(-1), words, KI, WI, FI, rng, out.reshape(-1))
+    _poisson_fill(mu.reshape(-1), seed_state(rng), KI, WI, FI, rng, out.reshape(-1))
     return out

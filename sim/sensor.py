@@ -38,6 +38,7 @@ from laserbench.sim.scene import spectra
 from laserbench.sim.scene.description import LaserSpec, LightingSpec, OpticsSpec, SensorSpec
 from laserbench.sim.optics.filter import BandPass
 from laserbench.sim.poisson import fast_deviate, slow_deviate
+from laserbench.sim.xoshiro import next_word, seed_state
 from laserbench.sim.ziggurat import FI, KI, WI, fast_normal, slow_normal
 from laserbench.sim.scene.spectra import WAVELENGTHS_NM, integrate, photons_per_joule
 
@@ -234,18 +235,18 @@ def expose(rate_e_s: np.ndarray, exposure_s: float, gain: float, sensor: SensorS
     the DN at ``2**bits - 1``; the fixed pattern (:func:`fixed_pattern`) scales the signal,
     offsets the dark current and adds row and column offsets.
 
-    The draws, in this order from ``rng``: three raw 64-bit words per pixel of its bit
-    generator (the normal and uniform of the pixel's Poisson deviate,
-    :mod:`laserbench.sim.poisson`, exact; the read noise's normal,
-    :mod:`laserbench.sim.ziggurat`), then the rare further draws of their slow paths in pixel
-    order. One compiled loop (:func:`_read_out`) does the arithmetic, in float64 per pixel.
+    The draws: four raw words of ``rng``'s bit generator seed a xoshiro256** stream
+    (:mod:`laserbench.sim.xoshiro`) that gives three 64-bit words per pixel (the normal and
+    uniform of the pixel's Poisson deviate, :mod:`laserbench.sim.poisson`, exact; the read
+    noise's normal, :mod:`laserbench.sim.ziggurat`); the rare further draws of their slow paths
+    come from ``rng`` in pixel order. One compiled loop (:func:`_read_out`) does the arithmetic, in float64 per pixel.
     """
     rate = np.asarray(rate_e_s)
     if rate.dtype not in (np.float32, np.float64):
         rate = rate.astype(np.float64)
     rate = np.ascontiguousarray(rate)
     fpn = fixed_pattern(sensor, rate.shape)
-    words = rng.bit_generator.random_raw(3 * rate.size).view(np.int64)
+    state = seed_state(rng)
     dn = np.empty(rate.shape, np.uint8 if sensor.bits == 8 else np.uint16)
     electrons = np.empty(rate.shape, np.float32)
     none = np.zeros(1)
@@ -254,12 +255,12 @@ def expose(rate_e_s: np.ndarray, exposure_s: float, gain: float, sensor: SensorS
     _read_out(rate.reshape(-1), float(exposure_s), float(sensor.dark_current_e_s),
               fpn is not None, prnu, dark, offset, float(sensor.full_well_e),
               float(sensor.read_noise_e), float(conversion_gain(sensor, gain)),
-              float(sensor.black_level_dn), float(sensor.dn_max), words, KI, WI, FI, rng,
+              float(sensor.black_level_dn), float(sensor.dn_max), state, KI, WI, FI, rng,
               dn.reshape(-1), electrons.reshape(-1))
     return Exposure(dn, electrons, exposure_s, gain)
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def _mean_e(rate, i, exposure_s, dark_e_s, has_fpn, prnu, dark):
     """Mean collected electrons of pixel i (signal and dark current, the fixed pattern's
     response and dark offset), >= 0."""
@@ -272,19 +273,21 @@ def _mean_e(rate, i, exposure_s, dark_e_s, has_fpn, prnu, dark):
 
 @numba.njit(cache=True, nogil=True)
 def _read_out(rate, exposure_s, dark_e_s, has_fpn, prnu, dark, offset, full_well, read_noise_e,
-              dn_per_e, black_dn, dn_max, words, ki, wi, fi, rng, dn, electrons):
+              dn_per_e, black_dn, dn_max, state, ki, wi, fi, rng, dn, electrons):
     """:func:`expose`'s arithmetic on flat (N,) arrays: mean electrons, Poisson deviate, full
     well, read noise, row/column offsets, conversion gain, black level, rounding half to even
-    and clipping into ``dn``; the clipped electrons into ``electrons``. ``words`` (3 N,) int64:
-    each pixel's Poisson normal, Poisson uniform and read-noise normal words."""
+    and clipping into ``dn``; the clipped electrons into ``electrons``. ``state``: the
+    xoshiro256** state whose next three words are each pixel's Poisson normal, Poisson uniform
+    and read-noise normal words."""
     for i in range(rate.size):
+        w_z, w_u, w_r = next_word(state), next_word(state), next_word(state)
         mean = _mean_e(rate, i, exposure_s, dark_e_s, has_fpn, prnu, dark)
-        k, ok = fast_deviate(mean, words[3 * i], words[3 * i + 1], ki, wi)
+        k, ok = fast_deviate(mean, w_z, w_u, ki, wi)
         if not ok:  # small means by inversion, the slow steps of PD and of the ziggurat
-            k = slow_deviate(mean, words[3 * i], words[3 * i + 1], ki, wi, fi, rng)
-        z, ok_z = fast_normal(words[3 * i + 2], ki, wi)
+            k = slow_deviate(mean, w_z, w_u, ki, wi, fi, rng)
+        z, ok_z = fast_normal(w_r, ki, wi)
         if not ok_z:
-            z = slow_normal(words[3 * i + 2], ki, wi, fi, rng)
+            z = slow_normal(w_r, ki, wi, fi, rng)
         e = min(k, full_well)
         electrons[i] = e
         read = e + read_noise_e * z + (offset[i] if has_fpn else 0.0)

@@ -18,6 +18,8 @@ import math
 import numba
 import numpy as np
 
+from laserbench.sim.xoshiro import next_word, seed_state
+
 __all__ = ["R", "V", "tables", "fast_normal", "slow_normal", "uniform_of", "standard_normal"]
 
 #: Right edge of the base layer (start of the tail) and the area of each of the 256 layers.
@@ -53,16 +55,16 @@ for _a in (KI, WI, FI):
     _a.setflags(write=False)
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def uniform_of(w) -> float:
     """The uniform on [0, 1) of a 64-bit word ``w`` (int64 view; its top 53 bits, as numpy's
     ``random``)."""
     return ((w >> 11) & 0x1FFFFFFFFFFFFF) * (1.0 / 9007199254740992.0)
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def fast_normal(w, ki, wi) -> tuple[float, bool]:
-    """(x, accepted) of the 64-bit word ``w`` (an int64 view of the bit generator's uint64):
+    """(x, accepted) of the 64-bit word ``w`` (int64):
     ``x`` is the deviate when ``accepted``."""
     idx = w & 0xFF
     sign = (w >> 8) & 1
@@ -92,16 +94,17 @@ def slow_normal(w, ki, wi, fi, rng) -> float:
 
 
 @numba.njit(cache=True, nogil=True)
-def _normal_fill(words, ki, wi, fi, rng, out):
-    for i in range(words.size):
-        z, ok = fast_normal(words[i], ki, wi)
-        out[i] = z if ok else slow_normal(words[i], ki, wi, fi, rng)
+def _normal_fill(state, ki, wi, fi, rng, out):
+    for i in range(out.size):
+        w = next_word(state)
+        z, ok = fast_normal(w, ki, wi)
+        out[i] = z if ok else slow_normal(w, ki, wi, fi, rng)
 
 
 def standard_normal(n: int, rng: np.random.Generator) -> np.ndarray:
-    """(n,) float64 standard normal deviates: one raw 64-bit word each from ``rng``'s bit
-    generator, then the slow paths' further draws in order."""
-    words = rng.bit_generator.random_raw(n).view(np.int64)
+    """(n,) float64 standard normal deviates: one 64-bit word each of a xoshiro256** stream
+    seeded by ``rng`` (:mod:`laserbench.sim.xoshiro`), the slow paths' further draws from
+    ``rng`` in order."""
     out = np.empty(n)
-    _normal_fill(words, KI, WI, FI, rng, out)
+    _normal_fill(seed_state(rng), KI, WI, FI, rng, out)
     return out

@@ -209,3 +209,42 @@ def test_ziggurat_normal_is_the_standard_normal_law():
         p = 2 * stats.norm.sf(edge)
         assert abs(np.mean(np.abs(x) > edge) - p) < 5 * np.sqrt(p / n) + 1e-9, edge
     assert 0.98 < (KI.astype(float) / 2 ** 52).mean() < 0.99  # the fast path's share
+
+
+def test_xoshiro_words_are_the_published_generator_s():
+    """The compiled xoshiro256** against the paper's algorithm written out in Python integers
+    (Blackman & Vigna 2021; from state (1, 2, 3, 4) its first words are 11520, 0, 1509978240),
+    and a seeded stream is a function of the Generator's state only."""
+    import numba
+
+    from laserbench.sim.xoshiro import next_word, seed_state
+
+    @numba.njit
+    def words(s, n):
+        out = np.empty(n, np.int64)
+        for i in range(n):
+            out[i] = next_word(s)
+        return out
+
+    mask = (1 << 64) - 1
+
+    def rotl(x, k):
+        return ((x << k) | (x >> (64 - k))) & mask
+
+    s = [1, 2, 3, 4]
+    want = []
+    for _ in range(200):
+        want.append(rotl((s[1] * 5) & mask, 7) * 9 & mask)
+        t = (s[1] << 17) & mask
+        s[2] ^= s[0]
+        s[3] ^= s[1]
+        s[1] ^= s[2]
+        s[0] ^= s[3]
+        s[2] ^= t
+        s[3] = rotl(s[3], 45)
+    got = words(np.array([1, 2, 3, 4], np.uint64), 200).view(np.uint64)
+    assert [int(x) for x in got] == want and want[:3] == [11520, 0, 1509978240]
+    a = words(seed_state(np.random.default_rng(8)), 50)
+    b = words(seed_state(np.random.default_rng(8)), 50)
+    assert np.array_equal(a, b) and not np.array_equal(a, words(seed_state(
+        np.random.default_rng(9)), 50))
