@@ -95,3 +95,17 @@ def test_rendered_speckle_is_seeded_and_has_the_contrast():
     lit = plain.laser > 0.2 * plain.laser.max()
     ratio = a.laser[lit] / plain.laser[lit]
     assert float(ratio.std()) == pytest.approx(pixel_contrast(650.0, 2.0, 6.0, 2), rel=0.25)
+
+
+def test_speckle_drawn_only_where_asked_has_the_same_law(np_rng):
+    """Drawn only at the masked pixels: 1 elsewhere, and the masked values have the full
+    pattern's mean 1 (5 standard errors of 40k px) and contrast 1/sqrt(P M) within 3 % (the
+    sample std's relative error is sqrt((2 + 6/(P M)) / (4 n)) = 0.4 % here)."""
+    where = np.zeros((400, 400), bool)
+    where[100:300, 100:300] = True
+    g = speckle_pattern((400, 400), 650.0, N, PITCH, np_rng, 2, where)
+    c = pixel_contrast(650.0, N, PITCH, 2)
+    assert np.all(g[~where] == 1.0)
+    v = g[where].astype(float)
+    assert abs(v.mean() - 1.0) < 5 * c / np.sqrt(v.size)
+    assert v.std() == pytest.approx(c, rel=0.03)

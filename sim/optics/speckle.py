@@ -56,7 +56,16 @@ def pixel_contrast(wavelength_nm: float, f_number: float, pixel_pitch_um: float,
 
 def speckle_pattern(shape: tuple[int, int], wavelength_nm: float, f_number: float,
                     pixel_pitch_um: float, rng: np.random.Generator,
-                    polarisations: int = 2) -> np.ndarray:
-    """(H, W) float32 multiplicative speckle of mean 1: gamma of order P M per pixel."""
+                    polarisations: int = 2, where: np.ndarray | None = None) -> np.ndarray:
+    """(H, W) float32 multiplicative speckle of mean 1: gamma of order P M per pixel.
+
+    ``where`` (optional, boolean of ``shape``): the pixels that need a value, e.g. those the
+    laser lights (the dots' crops, ~1 % of a frame); the others are 1 and cost no draw (a full
+    frame of gamma deviates costs ~12 ms). The pixels' values are independent either way.
+    """
     m = polarisations * coherence_cells(wavelength_nm, f_number, pixel_pitch_um)
-    return (rng.gamma(m, 1.0 / m, size=shape)).astype(np.float32)
+    if where is None:
+        return (rng.gamma(m, 1.0 / m, size=shape)).astype(np.float32)
+    out = np.ones(shape, np.float32)
+    out[where] = rng.gamma(m, 1.0 / m, size=int(np.count_nonzero(where)))
+    return out

@@ -644,11 +644,11 @@ class FrameRenderer:
             arr[..., 2] = sum(self.render_camera.remap(img) / np.float32(RENDER_SCALE)
                               * f.gain[..., 2] for img, f in zip(groups, self._filters))
         if lasers_on and self.scene.optics.speckle:  # sim/optics/speckle.py
-            arr[..., 2] *= self._speckle(seed)
+            arr[..., 2] *= self._speckle(seed, arr[..., 2] > 0)
         return Passes(arr[..., 0], arr[..., 1], arr[..., 2])
 
-    def _speckle(self, seed: int) -> np.ndarray:
-        """(H, W) mean-1 speckle of the exposure with sampler seed ``seed``."""
+    def _speckle(self, seed: int, where: np.ndarray | None = None) -> np.ndarray:
+        """(H, W) mean-1 speckle of the exposure with sampler seed ``seed`` (drawn ``where``)."""
         from laserbench.sim.optics.speckle import speckle_pattern
         from laserbench.sim.seeds import SPECKLE, seed_sequence
 
@@ -656,7 +656,7 @@ class FrameRenderer:
         return speckle_pattern((cam.height, cam.width), float(self.wavelengths[0]),
                                sc.optics.f_number, sc.sensor.pixel_pitch_um,
                                np.random.default_rng(seed_sequence(seed, SPECKLE)),
-                               sc.optics.speckle_polarisations)
+                               sc.optics.speckle_polarisations, where)
 
     def truth(self, pose: Pose) -> FrameTruth:
         """Ray-cast ground truth at ``pose`` (no rendering)."""
