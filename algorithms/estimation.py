@@ -402,6 +402,15 @@ def _chi2_isf(dof: int, p: float) -> float:
     return float(chdtri(dof, p))
 
 
+@functools.lru_cache(maxsize=1024)
+def _group_thresholds(counts: tuple[int, ...]) -> np.ndarray:
+    """(n,) chi-square quantiles exceeded with probability ``GROUP_P`` at each laser's dot count
+    (cached: a sequence of fits asks for the same counts again)."""
+    out = np.array([_chi2_isf(k, GROUP_P) for k in counts])
+    out.setflags(write=False)
+    return out
+
+
 def _noise_scale(across: np.ndarray, ok: np.ndarray, sigma_px: float) -> float:
     """:func:`noise_scale` from the across-beam residual components (``beam_components``)."""
     if not ok.all():
@@ -714,7 +723,7 @@ def _reject_laser_group(rig: Rig, sub: LabelledDots, sol: _Solve, scale: float,
         along, _, _, g = sol.terms
         T, m_j, share = _group_test(along, g, sub.laser, rig.n, scale, h)
     with np.errstate(invalid="ignore"):
-        thr = np.array([_chi2_isf(int(k), GROUP_P) for k in np.maximum(m_j, 1)])
+        thr = _group_thresholds(tuple(np.maximum(m_j, 1).astype(int).tolist()))
         bad = (T > thr) & (T > GROUP_EFFECT * m_j) & (share > GROUP_OFFSET_SHARE)
     if not bad.any():
         return None

@@ -3,7 +3,7 @@
 (same process, same data).
 
     .venv/bin/python scripts/bench_estimation.py [--csv bench_estimation.csv] [--repeats 200]
-        [--accuracy N] [--breakdown]
+        [--accuracy N] [--breakdown] [--compile]
 
 Rows:
 - estimate: h, p3 from 100 frames x 8 lasers (labelled, sigma 0.3 px), closed-form start
@@ -17,7 +17,10 @@ Rows:
 - calibrate: Theta (Eq. 21, 24 parameters) from 800 frames from "nominal offsets, lasers parallel
   to the optical axis"; beside it least_squares over Theta with a finite-difference Jacobian.
 Times are medians of repeated runs (old and new interleaved, so load changes hit both alike);
-"vs old" and "vs scipy" are the differences of the answers.
+"vs old" and "vs scipy" are the differences of the answers. The compiled loops
+(algorithms/_kernels.py, numba) are compiled before the timed runs (numba's on-disk cache);
+``--compile`` measures that one-time cost in fresh processes: the first labelled and
+unlabelled estimate with an empty cache (compiling), then again with the cache filled.
 """
 from __future__ import annotations
 
@@ -25,7 +28,9 @@ import argparse
 import csv
 import os
 import platform
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -189,7 +194,7 @@ def breakdown(repeats: int, seed: int) -> list[tuple[str, float]]:
         ("flatten the frames (LabelledDots)", lambda: LabelledDots.from_frames(frames)),
         ("closed-form start (triangulate, plane)", lambda: initial_guess(rig, dots)),
         ("beam constants (R r, R l)", lambda: E._Beams(rig, dots)),
-        ("Gauss-Newton, Eq. (27) (3 model, 3 normal eqs)",
+        ("Gauss-Newton, Eq. (27) (compiled loop, rows)",
          lambda: E.solve(rig, dots, h, p3, beams=beams)),
         ("dot gate (noise, drift scales)",
          lambda: E._gate_distances(rig, dots, dots, sol, True, 0.3, False)),
@@ -201,6 +206,42 @@ def breakdown(repeats: int, seed: int) -> list[tuple[str, float]]:
         ("whole estimate", lambda: estimate(frames, rig)),
     ]
     return [(name, 1e3 * median_time(fn, repeats)) for name, fn in stages]
+
+
+_FIRST_CALLS = """
+import sys, time
+t0 = time.perf_counter()
+sys.path.insert(0, {tests!r})
+import numpy as np
+from _estimation_synth import make_frames, random_attitudes
+from laserbench.algorithms.estimation import estimate
+from laserbench.algorithms.rigs import default_rig
+rng = np.random.default_rng(0)
+rig = default_rig()
+fl = make_frames(rig, 1.0, 0.3, 0.5, random_attitudes(rng, 20), rng, 0.3)
+fu = make_frames(rig, 1.0, 0.3, 0.5, random_attitudes(rng, 20), rng, 0.3, labelled=False,
+                 missing=0.2, spurious=2)
+t1 = time.perf_counter()
+estimate(fl, rig)
+t2 = time.perf_counter()
+estimate(fu, rig)
+t3 = time.perf_counter()
+print(t1 - t0, t2 - t1, t3 - t2)
+"""
+
+
+def compile_cost() -> list[tuple[str, float, float, float]]:
+    """First calls in fresh processes: (case, import s, first labelled s, first unlabelled s)
+    with an empty numba cache (compiling every kernel), then with that cache filled."""
+    code = _FIRST_CALLS.format(tests=str(ROOT / "tests"))
+    out = []
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        for case in ("empty cache (compile)", "cache filled"):
+            res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                                 text=True, check=True)
+            out.append((case, *map(float, res.stdout.split())))
+    return out
 
 
 def accuracy(cases: int, rng: np.random.Generator) -> list[dict]:
@@ -237,6 +278,8 @@ def main(argv=None) -> int:
                     help="also run the accuracy statement over N random cases per row")
     ap.add_argument("--breakdown", action="store_true",
                     help="also time each stage of the labelled estimate (where the time goes)")
+    ap.add_argument("--compile", action="store_true",
+                    help="also time the compiled loops' one-time compile in fresh processes")
     args = ap.parse_args(argv)
     rng = np.random.default_rng(args.seed)
     rows = [bench_estimate(args.repeats, rng), bench_unlabelled(args.repeats, rng),
@@ -269,6 +312,12 @@ def main(argv=None) -> int:
         print(f"{'labelled estimate, stage (run alone)':48s} {'ms':>7s}")
         for name, ms in breakdown(args.repeats, args.seed):
             print(f"{name:48s} {ms:7.3f}")
+    if args.compile:
+        print()
+        print(f"{'first calls in a fresh process':32s} {'import s':>9s} {'labelled s':>11s} "
+              f"{'unlabelled s':>13s}")
+        for case, t_imp, t_lab, t_unl in compile_cost():
+            print(f"{case:32s} {t_imp:9.2f} {t_lab:11.2f} {t_unl:13.2f}")
     if args.accuracy:
         acc = accuracy(args.accuracy, rng)
         print()
