@@ -319,7 +319,8 @@ def blob_sums(low_img, low_level, seed_img, seed_level, signal, raw, boxes, satu
 def cell_means(image, cell):
     """(H // cell, W // cell) uint8 means of the cell x cell px cells of ``image`` (H, W) uint8,
     rounded half to even: what cv2.resize(..., INTER_AREA) gives when the frame is a whole
-    number of cells and ``cell`` a power of two (the mean is then exact in float32)."""
+    number of cells and ``cell`` a power of two of at least 4 (the mean is then exact in
+    float32; for 2 x 2 cells OpenCV rounds halves up instead)."""
     H, W = image.shape
     h, w = H // cell, W // cell
     out = np.empty((h, w), np.uint8)
@@ -358,14 +359,14 @@ def background_rows(cells, xi0, xi1, xa0, xa1):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _background_row(rows, y, yi0, yi1, yb0, yb1, x0, x1, out):
-    """Row y, columns x0..x1-1, of the background (the vertical pass of cv2's INTER_LINEAR on
-    8-bit images: B = ((b0 t0) >> 16 + (b1 t1) >> 16 + 2) >> 2, t the rows' S >> 4) into
-    ``out[:x1 - x0]``."""
+def _background_row(rows, y, yi0, yi1, yb0, yb1, out):
+    """Row y of the background (the vertical pass of cv2's INTER_LINEAR on 8-bit images:
+    B = ((b0 t0) >> 16 + (b1 t1) >> 16 + 2) >> 2, t the rows' S >> 4) into ``out`` (W,).
+    Whole rows, plain loop indices: numba's loops vectorise only so."""
     t0, t1 = rows[yi0[y]], rows[yi1[y]]
     b0, b1 = np.int32(yb0[y]), np.int32(yb1[y])
-    for i in range(x0, x1):
-        out[i - x0] = (((b0 * np.int32(t0[i])) >> 16) + ((b1 * np.int32(t1[i])) >> 16) + 2) >> 2
+    for i in range(out.shape[0]):
+        out[i] = (((b0 * np.int32(t0[i])) >> 16) + ((b1 * np.int32(t1[i])) >> 16) + 2) >> 2
 
 
 @_jit
@@ -381,7 +382,7 @@ def background_stats(image, rows, yi0, yi1, yb0, yb1):
     sig = np.empty(W, np.int16)
     bmax = 0
     for y in range(H):
-        _background_row(rows, y, yi0, yi1, yb0, yb1, 0, W, brow)
+        _background_row(rows, y, yi0, yi1, yb0, yb1, brow)
         src = image[y]
         m = 0
         for i in range(W):
@@ -413,14 +414,14 @@ def background_fill(image, rows, yi0, yi1, yb0, yb1, boxes, signal, B):
     for k in range(boxes.shape[0]):
         x0, y0, x1, y1 = boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3]
         for y in range(y0, y1):
-            _background_row(rows, y, yi0, yi1, yb0, yb1, x0, x1, brow)
+            _background_row(rows, y, yi0, yi1, yb0, yb1, brow)
             src, dst = image[y], signal[y]
             for i in range(x0, x1):
-                dst[i] = np.int16(src[i]) - brow[i - x0]
+                dst[i] = np.int16(src[i]) - brow[i]
             if write_b:
                 out = B[y]
                 for i in range(x0, x1):
-                    out[i] = brow[i - x0]
+                    out[i] = brow[i]
 
 
 @_jit
@@ -441,3 +442,118 @@ def flags_from_bands(bands, seed_level, low_level):
         for j in range(tw):
             out[ty, j] = (w0[j] != 0) | ((w1[j] != 0) << 1)
     return out
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _max3(u, v, w):
+    m = u if u > v else v
+    return m if m > w else w
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _dilated_row(img, y, r, col, out):
+    """Row y of cv2.dilate(img, ones((2 r + 1, 2 r + 1))) (the maximum over the window's pixels
+    inside the frame) into ``out`` (W,); ``col`` (W,) scratch. The column maxima first, then
+    the row's; r = 1 (the default) in three-way loops. Whole rows, plain loop indices."""
+    H, W = img.shape
+    if r == 1 and W > 1:  # rows clamped to the frame: a repeated row does not change a maximum
+        a0, a1, a2 = img[max(y - 1, 0)], img[y], img[min(y + 1, H - 1)]
+        for i in range(W):
+            col[i] = _max3(a0[i], a1[i], a2[i])
+        for i in range(1, W - 1):
+            out[i] = _max3(col[i - 1], col[i], col[i + 1])
+        out[0] = max(col[0], col[1])
+        out[W - 1] = max(col[W - 2], col[W - 1])
+        return
+    top = img[max(y - r, 0)]
+    for i in range(W):
+        col[i] = top[i]
+    for yy in range(max(y - r, 0) + 1, min(y + r + 1, H)):
+        row = img[yy]
+        for i in range(W):
+            a, b = col[i], row[i]
+            col[i] = a if a > b else b
+    for i in range(W):
+        out[i] = col[i]
+    for d in range(1, r + 1):  # shifted maxima
+        for i in range(W - d):
+            a, b = out[i], col[i + d]
+            out[i] = a if a > b else b
+        for i in range(d, W):
+            a, b = out[i], col[i - d]
+            out[i] = a if a > b else b
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _difference_row(on, off, y, r, m, col, drow, out):
+    """Row y of D = on - dilate_r(off) (int16; r = 0: no dilation), zero within m px of the
+    frame's edges, into ``out`` (W,); ``drow`` receives the dilated off row; ``col`` scratch."""
+    H, W = on.shape
+    if r > 0:
+        _dilated_row(off, y, r, col, drow)
+    else:
+        src = off[y]
+        for i in range(W):
+            drow[i] = src[i]
+    if y < m or y >= H - m:
+        for i in range(W):
+            out[i] = 0
+        return
+    a = on[y]
+    for i in range(W):
+        out[i] = np.int16(a[i]) - np.int16(drow[i])
+    for i in range(min(m, W)):
+        out[i] = 0
+    for i in range(max(W - m, 0), W):
+        out[i] = 0
+
+
+@_jit
+def difference_stats(on, off, r, m):
+    """One pass of the difference signal D = on - dilate_r(off), zero within m px of the edges
+    (not stored): (the column maxima of D over bands of 8 rows (ceil(H / 8), W) int16, the
+    histogram (511,) int64 of D at even rows and columns, bin = value + 255, the maximum of the
+    dilated off frame)."""
+    H, W = on.shape
+    bands = np.empty(((H + 7) // 8, W), np.int16)
+    hist = np.zeros((4, 512), np.int64)
+    col = np.empty(W, np.uint8)
+    drow = np.empty(W, np.uint8)
+    sig = np.empty(W, np.int16)
+    fmax = 0
+    for y in range(H):
+        _difference_row(on, off, y, r, m, col, drow, sig)
+        mx = 0
+        for i in range(W):
+            mx = max(mx, drow[i])
+        fmax = max(fmax, mx)
+        if y & 7 == 0:
+            _copy_row(bands[y >> 3], sig)
+        else:
+            _max_row(bands[y >> 3], sig)
+        if y & 1 == 0:
+            for i in range(0, W - 6, 8):  # four interleaved histograms: no store-to-load stall
+                hist[0, sig[i] + 255] += 1
+                hist[1, sig[i + 2] + 255] += 1
+                hist[2, sig[i + 4] + 255] += 1
+                hist[3, sig[i + 6] + 255] += 1
+            for i in range(((W - 6 + 7) // 8) * 8 if W > 6 else 0, W, 2):
+                hist[0, sig[i] + 255] += 1
+    total = hist[0, :511] + hist[1, :511] + hist[2, :511] + hist[3, :511]
+    return bands, total, fmax
+
+
+@_jit
+def difference_fill(on, off, r, m, boxes, signal):
+    """Write D of :func:`difference_stats` into ``signal`` (H, W) int16 inside ``boxes`` only."""
+    W = on.shape[1]
+    col = np.empty(W, np.uint8)
+    drow = np.empty(W, np.uint8)
+    row = np.empty(W, np.int16)
+    for k in range(boxes.shape[0]):
+        x0, y0, x1, y1 = boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3]
+        for y in range(y0, y1):
+            _difference_row(on, off, y, r, m, col, drow, row)
+            dst = signal[y]
+            for i in range(x0, x1):
+                dst[i] = row[i]

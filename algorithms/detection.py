@@ -369,7 +369,7 @@ def _background_cells(image: np.ndarray, cell: int, window: int) -> np.ndarray:
     """The median-filtered cell means of :func:`local_background` (h, w) uint8."""
     H, W = image.shape
     h, w = max(1, H // cell), max(1, W // cell)
-    if H % cell == 0 and W % cell == 0 and cell & (cell - 1) == 0:
+    if H % cell == 0 and W % cell == 0 and cell >= 4 and cell & (cell - 1) == 0:
         small = _kernels.cell_means(image, cell)  # what cv2.INTER_AREA gives, in one pass
     else:
         small = cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA)
@@ -819,19 +819,20 @@ def detect_difference(image: np.ndarray, *, image_off=None, params: DetectorPara
         margin = int(np.ceil(max(abs(du), abs(dv))))
         moved = max(abs(du), abs(dv)) >= 0.5  # a still camera needs no dilation (it costs
         # weak dots ~1.5 sigma of the floor's noise)
-    if params.dilate_off > 0 and moved:
-        k = 2 * params.dilate_off + 1
-        off = cv2.dilate(off, np.ones((k, k), np.uint8))
-    D = cv2.subtract(image, off, dtype=cv2.CV_16S)  # exact in int16
-    if margin:  # the shifted frame's border was replicated, not seen: no difference there
-        m = min(margin + params.dilate_off, min(D.shape) // 2)
-        D[:m], D[-m:], D[:, :m], D[:, -m:] = 0, 0, 0, 0
-    half = D[::2, ::2]
-    values, counts = _integer_histogram(half)
-    hist = np.zeros(511, dtype=np.int64)
-    hist[values.astype(np.intp) + 255] = counts
-    return _seeded_blobs(D, _kernels.band_max(D), hist, cv2.minMaxLoc(off)[1],
-                         lambda: _median_int(off), image, params, "difference")
+    r = params.dilate_off if moved else 0
+    # the shifted frame's border was replicated, not seen: no difference there
+    m = min(margin + params.dilate_off, min(image.shape) // 2) if margin else 0
+    bands, hist, fmax = _kernels.difference_stats(image, off, r, m)
+
+    def signal(boxes: np.ndarray) -> np.ndarray:
+        D = np.empty(image.shape, np.int16)
+        _kernels.difference_fill(image, off, r, m, boxes, D)
+        return D
+
+    def floor_median() -> float:
+        return _median_int(cv2.dilate(off, np.ones((2 * r + 1, 2 * r + 1), np.uint8)))
+
+    return _seeded_blobs(signal, bands, hist, fmax, floor_median, image, params, "difference")
 
 
 DETECTORS: dict[str, Callable[..., Detections]] = {
