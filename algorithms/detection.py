@@ -704,12 +704,15 @@ def _hann_window(shape: tuple[int, int]) -> np.ndarray:
     return win
 
 
-def _area_pyramid(img: np.ndarray, levels: int) -> list[np.ndarray]:
-    """``img`` and its ``levels`` successive halvings (cv2.INTER_AREA: 2 x 2 means)."""
-    out = [img]
+def _area_level(img: np.ndarray, levels: int) -> np.ndarray:
+    """``img`` averaged over 2^levels x 2^levels px cells: in one compiled pass where the frame
+    is a whole number of cells of 4 px or more, else by successive cv2.INTER_AREA halvings."""
+    c = 1 << levels
+    if levels >= 2 and img.shape[0] % c == 0 and img.shape[1] % c == 0:
+        return _kernels.cell_means(img, c)
     for _ in range(levels):
-        out.append(cv2.resize(out[-1], None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA))
-    return out
+        img = cv2.resize(img, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA)
+    return img
 
 
 #: Gauss-Newton steps of the Lucas-Kanade refinement of :func:`align_off_frame`.
@@ -778,14 +781,15 @@ def align_off_frame(off: np.ndarray, on: np.ndarray) -> tuple[np.ndarray, tuple[
     while coarse < 3 and min(off.shape) >> (coarse + 1) >= 32:
         coarse += 1
     fine = min(2, coarse)
-    po, pn = _area_pyramid(off, coarse), _area_pyramid(on, coarse)
-    a, b = po[coarse].astype(np.float32), pn[coarse].astype(np.float32)
+    fo, fn = _area_level(off, fine), _area_level(on, fine)
+    a = _area_level(fo, coarse - fine).astype(np.float32)
+    b = _area_level(fn, coarse - fine).astype(np.float32)
     a -= a.mean()  # mean-free: a flat floor would otherwise correlate through its window
     b -= b.mean()
     (du, dv), response = cv2.phaseCorrelate(a, b, _hann_window(a.shape))
     if response < MIN_ALIGN_RESPONSE:  # nothing to lock on (a featureless floor): leave it
         return off, (0.0, 0.0)
-    d = _refine_shift(po[fine], pn[fine], np.array([du, dv]) * 2.0 ** (coarse - fine))
+    d = _refine_shift(fo, fn, np.array([du, dv]) * 2.0 ** (coarse - fine))
     du, dv = (float(v) for v in d * 2.0 ** fine)
     M = np.float32([[1.0, 0.0, du], [0.0, 1.0, dv]])
     out = cv2.warpAffine(off, M, (off.shape[1], off.shape[0]), flags=cv2.INTER_LINEAR,

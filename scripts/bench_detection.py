@@ -145,11 +145,12 @@ def timed(fns, frames, repeat: int) -> list[float]:
 
 
 def breakdown(frames, repeat: int) -> list[tuple[str, str, float]]:
-    """Per-stage time (us, best over frames and passes) of the adaptive and difference
-    detectors at their defaults: what is left of them, stage by stage."""
+    """Per-stage time (us, best over frames and passes) of the detectors at their defaults:
+    what is left of them, stage by stage (the stages' inputs prepared beforehand)."""
+    from laserbench.algorithms import _detect_kernels as K
     from laserbench.algorithms import detection as det
 
-    pa, pd = det.default_params("adaptive"), det.default_params("difference")
+    pt, pa, pd = (det.default_params(m) for m in ("threshold", "adaptive", "difference"))
 
     def best(fn, args):
         t = np.inf
@@ -161,42 +162,49 @@ def breakdown(frames, repeat: int) -> list[tuple[str, str, float]]:
         return 1e6 * t
 
     on = [f.on for f in frames]
-    bg = [det._local_background_u8(im, pa.cell, pa.window) for im in on]
-    sig = [cv2.subtract(im, b, dtype=cv2.CV_16S) for im, b in zip(on, bg)]
-    noise = det.robust_sigma(sig[0][::2, ::2])
+    H, W = on[0].shape
+    idx = range(len(on))
+    flags = [K.tile_flags(im, 200.0, 200.0) for im in on]
+    boxes = [K.tile_windows(fl, det._TILE, H, W, det._MAX_CONTOUR_WINDOWS, det._CONTOUR_SHARE)[0]
+             for fl in flags]
+    bgs = [det._Background(im, pa.cell, pa.window) for im in on]
+    nz = [np.flatnonzero(b.hist) for b in bgs]
+    noise = det._robust_sigma_of_counts((nz[0] - 255).astype(np.float32), bgs[0].hist[nz[0]])
     T = max(pa.k_sigma * noise, pa.min_threshold)
     low = det._hysteresis_level(T, noise, pa.grow)
-    aligned = [det.align_off_frame(f.off, f.on)[0] for f in frames]
-    k = np.ones((3, 3), np.uint8)
-    rows = [
+    aligned = [det.align_off_frame(f.off, f.on) for f in frames]
+    return [
+        ("threshold", "total", best(lambda im: det.detect(im, params=pt), on)),
+        ("threshold", "tile flags (one pass over the frame)",
+         best(lambda im: K.tile_flags(im, 200.0, 200.0), on)),
+        ("threshold", "windows (tile groups, merged boxes)",
+         best(lambda i: K.tile_windows(flags[i], det._TILE, H, W, det._MAX_CONTOUR_WINDOWS,
+                                       det._CONTOUR_SHARE), idx)),
+        ("threshold", "contour step (flags, windows, mosaic, findContours, sums)",
+         best(lambda i: det._threshold_contours(on[i], 200.0), idx)),
         ("adaptive", "total", best(lambda im: det.detect(im, method="adaptive", params=pa), on)),
-        ("adaptive", "background B (resize, median, resize)",
-         best(lambda im: det._local_background_u8(im, pa.cell, pa.window), on)),
-        ("adaptive", "I - B (cv2.subtract)", best(lambda i: cv2.subtract(on[i], bg[i],
-                                                                   dtype=cv2.CV_16S),
-                                                  range(len(on)))),
-        ("adaptive", "robust noise (histogram)", best(lambda x: det.robust_sigma(x[::2, ::2]),
-                                                      sig)),
-        ("adaptive", "windows (8x8 tile flags, groups)",
-         best(lambda x: det._kernels.tile_windows(det._kernels.tile_flags(x, T, low), det._TILE,
-                                                  *x.shape, det._MAX_WINDOWS,
-                                                  det._WINDOW_SHARE), sig)),
-        ("adaptive", "windows + blobs (labels, sums, gates)",
-         best(lambda i: det._windowed_blobs(sig[i], T, low, on[i], pa, "adaptive", T),
-              range(len(on)))),
+        ("adaptive", "cell means + median (1/8 frame)",
+         best(lambda im: det._background_cells(im, pa.cell, pa.window), on)),
+        ("adaptive", "background pass (B, band maxima, histogram)",
+         best(lambda im: det._Background(im, pa.cell, pa.window), on)),
+        ("adaptive", "robust noise (from the histogram)",
+         best(lambda i: det._robust_sigma_of_counts((nz[i] - 255).astype(np.float32),
+                                                    bgs[i].hist[nz[i]]), idx)),
+        ("adaptive", "windows + signal in them + blobs",
+         best(lambda i: det._windowed_blobs(lambda bx: bgs[i].fill(bx)[0], T, low, on[i], pa,
+                                            "adaptive", T, bgs[i].bands), idx)),
         ("difference", "total", best(lambda f: det.detect(f.on, method="difference",
                                                           image_off=f.off, params=pd), frames)),
         ("difference", "registration (align_off_frame)",
          best(lambda f: det.align_off_frame(f.off, f.on), frames)),
         ("difference", "  of which the full-frame warpAffine",
-         best(lambda f: cv2.warpAffine(f.off, np.float32([[1, 0, 2.3], [0, 1, -1.7]]),
-                                       (f.off.shape[1], f.off.shape[0]),
-                                       flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE),
-              frames)),
-        ("difference", "dilate + subtract", best(lambda i: cv2.subtract(
-            on[i], cv2.dilate(aligned[i], k), dtype=cv2.CV_16S), range(len(on)))),
+         best(lambda i: cv2.warpAffine(frames[i].off, np.float32([[1, 0, aligned[i][1][0]],
+                                                                  [0, 1, aligned[i][1][1]]]),
+                                       (W, H), flags=cv2.INTER_LINEAR,
+                                       borderMode=cv2.BORDER_REPLICATE), idx)),
+        ("difference", "difference pass (dilate, D, bands, histogram)",
+         best(lambda i: K.difference_stats(on[i], aligned[i][0], pd.dilate_off, 8), idx)),
     ]
-    return rows
 
 
 def main(argv=None) -> int:
@@ -205,7 +213,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=7, help="passes; the best is reported")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--breakdown", action="store_true",
-                    help="also print the adaptive and difference detectors' time per stage")
+                    help="also print the detectors' time per stage")
     ap.add_argument("--csv", default=str(Path(__file__).with_suffix(".csv")),
                     help="CSV to write (default: next to this script)")
     args = ap.parse_args(argv)
@@ -256,7 +264,7 @@ def main(argv=None) -> int:
               f"{r['raw_opencv_frames_per_s']:>7.0f} | {goal:>6} | {share:>7} | "
               f"{r['ms_per_frame']:>8.3f} | {r['dots_per_frame']:>7.2f} | {r['agreement']:<20} |")
     if args.breakdown:
-        print(f"\n# time per stage, indoor frames, best single call (us)")
+        print("\n# time per stage, indoor frames, best single call (us)")
         for method, stage, us in breakdown(frames_by_case["indoor"], args.repeat):
             print(f"| {method:<10} | {stage:<42} | {us:>8.1f} |")
     if args.csv:
