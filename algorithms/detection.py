@@ -492,8 +492,9 @@ def _weighted_blobs(signal: np.ndarray, seed: np.ndarray, low: np.ndarray, raw: 
     raw : (H, W) uint8, the frame whose values give ``peak`` and ``saturated``.
     """
     H, W = signal.shape
-    stats, keys = _kernels.blob_sums(low.view(np.uint8), 0.0, seed.view(np.uint8), 0.0, signal,
-                                     raw, np.array([[0, 0, W, H]]), params.saturation,
+    # the masks as int16, the seeded detectors' signal type: one compiled kernel for both
+    stats, keys = _kernels.blob_sums(low.astype(np.int16), 0.0, seed.astype(np.int16), 0.0,
+                                     signal, raw, np.array([[0, 0, W, H]]), params.saturation,
                                      W // 2 + 1)
     return _blob_table(stats, keys, params, method, threshold)
 
