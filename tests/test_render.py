@@ -182,8 +182,9 @@ def test_laser_off_pass_has_no_dots():
 def test_crop_laser_pass_equals_full_frame_pass_also_for_a_split_beam():
     """The crop pass (dots plus spare crops where a beam is split by the board's edge) gives
     the full-frame laser image: laser 2 is aimed at the board's edge so that half its beam
-    passes its lower edge and lands, visibly, on the floor 30 px away; every lit pixel of the full pass lies in a crop and the totals
-    agree (3 %: sample noise of 16 spp on dots a few pixels wide)."""
+    passes its lower edge and lands, visibly, on the floor 30 px away; every lit pixel of the
+    full pass lies in a crop (both with random samples) and the totals agree, the default
+    regular grid's too (3 %: sample noise of 16 spp on dots a few pixels wide)."""
     base = Scene(platform=PlatformSpec(size_m=(0.5, 0.5), support=False),
                  lighting=lighting_preset("dark"),
                  optics=OpticsSpec(vignetting=False, blur_sigma_px=0.0))
@@ -195,11 +196,17 @@ def test_crop_laser_pass_equals_full_frame_pass_also_for_a_split_beam():
     q[0] = x_top - rig.r[2, 0] - slope * base.hover.altitude_m
     pose = Pose(np.eye(3), q)
     imgs = {}
-    for mode in ("full", "crop"):
-        sc = replace(base, render=replace(base.render, spp=16, laser_spp=16, laser_mode=mode))
+    # the crops with random samples as the full pass has (a pixel the beam's cutoff barely
+    # touches is lit by some random samples and by no point of a regular grid), and with the
+    # default regular grid
+    for mode, sampling in (("full", "random"), ("crop", "random"), ("regular", "regular")):
+        sc = replace(base, render=replace(base.render, spp=16, laser_spp=16,
+                                          laser_mode="full" if mode == "full" else "crop",
+                                          laser_sampling=sampling))
         fr = render.FrameRenderer(sc)
         imgs[mode] = fr.passes(pose, seed=2).laser.astype(float)
     full, crop = imgs["full"], imgs["crop"]
+    assert imgs["regular"].sum() == pytest.approx(full.sum(), rel=0.03)
     u0 = fr.truth(pose).dots[2].uv
     lo = int(u0[0]) - 60
     band = full[int(u0[1]) - 6:int(u0[1]) + 7, lo:int(u0[0]) + 60]

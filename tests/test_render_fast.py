@@ -155,3 +155,71 @@ def test_cli_spp_traces_the_ambient_pass(tmp_path):
         assert r.returncode == 0, r.stderr
         man = json.loads((out / "manifest.json").read_text())
         assert man["scene"]["render"]["ambient"] == want
+
+
+def test_frozen_laser_crops_equal_the_plain_render():
+    """The laser crops' frozen ``mi.render`` (recorded once, replayed per frame) gives the bytes
+    of a plain ``mi.render`` call at every pose and seed, through a rebuild of the crops."""
+    import mitsuba as mi
+
+    sc = _scene("indoor")
+    fr = render.FrameRenderer(sc)
+    poses = hover_poses(sc, 4, np.random.default_rng(5))
+    sizes = []
+    for k, pose in enumerate(poses):
+        if k == 2:
+            fr._build_batch(fr._crop + 4)  # a rebuild: a new sensor records anew
+        fr.passes(pose, k)  # sets the pose, places the crops and records or replays
+        seed = 1000 + k
+        frozen = np.array(fr._laser_render(fr._laser_scene, fr._batch, mi.UInt32(seed)))
+        plain = np.array(mi.render(fr._laser_scene, sensor=fr._batch,
+                                   spp=fr.laser_spp, seed=seed))
+        assert frozen.max() > 0
+        assert np.array_equal(frozen, plain)
+        sizes.append(fr._crop)
+    assert sizes[-1] > sizes[0]
+
+
+@pytest.mark.parametrize("camera, inclination, spp", [("paper", 20.0, 4), ("paper", 35.0, 4),
+                                                       ("small", 20.0, 64)])
+def test_regular_laser_grid_matches_a_1024_spp_reference(camera, inclination, spp):
+    """The laser crops' default regular grid per pixel (chosen from the narrowest dot: 2 x 2
+    for the paper's camera, 8 x 8 for the test camera at a quarter of its focal length, whose
+    dots are a third of a pixel wide) against 1024 random (low discrepancy) samples per pixel,
+    an independent estimate of the same pixel integral (its own centroid noise is about
+    0.001 px): the pass's light within 0.1 % and every dot's intensity-weighted centroid
+    within 0.004 px for the paper's camera, and for both cameras within the issue's 0.01 px
+    and closer than the earlier default's 16 random samples come. The grid has no noise (two
+    seeds, same bytes)."""
+    sc = Scene() if camera == "paper" else Scene(rig=default_rig(small_camera()))
+    sc = with_overrides(sc, inclination_deg=inclination)
+    assert (sc.render.laser_sampling, sc.render.laser_spp) == ("regular", 0)
+    pose = hover_poses(sc, 2, np.random.default_rng(3))[1]
+    fr = render.FrameRenderer(sc)
+    truth = fr.truth(pose)
+    vis = [d for d in truth.dots if d.visible]
+    assert len(vis) >= 6
+
+    def centroids(im):
+        out = []
+        for d in vis:
+            u0, v0 = (int(round(c)) for c in d.uv)
+            win = (slice(v0 - 7, v0 + 8), slice(u0 - 7, u0 + 8))
+            vv, uu = np.mgrid[win]
+            out.append(np.array([np.sum(im[win] * uu), np.sum(im[win] * vv)]) / np.sum(im[win]))
+        return np.array(out)
+
+    def random_pass(spp):
+        rs = replace(sc, render=replace(sc.render, laser_sampling="random", laser_spp=spp))
+        return render.FrameRenderer(rs).passes(pose, 1, True, truth).laser
+
+    grid, again = fr.passes(pose, 1, True, truth).laser, fr.passes(pose, 2, True, truth).laser
+    ref, old = random_pass(1024), random_pass(16)
+    assert fr.laser_spp == spp
+    assert np.array_equal(grid, again)
+    assert grid.sum() == pytest.approx(ref.sum(), rel=1e-3)
+    err = np.linalg.norm(centroids(grid) - centroids(ref), axis=1).max()
+    err_old = np.linalg.norm(centroids(old) - centroids(ref), axis=1).max()
+    assert err < min(0.01, err_old)
+    if camera == "paper":
+        assert err < 0.004

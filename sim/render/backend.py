@@ -48,7 +48,7 @@ import numpy as np
 
 from laserbench.sim.render import llvm
 
-__all__ = ["RENDER_SCALE", "CUTOFF_IN_ALPHA_W", "PROFILE_TEXELS", "cuda_usable",
+__all__ = ["RENDER_SCALE", "LASER_GRID_ERROR", "CUTOFF_IN_ALPHA_W", "PROFILE_TEXELS", "cuda_usable",
            "resolve_variant", "select_variant",
            "laser_profile", "sensor_dict", "RenderedFrame", "FrameRenderer",
            "FrameLight", "sequence_poses", "render_frame_light", "SequenceReadout",
@@ -78,6 +78,9 @@ from laserbench.sim.seeds import (BAKE_SKY, SECOND_CROP_BATCH, SEQUENCE_EXPOSURE
 #: Electron radiances are multiplied by this before they reach Mitsuba's float32 (and divided
 #: after), keeping the values near 1.
 RENDER_SCALE = 1e-18
+#: Largest relative error per axis of the regular laser grid's midpoint rule on the narrowest
+#: dot (:meth:`FrameRenderer.laser_samples`).
+LASER_GRID_ERROR = 1e-4
 
 _VARIANT: str | None = None
 
@@ -286,6 +289,8 @@ class FrameRenderer:
                    for wg, f in zip(self._group_weights, self._filters)]
         self._i0_e = self.laser_i0 * np.array([group_w[g] for g in self._group_of]) * RENDER_SCALE
         self.has_lasers = bool(np.any(self._i0_e > 0))
+        #: samples per pixel of the laser crops (``render.laser_spp``, or the renderer's choice)
+        self.laser_spp = sc.render.laser_spp or self.laser_samples()
         self.crop_mode = (sc.render.laser_mode == "crop" and self.has_lasers
                           and self.variant != "scalar_rgb")
         if len(self.wavelengths) > 1 and not self.crop_mode and self.has_lasers:
@@ -311,6 +316,26 @@ class FrameRenderer:
                                   for g in range(len(self.wavelengths))]
             self._laser_params_g = [mi.traverse(ls) for ls in self._laser_scenes]
             self._laser_scene, self._laser_params = self._laser_scenes[0], self._laser_params_g[0]
+
+    def laser_samples(self) -> int:
+        """The laser crops' samples per pixel when ``render.laser_spp`` is 0: 16 random ones,
+        or the coarsest regular n x n grid (n >= 2) whose midpoint rule integrates the
+        narrowest dot to :data:`LASER_GRID_ERROR`.
+
+        The rule's error on a Gaussian of std sigma at spacing h = 1/n px is its aliasing term,
+        2 exp(-2 pi^2 sigma^2 / h^2) per axis. sigma is half the dot's 1/e^2 radius (minor
+        axis) in render px at 1.5 x the nominal distance to the floor (a dot shrinks in px with
+        distance, toward f tan(alpha)). The paper's camera and lasers get 2 x 2 (sigma 0.38 px
+        at 2.25 m); tests/test_render_fast.py checks grids against 1024 random samples.
+        """
+        if self.scene.render.laser_sampling == "random":
+            return 16
+        sc = self.scene
+        far = 1.5 * (sc.hover.altitude_m + sc.platform.height_m)
+        radius = min(float(las.radius_at(far)) / math.sqrt(las.ellipticity) for las in self.lasers)
+        sigma = 0.5 * self.render_camera.camera.fx * radius / far
+        ratio = math.sqrt(math.log(2.0 / LASER_GRID_ERROR) / (2.0 * math.pi ** 2))  # sigma / h
+        return max(2, math.ceil(ratio / sigma)) ** 2
 
     def _make_bake(self):
         """The ambient bake (:mod:`laserbench.sim.render.bake`) when ``render.ambient`` is
@@ -399,10 +424,32 @@ class FrameRenderer:
             "film": {"type": "hdrfilm", "width": crop * n, "height": crop,
                      "rfilter": {"type": "box"}, "pixel_format": "rgb",
                      "component_format": "float32"},
-            "sampler": sampler_dict(self.scene.render.laser_spp),
+            "sampler": sampler_dict(self.laser_spp,
+                                    regular=self.scene.render.laser_sampling == "regular"),
             **subs})
         self._batch_params = mi.traverse(self._batch)
         self._crop = crop
+        self._frozen_laser: dict = {}  # the old sensor's recordings are stale
+
+    def _laser_render(self, scene, sensor, seed):
+        """``mi.render`` of the laser crops, as a drjit frozen function: the first call (and
+        one after a new crop size) records its kernels, later ones replay them with the new
+        pose and seed, skipping the trace of the integrator in Python (half the crops' CPU
+        time). The bytes equal the plain call's (tests/test_render_fast.py)."""
+        # one frozen function per (laser scene, batch sensor): a recording is keyed by the
+        # layout of its inputs' JIT variables, not by their scalar properties (a film's size)
+        key = (id(scene), id(sensor))
+        frozen = self._frozen_laser.get(key)
+        if frozen is None:
+            import drjit as dr
+
+            spp = self.laser_spp
+
+            def render(scene, sensor, seed):
+                return mi.render(scene, sensor=sensor, spp=spp, seed=seed)
+
+            frozen = self._frozen_laser[key] = dr.freeze(render)
+        return frozen(scene, sensor, seed)
 
     def _vehicle_dict(self) -> dict:
         """The vehicle's body (:class:`~laserbench.sim.scene.description.VehicleSpec`) as a
@@ -583,8 +630,10 @@ class FrameRenderer:
             self._batch_params[f"{key}.principal_point_offset_x"] = ((c - 1) / 2.0 - (rc.cx - ox)) / c
             self._batch_params[f"{key}.principal_point_offset_y"] = ((c - 1) / 2.0 - (rc.cy - oy)) / c
         self._batch_params.update()
-        img = np.array(mi.render(scene or self._laser_scene, sensor=self._batch,
-                                 spp=self.scene.render.laser_spp, seed=int(seed) & 0xFFFFFFFF),
+        if self.scene.render.laser_sampling == "regular":
+            seed = 0  # the grid draws nothing; the seed would only reorder its sums
+        img = np.array(self._laser_render(scene or self._laser_scene, self._batch,
+                                          mi.UInt32(int(seed) & 0xFFFFFFFF)),
                        dtype=np.float32)[..., 2]
         cw, ch = min(c, rc.width), min(c, rc.height)
         for i, (ox, oy) in enumerate(offs):

@@ -107,9 +107,13 @@ def world_from_camera(pose: Pose) -> np.ndarray:
     return M
 
 
-def sampler_dict(spp: int) -> dict:
-    """Mitsuba sampler of ``spp`` samples per pixel: ``ldsampler`` (low discrepancy) when spp is
-    a power of 4 (its requirement), else ``independent``."""
+def sampler_dict(spp: int, regular: bool = False) -> dict:
+    """Mitsuba sampler of ``spp`` samples per pixel: with ``regular`` the ``stratified`` sampler
+    without jitter (a regular sqrt(spp) x sqrt(spp) grid in each pixel: the midpoint rule of the
+    box pixel filter, deterministic; ``spp`` a square); else ``ldsampler`` (low discrepancy)
+    when spp is a power of 4 (its requirement), else ``independent``."""
+    if regular:
+        return {"type": "stratified", "sample_count": spp, "jitter": False}
     power_of_4 = spp >= 4 and (spp & (spp - 1)) == 0 and int(math.log2(spp)) % 2 == 0
     return {"type": "ldsampler" if power_of_4 else "independent", "sample_count": spp}
 

@@ -455,7 +455,14 @@ class RenderSpec:
     of 4 suits the low-discrepancy sampler). ``laser_mode``: ``crop`` renders the laser light
     only in windows around the ray-cast dots (and around any part of a beam split by an edge)
     with ``laser_spp`` samples per pixel; ``full`` renders it over the whole frame with ``spp``
-    (the slow baseline). The sky / room light is an analytic horizon term (rendered with the
+    (the slow baseline). ``laser_sampling``: ``regular`` places the crops' samples on a
+    regular sqrt(laser_spp) x sqrt(laser_spp) grid in each pixel (Mitsuba's ``stratified``
+    sampler without jitter: the box pixel filter integrated by the midpoint rule, no sampling
+    noise, the same bytes for any seed); ``random`` draws them (``ldsampler``, the earlier
+    default at 16 spp). ``laser_spp = 0`` (the default) chooses the count: for ``random`` 16,
+    for ``regular`` the finest grid the smallest dot needs
+    (:meth:`laserbench.sim.render.backend.FrameRenderer.laser_samples`; 2 x 2 for the paper's
+    camera and lasers). The sky / room light is an analytic horizon term (rendered with the
     ambient pass) minus an occlusion correction traced in its own pass at ``sky_spp`` camera
     samples per pixel with ``sky_samples`` occlusion rays each (lattice sizes 3, 5, 8, 13, 21
     stratify best); ``sky_spp = 0`` traces them within the ambient pass instead, at ``spp``.
@@ -470,7 +477,8 @@ class RenderSpec:
     """
 
     spp: int = 4
-    laser_spp: int = 16
+    laser_spp: int = 0
+    laser_sampling: str = "regular"
     laser_mode: str = "crop"
     sky_samples: int = 3
     sky_spp: int = 0
@@ -484,11 +492,17 @@ class RenderSpec:
                "render.spp")
         for name in ("laser_spp", "sky_samples", "sky_spp"):
             _check(getattr(self, name) <= MAX_SPP, f"expected at most {MAX_SPP}", f"render.{name}")
-        _check(self.laser_spp >= 1, "expected at least 1 sample per pixel", "render.laser_spp")
+        _check(self.laser_spp >= 0, "expected 0 (chosen by the renderer) or a number of "
+               "samples per pixel", "render.laser_spp")
         _check(self.sky_samples >= 1, "expected at least 1 sky ray", "render.sky_samples")
         _check(self.sky_spp >= 0, "expected a non-negative sample count", "render.sky_spp")
         _check(self.laser_mode in ("crop", "full"), "expected 'crop' or 'full'",
                "render.laser_mode")
+        _check(self.laser_sampling in ("regular", "random"), "expected 'regular' or 'random'",
+               "render.laser_sampling")
+        _check(self.laser_sampling == "random" or math.isqrt(self.laser_spp) ** 2 == self.laser_spp,
+               "expected a square number of samples per pixel (a regular grid) with "
+               "laser_sampling = 'regular'", "render.laser_spp")
         _check(self.variant in ("llvm_ad_rgb", "scalar_rgb"), "expected llvm_ad_rgb or scalar_rgb",
                "render.variant")
         _check(self.ambient in ("auto", "trace", "bake"), "expected 'auto', 'trace' or 'bake'",
