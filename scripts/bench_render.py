@@ -138,14 +138,19 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=16)
     ap.add_argument("--csv", default=None)
     ap.add_argument("--profile", action="store_true")
+    ap.add_argument("--ss1", action="store_true", help="add the bake on 1 x 1 sub-samples")
     args = ap.parse_args(argv)
     base = with_overrides(Scene(), inclination_deg=20.0)
     r = base.render
     configs = [
-        ("trace 4 spp (old default)", replace(base, render=replace(r, ambient="trace"))),
+        # the earlier default: ambient traced at 4 spp, laser crops at 16 random samples
+        ("trace 4 spp (old default)", replace(base, render=replace(
+            r, ambient="trace", laser_sampling="random", laser_spp=16))),
         ("bake 2x2 (new default)", base),
         ("bake 3x3", replace(base, render=replace(r, bake_ss=3))),
     ]
+    if args.ss1:
+        configs.append(("bake 1x1", replace(base, render=replace(r, bake_ss=1))))
     load0 = os.getloadavg()[0]
     poses = hover_poses(base, args.frames + 1, np.random.default_rng(0))
     runs = [Config(n, s, poses) for n, s in configs]

@@ -109,6 +109,32 @@ def test_convex_mask_against_point_polygon_test():
                     assert bool(m[y, x]) == (d > 0), (x, y, d)
 
 
+def _convex_mask_numpy(P, x0, y0, x1, y1):
+    """The earlier numpy rasteriser (the compiled one must give its exact bytes)."""
+    y = np.arange(y0, y1, dtype=float)[:, None]
+    p, q = P, np.roll(P, -1, axis=0)
+    lo_y, hi_y = np.minimum(p[:, 1], q[:, 1]), np.maximum(p[:, 1], q[:, 1])
+    cross = (y >= lo_y) & (y < hi_y)
+    dy = np.where(hi_y > lo_y, q[:, 1] - p[:, 1], 1.0)
+    x = p[:, 0] + (y - p[:, 1]) * (q[:, 0] - p[:, 0]) / dy
+    xl = np.where(cross, x, np.inf).min(axis=1)
+    xr = np.where(cross, x, -np.inf).max(axis=1)
+    cols = np.arange(x0, x1, dtype=float)[None, :]
+    return ((cols >= xl[:, None]) & (cols < xr[:, None])).view(np.uint8)
+
+
+def test_convex_mask_equals_the_numpy_rasteriser():
+    """Polygons with vertices on whole and half sub-samples (spans ending exactly on a sample),
+    windows cutting them and degenerate ones: the same mask as the numpy rasteriser."""
+    rng = np.random.default_rng(8)
+    for _ in range(200):
+        pts = np.round(rng.uniform([-30, -20], [70, 60], (int(rng.integers(3, 9)), 2)) * 2) / 2
+        hull = cv2.convexHull(pts.astype(np.float32)).reshape(-1, 2).astype(float)
+        x0, y0 = (int(v) for v in rng.integers(-10, 20, 2))
+        box = (x0, y0, x0 + int(rng.integers(1, 50)), y0 + int(rng.integers(1, 40)))
+        assert np.array_equal(bake._convex_mask(hull, *box), _convex_mask_numpy(hull, *box))
+
+
 def test_planar_faces_of_the_scene():
     """The board and post boxes give 6 rectangular faces each, the floor one; every face's
     outline is its triangles' union and its normal points away from the part's centre."""

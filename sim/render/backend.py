@@ -436,20 +436,27 @@ class FrameRenderer:
         one after a new crop size) records its kernels, later ones replay them with the new
         pose and seed, skipping the trace of the integrator in Python (half the crops' CPU
         time). The bytes equal the plain call's (tests/test_render_fast.py)."""
+        import drjit as dr
+
         # one frozen function per (laser scene, batch sensor): a recording is keyed by the
         # layout of its inputs' JIT variables, not by their scalar properties (a film's size)
         key = (id(scene), id(sensor))
         frozen = self._frozen_laser.get(key)
         if frozen is None:
-            import drjit as dr
-
             spp = self.laser_spp
 
             def render(scene, sensor, seed):
                 return mi.render(scene, sensor=sensor, spp=spp, seed=seed)
 
             frozen = self._frozen_laser[key] = dr.freeze(render)
-        return frozen(scene, sensor, seed)
+        # kernels this small (tens of thousands of samples) run faster on one thread than with
+        # the pool's start and sync cost: about half the crops' CPU time
+        threads = dr.thread_count()
+        dr.set_thread_count(1)
+        try:
+            return frozen(scene, sensor, seed)
+        finally:
+            dr.set_thread_count(threads)
 
     def _vehicle_dict(self) -> dict:
         """The vehicle's body (:class:`~laserbench.sim.scene.description.VehicleSpec`) as a
@@ -491,7 +498,10 @@ class FrameRenderer:
         phi = self._orientation[j]
         return math.cos(phi) * ref + math.sin(phi) * np.cross(d, ref)
 
-    def _set_pose(self, pose: Pose, truth: FrameTruth | None = None) -> None:
+    def _set_pose(self, pose: Pose, truth: FrameTruth | None = None,
+                  camera: bool = True) -> None:
+        """Place the vehicle's body, the full-frame sensors (``camera``: not needed when the
+        ambient pass comes from the bake) and the lasers at ``pose``."""
         M = mi.ScalarTransform4f(world_from_camera(pose).tolist())
         if self.scene.vehicle.body:  # the body moves with the vehicle
             v, _ = self.scene.vehicle.box()
@@ -499,9 +509,10 @@ class FrameRenderer:
             self._ambient_params["vehicle.vertex_positions"] = mi.Float(
                 world.astype(np.float32).ravel())
             self._ambient_params.update()
-        self._sensor_params["to_world"] = M
-        self._sensor_params.update()
-        if self._occlusion is not None:
+        if camera:
+            self._sensor_params["to_world"] = M
+            self._sensor_params.update()
+        if camera and self._occlusion is not None:
             self._occ_sensor_params["to_world"] = M
             self._occ_sensor_params.update()
         if self.has_lasers:
@@ -667,21 +678,22 @@ class FrameRenderer:
         """Linear passes at ``pose``; ``seed`` (uint32) seeds Mitsuba's samplers."""
         if self._gaussian_beam.any() and lasers_on:  # the beams' radii at their dots
             truth = truth or self.caster.frame(pose)
-        self._set_pose(pose, truth if lasers_on else None)
         baked = self.bake is not None and self.bake.usable(pose) and (
             self.crop_mode or not lasers_on)
+        self._set_pose(pose, truth if lasers_on else None, camera=not baked)
         if baked:  # the ambient light from the bake; full-frame lasers still need a render
             arr = self.bake.render(self.render_camera.camera, pose)
         else:
             img = mi.render(self._ambient, sensor=self._sensor, spp=self.scene.render.spp,
                             seed=int(seed) & 0xFFFFFFFF)
             arr = np.array(img, dtype=np.float32)
-        if self._occlusion is not None and not baked:
-            occ = mi.render(self._ambient, sensor=self._occ_sensor, integrator=self._occlusion,
-                            spp=self.scene.render.sky_spp, seed=offset_seed(seed, SKY_SAMPLER))
-            arr[..., 1] += np.array(occ, dtype=np.float32)[..., 1]
-        # the sky's control variate is unbiased but can dip a pixel below 0 by noise
-        arr[..., 1] = np.maximum(arr[..., 1], 0.0)
+            if self._occlusion is not None:
+                occ = mi.render(self._ambient, sensor=self._occ_sensor,
+                                integrator=self._occlusion, spp=self.scene.render.sky_spp,
+                                seed=offset_seed(seed, SKY_SAMPLER))
+                arr[..., 1] += np.array(occ, dtype=np.float32)[..., 1]
+            # the sky's control variate is unbiased but can dip a pixel below 0 by noise
+            arr[..., 1] = np.maximum(arr[..., 1], 0.0)
         groups = []
         if self.crop_mode and lasers_on:
             groups = self._laser_crops(pose, truth or self.caster.frame(pose),

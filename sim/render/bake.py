@@ -41,6 +41,7 @@ import math
 from dataclasses import dataclass
 
 import cv2
+import numba
 import numpy as np
 
 from laserbench.sim.seeds import seed_sequence
@@ -248,6 +249,8 @@ class AmbientBake:
                                                         -faces[i].part))
         self.order = order
         self._tiled: dict = {}
+        self._planes: list | None = None  # the per-frame sub-sample planes (render)
+        self._cover: np.ndarray | None = None
         self.sun = [None] * len(faces)
         self.sky = [None] * len(faces)
         self.open_sky = [0.5 * (1.0 - f.n[2]) for f in faces]  # world up is -e3
@@ -355,8 +358,16 @@ class AmbientBake:
             y1 = int(min(math.ceil(sub[:, 1].max()) + 1, Hs))
             polys[i] = (x0, y0, x1, y1, sub)
         lights = [(c, e) for c, e in ((0, self.sun_e), (1, self.sky_e)) if e > 0]
-        planes = {c: np.zeros((Hs, Ws), np.float32) for c, _ in lights}
-        cover = np.zeros((Hs, Ws), bool)  # sub-samples a nearer face already owns
+        # sub-sample planes reused from frame to frame (fresh zeros of this size cost their
+        # page faults every frame); they never leave this method
+        if self._planes is None or self._planes[0].shape != (Hs, Ws):
+            self._planes = [np.zeros((Hs, Ws), np.float32) for _ in range(2)]
+            self._cover = np.zeros((Hs, Ws), bool)
+        planes = {c: self._planes[c] for c, _ in lights}
+        for plane in planes.values():
+            plane.fill(0.0)
+        cover = self._cover  # sub-samples a nearer face already owns
+        cover.fill(False)
         for i, (x0, y0, x1, y1, sub) in reversed(list(polys.items())):  # nearest first
             if x1 <= x0 or y1 <= y0 or not lights:
                 continue
@@ -472,16 +483,32 @@ def _convex_mask(P: np.ndarray, x0: int, y0: int, x1: int, y1: int) -> np.ndarra
     """(y1 - y0, x1 - x0) uint8: 1 where the sample point (x, y) (integer coordinates, the
     sub-sample centres) lies inside the convex polygon P (k, 2): x in [x_left, x_right) of the
     polygon's span on row y (OpenCV's fillPoly marks every pixel the polygon touches)."""
-    y = np.arange(y0, y1, dtype=float)[:, None]
-    p, q = P, np.roll(P, -1, axis=0)
-    lo_y, hi_y = np.minimum(p[:, 1], q[:, 1]), np.maximum(p[:, 1], q[:, 1])
-    cross = (y >= lo_y) & (y < hi_y)
-    dy = np.where(hi_y > lo_y, q[:, 1] - p[:, 1], 1.0)
-    x = p[:, 0] + (y - p[:, 1]) * (q[:, 0] - p[:, 0]) / dy
-    xl = np.where(cross, x, np.inf).min(axis=1)
-    xr = np.where(cross, x, -np.inf).max(axis=1)
-    cols = np.arange(x0, x1, dtype=float)[None, :]
-    return ((cols >= xl[:, None]) & (cols < xr[:, None])).view(np.uint8)
+    out = np.zeros((y1 - y0, x1 - x0), np.uint8)
+    _fill_convex_rows(np.ascontiguousarray(P, np.float64), x0, y0, out)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _fill_convex_rows(P, x0, y0, out):  # pragma: no cover (compiled)
+    """Row spans of :func:`_convex_mask`: on row y, x_left/x_right are the least/greatest x
+    where an edge (p, q) with min(p_y, q_y) <= y < max(p_y, q_y) crosses it."""
+    k = P.shape[0]
+    rows, cols = out.shape
+    for r in range(rows):
+        y = float(y0 + r)
+        xl, xr = np.inf, -np.inf
+        for e in range(k):
+            px, py = P[e, 0], P[e, 1]
+            qx, qy = P[(e + 1) % k, 0], P[(e + 1) % k, 1]
+            if min(py, qy) <= y < max(py, qy):
+                x = px + (y - py) * (qx - px) / (qy - py)
+                xl, xr = min(xl, x), max(xr, x)
+        if xr <= xl:
+            continue
+        a = max(math.ceil(xl) - x0, 0)  # first integer column >= x_left
+        b = min(math.ceil(xr) - x0, cols)  # columns < x_right
+        for c in range(a, b):
+            out[r, c] = 1
 
 
 def _clip(P: np.ndarray, axis: int, bound: float, sign: float) -> np.ndarray:
