@@ -44,6 +44,26 @@ def band_max(x):
     return out
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _band_and_histogram(bands, hist, y, sig):
+    """Fold row y of a signal ``sig`` (W,) into the column maxima of its band of 8 rows and,
+    at even rows, its even columns into ``hist`` (4, 512): four interleaved histograms (no
+    store-to-load stall), bin = value + 255."""
+    W = sig.shape[0]
+    if y & 7 == 0:
+        _copy_row(bands[y >> 3], sig)
+    else:
+        _max_row(bands[y >> 3], sig)
+    if y & 1 == 0:
+        for i in range(0, W - 6, 8):
+            hist[0, sig[i] + 255] += 1
+            hist[1, sig[i + 2] + 255] += 1
+            hist[2, sig[i + 4] + 255] += 1
+            hist[3, sig[i + 6] + 255] += 1
+        for i in range(((W - 6 + 7) // 8) * 8 if W > 6 else 0, W, 2):
+            hist[0, sig[i] + 255] += 1
+
+
 @_jit
 def tile_flags(x, seed_level, low_level):
     """(ceil(H / 8), ceil(W / 8)) uint8 flags of the 8 x 8 px tiles of ``x`` (H, W): bit 0 set
@@ -86,9 +106,9 @@ def merge_boxes(boxes):
 @_jit
 def tile_windows(flags, tile, H, W, max_windows, max_share):
     """Windows (k, 4) [x0, y0, x1, y1) px holding every blob of pixels above the low level that
-    has a pixel above the seed level (``flags``: :func:`tile_flags`), and True; an empty (0, 4) array and False when there would
-    be more than ``max_windows`` groups or the windows would cover more than ``max_share`` of
-    the H x W frame (a flooded frame: label it whole).
+    has a pixel above the seed level (``flags``: :func:`tile_flags`), and True; an empty (0, 4)
+    array and False when there would be more than ``max_windows`` groups or the windows would
+    cover more than ``max_share`` of the H x W frame (a flooded frame: label it whole).
 
     The tiles holding a value above either level are grouped
     8-connected on the tile grid: a blob's pixels are 8-connected, so its tiles are too and it
@@ -389,18 +409,7 @@ def background_stats(image, rows, yi0, yi1, yb0, yb1):
             sig[i] = np.int16(src[i]) - brow[i]
             m = max(m, brow[i])
         bmax = max(bmax, m)
-        if y & 7 == 0:
-            _copy_row(bands[y >> 3], sig)
-        else:
-            _max_row(bands[y >> 3], sig)
-        if y & 1 == 0:
-            for i in range(0, W - 6, 8):  # four interleaved histograms: no store-to-load stall
-                hist[0, sig[i] + 255] += 1
-                hist[1, sig[i + 2] + 255] += 1
-                hist[2, sig[i + 4] + 255] += 1
-                hist[3, sig[i + 6] + 255] += 1
-            for i in range(((W - 6 + 7) // 8) * 8 if W > 6 else 0, W, 2):
-                hist[0, sig[i] + 255] += 1
+        _band_and_histogram(bands, hist, y, sig)
     total = hist[0, :511] + hist[1, :511] + hist[2, :511] + hist[3, :511]
     return bands, total, bmax
 
@@ -527,18 +536,7 @@ def difference_stats(on, off, r, m):
         for i in range(W):
             mx = max(mx, drow[i])
         fmax = max(fmax, mx)
-        if y & 7 == 0:
-            _copy_row(bands[y >> 3], sig)
-        else:
-            _max_row(bands[y >> 3], sig)
-        if y & 1 == 0:
-            for i in range(0, W - 6, 8):  # four interleaved histograms: no store-to-load stall
-                hist[0, sig[i] + 255] += 1
-                hist[1, sig[i + 2] + 255] += 1
-                hist[2, sig[i + 4] + 255] += 1
-                hist[3, sig[i + 6] + 255] += 1
-            for i in range(((W - 6 + 7) // 8) * 8 if W > 6 else 0, W, 2):
-                hist[0, sig[i] + 255] += 1
+        _band_and_histogram(bands, hist, y, sig)
     total = hist[0, :511] + hist[1, :511] + hist[2, :511] + hist[3, :511]
     return bands, total, fmax
 

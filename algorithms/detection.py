@@ -53,10 +53,15 @@ bias the estimate. Each detection carries ``saturated`` (any pixel at or above
 Speed (issue 15)
 ----------------
 The outputs are those of the straightforward whole-frame code (tests/_detection_reference.py,
-compared field by field in tests/test_detection_fast.py); only the work differs. The seeded
-detectors find where to look from the maxima of 8 x 8 px tiles, label the hysteresis blobs only
-in windows around the seeded tile groups (laid side by side in one small mosaic, one OpenCV
-call for all of them) and fall back to the whole frame when the windows would cover much of it.
+compared field by field in tests/test_detection_fast.py); only the work differs, and the hot
+loops are compiled (numba, :mod:`._detect_kernels`). Every detector first reads the frame once
+for the 8 x 8 px tiles above its levels; the paper's detector then runs cv2.findContours only
+on the windows around the tile groups (laid side by side in one small mosaic), the seeded
+detectors label their hysteresis blobs only there (a compiled flood fill that sums each blob's
+moments exactly, in integers), and a crowded frame falls back to the whole frame. The adaptive
+detector's background (cell means, median, cv2's fixed-point INTER_LINEAR up-sampling, bit for
+bit) and the difference detector's dilation and subtraction are computed in the same pass as the
+tile maxima and the noise histogram, and the signal itself only inside the windows.
 scripts/bench_detection.py times each detector beside the old code and raw OpenCV.
 
 Band-pass operation
