@@ -86,3 +86,29 @@ def test_model_undefined_start_is_reported(np_rng):
     status, *_ = K.lm_solve(-0.5, np.array([0, 0, 1.0]), *rows, np.full(N, 300.0),
                             np.full(N, 200.0), cam, kind, k, 11.1, 50, 1e-9)
     assert status == -1
+
+
+def test_group_test_kernel_equals_the_frozen_reference(np_rng):
+    # the compiled group test (Cramer solves, a leading-minor test of the eigenvalue margin)
+    # against the pre-issue-15 numpy one (LAPACK eigvalsh and solve), also where a laser's
+    # removal leaves (h, p3) undetermined (NaN) and where a laser has no dots
+    import _estimation_reference as ref
+    from laserbench.algorithms.estimation import laser_group_test
+    N, n = 120, 6
+    laser = np_rng.integers(0, n - 1, N)  # laser n - 1 has no dots
+    J = np_rng.standard_normal((N, 2, 3))
+    J = J[:, :, :1] * np_rng.standard_normal((N, 1, 3))  # rank one per dot, as the estimator's
+    res = 0.3 * np_rng.standard_normal((N, 2))
+    cases = [(J.copy(), "random")]
+    Jd = J.copy()
+    Jd[laser != 0, :, 2] = 0.0  # only laser 0 sees t2: without it the rest is singular
+    cases.append((Jd, "laser 0 needed"))
+    for Jc, name in cases:
+        T, m, share = laser_group_test(res, Jc, laser, n, 0.3, 1.2)
+        T0, m0, share0 = ref.laser_group_test(res, Jc, laser, n, 0.3, 1.2)
+        np.testing.assert_array_equal(np.isnan(T), np.isnan(T0), err_msg=name)
+        np.testing.assert_array_equal(m, m0)
+        np.testing.assert_allclose(T, T0, rtol=1e-9, err_msg=name)
+        np.testing.assert_allclose(share, share0, rtol=1e-9, atol=1e-12, err_msg=name)
+        assert np.isnan(T[n - 1])
+    assert np.isnan(T[0]) and np.isfinite(T[1:n - 1]).all()  # the singular case was exercised
