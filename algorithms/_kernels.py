@@ -269,10 +269,19 @@ def tangent_basis3(p3):
 
 
 @numba.njit(**_JIT)
-def _cost2(h, p3, r, l, Rr, Rl, u, v, cam, kind, k):
-    """(ok, |res|^2) of the model at (h, p3): ok False where some dot is not ahead of its laser
-    and of the camera (estimation._Model)."""
+def _rows(h, p3, B, r, l, Rr, Rl, u, v, cam, kind, k, Pl, G, res, JtJ, Jtr):
+    """The model at (h, p3) (estimation.solve): the residuals, the rank-one Jacobian rows
+    d(u, v)/d(h, t) = Pl g^T of every dot and the Gauss-Newton sums J^T J = sum |Pl|^2 g g^T,
+    J^T res = sum (Pl . res) g; fills Pl (2, N), G (3, N), res (N, 2), JtJ (3, 3), Jtr (3,).
+
+    Returns (ok, |res|^2): ok False (and the outputs partly filled) where some dot is not ahead
+    of its laser and of the camera (s > 0 finite, rho_3 > 1e-9): the model is undefined there.
+    """
     fx, fy, cx, cy = cam[0], cam[1], cam[2], cam[3]
+    for a in range(3):
+        Jtr[a] = 0.0
+        for b in range(3):
+            JtJ[a, b] = 0.0
     c2 = 0.0
     for i in range(r.shape[1]):
         alpha = p3[0] * Rl[0, i] + p3[1] * Rl[1, i] + p3[2] * Rl[2, i]
@@ -287,36 +296,13 @@ def _cost2(h, p3, r, l, Rr, Rl, u, v, cam, kind, k):
             return False, 0.0
         iz = 1.0 / z
         x, y = (r[0, i] + s * l[0, i]) * iz, (r[1, i] + s * l[1, i]) * iz
-        if kind != 0:
-            x, y = _distort(kind, k, x, y)
-        ru, rv = u[i] - (cx + fx * x), v[i] - (cy + fy * y)
-        c2 += ru * ru + rv * rv
-    return True, c2
-
-
-@numba.njit(**_JIT)
-def _rows(h, p3, B, r, l, Rr, Rl, u, v, cam, kind, k, Pl, G, res, JtJ, Jtr):
-    """The rank-one Jacobian rows d(u, v)/d(h, t) = Pl g^T of every dot at (h, p3) and the
-    Gauss-Newton sums J^T J = sum |Pl|^2 g g^T, J^T res = sum (Pl . res) g (estimation.solve's
-    docstring): fills Pl (2, N), G (3, N), res (N, 2), JtJ (3, 3), Jtr (3,). The model must be
-    defined at (h, p3) (_cost2 ok)."""
-    fx, fy, cx, cy = cam[0], cam[1], cam[2], cam[3]
-    for a in range(3):
-        Jtr[a] = 0.0
-        for b in range(3):
-            JtJ[a, b] = 0.0
-    for i in range(r.shape[1]):
-        alpha = p3[0] * Rl[0, i] + p3[1] * Rl[1, i] + p3[2] * Rl[2, i]
-        beta = h * p3[2] - (p3[0] * Rr[0, i] + p3[1] * Rr[1, i] + p3[2] * Rr[2, i])
-        s = beta / alpha
-        iz = 1.0 / (r[2, i] + s * l[2, i])
-        x, y = (r[0, i] + s * l[0, i]) * iz, (r[1, i] + s * l[1, i]) * iz
         dx, dy = (l[0, i] - x * l[2, i]) * iz, (l[1, i] - y * l[2, i]) * iz  # d(x, y)/ds
         if kind != 0:
             d00, d01, d11 = _distort_jac(kind, k, x, y)
             dx, dy = d00 * dx + d01 * dy, d01 * dx + d11 * dy
             x, y = _distort(kind, k, x, y)
         ru, rv = u[i] - (cx + fx * x), v[i] - (cy + fy * y)
+        c2 += ru * ru + rv * rv
         res[i, 0], res[i, 1] = ru, rv
         P0, P1 = dx * fx, dy * fy
         Pl[0, i], Pl[1, i] = P0, P1
@@ -338,6 +324,7 @@ def _rows(h, p3, B, r, l, Rr, Rl, u, v, cam, kind, k, Pl, G, res, JtJ, Jtr):
         Jtr[1] += a * g1
         Jtr[2] += a * g2
     JtJ[1, 0], JtJ[2, 0], JtJ[2, 1] = JtJ[0, 1], JtJ[0, 2], JtJ[1, 2]
+    return True, c2
 
 
 @numba.njit(**_JIT)
@@ -370,32 +357,34 @@ def _quad3(A, x):
 @numba.njit(**_JIT)
 def lm_solve(h, p3, r, l, Rr, Rl, u, v, cam, kind, k, w, max_iter, tol):
     """Levenberg-Marquardt-damped Gauss-Newton, Eq. (27), on (h, p3) in the tangent plane (the
-    loop of estimation.solve).
+    loop of estimation.solve). Each trial step evaluates the model with its rows at once
+    (:func:`_rows`), so an accepted step's rows are the next iteration's normal equations.
 
-    Returns (status, h, p3 (3,), iterations, converged): status -1 when the model is undefined
-    at the start (a dot behind its laser), else 0.
+    Returns (status, h, p3 (3,), iterations, converged, B (3, 2), JtJ (3, 3), Pl (2, N),
+    G (3, N), res (N, 2)), the last five at the returned (h, p3); status -1 when the model is
+    undefined at the start (a dot behind its laser; nothing else is meaningful then), else 0.
     """
     N = r.shape[1]
     p = p3 / math.sqrt(p3[0] * p3[0] + p3[1] * p3[1] + p3[2] * p3[2])
-    ok, c2 = _cost2(h, p, r, l, Rr, Rl, u, v, cam, kind, k)
+    Pl, G, res = np.empty((2, N)), np.empty((3, N)), np.empty((N, 2))
+    Pl2, G2, res2 = np.empty((2, N)), np.empty((3, N)), np.empty((N, 2))
+    JtJ, Jtr, JtJ2, Jtr2 = np.empty((3, 3)), np.empty(3), np.empty((3, 3)), np.empty(3)
+    A, g, dx, p_new = np.empty((3, 3)), np.empty(3), np.empty(3), np.empty(3)
+    B = tangent_basis3(p)
+    ok, c2 = _rows(h, p, B, r, l, Rr, Rl, u, v, cam, kind, k, Pl, G, res, JtJ, Jtr)
     if not ok:
-        return -1, h, p, 0, False
+        return -1, h, p, 0, False, B, JtJ, Pl, G, res
     cost = 0.5 * w * c2
     lam = 1e-5
     converged = False
     it = 0
-    Pl, G, res = np.empty((2, N)), np.empty((3, N)), np.empty((N, 2))
-    JtJ, Jtr, A, g = np.empty((3, 3)), np.empty(3), np.empty((3, 3)), np.empty(3)
-    dx, p_new = np.empty(3), np.empty(3)
     for it in range(1, max_iter + 1):
-        B = tangent_basis3(p)
-        _rows(h, p, B, r, l, Rr, Rl, u, v, cam, kind, k, Pl, G, res, JtJ, Jtr)
         for a in range(3):
             g[a] = w * Jtr[a]
             for b in range(3):
                 A[a, b] = w * JtJ[a, b]
         step_ok = False
-        h_new, cost_new = h, cost
+        h_new, cost_new, B_new = h, cost, B
         for _ in range(30):
             if not _solve3(A, g, lam, dx):
                 lam *= 10.0
@@ -407,7 +396,9 @@ def lm_solve(h, p3, r, l, Rr, Rl, u, v, cam, kind, k, w, max_iter, tol):
             for a in range(3):
                 p_new[a] /= nn
             if h_new > 0 and p_new[2] > 0:
-                ok, c2 = _cost2(h_new, p_new, r, l, Rr, Rl, u, v, cam, kind, k)
+                B_new = tangent_basis3(p_new)
+                ok, c2 = _rows(h_new, p_new, B_new, r, l, Rr, Rl, u, v, cam, kind, k, Pl2, G2,
+                               res2, JtJ2, Jtr2)
                 if ok:
                     cost_new = 0.5 * w * c2
                     if cost_new <= cost:
@@ -422,19 +413,22 @@ def lm_solve(h, p3, r, l, Rr, Rl, u, v, cam, kind, k, w, max_iter, tol):
         small = (_quad3(A, dx) < 1e-6
                  or (abs(dx[0]) < tol * max(h, 1e-3) and math.hypot(dx[1], dx[2]) < tol))
         rel = (cost - cost_new) <= 1e-15 * max(cost, 1e-300)
-        h, cost = h_new, cost_new
+        h, cost, B = h_new, cost_new, B_new
         p = p_new.copy()
+        Pl, Pl2, G, G2, res, res2 = Pl2, Pl, G2, G, res2, res  # the accepted step's rows
+        JtJ, JtJ2, Jtr, Jtr2 = JtJ2, JtJ, Jtr2, Jtr
         lam = max(lam / 3.0, 1e-12)
         if small or rel:
             converged = True
             break
-    return 0, h, p, it, converged
+    return 0, h, p, it, converged, B, JtJ, Pl, G, res
 
 
 @numba.njit(**_JIT)
 def solution_rows(h, p3, r, l, Rr, Rl, u, v, cam, kind, k):
-    """At a solution (h, p3): (B (3, 2), JtJ (3, 3), Pl (2, N), G (3, N), res (N, 2)), the
-    tangent basis, the Gauss-Newton sum J^T J and the rank-one Jacobian rows and residuals."""
+    """(B (3, 2), JtJ (3, 3), Pl (2, N), G (3, N), res (N, 2)) at (h, p3): the tangent basis,
+    J^T J and the rank-one Jacobian rows and residuals (:func:`_rows`; the model must be
+    defined there)."""
     N = r.shape[1]
     B = tangent_basis3(p3)
     Pl, G, res = np.empty((2, N)), np.empty((3, N)), np.empty((N, 2))

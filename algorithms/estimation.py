@@ -294,7 +294,8 @@ def solve(rig: Rig, dots: LabelledDots, h0: float, p30: np.ndarray, sigma_px: fl
     w = 1.0 / sigma_px**2
     args = b.args()
     p30 = np.asarray(p30, float)
-    status, h, p3, it, converged = _kernels.lm_solve(float(h0), p30, *args, w, max_iter, tol)
+    status, h, p3, it, converged, B, JtJ, Pl, G, res = _kernels.lm_solve(
+        float(h0), p30, *args, w, max_iter, tol)
     if status < 0:
         # start outside the model's domain (dot behind a laser): level ground at the median
         # depth of the triangulated dots, and below every laser's exit (so each beam hits it)
@@ -302,11 +303,10 @@ def solve(rig: Rig, dots: LabelledDots, h0: float, p30: np.ndarray, sigma_px: fl
         depth = depth[np.isfinite(depth) & (depth > 0)]
         h = float(np.median(depth)) if depth.size else 1.0
         h = max(h, float(np.max(b.Rr[2])) + 0.05)
-        status, h, p3, it, converged = _kernels.lm_solve(h, np.array([0, 0, 1.0]), *args, w,
-                                                         max_iter, tol)
+        status, h, p3, it, converged, B, JtJ, Pl, G, res = _kernels.lm_solve(
+            h, np.array([0, 0, 1.0]), *args, w, max_iter, tol)
         if status < 0:
             raise NoAnswer("no plane start puts every dot ahead of its laser")
-    B, JtJ, Pl, G, res = _kernels.solution_rows(h, p3, *args)
     return _Solve(float(h), p3, w * JtJ, B, res, int(it), bool(converged), Pl, G,
                   _beam_terms(Pl, G, res))
 
