@@ -249,3 +249,26 @@ def test_regular_laser_grid_matches_a_1024_spp_reference(camera, inclination, sp
     assert err < min(0.01, err_old)
     if camera == "paper":
         assert err < 0.004
+
+
+def test_pipelined_sequence_equals_frame_by_frame(tmp_path):
+    """``render_sequence`` (Mitsuba on one thread, the bake's warps on two, the read-out in
+    order on a third) writes the bytes of the same frames rendered and read out one by one on
+    one thread, laser-off frames included."""
+    from pathlib import Path
+
+    sc = _scene("sun")
+    seed, frames = 4, 5
+    fr = render.FrameRenderer(sc)
+    render.render_sequence(sc, frames, seed, tmp_path / "piped", laser_off=True, renderer=fr)
+    serial = tmp_path / "serial"
+    (serial / "frames").mkdir(parents=True)
+    poses = render.sequence_poses(sc, frames, seed)
+    read = render.SequenceReadout(sc, seed, serial, False)
+    for k in range(frames):
+        read(render.render_frame_light(fr, poses, seed, k, True))
+    names = sorted(p.name for p in (tmp_path / "piped" / "frames").iterdir())
+    assert len(names) == 2 * frames
+    for name in names:
+        assert (Path(tmp_path / "piped" / "frames" / name).read_bytes()
+                == (serial / "frames" / name).read_bytes()), name

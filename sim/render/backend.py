@@ -50,8 +50,9 @@ from laserbench.sim.render import llvm
 
 __all__ = ["RENDER_SCALE", "LASER_GRID_ERROR", "CUTOFF_IN_ALPHA_W", "PROFILE_TEXELS", "cuda_usable",
            "resolve_variant", "select_variant",
-           "laser_profile", "sensor_dict", "RenderedFrame", "FrameRenderer",
-           "FrameLight", "sequence_poses", "render_frame_light", "SequenceReadout",
+           "laser_profile", "sensor_dict", "RenderedFrame", "PendingPasses", "FrameRenderer",
+           "FrameLight", "sequence_poses", "render_frame_light", "finish_frame_light",
+           "SequenceReadout",
            "in_order_behind", "render_sequence", "cie_y_reference", "world_from_camera"]
 
 _LIBLLVM = llvm.configure()
@@ -162,6 +163,19 @@ class RenderedFrame:
     truth: FrameTruth
     pose: Pose
     lasers_on: bool
+
+
+@dataclass(frozen=True, eq=False)
+class PendingPasses:
+    """A frame's Mitsuba work, done (:meth:`FrameRenderer.begin`): the traced ambient passes
+    (H_r, W_r, 3) or the bake's plan of them, the laser crops per wavelength group;
+    :meth:`FrameRenderer.finish` makes the :class:`~laserbench.sim.sensor.Passes`."""
+
+    ambient: np.ndarray | None
+    plan: object | None
+    groups: list
+    lasers_on: bool
+    seed: int
 
 
 class FrameRenderer:
@@ -675,14 +689,22 @@ class FrameRenderer:
     # ---------------------------------------------------------------- rendering
     def passes(self, pose: Pose, seed: int, lasers_on: bool = True,
                truth: FrameTruth | None = None) -> Passes:
-        """Linear passes at ``pose``; ``seed`` (uint32) seeds Mitsuba's samplers."""
+        """Linear passes at ``pose``; ``seed`` (uint32) seeds Mitsuba's samplers:
+        :meth:`finish` of :meth:`begin`."""
+        return self.finish(self.begin(pose, seed, lasers_on, truth))
+
+    def begin(self, pose: Pose, seed: int, lasers_on: bool = True,
+              truth: FrameTruth | None = None) -> "PendingPasses":
+        """The part of :meth:`passes` that calls Mitsuba (on the thread that renders): the pose,
+        the traced ambient pass or the bake's plan of it, the laser crops."""
         if self._gaussian_beam.any() and lasers_on:  # the beams' radii at their dots
             truth = truth or self.caster.frame(pose)
         baked = self.bake is not None and self.bake.usable(pose) and (
             self.crop_mode or not lasers_on)
         self._set_pose(pose, truth if lasers_on else None, camera=not baked)
+        arr = plan = None
         if baked:  # the ambient light from the bake; full-frame lasers still need a render
-            arr = self.bake.render(self.render_camera.camera, pose)
+            plan = self.bake.plan(self.render_camera.camera, pose)
         else:
             img = mi.render(self._ambient, sensor=self._sensor, spp=self.scene.render.spp,
                             seed=int(seed) & 0xFFFFFFFF)
@@ -698,14 +720,23 @@ class FrameRenderer:
         if self.crop_mode and lasers_on:
             groups = self._laser_crops(pose, truth or self.caster.frame(pose),
                                        offset_seed(seed, SUN_SAMPLER))
+        return PendingPasses(arr, plan, groups, lasers_on, seed)
+
+    def finish(self, pending: "PendingPasses") -> Passes:
+        """The rest of :meth:`passes`, OpenCV and numpy only (any thread, beside the next
+        frames' :meth:`begin`): the bake's warps, the remap to the real camera, the filter's
+        gain and the speckle."""
+        arr = pending.ambient if pending.plan is None else self.bake.draw(pending.plan)
+        groups = pending.groups
+        if groups:
             arr[..., 2] = groups[0] if len(groups) == 1 else 0.0
         arr = self.render_camera.remap(arr) / np.float32(RENDER_SCALE)
         arr *= self.filter.gain  # ones without a filter
         if len(groups) > 1:  # each wavelength through the filter at its own transmission
             arr[..., 2] = sum(self.render_camera.remap(img) / np.float32(RENDER_SCALE)
                               * f.gain[..., 2] for img, f in zip(groups, self._filters))
-        if lasers_on and self.scene.optics.speckle:  # sim/optics/speckle.py
-            arr[..., 2] *= self._speckle(seed, arr[..., 2] > 0)
+        if pending.lasers_on and self.scene.optics.speckle:  # sim/optics/speckle.py
+            arr[..., 2] *= self._speckle(pending.seed, arr[..., 2] > 0)
         return Passes(arr[..., 0], arr[..., 1], arr[..., 2])
 
     def _speckle(self, seed: int, where: np.ndarray | None = None) -> np.ndarray:
@@ -824,17 +855,27 @@ def sequence_poses(scene: Scene, frames: int, seed: int) -> list[Pose]:
 
 
 def render_frame_light(fr: FrameRenderer, poses: list[Pose], seed: int, k: int,
-                       laser_off: bool) -> FrameLight:
-    """Render frame k's passes (and its laser-off passes with ``laser_off``) and their truth."""
+                       laser_off: bool, finish: bool = True) -> FrameLight:
+    """Render frame k's passes (and its laser-off passes with ``laser_off``) and their truth;
+    with ``finish = False`` only their Mitsuba part (:class:`PendingPasses` in place of the
+    passes, for :func:`finish_frame_light` on another thread)."""
+    stage = fr.passes if finish else fr.begin
     pose_on = poses[2 * k]
     truth_on = fr.truth(pose_on)
-    on = fr.passes(pose_on, _frame_seeds(seed, k, True)[0], True, truth_on)
+    on = stage(pose_on, _frame_seeds(seed, k, True)[0], True, truth_on)
     if not laser_off:
         return FrameLight(k, on, truth_on, pose_on)
     pose_off = poses[2 * k + 1]
     truth_off = fr.truth(pose_off)
-    off = fr.passes(pose_off, _frame_seeds(seed, k, False)[0], False, truth_off)
+    off = stage(pose_off, _frame_seeds(seed, k, False)[0], False, truth_off)
     return FrameLight(k, on, truth_on, pose_on, off, truth_off, pose_off)
+
+
+def finish_frame_light(fr: FrameRenderer, light: FrameLight) -> FrameLight:
+    """The frame of :func:`render_frame_light` (``finish = False``) with its passes finished
+    (:meth:`FrameRenderer.finish`)."""
+    return replace(light, on=fr.finish(light.on),
+                   off=None if light.off is None else fr.finish(light.off))
 
 
 class SequenceReadout:
@@ -900,21 +941,29 @@ class SequenceReadout:
                             "saturated": None})
 
 
-def in_order_behind(jobs, render, read_out, depth: int = 2) -> list:
-    """``read_out(render(job))`` for every job, in order, with each read-out on one worker thread
-    overlapping the rendering of the next jobs (Mitsuba releases the GIL); at most ``depth``
-    rendered jobs wait, bounding the passes held in memory."""
+def in_order_behind(jobs, render, read_out, depth: int = 2, finish=None,
+                    finish_threads: int = 2) -> list:
+    """``read_out(finish(render(job)))`` for every job, in order: ``render`` on this thread,
+    ``finish`` (optional) on ``finish_threads`` worker threads in any order, ``read_out`` on one
+    worker thread in job order, each overlapping the rendering of the next jobs (Mitsuba,
+    OpenCV and numpy release the GIL); at most ``depth`` rendered jobs wait, bounding the passes
+    held in memory."""
     from collections import deque
     from concurrent.futures import ThreadPoolExecutor
 
     results = []
     pending: deque = deque()
-    with ThreadPoolExecutor(max_workers=1) as pool:
+    with ThreadPoolExecutor(max_workers=1) as pool, \
+            ThreadPoolExecutor(max_workers=finish_threads if finish else 1) as finishing:
         for job in jobs:
             light = render(job)
             while len(pending) >= depth:
                 results.append(pending.popleft().result())
-            pending.append(pool.submit(read_out, light))
+            if finish is None:
+                pending.append(pool.submit(read_out, light))
+            else:  # the read-out waits for its frame's finish (frames finish in any order)
+                done = finishing.submit(finish, light)
+                pending.append(pool.submit(lambda done=done: read_out(done.result())))
         while pending:
             results.append(pending.popleft().result())
     return results
@@ -938,7 +987,8 @@ def render_sequence(scene: Scene, frames: int, seed: int, out_dir: str | Path, *
     (:func:`laserbench.sim.render.footprint.dot_statistics`). Every file is written atomically;
     the same seed gives the same bytes, and the extra outputs leave the others' bytes unchanged.
 
-    Stages: :func:`sequence_poses`, then per frame :func:`render_frame_light` (Mitsuba) and
+    Stages: :func:`sequence_poses`, then per frame :func:`render_frame_light` (its Mitsuba
+    part), :func:`finish_frame_light` (the bake's warps; two threads) and
     :class:`SequenceReadout` (sensor, images, label) overlapped by :func:`in_order_behind`,
     then the sequence's files.
 
@@ -970,14 +1020,15 @@ def render_sequence(scene: Scene, frames: int, seed: int, out_dir: str | Path, *
     poses = sequence_poses(scene, frames, seed)
     t0 = time.perf_counter()
     ks = range(frames)
-    def render(k):  # Mitsuba calls stay on this thread; the worker reads out and writes
-        light = render_frame_light(fr, poses, seed, k, laser_off)
+    def render(k):  # Mitsuba calls stay on this thread; workers finish, read out and write
+        light = render_frame_light(fr, poses, seed, k, laser_off, finish=False)
         if depth or mask:
             light = replace(light, surfaces=fr.surface_map(light.pose_on))
         return light
 
     records = in_order_behind(progress(ks) if progress else ks, render,
-                              SequenceReadout(scene, seed, out, exr, depth, mask, dot_stats))
+                              SequenceReadout(scene, seed, out, exr, depth, mask, dot_stats),
+                              depth=3, finish=lambda light: finish_frame_light(fr, light))
     seconds = time.perf_counter() - t0
     write_labels(out, records)
     write_rig(out / "rig.json", scene.rig)

@@ -156,6 +156,29 @@ def _fib_lattice(n: int) -> np.ndarray:
     return np.stack([k / n, (k * fib[-2] % n) / n], 1)
 
 
+@dataclass(frozen=True, eq=False)
+class _Draw:
+    """One warp of a face over an image rect of sub-samples: the albedo's (map, matrix,
+    border) and per light (channel, scale, None for a constant light or the bake's (values,
+    matrix, value outside)); ``mask`` (uint8) marks the sub-samples the face shows."""
+
+    rect: tuple
+    size: tuple
+    mask: np.ndarray
+    albedo: tuple
+    light: list
+
+
+@dataclass(frozen=True, eq=False)
+class _Plan:
+    """A frame's ambient warps (:meth:`AmbientBake.plan`), for :meth:`AmbientBake.draw`."""
+
+    shape: tuple  # (H, W) pixels
+    ss: int
+    channels: list
+    draws: list
+
+
 class _Grid:
     """A bake on a regular grid of texel centres ``lo + texel * (i, j)`` over a face's region,
     filled lazily in square tiles of :data:`TILE` texels as frames need them, or a constant.
@@ -249,8 +272,6 @@ class AmbientBake:
                                                         -faces[i].part))
         self.order = order
         self._tiled: dict = {}
-        self._planes: list | None = None  # the per-frame sub-sample planes (render)
-        self._cover: np.ndarray | None = None
         self.sun = [None] * len(faces)
         self.sky = [None] * len(faces)
         self.open_sky = [0.5 * (1.0 - f.n[2]) for f in faces]  # world up is -e3
@@ -326,7 +347,14 @@ class AmbientBake:
 
     def render(self, camera, pose) -> np.ndarray:
         """(H, W, 3) float32 ambient passes (sun, sky, 0) of the pinhole ``camera`` at ``pose``,
-        in the scaled units of the traced pass."""
+        in the scaled units of the traced pass: :meth:`draw` of :meth:`plan`."""
+        return self.draw(self.plan(camera, pose))
+
+    def plan(self, camera, pose) -> "_Plan":
+        """Everything of a frame that touches the bake's state: the faces' image polygons and
+        masks, the warps to draw, the bake tiles they need (baked now, by Mitsuba ray tests)
+        and the albedo sources. Call it on the thread that renders; :meth:`draw` may then run
+        on any thread, beside the next frames' plans (filled tiles never change)."""
         W, H, ss = camera.width, camera.height, self.ss
         R, Q = np.asarray(pose.R, float), np.asarray(pose.position, float)
         K = np.array([[camera.fx, 0, camera.cx], [0, camera.fx, camera.cy], [0, 0, 1.0]])
@@ -358,16 +386,8 @@ class AmbientBake:
             y1 = int(min(math.ceil(sub[:, 1].max()) + 1, Hs))
             polys[i] = (x0, y0, x1, y1, sub)
         lights = [(c, e) for c, e in ((0, self.sun_e), (1, self.sky_e)) if e > 0]
-        # sub-sample planes reused from frame to frame (fresh zeros of this size cost their
-        # page faults every frame); they never leave this method
-        if self._planes is None or self._planes[0].shape != (Hs, Ws):
-            self._planes = [np.zeros((Hs, Ws), np.float32) for _ in range(2)]
-            self._cover = np.zeros((Hs, Ws), bool)
-        planes = {c: self._planes[c] for c, _ in lights}
-        for plane in planes.values():
-            plane.fill(0.0)
-        cover = self._cover  # sub-samples a nearer face already owns
-        cover.fill(False)
+        cover = np.zeros((Hs, Ws), bool)  # sub-samples a nearer face already owns
+        draws = []
         for i, (x0, y0, x1, y1, sub) in reversed(list(polys.items())):  # nearest first
             if x1 <= x0 or y1 <= y0 or not lights:
                 continue
@@ -386,19 +406,15 @@ class AmbientBake:
                 for tx in range(x0, x1, CULL_TILE):
                     m = mask[ty - y0:ty - y0 + CULL_TILE, tx - x0:tx - x0 + CULL_TILE]
                     if m.any():
-                        self._draw(i, sub_to_plane, src, (tx, ty, tx + m.shape[1],
-                                                          ty + m.shape[0]),
-                                   m.view(np.uint8), lights, planes)
-        out = np.zeros((H, W, 3), np.float32)
-        for c, plane in planes.items():
-            out[..., c] = plane if ss == 1 else cv2.resize(plane, (W, H),
-                                                           interpolation=cv2.INTER_AREA)
-        return out
+                        rect = (tx, ty, tx + m.shape[1], ty + m.shape[0])
+                        draws.append(self._warps(i, sub_to_plane, src, rect, m.view(np.uint8),
+                                                 lights))
+        return _Plan((H, W), ss, [c for c, _ in lights], draws)
 
-    def _draw(self, i, sub_to_plane, src, rect, mask, lights, planes) -> None:
-        """Face ``i``'s light at the sub-samples of ``rect`` = (x0, y0, x1, y1) where ``mask``
-        (uint8, the rect's shape) is set, into ``planes`` (one per light); ``sub_to_plane``
-        (3, 3) maps sub-samples to the face's plane, ``src`` is its :meth:`_albedo_source`."""
+    def _warps(self, i, sub_to_plane, src, rect, mask, lights) -> "_Draw":
+        """Face ``i``'s warps at the sub-samples of ``rect`` = (x0, y0, x1, y1) where ``mask``
+        (uint8, the rect's shape) is set, its bake tiles baked; ``sub_to_plane`` (3, 3) maps
+        sub-samples to the face's plane, ``src`` is its :meth:`_albedo_source`."""
         x0, y0, x1, y1 = rect
         f = self.faces[i]
         dst_to_plane = sub_to_plane @ _offset(x0, y0)  # rect sub-sample -> (s, t, 1)
@@ -413,18 +429,45 @@ class AmbientBake:
             for g in (self.sun[i], self.sky[i]):
                 g.ensure()
         amap, shift, border = src
-        a = cv2.warpPerspective(amap, shift @ self._to_texel(f) @ dst_to_plane, size,
-                                flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=border)
+        albedo = (amap, shift @ self._to_texel(f) @ dst_to_plane, border)
+        light = []
         for c, e in lights:
             g, open_value = (self.sun[i], self.open_sun[i]) if c == 0 else \
                 (self.sky[i], self.open_sky[i])
-            scale = self.k[f.part][c] * e / (math.pi if c == 0 else 1.0)
+            scale = float(self.k[f.part][c] * e / (math.pi if c == 0 else 1.0))
             if g.const is not None:
-                val = cv2.multiply(a, float(scale * g.const))
-            else:
-                val = cv2.multiply(a, _warp(g, dst_to_plane, size, open_value),
-                                   scale=float(scale))
-            cv2.copyTo(val, mask, planes[c][y0:y1, x0:x1])
+                light.append((c, scale * g.const, None))
+            else:  # the bake's values as they are now (tiles once filled never change)
+                light.append((c, scale, (g.values, g.from_plane() @ dst_to_plane, open_value)))
+        return _Draw(rect, size, mask, albedo, light)
+
+    @staticmethod
+    def draw(plan: "_Plan") -> np.ndarray:
+        """(H, W, 3) float32 ambient passes of a :meth:`plan`: its warps (bilinear, as
+        Mitsuba's bitmap), composited and box-averaged to pixels. OpenCV and numpy only."""
+        (H, W), ss = plan.shape, plan.ss
+        planes = {c: np.zeros((H * ss, W * ss), np.float32) for c in plan.channels}
+        for d in plan.draws:
+            x0, y0, x1, y1 = d.rect
+            amap, M, border = d.albedo
+            a = cv2.warpPerspective(amap, M, d.size, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                    borderMode=border)
+            for c, scale, bake in d.light:
+                if bake is None:
+                    val = cv2.multiply(a, scale)
+                else:
+                    values, Mb, outside = bake
+                    b = cv2.warpPerspective(values, Mb, d.size,
+                                            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                            borderMode=cv2.BORDER_CONSTANT,
+                                            borderValue=float(outside))
+                    val = cv2.multiply(a, b, scale=scale)
+                cv2.copyTo(val, d.mask, planes[c][y0:y1, x0:x1])
+        out = np.zeros((H, W, 3), np.float32)
+        for c, plane in planes.items():
+            out[..., c] = plane if ss == 1 else cv2.resize(plane, (W, H),
+                                                           interpolation=cv2.INTER_AREA)
+        return out
 
     def _to_texel(self, f: Face) -> np.ndarray:
         """(3, 3) plane coordinates (s, t, 1) -> texel coordinates of face ``f``'s albedo map
@@ -468,15 +511,6 @@ class AmbientBake:
 def _offset(x0: int, y0: int) -> np.ndarray:
     """(3, 3) translation by (x0, y0): a rect's own pixel coordinates to the image's."""
     return np.array([[1, 0, x0], [0, 1, y0], [0, 0, 1.0]])
-
-
-def _warp(g: _Grid, dst_to_plane: np.ndarray, size, outside: float) -> np.ndarray | float:
-    """Bake ``g`` at the ROI's sub-samples (bilinear; ``outside`` beyond its region)."""
-    if g.const is not None:
-        return np.float32(g.const)
-    M = g.from_plane() @ dst_to_plane
-    return cv2.warpPerspective(g.values, M, size, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                               borderMode=cv2.BORDER_CONSTANT, borderValue=float(outside))
 
 
 def _convex_mask(P: np.ndarray, x0: int, y0: int, x1: int, y1: int) -> np.ndarray:
