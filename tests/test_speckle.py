@@ -93,7 +93,11 @@ def test_rendered_speckle_is_seeded_and_has_the_contrast():
     plain = backend.FrameRenderer(base).passes(pose, seed=3)
     assert np.array_equal(a.laser, b.laser) and not np.array_equal(a.laser, c.laser)
     lit = plain.laser > 0.2 * plain.laser.max()
-    ratio = a.laser[lit] / plain.laser[lit]
+    # the contrast over the lit pixels of 24 exposures: a dot lights about 46, and one
+    # exposure's std of their ratios strays by 10-25 % (0.115 against 0.153 seen), 24
+    # exposures' by about 3 %
+    ratio = np.concatenate([fr.passes(pose, seed=s).laser[lit] / plain.laser[lit]
+                            for s in range(3, 27)])
     assert float(ratio.std()) == pytest.approx(pixel_contrast(650.0, 2.0, 6.0, 2), rel=0.25)
 
 
