@@ -46,7 +46,7 @@ __all__ = ["GroupWeights", "spectral_weight", "group_weights", "pixel_rays", "of
            "camera_equation_factor", "discrete_gaussian", "blur", "conversion_gain", "expected_dn",
            "Exposure", "fixed_pattern", "expose", "AutoExposure", "Passes", "Readout", "ExposureSequence",
            "DISTORTION_SUPERSAMPLE", "FOOTPRINT_SUBSAMPLES", "distortion_jacobian_fd",
-           "area_ratio", "RenderCamera", "render_camera_from_camera"]
+           "area_ratio", "RenderCamera", "render_camera_from_camera", "warm_up"]
 
 
 # --------------------------------------------------------------------------- band weights
@@ -292,6 +292,18 @@ def _read_out(rate, exposure_s, dark_e_s, has_fpn, prnu, dark, offset, full_well
         electrons[i] = e
         read = e + read_noise_e * z + (offset[i] if has_fpn else 0.0)
         dn[i] = min(max(np.rint(black_dn + read * dn_per_e), 0.0), dn_max)
+
+
+def warm_up(sensor: SensorSpec) -> None:
+    """Compile, or load from numba's cache, the read-out's kernels for the array types a render's
+    read-out passes them (float32 passes strided as ``FrameRenderer.passes`` gives them, the
+    ``sensor``'s DN type and fixed pattern), in the calling thread. ``render_sequence`` calls it
+    before its read-out thread starts, so that numba's LLVM does not compile in one thread while
+    Mitsuba's drjit compiles in another (two LLVM instances in one process)."""
+    a = np.zeros((2, 2, 3), np.float32)
+    out = np.empty((2, 2), np.float32)
+    _radiance_rate(a[..., 0], a[..., 1], a[..., 2], 1.0, True, out, out)
+    expose(out, 1e-3, 1.0, sensor, np.random.default_rng(0))
 
 
 class AutoExposure:

@@ -248,3 +248,26 @@ def test_xoshiro_words_are_the_published_generator_s():
     b = words(seed_state(np.random.default_rng(8)), 50)
     assert np.array_equal(a, b) and not np.array_equal(a, words(seed_state(
         np.random.default_rng(9)), 50))
+
+
+def test_sequence_readout_compiles_its_kernels_before_the_read_out_thread(tmp_path):
+    """After SequenceReadout is built (render_sequence's main thread), reading out a rendered
+    frame compiles no new kernel: numba's LLVM stays off the read-out thread, where it would run
+    beside Mitsuba's drjit compiling the next frame."""
+    from laserbench.algorithms.io import write_rig
+    from laserbench.sim import sensor as S
+    from laserbench.sim.render.backend import (FrameRenderer, SequenceReadout,
+                                               render_frame_light, sequence_poses)
+    from laserbench.sim.scene.description import load_scene
+    from laserbench.algorithms.rigs import design_rig
+
+    cam = Camera(width=94, height=60, fx=651.13 / 8, fy=651.13 / 8, cx=46.5, cy=29.5)
+    write_rig(tmp_path / "rig.json", design_rig(cam))
+    (tmp_path / "small.toml").write_text('name = "small"\nrig = "rig.json"\n[render]\nspp = 1\n')
+    scene = load_scene(tmp_path / "small.toml")
+    fr = FrameRenderer(scene)
+    sr = SequenceReadout(scene, 0, tmp_path / "out", False)
+    n = (len(S._read_out.signatures), len(S._radiance_rate.signatures))
+    sr(render_frame_light(fr, sequence_poses(scene, 1, 0), 0, 0, True))
+    assert (len(S._read_out.signatures), len(S._radiance_rate.signatures)) == n
+    assert (tmp_path / "out" / "frames" / "000000.png").exists()

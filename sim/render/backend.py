@@ -67,7 +67,7 @@ from laserbench.sim.scene.pose import Pose  # noqa: E402
 from laserbench.sim.scene.description import Scene  # noqa: E402
 from laserbench.sim.scene.textures import prefilter  # noqa: E402
 from laserbench.sim.sensor import (Exposure, GroupWeights, Passes, Readout,  # noqa: E402
-                                   group_weights, render_camera_from_camera)
+                                   group_weights, render_camera_from_camera, warm_up)
 from laserbench.sim.render.scene_dict import (CUTOFF_IN_ALPHA_W, PROFILE_TEXELS,  # noqa: E402
                                               frame_matrix, laser_profile, sampler_dict,
                                               sensor_dict, world_from_camera, write_ply)
@@ -889,6 +889,7 @@ class SequenceReadout:
                  mask: bool = False, dot_stats: bool = False):
         self.readout = Readout.for_scene(scene)
         self.camera = self.readout.sequence()
+        warm_up(scene.sensor)  # numba's kernels here, not on the read-out thread beside Mitsuba
         self.seed, self.out, self.exr = seed, out, exr
         self.depth, self.mask, self.dot_stats = depth, mask, dot_stats
 
