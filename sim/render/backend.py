@@ -1029,7 +1029,10 @@ def render_sequence(scene: Scene, frames: int, seed: int, out_dir: str | Path, *
 
     records = in_order_behind(progress(ks) if progress else ks, render,
                               SequenceReadout(scene, seed, out, exr, depth, mask, dot_stats),
-                              depth=3, finish=lambda light: finish_frame_light(fr, light))
+                              depth=3, finish=lambda light: finish_frame_light(fr, light),
+                              # the warps' threads follow this process's share of the cores
+                              # (OpenCV's: sim/data/executors.py sets it per worker)
+                              finish_threads=max(1, min(2, cv2.getNumThreads())))
     seconds = time.perf_counter() - t0
     write_labels(out, records)
     write_rig(out / "rig.json", scene.rig)
