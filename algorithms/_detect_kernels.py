@@ -14,6 +14,10 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+__all__ = ["band_max", "tile_flags", "merge_boxes", "tile_windows", "threshold_mosaic",
+           "contour_stats", "blob_sums", "cell_means", "background_rows", "background_stats",
+           "background_fill", "flags_from_bands", "difference_stats", "difference_fill"]
+
 _jit = numba.njit(cache=True, nogil=True)
 
 
