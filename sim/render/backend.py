@@ -1027,12 +1027,19 @@ def render_sequence(scene: Scene, frames: int, seed: int, out_dir: str | Path, *
             light = replace(light, surfaces=fr.surface_map(light.pose_on))
         return light
 
-    records = in_order_behind(progress(ks) if progress else ks, render,
-                              SequenceReadout(scene, seed, out, exr, depth, mask, dot_stats),
-                              depth=3, finish=lambda light: finish_frame_light(fr, light),
-                              # the warps' threads follow this process's share of the cores
-                              # (OpenCV's: sim/data/executors.py sets it per worker)
-                              finish_threads=max(1, min(2, cv2.getNumThreads())))
+    # the stages run side by side on this process's share of the cores (OpenCV's thread count:
+    # sim/data/executors.py sets it per worker): the warps get up to two threads of their own,
+    # and OpenCV's pool inside each call only adds its start and sync cost (the warps of the
+    # default frame alone: 17 CPU ms on one OpenCV thread, 28 on two)
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        records = in_order_behind(progress(ks) if progress else ks, render,
+                                  SequenceReadout(scene, seed, out, exr, depth, mask, dot_stats),
+                                  depth=3, finish=lambda light: finish_frame_light(fr, light),
+                                  finish_threads=max(1, min(2, threads)))
+    finally:
+        cv2.setNumThreads(threads)
     seconds = time.perf_counter() - t0
     write_labels(out, records)
     write_rig(out / "rig.json", scene.rig)
