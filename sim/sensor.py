@@ -245,6 +245,8 @@ def expose(rate_e_s: np.ndarray, exposure_s: float, gain: float, sensor: SensorS
     if rate.dtype not in (np.float32, np.float64):
         rate = rate.astype(np.float64)
     rate = np.ascontiguousarray(rate)
+    if not np.isfinite(rate).all():  # the sampler's loops need a finite mean
+        raise ValueError("expose: the electron rate holds NaN or infinite values")
     fpn = fixed_pattern(sensor, rate.shape)
     state = seed_state(rng)
     dn = np.empty(rate.shape, np.uint8 if sensor.bits == 8 else np.uint16)
@@ -301,8 +303,9 @@ def warm_up(sensor: SensorSpec) -> None:
     before its read-out thread starts, so that numba's LLVM does not compile in one thread while
     Mitsuba's drjit compiles in another (two LLVM instances in one process)."""
     a = np.zeros((2, 2, 3), np.float32)
+    factor = np.ones((2, 2), np.float32)
     out = np.empty((2, 2), np.float32)
-    _radiance_rate(a[..., 0], a[..., 1], a[..., 2], 1.0, True, out, out)
+    _radiance_rate(a[..., 0], a[..., 1], a[..., 2], 1.0, True, factor, out)
     expose(out, 1e-3, 1.0, sensor, np.random.default_rng(0))
 
 

@@ -271,3 +271,34 @@ def test_sequence_readout_compiles_its_kernels_before_the_read_out_thread(tmp_pa
     sr(render_frame_light(fr, sequence_poses(scene, 1, 0), 0, 0, True))
     assert (len(S._read_out.signatures), len(S._radiance_rate.signatures)) == n
     assert (tmp_path / "out" / "frames" / "000000.png").exists()
+
+
+def test_expose_refuses_a_rate_that_is_not_finite():
+    """A NaN or infinite rate is an error, not an endless loop of the Poisson sampler."""
+    from laserbench.sim.scene.description import SensorSpec
+    from laserbench.sim.sensor import expose
+
+    for bad in (np.nan, np.inf):
+        rate = np.full((4, 4), 1e5, np.float32)
+        rate[1, 2] = bad
+        with pytest.raises(ValueError, match="NaN or infinite"):
+            expose(rate, 1e-3, 1.0, SensorSpec(), np.random.default_rng(0))
+
+
+def test_warm_up_reads_no_uninitialised_memory(monkeypatch):
+    """``warm_up`` reads only arrays it filled: with every ``np.empty`` full of NaN it still
+    runs (it once took its camera factor from an empty array: garbage rates, on a reused heap,
+    sent the sampler into an endless loop inside a dataset worker)."""
+    from laserbench.sim import sensor
+    from laserbench.sim.scene.description import SensorSpec
+
+    empty = np.empty
+
+    def nan_empty(shape, dtype=float, *args, **kw):
+        a = empty(shape, dtype, *args, **kw)
+        if np.issubdtype(a.dtype, np.floating):
+            a.fill(np.nan)
+        return a
+
+    monkeypatch.setattr(sensor.np, "empty", nan_empty)
+    sensor.warm_up(SensorSpec())
