@@ -68,6 +68,13 @@ def _band_and_histogram(bands, hist, y, sig):
             hist[0, sig[i] + 255] += 1
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _histogram_total(hist):
+    """The four interleaved histograms of :func:`_band_and_histogram` summed, (511,) bins of
+    the values -255..255."""
+    return hist[0, :511] + hist[1, :511] + hist[2, :511] + hist[3, :511]
+
+
 @_jit
 def tile_flags(x, seed_level, low_level):
     """(ceil(H / 8), ceil(W / 8)) uint8 flags of the 8 x 8 px tiles of ``x`` (H, W): bit 0 set
@@ -414,7 +421,7 @@ def background_stats(image, rows, yi0, yi1, yb0, yb1):
             m = max(m, brow[i])
         bmax = max(bmax, m)
         _band_and_histogram(bands, hist, y, sig)
-    total = hist[0, :511] + hist[1, :511] + hist[2, :511] + hist[3, :511]
+    total = _histogram_total(hist)
     return bands, total, bmax
 
 
@@ -541,7 +548,7 @@ def difference_stats(on, off, r, m):
             mx = max(mx, drow[i])
         fmax = max(fmax, mx)
         _band_and_histogram(bands, hist, y, sig)
-    total = hist[0, :511] + hist[1, :511] + hist[2, :511] + hist[3, :511]
+    total = _histogram_total(hist)
     return bands, total, fmax
 
 

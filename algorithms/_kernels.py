@@ -119,6 +119,13 @@ def _dot(h, p0, p1, p2, r0, r1, r2, l0, l1, l2, Rr0, Rr1, Rr2, Rl0, Rl1, Rl2, ca
 
 
 @numba.njit(**_JIT)
+def _dot_row(h, p0, p1, p2, q, r, l, Rr, Rl, cam, kind, k):
+    """:func:`_dot` of row q of the stacked (N, 3) arrays r, l, R r and R l."""
+    return _dot(h, p0, p1, p2, r[q, 0], r[q, 1], r[q, 2], l[q, 0], l[q, 1], l[q, 2], Rr[q, 0],
+                Rr[q, 1], Rr[q, 2], Rl[q, 0], Rl[q, 1], Rl[q, 2], cam, kind, k)
+
+
+@numba.njit(**_JIT)
 def project_rows(h, p3, r, l, Rr, Rl, cam, kind, k, uv_out, s_out, front_out):
     """Eqs. (13)-(16) for N dots and one plane (h, p3), as ``predict_dots`` (without
     Jacobians): writes uv (N, 2) px, s (N,) m and front (N,) (s > 0, finite, rho_3 > 1e-9)
@@ -159,9 +166,8 @@ def nearest_d2(h, p3, sel, r, l, Rr, Rl, uv_pad, counts, cam, kind, k):
             f = sel[i]
             for j in range(n):
                 q = f * n + j
-                front, s, u, v, on = _dot(h[c], p0, p1, p2, r[q, 0], r[q, 1], r[q, 2], l[q, 0],
-                                          l[q, 1], l[q, 2], Rr[q, 0], Rr[q, 1], Rr[q, 2],
-                                          Rl[q, 0], Rl[q, 1], Rl[q, 2], cam, kind, k)
+                front, s, u, v, on = _dot_row(h[c], p0, p1, p2, q, r, l, Rr, Rl, cam,
+                                              kind, k)
                 valid[c, i, j] = front and on
                 best = math.inf
                 for b in range(counts[f] if front and on else 0):
@@ -204,9 +210,8 @@ def assign_distances(h, p3, idx, gate, r, l, Rr, Rl, uv_pad, allowed, cam, kind,
             f = idx[i]
             for j in range(n):
                 q = f * n + j
-                front, s, u, v, on = _dot(h[c], p0, p1, p2, r[q, 0], r[q, 1], r[q, 2], l[q, 0],
-                                          l[q, 1], l[q, 2], Rr[q, 0], Rr[q, 1], Rr[q, 2],
-                                          Rl[q, 0], Rl[q, 1], Rl[q, 2], cam, kind, k)
+                front, s, u, v, on = _dot_row(h[c], p0, p1, p2, q, r, l, Rr, Rl, cam,
+                                              kind, k)
                 pu[j], pv[j], pval[j] = u, v, front and on
                 if front and on:
                     n_pred[c] += 1

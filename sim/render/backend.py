@@ -526,9 +526,9 @@ class FrameRenderer:
         if camera:
             self._sensor_params["to_world"] = M
             self._sensor_params.update()
-        if camera and self._occlusion is not None:
-            self._occ_sensor_params["to_world"] = M
-            self._occ_sensor_params.update()
+            if self._occlusion is not None:
+                self._occ_sensor_params["to_world"] = M
+                self._occ_sensor_params.update()
         if self.has_lasers:
             R, Q = np.asarray(pose.R), np.asarray(pose.position)
             rig = self.scene.rig
