@@ -300,5 +300,16 @@ def test_warm_up_reads_no_uninitialised_memory(monkeypatch):
             a.fill(np.nan)
         return a
 
+    seen = []
+    expose = sensor.expose
+
+    def recording_expose(rate, *args, **kw):
+        seen.append(np.array(rate, copy=True))
+        return expose(rate, *args, **kw)
+
     monkeypatch.setattr(sensor.np, "empty", nan_empty)
+    monkeypatch.setattr(sensor, "expose", recording_expose)
     sensor.warm_up(SensorSpec())
+    # the dummy rate it read out: zero radiance times a unit camera factor, every pixel
+    assert len(seen) == 1 and seen[0].shape == (2, 2)
+    assert np.array_equal(seen[0], np.zeros((2, 2), np.float32))
