@@ -32,7 +32,8 @@ import numpy as np
 
 __all__ = ["camera_params", "project_rows", "tangent_basis3", "lm_solve", "solution_rows",
            "beam_terms", "group_test", "nearest_d2", "assign_distances", "triangulate_rows", "plane_fit", "matched_fit", "ray_line_rows",
-           "beam_rows", "eigvalsh3", "inv3"]
+           "beam_rows", "eigvalsh3", "inv3", "noise_scale", "drift_scale", "annealed_keep",
+           "gate_round", "information_ok"]
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy")  # x / 0 -> inf or NaN, as numpy
 
@@ -531,6 +532,186 @@ def group_test(a, g, laser, n_lasers, scale_px, h):
     return T, m, share
 
 
+# --------------------------------------------------------------------------- the dot gate
+#: median of the distance of a 2-D unit Gaussian from its mean (Rayleigh): sqrt(2 ln 2)
+_RAYLEIGH_MEDIAN = math.sqrt(2.0 * math.log(2.0))
+#: what np.nan_to_num makes of +inf
+_DBL_MAX = float(np.finfo(np.float64).max)
+
+
+@numba.njit(**_JIT)
+def _sum_sq_over(x, ok, scale):
+    """(count, sum (x / scale)^2) over the entries where ``ok``."""
+    n, ss = 0, 0.0
+    for i in range(len(x)):
+        if ok[i]:
+            n += 1
+            q = x[i] / scale
+            ss += q * q
+    return n, ss
+
+
+@numba.njit(**_JIT)
+def noise_scale(across, ok, sigma_px, chi2_isf, mad_to_sigma):
+    """estimation.noise_scale from the across-beam components (N,) and ok (N,): sigma_px while
+    sum (across / sigma_px)^2 over the ok dots is within ``chi2_isf[count]`` (the chi-square
+    quantile table of estimation._chi2_table, p 1e-3), else max(sigma_px, mad_to_sigma *
+    median |across|)."""
+    n, ss = _sum_sq_over(across, ok, sigma_px)
+    if n == 0 or ss <= chi2_isf[n]:
+        return sigma_px
+    a = np.empty(n)
+    t = 0
+    for i in range(len(across)):
+        if ok[i]:
+            a[t] = abs(across[i])
+            t += 1
+    m = mad_to_sigma * np.median(a)
+    return m if m > sigma_px else sigma_px
+
+
+@numba.njit(**_JIT)
+def drift_scale(along, ok, laser, n_lasers, scale_px, chi2_isf, mad_to_sigma):
+    """estimation.drift_scale from the along-beam components (N,), ok (N,) and the lasers (N,)
+    (< n_lasers): 0 while sum (along / scale_px)^2 over the ok dots is within
+    ``chi2_isf[count - 3]``, else the median over lasers with 3 or more ok dots of
+    mad_to_sigma * median |a - median a| of their along-beam components a."""
+    n, ss = _sum_sq_over(along, ok, scale_px)
+    if n <= 3 or ss <= chi2_isf[n - 3]:
+        return 0.0
+    cnt = np.zeros(n_lasers, np.int64)
+    for i in range(len(along)):
+        if ok[i]:
+            cnt[laser[i]] += 1
+    mads = np.empty(n_lasers)
+    n_mads = 0
+    for j in range(n_lasers):
+        if cnt[j] < 3:
+            continue
+        a = np.empty(cnt[j])
+        t = 0
+        for i in range(len(along)):
+            if ok[i] and laser[i] == j:
+                a[t] = along[i]
+                t += 1
+        a = np.abs(a - np.median(a))
+        mads[n_mads] = mad_to_sigma * np.median(a)
+        n_mads += 1
+    return np.median(mads[:n_mads]) if n_mads else 0.0
+
+
+@numba.njit(**_JIT)
+def annealed_keep(d, keep, excluded_dot, gate_sigma):
+    """estimation's annealed gate: (new_keep (N,) bool, count), the dots with d <= gate_sigma
+    max(1, spread) and not excluded, spread = median(d[keep]) / sqrt(2 ln 2) (per axis)."""
+    N = len(d)
+    n_keep = 0
+    for i in range(N):
+        if keep[i]:
+            n_keep += 1
+    dk = np.empty(n_keep)
+    t = 0
+    for i in range(N):
+        if keep[i]:
+            dk[t] = d[i]
+            t += 1
+    spread = np.median(dk) / _RAYLEIGH_MEDIAN if n_keep else math.nan
+    gate = gate_sigma * (spread if spread > 1.0 else 1.0)
+    out = np.empty(N, np.bool_)
+    n_new = 0
+    for i in range(N):
+        out[i] = d[i] <= gate and not excluded_dot[i]
+        if out[i]:
+            n_new += 1
+    return out, n_new
+
+
+@numba.njit(**_JIT)
+def gate_round(h, Pl, G, res, res_all, t_all, laser, keep, excluded, sigma_px, cluttered,
+               gate_sigma, chi2_isf, mad_to_sigma, group_isf, group_effect, group_share):
+    """One round of estimation._gated_fit after a solve, Eq. (27), over the kept dots: their
+    beam terms (:func:`beam_terms`), the noise and drift scales (:func:`noise_scale`,
+    :func:`drift_scale`; sigma_px and 0 when ``cluttered``), every dot's gate distance, the
+    annealed gate (:func:`annealed_keep`) and, when it keeps the same dots, the laser group
+    test (:func:`group_test`) against its thresholds.
+
+    Parameters
+    ----------
+    h : altitude of the solve, m. Pl (2, M), G (3, M), res (M, 2) : the solve's rank-one
+    Jacobian factors and residuals over the M kept dots. res_all (N, 2) : residuals of all N
+    dots (NaN behind a laser). t_all (N, 2) : d(u, v)/dh of all dots, or (0, 2): then, when
+    every dot is kept, G_0 Pl (the same rows). laser (N,), keep (N,) bool, excluded (n,) bool :
+    the dots' lasers, the dots of the solve and the lasers rejected as a group.
+    chi2_isf, group_isf : chi-square quantile tables by degrees of freedom at p = 1e-3 and at
+    estimation.GROUP_P; group_effect, group_share : GROUP_EFFECT, GROUP_OFFSET_SHARE.
+
+    Returns
+    -------
+    (status, scale, drift, d (N,), new_keep (N,), n_new, stable, bad (n,), score (n,)):
+    status 1 when the anisotropic gate (drift > scale) needs ``t_all`` and none was given (the
+    rest is then not filled in), else 0; d the distances in noise scales (inf behind a laser);
+    stable: new_keep equals keep; bad: the lasers failing the group test (only tested when
+    stable with 3 or more dots), score T / threshold where bad, else -inf.
+    """
+    N, n = len(laser), len(excluded)
+    M = Pl.shape[1]
+    along, across, ok, g = beam_terms(Pl, G, res)
+    sub_laser = np.empty(M, np.int64)
+    t = 0
+    for i in range(N):
+        if keep[i]:
+            sub_laser[t] = laser[i]
+            t += 1
+    if cluttered:
+        scale, drift = sigma_px, 0.0
+    else:
+        scale = noise_scale(across, ok, sigma_px, chi2_isf, mad_to_sigma)
+        drift = drift_scale(along, ok, sub_laser, n, scale, chi2_isf, mad_to_sigma)
+    d = np.empty(N)
+    bad = np.zeros(n, np.bool_)
+    score = np.full(n, -math.inf)
+    if drift > scale:  # along the beams, the gate allows the vehicle's vertical drift
+        if t_all.shape[0] != N and M != N:
+            return 1, scale, drift, d, keep, 0, False, bad, score
+        for i in range(N):
+            if t_all.shape[0] == N:
+                t0, t1 = t_all[i, 0], t_all[i, 1]
+            else:
+                t0, t1 = G[0, i] * Pl[0, i], G[0, i] * Pl[1, i]
+            nt = math.hypot(t0, t1)
+            f = 1.0 / nt if nt > 0 else 1.0
+            u0, u1 = t0 * f, t1 * f
+            ru, rv = res_all[i, 0], res_all[i, 1]
+            al, ac = ru * u0 + rv * u1, rv * u0 - ru * u1
+            q = (ac / scale) ** 2 + (al / drift) ** 2
+            d[i] = math.sqrt(math.inf if math.isnan(q) else min(q, _DBL_MAX))
+    else:
+        for i in range(N):
+            q = res_all[i, 0] * res_all[i, 0] + res_all[i, 1] * res_all[i, 1]
+            if math.isnan(q):
+                q = math.inf
+            elif q == math.inf:
+                q = _DBL_MAX  # np.nan_to_num's posinf
+            d[i] = math.sqrt(q) / scale
+    excluded_dot = np.empty(N, np.bool_)
+    for i in range(N):
+        excluded_dot[i] = excluded[laser[i]]
+    new_keep, n_new = annealed_keep(d, keep, excluded_dot, gate_sigma)
+    stable = True
+    for i in range(N):
+        if new_keep[i] != keep[i]:
+            stable = False
+            break
+    if stable and n_new >= 3:
+        T, m, share = group_test(along, g, sub_laser, n, scale, h)
+        for j in range(n):
+            thr = group_isf[max(int(m[j]), 1)]
+            if T[j] > thr and T[j] > group_effect * m[j] and share[j] > group_share:
+                bad[j] = True
+                score[j] = T[j] / thr
+    return 0, scale, drift, d, new_keep, n_new, stable, bad, score
+
+
 # --------------------------------------------------------------------------- closed-form start
 @numba.njit(**_JIT)
 def triangulate_rows(d0, d1, d2, r, l, laser, R):
@@ -711,6 +892,18 @@ def eigvalsh3(A):
     """np.linalg.eigvalsh of a symmetric (3, 3) matrix (ascending), without numpy's per-call
     set-up."""
     return np.linalg.eigvalsh(A)
+
+
+@numba.njit(**_JIT)
+def information_ok(info, h):
+    """estimation's observability test: the least eigenvalue of S info S, S = diag(h, 1, 1),
+    exceeds 1e-10 times the largest, and 0."""
+    A = np.empty((3, 3))
+    for a in range(3):
+        for b in range(3):
+            A[a, b] = info[a, b] * (h if a == 0 else 1.0) * (h if b == 0 else 1.0)
+    ev = np.linalg.eigvalsh(A)
+    return ev[0] > 1e-10 * ev[2] and ev[0] > 0
 
 
 @numba.njit(**_JIT)

@@ -54,16 +54,36 @@ GATE_SIGMA = float(np.sqrt(-2.0 * np.log(1e-4)))
 
 def _frame_arrays(frames: Sequence[MeasurementFrame]):
     """The dots of m frames flattened, one pass: counts (m,), laser (K,) int, uv (K, 2) px and
-    the frames' attitudes R (m, 3, 3)."""
+    the frames' attitudes R (m, 3, 3).
+
+    Where every frame holds C-contiguous int64 labels and float64 uv and R, the arrays are
+    joined as bytes (a third of ``np.concatenate``'s cost on 100 small arrays); anything else
+    goes through ``np.concatenate`` and ``np.array``."""
     labs = [f.laser for f in frames]
-    counts = np.fromiter(map(len, labs), np.int64, len(frames))
-    lab = np.concatenate(labs).astype(np.int64, copy=False)
-    uv = np.concatenate([f.uv for f in frames]).reshape(-1, 2)
+    uvs = [f.uv for f in frames]
     Rs = [f.R for f in frames]
+    m = len(frames)
+    counts = np.fromiter(map(len, labs), np.int64, m)
+    try:
+        if ({a.dtype for a in labs} == _INT64 and {a.dtype for a in uvs} == _FLOAT64
+                and {a.dtype for a in Rs} == _FLOAT64):
+            lab = np.frombuffer(_JOIN(labs), np.int64)
+            uv = np.frombuffer(_JOIN(uvs), float)
+            R = np.frombuffer(_JOIN(Rs), float)
+            if uv.size == 2 * len(lab) and R.size == 9 * m:
+                return counts, lab, uv.reshape(-1, 2), R.reshape(-1, 3, 3)
+    except (AttributeError, BufferError, TypeError):  # lists, views: the general path
+        pass
+    lab = np.concatenate(labs).astype(np.int64, copy=False)
+    uv = np.concatenate(uvs).reshape(-1, 2)
     R = np.concatenate(Rs).reshape(-1, 3, 3)  # a third of np.array's cost on 100 (3, 3)
     if len(R) != len(Rs) or R.dtype != np.float64:  # some R not (3, 3) floats: as before
         R = np.array(Rs, float)
     return counts, lab, uv, R
+
+
+_INT64, _FLOAT64 = {np.dtype(np.int64)}, {np.dtype(np.float64)}
+_JOIN = bytearray().join  # writable, so the arrays over it are as np.concatenate's
 
 
 @dataclass(frozen=True, eq=False)
@@ -225,7 +245,6 @@ class _Solve:
     converged: bool
     Pl: np.ndarray  # (2, N), G (3, N): J[i] = outer(Pl[:, i], G[:, i])
     G: np.ndarray
-    terms: tuple  # _beam_terms of this solve (along, across, ok, g)
 
     @property
     def J(self) -> np.ndarray:
@@ -307,8 +326,7 @@ def solve(rig: Rig, dots: LabelledDots, h0: float, p30: np.ndarray, sigma_px: fl
             h, np.array([0, 0, 1.0]), *args, w, max_iter, tol)
         if status < 0:
             raise NoAnswer("no plane start puts every dot ahead of its laser")
-    return _Solve(float(h), p3, w * JtJ, B, res, int(it), bool(converged), Pl, G,
-                  _beam_terms(Pl, G, res))
+    return _Solve(float(h), p3, w * JtJ, B, res, int(it), bool(converged), Pl, G)
 
 
 def sol_rms(sol: "_Solve") -> float:
@@ -318,10 +336,10 @@ def sol_rms(sol: "_Solve") -> float:
 
 
 def _information_ok(info: np.ndarray, h: float) -> bool:
-    """The geometry is observable: (H^T W H) is well conditioned once h is scaled to 1."""
-    S = np.array([h, 1.0, 1.0])
-    ev = _kernels.eigvalsh3(np.ascontiguousarray(info * S[:, None] * S[None, :]))
-    return bool(ev[0] > 1e-10 * ev[-1] and ev[0] > 0)
+    """The geometry is observable: (H^T W H) is well conditioned once h is scaled to 1: the
+    least eigenvalue of S info S, S = diag(h, 1, 1), exceeds 1e-10 times the largest, and 0
+    (compiled, :func:`laserbench.algorithms._kernels.information_ok`)."""
+    return bool(_kernels.information_ok(np.ascontiguousarray(info, float), float(h)))
 
 
 def angles_jacobian(p3: np.ndarray, B: np.ndarray) -> np.ndarray | None:
@@ -384,6 +402,8 @@ def noise_scale(res: np.ndarray, J: np.ndarray, sigma_px: float) -> float:
     surface (a floor behind the platform, still on their beams) can inflate it. Returns
     sigma_px while sum (across / sigma_px)^2 passes its chi-square test (p = 1e-3), else
     max(sigma_px, MAD_TO_SIGMA * median |across|) (the 1-D Gaussian median-absolute to sigma factor).
+    Compiled (:func:`laserbench.algorithms._kernels.noise_scale`, which the estimator's gate
+    calls too).
 
     Parameters
     ----------
@@ -392,36 +412,23 @@ def noise_scale(res: np.ndarray, J: np.ndarray, sigma_px: float) -> float:
     sigma_px : stated pixel noise, px (the lower bound).
     """
     _, across, _, ok = beam_components(res, J[:, :, 0])
-    return _noise_scale(across, ok, sigma_px)
+    return float(_kernels.noise_scale(np.ascontiguousarray(across, float), ok, float(sigma_px),
+                                      _chi2_table(1e-3, len(across)), MAD_TO_SIGMA))
 
 
-@functools.lru_cache(maxsize=4096)
-def _chi2_isf(dof: int, p: float) -> float:
-    """Chi-square quantile with ``dof`` degrees of freedom exceeded with probability ``p``
-    (``chdtri``; cached: the gates ask for the same few on every call)."""
-    return float(chdtri(dof, p))
+def _chi2_table(p: float, n: int) -> np.ndarray:
+    """Chi-square quantiles exceeded with probability ``p``, by degrees of freedom: entry k is
+    ``chdtri(k, p)`` for k = 1 .. at least n (entry 0 is NaN). Read-only, cached per p and
+    power-of-two length, so the gates index it instead of calling scipy."""
+    return _chi2_table_sized(float(p), 1 << max(6, int(n).bit_length()))
 
 
-@functools.lru_cache(maxsize=1024)
-def _group_thresholds(counts: tuple[int, ...]) -> np.ndarray:
-    """(n,) chi-square quantiles exceeded with probability ``GROUP_P`` at each laser's dot count
-    (cached: a sequence of fits asks for the same counts again)."""
-    out = np.array([_chi2_isf(k, GROUP_P) for k in counts])
+@functools.lru_cache(maxsize=64)
+def _chi2_table_sized(p: float, size: int) -> np.ndarray:
+    out = chdtri(np.arange(size, dtype=float), p)
+    out[0] = np.nan
     out.setflags(write=False)
     return out
-
-
-def _noise_scale(across: np.ndarray, ok: np.ndarray, sigma_px: float) -> float:
-    """:func:`noise_scale` from the across-beam residual components (``beam_components``)."""
-    if not ok.all():
-        if not ok.any():
-            return float(sigma_px)
-        across = across[ok]
-    # the stated sigma stands unless the across-beam residuals reject it (chi-square, p 1e-3);
-    # a median of a handful of dots would otherwise widen the gates by chance
-    if float(np.sum((across / sigma_px) ** 2)) <= _chi2_isf(len(across), 1e-3):
-        return float(sigma_px)
-    return max(float(sigma_px), MAD_TO_SIGMA * median(np.abs(across)))
 
 
 def drift_scale(res: np.ndarray, J: np.ndarray, laser: np.ndarray, scale_px: float) -> float:
@@ -432,27 +439,22 @@ def drift_scale(res: np.ndarray, J: np.ndarray, laser: np.ndarray, scale_px: flo
     one frame and the other way in the next. Returns 0 while sum (along / scale_px)^2 passes its
     chi-square test (p = 1e-3), else the median over lasers (with 3 or more dots) of the robust
     spread of each laser's along-beam residuals about their own median (MAD_TO_SIGMA * MAD): a second
-    surface shifts one laser's dots by one offset, which this does not see.
+    surface shifts one laser's dots by one offset, which this does not see. Compiled
+    (:func:`laserbench.algorithms._kernels.drift_scale`, which the estimator's gate calls too).
 
     Parameters
     ----------
     res : (N, 2) residuals, px.
     J : (N, 2, 3) d(u, v)/d(h, t1, t2); its first column is the beam's image direction.
-    laser : (N,) laser of each dot.
+    laser : (N,) laser of each dot (>= 0).
     scale_px : noise scale, px.
     """
     along, _, _, ok = beam_components(res, J[:, :, 0])
-    return _drift_scale(along, ok, laser, scale_px)
-
-
-def _drift_scale(along: np.ndarray, ok: np.ndarray, laser: np.ndarray, scale_px: float) -> float:
-    """:func:`drift_scale` from the along-beam residual components (``beam_components``)."""
-    a, lab = (along, laser) if ok.all() else (along[ok], laser[ok])
-    if len(a) <= 3 or float(np.sum((a / scale_px) ** 2)) <= _chi2_isf(len(a) - 3, 1e-3):
-        return 0.0
-    mads = [MAD_TO_SIGMA * np.median(np.abs(a[lab == j] - np.median(a[lab == j])))
-            for j in np.unique(lab) if np.sum(lab == j) >= 3]
-    return float(np.median(mads)) if mads else 0.0
+    laser = np.ascontiguousarray(laser, np.int64)
+    n_lasers = int(laser.max()) + 1 if laser.size else 1
+    return float(_kernels.drift_scale(np.ascontiguousarray(along, float), ok, laser, n_lasers,
+                                      float(scale_px), _chi2_table(1e-3, len(along)),
+                                      MAD_TO_SIGMA))
 
 
 def laser_group_test(res: np.ndarray, J: np.ndarray, laser: np.ndarray, n_lasers: int,
@@ -627,78 +629,25 @@ def _check_labelled(rig: Rig, dots: LabelledDots, sigma_px: float) -> None:
                        field="laser")
 
 
-def _gate_distances(rig: Rig, dots: LabelledDots, sub: LabelledDots, sol: _Solve,
-                    all_kept: bool, sigma_px: float, cluttered: bool):
-    """Residuals of every dot against the plane of ``sol`` and their gate distances.
-
-    Parameters
-    ----------
-    rig : calibrated rig.
-    dots : all N labelled dots.
-    sub : the dots the solve used (``dots`` itself when ``all_kept``).
-    sol : the Gauss-Newton solution, Eq. (27), over ``sub``.
-    all_kept : ``sub`` is all of ``dots`` (then ``sol.res`` are the residuals of every dot).
-    sigma_px : stated pixel noise sigma, px.
-    cluttered : hold the noise scale at ``sigma_px`` and the drift scale at 0.
-
-    Returns
-    -------
-    res_all : (N, 2) measured minus predicted (u, v), px; NaN for a dot behind its laser.
-    scale : noise scale across the beams, px (:func:`noise_scale`).
-    drift : noise scale along the beams, px (:func:`drift_scale`).
-    d : (N,) distance of each residual in noise scales (anisotropic when ``drift > scale``);
-        inf for a dot behind its laser.
-    """
-    h, p3 = sol.h, sol.p3
-    if all_kept:
-        res_all = sol.res
-    else:
-        pred = predict_dots(rig.camera, h, p3, dots.R, rig.r[dots.laser], rig.l[dots.laser])
-        res_all = np.where(pred.front[:, None], dots.uv - pred.uv, np.nan)
-    if cluttered:
-        scale, drift = float(sigma_px), 0.0
-    else:
-        if sol.terms is None:
-            along, across, _, ok = beam_components(sol.res, sol.J[:, :, 0])
-        else:
-            along, across, ok, _ = sol.terms
-        scale = _noise_scale(across, ok, sigma_px)
-        drift = _drift_scale(along, ok, sub.laser, scale)
-    if drift > scale:  # along the beams, the gate allows the vehicle's vertical drift
-        t = predict_dots(rig.camera, h, p3, dots.R, rig.r[dots.laser], rig.l[dots.laser],
-                         jac=True).duv_dh
-        along, across, _, _ = beam_components(res_all, t)
-        d = np.sqrt(np.nan_to_num((across / scale) ** 2 + (along / drift) ** 2, nan=np.inf))
-    else:
-        d2 = res_all[:, 0] * res_all[:, 0] + res_all[:, 1] * res_all[:, 1]
-        if not np.isfinite(d2).all():
-            d2 = np.nan_to_num(d2, nan=np.inf)
-        d = np.sqrt(d2) / scale
-    return res_all, scale, drift, d
+def _residuals_all(rig: Rig, dots: LabelledDots, h: float, p3: np.ndarray,
+                   jac: bool = False):
+    """Residuals (N, 2) of every dot against the plane (h, p3), px (NaN behind its laser), and
+    with ``jac`` their d(u, v)/dh (N, 2) (Eq. 13, :func:`predict_dots`)."""
+    pred = predict_dots(rig.camera, h, p3, dots.R, rig.r[dots.laser], rig.l[dots.laser],
+                        jac=jac)
+    res = np.where(pred.front[:, None], dots.uv - pred.uv, np.nan)
+    return (res, np.ascontiguousarray(pred.duv_dh, float)) if jac else res
 
 
-def _annealed_keep(d: np.ndarray, keep: np.ndarray, excluded_dot: np.ndarray,
-                   gate_sigma: float) -> np.ndarray:
-    """(N,) bool, the dots within the annealed gate.
-
-    A fit pulled by gross outliers has a wide residual spread, so only the grossest go first;
-    the gate shrinks to ``gate_sigma`` noise scales as the fit recovers.
-
-    Parameters
-    ----------
-    d : (N,) gate distances in noise scales (:func:`_gate_distances`).
-    keep : (N,) bool, the dots of the current fit.
-    excluded_dot : (N,) bool, dots of lasers rejected as a group.
-    gate_sigma : gate in noise scales.
-    """
-    spread = median(d if keep.all() else d[keep]) / np.sqrt(2.0 * np.log(2.0))  # per-axis
-    return (d <= gate_sigma * max(1.0, spread)) & ~excluded_dot
+_NO_ROWS = np.zeros((0, 2))
 
 
 def _reject_laser_group(rig: Rig, sub: LabelledDots, sol: _Solve, scale: float,
-                        gate_sigma: float, excluded: np.ndarray):
-    """Laser group test on a stable dot set: are some lasers' dots consistently inconsistent
-    with the others' (a second surface: beams passing the platform's edge onto the floor)?
+                        gate_sigma: float, excluded: np.ndarray, bad: np.ndarray,
+                        score: np.ndarray):
+    """Reject lasers whose dots are consistently inconsistent with the others' (a second
+    surface: beams passing the platform's edge onto the floor), after the laser group test
+    (:func:`laser_group_test`) on a stable dot set found ``bad`` lasers.
 
     Parameters
     ----------
@@ -708,31 +657,22 @@ def _reject_laser_group(rig: Rig, sub: LabelledDots, sol: _Solve, scale: float,
     scale : noise scale, px.
     gate_sigma : gate in noise scales (for :func:`laser_consensus`).
     excluded : (n,) bool, lasers already rejected; updated in place.
+    bad : (n,) bool, the lasers failing the group test: T above its chi-square threshold at
+        ``GROUP_P``, above ``GROUP_EFFECT`` per dot and mostly one offset
+        (``GROUP_OFFSET_SHARE``); score (n,) : T / threshold where bad.
 
     Returns
     -------
-    None when no laser fails the test (:func:`laser_group_test`, thresholds ``GROUP_P``,
-    ``GROUP_EFFECT``, ``GROUP_OFFSET_SHARE``); else the restart (h, p3): the consensus plane
-    of :func:`laser_consensus` when it rejects lasers, or ``(sol.h, sol.p3)`` after rejecting
-    the laser of the largest T / threshold.
+    The restart (h, p3): the consensus plane of :func:`laser_consensus` when it rejects lasers,
+    or ``(sol.h, sol.p3)`` after rejecting the laser of the largest score.
     """
     h, p3 = sol.h, sol.p3
-    if sol.terms is None:
-        T, m_j, share = laser_group_test(sol.res, sol.J, sub.laser, rig.n, scale, h)
-    else:
-        along, _, _, g = sol.terms
-        T, m_j, share = _group_test(along, g, sub.laser, rig.n, scale, h)
-    with np.errstate(invalid="ignore"):
-        thr = _group_thresholds(tuple(np.maximum(m_j, 1).astype(int).tolist()))
-        bad = (T > thr) & (T > GROUP_EFFECT * m_j) & (share > GROUP_OFFSET_SHARE)
-    if not bad.any():
-        return None
     cons = laser_consensus(rig, sub, scale, gate_sigma)
     if cons is not None and cons[0].any():
         excluded |= cons[0]  # the lasers off the plane most lasers agree on
         h, p3 = cons[1], cons[2]
     else:
-        excluded[int(np.argmax(np.where(bad, T / thr, -np.inf)))] = True
+        excluded[int(np.argmax(np.where(bad, score, -np.inf)))] = True
     return h, p3
 
 
@@ -767,6 +707,14 @@ def _gated_fit(rig: Rig, dots: LabelledDots, h: float, p3: np.ndarray, sigma_px:
                gate_sigma: float, max_iter: int, cluttered: bool) -> _GatedFit:
     """Fit, gate the dots, refit until the kept set is stable and passes the laser group test.
 
+    Each round solves Eq. (27) over the kept dots and gates every dot against that plane: its
+    residual's distance in noise scales (:func:`noise_scale` across the beams' images; along
+    them :func:`drift_scale` where the vehicle's vertical drift widens the scatter), against an
+    annealed gate of ``gate_sigma`` times max(1, the kept distances' median over the Rayleigh
+    median sqrt(2 ln 2)), so that a fit pulled by gross outliers first drops only the grossest.
+    When the kept set is stable the laser group test runs (:func:`laser_group_test`). One
+    compiled pass per round after the solve (:func:`laserbench.algorithms._kernels.gate_round`).
+
     Parameters
     ----------
     rig : calibrated rig.
@@ -775,37 +723,48 @@ def _gated_fit(rig: Rig, dots: LabelledDots, h: float, p3: np.ndarray, sigma_px:
     sigma_px : pixel noise sigma, px.
     gate_sigma : gate in noise scales.
     max_iter : Gauss-Newton iteration limit per solve.
-    cluttered : see :func:`estimate_labelled`.
+    cluttered : see :func:`estimate_labelled` (the noise scale stays sigma_px, the drift 0).
 
     Raises
     ------
     NoAnswer : fewer than 3 dots left to solve with.
     """
-    keep = np.ones(dots.n, bool)
+    N = dots.n
+    keep = np.ones(N, bool)
     excluded = np.zeros(rig.n, bool)  # lasers rejected as a group
     iterations = 0
     beams = _Beams(rig, dots)
+    laser = np.ascontiguousarray(dots.laser, np.int64)
+    chi2, group = _chi2_table(1e-3, N), _chi2_table(GROUP_P, N)
+    n_keep = N
     for _ in range(20 + rig.n):
         solved_keep = keep
-        all_kept = bool(keep.all())
+        all_kept = n_keep == N
         sub, sub_beams = (dots, beams) if all_kept else (dots.subset(keep), beams.subset(keep))
         if sub.n < 3:
             raise NoAnswer(f"too few dots after rejecting outliers: {sub.n} left, need at least 3")
         sol = solve(rig, sub, h, p3, sigma_px, max_iter, beams=sub_beams)
         iterations += sol.iterations
         h, p3 = sol.h, sol.p3
-        res_all, scale, drift, d = _gate_distances(rig, dots, sub, sol, all_kept, sigma_px,
-                                                   cluttered)
-        new_keep = _annealed_keep(d, keep, excluded[dots.laser], gate_sigma)
-        if new_keep.sum() < 3:
-            break
-        if np.array_equal(new_keep, keep):
-            restart = _reject_laser_group(rig, sub, sol, scale, gate_sigma, excluded)
-            if restart is None:
+        res_all = sol.res if all_kept else _residuals_all(rig, dots, h, p3)
+        t_all = _NO_ROWS
+        while True:
+            status, scale, drift, d, new_keep, n_new, stable, bad, score = _kernels.gate_round(
+                h, sol.Pl, sol.G, sol.res, res_all, t_all, laser, keep, excluded, sigma_px,
+                cluttered, gate_sigma, chi2, MAD_TO_SIGMA, group, GROUP_EFFECT,
+                GROUP_OFFSET_SHARE)
+            if status == 0:
                 break
-            h, p3 = restart
+            res_all, t_all = _residuals_all(rig, dots, h, p3, jac=True)  # anisotropic gate
+        if n_new < 3:
+            break
+        if stable:
+            if not bad.any():
+                break
+            h, p3 = _reject_laser_group(rig, sub, sol, scale, gate_sigma, excluded, bad, score)
             new_keep = keep & ~excluded[dots.laser]
-        keep = new_keep
+            n_new = int(np.count_nonzero(new_keep))
+        keep, n_keep = new_keep, n_new
     return _GatedFit(sol=sol, keep=solved_keep, excluded=excluded, h=h, p3=p3,
                      iterations=iterations, res_all=res_all, scale=scale, drift=drift)
 
@@ -857,7 +816,9 @@ def _check_fit(rig: Rig, dots: LabelledDots, fit: _GatedFit, max_iter: int, min_
                        f"dots of {need} lasers{why}")
 
 
-def _estimate_from_fit(dots: LabelledDots, fit: _GatedFit, rejected_before: int) -> Estimate:
+def _estimate_from_fit(dots: LabelledDots, fit: _GatedFit, rejected_before: int,
+                       dots_expected: int = 0, frames_flooded: int = 0,
+                       frames_cluttered: int = 0) -> Estimate:
     """The :class:`Estimate` of a checked gated fit: (h, theta, phi) by Eq. (24)'s inverse,
     phi = 0 at the pole (sin theta < 1e-6), covariance (H^T W H)^{-1} of Eq. (27) over (h, t)
     and mapped to (h, theta, phi) (:func:`covariance_angles`)."""
@@ -866,14 +827,17 @@ def _estimate_from_fit(dots: LabelledDots, fit: _GatedFit, rejected_before: int)
     theta, phi = _angles(p3)
     if math.sin(theta) < 1e-6:
         phi = 0.0
-    rms = sol_rms(sol)
+    n_used = int(np.count_nonzero(keep))
     return Estimate(h=h, p3=p3, theta=theta, phi=phi,
                     covariance=covariance_angles(cov_t, p3, sol.B), covariance_tangent=cov_t,
-                    tangent_basis=sol.B, rms_px=rms, iterations=fit.iterations,
-                    converged=sol.converged, dots_used=int(keep.sum()),
-                    dots_rejected=int((~keep).sum()) + rejected_before, residuals=fit.res_all,
+                    tangent_basis=sol.B, rms_px=sol_rms(sol), iterations=fit.iterations,
+                    converged=sol.converged, dots_used=n_used,
+                    dots_rejected=dots.n - n_used + rejected_before, residuals=fit.res_all,
                     used=keep, dots=dots, noise_px=fit.scale, drift_px=fit.drift,
-                    lasers_rejected=tuple(int(j) for j in np.flatnonzero(fit.excluded)))
+                    lasers_rejected=(tuple(int(j) for j in np.flatnonzero(fit.excluded))
+                                     if fit.excluded.any() else ()),
+                    dots_expected=dots_expected, frames_flooded=frames_flooded,
+                    frames_cluttered=frames_cluttered)
 
 
 def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
@@ -907,16 +871,26 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
         ``min_lasers`` lasers left.
     BadInput : a laser index beyond the rig.
     """
+    fit = _fit_labelled(rig, dots, sigma_px, gate_sigma, max_iter, start, min_lasers, cluttered)
+    return _estimate_from_fit(dots, fit, rejected_before)
+
+
+def _fit_labelled(rig: Rig, dots: LabelledDots, sigma_px: float, gate_sigma: float,
+                  max_iter: int, start: tuple[float, np.ndarray] | None, min_lasers: int,
+                  cluttered: bool) -> _GatedFit:
+    """The checked gated fit of :func:`estimate_labelled` (its parameters and refusals)."""
     _check_labelled(rig, dots, sigma_px)
     h, p3 = start if start is not None else initial_guess(rig, dots)
     fit = _gated_fit(rig, dots, h, p3, sigma_px, gate_sigma, max_iter, cluttered)
     _check_fit(rig, dots, fit, max_iter, min_lasers, cluttered)
-    return _estimate_from_fit(dots, fit, rejected_before)
+    return fit
 
 
-def _explained(rig: Rig, frames: Sequence[MeasurementFrame], est: Estimate,
-               min_explained: float, why: str = "", R: np.ndarray | None = None) -> int:
-    """Count the dots the fitted plane puts on the image of ``frames`` and those it explains.
+def _explained(rig: Rig, frames: Sequence[MeasurementFrame], h: float, p3: np.ndarray,
+               dots: LabelledDots, used: np.ndarray, min_explained: float, why: str = "",
+               R: np.ndarray | None = None) -> int:
+    """Count the dots the fitted plane (h, p3) puts on the image of ``frames`` and those it
+    explains (the ``used`` dots of ``dots``).
 
     A wrong plane through a few wrongly associated dots (or through texture) explains its own
     dots and few of the others it predicts; the right one explains all but the missed dots.
@@ -924,14 +898,14 @@ def _explained(rig: Rig, frames: Sequence[MeasurementFrame], est: Estimate,
     ``Estimate.dots_expected``). ``R`` : (m, 3, 3) the frames' attitudes, when known.
     """
     m, n = len(frames), rig.n
-    used = np.zeros((m, n), bool)
-    used[est.dots.frame[est.used], est.dots.laser[est.used]] = True
-    explained = int(used.sum())  # a used dot was seen: it counts as put on the image
-    fi, lj = np.nonzero(~used)
+    seen = np.zeros((m, n), bool)
+    seen[dots.frame[used], dots.laser[used]] = True
+    explained = int(np.count_nonzero(seen))  # a used dot was seen: it counts as put on the image
     expected = explained
-    if fi.size:
+    if explained < m * n:
+        fi, lj = np.nonzero(~seen)
         R = np.stack([f.R for f in frames]) if R is None else R
-        pred = predict_dots(rig.camera, est.h, est.p3, R[fi], rig.r[lj], rig.l[lj])
+        pred = predict_dots(rig.camera, h, p3, R[fi], rig.r[lj], rig.l[lj])
         expected += int(np.count_nonzero(pred.valid))
     if explained < min_explained * expected:
         raise NoAnswer(f"the plane explains {explained} of the {expected} dots it puts on the "
@@ -982,7 +956,7 @@ def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3
     flood_blobs = cam.width * cam.height / (np.pi * FLOOD_GATE_PX**2)
     all_labelled = not labels.size or int(labels.min()) >= 0
     if all_labelled:  # no frame is flooded or cluttered
-        unlabelled = is_flooded = np.zeros(len(frames), bool)
+        unlabelled = is_flooded = None
         flooded = blobs_flooded = 0
     else:
         # per frame: has unlabelled blobs (one bincount, not a numpy call per frame)
@@ -994,50 +968,50 @@ def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3
         raise NoAnswer(f"flooded: all {len(frames)} frame(s) have more than {flood_blobs:.0f} "
                        f"blobs (median {np.median(counts):.0f}): chance alone puts one within "
                        f"{FLOOD_GATE_PX:g} px of every predicted dot")
-    keep = ~is_flooded
     if flooded:
+        keep = ~is_flooded
         frames = [f for f, x in zip(frames, keep) if x]
         labels = labels[np.repeat(keep, counts)]
         R = R[keep]
     n_cluttered = 0 if max_blobs_per_laser is None or all_labelled else int(np.sum(
-        unlabelled[keep] & (counts[keep] > max_blobs_per_laser * rig.n)))
+        unlabelled[~is_flooded] & (counts[~is_flooded] > max_blobs_per_laser * rig.n)))
     cluttered = n_cluttered > 0
     if len(labels) < 3:
         raise NoAnswer(f"too few dots: {len(labels)} in {len(frames)} frame(s), need at least 3")
     need = min_explained_cluttered if cluttered else min_explained
 
-    def finish(est: Estimate) -> Estimate:
-        expected = _explained(rig, frames, est, need,
+    def finish(dots: LabelledDots, fit: _GatedFit, rejected_before: int) -> Estimate:
+        expected = _explained(rig, frames, fit.h, fit.p3, dots, fit.keep, need,
                               f"; {n_cluttered} frame(s) cluttered with more than "
                               f"{max_blobs_per_laser:g} blobs per laser" if cluttered else "", R)
-        return replace(est, dots_expected=expected, frames_flooded=flooded,
-                       frames_cluttered=n_cluttered, dots_rejected=est.dots_rejected + blobs_flooded)
+        return _estimate_from_fit(dots, fit, rejected_before + blobs_flooded, expected, flooded,
+                                  n_cluttered)
 
     if all_labelled:
         dots = (LabelledDots.from_frames(frames) if flooded
                 else LabelledDots._from_arrays(counts, labels, uv, R))
-        return finish(estimate_labelled(rig, dots, sigma_px, gate_sigma, max_iter,
-                                        min_lasers=min_lasers, cluttered=cluttered))
+        return finish(dots, _fit_labelled(rig, dots, sigma_px, gate_sigma, max_iter, None,
+                                          min_lasers, cluttered), 0)
     from .association import assign_to_plane, associate
 
     assoc = associate(frames, rig, sigma_px=sigma_px, seed=seed, widen=not cluttered)
-    est = estimate_labelled(rig, LabelledDots.from_frames(assoc.frames), sigma_px, gate_sigma,
-                            max_iter, start=assoc.start, rejected_before=assoc.rejected,
-                            min_lasers=min_lasers, cluttered=cluttered)
+    dots = LabelledDots.from_frames(assoc.frames)
+    fit = _fit_labelled(rig, dots, sigma_px, gate_sigma, max_iter, assoc.start, min_lasers,
+                        cluttered)
     # Re-check the association against the fitted plane, which predicts the dots better than
     # the association's own SVD plane; refit if it finds more dots. The gate follows the robust
     # noise scale (not the rms, which dots of a second surface inflate).
-    gate = max(1.5, 6.0 * sigma_px, 6.0 * est.noise_px, gate_sigma * est.drift_px)
-    again = assign_to_plane(frames, rig, est.h, est.p3, gate, assoc.blobs)
+    gate = max(1.5, 6.0 * sigma_px, 6.0 * fit.scale, gate_sigma * fit.drift)
+    again = assign_to_plane(frames, rig, fit.h, fit.p3, gate, assoc.blobs)
     n_again = sum(len(f.laser) for f in again.frames)
-    if n_again > est.dots_used:
+    n_used = int(np.count_nonzero(fit.keep))
+    if n_again > n_used:
+        dots2 = LabelledDots.from_frames(again.frames)
         try:
-            est2 = estimate_labelled(rig, LabelledDots.from_frames(again.frames), sigma_px,
-                                     gate_sigma, max_iter, start=(est.h, est.p3),
-                                     rejected_before=again.rejected, min_lasers=min_lasers,
-                                     cluttered=cluttered)
+            fit2 = _fit_labelled(rig, dots2, sigma_px, gate_sigma, max_iter, (fit.h, fit.p3),
+                                 min_lasers, cluttered)
         except NoAnswer:
-            est2 = None
-        if est2 is not None and est2.dots_used > est.dots_used:
-            return finish(est2)
-    return finish(est)
+            fit2 = None
+        if fit2 is not None and int(np.count_nonzero(fit2.keep)) > n_used:
+            return finish(dots2, fit2, again.rejected)
+    return finish(dots, fit, assoc.rejected)

@@ -190,19 +190,24 @@ def breakdown(repeats: int, seed: int) -> list[tuple[str, float]]:
     sol = E.solve(rig, dots, h, p3, beams=beams)
     fit = E._gated_fit(rig, dots, h, p3, 0.3, E.GATE_SIGMA, 50, False)
     est = E._estimate_from_fit(dots, fit, 0)
+    laser = np.ascontiguousarray(dots.laser, np.int64)
+    chi2, group = E._chi2_table(1e-3, dots.n), E._chi2_table(E.GROUP_P, dots.n)
+    keep, excluded = np.ones(dots.n, bool), np.zeros(rig.n, bool)
     stages = [
         ("flatten the frames (LabelledDots)", lambda: LabelledDots.from_frames(frames)),
         ("closed-form start (triangulate, plane)", lambda: initial_guess(rig, dots)),
         ("beam constants (R r, R l)", lambda: E._Beams(rig, dots)),
         ("Gauss-Newton, Eq. (27) (compiled loop, rows)",
          lambda: E.solve(rig, dots, h, p3, beams=beams)),
-        ("dot gate (noise, drift scales)",
-         lambda: E._gate_distances(rig, dots, dots, sol, True, 0.3, False)),
-        ("laser group test", lambda: E._reject_laser_group(rig, dots, sol, 0.3, E.GATE_SIGMA,
-                                                           np.zeros(rig.n, bool))),
+        ("dot gate + laser group test (compiled round)",
+         lambda: E._kernels.gate_round(sol.h, sol.Pl, sol.G, sol.res, sol.res, E._NO_ROWS, laser,
+                                       keep, excluded, 0.3, False, E.GATE_SIGMA, chi2,
+                                       E.MAD_TO_SIGMA, group, E.GROUP_EFFECT,
+                                       E.GROUP_OFFSET_SHARE)),
         ("checks + Estimate (covariance)", lambda: (E._check_fit(rig, dots, fit, 50, 5, False),
                                                     E._estimate_from_fit(dots, fit, 0))),
-        ("dots the plane explains", lambda: E._explained(rig, frames, est, 0.5)),
+        ("dots the plane explains",
+         lambda: E._explained(rig, frames, est.h, est.p3, est.dots, est.used, 0.5)),
         ("whole estimate", lambda: estimate(frames, rig)),
     ]
     return [(name, 1e3 * median_time(fn, repeats)) for name, fn in stages]

@@ -197,7 +197,6 @@ def test_rank_one_beam_terms_equal_the_jacobians(np_rng, camera):
     sol = E.solve(rig, dots, *E.initial_guess(rig, dots))
     np.testing.assert_allclose(sol.J, sol.Pl.T[:, :, None] * sol.G.T[:, None, :], rtol=1e-15)
     along, across, ok, g = E._beam_terms(sol.Pl, sol.G, sol.res)
-    assert all(np.array_equal(x, y) for x, y in zip(sol.terms, (along, across, ok, g)))
     a_ref, c_ref, t, ok_ref = E.beam_components(sol.res, sol.J[:, :, 0])
     g_ref = t[:, 0, None] * sol.J[:, 0] + t[:, 1, None] * sol.J[:, 1]
     np.testing.assert_array_equal(ok, ok_ref)
