@@ -226,3 +226,44 @@ def test_predict_dots_many_planes_by_broadcasting(np_rng):
         np.testing.assert_allclose(many.uv[i], one.uv, rtol=1e-13, atol=1e-9)
         np.testing.assert_array_equal(many.valid[i], one.valid)
         np.testing.assert_array_equal(many.front[i], one.front)
+
+
+@pytest.mark.parametrize("labelled", [True, False])
+def test_vertical_drift_same_answer(np_rng, labelled):
+    # the anisotropic gate (drift scale above the noise scale), with gross outliers so that
+    # the gate also runs over a dot set smaller than the input (residuals of every dot and
+    # their d(u, v)/dh from predict_dots)
+    rig = default_rig()
+    R = random_attitudes(np_rng, 10, jitter_deg=1.0)
+    hs = 0.80 + 0.0125 * np.sin(np.arange(10))
+    frames = []
+    for i, (Ri, hi) in enumerate(zip(R, hs)):
+        f = make_frames(rig, hi, np.radians(10.0), 0.0, Ri[None], np_rng, 0.3,
+                        labelled=labelled)[0]
+        uv = f.uv.copy()
+        if i in (2, 5, 7):
+            uv[i % len(uv)] += [9.0, -7.0]  # a gross outlier
+        frames.append(MeasurementFrame(i, f.R, uv, f.laser))
+    e = _same(frames, rig)
+    assert e is not None and e.drift_px > e.noise_px and e.dots_rejected > 0
+
+
+def test_gate_scales_equal_the_frozen_reference(np_rng):
+    # the compiled noise and drift scales (chi-square quantile tables, sequential sums) against
+    # the pre-issue-15 numpy ones, on both sides of their chi-square tests and with beams whose
+    # image direction is zero (left out)
+    from laserbench.algorithms.estimation import drift_scale, noise_scale
+    N, n = 160, 8
+    laser = np_rng.integers(0, n, N)
+    J = np_rng.standard_normal((N, 2, 1)) * np_rng.standard_normal((N, 1, 3))
+    J[:5] = 0.0
+    for spread_across, spread_along in ((0.3, 0.3), (0.3, 2.0), (1.5, 0.3), (2.0, 4.0)):
+        t = J[:, :, 0] / np.maximum(np.linalg.norm(J[:, :, 0], axis=1, keepdims=True), 1e-300)
+        across = np.stack([-t[:, 1], t[:, 0]], 1)
+        res = (spread_along * np_rng.standard_normal(N)[:, None] * t
+               + spread_across * np_rng.standard_normal(N)[:, None] * across)
+        s_new, s_old = noise_scale(res, J, 0.3), ref.noise_scale(res, J, 0.3)
+        assert s_new == pytest.approx(s_old, rel=1e-12, abs=0)
+        d_new, d_old = drift_scale(res, J, laser, s_old), ref.drift_scale(res, J, laser, s_old)
+        assert d_new == pytest.approx(d_old, rel=1e-12, abs=0)
+    assert s_old > 0.3 and d_old > 0  # the last case widened both
