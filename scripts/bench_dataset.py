@@ -13,7 +13,14 @@ The honest comparison on a machine of C cores: N workers of 1 thread each agains
 1 thread ("linear within 10 %": speed-up >= 0.9 N); and against 1 worker with all C threads
 (today's ``--workers 1``), which already renders in parallel inside one process. Rows:
 
-- ``1 worker x 1 thread``: the baseline of the speed-ups (in this process).
+- ``1 worker x 1 thread``: the baseline of the speed-ups (in this process). Its frames still
+  overlap three pipeline stages on threads of their own (``render_sequence``), so on an idle
+  machine of C >= 2 cores it keeps more than one core busy (``CPU s/frame`` x ``frames/s``), and
+  N of them cannot be N times as fast: the ceiling is C / (cores it keeps busy).
+- ``1 worker x 1 thread, on 1 core``: the same, with every thread of this process pinned to one
+  core (``os.sched_setaffinity``) for the build: one worker's worth of one core. The second
+  speed-up column and its goal compare the parallel rows with it (N workers on N cores against
+  1 worker on 1 core: the scaling question); the first with the unpinned row above.
 - ``1 worker x C threads, no scene caches (before)``: as the next row, but every sequence
   generates its textures and laser profiles afresh, as before the per-process caches.
 - ``1 worker x C threads``: ``laserbench dataset --workers 1``.
@@ -122,6 +129,28 @@ def without_scene_caches():
         textures.make_texture, backend.laser_profile = saved
 
 
+@contextmanager
+def on_one_core():
+    """Every thread of this process (and the threads it starts meanwhile) on one core, the
+    lowest of its affinity mask; the masks are restored after. Linux only (elsewhere: no-op)."""
+    if not hasattr(os, "sched_setaffinity"):
+        yield
+        return
+    tasks = Path("/proc/self/task")
+    saved = {int(t.name): os.sched_getaffinity(int(t.name)) for t in tasks.iterdir()}
+    core = {min(os.sched_getaffinity(0))}
+    for tid in saved:
+        os.sched_setaffinity(tid, core)
+    try:
+        yield
+    finally:
+        for t in tasks.iterdir():  # threads started meanwhile inherited the one core
+            try:
+                os.sched_setaffinity(int(t.name), saved.get(int(t.name), saved[os.getpid()]))
+            except OSError:  # ended meanwhile
+                pass
+
+
 def spec_toml(raw: dict) -> str:
     """The bench's spec dict as TOML (numbers, strings and lists of numbers only)."""
     def val(v):
@@ -182,7 +211,7 @@ def main(argv=None) -> int:
         spec_file.write_text(spec_toml(raw))
 
         def run(name: str, executor, workers: int, threads: str, startup: float | None,
-                goal: bool) -> None:
+                goal: bool, cores_used: int | None = None) -> None:
             """One row: ``executor`` builds the spec (an int: the command with that many
             --workers, in a fresh interpreter), ``--repeat`` times; the fastest build counts."""
             best = None
@@ -193,6 +222,7 @@ def main(argv=None) -> int:
             nonlocal ref
             ref = d if ref is None else ref
             rows.append({"config": name, "workers": workers, "threads": threads,
+                         "cores": cores_used or cores,
                          "frames": frames, "wall_s": wall, "fps": frames / wall,
                          "startup_s": startup, "cpu_per_frame": cpu / frames, "goal": goal,
                          "same_bytes": d == ref, "load1": os.getloadavg()[0]})
@@ -222,6 +252,9 @@ def main(argv=None) -> int:
         warm = partial(warm_up, spec)  # a throw-away frame: imports and kernels
         warm()  # in this process, for the one-worker rows
         run("1 worker x 1 thread", LocalExecutor(1, threads=1), 1, "1", None, False)
+        with on_one_core():
+            run("1 worker x 1 thread, on 1 core", LocalExecutor(1, threads=1), 1, "1", None,
+                False, cores_used=1)
         with without_scene_caches():
             run(f"1 worker x {cores} threads, no scene caches (before)",
                 LocalExecutor(1, threads=cores), 1, str(cores), None, False)
@@ -235,37 +268,42 @@ def main(argv=None) -> int:
             with RayExecutor(num_cpus=n, preload=WORKER_PRELOAD) as ex:
                 run(f"Ray {n} CPUs, warm", ex, n, "1 each", ex.start(warm), True)
 
-    base, cpu_base = rows[0]["fps"], rows[0]["cpu_per_frame"]
+    base, cpu_base, base_core = rows[0]["fps"], rows[0]["cpu_per_frame"], rows[1]["fps"]
     load = os.getloadavg()
     lines = [f"{len(spec.sequences)} sequences x {args.frames} frames, 752 x 480, spp "
              f"{args.spp}, indoor; {cores} cores, load average {load[0]:.2f} {load[1]:.2f} "
              f"{load[2]:.2f}" + ("" if have_ray else "; Ray row skipped (not installed or "
                                  "--no-ray)"),
-             "| configuration | threads | frames | wall (s) | frames/s | speed-up vs 1 x 1 | "
-             "goal | met | CPU s/frame | CPU vs 1 x 1 | start-up (s) | same bytes |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| configuration | cores | threads | frames | wall (s) | frames/s | speed-up vs 1 x 1 "
+             "| met | speed-up vs 1 x 1 on 1 core | met | goal | CPU s/frame | CPU vs 1 x 1 | "
+             "start-up (s) | same bytes |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        r["speedup"] = r["fps"] / base
+        r["speedup"], r["speedup_core"] = r["fps"] / base, r["fps"] / base_core
         goal = GOAL * r["workers"]
         r["goal_text"] = f">= {goal:.2f}" if r["goal"] else "-"
         r["met"] = ("yes" if r["speedup"] >= goal else "no") if r["goal"] else "-"
+        r["met_core"] = ("yes" if r["speedup_core"] >= goal else "no") if r["goal"] else "-"
         su = "-" if r["startup_s"] is None else f"{r['startup_s']:.1f}"
-        lines.append(f"| {r['config']} | {r['threads']} | {r['frames']} | {r['wall_s']:.1f} | "
-                     f"{r['fps']:.2f} | {r['speedup']:.2f} | {r['goal_text']} | {r['met']} | "
+        lines.append(f"| {r['config']} | {r['cores']} | {r['threads']} | {r['frames']} | "
+                     f"{r['wall_s']:.1f} | {r['fps']:.2f} | {r['speedup']:.2f} | {r['met']} | "
+                     f"{r['speedup_core']:.2f} | {r['met_core']} | {r['goal_text']} | "
                      f"{r['cpu_per_frame']:.2f} | {r['cpu_per_frame'] / cpu_base:.2f} | "
                      f"{su} | {'yes' if r['same_bytes'] else 'NO'} |")
     print("\n".join(lines))
     if args.csv:
         buf = io.StringIO()
         cw = csv.writer(buf, lineterminator="\n")
-        cw.writerow(["configuration", "workers", "threads", "frames", "wall_s", "frames_per_s",
-                     "speedup_vs_1x1", "goal_speedup", "met", "cpu_s_per_frame",
+        cw.writerow(["configuration", "workers", "cores", "threads", "frames", "wall_s",
+                     "frames_per_s", "speedup_vs_1x1", "met", "speedup_vs_1x1_on_1_core",
+                     "met_vs_1_core", "goal_speedup", "cpu_s_per_frame",
                      "cpu_vs_1x1", "startup_s", "same_bytes", "load1_after_row"])
         for r in rows:
-            cw.writerow([r["config"], r["workers"], r["threads"], r["frames"],
+            cw.writerow([r["config"], r["workers"], r["cores"], r["threads"], r["frames"],
                          f"{r['wall_s']:.3f}", f"{r['fps']:.3f}", f"{r['speedup']:.3f}",
+                         r["met"], f"{r['speedup_core']:.3f}", r["met_core"],
                          f"{GOAL * r['workers']:.2f}" if r["goal"] else "",
-                         r["met"], f"{r['cpu_per_frame']:.3f}",
+                         f"{r['cpu_per_frame']:.3f}",
                          f"{r['cpu_per_frame'] / cpu_base:.3f}",
                          "" if r["startup_s"] is None else f"{r['startup_s']:.3f}",
                          r["same_bytes"], f"{r['load1']:.2f}"])
