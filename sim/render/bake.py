@@ -59,8 +59,9 @@ SKY_TEXEL_M = 0.03
 SKY_RAYS = 610
 #: The floor's bake extends this many times the tallest part's height around the parts.
 SKY_MARGIN_IN_HEIGHTS = 6.0
-#: Side of the image tiles a face is warped in, sub-samples (tiles where a nearer face covers
-#: it are skipped: most of the floor behind the board).
+#: Side of the image tiles a face partly behind a nearer one is warped in, sub-samples (tiles
+#: where the nearer face covers it are skipped: most of the floor behind the board); a face
+#: with nothing nearer over its image rect is warped in one piece.
 CULL_TILE = 256
 #: Side of a bake tile, texels (bakes fill tile by tile as frames see them).
 TILE = 64
@@ -392,8 +393,10 @@ class AmbientBake:
             if x1 <= x0 or y1 <= y0 or not lights:
                 continue
             inside = _convex_mask(sub, x0, y0, x1, y1).view(bool)
-            mask = inside & ~cover[y0:y1, x0:x1]  # what this face shows
-            cover[y0:y1, x0:x1] |= inside
+            behind = cover[y0:y1, x0:x1]
+            occluded = behind.any()
+            mask = inside & ~behind if occluded else inside  # what this face shows
+            behind |= inside
             if not mask.any():
                 continue
             f = self.faces[i]
@@ -401,7 +404,11 @@ class AmbientBake:
             Hf = K @ np.column_stack([R.T @ f.e1, R.T @ f.e2, R.T @ (f.origin - Q)])
             sub_to_plane = np.linalg.inv(Hf) @ S  # sub-sample (X, Y, 1) -> (s, t, 1)
             src = self._albedo_source(f, sub_to_plane @ _offset(x0, y0), (x1 - x0, y1 - y0))
-            # warp only the tiles of the ROI where it shows (the floor behind the board)
+            if not occluded:  # nothing nearer: one warp of the whole ROI
+                draws.append(self._warps(i, sub_to_plane, src, (x0, y0, x1, y1),
+                                         mask.view(np.uint8), lights))
+                continue
+            # else warp only the tiles of the ROI where it shows (the floor behind the board)
             for ty in range(y0, y1, CULL_TILE):
                 for tx in range(x0, x1, CULL_TILE):
                     m = mask[ty - y0:ty - y0 + CULL_TILE, tx - x0:tx - x0 + CULL_TILE]
