@@ -848,12 +848,11 @@ def write_mission(out: Path, res: MissionResult, renderer, images, meas,
     ``timing`` (the stages so far) and ``write_t0`` (perf_counter at the start of writing) go to
     timing.json; mission.json holds no wall time, so the same seed writes the same bytes.
     """
-    import cv2
-
     from laserbench.algorithms.io import atomic_write_bytes, atomic_write_text, write_json, \
         write_measurements
 
     from laserbench.sim.flight.simulation import trajectory_csv
+    from laserbench.sim.png import encode_grey
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "trajectory.csv", trajectory_csv(res.log))
     write_measurements(out / "measurements.jsonl", meas)
@@ -861,8 +860,7 @@ def write_mission(out: Path, res: MissionResult, renderer, images, meas,
         (out / "frames").mkdir(exist_ok=True)
         for k, img in enumerate(images):
             tag = "_off" if (res.spec.method == "difference" and k % 2 == 1) else ""
-            ok, buf = cv2.imencode(".png", img)
-            atomic_write_bytes(out / "frames" / f"frame_{k:03d}{tag}.png", buf.tobytes())
+            atomic_write_bytes(out / "frames" / f"frame_{k:03d}{tag}.png", encode_grey(img))
     if pictures:
         from laserbench.sim.plots.mission import flight_png, planes_png
         flight_png(out / "mission_flight.png", res)
