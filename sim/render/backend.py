@@ -342,7 +342,7 @@ class FrameRenderer:
         distance, toward f tan(alpha)). The paper's camera and lasers get 2 x 2 (sigma 0.38 px
         at 2.25 m); tests/test_render_fast.py checks grids against 1024 random samples.
         """
-        if self.scene.render.laser_sampling == "random":
+        if not self.scene.render.regular_lasers:
             return 16
         sc = self.scene
         far = 1.5 * (sc.hover.altitude_m + sc.platform.height_m)
@@ -439,7 +439,7 @@ class FrameRenderer:
                      "rfilter": {"type": "box"}, "pixel_format": "rgb",
                      "component_format": "float32"},
             "sampler": sampler_dict(self.laser_spp,
-                                    regular=self.scene.render.laser_sampling == "regular"),
+                                    regular=self.scene.render.regular_lasers),
             **subs})
         self._batch_params = mi.traverse(self._batch)
         self._crop = crop
@@ -655,7 +655,7 @@ class FrameRenderer:
             self._batch_params[f"{key}.principal_point_offset_x"] = ((c - 1) / 2.0 - (rc.cx - ox)) / c
             self._batch_params[f"{key}.principal_point_offset_y"] = ((c - 1) / 2.0 - (rc.cy - oy)) / c
         self._batch_params.update()
-        if self.scene.render.laser_sampling == "regular":
+        if self.scene.render.regular_lasers:
             seed = 0  # the grid draws nothing; the seed would only reorder its sums
         img = np.array(self._laser_render(scene or self._laser_scene, self._batch,
                                           mi.UInt32(int(seed) & 0xFFFFFFFF)),

@@ -487,6 +487,11 @@ class RenderSpec:
     bake_ss: int = 2
     device: str = "auto"
 
+    @property
+    def regular_lasers(self) -> bool:
+        """Whether the laser crops' samples lie on a regular grid per pixel (no noise, no seed)."""
+        return self.laser_sampling == "regular"
+
     def __post_init__(self):
         _check(1 <= self.spp <= MAX_SPP, f"expected 1..{MAX_SPP} samples per pixel",
                "render.spp")
