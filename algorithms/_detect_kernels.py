@@ -16,7 +16,8 @@ import numpy as np
 
 __all__ = ["band_max", "tile_flags", "merge_boxes", "tile_windows", "threshold_mosaic",
            "contour_stats", "blob_sums", "cell_means", "background_rows", "background_stats",
-           "background_fill", "flags_from_bands", "difference_stats", "difference_fill"]
+           "background_fill", "flags_from_bands", "difference_stats", "difference_fill",
+           "median_of_counts", "robust_sigma_of_counts", "blob_table", "background_median"]
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -48,31 +49,47 @@ def band_max(x):
     return out
 
 
+#: Interleaved copies of the signal histograms (:func:`_band_and_histogram`): consecutive samples
+#: of a smooth signal fall in the same bin, and separate copies keep their increments from
+#: waiting on each other (a store-to-load stall per sample).
+_HIST_COPIES = 8
+_HIST_BINS = 512  # one copy: values -255..255 at bin value + 255, one spare
+
+
 @numba.njit(cache=True, nogil=True, inline="always")
 def _band_and_histogram(bands, hist, y, sig):
-    """Fold row y of a signal ``sig`` (W,) into the column maxima of its band of 8 rows and,
-    at even rows, its even columns into ``hist`` (4, 512): four interleaved histograms (no
-    store-to-load stall), bin = value + 255."""
+    """Fold row y of a signal ``sig`` (W,) int16 into the column maxima of its band of 8 rows
+    and, at even rows, its even columns into ``hist`` (_HIST_COPIES * 512,) int32 (bin value +
+    255 of copy j mod _HIST_COPIES for the j-th sample of the row)."""
     W = sig.shape[0]
     if y & 7 == 0:
         _copy_row(bands[y >> 3], sig)
     else:
         _max_row(bands[y >> 3], sig)
     if y & 1 == 0:
-        for i in range(0, W - 6, 8):
-            hist[0, sig[i] + 255] += 1
-            hist[1, sig[i + 2] + 255] += 1
-            hist[2, sig[i + 4] + 255] += 1
-            hist[3, sig[i + 6] + 255] += 1
-        for i in range(((W - 6 + 7) // 8) * 8 if W > 6 else 0, W, 2):
-            hist[0, sig[i] + 255] += 1
+        step = 2 * _HIST_COPIES
+        full = W - W % step
+        for j in range(0, full, step):
+            for c in range(_HIST_COPIES):
+                hist[np.uintp(np.int32(sig[j + 2 * c]) + np.int32(255 + c * _HIST_BINS))] += 1
+        for j in range(full, W, 2):
+            hist[np.uintp(np.int32(sig[j]) + np.int32(255))] += 1
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _new_histogram():
+    return np.zeros(_HIST_COPIES * _HIST_BINS, np.int32)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _histogram_total(hist):
-    """The four interleaved histograms of :func:`_band_and_histogram` summed, (511,) bins of
+    """The interleaved histograms of :func:`_band_and_histogram` summed: (511,) int64 counts of
     the values -255..255."""
-    return hist[0, :511] + hist[1, :511] + hist[2, :511] + hist[3, :511]
+    out = np.zeros(511, np.int64)
+    for c in range(_HIST_COPIES):
+        for b in range(511):
+            out[b] += hist[c * _HIST_BINS + b]
+    return out
 
 
 @_jit
@@ -351,11 +368,13 @@ def cell_means(image, cell):
     """(H // cell, W // cell) uint8 means of the cell x cell px cells of ``image`` (H, W) uint8,
     rounded half to even: what cv2.resize(..., INTER_AREA) gives when the frame is a whole
     number of cells and ``cell`` a power of two of at least 4 (the mean is then exact in
-    float32; for 2 x 2 cells OpenCV rounds halves up instead)."""
+    float32; for 2 x 2 cells OpenCV rounds halves up instead). ``cell`` <= 257 (the column
+    sums are uint16); rows summed in vectorised loops, then the cells' columns."""
     H, W = image.shape
     h, w = H // cell, W // cell
     out = np.empty((h, w), np.uint8)
-    acc = np.empty(W, np.uint32)
+    acc = np.empty(W, np.uint16)
+    hs = np.empty(w, np.uint32)
     inv = 1.0 / (cell * cell)
     for cy in range(h):
         y0 = cy * cell
@@ -363,12 +382,15 @@ def cell_means(image, cell):
         for y in range(y0 + 1, y0 + cell):
             row = image[y]
             for i in range(W):
-                acc[i] += row[i]
+                acc[i] = np.uint16(acc[i] + np.uint16(row[i]))
         for cx in range(w):
-            s = 0
-            for i in range(cx * cell, cx * cell + cell):
-                s += acc[i]
-            out[cy, cx] = np.uint8(np.rint(s * inv))
+            hs[cx] = 0
+        for k in range(cell):
+            for cx in range(w):
+                hs[cx] += acc[cx * cell + k]
+        o = out[cy]
+        for cx in range(w):
+            o[cx] = np.uint8(np.rint(hs[cx] * inv))
     return out
 
 
@@ -377,15 +399,22 @@ def background_rows(cells, xi0, xi1, xa0, xa1):
     """The horizontal pass of cv2.resize(cells, ..., INTER_LINEAR) for 8-bit images: each cell
     row resampled to the frame's W columns with the fixed-point taps ``xi0, xi1, xa0, xa1``
     (``detection._linear_taps``), S = c[xi0] xa0 + c[xi1] xa1, kept as S >> 4 (h, W) int16
-    (what the vertical pass multiplies)."""
+    (what the vertical pass multiplies). The taps' cells are gathered first, then weighted in
+    a vectorised int32 loop."""
     h = cells.shape[0]
     W = xi0.shape[0]
     out = np.empty((h, W), np.int16)
+    e0 = np.empty(W, np.int32)
+    e1 = np.empty(W, np.int32)
+    four = np.int32(4)
     for r in range(h):
         c = cells[r]
+        for i in range(W):
+            e0[i] = c[np.uintp(xi0[i])]
+            e1[i] = c[np.uintp(xi1[i])]
         row = out[r]
         for i in range(W):
-            row[i] = (np.int32(c[xi0[i]]) * xa0[i] + np.int32(c[xi1[i]]) * xa1[i]) >> 4
+            row[i] = np.int32(np.int32(e0[i] * xa0[i]) + np.int32(e1[i] * xa1[i])) >> four
     return out
 
 
@@ -393,11 +422,15 @@ def background_rows(cells, xi0, xi1, xa0, xa1):
 def _background_row(rows, y, yi0, yi1, yb0, yb1, out):
     """Row y of the background (the vertical pass of cv2's INTER_LINEAR on 8-bit images:
     B = ((b0 t0) >> 16 + (b1 t1) >> 16 + 2) >> 2, t the rows' S >> 4) into ``out`` (W,).
-    Whole rows, plain loop indices: numba's loops vectorise only so."""
+    Whole rows, plain loop indices, every step cast back to int32 (|b t| < 2^27): numba
+    computes integers in 64 bits, which halves the vector lanes."""
     t0, t1 = rows[yi0[y]], rows[yi1[y]]
     b0, b1 = np.int32(yb0[y]), np.int32(yb1[y])
+    s16, two = np.int32(16), np.int32(2)
     for i in range(out.shape[0]):
-        out[i] = (((b0 * np.int32(t0[i])) >> 16) + ((b1 * np.int32(t1[i])) >> 16) + 2) >> 2
+        p0 = np.int32(np.int32(b0 * np.int32(t0[i])) >> s16)
+        p1 = np.int32(np.int32(b1 * np.int32(t1[i])) >> s16)
+        out[i] = np.int32(np.int32(p0 + p1) + two) >> two
 
 
 @_jit
@@ -408,21 +441,23 @@ def background_stats(image, rows, yi0, yi1, yb0, yb1):
     signal at even rows and columns, bin = value + 255; the maximum of B)."""
     H, W = image.shape
     bands = np.empty(((H + 7) // 8, W), np.int16)
-    hist = np.zeros((4, 512), np.int64)
+    hist = _new_histogram()
     brow = np.empty(W, np.int16)
+    bmax = np.zeros(W, np.int16)
     sig = np.empty(W, np.int16)
-    bmax = 0
     for y in range(H):
         _background_row(rows, y, yi0, yi1, yb0, yb1, brow)
         src = image[y]
-        m = 0
         for i in range(W):
-            sig[i] = np.int16(src[i]) - brow[i]
-            m = max(m, brow[i])
-        bmax = max(bmax, m)
+            b = brow[i]
+            sig[i] = np.int16(src[i]) - b
+            m = bmax[i]
+            bmax[i] = m if m > b else b
         _band_and_histogram(bands, hist, y, sig)
-    total = _histogram_total(hist)
-    return bands, total, bmax
+    m = 0
+    for i in range(W):
+        m = max(m, bmax[i])
+    return bands, _histogram_total(hist), m
 
 
 @_jit
@@ -536,20 +571,19 @@ def difference_stats(on, off, r, m):
     dilated off frame)."""
     H, W = on.shape
     bands = np.empty(((H + 7) // 8, W), np.int16)
-    hist = np.zeros((4, 512), np.int64)
+    hist = _new_histogram()
     col = np.empty(W, np.uint8)
     drow = np.empty(W, np.uint8)
     sig = np.empty(W, np.int16)
-    fmax = 0
+    fmax = np.zeros(W, np.uint8)
     for y in range(H):
         _difference_row(on, off, y, r, m, col, drow, sig)
-        mx = 0
-        for i in range(W):
-            mx = max(mx, drow[i])
-        fmax = max(fmax, mx)
+        _max_row(fmax, drow)
         _band_and_histogram(bands, hist, y, sig)
-    total = _histogram_total(hist)
-    return bands, total, fmax
+    mx = 0
+    for i in range(W):
+        mx = max(mx, fmax[i])
+    return bands, _histogram_total(hist), mx
 
 
 @_jit
@@ -566,3 +600,132 @@ def difference_fill(on, off, r, m, boxes, signal):
             dst = signal[y]
             for i in range(x0, x1):
                 dst[i] = row[i]
+
+
+# --------------------------------------------------------------------------- statistics
+@numba.njit(cache=True, nogil=True, inline="always")
+def _kth_of_counts(values, counts, k):
+    """The k-th smallest (0-based) of the multiset of ``values`` (ascending) with ``counts``."""
+    c = 0
+    for i in range(counts.shape[0]):
+        c += counts[i]
+        if c > k:
+            return values[i]
+    return values[counts.shape[0] - 1]
+
+
+@_jit
+def median_of_counts(values, counts):
+    """np.median of the multiset (``values`` ascending, ``counts`` >= 0 their multiplicities):
+    the middle element, or the mean of the two middle ones (in the values' type)."""
+    n = 0
+    for i in range(counts.shape[0]):
+        n += counts[i]
+    hi = _kth_of_counts(values, counts, n // 2)
+    if n % 2:
+        return hi
+    lo = _kth_of_counts(values, counts, n // 2 - 1)
+    return (lo + hi) / values.dtype.type(2)
+
+
+@_jit
+def robust_sigma_of_counts(values32, counts, clip, iterations, mad_to_sigma):
+    """``detection.robust_sigma`` of the multiset of ``values32`` (ascending, float32) with
+    multiplicities ``counts`` (int64, >= 0; zero counts are ignored).
+
+    The float32 steps of the sample statistic (np.median, |x - med|, the clip window) in
+    float32; the clipped mean and spread from exact float64 sums of c v and c v^2 over the
+    kept run of values (|v - med| is V-shaped in v)."""
+    nv = values32.shape[0]
+    med = np.float64(median_of_counts(values32, counts))
+    m32 = np.float32(med)
+    dev = np.empty(nv, np.float32)
+    for i in range(nv):
+        dev[i] = abs(values32[i] - m32)
+    order = np.argsort(dev, kind="mergesort")
+    sigma = max(mad_to_sigma * np.float64(median_of_counts(dev[order], counts[order])), 0.5)
+    for _ in range(iterations):
+        m32 = np.float32(med)
+        lim = np.float32(clip * sigma)
+        i0, i1 = -1, -1
+        for i in range(nv):
+            if abs(values32[i] - m32) <= lim:
+                if i0 < 0:
+                    i0 = i
+                i1 = i + 1
+        if i0 < 0:
+            break
+        n = 0
+        s1 = 0.0
+        s2 = 0.0
+        for i in range(i0, i1):
+            c = counts[i]
+            v = np.float64(values32[i])
+            n += c
+            s1 += c * v
+            s2 += c * v * v
+        if n < 2:
+            break
+        med = s1 / n
+        sigma = max(np.sqrt(max(s2 - med * s1, 0.0) / n), 1e-6)
+    return sigma
+
+
+@_jit
+def blob_table(stats, keys, min_area, max_area, max_elongation, min_peak):
+    """Gate and order the blobs of :func:`blob_sums`: rows sorted by ``keys`` (stable), then
+    (uv (k, 2), area (k,), peak raw (k,), signal m00 (k,), saturated (k,), elongation (k,),
+    number of blobs before gating) of those with min_area <= area <= max_area, elongation <=
+    max_elongation, peak signal >= min_peak and m00 > 0. The elongation is sqrt(lambda_max /
+    lambda_min) of the blob's pixel covariance, pixels as unit squares (variance 1/12 per axis)."""
+    order = np.argsort(keys, kind="mergesort")
+    nb = order.shape[0]
+    uv = np.empty((nb, 2))
+    area = np.empty(nb, np.int64)
+    peak = np.empty(nb)
+    signal = np.empty(nb)
+    sat = np.empty(nb, np.bool_)
+    elong = np.empty(nb)
+    k = 0
+    for j in range(nb):
+        r = stats[order[j]]
+        a, m00, m10, m01 = r[0], r[1], r[2], r[3]
+        n = max(a, 1.0)
+        mx, my = r[4] / n, r[5] / n
+        cxx = r[6] / n - mx * mx + 1.0 / 12.0
+        cyy = r[7] / n - my * my + 1.0 / 12.0
+        cxy = r[8] / n - mx * my
+        tr, det = cxx + cyy, cxx * cyy - cxy * cxy
+        disc = np.sqrt(max(tr * tr / 4.0 - det, 0.0))
+        lmax, lmin = tr / 2.0 + disc, max(tr / 2.0 - disc, 1e-12)
+        e = np.sqrt(lmax / lmin)
+        if (a >= min_area and a <= max_area and e <= max_elongation and r[11] >= min_peak
+                and m00 > 0):
+            uv[k, 0], uv[k, 1] = m10 / m00, m01 / m00
+            area[k], peak[k], signal[k], sat[k], elong[k] = np.int64(a), r[10], m00, r[9] > 0, e
+            k += 1
+    return uv[:k].copy(), area[:k].copy(), peak[:k].copy(), signal[:k].copy(), sat[:k].copy(), \
+        elong[:k].copy(), nb
+
+
+@_jit
+def background_median(shape, rows, yi0, yi1, yb0, yb1):
+    """np.median of the background B (the frame's shape (H, W)) from its histogram, B made
+    row by row (not stored)."""
+    H, W = shape
+    hist = np.zeros(_HIST_COPIES * 256, np.int64)
+    brow = np.empty(W, np.int16)
+    step = _HIST_COPIES
+    full = W - W % step
+    for y in range(H):
+        _background_row(rows, y, yi0, yi1, yb0, yb1, brow)
+        for j in range(0, full, step):
+            for c in range(_HIST_COPIES):
+                hist[np.uintp(np.int32(brow[j + c]) + np.int32(c * 256))] += 1
+        for j in range(full, W):
+            hist[np.uintp(brow[j])] += 1
+    counts = np.zeros(256, np.int64)
+    for c in range(_HIST_COPIES):
+        for b in range(256):
+            counts[b] += hist[c * 256 + b]
+    return median_of_counts(np.arange(256).astype(np.float64), counts)

@@ -248,23 +248,6 @@ def check_image(image, name: str = "image") -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- noise, background
-def _sorted_value(values: np.ndarray, cum: np.ndarray, k: int):
-    """The k-th smallest (0-based) of a multiset given as sorted ``values`` and cumulative counts."""
-    return values[int(np.searchsorted(cum, k, side="right"))]
-
-
-def _median_of_counts(values: np.ndarray, counts: np.ndarray):
-    """np.median of the multiset (``values`` sorted ascending, ``counts`` their multiplicities):
-    the middle element, or the mean of the two middle ones for an even size, as np.median."""
-    cum = np.cumsum(counts)
-    n = int(cum[-1])
-    hi = _sorted_value(values, cum, n // 2)
-    if n % 2:
-        return hi
-    lo = _sorted_value(values, cum, n // 2 - 1)
-    return (lo + hi) / 2
-
-
 def _integer_histogram(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Distinct values (ascending, float32) and counts of a 2-D integer array (uint8, int8,
     uint16 or int16): cv2.calcHist over unit bins centred on the integers."""
@@ -300,7 +283,7 @@ def _robust_sigma_samples(x: np.ndarray, clip: float, iterations: int) -> float:
 def _median_int(image: np.ndarray) -> float:
     """np.median of a 2-D integer frame (uint8, int16), from its histogram (exact)."""
     values, counts = _integer_histogram(image)
-    return float(_median_of_counts(values.astype(np.float64), counts))
+    return float(_kernels.median_of_counts(values.astype(np.float64), counts))
 
 
 def robust_sigma(x: np.ndarray, clip: float = 4.0, iterations: int = 3) -> float:
@@ -331,32 +314,9 @@ def robust_sigma(x: np.ndarray, clip: float = 4.0, iterations: int = 3) -> float
 def _robust_sigma_of_counts(values32: np.ndarray, counts: np.ndarray, clip: float = 4.0,
                             iterations: int = 3) -> float:
     """:func:`robust_sigma` of the multiset of distinct ``values32`` (ascending, float32) with
-    multiplicities ``counts`` (int64, all > 0)."""
-    values = values32.astype(np.float64)
-    # the same float32 arithmetic as on the samples, applied to the distinct values
-    med = float(_median_of_counts(values32, counts))
-    dev = np.abs(values32 - med)
-    order = np.argsort(dev, kind="stable")
-    sigma = max(MAD_TO_SIGMA * float(_median_of_counts(dev[order], counts[order])), 0.5)
-    # the kept values are a run of the sorted distinct values (|v - med| is V-shaped in v, in
-    # float32 too): their count and sums are differences of cumulative sums (exact integers)
-    c0 = np.concatenate(([0], np.cumsum(counts)))
-    cv = counts * values
-    c1 = np.concatenate(([0.0], np.cumsum(cv)))
-    c2 = np.concatenate(([0.0], np.cumsum(cv * values)))
-    for _ in range(iterations):
-        run = np.flatnonzero(np.abs(values32 - med) <= clip * sigma)
-        if run.size == 0:
-            break
-        i0, i1 = int(run[0]), int(run[-1]) + 1
-        n = int(c0[i1] - c0[i0])
-        if n < 2:
-            break
-        s1 = float(c1[i1] - c1[i0])
-        med = s1 / n
-        # sum c (v - med)^2 = s2 - med s1: the same variance to ~1e-14 relative
-        sigma = max(float(np.sqrt(max(float(c2[i1] - c2[i0]) - med * s1, 0.0) / n)), 1e-6)
-    return sigma
+    multiplicities ``counts`` (int64, >= 0): :func:`._detect_kernels.robust_sigma_of_counts`."""
+    return float(_kernels.robust_sigma_of_counts(values32, counts, float(clip), int(iterations),
+                                                 MAD_TO_SIGMA))
 
 
 def local_background(image: np.ndarray, cell: int = 8, window: int = 5) -> np.ndarray:
@@ -374,7 +334,7 @@ def _background_cells(image: np.ndarray, cell: int, window: int) -> np.ndarray:
     """The median-filtered cell means of :func:`local_background` (h, w) uint8."""
     H, W = image.shape
     h, w = max(1, H // cell), max(1, W // cell)
-    if H % cell == 0 and W % cell == 0 and cell >= 4 and cell & (cell - 1) == 0:
+    if H % cell == 0 and W % cell == 0 and 4 <= cell <= 256 and cell & (cell - 1) == 0:
         small = _kernels.cell_means(image, cell)  # what cv2.INTER_AREA gives, in one pass
     else:
         small = cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA)
@@ -428,6 +388,10 @@ class _Background:
         self.bands, self.hist, bmax = _kernels.background_stats(image, self.rows, *self.ytaps)
         self.bmax = int(bmax)
 
+    def median(self) -> float:
+        """np.median of B over the frame (a pass that makes B row by row)."""
+        return float(_kernels.background_median(self.image.shape, self.rows, *self.ytaps))
+
     def fill(self, boxes: np.ndarray, want_b: bool = False):
         """(signal (H, W) int16, B (H, W) uint8 or None) written inside ``boxes`` only (their
         pixels elsewhere are undefined)."""
@@ -457,31 +421,16 @@ def _label(binary: np.ndarray, stats: bool):
         return fn(binary, connectivity=8, ltype=cv2.CV_32S)
 
 
-def _covariance_elongation(n, sx, sy, sxx, syy, sxy) -> np.ndarray:
-    """sqrt(lambda_max / lambda_min) of each blob's pixel covariance (pixels as unit squares)."""
-    n = np.maximum(n, 1.0)
-    mx, my = sx / n, sy / n
-    cxx = sxx / n - mx * mx + 1.0 / 12.0  # a unit-square pixel has variance 1/12 per axis
-    cyy = syy / n - my * my + 1.0 / 12.0
-    cxy = sxy / n - mx * my
-    tr, det = cxx + cyy, cxx * cyy - cxy * cxy
-    disc = np.sqrt(np.maximum(tr * tr / 4.0 - det, 0.0))
-    lmax, lmin = tr / 2.0 + disc, np.maximum(tr / 2.0 - disc, 1e-12)
-    return np.sqrt(lmax / lmin)
-
-
 def _blob_table(stats: np.ndarray, keys: np.ndarray, params: DetectorParams, method: str,
                 threshold: float) -> Detections:
     """Gated, intensity-weighted blobs from the sums of :func:`_detect_kernels.blob_sums`
-    (one row per seeded blob), listed by ``keys`` (the whole frame's label order)."""
-    st = stats[np.argsort(keys, kind="stable")]
-    area, m00, m10, m01, sx, sy, sxx, syy, sxy, nsat, peak_raw, peak_sig = st.T
-    elong = _covariance_elongation(area, sx, sy, sxx, syy, sxy)
-    keep = ((area >= params.min_area) & (area <= params.max_area)
-            & (elong <= params.max_elongation) & (peak_sig >= params.min_peak) & (m00 > 0))
-    uv = np.column_stack([m10[keep] / m00[keep], m01[keep] / m00[keep]])
-    return Detections(uv, area[keep].astype(int), peak_raw[keep], m00[keep], nsat[keep] > 0,
-                      elong[keep], int(st.shape[0]), float(threshold), method)
+    (one row per seeded blob), listed by ``keys`` (the whole frame's label order): the gates
+    and the elongation in :func:`_detect_kernels.blob_table`."""
+    uv, area, peak, m00, sat, elong, n = _kernels.blob_table(
+        stats, keys, float(params.min_area), float(params.max_area),
+        float(params.max_elongation), float(params.min_peak))
+    return Detections(uv, area.astype(int), peak, m00, sat, elong, int(n), float(threshold),
+                      method)
 
 
 def _weighted_blobs(signal: np.ndarray, seed: np.ndarray, low: np.ndarray, raw: np.ndarray,
@@ -657,6 +606,11 @@ def detect_weighted(image: np.ndarray, *, image_off=None, params: DetectorParams
     return _weighted_blobs(signal, seed, low | seed, image, params, "weighted", T)
 
 
+#: The values -255..255 of the signals' histograms (:func:`_seeded_blobs`), float32.
+_SIGNAL_VALUES = np.arange(-255, 256).astype(np.float32)
+_SIGNAL_VALUES.flags.writeable = False
+
+
 def _seeded_blobs(signal, bands: np.ndarray, hist: np.ndarray, floor_max: float,
                   floor_median: Callable[[], float], image: np.ndarray, params: DetectorParams,
                   method: str) -> Detections:
@@ -670,8 +624,7 @@ def _seeded_blobs(signal, bands: np.ndarray, hist: np.ndarray, floor_max: float,
     ``signal[::2, ::2]``); ``floor_max``, ``floor_median()``: the floor image's maximum and
     median (the median is computed only where the headroom cap can bind).
     """
-    nz = np.flatnonzero(hist)
-    noise = _robust_sigma_of_counts((nz - 255).astype(np.float32), hist[nz])
+    noise = _robust_sigma_of_counts(_SIGNAL_VALUES, hist)
     if params.threshold is not None:
         T = float(params.threshold)
     else:
@@ -692,7 +645,7 @@ def detect_adaptive(image: np.ndarray, *, image_off=None, params: DetectorParams
     image = check_image(image)
     bg = _Background(image, params.cell, params.window)
     return _seeded_blobs(lambda boxes: bg.fill(boxes)[0], bg.bands, bg.hist, bg.bmax,
-                         lambda: _median_int(bg.whole(want_b=True)[1]), image, params,
+                         bg.median, image, params,
                          "adaptive")
 
 
@@ -714,7 +667,7 @@ def _area_level(img: np.ndarray, levels: int) -> np.ndarray:
     """``img`` averaged over 2^levels x 2^levels px cells: in one compiled pass where the frame
     is a whole number of cells of 4 px or more, else by successive cv2.INTER_AREA halvings."""
     c = 1 << levels
-    if levels >= 2 and img.shape[0] % c == 0 and img.shape[1] % c == 0:
+    if 2 <= levels <= 8 and img.shape[0] % c == 0 and img.shape[1] % c == 0:
         return _kernels.cell_means(img, c)
     for _ in range(levels):
         img = cv2.resize(img, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA)
