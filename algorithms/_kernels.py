@@ -275,61 +275,73 @@ def tangent_basis3(p3):
 
 
 @numba.njit(**_JIT)
-def _rows(h, p3, B, r, l, Rr, Rl, u, v, cam, kind, k, Pl, G, res, JtJ, Jtr):
+def _rows(h, p3, B, r, l, Rr, Rl, u, v, cam, kind, k, Pl, G, res, JtJ, Jtr, W):
     """The model at (h, p3) (estimation.solve): the residuals, the rank-one Jacobian rows
     d(u, v)/d(h, t) = Pl g^T of every dot and the Gauss-Newton sums J^T J = sum |Pl|^2 g g^T,
-    J^T res = sum (Pl . res) g; fills Pl (2, N), G (3, N), res (N, 2), JtJ (3, 3), Jtr (3,).
+    J^T res = sum (Pl . res) g; fills Pl (2, N), G (3, N), res (N, 2), JtJ (3, 3), Jtr (3,),
+    with W (4, N) scratch.
 
     Returns (ok, |res|^2): ok False (and the outputs partly filled) where some dot is not ahead
     of its laser and of the camera (s > 0 finite, rho_3 > 1e-9): the model is undefined there.
+
+    Three passes: the beam model per dot without branches (Eqs. (13)-(16): s = beta / alpha,
+    the normalised image point (x, y) of rho and d(x, y)/ds, and g), which the compiler runs on
+    several dots at once; the lens model on (x, y) where the camera has one; then the residuals,
+    Pl and the sums, dot by dot in order (the same arithmetic, so the same bits, as one pass).
     """
+    N = r.shape[1]
     fx, fy, cx, cy = cam[0], cam[1], cam[2], cam[3]
-    for a in range(3):
-        Jtr[a] = 0.0
-        for b in range(3):
-            JtJ[a, b] = 0.0
-    c2 = 0.0
-    for i in range(r.shape[1]):
-        alpha = p3[0] * Rl[0, i] + p3[1] * Rl[1, i] + p3[2] * Rl[2, i]
-        beta = h * p3[2] - (p3[0] * Rr[0, i] + p3[1] * Rr[1, i] + p3[2] * Rr[2, i])
-        if alpha == 0.0:
-            return False, 0.0
+    p0, p1, p2 = p3[0], p3[1], p3[2]
+    B00, B10, B20, B01, B11, B21 = B[0, 0], B[1, 0], B[2, 0], B[0, 1], B[1, 1], B[2, 1]
+    hp2 = h * p2
+    bad = 0
+    for i in range(N):
+        alpha = p0 * Rl[0, i] + p1 * Rl[1, i] + p2 * Rl[2, i]  # Eq. (16): alpha = (R l) . p3
+        beta = hp2 - (p0 * Rr[0, i] + p1 * Rr[1, i] + p2 * Rr[2, i])
         s = beta / alpha
-        if not (s > 0 and s < math.inf):
-            return False, 0.0
-        z = r[2, i] + s * l[2, i]
-        if not z > 1e-9:
-            return False, 0.0
+        z = r[2, i] + s * l[2, i]  # Eq. (13): rho = r + s l
+        bad += not (s > 0) or not (s < math.inf) or not (z > 1e-9)
         iz = 1.0 / z
         x, y = (r[0, i] + s * l[0, i]) * iz, (r[1, i] + s * l[1, i]) * iz
-        dx, dy = (l[0, i] - x * l[2, i]) * iz, (l[1, i] - y * l[2, i]) * iz  # d(x, y)/ds
-        if kind != 0:
-            d00, d01, d11 = _distort_jac(kind, k, x, y)
-            dx, dy = d00 * dx + d01 * dy, d01 * dx + d11 * dy
-            x, y = _distort(kind, k, x, y)
-        ru, rv = u[i] - (cx + fx * x), v[i] - (cy + fy * y)
-        c2 += ru * ru + rv * rv
-        res[i, 0], res[i, 1] = ru, rv
-        P0, P1 = dx * fx, dy * fy
-        Pl[0, i], Pl[1, i] = P0, P1
+        W[0, i], W[1, i] = x, y
+        W[2, i], W[3, i] = (l[0, i] - x * l[2, i]) * iz, (l[1, i] - y * l[2, i]) * iz  # d/ds
         ia = 1.0 / alpha
         ds0, ds1, ds2 = Rr[0, i] + s * Rl[0, i], Rr[1, i] + s * Rl[1, i], Rr[2, i] + s * Rl[2, i]
-        g0 = p3[2] * ia
-        g1 = -(B[0, 0] * ds0 + B[1, 0] * ds1 + B[2, 0] * ds2) * ia + h * ia * B[2, 0]
-        g2 = -(B[0, 1] * ds0 + B[1, 1] * ds1 + B[2, 1] * ds2) * ia + h * ia * B[2, 1]
-        G[0, i], G[1, i], G[2, i] = g0, g1, g2
+        G[0, i] = p2 * ia
+        G[1, i] = -(B00 * ds0 + B10 * ds1 + B20 * ds2) * ia + h * ia * B20
+        G[2, i] = -(B01 * ds0 + B11 * ds1 + B21 * ds2) * ia + h * ia * B21
+    if bad:
+        return False, 0.0
+    if kind != 0:
+        for i in range(N):
+            x, y, dx, dy = W[0, i], W[1, i], W[2, i], W[3, i]
+            d00, d01, d11 = _distort_jac(kind, k, x, y)
+            W[2, i], W[3, i] = d00 * dx + d01 * dy, d01 * dx + d11 * dy
+            W[0, i], W[1, i] = _distort(kind, k, x, y)
+    c2 = 0.0
+    j00 = j01 = j02 = j11 = j12 = j22 = t0 = t1 = t2 = 0.0
+    for i in range(N):
+        ru, rv = u[i] - (cx + fx * W[0, i]), v[i] - (cy + fy * W[1, i])
+        c2 += ru * ru + rv * rv
+        res[i, 0], res[i, 1] = ru, rv
+        P0, P1 = W[2, i] * fx, W[3, i] * fy
+        Pl[0, i], Pl[1, i] = P0, P1
+        g0, g1, g2 = G[0, i], G[1, i], G[2, i]
         q = P0 * P0 + P1 * P1
         a = P0 * ru + P1 * rv
-        JtJ[0, 0] += q * g0 * g0
-        JtJ[0, 1] += q * g0 * g1
-        JtJ[0, 2] += q * g0 * g2
-        JtJ[1, 1] += q * g1 * g1
-        JtJ[1, 2] += q * g1 * g2
-        JtJ[2, 2] += q * g2 * g2
-        Jtr[0] += a * g0
-        Jtr[1] += a * g1
-        Jtr[2] += a * g2
-    JtJ[1, 0], JtJ[2, 0], JtJ[2, 1] = JtJ[0, 1], JtJ[0, 2], JtJ[1, 2]
+        j00 += q * g0 * g0
+        j01 += q * g0 * g1
+        j02 += q * g0 * g2
+        j11 += q * g1 * g1
+        j12 += q * g1 * g2
+        j22 += q * g2 * g2
+        t0 += a * g0
+        t1 += a * g1
+        t2 += a * g2
+    JtJ[0, 0], JtJ[0, 1], JtJ[0, 2] = j00, j01, j02
+    JtJ[1, 0], JtJ[1, 1], JtJ[1, 2] = j01, j11, j12
+    JtJ[2, 0], JtJ[2, 1], JtJ[2, 2] = j02, j12, j22
+    Jtr[0], Jtr[1], Jtr[2] = t0, t1, t2
     return True, c2
 
 
@@ -374,10 +386,11 @@ def lm_solve(h, p3, r, l, Rr, Rl, u, v, cam, kind, k, w, max_iter, tol):
     p = p3 / math.sqrt(p3[0] * p3[0] + p3[1] * p3[1] + p3[2] * p3[2])
     Pl, G, res = np.empty((2, N)), np.empty((3, N)), np.empty((N, 2))
     Pl2, G2, res2 = np.empty((2, N)), np.empty((3, N)), np.empty((N, 2))
+    W = np.empty((4, N))
     JtJ, Jtr, JtJ2, Jtr2 = np.empty((3, 3)), np.empty(3), np.empty((3, 3)), np.empty(3)
     A, g, dx, p_new = np.empty((3, 3)), np.empty(3), np.empty(3), np.empty(3)
     B = tangent_basis3(p)
-    ok, c2 = _rows(h, p, B, r, l, Rr, Rl, u, v, cam, kind, k, Pl, G, res, JtJ, Jtr)
+    ok, c2 = _rows(h, p, B, r, l, Rr, Rl, u, v, cam, kind, k, Pl, G, res, JtJ, Jtr, W)
     if not ok:
         return -1, h, p, 0, False, B, JtJ, Pl, G, res
     cost = 0.5 * w * c2
@@ -404,7 +417,7 @@ def lm_solve(h, p3, r, l, Rr, Rl, u, v, cam, kind, k, w, max_iter, tol):
             if h_new > 0 and p_new[2] > 0:
                 B_new = tangent_basis3(p_new)
                 ok, c2 = _rows(h_new, p_new, B_new, r, l, Rr, Rl, u, v, cam, kind, k, Pl2, G2,
-                               res2, JtJ2, Jtr2)
+                               res2, JtJ2, Jtr2, W)
                 if ok:
                     cost_new = 0.5 * w * c2
                     if cost_new <= cost:
@@ -439,7 +452,7 @@ def solution_rows(h, p3, r, l, Rr, Rl, u, v, cam, kind, k):
     B = tangent_basis3(p3)
     Pl, G, res = np.empty((2, N)), np.empty((3, N)), np.empty((N, 2))
     JtJ, Jtr = np.empty((3, 3)), np.empty(3)
-    _rows(h, p3, B, r, l, Rr, Rl, u, v, cam, kind, k, Pl, G, res, JtJ, Jtr)
+    _rows(h, p3, B, r, l, Rr, Rl, u, v, cam, kind, k, Pl, G, res, JtJ, Jtr, np.empty((4, N)))
     return B, JtJ, Pl, G, res
 
 
