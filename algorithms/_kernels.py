@@ -33,7 +33,7 @@ import numpy as np
 __all__ = ["camera_params", "project_rows", "tangent_basis3", "lm_solve", "solution_rows",
            "beam_terms", "group_test", "nearest_d2", "assign_distances", "triangulate_rows", "plane_fit", "matched_fit", "ray_line_rows",
            "beam_rows", "eigvalsh3", "inv3", "noise_scale", "drift_scale", "annealed_keep",
-           "gate_round", "information_ok"]
+           "gate_round", "information_ok", "ray_rows", "labelled_rows"]
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy")  # x / 0 -> inf or NaN, as numpy
 
@@ -763,6 +763,53 @@ def triangulate_rows(d0, d1, d2, r, l, laser, R):
         else:
             X[i, 0], X[i, 1], X[i, 2] = x0, x1, x2
     return X
+
+
+@numba.njit(**_JIT)
+def ray_rows(uv, fx, fy, cx, cy, xy):
+    """geometry._ray_rows: the unit camera rays (x, y, 1) / |(x, y, 1)| of K pixels uv (K, 2),
+    as three (K,) rows, with (x, y) = ((u - cx) / fx, (v - cy) / fy) (a camera without
+    distortion: pass xy (0, 2)) or the undistorted normalised xy (K, 2) given."""
+    K = uv.shape[0]
+    d0, d1, d2 = np.empty(K), np.empty(K), np.empty(K)
+    given = xy.shape[0] == K and K > 0
+    for i in range(K):
+        if given:
+            x, y = xy[i, 0], xy[i, 1]
+        else:
+            x, y = (uv[i, 0] - cx) / fx, (uv[i, 1] - cy) / fy
+        n = math.sqrt(x * x + y * y + 1.0)
+        d0[i], d1[i], d2[i] = x / n, y / n, 1.0 / n
+    return d0, d1, d2
+
+
+@numba.njit(**_JIT)
+def labelled_rows(counts, laser, uv, Rf, r, l, fx, fy, cx, cy, xy):
+    """estimation's labelled dots of m frames in one pass: every dot's frame index and
+    attitude, its beam rows (:func:`beam_rows`) and its triangulated point in world axes
+    (:func:`ray_rows`, :func:`triangulate_rows`), for the closed-form start.
+
+    counts (m,) : dots per frame; laser (K,) : labels (all in 0 .. n - 1); uv (K, 2) px;
+    Rf (m, 3, 3) : the frames' attitudes; r, l (n, 3) : the rig; fx .. cy : the intrinsics;
+    xy : (K, 2) undistorted normalised points, or (0, 2) for a camera without distortion.
+
+    Returns fi (K,), R (K, 3, 3), the six rows of beam_rows and Pw (K, 3), m.
+    """
+    K = len(laser)
+    fi = np.empty(K, np.int64)
+    R = np.empty((K, 3, 3))
+    q = 0
+    for f in range(len(counts)):
+        for _ in range(counts[f]):
+            fi[q] = f
+            for a in range(3):
+                for b in range(3):
+                    R[q, a, b] = Rf[f, a, b]
+            q += 1
+    rr, ll, Rr, Rl, u, v = beam_rows(R, laser, r, l, uv)
+    d0, d1, d2 = ray_rows(uv, fx, fy, cx, cy, xy)
+    Pw = triangulate_rows(d0, d1, d2, r, l, laser, R)
+    return fi, R, rr, ll, Rr, Rl, u, v, Pw
 
 
 @numba.njit(**_JIT)

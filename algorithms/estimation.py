@@ -38,7 +38,7 @@ from scipy.special import chdtri
 
 from . import _kernels
 from .errors import BadInput, NoAnswer
-from .geometry import fit_plane, predict_dots, triangulate
+from .geometry import _undistorted_xy, fit_plane, predict_dots, triangulate
 from .io import MeasurementFrame, Rig
 from .robust import MAD_TO_SIGMA, median
 
@@ -126,6 +126,22 @@ class LabelledDots:
 
     def subset(self, keep: np.ndarray) -> "LabelledDots":
         return LabelledDots(self.R[keep], self.uv[keep], self.laser[keep], self.frame[keep])
+
+
+def _labelled_rows(rig: Rig, counts: np.ndarray, lab: np.ndarray, uv: np.ndarray,
+                   R: np.ndarray) -> tuple[LabelledDots, "_Beams", np.ndarray]:
+    """The dots of :func:`_frame_arrays`' flattened frames, every one labelled with a laser of
+    ``rig``, with their beam rows (:class:`_Beams`) and their triangulated points in world axes
+    (N, 3) for :func:`initial_guess`: one compiled pass
+    (:func:`laserbench.algorithms._kernels.labelled_rows`; the lens is undone by
+    ``geometry.undistort`` where the camera has distortion)."""
+    cam = rig.camera
+    uv = np.ascontiguousarray(uv, float)
+    fi, Rd, *rows, Pw = _kernels.labelled_rows(
+        counts, np.ascontiguousarray(lab, np.int64), uv, np.ascontiguousarray(R, float), rig.r,
+        rig.l, float(cam.fx), float(cam.fy), float(cam.cx), float(cam.cy),
+        _undistorted_xy(cam, uv))
+    return LabelledDots(Rd, uv, lab, fi), _Beams._of(cam, rows), Pw
 
 
 @dataclass(frozen=True, eq=False)
@@ -224,7 +240,11 @@ def initial_guess(rig: Rig, dots: LabelledDots) -> tuple[float, np.ndarray]:
     Falls back to level ground (p3 = e3, h = median depth along e3) when the points do not span
     a plane.
     """
-    Pw = triangulate(rig, dots.uv, dots.laser, dots.R)  # world axes
+    return _start_from_points(triangulate(rig, dots.uv, dots.laser, dots.R))
+
+
+def _start_from_points(Pw: np.ndarray) -> tuple[float, np.ndarray]:
+    """:func:`initial_guess` from the dots' triangulated points Pw (N, 3), world axes, m."""
     fit = fit_plane(Pw)
     if fit is not None:
         return fit
@@ -268,6 +288,14 @@ class _Beams:
         self.r, self.l, self.Rr, self.Rl, self.u, self.v = _kernels.beam_rows(
             np.ascontiguousarray(dots.R, float), np.ascontiguousarray(dots.laser, np.int64),
             rig.r, rig.l, np.ascontiguousarray(dots.uv, float))
+
+    @classmethod
+    def _of(cls, camera, rows) -> "_Beams":
+        """From ``_kernels.beam_rows``' six rows (r, l, Rr, Rl, u, v) of the dots."""
+        out = object.__new__(cls)
+        out.cam, out.kind, out.k = _kernels.camera_params(camera)
+        out.r, out.l, out.Rr, out.Rl, out.u, out.v = rows
+        return out
 
     def subset(self, keep: np.ndarray) -> "_Beams":
         """The beams of the dots ``keep`` (bool (N,)), as ``LabelledDots.subset``."""
@@ -704,7 +732,8 @@ class _GatedFit:
 
 
 def _gated_fit(rig: Rig, dots: LabelledDots, h: float, p3: np.ndarray, sigma_px: float,
-               gate_sigma: float, max_iter: int, cluttered: bool) -> _GatedFit:
+               gate_sigma: float, max_iter: int, cluttered: bool,
+               beams: _Beams | None = None) -> _GatedFit:
     """Fit, gate the dots, refit until the kept set is stable and passes the laser group test.
 
     Each round solves Eq. (27) over the kept dots and gates every dot against that plane: its
@@ -724,6 +753,7 @@ def _gated_fit(rig: Rig, dots: LabelledDots, h: float, p3: np.ndarray, sigma_px:
     gate_sigma : gate in noise scales.
     max_iter : Gauss-Newton iteration limit per solve.
     cluttered : see :func:`estimate_labelled` (the noise scale stays sigma_px, the drift 0).
+    beams : ``_Beams(rig, dots)`` when the caller has it already.
 
     Raises
     ------
@@ -733,7 +763,7 @@ def _gated_fit(rig: Rig, dots: LabelledDots, h: float, p3: np.ndarray, sigma_px:
     keep = np.ones(N, bool)
     excluded = np.zeros(rig.n, bool)  # lasers rejected as a group
     iterations = 0
-    beams = _Beams(rig, dots)
+    beams = _Beams(rig, dots) if beams is None else beams
     laser = np.ascontiguousarray(dots.laser, np.int64)
     chi2, group = _chi2_table(1e-3, N), _chi2_table(GROUP_P, N)
     n_keep = N
@@ -877,11 +907,16 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
 
 def _fit_labelled(rig: Rig, dots: LabelledDots, sigma_px: float, gate_sigma: float,
                   max_iter: int, start: tuple[float, np.ndarray] | None, min_lasers: int,
-                  cluttered: bool) -> _GatedFit:
-    """The checked gated fit of :func:`estimate_labelled` (its parameters and refusals)."""
+                  cluttered: bool, beams: _Beams | None = None,
+                  points: np.ndarray | None = None) -> _GatedFit:
+    """The checked gated fit of :func:`estimate_labelled` (its parameters and refusals);
+    ``beams`` and the triangulated ``points`` of :func:`_labelled_rows` when known."""
     _check_labelled(rig, dots, sigma_px)
-    h, p3 = start if start is not None else initial_guess(rig, dots)
-    fit = _gated_fit(rig, dots, h, p3, sigma_px, gate_sigma, max_iter, cluttered)
+    if start is not None:
+        h, p3 = start
+    else:
+        h, p3 = initial_guess(rig, dots) if points is None else _start_from_points(points)
+    fit = _gated_fit(rig, dots, h, p3, sigma_px, gate_sigma, max_iter, cluttered, beams)
     _check_fit(rig, dots, fit, max_iter, min_lasers, cluttered)
     return fit
 
@@ -988,10 +1023,12 @@ def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3
                                   n_cluttered)
 
     if all_labelled:
-        dots = (LabelledDots.from_frames(frames) if flooded
-                else LabelledDots._from_arrays(counts, labels, uv, R))
+        if int(labels.max()) < rig.n:  # else _check_labelled refuses
+            dots, beams, points = _labelled_rows(rig, counts, labels, uv, R)
+        else:
+            dots, beams, points = LabelledDots._from_arrays(counts, labels, uv, R), None, None
         return finish(dots, _fit_labelled(rig, dots, sigma_px, gate_sigma, max_iter, None,
-                                          min_lasers, cluttered), 0)
+                                          min_lasers, cluttered, beams, points), 0)
     from .association import assign_to_plane, associate
 
     assoc = associate(frames, rig, sigma_px=sigma_px, seed=seed, widen=not cluttered)

@@ -169,12 +169,26 @@ def undistort_normalized(camera: Camera, uv: np.ndarray) -> np.ndarray:
 
 def _ray_rows(camera: Camera, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The three coordinates (each (...)) of :func:`camera_rays`: (x, y, 1) / |(x, y, 1)| for
-    the undistorted normalised (x, y) of :func:`undistort_normalized`."""
+    the undistorted normalised (x, y) of :func:`undistort_normalized` (one compiled pass,
+    :func:`laserbench.algorithms._kernels.ray_rows`)."""
     uv = np.asarray(uv, float)
-    x, y = undistort(camera, (uv[..., 0] - camera.cx) / camera.fx,
-                     (uv[..., 1] - camera.cy) / camera.fy)
-    n = np.sqrt(x * x + y * y + 1.0)
-    return x / n, y / n, 1.0 / n
+    shape = uv.shape[:-1]
+    flat = _c(uv).reshape(-1, 2)
+    d0, d1, d2 = _kernels.ray_rows(flat, float(camera.fx), float(camera.fy), float(camera.cx),
+                                   float(camera.cy),
+                                   _undistorted_xy(camera, flat))
+    return d0.reshape(shape), d1.reshape(shape), d2.reshape(shape)
+
+
+def _undistorted_xy(camera: Camera, uv: np.ndarray) -> np.ndarray:
+    """(K, 2) :func:`undistort_normalized` of pixels uv (K, 2) for a camera with distortion;
+    (0, 2) for one without (then ``_kernels.ray_rows`` and ``labelled_rows`` normalise)."""
+    if not camera.has_distortion:
+        return _NO_XY
+    return np.ascontiguousarray(undistort_normalized(camera, uv)).reshape(-1, 2)
+
+
+_NO_XY = np.zeros((0, 2))
 
 
 def camera_rays(camera: Camera, uv: np.ndarray) -> np.ndarray:

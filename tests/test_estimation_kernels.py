@@ -112,3 +112,27 @@ def test_group_test_kernel_equals_the_frozen_reference(np_rng):
         np.testing.assert_allclose(share, share0, rtol=1e-9, atol=1e-12, err_msg=name)
         assert np.isnan(T[n - 1])
     assert np.isnan(T[0]) and np.isfinite(T[1:n - 1]).all()  # the singular case was exercised
+
+
+@pytest.mark.parametrize("camera", CAMERAS, ids=["pinhole", "radtan", "fisheye", "fisheye0"])
+def test_one_pass_labelled_rows_equal_the_stage_by_stage_ones(np_rng, camera):
+    # estimate's one compiled pass over labelled frames (frame index, attitude, beam rows,
+    # triangulated points) against LabelledDots, _Beams and geometry.triangulate one by one,
+    # and the camera rays against (x, y, 1) / |(x, y, 1)| of geometry.undistort_normalized
+    from _estimation_synth import make_frames
+    from laserbench.algorithms import estimation as E
+    from laserbench.algorithms.geometry import camera_rays, triangulate, undistort_normalized
+    base = default_rig()
+    rig = Rig(camera, base.r, base.l)
+    frames = make_frames(base, 0.9, 0.3, 0.4, random_attitudes(np_rng, 12), np_rng, 0.3)
+    dots, beams, Pw = E._labelled_rows(rig, *E._frame_arrays(frames))
+    ref = E.LabelledDots.from_frames(frames)
+    for name in ("R", "uv", "laser", "frame"):
+        np.testing.assert_array_equal(getattr(dots, name), getattr(ref, name), err_msg=name)
+    for a, b in zip(beams.args(), E._Beams(rig, ref).args()):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(Pw, triangulate(rig, ref.uv, ref.laser, ref.R))
+    xy = undistort_normalized(camera, ref.uv)
+    d = np.concatenate([xy, np.ones((len(xy), 1))], 1)
+    np.testing.assert_allclose(camera_rays(camera, ref.uv),
+                               d / np.linalg.norm(d, axis=1, keepdims=True), rtol=0, atol=1e-15)
