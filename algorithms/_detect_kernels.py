@@ -17,7 +17,8 @@ import numpy as np
 __all__ = ["band_max", "tile_flags", "merge_boxes", "tile_windows", "threshold_mosaic",
            "contour_stats", "blob_sums", "cell_means", "background_rows", "background_stats",
            "background_fill", "flags_from_bands", "difference_stats", "difference_fill",
-           "median_of_counts", "robust_sigma_of_counts", "blob_table", "background_median"]
+           "median_of_counts", "robust_sigma_of_counts", "blob_table", "background_median",
+           "gaussian_blur", "refine_shift", "shift_frame"]
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -729,3 +730,183 @@ def background_median(shape, rows, yi0, yi1, yb0, yb1):
         for b in range(256):
             counts[b] += hist[c * 256 + b]
     return median_of_counts(np.arange(256).astype(np.float64), counts)
+
+
+# --------------------------------------------------------------------------- registration
+@numba.njit(cache=True, nogil=True, inline="always")
+def _reflect101(i, n):
+    """cv2.BORDER_REFLECT_101 index of i in [0, n) (n >= 2, |overhang| < n)."""
+    if i < 0:
+        return -i
+    if i >= n:
+        return 2 * n - 2 - i
+    return i
+
+
+@_jit
+def gaussian_blur(img, gk):
+    """Separable blur of ``img`` (H, W) with the odd kernel ``gk`` (k,) float32, borders
+    reflected (cv2.BORDER_REFLECT_101, cv2.GaussianBlur's default): (H, W) float32; rows then
+    columns, each tap a vectorised pass over a row (the sums in float32, in a different order
+    than OpenCV's: equal to ~1e-6 relative)."""
+    H, W = img.shape
+    k = gk.shape[0]
+    r = k // 2
+    tmp = np.empty((H, W), np.float32)
+    pad = np.empty(W + 2 * r, np.float32)
+    for y in range(H):
+        src = img[y]
+        mid = pad[r:]
+        for x in range(W):
+            mid[x] = np.float32(src[x])
+        for x in range(r):
+            pad[x] = np.float32(src[r - x])
+            pad[W + r + x] = np.float32(src[W - 2 - x])
+        t = tmp[y]
+        g0 = gk[0]
+        for x in range(W):
+            t[x] = g0 * pad[x]
+        for j in range(1, k):
+            g = gk[j]
+            p = pad[j:]
+            for x in range(W):
+                t[x] += g * p[x]
+    out = np.empty((H, W), np.float32)
+    for y in range(H):
+        o = out[y]
+        s = tmp[_reflect101(y - r, H)]
+        g0 = gk[0]
+        for x in range(W):
+            o[x] = g0 * s[x]
+        for j in range(1, k):
+            s = tmp[_reflect101(y - r + j, H)]
+            g = gk[j]
+            for x in range(W):
+                o[x] += g * s[x]
+    return out
+
+
+@numba.njit(cache=True, nogil=True, fastmath={"reassoc"})
+def refine_shift(off, on, du, dv, gk, clip, iterations):
+    """Lucas-Kanade refinement of the translation (du, dv) px with ``on(x) = off(x - d)`` (the
+    algorithm of ``detection._refine_shift``, in one compiled pass per step).
+
+    Both frames (H, W) blurred by ``gk`` (:func:`gaussian_blur`); over the frame less a margin
+    m = ceil(max |d|) + 2 px the gradient g = Sobel(on) / 8 (px^-1) and H = sum g g^T; each of
+    ``iterations`` Gauss-Newton steps resamples the blurred off frame at x - d (bilinear, every
+    sample inside the frame), takes the residual r = on - off(x - d) clipped at ``clip`` times
+    its mean magnitude and updates d <- d - H^-1 sum g r. Sums in float64. Returns (du, dv, ok):
+    ok False (d unchanged) where the frame is too small for the margin or has no texture."""
+    H, W = on.shape
+    m = np.int64(np.ceil(max(abs(du), abs(dv)))) + 2
+    if min(H, W) <= 2 * m + 4:
+        return du, dv, False
+    A = gaussian_blur(off, gk)
+    B = gaussian_blur(on, gk)
+    h, w = H - 2 * m, W - 2 * m
+    gx = np.empty((h, w), np.float32)
+    gy = np.empty((h, w), np.float32)
+    e = np.float32(0.125)
+    two = np.float32(2.0)
+    hxx = hxy = hyy = 0.0
+    for y in range(h):  # rows sliced so that every index is x + a constant >= 0 (vectorised)
+        a0, a1, a2 = B[y + m - 1, m - 1:], B[y + m, m - 1:], B[y + m + 1, m - 1:]
+        ox, oy = gx[y], gy[y]
+        for x in range(w):
+            ox[x] = e * ((a0[x + 2] - a0[x]) + two * (a1[x + 2] - a1[x]) + (a2[x + 2] - a2[x]))
+            oy[x] = e * ((a2[x] - a0[x]) + two * (a2[x + 1] - a0[x + 1]) + (a2[x + 2] - a0[x + 2]))
+        for x in range(w):
+            u, v = np.float64(ox[x]), np.float64(oy[x])
+            hxx += u * u
+            hxy += u * v
+            hyy += v * v
+    det = hxx * hyy - hxy * hxy
+    if not det > 1e-9 * max(hxx * hyy, 1e-30):
+        return du, dv, False
+    r = np.empty((h, w), np.float32)
+    for _ in range(iterations):
+        # off(x - d): integer offset and constant bilinear weights (every sample inside)
+        sx, sy = -du, -dv
+        ix, iy = np.int64(np.floor(sx)), np.int64(np.floor(sy))
+        fx, fy = np.float32(sx - ix), np.float32(sy - iy)
+        gx0, gy0 = np.float32(1.0) - fx, np.float32(1.0) - fy
+        l1 = 0.0
+        for y in range(h):
+            s0, s1 = A[y + m + iy, m + ix:], A[y + m + iy + 1, m + ix:]
+            b = B[y + m, m:]
+            ry = r[y]
+            for x in range(w):
+                top = gx0 * s0[x] + fx * s0[x + 1]
+                bot = gx0 * s1[x] + fx * s1[x + 1]
+                ry[x] = b[x] - (gy0 * top + fy * bot)
+            for x in range(w):
+                l1 += abs(np.float64(ry[x]))
+        cmax = np.float32(clip * l1 / (h * w))
+        if not cmax > 0:
+            cmax = np.float32(np.inf)
+        bx = by = 0.0
+        for y in range(h):
+            ry, ox, oy = r[y], gx[y], gy[y]
+            for x in range(w):
+                q = min(max(ry[x], -cmax), cmax)
+                bx += np.float64(ox[x]) * q
+                by += np.float64(oy[x]) * q
+        du -= (hyy * bx - hxy * by) / det
+        dv -= (hxx * by - hxy * bx) / det
+    return du, dv, True
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _shifted_pixel(src, x, kx, fx, out):
+    W = src.shape[0]
+    a = np.float32(src[min(max(x + kx, 0), W - 1)])
+    out[x] = a + fx * (np.float32(src[min(max(x + kx + 1, 0), W - 1)]) - a)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _shifted_row(src, kx, fx, out):
+    """Row ``src`` (W,) uint8 resampled at x + kx + fx (bilinear, edges replicated) into
+    ``out`` (W,) float32: a + fx (b - a), a, b the pixels x + kx and x + kx + 1."""
+    W = src.shape[0]
+    i0, i1 = max(0, -kx), min(W, W - 1 - kx)  # x with both pixels inside the row
+    if i1 > i0:
+        p0, p1, o = src[i0 + kx:], src[i0 + kx + 1:], out[i0:]
+        for x in range(i1 - i0):
+            a = np.float32(p0[x])
+            o[x] = a + fx * (np.float32(p1[x]) - a)
+    for x in range(0, min(i0, W)):
+        _shifted_pixel(src, x, kx, fx, out)
+    for x in range(max(i1, i0, 0), W):
+        _shifted_pixel(src, x, kx, fx, out)
+
+
+@_jit
+def shift_frame(img, du, dv):
+    """The frame moved by (du, dv) px: out(x, y) = img(x - du, y - dv), bilinear, borders
+    replicated (what cv2.warpAffine(img, [[1, 0, du], [0, 1, dv]], INTER_LINEAR,
+    BORDER_REPLICATE) computes; OpenCV rounds its per-pixel source coordinates to float32 and
+    interpolates with FMA, so the two differ by 1 DN at a fraction of a percent of the pixels,
+    tests/test_detection_fast.py). (H, W) uint8 in, (H, W) uint8 out. The shift is the same
+    at every pixel: one integer offset and one pair of weights for the whole frame; each source
+    row is interpolated once (vectorised float32 loops), rounded half to even."""
+    H, W = img.shape
+    out = np.empty((H, W), np.uint8)
+    kx, ky = np.int64(np.floor(-du)), np.int64(np.floor(-dv))
+    fx, fy = np.float32(-du - kx), np.float32(-dv - ky)
+    rows = np.empty((2, W), np.float32)  # the two source rows of the current output row
+    have = np.array([-1, -1])  # which source row each holds
+    magic = np.float32(8388608.0)  # v + 2^23 - 2^23: v rounded half to even (0 <= v < 2^23)
+    for y in range(H):
+        s0, s1 = min(max(y + ky, 0), H - 1), min(max(y + ky + 1, 0), H - 1)
+        for j, sr in ((0, s0), (1, s1)):
+            if have[j] != sr:
+                if have[1 - j] == sr:
+                    _copy_row(rows[j], rows[1 - j])
+                else:
+                    _shifted_row(img[sr], kx, fx, rows[j])
+                have[j] = sr
+        t0, t1, o = rows[0], rows[1], out[y]
+        for x in range(W):
+            a = t0[x]
+            o[x] = np.uint8(np.int32((a + fy * (t1[x] - a)) + magic - magic))
+    return out

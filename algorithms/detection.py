@@ -685,43 +685,56 @@ ALIGN_BLUR = 1.0
 ALIGN_CLIP = 3.0
 
 
+@lru_cache(maxsize=4)
+def _gaussian_kernel(sigma: float) -> np.ndarray:
+    """cv2.getGaussianKernel over +-2 sigma (the tails are noise), float32, read-only."""
+    k = 2 * int(np.ceil(2.0 * sigma)) + 1
+    g = np.ascontiguousarray(cv2.getGaussianKernel(k, sigma, cv2.CV_32F).ravel())
+    g.flags.writeable = False
+    return g
+
+
 def _refine_shift(off: np.ndarray, on: np.ndarray, d: np.ndarray) -> np.ndarray:
     """Lucas-Kanade refinement of the translation ``d`` (2,) px with ``on(x) = off(x - d)``.
 
-    Both frames blurred by :data:`ALIGN_BLUR`, Gauss-Newton on sum_x [on(x) - off(x - d)]^2 with the gradient g of ``on`` (Sobel, px^-1)
-    as the Jacobian (inverse compositional): each step d <- d - H^-1 sum g r, H = sum g g^T,
-    r = on - off(x - d) (bilinear) over the frame less a margin of the shift plus 2 px, with
-    residuals clipped at :data:`ALIGN_CLIP` times their mean magnitude (the dots, present in
-    ``on`` only, would pull the shift). Returns ``d`` unchanged when ``on`` has no texture.
+    Both frames blurred by :data:`ALIGN_BLUR`, Gauss-Newton on sum_x [on(x) - off(x - d)]^2
+    with the gradient g of ``on`` (Sobel, px^-1) as the Jacobian (inverse compositional):
+    each step d <- d - H^-1 sum g r, H = sum g g^T, r = on - off(x - d) (bilinear) over the
+    frame less a margin of the shift plus 2 px, with residuals clipped at :data:`ALIGN_CLIP`
+    times their mean magnitude (the dots, present in ``on`` only, would pull the shift).
+    Returns ``d`` unchanged when ``on`` has no texture. One compiled kernel
+    (:func:`._detect_kernels.refine_shift`).
     """
-    k = 2 * int(np.ceil(2.0 * ALIGN_BLUR)) + 1  # +-2 sigma: the kernel's tails are noise
-    A = cv2.GaussianBlur(off.astype(np.float32), (k, k), ALIGN_BLUR)
-    B = cv2.GaussianBlur(on.astype(np.float32), (k, k), ALIGN_BLUR)
-    m = int(np.ceil(np.abs(d).max())) + 2
-    if min(B.shape) <= 2 * m + 4:
-        return d
-    crop = (slice(m, -m), slice(m, -m))
-    gx = cv2.Sobel(B, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)[crop].ravel()
-    gy = cv2.Sobel(B, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)[crop].ravel()
-    hxx, hxy, hyy = float(gx @ gx), float(gx @ gy), float(gy @ gy)
-    det = hxx * hyy - hxy * hxy
-    if not det > 1e-9 * max(hxx * hyy, 1e-30):
-        return d
-    size = (B.shape[1], B.shape[0])
-    Bc = np.ascontiguousarray(B[crop])
-    du, dv = float(d[0]), float(d[1])
-    for _ in range(ALIGN_ITERATIONS):
-        w = cv2.warpAffine(A, np.float32([[1.0, 0.0, du], [0.0, 1.0, dv]]), size,
-                           flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        r = cv2.subtract(Bc, w[crop])
-        c = ALIGN_CLIP * cv2.norm(r, cv2.NORM_L1) / r.size
-        if c > 0:
-            np.clip(r, -c, c, out=r)
-        r = r.ravel()
-        bx, by = float(gx @ r), float(gy @ r)
-        du -= (hyy * bx - hxy * by) / det
-        dv -= (hxx * by - hxy * bx) / det
+    du, dv, _ = _kernels.refine_shift(off, on, float(d[0]), float(d[1]),
+                                      _gaussian_kernel(ALIGN_BLUR), ALIGN_CLIP, ALIGN_ITERATIONS)
     return np.array([du, dv])
+
+
+def _register_shift(off: np.ndarray, on: np.ndarray) -> tuple[float, float] | None:
+    """The translation (du, dv) px that carries the laser-off frame onto the laser-on frame
+    (``on(x) = off(x - d)``), or None where nothing can be locked on (see
+    :func:`align_off_frame`)."""
+    coarse = 0
+    while coarse < 3 and min(off.shape) >> (coarse + 1) >= 32:
+        coarse += 1
+    fine = min(2, coarse)
+    fo, fn = _area_level(off, fine), _area_level(on, fine)
+    a = _area_level(fo, coarse - fine).astype(np.float32)
+    b = _area_level(fn, coarse - fine).astype(np.float32)
+    a -= a.mean()  # mean-free: a flat floor would otherwise correlate through its window
+    b -= b.mean()
+    (du, dv), response = cv2.phaseCorrelate(a, b, _hann_window(a.shape))
+    if response < MIN_ALIGN_RESPONSE:  # nothing to lock on (a featureless floor): leave it
+        return None
+    d = _refine_shift(fo, fn, np.array([du, dv]) * 2.0 ** (coarse - fine))
+    du, dv = (float(v) for v in d * 2.0 ** fine)
+    return du, dv
+
+
+def _shift_frame(img: np.ndarray, du: float, dv: float) -> np.ndarray:
+    """``img`` moved by (du, dv) px (bilinear, borders replicated), as cv2.warpAffine with the
+    matrix [[1, 0, du], [0, 1, dv]] (within 1 DN: :func:`._detect_kernels.shift_frame`)."""
+    return _kernels.shift_frame(img, float(du), float(dv))
 
 
 def align_off_frame(off: np.ndarray, on: np.ndarray) -> tuple[np.ndarray, tuple[float, float]]:
@@ -734,26 +747,14 @@ def align_off_frame(off: np.ndarray, on: np.ndarray) -> tuple[np.ndarray, tuple[
     shift up to a quarter of the frame, then :func:`_refine_shift` (Lucas-Kanade) at 1/4
     resolution, accurate to ~0.05 px rms on textured floors (tests/test_detection.py); the laser
     dots do not bias the phase correlation and are clipped in the refinement. The frame is
-    resampled bilinearly, borders replicated. Smaller frames use fewer levels.
+    resampled bilinearly, borders replicated (:func:`_shift_frame`). Smaller frames use fewer
+    levels. A featureless floor (phase-correlation peak below :data:`MIN_ALIGN_RESPONSE`) is
+    returned unchanged with the shift (0, 0).
     """
-    coarse = 0
-    while coarse < 3 and min(off.shape) >> (coarse + 1) >= 32:
-        coarse += 1
-    fine = min(2, coarse)
-    fo, fn = _area_level(off, fine), _area_level(on, fine)
-    a = _area_level(fo, coarse - fine).astype(np.float32)
-    b = _area_level(fn, coarse - fine).astype(np.float32)
-    a -= a.mean()  # mean-free: a flat floor would otherwise correlate through its window
-    b -= b.mean()
-    (du, dv), response = cv2.phaseCorrelate(a, b, _hann_window(a.shape))
-    if response < MIN_ALIGN_RESPONSE:  # nothing to lock on (a featureless floor): leave it
+    d = _register_shift(off, on)
+    if d is None:
         return off, (0.0, 0.0)
-    d = _refine_shift(fo, fn, np.array([du, dv]) * 2.0 ** (coarse - fine))
-    du, dv = (float(v) for v in d * 2.0 ** fine)
-    M = np.float32([[1.0, 0.0, du], [0.0, 1.0, dv]])
-    out = cv2.warpAffine(off, M, (off.shape[1], off.shape[0]), flags=cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_REPLICATE)
-    return out, (du, dv)
+    return _shift_frame(off, *d), d
 
 
 def detect_difference(image: np.ndarray, *, image_off=None, params: DetectorParams | None = None
