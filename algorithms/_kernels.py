@@ -32,8 +32,9 @@ import numpy as np
 
 __all__ = ["camera_params", "project_rows", "tangent_basis3", "lm_solve", "solution_rows",
            "beam_terms", "group_test", "nearest_d2", "assign_distances", "triangulate_rows", "plane_fit", "matched_fit", "ray_line_rows",
-           "beam_rows", "eigvalsh3", "inv3", "noise_scale", "drift_scale", "annealed_keep",
-           "gate_round", "information_ok", "ray_rows", "labelled_rows"]
+           "beam_rows", "noise_scale", "drift_scale", "annealed_keep",
+           "gate_round", "information_ok", "ray_rows", "labelled_rows", "angles3",
+           "covariance_angles3", "fit_summary", "seen_pairs"]
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy")  # x / 0 -> inf or NaN, as numpy
 
@@ -251,11 +252,16 @@ def assign_distances(h, p3, idx, gate, r, l, Rr, Rl, uv_pad, allowed, cam, kind,
 
 
 @numba.njit(**_JIT)
+def angles3(p3):
+    """estimation._angles (frames.angles_from_p3, the inverse of Eq. (24)): (theta, phi), rad."""
+    nrm = math.sqrt(p3[0] * p3[0] + p3[1] * p3[1] + p3[2] * p3[2])
+    return math.acos(min(1.0, max(-1.0, p3[2] / nrm))), math.atan2(p3[1] / nrm, p3[0] / nrm)
+
+
+@numba.njit(**_JIT)
 def tangent_basis3(p3):
     """estimation.tangent_basis: orthonormal (3, 2) basis perpendicular to unit p3."""
-    nrm = math.sqrt(p3[0] * p3[0] + p3[1] * p3[1] + p3[2] * p3[2])
-    theta = math.acos(min(1.0, max(-1.0, p3[2] / nrm)))
-    phi = math.atan2(p3[1] / nrm, p3[0] / nrm)
+    theta, phi = angles3(p3)
     st = math.sin(theta)
     B = np.empty((3, 2))
     if st > 1e-6:
@@ -948,13 +954,6 @@ def beam_rows(R, laser, r, l, uv):
 
 # --------------------------------------------------------------------------- 3 x 3 algebra
 @numba.njit(**_JIT)
-def eigvalsh3(A):
-    """np.linalg.eigvalsh of a symmetric (3, 3) matrix (ascending), without numpy's per-call
-    set-up."""
-    return np.linalg.eigvalsh(A)
-
-
-@numba.njit(**_JIT)
 def information_ok(info, h):
     """estimation's observability test: the least eigenvalue of S info S, S = diag(h, 1, 1),
     exceeds 1e-10 times the largest, and 0."""
@@ -967,6 +966,88 @@ def information_ok(info, h):
 
 
 @numba.njit(**_JIT)
-def inv3(A):
-    """np.linalg.inv of a (3, 3) matrix (LAPACK getrf / getri), without numpy's per-call set-up."""
-    return np.linalg.inv(A)
+def covariance_angles3(cov_t, p3, B):
+    """estimation.covariance_angles: G cov_t G^T, G = d(h, theta, phi) / d(h, t1, t2) of
+    estimation.angles_jacobian; NaN for theta and phi at the pole (p3_1^2 + p3_2^2 < 1e-12)."""
+    p1, p2 = p3[0], p3[1]
+    st2 = p1 * p1 + p2 * p2
+    out = np.full((3, 3), np.nan)
+    if st2 < 1e-12:
+        out[0, 0] = cov_t[0, 0]
+        return out
+    st = math.sqrt(st2)
+    G = np.zeros((3, 3))
+    G[0, 0] = 1.0
+    G[1, 1], G[1, 2] = -B[2, 0] / st, -B[2, 1] / st
+    G[2, 1], G[2, 2] = (p1 * B[1, 0] - p2 * B[0, 0]) / st2, (p1 * B[1, 1] - p2 * B[0, 1]) / st2
+    C = np.zeros((3, 3))
+    for a in range(3):
+        for b in range(3):
+            for c in range(3):
+                C[a, b] += G[a, c] * cov_t[c, b]
+    for a in range(3):
+        for b in range(3):
+            acc = 0.0
+            for c in range(3):
+                acc += C[a, c] * G[b, c]
+            out[a, b] = acc
+    return out
+
+
+@numba.njit(**_JIT)
+def fit_summary(info, h, p3, B, res, laser, keep, n_lasers):
+    """What estimation checks and reports of a gated fit: (info_ok, cov_t (3, 3), cov (3, 3),
+    theta, phi, rms, n_kept, n_lasers_used).
+
+    info (3, 3) : H^T W H over (h, t) of the last solve; h, p3 : the fit's state; B (3, 2) :
+    the solve's tangent basis; res (M, 2) : its residuals, px; laser (N,), keep (N,) bool : the
+    dots' lasers and the dots it kept. info_ok is :func:`information_ok`, cov_t = info^-1
+    (LAPACK, as np.linalg.inv), cov = :func:`covariance_angles3`, (theta, phi) =
+    :func:`angles3` with phi = 0 at the pole (sin theta < 1e-6), rms over the 2 M residual
+    components, and the kept dots and the distinct lasers among them.
+    """
+    ok = information_ok(info, h)
+    cov_t = np.linalg.inv(info) if ok else np.full((3, 3), np.nan)  # (refused when not ok)
+    theta, phi = angles3(p3)
+    if math.sin(theta) < 1e-6:
+        phi = 0.0
+    cov = covariance_angles3(cov_t, p3, B)
+    ss = 0.0
+    for i in range(res.shape[0]):
+        ss += res[i, 0] * res[i, 0] + res[i, 1] * res[i, 1]
+    rms = math.sqrt(ss / (2 * res.shape[0])) if res.shape[0] else math.nan
+    seen = np.zeros(n_lasers, np.bool_)
+    n_kept = 0
+    for i in range(len(laser)):
+        if keep[i]:
+            n_kept += 1
+            seen[laser[i]] = True
+    n_used = 0
+    for j in range(n_lasers):
+        if seen[j]:
+            n_used += 1
+    return ok, cov_t, cov, theta, phi, rms, n_kept, n_used
+
+
+@numba.njit(**_JIT)
+def seen_pairs(frame, laser, used, m, n):
+    """estimation._explained's count: the (frame, laser) pairs of the used dots (explained, of
+    m x n) and the others, (fi, lj) in np.nonzero's (row-major) order."""
+    seen = np.zeros((m, n), np.bool_)
+    for i in range(len(frame)):
+        if used[i]:
+            seen[frame[i], laser[i]] = True
+    explained = 0
+    for f in range(m):
+        for j in range(n):
+            if seen[f, j]:
+                explained += 1
+    fi = np.empty(m * n - explained, np.int64)
+    lj = np.empty(m * n - explained, np.int64)
+    t = 0
+    for f in range(m):
+        for j in range(n):
+            if not seen[f, j]:
+                fi[t], lj[t] = f, j
+                t += 1
+    return explained, fi, lj

@@ -363,13 +363,6 @@ def sol_rms(sol: "_Solve") -> float:
     return math.sqrt(float(r @ r) / r.size)
 
 
-def _information_ok(info: np.ndarray, h: float) -> bool:
-    """The geometry is observable: (H^T W H) is well conditioned once h is scaled to 1: the
-    least eigenvalue of S info S, S = diag(h, 1, 1), exceeds 1e-10 times the largest, and 0
-    (compiled, :func:`laserbench.algorithms._kernels.information_ok`)."""
-    return bool(_kernels.information_ok(np.ascontiguousarray(info, float), float(h)))
-
-
 def angles_jacobian(p3: np.ndarray, B: np.ndarray) -> np.ndarray | None:
     """G = d(h, theta, phi) / d(h, t1, t2) through Eq. (24)'s inverse; None at the pole.
 
@@ -389,13 +382,11 @@ def angles_jacobian(p3: np.ndarray, B: np.ndarray) -> np.ndarray | None:
 
 def covariance_angles(cov_t: np.ndarray, p3: np.ndarray, B: np.ndarray) -> np.ndarray:
     """Map the (h, t1, t2) covariance to (h, theta, phi): G cov_t G^T (:func:`angles_jacobian`);
-    NaN for theta and phi at the pole."""
-    G = angles_jacobian(p3, B)
-    if G is None:
-        out = np.full((3, 3), np.nan)
-        out[0, 0] = cov_t[0, 0]
-        return out
-    return G @ cov_t @ G.T
+    NaN for theta and phi at the pole. Compiled
+    (:func:`laserbench.algorithms._kernels.covariance_angles3`)."""
+    return _kernels.covariance_angles3(np.ascontiguousarray(cov_t, float),
+                                       np.ascontiguousarray(p3, float),
+                                       np.ascontiguousarray(B, float))
 
 
 # --------------------------------------------------------------------------- robustness pieces
@@ -718,6 +709,9 @@ class _GatedFit:
     iterations : Gauss-Newton iterations over all solves.
     res_all : (N, 2) residuals of every dot against ``sol``, px (NaN behind a laser).
     scale, drift : noise scales across and along the beams, px.
+    summary : (info_ok, cov_t, cov, theta, phi, rms, n_kept, n_lasers_used) of
+        :func:`laserbench.algorithms._kernels.fit_summary` at (h, p3): what
+        :func:`_check_fit` tests and :class:`Estimate` reports.
     """
 
     sol: _Solve
@@ -729,6 +723,7 @@ class _GatedFit:
     res_all: np.ndarray
     scale: float
     drift: float
+    summary: tuple
 
 
 def _gated_fit(rig: Rig, dots: LabelledDots, h: float, p3: np.ndarray, sigma_px: float,
@@ -795,8 +790,11 @@ def _gated_fit(rig: Rig, dots: LabelledDots, h: float, p3: np.ndarray, sigma_px:
             new_keep = keep & ~excluded[dots.laser]
             n_new = int(np.count_nonzero(new_keep))
         keep, n_keep = new_keep, n_new
+    summary = _kernels.fit_summary(sol.info, float(h), np.ascontiguousarray(p3, float), sol.B,
+                                   sol.res, laser, solved_keep, rig.n)
     return _GatedFit(sol=sol, keep=solved_keep, excluded=excluded, h=h, p3=p3,
-                     iterations=iterations, res_all=res_all, scale=scale, drift=drift)
+                     iterations=iterations, res_all=res_all, scale=scale, drift=drift,
+                     summary=summary)
 
 
 def _lasers_needed(rig: Rig, dots: LabelledDots, h: float, p3: np.ndarray,
@@ -824,17 +822,16 @@ def _check_fit(rig: Rig, dots: LabelledDots, fit: _GatedFit, max_iter: int, min_
     NoAnswer : fewer than half the dots (or 3) kept, an information matrix that does not
         determine (h, theta, phi), no convergence, or too few dots or lasers to check the answer.
     """
-    sol, keep, excluded, h, p3 = fit.sol, fit.keep, fit.excluded, fit.h, fit.p3
-    n_kept = int(keep.sum())
+    sol, excluded, h, p3 = fit.sol, fit.excluded, fit.h, fit.p3
+    info_ok, _, _, _, _, rms, n_kept, n_lasers_used = fit.summary
     if n_kept < max(3, 0.5 * dots.n):
-        raise NoAnswer(f"no plane fits the dots: rms {sol_rms(sol):.3g} px, "
+        raise NoAnswer(f"no plane fits the dots: rms {rms:.3g} px, "
                        f"{n_kept} of {dots.n} dots within the gate")
-    if not _information_ok(sol.info, h):
+    if not info_ok:
         raise NoAnswer(f"unobservable geometry: the {n_kept} dot(s) do not determine "
                        "the altitude and both inclination angles")
     if not sol.converged:
         raise NoAnswer(f"Gauss-Newton did not converge in {max_iter} iterations")
-    n_lasers_used = int(np.count_nonzero(np.bincount(dots.laser[keep], minlength=rig.n)))
     need = min_lasers
     if n_lasers_used < min_lasers and not cluttered:
         need = _lasers_needed(rig, dots, h, p3, min_lasers)
@@ -852,15 +849,11 @@ def _estimate_from_fit(dots: LabelledDots, fit: _GatedFit, rejected_before: int,
     """The :class:`Estimate` of a checked gated fit: (h, theta, phi) by Eq. (24)'s inverse,
     phi = 0 at the pole (sin theta < 1e-6), covariance (H^T W H)^{-1} of Eq. (27) over (h, t)
     and mapped to (h, theta, phi) (:func:`covariance_angles`)."""
-    sol, keep, h, p3 = fit.sol, fit.keep, fit.h, fit.p3
-    cov_t = _kernels.inv3(sol.info)
-    theta, phi = _angles(p3)
-    if math.sin(theta) < 1e-6:
-        phi = 0.0
-    n_used = int(np.count_nonzero(keep))
-    return Estimate(h=h, p3=p3, theta=theta, phi=phi,
-                    covariance=covariance_angles(cov_t, p3, sol.B), covariance_tangent=cov_t,
-                    tangent_basis=sol.B, rms_px=sol_rms(sol), iterations=fit.iterations,
+    sol, keep = fit.sol, fit.keep
+    _, cov_t, cov, theta, phi, rms, n_used, _ = fit.summary
+    return Estimate(h=fit.h, p3=fit.p3, theta=theta, phi=phi,
+                    covariance=cov, covariance_tangent=cov_t,
+                    tangent_basis=sol.B, rms_px=rms, iterations=fit.iterations,
                     converged=sol.converged, dots_used=n_used,
                     dots_rejected=dots.n - n_used + rejected_before, residuals=fit.res_all,
                     used=keep, dots=dots, noise_px=fit.scale, drift_px=fit.drift,
@@ -933,12 +926,10 @@ def _explained(rig: Rig, frames: Sequence[MeasurementFrame], h: float, p3: np.nd
     ``Estimate.dots_expected``). ``R`` : (m, 3, 3) the frames' attitudes, when known.
     """
     m, n = len(frames), rig.n
-    seen = np.zeros((m, n), bool)
-    seen[dots.frame[used], dots.laser[used]] = True
-    explained = int(np.count_nonzero(seen))  # a used dot was seen: it counts as put on the image
+    # a used dot was seen: it counts as put on the image
+    explained, fi, lj = _kernels.seen_pairs(dots.frame, dots.laser, used, m, n)
     expected = explained
-    if explained < m * n:
-        fi, lj = np.nonzero(~seen)
+    if fi.size:
         R = np.stack([f.R for f in frames]) if R is None else R
         pred = predict_dots(rig.camera, h, p3, R[fi], rig.r[lj], rig.l[lj])
         expected += int(np.count_nonzero(pred.valid))

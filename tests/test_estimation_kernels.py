@@ -136,3 +136,38 @@ def test_one_pass_labelled_rows_equal_the_stage_by_stage_ones(np_rng, camera):
     d = np.concatenate([xy, np.ones((len(xy), 1))], 1)
     np.testing.assert_allclose(camera_rays(camera, ref.uv),
                                d / np.linalg.norm(d, axis=1, keepdims=True), rtol=0, atol=1e-15)
+
+
+def test_fit_summary_equals_the_numpy_formulas(np_rng):
+    # the compiled covariance map, angles, rms and counts of a fit against their numpy forms:
+    # G cov_t G^T with estimation.angles_jacobian (NaN for the angles at the pole), _angles,
+    # np.linalg.inv and the rms of the residual components
+    from laserbench.algorithms import estimation as E
+    p = np_rng.standard_normal((200, 3))
+    p[:, 2] = np.abs(p[:, 2]) + 1e-3
+    p[:3] = [[0, 0, 1.0], [1e-9, -2e-9, 1.0], [0.3, -0.2, 1e-3]]
+    laser = np_rng.integers(0, 7, 50)  # laser 7 has no dots
+    for q in p / np.linalg.norm(p, axis=1, keepdims=True):
+        B = E.tangent_basis(q)
+        A = np_rng.standard_normal((3, 3))
+        info = A @ A.T + 0.1 * np.eye(3)
+        res = np_rng.standard_normal((40, 2))
+        keep = np_rng.random(50) < 0.8
+        ok, cov_t, cov, theta, phi, rms, n_kept, n_used = K.fit_summary(
+            info, 1.3, q, B, res, laser, keep, 8)
+        np.testing.assert_allclose(cov_t, np.linalg.inv(info), rtol=1e-12, atol=0)
+        G = E.angles_jacobian(q, B)
+        if G is None:
+            assert np.isnan(cov[1:]).all() and np.isnan(cov[:, 1:]).all()
+            assert cov[0, 0] == cov_t[0, 0]
+        else:
+            ref = G @ cov_t @ G.T
+            np.testing.assert_allclose(cov, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+        th, ph = E._angles(q)
+        assert theta == th and phi == (ph if np.sin(th) >= 1e-6 else 0.0)
+        assert rms == pytest.approx(np.sqrt(np.mean(res ** 2)), rel=1e-14)
+        assert n_kept == keep.sum() and n_used == len(np.unique(laser[keep]))
+        assert ok
+    singular = np.diag([1.0, 1.0, 0.0])
+    assert not K.fit_summary(singular, 1.0, p[5] / np.linalg.norm(p[5]), B, res, laser, keep,
+                             8)[0]
