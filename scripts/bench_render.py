@@ -28,7 +28,10 @@ the whole frame (board edge, floor in the board's sky shadow). Centroid noise: t
 rendered ``--repeats`` times with different sampler seeds and no sensor noise; the std of each
 dot's intensity-weighted centroid of the laser pass over those seeds (averaged over dots), and
 the mean offset from the ray-cast truth its bias. The rows ``render_sequence`` time the CLI's
-path (read-out and PNG writing overlapped with rendering) on an already built renderer.
+path (read-out and PNG writing overlapped with rendering) on an already built renderer; the two
+``sun`` rows do so for the same scene in direct sun (the ``sun`` lighting preset:
+the bake warps a second light, and the sun's shadow bake is finer), old and new path, without
+the error columns (the goal's error criterion is scored indoors).
 ``--profile`` adds the new default's CPU ms per frame by stage.
 """
 from __future__ import annotations
@@ -177,8 +180,10 @@ def main(argv=None):
                      "centroid_noise_px": noise, "centroid_bias_px": bias,
                      "variant": c.fr.variant})
     seq_rows = []
+    sun = [(name.replace(" (", ", sun ("), with_overrides(sc, lighting="sun"))
+           for name, sc in configs[:2]]
     with tempfile.TemporaryDirectory() as tmp:
-        for c in runs[:2]:
+        for c in runs[:2] + [Config(n, s, poses) for n, s in sun]:
             R.render_sequence(c.scene, 1, 0, os.path.join(tmp, "warm"), renderer=c.fr)
             w0, c0 = time.perf_counter(), time.process_time()
             R.render_sequence(c.scene, args.frames, 1, os.path.join(tmp, c.name), renderer=c.fr)
@@ -197,9 +202,12 @@ def main(argv=None):
               f"{100 * row['bg_err_frame']:12.3f}% {row['centroid_noise_px']:9.4f} "
               f"{row['centroid_bias_px']:8.4f}")
     for c, fps, cpu in seq_rows:
-        row = next(x for x in rows if x["config"] == c.name)
+        row = next((x for x in rows if x["config"] == c.name), None)
         label = f"render_sequence, {c.name.split(' (')[0]}"
         print(f"{label:34s} {fps:9.2f} {cpu:9.3f}")
+        if row is None:  # the sun rows: timing only
+            row = {k: float("nan") for k in rows[0]}
+            row.update(ambient=c.fr.bake is not None and "bake" or "trace", variant=c.fr.variant)
         rows.append({**row, "config": label, "fps": fps, "cpu_s_per_frame": cpu})
     print(f"{'goal':34s} {GOAL_FPS:9.1f} {'':9s} {'':7s} {100 * GOAL_ERR:12.3f}% {'':13s} "
           f"{GOAL_NOISE:9.4f}")
@@ -208,6 +216,10 @@ def main(argv=None):
     print(f"new / old frames/s through render_sequence: {new['fps'] / old['fps']:.2f}x; "
           f"goal {GOAL_FPS:g} frames/s {'met' if new['fps'] >= GOAL_FPS else 'missed'} at "
           f"this load")
+    new = next(x for x in rows if x["config"] == "render_sequence, bake 2x2, sun")
+    old = next(x for x in rows if x["config"] == "render_sequence, trace 4 spp, sun")
+    print(f"in sun: new / old {new['fps'] / old['fps']:.2f}x; {new['fps']:.1f} frames/s "
+          f"({'at or above' if new['fps'] >= GOAL_FPS else 'below'} the goal's {GOAL_FPS:g})")
     for row in rows:
         row.update(goal_fps=GOAL_FPS, goal_bg_err_board=GOAL_ERR, goal_noise_px=GOAL_NOISE,
                    load_before=load0, load_after=load1)
