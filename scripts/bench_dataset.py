@@ -115,18 +115,25 @@ class CpuClock:
 
 @contextmanager
 def without_scene_caches():
-    """The scene build as before the per-process caches (textures and laser profiles generated
-    afresh for every sequence), in this process: the same-run baseline of what they save."""
+    """The scene build as before the per-process caches (textures, their prefiltered maps and
+    bitmaps, laser profiles computed afresh for every sequence), in this process: the same-run
+    baseline of what they save. (``albedo_bitmap`` unwrapped still calls the cached
+    ``prefiltered`` of backend's namespace, which is unwrapped too.)"""
     from laserbench.sim.render import backend
     from laserbench.sim.scene import textures
 
-    saved = textures.make_texture, backend.laser_profile
-    textures.make_texture = textures.make_texture.__wrapped__
-    backend.laser_profile = backend.laser_profile.__wrapped__
+    from laserbench.sim.scene import meshes
+
+    cached = [(textures, "make_texture"), (meshes, "surface_texture"),
+              (backend, "laser_profile"), (backend, "prefiltered"), (backend, "albedo_bitmap")]
+    saved = [getattr(m, n) for m, n in cached]
+    for (m, n), f in zip(cached, saved):
+        setattr(m, n, f.__wrapped__)
     try:
         yield
     finally:
-        textures.make_texture, backend.laser_profile = saved
+        for (m, n), f in zip(cached, saved):
+            setattr(m, n, f)
 
 
 @contextmanager

@@ -36,6 +36,39 @@ def test_laser_profile_cache_gives_the_computed_profile_read_only():
         tex[0, 0] = 1.0
 
 
+def test_surface_and_prefilter_caches_give_the_computed_maps_read_only():
+    """Scenes on one surface share its map, its prefiltered maps and their bitmaps (a dataset
+    worker's sequences differ in inclination, not in blur), equal to the uncached ones."""
+    from laserbench.sim.scene.textures import prefilter, prefiltered, surface_texture
+
+    tex = surface_texture("concrete", 4, "", 1.5)
+    assert surface_texture("concrete", 4, "", 1.5) is tex
+    np.testing.assert_array_equal(tex.a, surface_texture.__wrapped__("concrete", 4, "", 1.5).a)
+    blurred = prefiltered(tex, 1.7)
+    assert prefiltered(tex, 1.7) is blurred
+    np.testing.assert_array_equal(blurred, prefilter(tex.a, 1.7))
+    assert not np.array_equal(blurred, tex.a)  # the blur did something
+    with pytest.raises(ValueError, match="read-only"):
+        blurred[0, 0] = 0.0
+    tinted = surface_texture("concrete", 4, "grass", 1.5)  # another reflectance: its own map
+    assert tinted is surface_texture("concrete", 4, "grass", 1.5) and tinted is not tex
+    with pytest.raises(ValueError, match="read-only"):
+        tinted.a[0, 0] = 0.0
+
+
+@pytest.mark.render
+def test_albedo_bitmap_cache_gives_the_computed_bitmap():
+    from laserbench.sim.render.backend import albedo_bitmap
+    from laserbench.sim.scene.textures import prefiltered, surface_texture
+
+    tex = surface_texture("plywood", 2, "", 1.0)
+    k = (0.25, 0.5, 0.75)
+    bmp = albedo_bitmap(tex, 1.3, k)
+    assert albedo_bitmap(tex, 1.3, k) is bmp
+    want = prefiltered(tex, 1.3)[..., None] * np.asarray(k, np.float32)
+    np.testing.assert_array_equal(np.array(bmp), want)
+
+
 @pytest.mark.render
 @pytest.mark.long
 def test_one_thread_and_a_warm_pool_give_the_reference_bytes(tmp_path_factory, tmp_path):

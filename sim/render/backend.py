@@ -40,6 +40,7 @@ from __future__ import annotations
 import math
 import sys
 import tempfile
+from functools import lru_cache
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -50,7 +51,7 @@ from laserbench.sim.render import llvm
 
 __all__ = ["RENDER_SCALE", "LASER_GRID_ERROR", "CUTOFF_IN_ALPHA_W", "PROFILE_TEXELS", "cuda_usable",
            "resolve_variant", "select_variant",
-           "laser_profile", "sensor_dict", "RenderedFrame", "PendingPasses", "FrameRenderer",
+           "laser_profile", "albedo_bitmap", "sensor_dict", "RenderedFrame", "PendingPasses", "FrameRenderer",
            "FrameLight", "sequence_poses", "render_frame_light", "finish_frame_light",
            "SequenceReadout",
            "in_order_behind", "render_sequence", "cie_y_reference", "world_from_camera"]
@@ -65,7 +66,7 @@ from laserbench.sim.optics.filter import scene_filter  # noqa: E402
 from laserbench.sim.scene.meshes import Part, scene_parts  # noqa: E402
 from laserbench.sim.scene.pose import Pose  # noqa: E402
 from laserbench.sim.scene.description import Scene  # noqa: E402
-from laserbench.sim.scene.textures import prefilter  # noqa: E402
+from laserbench.sim.scene.textures import prefiltered  # noqa: E402
 from laserbench.sim.sensor import (Exposure, GroupWeights, Passes, Readout,  # noqa: E402
                                    group_weights, render_camera_from_camera, warm_up)
 from laserbench.sim.render.scene_dict import (CUTOFF_IN_ALPHA_W, PROFILE_TEXELS,  # noqa: E402
@@ -138,6 +139,16 @@ def select_variant(wanted: str = "llvm_ad_rgb", device: str = "cpu") -> str:
         _VARIANT = "scalar_rgb"
     _register_integrator()
     return _VARIANT
+
+
+@lru_cache(maxsize=8)
+def albedo_bitmap(texture, blur_texels: float, k: tuple) -> "mi.Bitmap":
+    """The bitmap of a part's material: ``texture``'s :func:`prefiltered` map times its band
+    reflectances ``k`` (3,), float32 RGB. Cached per process (the bitmap plugin copies it), so
+    that a dataset worker's sequences on one surface build it once."""
+    a = prefiltered(texture, blur_texels)
+    data = a[..., None] * np.asarray(k, np.float32)[None, None, :]
+    return mi.Bitmap(np.ascontiguousarray(data, np.float32))
 
 
 def _register_integrator() -> None:
@@ -232,17 +243,19 @@ class FrameRenderer:
                                                if part.surface == "floor" else 0.0)
         return depth / self.scene.camera.fx
 
-    def _albedo(self, part: Part) -> np.ndarray:
-        """``part``'s texture map prefiltered to half a pixel's footprint at the nominal
-        distance (in place of mip-maps), (H, W) float32."""
+    def _blur(self, part: Part) -> float:
+        """The prefilter's std for ``part``'s map: half a pixel's footprint at the nominal
+        distance (in place of mip-maps), texels."""
         texel_m = part.texture.tile_m / part.texture.a.shape[1]
-        return prefilter(part.texture.a, 0.5 * self._footprint_m(part) / texel_m)
+        return 0.5 * self._footprint_m(part) / texel_m
+
+    def _albedo(self, part: Part) -> np.ndarray:
+        """``part``'s texture map prefiltered (:meth:`_blur`), (H, W) float32, read-only."""
+        return prefiltered(part.texture, self._blur(part))
 
     def _bitmap(self, part: Part, group: int = 0) -> dict:
-        k = np.array(self._group_weights[group].k[part.texture.material], dtype=np.float32)
-        a = self._albedo(part)
-        data = a[..., None] * k[None, None, :]
-        return {"type": "bitmap", "bitmap": mi.Bitmap(np.ascontiguousarray(data, np.float32)),
+        k = tuple(float(x) for x in self._group_weights[group].k[part.texture.material])
+        return {"type": "bitmap", "bitmap": albedo_bitmap(part.texture, self._blur(part), k),
                 "raw": True, "filter_type": "bilinear", "wrap_mode": "repeat"}
 
     def _scene_dict(self, ambient: bool, lasers: bool, group: int = 0) -> dict:

@@ -22,7 +22,7 @@ from laserbench.algorithms.errors import BadInput
 
 from laserbench.sim.scene.spectra import reflectance_shape
 
-__all__ = ["IMAGE_SUFFIXES", "LUMA_709", "MATERIALS", "TextureMap", "prefilter", "make_texture",
+__all__ = ["IMAGE_SUFFIXES", "LUMA_709", "MATERIALS", "TextureMap", "prefilter", "prefiltered", "make_texture",
            "is_image", "srgb_to_linear", "read_albedo_image", "surface_texture"]
 
 #: Suffixes of albedo images a surface's ``texture`` may name.
@@ -67,6 +67,18 @@ def prefilter(a: np.ndarray, sigma_texels: float) -> np.ndarray:
     kx = np.fft.rfftfreq(a.shape[1])[None, :]
     g = np.exp(-2.0 * (np.pi * sigma_texels) ** 2 * (kx**2 + ky**2))
     return np.fft.irfft2(np.fft.rfft2(a) * g, s=a.shape).astype(a.dtype)
+
+
+@lru_cache(maxsize=8)
+def prefiltered(texture: TextureMap, sigma_texels: float) -> np.ndarray:
+    """:func:`prefilter` of ``texture``'s map (read-only), cached per process like
+    :func:`make_texture`: a renderer reads each part's map three times (ambient scene, laser
+    scene, bake), and a dataset worker's sequences share the texture and the nominal distance
+    (the blur depends on neither the inclination nor the azimuth). The key is the map object
+    (a :class:`TextureMap` compares by identity) and the blur."""
+    out = prefilter(texture.a, float(sigma_texels))
+    out.flags.writeable = False  # shared by the cache's callers
+    return out
 
 
 def _fbm(rng: np.random.Generator, n: int, beta: float = 3.0, low_cut: float = 1.0,
@@ -217,23 +229,28 @@ def read_albedo_image(path: str) -> np.ndarray:
     return np.clip(lin, 0.0, 1.0).astype(np.float32)
 
 
+@lru_cache(maxsize=8)
 def surface_texture(texture: str, seed: int, reflectance: str = "", tile_m: float | None = None
                     ) -> TextureMap:
     """The map of a surface: a built-in texture (:func:`make_texture`) or the user's image, with
     the spectral shape ``reflectance`` when given (else the texture's own; flat for images).
 
     ``tile_m`` is the surface extent one map covers along its first axis, m (for the
-    renderer's prefilter).
+    renderer's prefilter). Cached per process (read-only maps), so that scenes built from the
+    same surface share one :class:`TextureMap` and its :func:`prefiltered` maps.
     """
     if is_image(texture):
         a = read_albedo_image(texture)
         material = reflectance or "flat"
         s_max = float(np.max(reflectance_shape(material)))
         a = np.clip(a, 0.0, 1.0 / s_max) if s_max > 1.0 else a
+        a.flags.writeable = False
         return TextureMap(texture, material, a, float(tile_m or 1.0))
     tex = make_texture(texture, seed, tile_m=tile_m)
     if reflectance and reflectance != tex.material:
         s_max = float(np.max(reflectance_shape(reflectance)))
         a = np.clip(tex.a, 0.0, 1.0 / s_max) if s_max > 0 else tex.a
-        return TextureMap(tex.name, reflectance, a.astype(np.float32), tex.tile_m)
+        a = a.astype(np.float32)
+        a.flags.writeable = False
+        return TextureMap(tex.name, reflectance, a, tex.tile_m)
     return tex
