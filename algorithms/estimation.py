@@ -42,7 +42,7 @@ from .geometry import _undistorted_xy, fit_plane, predict_dots, triangulate
 from .io import MeasurementFrame, Rig
 from .robust import MAD_TO_SIGMA, median
 
-__all__ = ["GATE_SIGMA", "LabelledDots", "Estimate", "tangent_basis", "initial_guess", "solve",
+__all__ = ["GATE_SIGMA", "StackedFrames", "LabelledDots", "Estimate", "tangent_basis", "initial_guess", "solve",
            "sol_rms", "angles_jacobian", "covariance_angles", "beam_components", "noise_scale",
            "drift_scale", "laser_group_test", "laser_consensus", "GROUP_P", "GROUP_EFFECT",
            "GROUP_OFFSET_SHARE", "MIN_LASERS", "MIN_EXPLAINED", "MAX_BLOBS_PER_LASER",
@@ -84,6 +84,77 @@ def _frame_arrays(frames: Sequence[MeasurementFrame]):
 
 _INT64, _FLOAT64 = {np.dtype(np.int64)}, {np.dtype(np.float64)}
 _JOIN = bytearray().join  # writable, so the arrays over it are as np.concatenate's
+
+
+@dataclass(frozen=True, eq=False)
+class StackedFrames:
+    """The dots of m frames, stacked: :func:`estimate`'s alternative to a list of
+    :class:`~laserbench.algorithms.io.MeasurementFrame` for callers that keep their dots in
+    arrays (a flight loop's ring buffer of detections).
+
+    A list of frame objects holds 3 m small arrays, each in its own place in memory; reading
+    them costs about 0.35 us per frame with warm caches and twice that with cold ones (100
+    frames: 35-90 us, scripts/bench_estimation.py), more than the labelled fit's Gauss-Newton.
+    Stacked arrays are read in one pass.
+
+    Attributes
+    ----------
+    R : (m, 3, 3) body-to-world attitude of each frame.
+    counts : (m,) int, the dots of each frame: frame i holds dots
+        ``counts[:i].sum() .. counts[:i + 1].sum() - 1``.
+    laser : (K,) int laser index of each dot, -1 where unknown (K = counts.sum()).
+    uv : (K, 2) dot pixel coordinates, OpenCV convention, px.
+
+    The arrays are stored as C-contiguous float64 / int64 (no copy when they are so already);
+    the shapes are checked once here (BadInput, naming the field).
+    """
+
+    R: np.ndarray
+    counts: np.ndarray
+    laser: np.ndarray
+    uv: np.ndarray
+
+    def __post_init__(self):
+        R = np.ascontiguousarray(self.R, float)
+        counts = np.ascontiguousarray(self.counts, np.int64)
+        laser = np.ascontiguousarray(self.laser, np.int64)
+        uv = np.ascontiguousarray(self.uv, float)
+        m = len(counts)
+        if counts.ndim != 1 or (m and int(counts.min()) < 0):
+            raise BadInput("expected (m,) non-negative dot counts", field="counts")
+        if R.shape != (m, 3, 3):
+            raise BadInput(f"expected ({m}, 3, 3) attitudes, one per frame, got {R.shape}",
+                           field="R")
+        K = int(counts.sum())
+        if laser.shape != (K,):
+            raise BadInput(f"expected ({K},) laser indices (counts sum to {K}), got "
+                           f"{laser.shape}", field="laser")
+        if uv.shape != (K, 2):
+            raise BadInput(f"expected ({K}, 2) pixel coordinates, got {uv.shape}", field="uv")
+        for name, a in (("R", R), ("counts", counts), ("laser", laser), ("uv", uv)):
+            object.__setattr__(self, name, a)
+
+    @property
+    def m(self) -> int:
+        return len(self.counts)
+
+    @classmethod
+    def from_frames(cls, frames: Sequence[MeasurementFrame]) -> "StackedFrames":
+        """The frames' dots stacked (their attitudes, labels and pixels; ``frame``, ``h``,
+        ``p3`` and ``extra`` are left out)."""
+        frames = list(frames)
+        if not frames:
+            return cls(np.zeros((0, 3, 3)), np.zeros(0, np.int64), np.zeros(0, np.int64),
+                       np.zeros((0, 2)))
+        counts, lab, uv, R = _frame_arrays(frames)
+        return cls(R, counts, lab, uv)
+
+    def to_frames(self) -> list[MeasurementFrame]:
+        """The frames, one :class:`MeasurementFrame` each (frame numbers 0 .. m - 1)."""
+        ends = np.cumsum(self.counts)
+        starts = ends - self.counts
+        return [MeasurementFrame(i, self.R[i], self.uv[a:b], self.laser[a:b])
+                for i, (a, b) in enumerate(zip(starts.tolist(), ends.tolist()))]
 
 
 @dataclass(frozen=True, eq=False)
@@ -914,23 +985,21 @@ def _fit_labelled(rig: Rig, dots: LabelledDots, sigma_px: float, gate_sigma: flo
     return fit
 
 
-def _explained(rig: Rig, frames: Sequence[MeasurementFrame], h: float, p3: np.ndarray,
-               dots: LabelledDots, used: np.ndarray, min_explained: float, why: str = "",
-               R: np.ndarray | None = None) -> int:
-    """Count the dots the fitted plane (h, p3) puts on the image of ``frames`` and those it
-    explains (the ``used`` dots of ``dots``).
+def _explained(rig: Rig, m: int, R: np.ndarray, h: float, p3: np.ndarray,
+               dots: LabelledDots, used: np.ndarray, min_explained: float, why: str = "") -> int:
+    """Count the dots the fitted plane (h, p3) puts on the image of the m frames of attitudes
+    R (m, 3, 3) and those it explains (the ``used`` dots of ``dots``).
 
     A wrong plane through a few wrongly associated dots (or through texture) explains its own
     dots and few of the others it predicts; the right one explains all but the missed dots.
     Raises NoAnswer below ``min_explained``; else returns the count of dots expected (for
-    ``Estimate.dots_expected``). ``R`` : (m, 3, 3) the frames' attitudes, when known.
+    ``Estimate.dots_expected``).
     """
-    m, n = len(frames), rig.n
+    n = rig.n
     # a used dot was seen: it counts as put on the image
     explained, fi, lj = _kernels.seen_pairs(dots.frame, dots.laser, used, m, n)
     expected = explained
     if fi.size:
-        R = np.stack([f.R for f in frames]) if R is None else R
         pred = predict_dots(rig.camera, h, p3, R[fi], rig.r[lj], rig.l[lj])
         expected += int(np.count_nonzero(pred.valid))
     if explained < min_explained * expected:
@@ -940,7 +1009,8 @@ def _explained(rig: Rig, frames: Sequence[MeasurementFrame], h: float, p3: np.nd
     return expected
 
 
-def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3,
+def estimate(frames: Sequence[MeasurementFrame] | StackedFrames, rig: Rig,
+             sigma_px: float = 0.3,
              gate_sigma: float = GATE_SIGMA, max_iter: int = 50, seed: int = 0,
              min_lasers: int = MIN_LASERS, min_explained: float = MIN_EXPLAINED,
              max_blobs_per_laser: float | None = MAX_BLOBS_PER_LASER,
@@ -956,7 +1026,8 @@ def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3
 
     Parameters
     ----------
-    frames : measurement frames (attitude R and dots each).
+    frames : measurement frames (attitude R and dots each), as frame objects or stacked
+        (:class:`StackedFrames`: the same answer, without reading m frame objects).
     rig : calibrated rig.
     sigma_px : pixel noise sigma, px.
     gate_sigma : chi-square residual gate in noise scales.
@@ -973,18 +1044,26 @@ def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3
     NoAnswer : too few dots or lasers, every frame flooded, unobservable geometry, no
         convergence, no consistent association, or a plane that explains too few of its dots.
     """
-    frames = list(frames)
     cam = rig.camera
-    if frames:
-        counts, labels, uv, R = _frame_arrays(frames)
+    stack = frames if isinstance(frames, StackedFrames) else None
+    if stack is not None:
+        counts, labels, uv, R = stack.counts, stack.laser, stack.uv, stack.R
+        m = stack.m
     else:
-        counts, labels, uv, R = np.zeros(0, int), np.zeros(0, int), np.zeros((0, 2)), None
+        frames = list(frames)
+        m = len(frames)
+        if frames:
+            counts, labels, uv, R = _frame_arrays(frames)
+        else:
+            counts, labels, uv, R = np.zeros(0, int), np.zeros(0, int), np.zeros((0, 2)), None
     flood_blobs = cam.width * cam.height / (np.pi * FLOOD_GATE_PX**2)
     all_labelled = not labels.size or int(labels.min()) >= 0
     if all_labelled:  # no frame is flooded or cluttered
         unlabelled = is_flooded = None
         flooded = blobs_flooded = 0
     else:
+        if stack is not None:  # the association works on frames
+            frames = stack.to_frames()
         # per frame: has unlabelled blobs (one bincount, not a numpy call per frame)
         unlabelled = np.bincount(np.repeat(np.arange(len(frames)), counts), weights=labels < 0,
                                  minlength=len(frames)) > 0
@@ -999,17 +1078,18 @@ def estimate(frames: Sequence[MeasurementFrame], rig: Rig, sigma_px: float = 0.3
         frames = [f for f, x in zip(frames, keep) if x]
         labels = labels[np.repeat(keep, counts)]
         R = R[keep]
+        m = len(frames)
     n_cluttered = 0 if max_blobs_per_laser is None or all_labelled else int(np.sum(
         unlabelled[~is_flooded] & (counts[~is_flooded] > max_blobs_per_laser * rig.n)))
     cluttered = n_cluttered > 0
     if len(labels) < 3:
-        raise NoAnswer(f"too few dots: {len(labels)} in {len(frames)} frame(s), need at least 3")
+        raise NoAnswer(f"too few dots: {len(labels)} in {m} frame(s), need at least 3")
     need = min_explained_cluttered if cluttered else min_explained
 
     def finish(dots: LabelledDots, fit: _GatedFit, rejected_before: int) -> Estimate:
-        expected = _explained(rig, frames, fit.h, fit.p3, dots, fit.keep, need,
+        expected = _explained(rig, m, R, fit.h, fit.p3, dots, fit.keep, need,
                               f"; {n_cluttered} frame(s) cluttered with more than "
-                              f"{max_blobs_per_laser:g} blobs per laser" if cluttered else "", R)
+                              f"{max_blobs_per_laser:g} blobs per laser" if cluttered else "")
         return _estimate_from_fit(dots, fit, rejected_before + blobs_flooded, expected, flooded,
                                   n_cluttered)
 

@@ -7,8 +7,11 @@
 
 Rows:
 - estimate: h, p3 from 100 frames x 8 lasers (labelled, sigma 0.3 px), closed-form start
-  included; beside it the estimator as it was before issue 15 (tests/_estimation_reference.py,
-  same call) and least_squares over the paper's x = (h, theta, phi) with a 2-point
+  included, called as a user would: ``estimate(frames, rig)`` on a list of MeasurementFrame
+  (as read from a measurements file), and ``estimate(StackedFrames(R, counts, laser, uv), rig)``
+  on arrays a flight loop keeps (the StackedFrames construction and its checks are timed too);
+  beside them the estimator as it was before issue 15 (tests/_estimation_reference.py, on the
+  frame list) and least_squares over the paper's x = (h, theta, phi) with a 2-point
   finite-difference Jacobian, started from the same closed-form start (start time not counted).
   Goal (issue 15): <= 0.3 ms and >= 5x scipy.
 - estimate, unlabelled: 40 frames, 20 % dots missing, 2 spurious blobs per frame (association
@@ -44,7 +47,8 @@ sys.path.insert(0, str(ROOT / "tests"))
 import _estimation_reference as old_estimation  # noqa: E402  (the pre-issue-15 estimator)
 from _estimation_synth import make_frames, random_attitudes  # noqa: E402  (test data maker)
 from laserbench.algorithms.calibration import calibrate, nominal_rig  # noqa: E402
-from laserbench.algorithms.estimation import LabelledDots, estimate, initial_guess  # noqa: E402
+from laserbench.algorithms.estimation import (LabelledDots, StackedFrames, estimate,  # noqa: E402
+                                              initial_guess)
 from laserbench.algorithms.frames import angles_from_p3, normal_angle_between, p3_from_angles  # noqa: E402
 from laserbench.algorithms.geometry import PaperRigModel, predict_dots  # noqa: E402
 from laserbench.algorithms.rigs import default_rig  # noqa: E402
@@ -81,11 +85,14 @@ def _difference(a, b_h, b_p3) -> str:
     return f"|dh| {abs(a.h - b_h):.1e} m, normal {normal_angle_between(a.p3, b_p3):.1e} rad"
 
 
-def bench_estimate(repeats: int, rng: np.random.Generator) -> dict:
+def bench_estimate(repeats: int, rng: np.random.Generator) -> list[dict]:
     rig = default_rig()
     x_true = np.array([1.0, np.deg2rad(20.0), np.deg2rad(50.0)])
     frames = make_frames(rig, *x_true, random_attitudes(rng, 100), rng, 0.3)
+    st = StackedFrames.from_frames(frames)
+    arrays = (st.R, st.counts, st.laser, st.uv)  # the caller's arrays
     ours = estimate(frames, rig)
+    ours_st = estimate(StackedFrames(*arrays), rig)
     old = old_estimation.estimate(frames, rig)
     dots = LabelledDots.from_frames(frames)
     r, l = rig.r[dots.laser], rig.l[dots.laser]
@@ -99,19 +106,24 @@ def bench_estimate(repeats: int, rng: np.random.Generator) -> dict:
     kw = dict(jac="2-point", method="trf", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12)
     fit = least_squares(residual, x0, **kw)
     best = []
-    t_ours, t_old, t_sp = median_times([lambda: estimate(frames, rig),
-                                        lambda: old_estimation.estimate(frames, rig),
-                                        lambda: least_squares(residual, x0, **kw)], repeats, best)
-
-    return {"task": "estimate 100 frames x 8 lasers", "ours_ms": 1e3 * t_ours,
-            "old_ms": 1e3 * t_old, "scipy_ms": 1e3 * t_sp, "old_ratio": t_old / t_ours,
-            "scipy_ratio": t_sp / t_ours, "ours_best_ms": 1e3 * best[0],
-            "old_best_ms": 1e3 * best[1], "scipy_best_ms": 1e3 * best[2],
+    t_ours, t_st, t_old, t_sp = median_times(
+        [lambda: estimate(frames, rig), lambda: estimate(StackedFrames(*arrays), rig),
+         lambda: old_estimation.estimate(frames, rig),
+         lambda: least_squares(residual, x0, **kw)], repeats, best)
+    rows = []
+    for task, est, t, b in (("estimate 100 frames x 8 lasers (frames)", ours, t_ours, best[0]),
+                            ("estimate 100 x 8, labelled (StackedFrames)", ours_st, t_st,
+                             best[1])):
+        rows.append({
+            "task": task, "ours_ms": 1e3 * t, "old_ms": 1e3 * t_old, "scipy_ms": 1e3 * t_sp,
+            "old_ratio": t_old / t, "scipy_ratio": t_sp / t, "ours_best_ms": 1e3 * b,
+            "old_best_ms": 1e3 * best[2], "scipy_best_ms": 1e3 * best[3],
             "goal": "<= 0.3 ms, >= 5x scipy",  # issue 15
-            "vs_old": _difference(ours, old.h, old.p3),
-            "vs_scipy": _difference(ours, fit.x[0], p3_from_angles(fit.x[1], fit.x[2])),
-            "error_vs_truth": f"h {abs(ours.h - x_true[0]) / x_true[0] * 100:.3f} %, normal "
-                              f"{np.rad2deg(normal_angle_between(ours.p3, p3_from_angles(*x_true[1:]))):.3f} deg"}
+            "vs_old": _difference(est, old.h, old.p3),
+            "vs_scipy": _difference(est, fit.x[0], p3_from_angles(fit.x[1], fit.x[2])),
+            "error_vs_truth": f"h {abs(est.h - x_true[0]) / x_true[0] * 100:.3f} %, normal "
+                              f"{np.rad2deg(normal_angle_between(est.p3, p3_from_angles(*x_true[1:]))):.3f} deg"})
+    return rows
 
 
 def bench_unlabelled(repeats: int, rng: np.random.Generator) -> dict:
@@ -178,25 +190,29 @@ def bench_calibrate(repeats: int, rng: np.random.Generator) -> dict:
 
 def breakdown(repeats: int, seed: int) -> list[tuple[str, float]]:
     """Where the labelled estimate's time goes: each stage of ``estimate`` timed on its own
-    (medians, ms), on the data of the first row (the same seed)."""
+    (medians, ms, warm caches: the stages add up to less than the whole, whose data no longer
+    all sit in the cache), on the data of the first row (the same seed)."""
     from laserbench.algorithms import estimation as E
     rig = default_rig()
     rng = np.random.default_rng(seed)
     frames = make_frames(rig, 1.0, np.deg2rad(20.0), np.deg2rad(50.0), random_attitudes(rng, 100),
                          rng, 0.3)
-    dots = LabelledDots.from_frames(frames)
-    h, p3 = initial_guess(rig, dots)
-    beams = E._Beams(rig, dots)
+    flat = E._frame_arrays(frames)
+    dots, beams, points = E._labelled_rows(rig, *flat)
+    h, p3 = E._start_from_points(points)
     sol = E.solve(rig, dots, h, p3, beams=beams)
-    fit = E._gated_fit(rig, dots, h, p3, 0.3, E.GATE_SIGMA, 50, False)
+    fit = E._gated_fit(rig, dots, h, p3, 0.3, E.GATE_SIGMA, 50, False, beams)
     est = E._estimate_from_fit(dots, fit, 0)
     laser = np.ascontiguousarray(dots.laser, np.int64)
     chi2, group = E._chi2_table(1e-3, dots.n), E._chi2_table(E.GROUP_P, dots.n)
     keep, excluded = np.ones(dots.n, bool), np.zeros(rig.n, bool)
+    Rf = flat[3]
+    st = StackedFrames.from_frames(frames)
+    arrays = (st.R, st.counts, st.laser, st.uv)
     stages = [
-        ("flatten the frames (LabelledDots)", lambda: LabelledDots.from_frames(frames)),
-        ("closed-form start (triangulate, plane)", lambda: initial_guess(rig, dots)),
-        ("beam constants (R r, R l)", lambda: E._Beams(rig, dots)),
+        ("read the 100 frame objects (_frame_arrays)", lambda: E._frame_arrays(frames)),
+        ("dots, beam rows, triangulation (one pass)", lambda: E._labelled_rows(rig, *flat)),
+        ("closed-form start: plane fit", lambda: E._start_from_points(points)),
         ("Gauss-Newton, Eq. (27) (compiled loop, rows)",
          lambda: E.solve(rig, dots, h, p3, beams=beams)),
         ("dot gate + laser group test (compiled round)",
@@ -204,11 +220,14 @@ def breakdown(repeats: int, seed: int) -> list[tuple[str, float]]:
                                        keep, excluded, 0.3, False, E.GATE_SIGMA, chi2,
                                        E.MAD_TO_SIGMA, group, E.GROUP_EFFECT,
                                        E.GROUP_OFFSET_SHARE)),
-        ("checks + Estimate (covariance)", lambda: (E._check_fit(rig, dots, fit, 50, 5, False),
-                                                    E._estimate_from_fit(dots, fit, 0))),
+        ("checks + Estimate (fit_summary, covariance)",
+         lambda: (E._kernels.fit_summary(sol.info, sol.h, sol.p3, sol.B, sol.res, laser, keep,
+                                         rig.n), E._check_fit(rig, dots, fit, 50, 5, False),
+                  E._estimate_from_fit(dots, fit, 0))),
         ("dots the plane explains",
-         lambda: E._explained(rig, frames, est.h, est.p3, est.dots, est.used, 0.5)),
-        ("whole estimate", lambda: estimate(frames, rig)),
+         lambda: E._explained(rig, len(frames), Rf, est.h, est.p3, est.dots, est.used, 0.5)),
+        ("whole estimate (frame objects)", lambda: estimate(frames, rig)),
+        ("whole estimate (StackedFrames)", lambda: estimate(StackedFrames(*arrays), rig)),
     ]
     return [(name, 1e3 * median_time(fn, repeats)) for name, fn in stages]
 
@@ -287,9 +306,9 @@ def main(argv=None) -> int:
                     help="also time the compiled loops' one-time compile in fresh processes")
     args = ap.parse_args(argv)
     rng = np.random.default_rng(args.seed)
-    rows = [bench_estimate(args.repeats, rng), bench_unlabelled(args.repeats, rng),
+    rows = [*bench_estimate(args.repeats, rng), bench_unlabelled(args.repeats, rng),
             bench_calibrate(args.repeats, rng)]
-    head = (f"{'task':40s} {'ours ms':>8s} {'old ms':>8s} {'scipy ms':>9s} {'old/ours':>8s} "
+    head = (f"{'task':43s} {'ours ms':>8s} {'old ms':>8s} {'scipy ms':>9s} {'old/ours':>8s} "
             f"{'scipy/ours':>10s}  {'goal':23s} vs old; vs scipy; error vs truth")
     print(f"# numpy {np.__version__}, scipy {scipy.__version__}, python {platform.python_version()}, "
           f"{platform.machine()}, {os.cpu_count()} cpu(s); medians of repeated runs; load average "
@@ -297,7 +316,7 @@ def main(argv=None) -> int:
     print(head)
     print("-" * len(head))
     for r in rows:
-        print(f"{r['task']:40s} {r['ours_ms']:8.3f} {r['old_ms']:8.3f} {r['scipy_ms']:9.2f} "
+        print(f"{r['task']:43s} {r['ours_ms']:8.3f} {r['old_ms']:8.3f} {r['scipy_ms']:9.2f} "
               f"{r['old_ratio']:8.1f} {r['scipy_ratio']:10.1f}  {r['goal']:23s} "
               f"{r['vs_old'] or '-'}; {r['vs_scipy']}; {r['error_vs_truth']}")
     for r in rows:

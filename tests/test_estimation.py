@@ -209,3 +209,40 @@ def test_noise_above_stated_sigma_keeps_the_dots(np_rng):
     assert e.dots_used >= n_true - 3 and e.dots_used <= n_true + 1
     assert abs(e.rms_px - 1.5) < 0.2
     assert abs(e.h - 1.0) < 0.005
+
+
+@pytest.mark.parametrize("labelled", [True, False])
+def test_stacked_frames_give_the_same_estimate(np_rng, labelled):
+    # StackedFrames is estimate's array form of the same frames: the same answer, field by field
+    import dataclasses
+    from laserbench.algorithms.estimation import StackedFrames
+    rig = default_rig()
+    frames = make_frames(rig, 0.9, 0.3, 0.4, random_attitudes(np_rng, 30), np_rng, 0.3,
+                         labelled=labelled, missing=0.2, spurious=0 if labelled else 2)
+    stack = StackedFrames.from_frames(frames)
+    assert stack.m == 30 and stack.uv.shape == (stack.counts.sum(), 2)
+    a, b = estimate(frames, rig), estimate(stack, rig)
+    for f in dataclasses.fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if f.name == "dots":
+            for k in ("R", "uv", "laser", "frame"):
+                np.testing.assert_array_equal(getattr(x, k), getattr(y, k))
+        else:
+            np.testing.assert_array_equal(x, y, err_msg=f.name)
+    back = stack.to_frames()
+    assert [len(f.laser) for f in back] == [len(f.laser) for f in frames]
+    np.testing.assert_array_equal(back[7].uv, frames[7].uv)
+
+
+def test_stacked_frames_reject_inconsistent_shapes():
+    from laserbench.algorithms.errors import BadInput
+    from laserbench.algorithms.estimation import StackedFrames
+    R = np.repeat(np.eye(3)[None], 2, axis=0)
+    with pytest.raises(BadInput, match="field 'laser'.*counts sum to 5"):
+        StackedFrames(R, [2, 3], np.zeros(4, int), np.zeros((4, 2)))
+    with pytest.raises(BadInput, match="field 'uv'"):
+        StackedFrames(R, [2, 3], np.zeros(5, int), np.zeros((5, 3)))
+    with pytest.raises(BadInput, match="field 'R'"):
+        StackedFrames(R[:1], [2, 3], np.zeros(5, int), np.zeros((5, 2)))
+    with pytest.raises(BadInput, match="field 'counts'"):
+        StackedFrames(R, [-1, 6], np.zeros(5, int), np.zeros((5, 2)))
