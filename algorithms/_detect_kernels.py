@@ -18,7 +18,7 @@ __all__ = ["band_max", "tile_flags", "merge_boxes", "tile_windows", "threshold_m
            "contour_stats", "blob_sums", "cell_means", "background_rows", "background_stats",
            "background_fill", "flags_from_bands", "difference_stats", "difference_fill",
            "median_of_counts", "robust_sigma_of_counts", "blob_table", "background_median",
-           "gaussian_blur", "refine_shift", "shift_frame"]
+           "gaussian_blur", "refine_shift", "shift_frame", "dilated_median", "halved_mean_free"]
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -469,15 +469,17 @@ def background_fill(image, rows, yi0, yi1, yb0, yb1, boxes, signal, B):
     brow = np.empty(image.shape[1], np.int16)
     for k in range(boxes.shape[0]):
         x0, y0, x1, y1 = boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3]
+        sub = brow[x0:x1]
         for y in range(y0, y1):
-            _background_row(rows, y, yi0, yi1, yb0, yb1, brow)
-            src, dst = image[y], signal[y]
-            for i in range(x0, x1):
-                dst[i] = np.int16(src[i]) - brow[i]
+            # the window's columns only: rows[:, x0:x1] are the horizontal pass there
+            _background_row(rows[:, x0:x1], y, yi0, yi1, yb0, yb1, sub)
+            src, dst = image[y, x0:x1], signal[y, x0:x1]
+            for i in range(x1 - x0):
+                dst[i] = np.int16(src[i]) - sub[i]
             if write_b:
-                out = B[y]
-                for i in range(x0, x1):
-                    out[i] = brow[i]
+                out = B[y, x0:x1]
+                for i in range(x1 - x0):
+                    out[i] = sub[i]
 
 
 @_jit
@@ -589,18 +591,30 @@ def difference_stats(on, off, r, m):
 
 @_jit
 def difference_fill(on, off, r, m, boxes, signal):
-    """Write D of :func:`difference_stats` into ``signal`` (H, W) int16 inside ``boxes`` only."""
-    W = on.shape[1]
+    """Write D of :func:`difference_stats` into ``signal`` (H, W) int16 inside ``boxes`` only
+    (the off frame dilated over each window's columns and r more on either side)."""
+    H, W = on.shape
     col = np.empty(W, np.uint8)
     drow = np.empty(W, np.uint8)
-    row = np.empty(W, np.int16)
     for k in range(boxes.shape[0]):
         x0, y0, x1, y1 = boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3]
+        xa, xb = max(x0 - r, 0), min(x1 + r, W)
+        n = xb - xa
+        part = off[:, xa:xb]
         for y in range(y0, y1):
-            _difference_row(on, off, y, r, m, col, drow, row)
             dst = signal[y]
+            if y < m or y >= H - m:
+                for i in range(x0, x1):
+                    dst[i] = 0
+                continue
+            if r > 0:
+                _dilated_row(part, y, r, col[:n], drow[:n])
+            else:
+                _copy_row(drow[:n], part[y])
+            a = on[y]
             for i in range(x0, x1):
-                dst[i] = row[i]
+                inside = i >= m and i < W - m
+                dst[i] = np.int16(a[i]) - np.int16(drow[i - xa]) if inside else 0
 
 
 # --------------------------------------------------------------------------- statistics
@@ -709,27 +723,21 @@ def blob_table(stats, keys, min_area, max_area, max_elongation, min_peak):
         elong[:k].copy(), nb
 
 
+#: Interleaved histogram copies of the frame medians (:func:`_count_row`).
+_MEDIAN_COPIES = 8
+
+
 @_jit
 def background_median(shape, rows, yi0, yi1, yb0, yb1):
     """np.median of the background B (the frame's shape (H, W)) from its histogram, B made
     row by row (not stored)."""
     H, W = shape
-    hist = np.zeros(_HIST_COPIES * 256, np.int64)
+    hist = np.zeros(_MEDIAN_COPIES * 256, np.int32)
     brow = np.empty(W, np.int16)
-    step = _HIST_COPIES
-    full = W - W % step
     for y in range(H):
         _background_row(rows, y, yi0, yi1, yb0, yb1, brow)
-        for j in range(0, full, step):
-            for c in range(_HIST_COPIES):
-                hist[np.uintp(np.int32(brow[j + c]) + np.int32(c * 256))] += 1
-        for j in range(full, W):
-            hist[np.uintp(brow[j])] += 1
-    counts = np.zeros(256, np.int64)
-    for c in range(_HIST_COPIES):
-        for b in range(256):
-            counts[b] += hist[c * 256 + b]
-    return median_of_counts(np.arange(256).astype(np.float64), counts)
+        _count_row(hist, brow, _MEDIAN_COPIES)
+    return _median_of_copies(hist, _MEDIAN_COPIES)
 
 
 # --------------------------------------------------------------------------- registration
@@ -895,7 +903,6 @@ def shift_frame(img, du, dv):
     fx, fy = np.float32(-du - kx), np.float32(-dv - ky)
     rows = np.empty((2, W), np.float32)  # the two source rows of the current output row
     have = np.array([-1, -1])  # which source row each holds
-    magic = np.float32(8388608.0)  # v + 2^23 - 2^23: v rounded half to even (0 <= v < 2^23)
     for y in range(H):
         s0, s1 = min(max(y + ky, 0), H - 1), min(max(y + ky + 1, 0), H - 1)
         for j, sr in ((0, s0), (1, s1)):
@@ -908,5 +915,71 @@ def shift_frame(img, du, dv):
         t0, t1, o = rows[0], rows[1], out[y]
         for x in range(W):
             a = t0[x]
-            o[x] = np.uint8(np.int32((a + fy * (t1[x] - a)) + magic - magic))
+            o[x] = np.uint8(np.int32(np.rint(a + fy * (t1[x] - a))))
+    return out
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _count_row(hist, row, copies):
+    """Add the values of ``row`` (W,) (0..255) to ``hist`` (copies * 256,) int32, sample j in
+    copy j mod copies (the copies keep equal neighbours' increments from waiting on each
+    other)."""
+    W = row.shape[0]
+    full = W - W % copies
+    for j in range(0, full, copies):
+        for c in range(copies):
+            hist[np.uintp(np.int32(row[j + c]) + np.int32(c * 256))] += 1
+    for j in range(full, W):
+        hist[np.uintp(row[j])] += 1
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _median_of_copies(hist, copies):
+    counts = np.zeros(256, np.int64)
+    for c in range(copies):
+        for b in range(256):
+            counts[b] += hist[c * 256 + b]
+    return median_of_counts(np.arange(256).astype(np.float64), counts)
+
+
+@_jit
+def dilated_median(img, r):
+    """np.median of cv2.dilate(img, ones((2 r + 1, 2 r + 1))) (r = 0: of ``img``) from its
+    histogram, the dilated rows made one at a time (not stored)."""
+    H, W = img.shape
+    hist = np.zeros(_MEDIAN_COPIES * 256, np.int32)
+    col = np.empty(W, np.uint8)
+    drow = np.empty(W, np.uint8)
+    for y in range(H):
+        if r > 0:
+            _dilated_row(img, y, r, col, drow)
+            _count_row(hist, drow, _MEDIAN_COPIES)
+        else:
+            _count_row(hist, img[y], _MEDIAN_COPIES)
+    return _median_of_copies(hist, _MEDIAN_COPIES)
+
+
+@_jit
+def halved_mean_free(img):
+    """cv2.resize(img, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA) of an (H, W) uint8
+    frame with even H and W (2 x 2 means, halves rounded up: (a + b + c + d + 2) >> 2, what
+    OpenCV's fast area path computes), as float32 less its mean: (H / 2, W / 2) float32, the
+    input of the phase correlation."""
+    H, W = img.shape
+    h, w = H // 2, W // 2
+    out = np.empty((h, w), np.float32)
+    total = 0
+    for y in range(h):
+        r0, r1 = img[2 * y], img[2 * y + 1]
+        o = out[y]
+        for x in range(w):
+            v = (np.int32(r0[2 * x]) + np.int32(r0[2 * x + 1]) + np.int32(r1[2 * x])
+                 + np.int32(r1[2 * x + 1]) + np.int32(2)) >> np.int32(2)
+            o[x] = np.float32(v)
+            total += v
+    mean = np.float32(total / (h * w))
+    for y in range(h):
+        o = out[y]
+        for x in range(w):
+            o[x] -= mean
     return out

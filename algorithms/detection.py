@@ -280,12 +280,6 @@ def _robust_sigma_samples(x: np.ndarray, clip: float, iterations: int) -> float:
     return sigma
 
 
-def _median_int(image: np.ndarray) -> float:
-    """np.median of a 2-D integer frame (uint8, int16), from its histogram (exact)."""
-    values, counts = _integer_histogram(image)
-    return float(_kernels.median_of_counts(values.astype(np.float64), counts))
-
-
 def robust_sigma(x: np.ndarray, clip: float = 4.0, iterations: int = 3) -> float:
     """Standard deviation of the bulk of ``x``: sigma-clipped, started from MAD_TO_SIGMA * MAD.
 
@@ -719,10 +713,14 @@ def _register_shift(off: np.ndarray, on: np.ndarray) -> tuple[float, float] | No
         coarse += 1
     fine = min(2, coarse)
     fo, fn = _area_level(off, fine), _area_level(on, fine)
-    a = _area_level(fo, coarse - fine).astype(np.float32)
-    b = _area_level(fn, coarse - fine).astype(np.float32)
-    a -= a.mean()  # mean-free: a flat floor would otherwise correlate through its window
-    b -= b.mean()
+    # mean-free: a flat floor would otherwise correlate through its window
+    if coarse - fine == 1 and fo.shape[0] % 2 == 0 and fo.shape[1] % 2 == 0:
+        a, b = _kernels.halved_mean_free(fo), _kernels.halved_mean_free(fn)
+    else:
+        a = _area_level(fo, coarse - fine).astype(np.float32)
+        b = _area_level(fn, coarse - fine).astype(np.float32)
+        a -= a.mean()
+        b -= b.mean()
     (du, dv), response = cv2.phaseCorrelate(a, b, _hann_window(a.shape))
     if response < MIN_ALIGN_RESPONSE:  # nothing to lock on (a featureless floor): leave it
         return None
@@ -793,8 +791,8 @@ def detect_difference(image: np.ndarray, *, image_off=None, params: DetectorPara
         _kernels.difference_fill(image, off, r, m, boxes, D)
         return D
 
-    def floor_median() -> float:
-        return _median_int(cv2.dilate(off, np.ones((2 * r + 1, 2 * r + 1), np.uint8)))
+    def floor_median() -> float:  # np.median of cv2.dilate(off, ones((2 r + 1,) * 2))
+        return float(_kernels.dilated_median(off, r))
 
     return _seeded_blobs(signal, bands, hist, fmax, floor_median, image, params, "difference")
 

@@ -25,7 +25,8 @@ Each row is timed beside its baselines in the same run, on the same frames, best
 "agree" compares new and old detections frame by frame: "same" when every field matched
 (centres within 1e-9 px); otherwise the largest centre difference of the dots both found
 within 1 px and the total difference in dot count (only the difference detector's registration
-changed method, tests/test_detection_fast.py).
+changed method: coarse-to-fine Lucas-Kanade, and the off frame shifted by a compiled bilinear
+resampling within 1 DN of cv2.warpAffine; tests/test_detection_fast.py).
 """
 from __future__ import annotations
 
@@ -168,11 +169,14 @@ def breakdown(frames, repeat: int) -> list[tuple[str, str, float]]:
     boxes = [K.tile_windows(fl, det._TILE, H, W, det._MAX_CONTOUR_WINDOWS, det._CONTOUR_SHARE)[0]
              for fl in flags]
     bgs = [det._Background(im, pa.cell, pa.window) for im in on]
-    nz = [np.flatnonzero(b.hist) for b in bgs]
-    noise = det._robust_sigma_of_counts((nz[0] - 255).astype(np.float32), bgs[0].hist[nz[0]])
+    hist = [b.hist for b in bgs]
+    noise = det._robust_sigma_of_counts(det._SIGNAL_VALUES, hist[0])
     T = max(pa.k_sigma * noise, pa.min_threshold)
     low = det._hysteresis_level(T, noise, pa.grow)
-    aligned = [det.align_off_frame(f.off, f.on) for f in frames]
+    shifts = [det._register_shift(f.off, f.on) or (0.0, 0.0) for f in frames]
+    aligned = [det._shift_frame(f.off, *d) for f, d in zip(frames, shifts)]
+    quarter = [(det._area_level(f.off, 2), det._area_level(f.on, 2)) for f in frames]
+    eighth = [(K.halved_mean_free(a), K.halved_mean_free(b)) for a, b in quarter]
     return [
         ("threshold", "total", best(lambda im: det.detect(im, params=pt), on)),
         ("threshold", "tile flags (one pass over the frame)",
@@ -188,22 +192,37 @@ def breakdown(frames, repeat: int) -> list[tuple[str, str, float]]:
         ("adaptive", "background pass (B, band maxima, histogram)",
          best(lambda im: det._Background(im, pa.cell, pa.window), on)),
         ("adaptive", "robust noise (from the histogram)",
-         best(lambda i: det._robust_sigma_of_counts((nz[i] - 255).astype(np.float32),
-                                                    bgs[i].hist[nz[i]]), idx)),
+         best(lambda i: det._robust_sigma_of_counts(det._SIGNAL_VALUES, hist[i]), idx)),
         ("adaptive", "windows + signal in them + blobs",
          best(lambda i: det._windowed_blobs(lambda bx: bgs[i].fill(bx)[0], T, low, on[i], pa,
                                             "adaptive", T, bgs[i].bands), idx)),
+        ("adaptive", "median of B (bright floors: the headroom cap)",
+         best(lambda i: bgs[i].median(), idx)),
         ("difference", "total", best(lambda f: det.detect(f.on, method="difference",
                                                           image_off=f.off, params=pd), frames)),
         ("difference", "registration (align_off_frame)",
          best(lambda f: det.align_off_frame(f.off, f.on), frames)),
-        ("difference", "  of which the full-frame warpAffine",
-         best(lambda i: cv2.warpAffine(frames[i].off, np.float32([[1, 0, aligned[i][1][0]],
-                                                                  [0, 1, aligned[i][1][1]]]),
+        ("difference", "  1/4 levels of both frames (cell means)",
+         best(lambda f: (det._area_level(f.off, 2), det._area_level(f.on, 2)), frames)),
+        ("difference", "  1/8 mean-free levels",
+         best(lambda i: (K.halved_mean_free(quarter[i][0]), K.halved_mean_free(quarter[i][1])),
+              idx)),
+        ("difference", "  phase correlation (cv2, 1/8)",
+         best(lambda i: cv2.phaseCorrelate(*eighth[i], det._hann_window(eighth[i][0].shape)),
+              idx)),
+        ("difference", "  Lucas-Kanade refinement (1/4)",
+         best(lambda i: det._refine_shift(*quarter[i], np.asarray(shifts[i]) / 4.0), idx)),
+        ("difference", "  shift of the off frame (compiled)",
+         best(lambda i: det._shift_frame(frames[i].off, *shifts[i]), idx)),
+        ("difference", "  the same shift by cv2.warpAffine",
+         best(lambda i: cv2.warpAffine(frames[i].off, np.float32([[1, 0, shifts[i][0]],
+                                                                  [0, 1, shifts[i][1]]]),
                                        (W, H), flags=cv2.INTER_LINEAR,
                                        borderMode=cv2.BORDER_REPLICATE), idx)),
         ("difference", "difference pass (dilate, D, bands, histogram)",
-         best(lambda i: K.difference_stats(on[i], aligned[i][0], pd.dilate_off, 8), idx)),
+         best(lambda i: K.difference_stats(on[i], aligned[i], pd.dilate_off, 8), idx)),
+        ("difference", "median of the dilated off frame (bright floors)",
+         best(lambda i: K.dilated_median(aligned[i], pd.dilate_off), idx)),
     ]
 
 
@@ -264,9 +283,10 @@ def main(argv=None) -> int:
               f"{r['raw_opencv_frames_per_s']:>7.0f} | {goal:>6} | {share:>7} | "
               f"{r['ms_per_frame']:>8.3f} | {r['dots_per_frame']:>7.2f} | {r['agreement']:<20} |")
     if args.breakdown:
-        print("\n# time per stage, indoor frames, best single call (us)")
-        for method, stage, us in breakdown(frames_by_case["indoor"], args.repeat):
-            print(f"| {method:<10} | {stage:<42} | {us:>8.1f} |")
+        for case, frames in frames_by_case.items():
+            print(f"\n# time per stage, {case} frames, best single call (us)")
+            for method, stage, us in breakdown(frames, args.repeat):
+                print(f"| {method:<10} | {stage:<48} | {us:>8.1f} |")
     if args.csv:
         with open(args.csv, "w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=list(rows[0]))

@@ -254,3 +254,91 @@ def test_local_background_is_opencvs(np_rng, shape, cell, window):
             small = cv2.medianBlur(small, window)
         want = cv2.resize(small, (W, H), interpolation=cv2.INTER_LINEAR)
         np.testing.assert_array_equal(new.local_background(img, cell, window), want)
+
+
+@pytest.mark.parametrize("shape", [(480, 752), (37, 53), (5, 6)])
+def test_shifted_frame_is_opencvs_warp(np_rng, shape):
+    # the compiled translation (one offset and one pair of weights per frame) against
+    # cv2.warpAffine: whole-pixel shifts exactly; sub-pixel ones within 1 DN (OpenCV rounds each
+    # pixel's source coordinate to float32 and interpolates with FMA), at under 2 % of pixels
+    img = np_rng.integers(0, 256, shape).astype(np.uint8)
+    differ = total = 0
+    for k in range(12):
+        du, dv = np_rng.integers(-7, 8, 2).astype(float) if k % 3 == 0 else \
+            np_rng.uniform(-9, 9, 2)
+        du, dv = float(np.float32(du)), float(np.float32(dv))  # the matrix cv2 is given
+        got = new._shift_frame(img, du, dv)
+        want = _shifted(img, du, dv)
+        d = np.abs(got.astype(int) - want)
+        if k % 3 == 0:
+            np.testing.assert_array_equal(got, want)
+        assert d.max() <= 1
+        differ += int(np.count_nonzero(d))
+        total += d.size
+    assert differ < 0.02 * total
+
+
+def test_compiled_registration_steps_are_opencvs(np_rng):
+    # the pieces of align_off_frame against the OpenCV calls they replace
+    img = np_rng.integers(0, 256, (120, 188)).astype(np.uint8)
+    half = cv2.resize(img, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA).astype(np.float32)
+    np.testing.assert_array_equal(new._kernels.halved_mean_free(img), half - half.mean())
+    gk = new._gaussian_kernel(new.ALIGN_BLUR)
+    k = gk.shape[0]
+    np.testing.assert_allclose(new._kernels.gaussian_blur(img, gk),
+                               cv2.GaussianBlur(img.astype(np.float32), (k, k), new.ALIGN_BLUR),
+                               rtol=0, atol=1e-4)
+
+
+def _refine_shift_opencv(off, on, d):
+    """The Lucas-Kanade refinement as written with OpenCV calls before it was compiled (an
+    independent implementation: cv2.GaussianBlur, cv2.Sobel, cv2.warpAffine, float32 sums)."""
+    k = 2 * int(np.ceil(2.0 * new.ALIGN_BLUR)) + 1
+    A = cv2.GaussianBlur(off.astype(np.float32), (k, k), new.ALIGN_BLUR)
+    B = cv2.GaussianBlur(on.astype(np.float32), (k, k), new.ALIGN_BLUR)
+    m = int(np.ceil(np.abs(d).max())) + 2
+    crop = (slice(m, -m), slice(m, -m))
+    gx = cv2.Sobel(B, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)[crop].ravel()
+    gy = cv2.Sobel(B, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)[crop].ravel()
+    hxx, hxy, hyy = float(gx @ gx), float(gx @ gy), float(gy @ gy)
+    det = hxx * hyy - hxy * hxy
+    du, dv = float(d[0]), float(d[1])
+    for _ in range(new.ALIGN_ITERATIONS):
+        w = cv2.warpAffine(A, np.float32([[1.0, 0.0, du], [0.0, 1.0, dv]]),
+                           (B.shape[1], B.shape[0]), flags=cv2.INTER_LINEAR,
+                           borderMode=cv2.BORDER_REPLICATE)
+        r = B[crop] - w[crop]
+        c = new.ALIGN_CLIP * np.abs(r).mean()
+        r = np.clip(r, -c, c).ravel()
+        bx, by = float(gx @ r), float(gy @ r)
+        du -= (hyy * bx - hxy * by) / det
+        dv -= (hxx * by - hxy * bx) / det
+    return np.array([du, dv])
+
+
+@pytest.mark.parametrize("case", ["indoor", "bright floor", "gradient"])
+def test_compiled_lucas_kanade_is_the_opencv_one(np_rng, case):
+    # at the quarter-resolution level where align_off_frame refines: the same steps, within
+    # 0.01 px (OpenCV's warpAffine samples at 1/32 px and sums in float32)
+    for _ in range(4):
+        f = make_frame(np_rng, random_centres(np_rng, 8), **CASES[case])
+        du, dv = np_rng.uniform(-6, 6, 2)
+        off = _shifted(f.off, du, dv)
+        fo, fn = new._area_level(off, 2), new._area_level(f.on, 2)
+        start = -np.round(np.array([du, dv]) / 4.0 * 2.0) / 2.0  # a coarse estimate of -d / 4
+        got = new._refine_shift(fo, fn, start)
+        want = _refine_shift_opencv(fo, fn, start)
+        np.testing.assert_allclose(got, want, rtol=0, atol=0.01)
+        assert np.abs(got * 4.0 + [du, dv]).max() < 0.3  # and it did refine (1/4 px here)
+
+
+def test_frame_medians_are_numpys(np_rng):
+    # the floor levels behind the automatic thresholds' headroom cap: np.median of the local
+    # background and of the dilated off frame, from compiled histograms
+    for shape in ((480, 752), (101, 133)):
+        img = np.clip(np_rng.normal(150, 40, shape), 0, 255).astype(np.uint8)
+        bg = new._Background(img, 8, 5)
+        assert bg.median() == np.median(new.local_background(img, 8, 5))
+        for r in (0, 1, 2):
+            want = np.median(cv2.dilate(img, np.ones((2 * r + 1, 2 * r + 1), np.uint8)))
+            assert new._kernels.dilated_median(img, r) == want
