@@ -733,9 +733,83 @@ def gate_round(h, Pl, G, res, res_all, t_all, laser, keep, excluded, sigma_px, c
 
 # --------------------------------------------------------------------------- closed-form start
 @numba.njit(**_JIT)
+def _rotate_cols(R9, x, out):
+    """out[:, i] = R_i x_i for K attitudes R9 (9, K) (row-major R_i per column) and x (3, K)
+    (a loop without branches over contiguous rows, which the compiler runs on several dots at
+    once)."""
+    for i in range(x.shape[1]):
+        x0, x1, x2 = x[0, i], x[1, i], x[2, i]
+        out[0, i] = R9[0, i] * x0 + R9[1, i] * x1 + R9[2, i] * x2
+        out[1, i] = R9[3, i] * x0 + R9[4, i] * x1 + R9[5, i] * x2
+        out[2, i] = R9[6, i] * x0 + R9[7, i] * x1 + R9[8, i] * x2
+
+
+@numba.njit(**_JIT)
+def _unit_rays(x, y, d):
+    """d (3, K) = (x, y, 1) / |(x, y, 1)| of the normalised image points x, y (K,)."""
+    for i in range(len(x)):
+        n = math.sqrt(x[i] * x[i] + y[i] * y[i] + 1.0)
+        d[0, i], d[1, i], d[2, i] = x[i] / n, y[i] / n, 1.0 / n
+
+
+@numba.njit(**_JIT)
+def _normalised(u, v, fx, fy, cx, cy, x, y):
+    """x, y (K,) = ((u - cx) / fx, (v - cy) / fy): pixels to the normalised image plane."""
+    for i in range(len(u)):
+        x[i], y[i] = (u[i] - cx) / fx, (v[i] - cy) / fy
+
+
+@numba.njit(**_JIT)
+def _midpoints(d, rr, ll, X):
+    """geometry.triangulate's point of each dot i, camera frame: the midpoint of the shortest
+    segment between the camera ray t d_i (unit) and the beam rr_i + s ll_i (unit ll), into X
+    (3, K); d, rr, ll (3, K)."""
+    for i in range(d.shape[1]):
+        a0, a1, a2 = d[0, i], d[1, i], d[2, i]
+        r0, r1, r2 = rr[0, i], rr[1, i], rr[2, i]
+        l0, l1, l2 = ll[0, i], ll[1, i], ll[2, i]
+        b = a0 * l0 + a1 * l1 + a2 * l2
+        # minimise |t d - (r + s l)|^2 over t, s (|d| = |l| = 1; w = -r)
+        dw = -(a0 * r0 + a1 * r1 + a2 * r2)
+        lw = -(l0 * r0 + l1 * r1 + l2 * r2)
+        den = 1.0 - b * b
+        den = den if abs(den) >= 1e-15 else 1e-15
+        t = (b * lw - dw) / den
+        s = (lw - b * dw) / den
+        X[0, i] = 0.5 * (t * a0 + r0 + s * l0)
+        X[1, i] = 0.5 * (t * a1 + r1 + s * l1)
+        X[2, i] = 0.5 * (t * a2 + r2 + s * l2)
+
+
+@numba.njit(**_JIT)
+def _gather(laser, r, l, R, rr, ll, R9):
+    """The rows of K dots: rr, ll (3, K) their lasers' r, l (n, 3) and, when R (K, 3, 3) has
+    K attitudes, R9 (9, K) (row-major per column)."""
+    rot = R.shape[0] == len(laser)
+    for i in range(len(laser)):
+        j = laser[i]
+        for a in range(3):
+            rr[a, i], ll[a, i] = r[j, a], l[j, a]
+        if rot:
+            for a in range(3):
+                for b in range(3):
+                    R9[3 * a + b, i] = R[i, a, b]
+
+
+@numba.njit(**_JIT)
+def _transpose3(X):
+    """(K, 3) of rows X (3, K)."""
+    out = np.empty((X.shape[1], 3))
+    for i in range(X.shape[1]):
+        out[i, 0], out[i, 1], out[i, 2] = X[0, i], X[1, i], X[2, i]
+    return out
+
+
+@numba.njit(**_JIT)
 def triangulate_rows(d0, d1, d2, r, l, laser, R):
     """geometry.triangulate: the midpoint of the shortest segment between the camera ray d_k
-    (unit, camera frame) and the beam r_j + s l_j of laser j = ``laser[k]``, for k dots.
+    (unit, camera frame) and the beam r_j + s l_j of laser j = ``laser[k]``, for k dots
+    (:func:`_midpoints`, rotated by :func:`_rotate_cols`).
 
     d0, d1, d2 : (k,) the ray's coordinates; r, l : (n, 3) the rig; laser : (k,) int.
     R : (k, 3, 3) attitudes to rotate each point to world axes, or (0, 3, 3) for none.
@@ -743,57 +817,57 @@ def triangulate_rows(d0, d1, d2, r, l, laser, R):
     Returns X (k, 3), m (camera frame, or world axes with R).
     """
     K = len(d0)
-    X = np.empty((K, 3))
     rot = R.shape[0] == K and K > 0
-    for i in range(K):
-        j = laser[i]
-        a0, a1, a2 = d0[i], d1[i], d2[i]
-        r0, r1, r2 = r[j, 0], r[j, 1], r[j, 2]
-        l0, l1, l2 = l[j, 0], l[j, 1], l[j, 2]
-        b = a0 * l0 + a1 * l1 + a2 * l2
-        # minimise |t d - (r + s l)|^2 over t, s (|d| = |l| = 1; w = -r)
-        dw = -(a0 * r0 + a1 * r1 + a2 * r2)
-        lw = -(l0 * r0 + l1 * r1 + l2 * r2)
-        den = 1.0 - b * b
-        if abs(den) < 1e-15:
-            den = 1e-15
-        t = (b * lw - dw) / den
-        s = (lw - b * dw) / den
-        x0 = 0.5 * (t * a0 + r0 + s * l0)
-        x1 = 0.5 * (t * a1 + r1 + s * l1)
-        x2 = 0.5 * (t * a2 + r2 + s * l2)
-        if rot:
-            X[i, 0] = R[i, 0, 0] * x0 + R[i, 0, 1] * x1 + R[i, 0, 2] * x2
-            X[i, 1] = R[i, 1, 0] * x0 + R[i, 1, 1] * x1 + R[i, 1, 2] * x2
-            X[i, 2] = R[i, 2, 0] * x0 + R[i, 2, 1] * x1 + R[i, 2, 2] * x2
-        else:
-            X[i, 0], X[i, 1], X[i, 2] = x0, x1, x2
-    return X
+    rr, ll, R9 = np.empty((3, K)), np.empty((3, K)), np.empty((9, K if rot else 0))
+    _gather(laser, r, l, R, rr, ll, R9)
+    d = np.empty((3, K))
+    d[0], d[1], d[2] = d0, d1, d2
+    X = np.empty((3, K))
+    _midpoints(d, rr, ll, X)
+    if rot:
+        Xw = np.empty((3, K))
+        _rotate_cols(R9, X, Xw)
+        return _transpose3(Xw)
+    return _transpose3(X)
 
 
 @numba.njit(**_JIT)
 def ray_rows(uv, fx, fy, cx, cy, xy):
     """geometry._ray_rows: the unit camera rays (x, y, 1) / |(x, y, 1)| of K pixels uv (K, 2),
     as three (K,) rows, with (x, y) = ((u - cx) / fx, (v - cy) / fy) (a camera without
-    distortion: pass xy (0, 2)) or the undistorted normalised xy (K, 2) given."""
+    distortion: pass xy (0, 2)) or the undistorted normalised xy (K, 2) given
+    (:func:`_normalised`, :func:`_unit_rays`)."""
     K = uv.shape[0]
-    d0, d1, d2 = np.empty(K), np.empty(K), np.empty(K)
-    given = xy.shape[0] == K and K > 0
-    for i in range(K):
-        if given:
-            x, y = xy[i, 0], xy[i, 1]
-        else:
-            x, y = (uv[i, 0] - cx) / fx, (uv[i, 1] - cy) / fy
-        n = math.sqrt(x * x + y * y + 1.0)
-        d0[i], d1[i], d2[i] = x / n, y / n, 1.0 / n
-    return d0, d1, d2
+    x, y = np.empty(K), np.empty(K)
+    if xy.shape[0] == K and K > 0:
+        x[:], y[:] = xy[:, 0], xy[:, 1]
+    else:
+        u, v = uv[:, 0].copy(), uv[:, 1].copy()
+        _normalised(u, v, fx, fy, cx, cy, x, y)
+    d = np.empty((3, K))
+    _unit_rays(x, y, d)
+    return d[0], d[1], d[2]
+
+
+@numba.njit(**_JIT)
+def beam_rows(R, laser, r, l, uv):
+    """estimation._Beams: r, l, Rr = R r, Rl = R l (each (3, N)) and u, v (N,) of N dots with
+    attitudes R (N, 3, 3), lasers ``laser`` (N,) of the rig r, l (n, 3) and pixels uv (N, 2)
+    (:func:`_gather`, :func:`_rotate_cols`)."""
+    N = len(laser)
+    rr, ll, R9 = np.empty((3, N)), np.empty((3, N)), np.empty((9, N))
+    _gather(laser, r, l, R, rr, ll, R9)
+    Rr, Rl = np.empty((3, N)), np.empty((3, N))
+    _rotate_cols(R9, rr, Rr)
+    _rotate_cols(R9, ll, Rl)
+    return rr, ll, Rr, Rl, uv[:, 0].copy(), uv[:, 1].copy()
 
 
 @numba.njit(**_JIT)
 def labelled_rows(counts, laser, uv, Rf, r, l, fx, fy, cx, cy, xy):
     """estimation's labelled dots of m frames in one pass: every dot's frame index and
-    attitude, its beam rows (:func:`beam_rows`) and its triangulated point in world axes
-    (:func:`ray_rows`, :func:`triangulate_rows`), for the closed-form start.
+    attitude, its beam rows (as :func:`beam_rows`) and its triangulated point in world axes
+    (as :func:`ray_rows` and :func:`triangulate_rows`), for the closed-form start.
 
     counts (m,) : dots per frame; laser (K,) : labels (all in 0 .. n - 1); uv (K, 2) px;
     Rf (m, 3, 3) : the frames' attitudes; r, l (n, 3) : the rig; fx .. cy : the intrinsics;
@@ -812,10 +886,22 @@ def labelled_rows(counts, laser, uv, Rf, r, l, fx, fy, cx, cy, xy):
                 for b in range(3):
                     R[q, a, b] = Rf[f, a, b]
             q += 1
-    rr, ll, Rr, Rl, u, v = beam_rows(R, laser, r, l, uv)
-    d0, d1, d2 = ray_rows(uv, fx, fy, cx, cy, xy)
-    Pw = triangulate_rows(d0, d1, d2, r, l, laser, R)
-    return fi, R, rr, ll, Rr, Rl, u, v, Pw
+    rr, ll, R9 = np.empty((3, K)), np.empty((3, K)), np.empty((9, K))
+    _gather(laser, r, l, R, rr, ll, R9)
+    Rr, Rl = np.empty((3, K)), np.empty((3, K))
+    _rotate_cols(R9, rr, Rr)
+    _rotate_cols(R9, ll, Rl)
+    u, v = uv[:, 0].copy(), uv[:, 1].copy()
+    x, y = np.empty(K), np.empty(K)
+    if xy.shape[0] == K and K > 0:
+        x[:], y[:] = xy[:, 0], xy[:, 1]
+    else:
+        _normalised(u, v, fx, fy, cx, cy, x, y)
+    d, X, Xw = np.empty((3, K)), np.empty((3, K)), np.empty((3, K))
+    _unit_rays(x, y, d)
+    _midpoints(d, rr, ll, X)
+    _rotate_cols(R9, X, Xw)
+    return fi, R, rr, ll, Rr, Rl, u, v, _transpose3(Xw)
 
 
 @numba.njit(**_JIT)
@@ -932,24 +1018,6 @@ def ray_line_rows(d, r, l, fxy, R):
             px, py = ex - along * dx, ey - along * dy
             dist[i, j] = math.sqrt(px * px + py * py) * fxy
     return dist, X
-
-
-@numba.njit(**_JIT)
-def beam_rows(R, laser, r, l, uv):
-    """estimation._Beams: r, l, Rr = R r, Rl = R l (each (3, N)) and u, v (N,) of N dots with
-    attitudes R (N, 3, 3), lasers ``laser`` (N,) of the rig r, l (n, 3) and pixels uv (N, 2)."""
-    N = len(laser)
-    rr, ll, Rr, Rl = np.empty((3, N)), np.empty((3, N)), np.empty((3, N)), np.empty((3, N))
-    u, v = np.empty(N), np.empty(N)
-    for i in range(N):
-        j = laser[i]
-        for a in range(3):
-            rr[a, i], ll[a, i] = r[j, a], l[j, a]
-        for a in range(3):
-            Rr[a, i] = R[i, a, 0] * r[j, 0] + R[i, a, 1] * r[j, 1] + R[i, a, 2] * r[j, 2]
-            Rl[a, i] = R[i, a, 0] * l[j, 0] + R[i, a, 1] * l[j, 1] + R[i, a, 2] * l[j, 2]
-        u[i], v[i] = uv[i, 0], uv[i, 1]
-    return rr, ll, Rr, Rl, u, v
 
 
 # --------------------------------------------------------------------------- 3 x 3 algebra
