@@ -34,7 +34,7 @@ __all__ = ["camera_params", "project_rows", "tangent_basis3", "lm_solve", "solut
            "beam_terms", "group_test", "nearest_d2", "assign_distances", "triangulate_rows", "plane_fit", "matched_fit", "ray_line_rows",
            "beam_rows", "noise_scale", "drift_scale", "annealed_keep",
            "gate_round", "information_ok", "ray_rows", "labelled_rows", "angles3",
-           "covariance_angles3", "fit_summary", "seen_pairs"]
+           "covariance_angles3", "fit_summary", "seen_pairs", "int_range"]
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy")  # x / 0 -> inf or NaN, as numpy
 
@@ -666,11 +666,12 @@ def gate_round(h, Pl, G, res, res_all, t_all, laser, keep, excluded, sigma_px, c
 
     Returns
     -------
-    (status, scale, drift, d (N,), new_keep (N,), n_new, stable, bad (n,), score (n,)):
-    status 1 when the anisotropic gate (drift > scale) needs ``t_all`` and none was given (the
-    rest is then not filled in), else 0; d the distances in noise scales (inf behind a laser);
-    stable: new_keep equals keep; bad: the lasers failing the group test (only tested when
-    stable with 3 or more dots), score T / threshold where bad, else -inf.
+    (status, scale, drift, new_keep (N,), n_new, stable, worst): status 1 when the
+    anisotropic gate (drift > scale) needs ``t_all`` and none was given (the rest is then not
+    filled in), else 0; new_keep: the dots whose distance in noise scales passes the annealed
+    gate; stable: new_keep equals keep; worst: of the lasers failing the group test (only
+    tested when stable with 3 or more dots), the one of the largest T / threshold (the first
+    of equals), -1 when none fails.
     """
     N, n = len(laser), len(excluded)
     M = Pl.shape[1]
@@ -687,11 +688,9 @@ def gate_round(h, Pl, G, res, res_all, t_all, laser, keep, excluded, sigma_px, c
         scale = noise_scale(across, ok, sigma_px, chi2_isf, mad_to_sigma)
         drift = drift_scale(along, ok, sub_laser, n, scale, chi2_isf, mad_to_sigma)
     d = np.empty(N)
-    bad = np.zeros(n, np.bool_)
-    score = np.full(n, -math.inf)
     if drift > scale:  # along the beams, the gate allows the vehicle's vertical drift
         if t_all.shape[0] != N and M != N:
-            return 1, scale, drift, d, keep, 0, False, bad, score
+            return 1, scale, drift, keep, 0, False, -1
         for i in range(N):
             if t_all.shape[0] == N:
                 t0, t1 = t_all[i, 0], t_all[i, 1]
@@ -721,14 +720,16 @@ def gate_round(h, Pl, G, res, res_all, t_all, laser, keep, excluded, sigma_px, c
         if new_keep[i] != keep[i]:
             stable = False
             break
+    worst = -1
     if stable and n_new >= 3:
         T, m, share = group_test(along, g, sub_laser, n, scale, h)
+        best = -math.inf
         for j in range(n):
             thr = group_isf[max(int(m[j]), 1)]
             if T[j] > thr and T[j] > group_effect * m[j] and share[j] > group_share:
-                bad[j] = True
-                score[j] = T[j] / thr
-    return 0, scale, drift, d, new_keep, n_new, stable, bad, score
+                if T[j] / thr > best:
+                    best, worst = T[j] / thr, j
+    return 0, scale, drift, new_keep, n_new, stable, worst
 
 
 # --------------------------------------------------------------------------- closed-form start
@@ -1021,6 +1022,17 @@ def ray_line_rows(d, r, l, fxy, R):
 
 
 # --------------------------------------------------------------------------- 3 x 3 algebra
+@numba.njit(**_JIT)
+def int_range(a):
+    """(min, max, sum) of an int array in one pass ((0, -1, 0) when empty)."""
+    if len(a) == 0:
+        return 0, -1, 0
+    lo, hi, tot = a[0], a[0], 0
+    for x in a:
+        lo, hi, tot = min(lo, x), max(hi, x), tot + x
+    return lo, hi, tot
+
+
 @numba.njit(**_JIT)
 def information_ok(info, h):
     """estimation's observability test: the least eigenvalue of S info S, S = diag(h, 1, 1),

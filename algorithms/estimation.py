@@ -30,7 +30,7 @@ from __future__ import annotations
 import functools
 import itertools
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
@@ -40,7 +40,7 @@ from . import _kernels
 from .errors import BadInput, NoAnswer
 from .geometry import _undistorted_xy, fit_plane, predict_dots, triangulate
 from .io import MeasurementFrame, Rig
-from .robust import MAD_TO_SIGMA, median
+from .robust import MAD_TO_SIGMA
 
 __all__ = ["GATE_SIGMA", "StackedFrames", "LabelledDots", "Estimate", "tangent_basis", "initial_guess", "solve",
            "sol_rms", "angles_jacobian", "covariance_angles", "beam_components", "noise_scale",
@@ -120,12 +120,12 @@ class StackedFrames:
         laser = np.ascontiguousarray(self.laser, np.int64)
         uv = np.ascontiguousarray(self.uv, float)
         m = len(counts)
-        if counts.ndim != 1 or (m and int(counts.min()) < 0):
+        lo, _, K = _kernels.int_range(counts.reshape(-1))
+        if counts.ndim != 1 or lo < 0:
             raise BadInput("expected (m,) non-negative dot counts", field="counts")
         if R.shape != (m, 3, 3):
             raise BadInput(f"expected ({m}, 3, 3) attitudes, one per frame, got {R.shape}",
                            field="R")
-        K = int(counts.sum())
         if laser.shape != (K,):
             raise BadInput(f"expected ({K},) laser indices (counts sum to {K}), got "
                            f"{laser.shape}", field="laser")
@@ -701,8 +701,10 @@ FLOOD_GATE_PX = 6.0
 
 
 # --------------------------------------------------------------------------- the estimator
-def _check_labelled(rig: Rig, dots: LabelledDots, sigma_px: float) -> None:
-    """Reject input :func:`estimate_labelled` cannot use.
+def _check_labelled(rig: Rig, dots: LabelledDots, sigma_px: float,
+                    laser_max: int | None = None) -> None:
+    """Reject input :func:`estimate_labelled` cannot use (``laser_max``: the largest label,
+    when the caller knows it).
 
     Raises
     ------
@@ -714,9 +716,9 @@ def _check_labelled(rig: Rig, dots: LabelledDots, sigma_px: float) -> None:
         raise ValueError("sigma_px must be positive")
     if dots.n < 3:
         raise NoAnswer(f"too few dots: {dots.n} labelled dot(s), need at least 3")
-    if dots.laser.max() >= rig.n:
-        raise BadInput(f"laser index {int(dots.laser.max())} but the rig has {rig.n} lasers",
-                       field="laser")
+    top = int(dots.laser.max()) if laser_max is None else laser_max
+    if top >= rig.n:
+        raise BadInput(f"laser index {top} but the rig has {rig.n} lasers", field="laser")
 
 
 def _residuals_all(rig: Rig, dots: LabelledDots, h: float, p3: np.ndarray,
@@ -733,11 +735,10 @@ _NO_ROWS = np.zeros((0, 2))
 
 
 def _reject_laser_group(rig: Rig, sub: LabelledDots, sol: _Solve, scale: float,
-                        gate_sigma: float, excluded: np.ndarray, bad: np.ndarray,
-                        score: np.ndarray):
+                        gate_sigma: float, excluded: np.ndarray, worst: int):
     """Reject lasers whose dots are consistently inconsistent with the others' (a second
     surface: beams passing the platform's edge onto the floor), after the laser group test
-    (:func:`laser_group_test`) on a stable dot set found ``bad`` lasers.
+    (:func:`laser_group_test`) on a stable dot set found some that fail it.
 
     Parameters
     ----------
@@ -747,14 +748,14 @@ def _reject_laser_group(rig: Rig, sub: LabelledDots, sol: _Solve, scale: float,
     scale : noise scale, px.
     gate_sigma : gate in noise scales (for :func:`laser_consensus`).
     excluded : (n,) bool, lasers already rejected; updated in place.
-    bad : (n,) bool, the lasers failing the group test: T above its chi-square threshold at
-        ``GROUP_P``, above ``GROUP_EFFECT`` per dot and mostly one offset
-        (``GROUP_OFFSET_SHARE``); score (n,) : T / threshold where bad.
+    worst : of the lasers failing the group test (T above its chi-square threshold at
+        ``GROUP_P``, above ``GROUP_EFFECT`` per dot and mostly one offset,
+        ``GROUP_OFFSET_SHARE``), the one of the largest T / threshold.
 
     Returns
     -------
     The restart (h, p3): the consensus plane of :func:`laser_consensus` when it rejects lasers,
-    or ``(sol.h, sol.p3)`` after rejecting the laser of the largest score.
+    or ``(sol.h, sol.p3)`` after rejecting laser ``worst``.
     """
     h, p3 = sol.h, sol.p3
     cons = laser_consensus(rig, sub, scale, gate_sigma)
@@ -762,7 +763,7 @@ def _reject_laser_group(rig: Rig, sub: LabelledDots, sol: _Solve, scale: float,
         excluded |= cons[0]  # the lasers off the plane most lasers agree on
         h, p3 = cons[1], cons[2]
     else:
-        excluded[int(np.argmax(np.where(bad, score, -np.inf)))] = True
+        excluded[worst] = True
     return h, p3
 
 
@@ -780,6 +781,7 @@ class _GatedFit:
     iterations : Gauss-Newton iterations over all solves.
     res_all : (N, 2) residuals of every dot against ``sol``, px (NaN behind a laser).
     scale, drift : noise scales across and along the beams, px.
+    rejected : the lasers of ``excluded``, as a tuple.
     summary : (info_ok, cov_t, cov, theta, phi, rms, n_kept, n_lasers_used) of
         :func:`laserbench.algorithms._kernels.fit_summary` at (h, p3): what
         :func:`_check_fit` tests and :class:`Estimate` reports.
@@ -794,6 +796,7 @@ class _GatedFit:
     res_all: np.ndarray
     scale: float
     drift: float
+    rejected: tuple
     summary: tuple
 
 
@@ -833,6 +836,7 @@ def _gated_fit(rig: Rig, dots: LabelledDots, h: float, p3: np.ndarray, sigma_px:
     laser = np.ascontiguousarray(dots.laser, np.int64)
     chi2, group = _chi2_table(1e-3, N), _chi2_table(GROUP_P, N)
     n_keep = N
+    rejected = ()
     for _ in range(20 + rig.n):
         solved_keep = keep
         all_kept = n_keep == N
@@ -845,7 +849,7 @@ def _gated_fit(rig: Rig, dots: LabelledDots, h: float, p3: np.ndarray, sigma_px:
         res_all = sol.res if all_kept else _residuals_all(rig, dots, h, p3)
         t_all = _NO_ROWS
         while True:
-            status, scale, drift, d, new_keep, n_new, stable, bad, score = _kernels.gate_round(
+            status, scale, drift, new_keep, n_new, stable, worst = _kernels.gate_round(
                 h, sol.Pl, sol.G, sol.res, res_all, t_all, laser, keep, excluded, sigma_px,
                 cluttered, gate_sigma, chi2, MAD_TO_SIGMA, group, GROUP_EFFECT,
                 GROUP_OFFSET_SHARE)
@@ -855,9 +859,10 @@ def _gated_fit(rig: Rig, dots: LabelledDots, h: float, p3: np.ndarray, sigma_px:
         if n_new < 3:
             break
         if stable:
-            if not bad.any():
+            if worst < 0:
                 break
-            h, p3 = _reject_laser_group(rig, sub, sol, scale, gate_sigma, excluded, bad, score)
+            h, p3 = _reject_laser_group(rig, sub, sol, scale, gate_sigma, excluded, worst)
+            rejected = tuple(int(j) for j in np.flatnonzero(excluded))
             new_keep = keep & ~excluded[dots.laser]
             n_new = int(np.count_nonzero(new_keep))
         keep, n_keep = new_keep, n_new
@@ -865,7 +870,7 @@ def _gated_fit(rig: Rig, dots: LabelledDots, h: float, p3: np.ndarray, sigma_px:
                                    sol.res, laser, solved_keep, rig.n)
     return _GatedFit(sol=sol, keep=solved_keep, excluded=excluded, h=h, p3=p3,
                      iterations=iterations, res_all=res_all, scale=scale, drift=drift,
-                     summary=summary)
+                     rejected=rejected, summary=summary)
 
 
 def _lasers_needed(rig: Rig, dots: LabelledDots, h: float, p3: np.ndarray,
@@ -893,7 +898,7 @@ def _check_fit(rig: Rig, dots: LabelledDots, fit: _GatedFit, max_iter: int, min_
     NoAnswer : fewer than half the dots (or 3) kept, an information matrix that does not
         determine (h, theta, phi), no convergence, or too few dots or lasers to check the answer.
     """
-    sol, excluded, h, p3 = fit.sol, fit.excluded, fit.h, fit.p3
+    sol, h, p3 = fit.sol, fit.h, fit.p3
     info_ok, _, _, _, _, rms, n_kept, n_lasers_used = fit.summary
     if n_kept < max(3, 0.5 * dots.n):
         raise NoAnswer(f"no plane fits the dots: rms {rms:.3g} px, "
@@ -907,8 +912,8 @@ def _check_fit(rig: Rig, dots: LabelledDots, fit: _GatedFit, max_iter: int, min_
     if n_lasers_used < min_lasers and not cluttered:
         need = _lasers_needed(rig, dots, h, p3, min_lasers)
     if n_kept < min_lasers or n_lasers_used < need:
-        why = (f" (laser(s) {', '.join(map(str, np.flatnonzero(excluded)))} rejected as "
-               "inconsistent with the others)" if excluded.any() else "")
+        why = (f" (laser(s) {', '.join(map(str, fit.rejected))} rejected as "
+               "inconsistent with the others)" if fit.rejected else "")
         raise NoAnswer(f"too few dots to check the answer: {n_kept} dot(s) of "
                        f"{n_lasers_used} distinct laser(s) fit, need at least {min_lasers} "
                        f"dots of {need} lasers{why}")
@@ -928,8 +933,7 @@ def _estimate_from_fit(dots: LabelledDots, fit: _GatedFit, rejected_before: int,
                     converged=sol.converged, dots_used=n_used,
                     dots_rejected=dots.n - n_used + rejected_before, residuals=fit.res_all,
                     used=keep, dots=dots, noise_px=fit.scale, drift_px=fit.drift,
-                    lasers_rejected=(tuple(int(j) for j in np.flatnonzero(fit.excluded))
-                                     if fit.excluded.any() else ()),
+                    lasers_rejected=fit.rejected,
                     dots_expected=dots_expected, frames_flooded=frames_flooded,
                     frames_cluttered=frames_cluttered)
 
@@ -972,10 +976,11 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
 def _fit_labelled(rig: Rig, dots: LabelledDots, sigma_px: float, gate_sigma: float,
                   max_iter: int, start: tuple[float, np.ndarray] | None, min_lasers: int,
                   cluttered: bool, beams: _Beams | None = None,
-                  points: np.ndarray | None = None) -> _GatedFit:
+                  points: np.ndarray | None = None, laser_max: int | None = None) -> _GatedFit:
     """The checked gated fit of :func:`estimate_labelled` (its parameters and refusals);
-    ``beams`` and the triangulated ``points`` of :func:`_labelled_rows` when known."""
-    _check_labelled(rig, dots, sigma_px)
+    ``beams`` and the triangulated ``points`` of :func:`_labelled_rows` and the largest label
+    when known."""
+    _check_labelled(rig, dots, sigma_px, laser_max)
     if start is not None:
         h, p3 = start
     else:
@@ -1057,7 +1062,8 @@ def estimate(frames: Sequence[MeasurementFrame] | StackedFrames, rig: Rig,
         else:
             counts, labels, uv, R = np.zeros(0, int), np.zeros(0, int), np.zeros((0, 2)), None
     flood_blobs = cam.width * cam.height / (np.pi * FLOOD_GATE_PX**2)
-    all_labelled = not labels.size or int(labels.min()) >= 0
+    lab_min, lab_max, _ = _kernels.int_range(np.ascontiguousarray(labels, np.int64))
+    all_labelled = lab_min >= 0
     if all_labelled:  # no frame is flooded or cluttered
         unlabelled = is_flooded = None
         flooded = blobs_flooded = 0
@@ -1094,12 +1100,12 @@ def estimate(frames: Sequence[MeasurementFrame] | StackedFrames, rig: Rig,
                                   n_cluttered)
 
     if all_labelled:
-        if int(labels.max()) < rig.n:  # else _check_labelled refuses
+        if lab_max < rig.n:  # else _check_labelled refuses
             dots, beams, points = _labelled_rows(rig, counts, labels, uv, R)
         else:
             dots, beams, points = LabelledDots._from_arrays(counts, labels, uv, R), None, None
         return finish(dots, _fit_labelled(rig, dots, sigma_px, gate_sigma, max_iter, None,
-                                          min_lasers, cluttered, beams, points), 0)
+                                          min_lasers, cluttered, beams, points, lab_max), 0)
     from .association import assign_to_plane, associate
 
     assoc = associate(frames, rig, sigma_px=sigma_px, seed=seed, widen=not cluttered)
