@@ -93,6 +93,50 @@ def test_auto_bakes_where_it_can_and_traces_the_rest(capsys):
     assert "vehicle body" in capsys.readouterr().err
 
 
+def test_uniform_bake_tiles_answer_only_when_every_texel_read_agrees():
+    """``_Grid.uniform_value``: the value of a bilinear look-up over a plane range when the
+    tiles under it (one texel of margin) hold one value, and the value beyond the grid matches
+    where the range leaves it; None otherwise and before the tiles are baked."""
+    texel = 0.01
+    grid = bake._Grid(np.zeros(2), np.ones(2), texel, 10**6,
+                      fill=lambda pts, keys: [np.where(p[:, 0] < 64 * texel - 1e-9, 1.0, 0.5)
+                                              for p in pts])
+    assert grid.shape == (101, 101) and grid.done.shape == (2, 2)
+    lo, hi = np.array([0.1, 0.1]), np.array([0.3, 0.3])
+    assert grid.uniform_value(lo, hi, 1.0) is None  # nothing baked yet
+    grid.ensure()
+    assert grid.uniform_value(lo, hi, 0.0) == 1.0  # inside the first tile column
+    assert grid.uniform_value(np.array([0.8, 0.1]), np.array([0.9, 0.2]), 0.0) == 0.5
+    assert grid.uniform_value(np.array([0.5, 0.1]), np.array([0.7, 0.2]), 1.0) is None  # both
+    # leaving the grid: the border value counts
+    assert grid.uniform_value(np.array([-0.1, 0.1]), hi, 1.0) == 1.0
+    assert grid.uniform_value(np.array([-0.1, 0.1]), hi, 0.7) is None
+    assert grid.uniform_value(None, None, 1.0) is None  # the whole plane: two values
+
+
+def test_uniform_bake_tiles_give_the_warped_light():
+    """In sun nothing shadows the board's top, so its sun bake is one value and is not warped;
+    the ambient passes equal those with every bake warped (float rounding apart)."""
+    from unittest import mock
+
+    fr = render.FrameRenderer(_scene("sun", ambient="bake"))
+    pose = hover_poses(_scene("sun"), 2, np.random.default_rng(0))[1]
+    answers = []
+    real = bake._Grid.uniform_value
+
+    def recorded(grid, *args):
+        answers.append((grid, real(grid, *args)))
+        return answers[-1][1]
+
+    with mock.patch.object(bake._Grid, "uniform_value", recorded):
+        p = fr.passes(pose, 1, False)
+    assert any(u is not None and g in fr.bake.sun for g, u in answers)  # a sun warp skipped
+    with mock.patch.object(bake._Grid, "uniform_value", lambda *a: None):
+        warped = fr.passes(pose, 1, False)
+    for a, b in ((p.sun, warped.sun), (p.sky, warped.sky)):
+        np.testing.assert_allclose(a, b, rtol=1e-6, atol=0)
+
+
 def test_convex_mask_against_point_polygon_test():
     """The rasteriser's inside test agrees with OpenCV's pointPolygonTest at every sample
     centre not within 1e-6 px of an edge."""

@@ -25,7 +25,9 @@ drawn by OpenCV warps (bilinear, as Mitsuba's bitmap) of its albedo tile and its
 parts in reverse order of :func:`laserbench.sim.scene.meshes.scene_parts`: the support under the
 board, the board over both; valid while the camera is above the board's top plane, checked per
 frame; drawn nearest first, each face only where no nearer one is, in image tiles of
-:data:`CULL_TILE` sub-samples that it shows in) and box-averaged to pixels: the traced pass's box pixel filter with a regular
+:data:`CULL_TILE` sub-samples that it shows in; a bake whose tiles under a warp hold one value,
+as the sun's visibility on a face nothing shadows, is a constant there, not warped) and
+box-averaged to pixels: the traced pass's box pixel filter with a regular
 ``ss x ss`` rule in place of random samples, so the pass has no sampling noise at all.
 
 Limits: faces must be planar convex polygons with affine texture coordinates (the built-in
@@ -200,21 +202,15 @@ class _Grid:
         self.fill = fill
         self.values: np.ndarray | None = None
         self.done = np.zeros((-(-self.shape[0] // TILE), -(-self.shape[1] // TILE)), bool)
+        #: per tile its one value where all its texels hold the same (NaN where not, or unbaked)
+        self.uniform = np.full(self.done.shape, np.nan)
 
     def ensure(self, st_lo: np.ndarray | None = None, st_hi: np.ndarray | None = None) -> None:
         """Bake the tiles covering plane coordinates [st_lo, st_hi] (None: all), with one texel
         and tile of margin for the bilinear look-up."""
         if self.const is not None:
             return
-        ny, nx = self.done.shape
-        if st_lo is None:
-            ty, tx = slice(0, ny), slice(0, nx)
-        else:
-            i0 = np.floor((np.asarray(st_lo) - self.lo) / self.texel) - 1
-            i1 = np.ceil((np.asarray(st_hi) - self.lo) / self.texel) + 1
-            t0 = np.clip(np.floor(i0 / TILE), 0, [nx, ny]).astype(int)
-            t1 = np.clip(np.floor(i1 / TILE) + 1, 0, [nx, ny]).astype(int)
-            ty, tx = slice(t0[1], t1[1]), slice(t0[0], t1[0])
+        ty, tx = self._tiles(st_lo, st_hi)[:2]
         todo = np.argwhere(~self.done[ty, tx]) + [ty.start, tx.start]
         if not len(todo):
             return
@@ -229,9 +225,38 @@ class _Grid:
                                 -1).reshape(-1, 2))
             where.append((ys, xs, int(j * self.done.shape[1] + i)))
         vals = self.fill(pts, [w[2] for w in where])
-        for (ys, xs, _), v in zip(where, vals):
+        for (ys, xs, key), v in zip(where, vals):
             self.values[ys[0]:ys[-1] + 1, xs[0]:xs[-1] + 1] = v.reshape(len(ys), len(xs))
+            block = self.values[ys[0]:ys[-1] + 1, xs[0]:xs[-1] + 1]
+            if block.min() == block.max():
+                self.uniform.flat[key] = float(block.flat[0])
         self.done[todo[:, 0], todo[:, 1]] = True
+
+    def _tiles(self, st_lo, st_hi) -> tuple[slice, slice, bool]:
+        """(tile rows, tile columns, whether texels outside the grid are read) of a bilinear
+        look-up over plane coordinates [st_lo, st_hi] (None: the whole plane), with one texel
+        of margin."""
+        ny, nx = self.done.shape
+        if st_lo is None:
+            return slice(0, ny), slice(0, nx), True
+        i0 = np.floor((np.asarray(st_lo) - self.lo) / self.texel) - 1
+        i1 = np.ceil((np.asarray(st_hi) - self.lo) / self.texel) + 1
+        t0 = np.clip(np.floor(i0 / TILE), 0, [nx, ny]).astype(int)
+        t1 = np.clip(np.floor(i1 / TILE) + 1, 0, [nx, ny]).astype(int)
+        beyond = bool(np.any(i0 < 0) or i1[0] > self.shape[1] - 1 or i1[1] > self.shape[0] - 1)
+        return slice(t0[1], t1[1]), slice(t0[0], t1[0]), beyond
+
+    def uniform_value(self, st_lo, st_hi, outside: float) -> float | None:
+        """The one value a bilinear look-up over [st_lo, st_hi] reads, when its baked tiles all
+        hold that value (and so does ``outside``, the value beyond the grid, where the range
+        leaves it); else None. The sun's visibility on a face that nothing shadows at this sun
+        is such a field: its warp is then a constant."""
+        ty, tx, beyond = self._tiles(st_lo, st_hi)
+        u = self.uniform[ty, tx]
+        if u.size == 0 or not self.done[ty, tx].all() or np.isnan(u).any():
+            return None
+        v = float(u.flat[0])
+        return v if (u == v).all() and (not beyond or float(outside) == v) else None
 
     def from_plane(self) -> np.ndarray:
         """(3, 3) plane coordinates (s, t, 1) -> texel index coordinates (x, y, 1)."""
@@ -428,13 +453,12 @@ class AmbientBake:
         size = (x1 - x0, y1 - y0)
         corners = np.array([[0, 0, 1], [size[0], 0, 1], [0, size[1], 1],
                             [size[0], size[1], 1.0]]) @ dst_to_plane.T
-        if np.all(corners[:, 2] > 0):  # the rect's footprint on the plane
+        st_lo = st_hi = None  # the rect's footprint on the plane (None: it reaches the horizon)
+        if np.all(corners[:, 2] > 0):
             st = corners[:, :2] / corners[:, 2:]
-            for g in (self.sun[i], self.sky[i]):
-                g.ensure(st.min(0), st.max(0))
-        else:  # the rect reaches the plane's horizon
-            for g in (self.sun[i], self.sky[i]):
-                g.ensure()
+            st_lo, st_hi = st.min(0), st.max(0)
+        for g in (self.sun[i], self.sky[i]):
+            g.ensure(st_lo, st_hi)
         amap, shift, border = src
         albedo = (amap, shift @ self._to_texel(f) @ dst_to_plane, border)
         light = []
@@ -442,8 +466,9 @@ class AmbientBake:
             g, open_value = (self.sun[i], self.open_sun[i]) if c == 0 else \
                 (self.sky[i], self.open_sky[i])
             scale = float(self.k[f.part][c] * e / (math.pi if c == 0 else 1.0))
-            if g.const is not None:
-                light.append((c, scale * g.const, None))
+            u = g.const if g.const is not None else g.uniform_value(st_lo, st_hi, open_value)
+            if u is not None:  # one value under the whole rect: no warp of the bake
+                light.append((c, scale * u, None))
             else:  # the bake's values as they are now (tiles once filled never change)
                 light.append((c, scale, (g.values, g.from_plane() @ dst_to_plane, open_value)))
         return _Draw(rect, size, mask, albedo, light)
