@@ -484,19 +484,24 @@ def background_fill(image, rows, yi0, yi1, yb0, yb1, boxes, signal, B):
 
 @_jit
 def flags_from_bands(bands, seed_level, low_level):
-    """:func:`tile_flags` from the column maxima of each band of 8 rows (``bands`` (th, W)):
-    8 columns compared with each level and read as one 64-bit word."""
+    """:func:`tile_flags` from the column maxima of each band of 8 rows (``bands`` (th, W), an
+    integer type of at most 32 bits): 8 columns compared with each level and read as one
+    64-bit word. For an integer b and a real level L, b > L exactly when b > floor(L): the
+    comparisons run on int32 lanes."""
     th, W = bands.shape
     tw = (W + 7) // 8
     out = np.zeros((th, tw), np.uint8)
     c0 = np.zeros(8 * tw, np.uint8)
     c1 = np.zeros(8 * tw, np.uint8)
     w0, w1 = c0.view(np.uint64), c1.view(np.uint64)
+    l0 = np.int32(min(max(np.floor(seed_level), -2.0 ** 31), 2.0 ** 31 - 1))
+    l1 = np.int32(min(max(np.floor(low_level), -2.0 ** 31), 2.0 ** 31 - 1))
     for ty in range(th):
         b = bands[ty]
         for i in range(W):
-            c0[i] = b[i] > seed_level
-            c1[i] = b[i] > low_level
+            v = np.int32(b[i])
+            c0[i] = v > l0
+            c1[i] = v > l1
         for j in range(tw):
             out[ty, j] = (w0[j] != 0) | ((w1[j] != 0) << 1)
     return out
