@@ -115,11 +115,13 @@ def test_uniform_bake_tiles_answer_only_when_every_texel_read_agrees():
 
 
 def test_uniform_bake_tiles_give_the_warped_light():
-    """In sun nothing shadows the board's top, so its sun bake is one value and is not warped;
-    the ambient passes equal those with every bake warped (float rounding apart)."""
+    """In sun nothing shadows the board's top, so (with the proof of that, ``_sun_open``, off)
+    its baked sun visibility is one value and is not warped; the ambient passes equal those
+    with every bake warped (float rounding apart)."""
     from unittest import mock
 
-    fr = render.FrameRenderer(_scene("sun", ambient="bake"))
+    with mock.patch.object(bake.AmbientBake, "_sun_open", lambda *a: False):
+        fr = render.FrameRenderer(_scene("sun", ambient="bake"))
     pose = hover_poses(_scene("sun"), 2, np.random.default_rng(0))[1]
     answers = []
     real = bake._Grid.uniform_value
@@ -135,6 +137,28 @@ def test_uniform_bake_tiles_give_the_warped_light():
         warped = fr.passes(pose, 1, False)
     for a, b in ((p.sun, warped.sun), (p.sky, warped.sky)):
         np.testing.assert_allclose(a, b, rtol=1e-6, atol=0)
+
+
+@pytest.mark.parametrize("inclination", [5.0, 35.0])
+def test_faces_said_unshadowable_get_no_shadow_from_rays(inclination):
+    """``AmbientBake._sun_open`` (no shadow rays for a face no part can shadow) against
+    Mitsuba's shadow rays from random points of each such face; the floor, which the board
+    shadows, is not among them, and its rays do find the shadow."""
+    sc = with_overrides(_scene("sun", ambient="bake"), inclination_deg=inclination)
+    fr = render.FrameRenderer(sc)
+    b, rng = fr.bake, np.random.default_rng(1)
+    said = [i for i, f in enumerate(b.faces) if b.open_sun[i] > 0 and b._sun_open(f)]
+    assert any(b.parts[b.faces[i].part].name == "board" for i in said)  # the board's top
+    for i, f in enumerate(b.faces):
+        if b.open_sun[i] <= 0:
+            continue
+        w = rng.dirichlet(np.ones(len(f.polygon)), 4000)  # points inside the convex outline
+        X = f.world(w @ f.polygon) + 1e-5 * f.n
+        blocked = fr.sun_blocked(X, b.to_sun)
+        if i in said:
+            assert not blocked.any(), b.parts[f.part].name
+        if b.parts[f.part].name == "floor":
+            assert i not in said and blocked.any()
 
 
 def test_convex_mask_against_point_polygon_test():

@@ -334,6 +334,28 @@ class AmbientBake:
         v = np.vstack([p.vertices for p in self.parts])
         return bool(np.all((v - f.origin) @ f.n <= 1e-9))
 
+    def _sun_open(self, f: Face) -> bool:
+        """No part can shadow face ``f`` from the sun (its sun visibility is 1, without rays).
+        A shadow ray x + t s (t > 0) from ``f`` (which faces the sun, n_f . s > 0) stays on the
+        outer side of ``f``'s plane, and of any plane with all of ``f`` on its outer side and
+        n . s > 0. So a part cannot block it when all its vertices lie inside ``f``'s plane
+        (the board under its own top, the support under the board), or when it is convex (its
+        vertices inside all its face planes) and one of its face planes is such a plane (the
+        floor under the board, in sun from above). The board's top passes; any face a part
+        could shadow keeps its rays."""
+        X = f.world(f.polygon)
+        for p in range(len(self.parts)):
+            v = np.asarray(self.parts[p].vertices, float)
+            if np.all((v - f.origin) @ f.n <= 1e-9):
+                continue
+            planes = [g for g in self.faces if g.part == p]
+            convex = planes and all(np.all((v - g.origin) @ g.n <= 1e-9) for g in planes)
+            if not convex or not any(float(g.n @ self.to_sun) > 1e-9 and
+                                     float(np.min((X - g.origin) @ g.n)) >= -1e-9
+                                     for g in planes):
+                return False
+        return True
+
     def _bake(self, tracer, footprint_m, seed) -> None:
         """Set up every face's two bakes (filled lazily, :meth:`_Grid.ensure`)."""
         eps = 1e-5  # ray origins this far off the surface
@@ -342,7 +364,7 @@ class AmbientBake:
             sun_lo, sun_hi, sky_lo, sky_hi = self._region(f)
             texel = SUN_TEXEL_IN_FOOTPRINTS * footprint_m[f.part]
             open_face = self._open(f)
-            if self.sun_e <= 0 or self.open_sun[i] <= 0 or open_face:
+            if self.sun_e <= 0 or self.open_sun[i] <= 0 or open_face or self._sun_open(f):
                 const = self.open_sun[i] if self.sun_e > 0 else 0.0
                 self.sun[i] = _Grid(sun_lo, sun_hi, texel, MAX_BAKE_TEXELS, const=const)
             else:  # one shadow ray per texel centre
