@@ -37,6 +37,9 @@ __all__ = ["camera_params", "project_rows", "tangent_basis3", "lm_solve", "solut
            "covariance_angles3", "fit_summary", "seen_pairs", "int_range"]
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy")  # x / 0 -> inf or NaN, as numpy
+#: per-dot helpers called in the loops: inlined into their callers (a call would pass the
+#: camera arrays with reference counting, ~40 ns per dot, more than the dot's arithmetic)
+_INLINE = dict(_JIT, inline="always")
 
 
 @functools.lru_cache(maxsize=64)
@@ -54,7 +57,7 @@ def camera_params(camera) -> tuple[np.ndarray, int, np.ndarray]:
 
 
 # --------------------------------------------------------------------------- lens models
-@numba.njit(**_JIT)
+@numba.njit(**_INLINE)
 def _distort(kind, k, x, y):
     """geometry.distort at one point: (x_d, y_d)."""
     if kind == 0:
@@ -74,7 +77,7 @@ def _distort(kind, k, x, y):
     return s * x, s * y
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_INLINE)
 def _distort_jac(kind, k, x, y):
     """geometry.distortion_jacobian at one point: (D00, D01, D11) (D10 = D01)."""
     if kind == 1:
@@ -99,7 +102,7 @@ def _distort_jac(kind, k, x, y):
 
 
 # --------------------------------------------------------------------------- Eqs. (13)-(16)
-@numba.njit(**_JIT)
+@numba.njit(**_INLINE)
 def _dot(h, p0, p1, p2, r0, r1, r2, l0, l1, l2, Rr0, Rr1, Rr2, Rl0, Rl1, Rl2, cam, kind, k):
     """Eqs. (13)-(16) for one dot and one plane (h, p3 = (p0, p1, p2)): (front, s, u, v, on
     image); where not front, (u, v) is the projection of (0, 0, 1), as in predict_dots."""
@@ -120,7 +123,15 @@ def _dot(h, p0, p1, p2, r0, r1, r2, l0, l1, l2, Rr0, Rr1, Rr2, Rl0, Rl1, Rl2, ca
     return front, s, u, v, on
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_INLINE)
+def _constants(cam, k):
+    """The packed camera (6,) and lens coefficients (5,) as tuples, for the per-dot helpers:
+    held in registers through a loop (array elements would be re-read at every dot, the
+    compiler not knowing that the outputs do not overlap them)."""
+    return (cam[0], cam[1], cam[2], cam[3], cam[4], cam[5]), (k[0], k[1], k[2], k[3], k[4])
+
+
+@numba.njit(**_INLINE)
 def _dot_row(h, p0, p1, p2, q, r, l, Rr, Rl, cam, kind, k):
     """:func:`_dot` of row q of the stacked (N, 3) arrays r, l, R r and R l."""
     return _dot(h, p0, p1, p2, r[q, 0], r[q, 1], r[q, 2], l[q, 0], l[q, 1], l[q, 2], Rr[q, 0],
@@ -136,10 +147,11 @@ def project_rows(h, p3, r, l, Rr, Rl, cam, kind, k, uv_out, s_out, front_out):
     r, l, Rr, Rl : (3, N) rows of the lasers (camera frame) and of R r, R l (world axes).
     """
     nvalid = 0
+    ct, kt = _constants(cam, k)
     for i in range(r.shape[1]):
         front, s, u, v, on = _dot(h, p3[0], p3[1], p3[2], r[0, i], r[1, i], r[2, i], l[0, i],
                                   l[1, i], l[2, i], Rr[0, i], Rr[1, i], Rr[2, i], Rl[0, i],
-                                  Rl[1, i], Rl[2, i], cam, kind, k)
+                                  Rl[1, i], Rl[2, i], ct, kind, kt)
         s_out[i], front_out[i] = s, front
         uv_out[i, 0], uv_out[i, 1] = u, v
         if front and on:
@@ -159,6 +171,7 @@ def nearest_d2(h, p3, sel, r, l, Rr, Rl, uv_pad, counts, cam, kind, k):
     blob) and valid (H, m', n).
     """
     H, M = len(h), len(sel)
+    ct, kt = _constants(cam, k)
     n = r.shape[0] // uv_pad.shape[0]
     d2 = np.empty((H, M, n))
     valid = np.empty((H, M, n), np.bool_)
@@ -168,8 +181,8 @@ def nearest_d2(h, p3, sel, r, l, Rr, Rl, uv_pad, counts, cam, kind, k):
             f = sel[i]
             for j in range(n):
                 q = f * n + j
-                front, s, u, v, on = _dot_row(h[c], p0, p1, p2, q, r, l, Rr, Rl, cam,
-                                              kind, k)
+                front, s, u, v, on = _dot_row(h[c], p0, p1, p2, q, r, l, Rr, Rl, ct,
+                                              kind, kt)
                 valid[c, i, j] = front and on
                 best = math.inf
                 for b in range(counts[f] if front and on else 0):
@@ -196,6 +209,7 @@ def assign_distances(h, p3, idx, gate, r, l, Rr, Rl, uv_pad, allowed, cam, kind,
         order of np.nonzero over (C, m', kmax, n).
     """
     C, M, kmax = len(h), len(idx), uv_pad.shape[1]
+    ct, kt = _constants(cam, k)
     n = r.shape[0] // uv_pad.shape[0]
     big = 1e6
     d = np.empty((C, M, kmax, n))
@@ -212,8 +226,8 @@ def assign_distances(h, p3, idx, gate, r, l, Rr, Rl, uv_pad, allowed, cam, kind,
             f = idx[i]
             for j in range(n):
                 q = f * n + j
-                front, s, u, v, on = _dot_row(h[c], p0, p1, p2, q, r, l, Rr, Rl, cam,
-                                              kind, k)
+                front, s, u, v, on = _dot_row(h[c], p0, p1, p2, q, r, l, Rr, Rl, ct,
+                                              kind, kt)
                 pu[j], pv[j], pval[j] = u, v, front and on
                 if front and on:
                     n_pred[c] += 1
@@ -319,11 +333,12 @@ def _rows(h, p3, B, r, l, Rr, Rl, u, v, cam, kind, k, Pl, G, res, JtJ, Jtr, W):
     if bad:
         return False, 0.0
     if kind != 0:
+        _, kt = _constants(cam, k)
         for i in range(N):
             x, y, dx, dy = W[0, i], W[1, i], W[2, i], W[3, i]
-            d00, d01, d11 = _distort_jac(kind, k, x, y)
+            d00, d01, d11 = _distort_jac(kind, kt, x, y)
             W[2, i], W[3, i] = d00 * dx + d01 * dy, d01 * dx + d11 * dy
-            W[0, i], W[1, i] = _distort(kind, k, x, y)
+            W[0, i], W[1, i] = _distort(kind, kt, x, y)
     c2 = 0.0
     j00 = j01 = j02 = j11 = j12 = j22 = t0 = t1 = t2 = 0.0
     for i in range(N):
