@@ -60,8 +60,13 @@ on the windows around the tile groups (laid side by side in one small mosaic), t
 detectors label their hysteresis blobs only there (a compiled flood fill that sums each blob's
 moments exactly, in integers), and a crowded frame falls back to the whole frame. The adaptive
 detector's background (cell means, median, cv2's fixed-point INTER_LINEAR up-sampling, bit for
-bit) and the difference detector's dilation and subtraction are computed in the same pass as the
-tile maxima and the noise histogram, and the signal itself only inside the windows.
+bit, in 32-bit integer lanes) and the difference detector's dilation and subtraction are
+computed in the same pass as the tile maxima and the noise histogram (interleaved copies), the
+signal itself only inside the windows, and the floor medians of the automatic threshold's
+headroom cap from compiled histograms, only where the cap can bind. The difference detector's
+registration is the one change of method: phase correlation at 1/8, a compiled Lucas-Kanade
+refinement at 1/4 and a compiled bilinear shift of the off frame (within 1 DN of
+cv2.warpAffine at under 2 % of the pixels, tests/test_detection_fast.py).
 scripts/bench_detection.py times each detector beside the old code and raw OpenCV.
 
 Band-pass operation

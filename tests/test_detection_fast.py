@@ -5,7 +5,9 @@ frames (sim/render/spots.py) over the cases of scripts/bench_detection.py and a 
 (flooded binary images, a lighting gradient, a moved off frame, band-pass settings), and must
 agree on every field of :class:`Detections`: dot centres within 1e-9 px, the rest exactly.
 The one change of method, the registration of the difference detector's off frame, is tested
-against the true dot centres instead (the old detector beside it).
+against the true dot centres instead (the old detector beside it), and its compiled steps
+against the OpenCV calls they replace (the shift of the off frame within 1 DN of
+cv2.warpAffine, the Lucas-Kanade steps within 0.01 px of an OpenCV implementation).
 """
 import cv2
 import numpy as np
