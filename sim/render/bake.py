@@ -48,7 +48,7 @@ import numpy as np
 
 from laserbench.sim.seeds import seed_sequence
 
-__all__ = ["TILE", "SUN_TEXEL_IN_FOOTPRINTS", "SKY_TEXEL_M", "SKY_RAYS", "SKY_MARGIN_IN_HEIGHTS",
+__all__ = ["TILE", "SKY_TILE", "SUN_TEXEL_IN_FOOTPRINTS", "SKY_TEXEL_M", "SKY_RAYS", "SKY_MARGIN_IN_HEIGHTS",
            "MAX_BAKE_TEXELS", "MAX_TILED_TEXELS", "CULL_TILE", "Face", "planar_faces", "unsupported_reason",
            "AmbientBake"]
 
@@ -65,8 +65,12 @@ SKY_MARGIN_IN_HEIGHTS = 6.0
 #: where the nearer face covers it are skipped: most of the floor behind the board); a face
 #: with nothing nearer over its image rect is warped in one piece.
 CULL_TILE = 256
-#: Side of a bake tile, texels (bakes fill tile by tile as frames see them).
+#: Side of a bake tile, texels (bakes fill tile by tile as frames see them): the sun's (one
+#: ray per texel of a quarter footprint: 3 cm at h = 1 m).
 TILE = 64
+#: Side of a sky bake tile, texels (24 cm at :data:`SKY_TEXEL_M`: a frame bakes about the floor
+#: it sees, at :data:`SKY_RAYS` rays per texel; 64-texel tiles were 1.9 m and baked 10 x more).
+SKY_TILE = 8
 #: Largest texel count of one face's sun bake; beyond it the texel grows (said by ``texel_m``).
 MAX_BAKE_TEXELS = 24_000_000
 #: Largest albedo map tiled out for one face's warp (else OpenCV's slower wrapping border).
@@ -184,14 +188,15 @@ class _Plan:
 
 class _Grid:
     """A bake on a regular grid of texel centres ``lo + texel * (i, j)`` over a face's region,
-    filled lazily in square tiles of :data:`TILE` texels as frames need them, or a constant.
+    filled lazily in square tiles of ``tile`` texels (:data:`TILE`, :data:`SKY_TILE`) as frames
+    need them, or a constant.
 
     ``fill(st (m, 2), tile_key) -> (m,)`` computes the values at plane points; ``tile_key``
     seeds any randomness, so a texel's value does not depend on which frames came first.
     """
 
     def __init__(self, lo: np.ndarray, hi: np.ndarray, texel: float, cap: int, fill=None,
-                 const: float | None = None):
+                 const: float | None = None, tile: int = TILE):
         ext = np.maximum(hi - lo, texel)
         while np.prod(np.ceil(ext / texel) + 1) > cap:
             texel *= 1.25
@@ -201,7 +206,9 @@ class _Grid:
         self.const = None if const is None else float(const)
         self.fill = fill
         self.values: np.ndarray | None = None
-        self.done = np.zeros((-(-self.shape[0] // TILE), -(-self.shape[1] // TILE)), bool)
+        self.tile = int(tile)
+        self.done = np.zeros((-(-self.shape[0] // self.tile), -(-self.shape[1] // self.tile)),
+                             bool)
         #: per tile its one value where all its texels hold the same (NaN where not, or unbaked)
         self.uniform = np.full(self.done.shape, np.nan)
 
@@ -218,8 +225,9 @@ class _Grid:
             self.values = np.zeros(self.shape, np.float32)
         pts, where = [], []
         for j, i in todo:
-            ys = np.arange(j * TILE, min((j + 1) * TILE, self.shape[0]))
-            xs = np.arange(i * TILE, min((i + 1) * TILE, self.shape[1]))
+            T = self.tile
+            ys = np.arange(j * T, min((j + 1) * T, self.shape[0]))
+            xs = np.arange(i * T, min((i + 1) * T, self.shape[1]))
             gx, gy = np.meshgrid(xs, ys)
             pts.append(np.stack([self.lo[0] + self.texel * gx, self.lo[1] + self.texel * gy],
                                 -1).reshape(-1, 2))
@@ -241,8 +249,8 @@ class _Grid:
             return slice(0, ny), slice(0, nx), True
         i0 = np.floor((np.asarray(st_lo) - self.lo) / self.texel) - 1
         i1 = np.ceil((np.asarray(st_hi) - self.lo) / self.texel) + 1
-        t0 = np.clip(np.floor(i0 / TILE), 0, [nx, ny]).astype(int)
-        t1 = np.clip(np.floor(i1 / TILE) + 1, 0, [nx, ny]).astype(int)
+        t0 = np.clip(np.floor(i0 / self.tile), 0, [nx, ny]).astype(int)
+        t1 = np.clip(np.floor(i1 / self.tile) + 1, 0, [nx, ny]).astype(int)
         beyond = bool(np.any(i0 < 0) or i1[0] > self.shape[1] - 1 or i1[1] > self.shape[0] - 1)
         return slice(t0[1], t1[1]), slice(t0[0], t1[0]), beyond
 
@@ -375,7 +383,8 @@ class AmbientBake:
                 self.sun[i] = _Grid(sun_lo, sun_hi, texel, MAX_BAKE_TEXELS, fill=sun_fill)
             if self.sky_e <= 0 or open_face:
                 const = self.open_sky[i] if self.sky_e > 0 else 0.0
-                self.sky[i] = _Grid(sky_lo, sky_hi, SKY_TEXEL_M, MAX_BAKE_TEXELS, const=const)
+                self.sky[i] = _Grid(sky_lo, sky_hi, SKY_TEXEL_M, MAX_BAKE_TEXELS, const=const,
+                                    tile=SKY_TILE)
             else:  # the horizon term minus the cosine-weighted occlusion
                 def sky_fill(pts, keys, f=f, i=i):
                     X = f.world(np.vstack(pts)) + eps * f.n
@@ -383,7 +392,8 @@ class AmbientBake:
                         seed_sequence(seed, i, k)).random((len(p), 2)) for p, k in zip(pts, keys)])
                     v = self.open_sky[i] - tracer.sky_blocked(X, f.e1, f.e2, f.n, lattice, shifts)
                     return np.split(v, np.cumsum([len(p) for p in pts])[:-1])
-                self.sky[i] = _Grid(sky_lo, sky_hi, SKY_TEXEL_M, MAX_BAKE_TEXELS, fill=sky_fill)
+                self.sky[i] = _Grid(sky_lo, sky_hi, SKY_TEXEL_M, MAX_BAKE_TEXELS, fill=sky_fill,
+                                    tile=SKY_TILE)
 
     # ---------------------------------------------------------------- per frame
     def usable(self, pose) -> bool:
