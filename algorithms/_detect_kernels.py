@@ -17,8 +17,8 @@ import numpy as np
 __all__ = ["band_max", "tile_flags", "merge_boxes", "tile_windows", "threshold_mosaic",
            "contour_stats", "blob_sums", "cell_means", "background_rows", "background_stats",
            "background_fill", "flags_from_bands", "difference_stats", "difference_fill",
-           "median_of_counts", "robust_sigma_of_counts", "blob_table", "background_median",
-           "gaussian_blur", "refine_shift", "shift_frame", "dilated_median", "halved_mean_free"]
+           "median_of_counts", "robust_sigma_of_counts", "blob_table",
+           "gaussian_blur", "refine_shift", "shift_frame", "frame_median", "halved_mean_free"]
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -435,11 +435,12 @@ def _background_row(rows, y, yi0, yi1, yb0, yb1, out):
 
 
 @_jit
-def background_stats(image, rows, yi0, yi1, yb0, yb1):
+def background_stats(image, rows, yi0, yi1, yb0, yb1, B):
     """One pass over the frame of the signal ``image - B`` (B from :func:`background_rows` and
-    the row taps, not stored): (the column maxima of the signal over bands of 8 rows
-    (ceil(H / 8), W) int16, for :func:`flags_from_bands`; the histogram (511,) int64 of the
-    signal at even rows and columns, bin = value + 255; the maximum of B)."""
+    the row taps, written into ``B`` (H, W) uint8 for :func:`frame_median`): (the column maxima
+    of the signal over bands of 8 rows (ceil(H / 8), W) int16, for :func:`flags_from_bands`; the
+    histogram (511,) int64 of the signal at even rows and columns, bin = value + 255; the
+    maximum of B)."""
     H, W = image.shape
     bands = np.empty(((H + 7) // 8, W), np.int16)
     hist = _new_histogram()
@@ -448,10 +449,11 @@ def background_stats(image, rows, yi0, yi1, yb0, yb1):
     sig = np.empty(W, np.int16)
     for y in range(H):
         _background_row(rows, y, yi0, yi1, yb0, yb1, brow)
-        src = image[y]
+        src, dst = image[y], B[y]
         for i in range(W):
             b = brow[i]
             sig[i] = np.int16(src[i]) - b
+            dst[i] = np.uint8(b)
             m = bmax[i]
             bmax[i] = m if m > b else b
         _band_and_histogram(bands, hist, y, sig)
@@ -572,19 +574,20 @@ def _difference_row(on, off, y, r, m, col, drow, out):
 
 
 @_jit
-def difference_stats(on, off, r, m):
+def difference_stats(on, off, r, m, dil):
     """One pass of the difference signal D = on - dilate_r(off), zero within m px of the edges
     (not stored): (the column maxima of D over bands of 8 rows (ceil(H / 8), W) int16, the
     histogram (511,) int64 of D at even rows and columns, bin = value + 255, the maximum of the
-    dilated off frame)."""
+    dilated off frame). The dilated off frame itself is written into ``dil`` (H, W) uint8
+    (r = 0: a copy of ``off``), for :func:`difference_fill` and :func:`frame_median`."""
     H, W = on.shape
     bands = np.empty(((H + 7) // 8, W), np.int16)
     hist = _new_histogram()
     col = np.empty(W, np.uint8)
-    drow = np.empty(W, np.uint8)
     sig = np.empty(W, np.int16)
     fmax = np.zeros(W, np.uint8)
     for y in range(H):
+        drow = dil[y]
         _difference_row(on, off, y, r, m, col, drow, sig)
         _max_row(fmax, drow)
         _band_and_histogram(bands, hist, y, sig)
@@ -595,31 +598,22 @@ def difference_stats(on, off, r, m):
 
 
 @_jit
-def difference_fill(on, off, r, m, boxes, signal):
-    """Write D of :func:`difference_stats` into ``signal`` (H, W) int16 inside ``boxes`` only
-    (the off frame dilated over each window's columns and r more on either side)."""
+def difference_fill(on, dil, m, boxes, signal):
+    """Write D = on - dil of :func:`difference_stats` (``dil`` the dilated off frame it wrote)
+    into ``signal`` (H, W) int16 inside ``boxes`` only, zero within m px of the edges."""
     H, W = on.shape
-    col = np.empty(W, np.uint8)
-    drow = np.empty(W, np.uint8)
     for k in range(boxes.shape[0]):
         x0, y0, x1, y1 = boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3]
-        xa, xb = max(x0 - r, 0), min(x1 + r, W)
-        n = xb - xa
-        part = off[:, xa:xb]
         for y in range(y0, y1):
             dst = signal[y]
             if y < m or y >= H - m:
                 for i in range(x0, x1):
                     dst[i] = 0
                 continue
-            if r > 0:
-                _dilated_row(part, y, r, col[:n], drow[:n])
-            else:
-                _copy_row(drow[:n], part[y])
-            a = on[y]
+            a, b = on[y], dil[y]
             for i in range(x0, x1):
                 inside = i >= m and i < W - m
-                dst[i] = np.int16(a[i]) - np.int16(drow[i - xa]) if inside else 0
+                dst[i] = np.int16(a[i]) - np.int16(b[i]) if inside else 0
 
 
 # --------------------------------------------------------------------------- statistics
@@ -728,21 +722,8 @@ def blob_table(stats, keys, min_area, max_area, max_elongation, min_peak):
         elong[:k].copy(), nb
 
 
-#: Interleaved histogram copies of the frame medians (:func:`_count_row`).
+#: Interleaved histogram copies of the whole-frame histogram (:func:`_count_row`).
 _MEDIAN_COPIES = 8
-
-
-@_jit
-def background_median(shape, rows, yi0, yi1, yb0, yb1):
-    """np.median of the background B (the frame's shape (H, W)) from its histogram, B made
-    row by row (not stored)."""
-    H, W = shape
-    hist = np.zeros(_MEDIAN_COPIES * 256, np.int32)
-    brow = np.empty(W, np.int16)
-    for y in range(H):
-        _background_row(rows, y, yi0, yi1, yb0, yb1, brow)
-        _count_row(hist, brow, _MEDIAN_COPIES)
-    return _median_of_copies(hist, _MEDIAN_COPIES)
 
 
 # --------------------------------------------------------------------------- registration
@@ -947,21 +928,94 @@ def _median_of_copies(hist, copies):
     return median_of_counts(np.arange(256).astype(np.float64), counts)
 
 
-@_jit
-def dilated_median(img, r):
-    """np.median of cv2.dilate(img, ones((2 r + 1, 2 r + 1))) (r = 0: of ``img``) from its
-    histogram, the dilated rows made one at a time (not stored)."""
+#: The exact median's guess (:func:`frame_median`): every _SAMPLE_STEP-th pixel of every
+#: _SAMPLE_STEP-th row, and the window of values around the sample's median whose counts are
+#: taken over the whole frame.
+_SAMPLE_STEP = 4
+_MEDIAN_WINDOW = 2  # values median - 2 .. median + 2 of the sample
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _counts_at_most(img, thr):
+    """#(img <= t) (int64) for each threshold t of ``thr`` (k,) uint8 over the (H, W) uint8
+    frame: per threshold a vectorised compare-and-add into uint8 column counters, flushed every
+    255 rows."""
     H, W = img.shape
-    hist = np.zeros(_MEDIAN_COPIES * 256, np.int32)
-    col = np.empty(W, np.uint8)
-    drow = np.empty(W, np.uint8)
+    k = thr.shape[0]
+    acc = np.zeros((k, W), np.uint8)
+    tot = np.zeros(k, np.int64)
+    rows = 0
     for y in range(H):
-        if r > 0:
-            _dilated_row(img, y, r, col, drow)
-            _count_row(hist, drow, _MEDIAN_COPIES)
-        else:
+        row = img[y]
+        for j in range(k):
+            a = acc[j]
+            t = thr[j]
+            for i in range(W):
+                a[i] += np.uint8(row[i] <= t)
+        rows += 1
+        if rows == 255 or y == H - 1:
+            for j in range(k):
+                a = acc[j]
+                c = 0
+                for i in range(W):
+                    c += a[i]
+                    a[i] = 0
+                tot[j] += c
+            rows = 0
+    return tot
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _kth_in_window(lo, below, counts, k):
+    """The k-th smallest (0-based) value when ``below`` values lie under ``lo`` and
+    ``counts[j]`` values are <= lo + j; -1 when it is not in lo .. lo + len(counts) - 1."""
+    if below > k:
+        return -1
+    for j in range(counts.shape[0]):
+        if counts[j] > k:
+            return lo + j
+    return -1
+
+
+@_jit
+def frame_median(img):
+    """np.median of an (H, W) uint8 frame, exactly, without its whole histogram: the median of
+    a sparse sample (every 4th pixel of every 4th row) gives a window of 2 * _MEDIAN_WINDOW + 1
+    values, one vectorised pass counts the frame's pixels at or below each of them (and below
+    the window), and the two middle order statistics are read off those counts; where either
+    is outside the window (a frame whose sample misleads) the whole frame's histogram decides.
+    """
+    H, W = img.shape
+    n = H * W
+    sample = np.zeros(256, np.int64)
+    ns = 0
+    for y in range(0, H, _SAMPLE_STEP):
+        row = img[y]
+        for x in range(0, W, _SAMPLE_STEP):
+            sample[row[x]] += 1
+            ns += 1
+    c = 0
+    ms = 255
+    for v in range(256):
+        c += sample[v]
+        if c > ns // 2:
+            ms = v
+            break
+    lo = min(max(ms - _MEDIAN_WINDOW, 0), 255 - 2 * _MEDIAN_WINDOW)
+    thr = np.empty(2 * _MEDIAN_WINDOW + 2, np.uint8)  # lo - 1 (if any), lo .. lo + 2 w
+    for j in range(thr.shape[0]):
+        thr[j] = max(lo - 1 + j, 0)
+    tot = _counts_at_most(img, thr)
+    below = tot[0] if lo > 0 else 0
+    counts = tot[1:]
+    hi = _kth_in_window(lo, below, counts, n // 2)
+    mid = _kth_in_window(lo, below, counts, n // 2 - 1) if n % 2 == 0 else hi
+    if hi < 0 or mid < 0:
+        hist = np.zeros(_MEDIAN_COPIES * 256, np.int32)
+        for y in range(H):
             _count_row(hist, img[y], _MEDIAN_COPIES)
-    return _median_of_copies(hist, _MEDIAN_COPIES)
+        return _median_of_copies(hist, _MEDIAN_COPIES)
+    return (np.float64(mid) + np.float64(hi)) / 2.0
 
 
 @_jit

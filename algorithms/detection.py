@@ -384,12 +384,14 @@ class _Background:
         h, w = cells.shape
         self.rows = _kernels.background_rows(cells, *_linear_taps(w, W, True))
         self.ytaps = _linear_taps(h, H, False)
-        self.bands, self.hist, bmax = _kernels.background_stats(image, self.rows, *self.ytaps)
+        self.B = np.empty((H, W), np.uint8)  # written by the pass, for median()
+        self.bands, self.hist, bmax = _kernels.background_stats(image, self.rows, *self.ytaps,
+                                                                self.B)
         self.bmax = int(bmax)
 
     def median(self) -> float:
-        """np.median of B over the frame (a pass that makes B row by row)."""
-        return float(_kernels.background_median(self.image.shape, self.rows, *self.ytaps))
+        """np.median of B over the frame (exact: :func:`._detect_kernels.frame_median`)."""
+        return float(_kernels.frame_median(self.B))
 
     def fill(self, boxes: np.ndarray, want_b: bool = False):
         """(signal (H, W) int16, B (H, W) uint8 or None) written inside ``boxes`` only (their
@@ -789,15 +791,16 @@ def detect_difference(image: np.ndarray, *, image_off=None, params: DetectorPara
     r = params.dilate_off if moved else 0
     # the shifted frame's border was replicated, not seen: no difference there
     m = min(margin + params.dilate_off, min(image.shape) // 2) if margin else 0
-    bands, hist, fmax = _kernels.difference_stats(image, off, r, m)
+    dil = np.empty(image.shape, np.uint8)  # cv2.dilate(off, ones((2 r + 1,) * 2)), the pass's
+    bands, hist, fmax = _kernels.difference_stats(image, off, r, m, dil)
 
     def signal(boxes: np.ndarray) -> np.ndarray:
         D = np.empty(image.shape, np.int16)
-        _kernels.difference_fill(image, off, r, m, boxes, D)
+        _kernels.difference_fill(image, dil, m, boxes, D)
         return D
 
-    def floor_median() -> float:  # np.median of cv2.dilate(off, ones((2 r + 1,) * 2))
-        return float(_kernels.dilated_median(off, r))
+    def floor_median() -> float:  # np.median of the dilated off frame, exactly
+        return float(_kernels.frame_median(dil))
 
     return _seeded_blobs(signal, bands, hist, fmax, floor_median, image, params, "difference")
 

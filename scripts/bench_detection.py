@@ -175,6 +175,9 @@ def breakdown(frames, repeat: int) -> list[tuple[str, str, float]]:
     low = det._hysteresis_level(T, noise, pa.grow)
     shifts = [det._register_shift(f.off, f.on) or (0.0, 0.0) for f in frames]
     aligned = [det._shift_frame(f.off, *d) for f, d in zip(frames, shifts)]
+    dil = [np.empty_like(a) for a in aligned]
+    for a, o, d in zip(aligned, on, dil):
+        K.difference_stats(o, a, pd.dilate_off, 8, d)
     quarter = [(det._area_level(f.off, 2), det._area_level(f.on, 2)) for f in frames]
     eighth = [(K.halved_mean_free(a), K.halved_mean_free(b)) for a, b in quarter]
     return [
@@ -220,9 +223,9 @@ def breakdown(frames, repeat: int) -> list[tuple[str, str, float]]:
                                        (W, H), flags=cv2.INTER_LINEAR,
                                        borderMode=cv2.BORDER_REPLICATE), idx)),
         ("difference", "difference pass (dilate, D, bands, histogram)",
-         best(lambda i: K.difference_stats(on[i], aligned[i], pd.dilate_off, 8), idx)),
+         best(lambda i: K.difference_stats(on[i], aligned[i], pd.dilate_off, 8, dil[i]), idx)),
         ("difference", "median of the dilated off frame (bright floors)",
-         best(lambda i: K.dilated_median(aligned[i], pd.dilate_off), idx)),
+         best(lambda i: K.frame_median(dil[i]), idx)),
     ]
 
 

@@ -336,11 +336,35 @@ def test_compiled_lucas_kanade_is_the_opencv_one(np_rng, case):
 
 def test_frame_medians_are_numpys(np_rng):
     # the floor levels behind the automatic thresholds' headroom cap: np.median of the local
-    # background and of the dilated off frame, from compiled histograms
+    # background and of the dilated off frame (the difference pass's, cv2.dilate's), exactly
     for shape in ((480, 752), (101, 133)):
         img = np.clip(np_rng.normal(150, 40, shape), 0, 255).astype(np.uint8)
         bg = new._Background(img, 8, 5)
         assert bg.median() == np.median(new.local_background(img, 8, 5))
         for r in (0, 1, 2):
-            want = np.median(cv2.dilate(img, np.ones((2 * r + 1, 2 * r + 1), np.uint8)))
-            assert new._kernels.dilated_median(img, r) == want
+            want = cv2.dilate(img, np.ones((2 * r + 1, 2 * r + 1), np.uint8))
+            dil = np.empty_like(img)
+            new._kernels.difference_stats(img, img, r, 0, dil)
+            np.testing.assert_array_equal(dil, want)
+            assert new._kernels.frame_median(dil) == np.median(want)
+
+
+@pytest.mark.parametrize("kind", ["flat", "two levels", "odd size", "edges", "sample misleads"])
+def test_exact_frame_median_in_every_branch(np_rng, kind):
+    # frame_median guesses a window from a sparse sample and counts the frame in it; outside
+    # the window (or at the value range's ends) it falls back to the whole histogram: np.median
+    # in every case, even and odd pixel counts
+    H, W = (99, 131) if kind == "odd size" else (96, 128)
+    img = np.clip(np_rng.normal(120, 30, (H, W)), 0, 255).astype(np.uint8)
+    if kind == "flat":
+        img[:] = 77
+    elif kind == "two levels":  # the two middle elements differ (mean of 10 and 240)
+        img = np.where(np.arange(H * W).reshape(H, W) % 2 == 0, 10, 240).astype(np.uint8)
+    elif kind == "edges":
+        img = np_rng.choice(np.array([0, 1, 254, 255], np.uint8), (H, W))
+    elif kind == "sample misleads":  # the sampled pixels (every 4th of every 4th row) are 0
+        img[:] = 200
+        img[::4, ::4] = 0
+    assert new._kernels.frame_median(img) == np.median(img)
+    for v in (0, 255):
+        assert new._kernels.frame_median(np.full((H, W), v, np.uint8)) == v
