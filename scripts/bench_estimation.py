@@ -106,18 +106,20 @@ def bench_estimate(repeats: int, rng: np.random.Generator) -> list[dict]:
     kw = dict(jac="2-point", method="trf", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12)
     fit = least_squares(residual, x0, **kw)
     best = []
-    t_ours, t_st, t_old, t_sp = median_times(
-        [lambda: estimate(frames, rig), lambda: estimate(StackedFrames(*arrays), rig),
-         lambda: old_estimation.estimate(frames, rig),
+    # each of our two calls runs right after a foreign one (the old estimator, scipy), so that
+    # neither finds the caches warmed by the other
+    t_ours, t_old, t_st, t_sp = median_times(
+        [lambda: estimate(frames, rig), lambda: old_estimation.estimate(frames, rig),
+         lambda: estimate(StackedFrames(*arrays), rig),
          lambda: least_squares(residual, x0, **kw)], repeats, best)
     rows = []
     for task, est, t, b in (("estimate 100 frames x 8 lasers (frames)", ours, t_ours, best[0]),
                             ("estimate 100 x 8, labelled (StackedFrames)", ours_st, t_st,
-                             best[1])):
+                             best[2])):
         rows.append({
             "task": task, "ours_ms": 1e3 * t, "old_ms": 1e3 * t_old, "scipy_ms": 1e3 * t_sp,
             "old_ratio": t_old / t, "scipy_ratio": t_sp / t, "ours_best_ms": 1e3 * b,
-            "old_best_ms": 1e3 * best[2], "scipy_best_ms": 1e3 * best[3],
+            "old_best_ms": 1e3 * best[1], "scipy_best_ms": 1e3 * best[3],
             "goal": "<= 0.3 ms, >= 5x scipy",  # issue 15
             "vs_old": _difference(est, old.h, old.p3),
             "vs_scipy": _difference(est, fit.x[0], p3_from_angles(fit.x[1], fit.x[2])),
