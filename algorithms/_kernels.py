@@ -15,6 +15,20 @@ of their numpy homes, written out per dot:
   3 x 3 solve, the same acceptance and stopping rules).
 - :func:`group_test` is :func:`laserbench.algorithms.estimation.laser_group_test` from the
   along-beam residuals and rows g.
+- :func:`gate_round` is one round of ``estimation._gated_fit`` after a solve (the noise and
+  drift scales, :func:`noise_scale` and :func:`drift_scale`, the gate distances, the annealed
+  gate and the group test's verdict); :func:`labelled_rows` flattens labelled frames into the
+  dots, their beam rows (:func:`beam_rows`) and their triangulated points
+  (:func:`triangulate_rows`, rays of :func:`ray_rows`); :func:`fit_summary` is what
+  ``estimation`` checks and reports of a fit (:func:`covariance_angles3` is
+  ``estimation.covariance_angles``). ``tests/test_estimation_kernels.py`` and
+  ``tests/test_estimation_fast.py`` check them against the numpy forms and the frozen estimator.
+
+Speed at these sizes (docs/estimation.md): loops without branches over contiguous (3, N) rows
+are vectorised by the compiler (so the model rows run in passes, and strided inputs are gathered
+into rows first); sums keep the dot order (the same bits as one pass); per-dot helpers are
+inlined (``_INLINE``) and take the camera as tuples (a call with the camera arrays costs ~40 ns
+of reference counting per dot).
 
 The camera is passed packed (:func:`camera_params`): ``cam`` = (fx, fy, cx, cy, width,
 height), ``kind`` 0 (no distortion), 1 (OpenCV radial-tangential k1, k2, p1, p2, k3) or
