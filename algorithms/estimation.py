@@ -93,9 +93,9 @@ class StackedFrames:
     arrays (a flight loop's ring buffer of detections).
 
     A list of frame objects holds 3 m small arrays, each in its own place in memory; reading
-    them costs about 0.35 us per frame with warm caches and twice that with cold ones (100
-    frames: 35-90 us, scripts/bench_estimation.py), more than the labelled fit's Gauss-Newton.
-    Stacked arrays are read in one pass.
+    them costs about 0.35 us per frame with warm caches and about 1 us more with cold ones (100
+    frames: 36 us warm, ~0.1 ms more in scripts/bench_estimation.py's interleaved runs), as much
+    as the labelled fit's Gauss-Newton or more. Stacked arrays are read in one pass.
 
     Attributes
     ----------
