@@ -370,25 +370,50 @@ def cell_means(image, cell):
     rounded half to even: what cv2.resize(..., INTER_AREA) gives when the frame is a whole
     number of cells and ``cell`` a power of two of at least 4 (the mean is then exact in
     float32; for 2 x 2 cells OpenCV rounds halves up instead). ``cell`` <= 257 (the column
-    sums are uint16); rows summed in vectorised loops, then the cells' columns."""
+    sums are uint16); rows summed in vectorised loops, then the cells' columns: for ``cell`` <=
+    64 four neighbouring column sums at a time, read as one 64-bit word (two shifted adds sum
+    its four 16-bit lanes into the lowest, which holds at most 4 x 64 x 255 < 2^16), so that no
+    loop gathers with a stride."""
     H, W = image.shape
     h, w = H // cell, W // cell
+    n = w * cell
     out = np.empty((h, w), np.uint8)
-    acc = np.empty(W, np.uint16)
+    acc = np.empty(n + (-n) % 4, np.uint16)
+    words = acc.view(np.uint64)
+    q = cell // 4
+    wsum = np.empty(w * q, np.uint64)
     hs = np.empty(w, np.uint32)
     inv = 1.0 / (cell * cell)
+    s16, s32, m16 = np.uint64(16), np.uint64(32), np.uint64(0xFFFF)
+    packed = cell % 4 == 0 and cell <= 64
     for cy in range(h):
         y0 = cy * cell
-        _copy_row(acc, image[y0])
+        _copy_row(acc[:n], image[y0, :n])
         for y in range(y0 + 1, y0 + cell):
             row = image[y]
-            for i in range(W):
+            for i in range(n):
                 acc[i] = np.uint16(acc[i] + np.uint16(row[i]))
-        for cx in range(w):
-            hs[cx] = 0
-        for k in range(cell):
+        if packed:
+            for j in range(w * q):
+                t = words[j]
+                t = t + (t >> s16)
+                t = t + (t >> s32)
+                wsum[j] = t & m16
+            if q == 1:  # cells of 4 px (a loop with a stride of q gathers)
+                for cx in range(w):
+                    hs[cx] = np.uint32(wsum[cx])
+            else:
+                for cx in range(w):
+                    t = np.uint32(0)
+                    for k in range(q):
+                        t += np.uint32(wsum[cx * q + k])
+                    hs[cx] = t
+        else:
             for cx in range(w):
-                hs[cx] += acc[cx * cell + k]
+                hs[cx] = 0
+            for k in range(cell):
+                for cx in range(w):
+                    hs[cx] += acc[cx * cell + k]
         o = out[cy]
         for cx in range(w):
             o[cx] = np.uint8(np.rint(hs[cx] * inv))
@@ -516,13 +541,15 @@ def _max3(u, v, w):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _dilated_row(img, y, r, col, out):
-    """Row y of cv2.dilate(img, ones((2 r + 1, 2 r + 1))) (the maximum over the window's pixels
-    inside the frame) into ``out`` (W,); ``col`` (W,) scratch. The column maxima first, then
-    the row's; r = 1 (the default) in three-way loops. Whole rows, plain loop indices."""
-    H, W = img.shape
+def _dilated_row(img, y, r, H, col, out):
+    """Row y of cv2.dilate(F, ones((2 r + 1, 2 r + 1))) of an (H, W) frame F (the maximum over
+    the window's pixels inside the frame) into ``out`` (W,); ``col`` (W,) scratch. F's row j is
+    ``img[j % img.shape[0]]``: the frame itself, or a ring of its last 2 r + 1 rows. The column
+    maxima first, then the row's; r = 1 (the default) in three-way loops. Whole rows, plain loop
+    indices."""
+    n, W = img.shape
     if r == 1 and W > 1:  # rows clamped to the frame: a repeated row does not change a maximum
-        a0, a1, a2 = img[max(y - 1, 0)], img[y], img[min(y + 1, H - 1)]
+        a0, a1, a2 = img[max(y - 1, 0) % n], img[y % n], img[min(y + 1, H - 1) % n]
         for i in range(W):
             col[i] = _max3(a0[i], a1[i], a2[i])
         for i in range(1, W - 1):
@@ -530,11 +557,11 @@ def _dilated_row(img, y, r, col, out):
         out[0] = max(col[0], col[1])
         out[W - 1] = max(col[W - 2], col[W - 1])
         return
-    top = img[max(y - r, 0)]
+    top = img[max(y - r, 0) % n]
     for i in range(W):
         col[i] = top[i]
     for yy in range(max(y - r, 0) + 1, min(y + r + 1, H)):
-        row = img[yy]
+        row = img[yy % n]
         for i in range(W):
             a, b = col[i], row[i]
             col[i] = a if a > b else b
@@ -549,46 +576,50 @@ def _dilated_row(img, y, r, col, out):
             out[i] = a if a > b else b
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def _difference_row(on, off, y, r, m, col, drow, out):
-    """Row y of D = on - dilate_r(off) (int16; r = 0: no dilation), zero within m px of the
-    frame's edges, into ``out`` (W,); ``drow`` receives the dilated off row; ``col`` scratch."""
-    H, W = on.shape
-    if r > 0:
-        _dilated_row(off, y, r, col, drow)
-    else:
-        src = off[y]
-        for i in range(W):
-            drow[i] = src[i]
-    if y < m or y >= H - m:
-        for i in range(W):
-            out[i] = 0
-        return
-    a = on[y]
-    for i in range(W):
-        out[i] = np.int16(a[i]) - np.int16(drow[i])
-    for i in range(min(m, W)):
-        out[i] = 0
-    for i in range(max(W - m, 0), W):
-        out[i] = 0
-
-
 @_jit
-def difference_stats(on, off, r, m, dil):
-    """One pass of the difference signal D = on - dilate_r(off), zero within m px of the edges
-    (not stored): (the column maxima of D over bands of 8 rows (ceil(H / 8), W) int16, the
-    histogram (511,) int64 of D at even rows and columns, bin = value + 255, the maximum of the
-    dilated off frame). The dilated off frame itself is written into ``dil`` (H, W) uint8
-    (r = 0: a copy of ``off``), for :func:`difference_fill` and :func:`frame_median`."""
+def difference_stats(on, off, du, dv, shifted, r, m, dil):
+    """One pass of the difference signal D = on - dilate_r(off'), zero within m px of the edges
+    (not stored), off' the off frame moved by (du, dv) px (:func:`shift_frame`, made row by
+    row in the same pass and not stored) when ``shifted``, else ``off`` itself: (the column
+    maxima of D over bands of 8 rows (ceil(H / 8), W) int16, the histogram (511,) int64 of D at
+    even rows and columns, bin = value + 255, the maximum of the dilated off frame). The dilated
+    off frame itself is written into ``dil`` (H, W) uint8 (r = 0: off'), for
+    :func:`difference_fill` and :func:`frame_median`."""
     H, W = on.shape
     bands = np.empty(((H + 7) // 8, W), np.int16)
     hist = _new_histogram()
     col = np.empty(W, np.uint8)
     sig = np.empty(W, np.int16)
     fmax = np.zeros(W, np.uint8)
+    n = 2 * r + 1
+    ring = np.empty((n, W), np.uint8)  # off' row j at j % n
+    kx, ky, fx, fy = _shift_weights(du, dv)
+    rows = np.empty((2, W), np.float32)
+    have = np.array([-1, -1])
+    made = 0  # off' rows 0 .. made - 1 are made
     for y in range(H):
+        while made <= min(y + r, H - 1):
+            if shifted:
+                _shifted_frame_row(off, made, kx, ky, fx, fy, rows, have, ring[made % n])
+            else:
+                _copy_row(ring[made % n], off[made])
+            made += 1
         drow = dil[y]
-        _difference_row(on, off, y, r, m, col, drow, sig)
+        if r > 0:
+            _dilated_row(ring, y, r, H, col, drow)
+        else:
+            _copy_row(drow, ring[0])
+        if y < m or y >= H - m:
+            for i in range(W):
+                sig[i] = 0
+        else:
+            a = on[y]
+            for i in range(W):
+                sig[i] = np.int16(a[i]) - np.int16(drow[i])
+            for i in range(min(m, W)):
+                sig[i] = 0
+            for i in range(max(W - m, 0), W):
+                sig[i] = 0
         _max_row(fmax, drow)
         _band_and_histogram(bands, hist, y, sig)
     mx = 0
@@ -874,6 +905,33 @@ def _shifted_row(src, kx, fx, out):
         _shifted_pixel(src, x, kx, fx, out)
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _shift_weights(du, dv):
+    """The integer offsets and bilinear weights of a shift by (du, dv) px (:func:`shift_frame`):
+    source pixel x + kx + fx, row y + ky + fy."""
+    kx, ky = np.int64(np.floor(-du)), np.int64(np.floor(-dv))
+    return kx, ky, np.float32(-du - kx), np.float32(-dv - ky)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _shifted_frame_row(img, y, kx, ky, fx, fy, rows, have, out):
+    """Row y of :func:`shift_frame` into ``out`` (W,) uint8. ``rows`` (2, W) float32 holds the
+    horizontally resampled source rows ``have`` (2,) (-1: none), reused from row to row."""
+    H = img.shape[0]
+    s0, s1 = min(max(y + ky, 0), H - 1), min(max(y + ky + 1, 0), H - 1)
+    for j, sr in ((0, s0), (1, s1)):
+        if have[j] != sr:
+            if have[1 - j] == sr:
+                _copy_row(rows[j], rows[1 - j])
+            else:
+                _shifted_row(img[sr], kx, fx, rows[j])
+            have[j] = sr
+    t0, t1 = rows[0], rows[1]
+    for x in range(out.shape[0]):
+        a = t0[x]
+        out[x] = np.uint8(np.int32(np.rint(a + fy * (t1[x] - a))))
+
+
 @_jit
 def shift_frame(img, du, dv):
     """The frame moved by (du, dv) px: out(x, y) = img(x - du, y - dv), bilinear, borders
@@ -885,23 +943,11 @@ def shift_frame(img, du, dv):
     row is interpolated once (vectorised float32 loops), rounded half to even."""
     H, W = img.shape
     out = np.empty((H, W), np.uint8)
-    kx, ky = np.int64(np.floor(-du)), np.int64(np.floor(-dv))
-    fx, fy = np.float32(-du - kx), np.float32(-dv - ky)
+    kx, ky, fx, fy = _shift_weights(du, dv)
     rows = np.empty((2, W), np.float32)  # the two source rows of the current output row
     have = np.array([-1, -1])  # which source row each holds
     for y in range(H):
-        s0, s1 = min(max(y + ky, 0), H - 1), min(max(y + ky + 1, 0), H - 1)
-        for j, sr in ((0, s0), (1, s1)):
-            if have[j] != sr:
-                if have[1 - j] == sr:
-                    _copy_row(rows[j], rows[1 - j])
-                else:
-                    _shifted_row(img[sr], kx, fx, rows[j])
-                have[j] = sr
-        t0, t1, o = rows[0], rows[1], out[y]
-        for x in range(W):
-            a = t0[x]
-            o[x] = np.uint8(np.int32(np.rint(a + fy * (t1[x] - a))))
+        _shifted_frame_row(img, y, kx, ky, fx, fy, rows, have, out[y])
     return out
 
 

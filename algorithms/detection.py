@@ -781,18 +781,20 @@ def detect_difference(image: np.ndarray, *, image_off=None, params: DetectorPara
     if off.shape != image.shape:
         raise BadInput(f"laser-off frame has shape {off.shape}, laser-on frame {image.shape}",
                        field="image_off")
-    margin = 0
-    moved = True
-    if params.register:
-        off, (du, dv) = align_off_frame(off, image)
-        margin = int(np.ceil(max(abs(du), abs(dv))))
-        moved = max(abs(du), abs(dv)) >= 0.5  # a still camera needs no dilation (it costs
-        # weak dots ~1.5 sigma of the floor's noise)
+    du = dv = 0.0
+    shifted = False
+    if params.register:  # align_off_frame, the shift made inside the difference pass
+        d = _register_shift(off, image)
+        if d is not None:
+            (du, dv), shifted = d, True
+    margin = int(np.ceil(max(abs(du), abs(dv))))
+    # a still camera needs no dilation (it costs weak dots ~1.5 sigma of the floor's noise)
+    moved = max(abs(du), abs(dv)) >= 0.5 if params.register else True
     r = params.dilate_off if moved else 0
     # the shifted frame's border was replicated, not seen: no difference there
     m = min(margin + params.dilate_off, min(image.shape) // 2) if margin else 0
-    dil = np.empty(image.shape, np.uint8)  # cv2.dilate(off, ones((2 r + 1,) * 2)), the pass's
-    bands, hist, fmax = _kernels.difference_stats(image, off, r, m, dil)
+    dil = np.empty(image.shape, np.uint8)  # cv2.dilate(off', ones((2 r + 1,) * 2)), the pass's
+    bands, hist, fmax = _kernels.difference_stats(image, off, du, dv, shifted, r, m, dil)
 
     def signal(boxes: np.ndarray) -> np.ndarray:
         D = np.empty(image.shape, np.int16)

@@ -177,7 +177,7 @@ def breakdown(frames, repeat: int) -> list[tuple[str, str, float]]:
     aligned = [det._shift_frame(f.off, *d) for f, d in zip(frames, shifts)]
     dil = [np.empty_like(a) for a in aligned]
     for a, o, d in zip(aligned, on, dil):
-        K.difference_stats(o, a, pd.dilate_off, 8, d)
+        K.difference_stats(o, a, 0.0, 0.0, False, pd.dilate_off, 8, d)
     quarter = [(det._area_level(f.off, 2), det._area_level(f.on, 2)) for f in frames]
     eighth = [(K.halved_mean_free(a), K.halved_mean_free(b)) for a, b in quarter]
     return [
@@ -222,8 +222,12 @@ def breakdown(frames, repeat: int) -> list[tuple[str, str, float]]:
                                                                   [0, 1, shifts[i][1]]]),
                                        (W, H), flags=cv2.INTER_LINEAR,
                                        borderMode=cv2.BORDER_REPLICATE), idx)),
-        ("difference", "difference pass (dilate, D, bands, histogram)",
-         best(lambda i: K.difference_stats(on[i], aligned[i], pd.dilate_off, 8, dil[i]), idx)),
+        ("difference", "difference pass (shift, dilate, D, bands, histogram)",
+         best(lambda i: K.difference_stats(on[i], frames[i].off, *shifts[i], True, pd.dilate_off,
+                                           8, dil[i]), idx)),
+        ("difference", "  the same without the shift (off frame as it is)",
+         best(lambda i: K.difference_stats(on[i], aligned[i], 0.0, 0.0, False, pd.dilate_off,
+                                           8, dil[i]), idx)),
         ("difference", "median of the dilated off frame (bright floors)",
          best(lambda i: K.frame_median(dil[i]), idx)),
     ]

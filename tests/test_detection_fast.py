@@ -45,9 +45,22 @@ def assert_same(a, b):
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_fast_detectors_find_the_reference_dots(np_rng, monkeypatch, case):
     # the registration of the off frame changed (coarse-to-fine Lucas-Kanade instead of phase
-    # correlation, test_registered_difference_finds_the_true_dots_as_the_old_one): given the
-    # old registration, everything else must be the same
-    monkeypatch.setattr(new, "align_off_frame", ref.align_off_frame)
+    # correlation, test_registered_difference_finds_the_true_dots_as_the_old_one) and so did
+    # its resampling (compiled, within 1 DN of cv2.warpAffine, test_shifted_frame_is_opencvs_
+    # warp; the new detector makes it inside its difference pass): given the old registration's
+    # shift and the same resampling on both sides, everything else must be the same
+    old_align = ref.align_off_frame
+
+    def old_shift(off, on):  # the old estimate, None where it locked on nothing
+        out, d = old_align(off, on)
+        return None if out is off else d
+
+    def old_align_new_resampling(off, on):
+        d = old_shift(off, on)
+        return (off, (0.0, 0.0)) if d is None else (new._kernels.shift_frame(off, *d), d)
+
+    monkeypatch.setattr(new, "_register_shift", old_shift)
+    monkeypatch.setattr(ref, "align_off_frame", old_align_new_resampling)
     for _ in range(2):
         f = make_frame(np_rng, random_centres(np_rng, 8), **CASES[case])
         # the vehicle moved between the exposures: 3 px right, 2 px down
@@ -344,7 +357,7 @@ def test_frame_medians_are_numpys(np_rng):
         for r in (0, 1, 2):
             want = cv2.dilate(img, np.ones((2 * r + 1, 2 * r + 1), np.uint8))
             dil = np.empty_like(img)
-            new._kernels.difference_stats(img, img, r, 0, dil)
+            new._kernels.difference_stats(img, img, 0.0, 0.0, False, r, 0, dil)
             np.testing.assert_array_equal(dil, want)
             assert new._kernels.frame_median(dil) == np.median(want)
 
@@ -368,3 +381,24 @@ def test_exact_frame_median_in_every_branch(np_rng, kind):
     assert new._kernels.frame_median(img) == np.median(img)
     for v in (0, 255):
         assert new._kernels.frame_median(np.full((H, W), v, np.uint8)) == v
+
+
+@pytest.mark.parametrize("shape", [(480, 752), (61, 97)])
+def test_difference_pass_shifts_the_off_frame_itself(np_rng, shape):
+    # the difference pass makes the shifted off frame row by row (not stored): the same dilated
+    # frame, band maxima, histogram and floor maximum as shifting it first (shift_frame, itself
+    # within 1 DN of cv2.warpAffine above) and passing the shifted frame unshifted
+    for r, (du, dv) in [(1, np_rng.uniform(-6, 6, 2)), (1, (0.5, -0.5)), (0, (0.3, 0.2)),
+                        (2, (-3.7, 2.2)), (1, (0.0, 0.0))]:
+        on = np_rng.integers(0, 256, shape).astype(np.uint8)
+        off = np_rng.integers(0, 256, shape).astype(np.uint8)
+        m = int(np.ceil(max(abs(du), abs(dv)))) + r
+        fused, split = np.empty_like(on), np.empty_like(on)
+        a = new._kernels.difference_stats(on, off, du, dv, True, r, m, fused)
+        shifted = new._kernels.shift_frame(off, du, dv)
+        b = new._kernels.difference_stats(on, shifted, 0.0, 0.0, False, r, m, split)
+        np.testing.assert_array_equal(fused, split)
+        np.testing.assert_array_equal(split, cv2.dilate(shifted, np.ones((2 * r + 1,) * 2,
+                                                                          np.uint8)))
+        for x, y in zip(a, b):
+            np.testing.assert_array_equal(x, y)
