@@ -903,7 +903,8 @@ def labelled_rows(counts, laser, uv, Rf, r, l, fx, fy, cx, cy, xy):
     Rf (m, 3, 3) : the frames' attitudes; r, l (n, 3) : the rig; fx .. cy : the intrinsics;
     xy : (K, 2) undistorted normalised points, or (0, 2) for a camera without distortion.
 
-    Returns fi (K,), R (K, 3, 3), the six rows of beam_rows and Pw (K, 3), m.
+    Returns fi (K,), R (K, 3, 3), the six rows of beam_rows, Pw (K, 3), m, and the plane
+    through Pw (:func:`plane_fit`: ok, h, p3).
     """
     K = len(laser)
     fi = np.empty(K, np.int64)
@@ -931,7 +932,9 @@ def labelled_rows(counts, laser, uv, Rf, r, l, fx, fy, cx, cy, xy):
     _unit_rays(x, y, d)
     _midpoints(d, rr, ll, X)
     _rotate_cols(R9, X, Xw)
-    return fi, R, rr, ll, Rr, Rl, u, v, _transpose3(Xw)
+    Pw = _transpose3(Xw)
+    ok, h, p3 = plane_fit(Pw)
+    return fi, R, rr, ll, Rr, Rl, u, v, Pw, ok, h, p3
 
 
 @numba.njit(**_JIT)

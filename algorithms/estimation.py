@@ -200,19 +200,20 @@ class LabelledDots:
 
 
 def _labelled_rows(rig: Rig, counts: np.ndarray, lab: np.ndarray, uv: np.ndarray,
-                   R: np.ndarray) -> tuple[LabelledDots, "_Beams", np.ndarray]:
+                   R: np.ndarray) -> tuple[LabelledDots, "_Beams", tuple]:
     """The dots of :func:`_frame_arrays`' flattened frames, every one labelled with a laser of
-    ``rig``, with their beam rows (:class:`_Beams`) and their triangulated points in world axes
-    (N, 3) for :func:`initial_guess`: one compiled pass
+    ``rig``, with their beam rows (:class:`_Beams`) and, for :func:`initial_guess`, their
+    triangulated points in world axes (N, 3) and the plane through them (ok, h, p3) (the
+    arguments of :func:`_start_from_points`): one compiled pass
     (:func:`laserbench.algorithms._kernels.labelled_rows`; the lens is undone by
     ``geometry.undistort`` where the camera has distortion)."""
     cam = rig.camera
     uv = np.ascontiguousarray(uv, float)
-    fi, Rd, *rows, Pw = _kernels.labelled_rows(
+    fi, Rd, *rows, Pw, ok, h, p3 = _kernels.labelled_rows(
         counts, np.ascontiguousarray(lab, np.int64), uv, np.ascontiguousarray(R, float), rig.r,
         rig.l, float(cam.fx), float(cam.fy), float(cam.cx), float(cam.cy),
         _undistorted_xy(cam, uv))
-    return LabelledDots(Rd, uv, lab, fi), _Beams._of(cam, rows), Pw
+    return LabelledDots(Rd, uv, lab, fi), _Beams._of(cam, rows), (Pw, (ok, h, p3))
 
 
 @dataclass(frozen=True, eq=False)
@@ -314,9 +315,15 @@ def initial_guess(rig: Rig, dots: LabelledDots) -> tuple[float, np.ndarray]:
     return _start_from_points(triangulate(rig, dots.uv, dots.laser, dots.R))
 
 
-def _start_from_points(Pw: np.ndarray) -> tuple[float, np.ndarray]:
-    """:func:`initial_guess` from the dots' triangulated points Pw (N, 3), world axes, m."""
-    fit = fit_plane(Pw)
+def _start_from_points(Pw: np.ndarray, plane: tuple | None = None
+                       ) -> tuple[float, np.ndarray]:
+    """:func:`initial_guess` from the dots' triangulated points Pw (N, 3), world axes, m, and
+    the plane through them (``_kernels.plane_fit``'s (ok, h, p3), which ``fit_plane`` gives)
+    when known."""
+    if plane is None:
+        fit = fit_plane(Pw)
+    else:
+        fit = (float(plane[1]), plane[2]) if plane[0] else None
     if fit is not None:
         return fit
     h = float(np.median(Pw[:, 2]))
@@ -976,15 +983,15 @@ def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
 def _fit_labelled(rig: Rig, dots: LabelledDots, sigma_px: float, gate_sigma: float,
                   max_iter: int, start: tuple[float, np.ndarray] | None, min_lasers: int,
                   cluttered: bool, beams: _Beams | None = None,
-                  points: np.ndarray | None = None, laser_max: int | None = None) -> _GatedFit:
+                  points: tuple | None = None, laser_max: int | None = None) -> _GatedFit:
     """The checked gated fit of :func:`estimate_labelled` (its parameters and refusals);
-    ``beams`` and the triangulated ``points`` of :func:`_labelled_rows` and the largest label
-    when known."""
+    ``beams`` and the triangulated ``points`` (with their plane) of :func:`_labelled_rows` and
+    the largest label when known."""
     _check_labelled(rig, dots, sigma_px, laser_max)
     if start is not None:
         h, p3 = start
     else:
-        h, p3 = initial_guess(rig, dots) if points is None else _start_from_points(points)
+        h, p3 = initial_guess(rig, dots) if points is None else _start_from_points(*points)
     fit = _gated_fit(rig, dots, h, p3, sigma_px, gate_sigma, max_iter, cluttered, beams)
     _check_fit(rig, dots, fit, max_iter, min_lasers, cluttered)
     return fit

@@ -201,7 +201,7 @@ def breakdown(repeats: int, seed: int) -> list[tuple[str, float]]:
                          rng, 0.3)
     flat = E._frame_arrays(frames)
     dots, beams, points = E._labelled_rows(rig, *flat)
-    h, p3 = E._start_from_points(points)
+    h, p3 = E._start_from_points(*points)
     sol = E.solve(rig, dots, h, p3, beams=beams)
     fit = E._gated_fit(rig, dots, h, p3, 0.3, E.GATE_SIGMA, 50, False, beams)
     est = E._estimate_from_fit(dots, fit, 0)
@@ -214,7 +214,7 @@ def breakdown(repeats: int, seed: int) -> list[tuple[str, float]]:
     stages = [
         ("read the 100 frame objects (_frame_arrays)", lambda: E._frame_arrays(frames)),
         ("dots, beam rows, triangulation (one pass)", lambda: E._labelled_rows(rig, *flat)),
-        ("closed-form start: plane fit", lambda: E._start_from_points(points)),
+        ("plane fit (done inside the pass above)", lambda: E._start_from_points(points[0])),
         ("Gauss-Newton, Eq. (27) (compiled loop, rows)",
          lambda: E.solve(rig, dots, h, p3, beams=beams)),
         ("dot gate + laser group test (compiled round)",

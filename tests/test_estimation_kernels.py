@@ -121,17 +121,22 @@ def test_one_pass_labelled_rows_equal_the_stage_by_stage_ones(np_rng, camera):
     # and the camera rays against (x, y, 1) / |(x, y, 1)| of geometry.undistort_normalized
     from _estimation_synth import make_frames
     from laserbench.algorithms import estimation as E
-    from laserbench.algorithms.geometry import camera_rays, triangulate, undistort_normalized
+    from laserbench.algorithms.geometry import (camera_rays, fit_plane, triangulate,
+                                                undistort_normalized)
     base = default_rig()
     rig = Rig(camera, base.r, base.l)
     frames = make_frames(base, 0.9, 0.3, 0.4, random_attitudes(np_rng, 12), np_rng, 0.3)
-    dots, beams, Pw = E._labelled_rows(rig, *E._frame_arrays(frames))
+    dots, beams, (Pw, plane) = E._labelled_rows(rig, *E._frame_arrays(frames))
     ref = E.LabelledDots.from_frames(frames)
     for name in ("R", "uv", "laser", "frame"):
         np.testing.assert_array_equal(getattr(dots, name), getattr(ref, name), err_msg=name)
     for a, b in zip(beams.args(), E._Beams(rig, ref).args()):
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(Pw, triangulate(rig, ref.uv, ref.laser, ref.R))
+    ok, h, p3 = plane
+    h_ref, p3_ref = fit_plane(Pw)
+    assert ok and h == h_ref
+    np.testing.assert_array_equal(p3, p3_ref)
     xy = undistort_normalized(camera, ref.uv)
     d = np.concatenate([xy, np.ones((len(xy), 1))], 1)
     np.testing.assert_allclose(camera_rays(camera, ref.uv),
