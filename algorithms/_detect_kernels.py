@@ -772,8 +772,9 @@ def _reflect101(i, n):
 def gaussian_blur(img, gk):
     """Separable blur of ``img`` (H, W) with the odd kernel ``gk`` (k,) float32, borders
     reflected (cv2.BORDER_REFLECT_101, cv2.GaussianBlur's default): (H, W) float32; rows then
-    columns, each tap a vectorised pass over a row (the sums in float32, in a different order
-    than OpenCV's: equal to ~1e-6 relative)."""
+    columns, the taps summed in order in vectorised passes over a row (one pass for a 5-tap
+    kernel; the sums in float32, in a different order than OpenCV's: equal to ~1e-6
+    relative)."""
     H, W = img.shape
     k = gk.shape[0]
     r = k // 2
@@ -789,6 +790,12 @@ def gaussian_blur(img, gk):
             pad[W + r + x] = np.float32(src[W - 2 - x])
         t = tmp[y]
         g0 = gk[0]
+        if k == 5:  # the same sums in the same order, in one loop (ALIGN_BLUR's kernel)
+            g1, g2, g3, g4 = gk[1], gk[2], gk[3], gk[4]
+            p1, p2, p3, p4 = pad[1:], pad[2:], pad[3:], pad[4:]
+            for x in range(W):
+                t[x] = (((g0 * pad[x] + g1 * p1[x]) + g2 * p2[x]) + g3 * p3[x]) + g4 * p4[x]
+            continue
         for x in range(W):
             t[x] = g0 * pad[x]
         for j in range(1, k):
@@ -801,6 +808,13 @@ def gaussian_blur(img, gk):
         o = out[y]
         s = tmp[_reflect101(y - r, H)]
         g0 = gk[0]
+        if k == 5:
+            g1, g2, g3, g4 = gk[1], gk[2], gk[3], gk[4]
+            s1, s2 = tmp[_reflect101(y - 1, H)], tmp[y]
+            s3, s4 = tmp[_reflect101(y + 1, H)], tmp[_reflect101(y + 2, H)]
+            for x in range(W):
+                o[x] = (((g0 * s[x] + g1 * s1[x]) + g2 * s2[x]) + g3 * s3[x]) + g4 * s4[x]
+            continue
         for x in range(W):
             o[x] = g0 * s[x]
         for j in range(1, k):
