@@ -930,17 +930,17 @@ def _shift_weights(du, dv):
 @numba.njit(cache=True, nogil=True, inline="always")
 def _shifted_frame_row(img, y, kx, ky, fx, fy, rows, have, out):
     """Row y of :func:`shift_frame` into ``out`` (W,) uint8. ``rows`` (2, W) float32 holds the
-    horizontally resampled source rows ``have`` (2,) (-1: none), reused from row to row."""
+    horizontally resampled source rows ``have`` (2,) (-1: none), source row j in slot j & 1
+    (the two rows of an output row are neighbours, or one row at a border), reused from output
+    row to output row without copies."""
     H = img.shape[0]
     s0, s1 = min(max(y + ky, 0), H - 1), min(max(y + ky + 1, 0), H - 1)
-    for j, sr in ((0, s0), (1, s1)):
+    for sr in (s0, s1):
+        j = sr & 1
         if have[j] != sr:
-            if have[1 - j] == sr:
-                _copy_row(rows[j], rows[1 - j])
-            else:
-                _shifted_row(img[sr], kx, fx, rows[j])
+            _shifted_row(img[sr], kx, fx, rows[j])
             have[j] = sr
-    t0, t1 = rows[0], rows[1]
+    t0, t1 = rows[s0 & 1], rows[s1 & 1]
     for x in range(out.shape[0]):
         a = t0[x]
         out[x] = np.uint8(np.int32(np.rint(a + fy * (t1[x] - a))))
