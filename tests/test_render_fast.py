@@ -161,6 +161,28 @@ def test_faces_said_unshadowable_get_no_shadow_from_rays(inclination):
             assert i not in said and blocked.any()
 
 
+def test_a_renderer_and_its_bake_are_freed_without_the_cycle_collector():
+    """No reference cycle holds a renderer or its bake (grids of tens of MB): with Python's
+    cyclic collector off, dropping the last reference frees both (a dataset worker renders
+    sequence after sequence; before, each one's renderer waited for a collection, and a worker
+    grew by about 90 MB a sequence and slowed down)."""
+    import gc
+    import weakref
+
+    sc = _scene("sun", ambient="bake")
+    fr = render.FrameRenderer(sc)
+    fr.passes(hover_poses(sc, 1, np.random.default_rng(0))[0], 0, True)  # bakes, records
+    refs = [weakref.ref(fr), weakref.ref(fr.bake)]
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        del fr
+        assert [r() is None for r in refs] == [True, True]
+    finally:
+        if enabled:
+            gc.enable()
+
+
 def test_convex_mask_against_point_polygon_test():
     """The rasteriser's inside test agrees with OpenCV's pointPolygonTest at every sample
     centre not within 1e-6 px of an edge."""

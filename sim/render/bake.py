@@ -40,6 +40,7 @@ it). The floor's bake covers the board's and post's sun shadow and sky occlusion
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 
 import cv2
@@ -365,9 +366,16 @@ class AmbientBake:
         return True
 
     def _bake(self, tracer, footprint_m, seed) -> None:
-        """Set up every face's two bakes (filled lazily, :meth:`_Grid.ensure`)."""
+        """Set up every face's two bakes (filled lazily, :meth:`_Grid.ensure`).
+
+        The fill functions hold the tracer (the renderer that owns this bake) weakly and no
+        reference to the bake, so that neither forms a reference cycle: a renderer and its
+        bake (tens of MB of grids) are freed as soon as the last reference goes, not at the
+        next cyclic garbage collection (a dataset worker grew by about 90 MB a sequence)."""
         eps = 1e-5  # ray origins this far off the surface
         lattice = _fib_lattice(SKY_RAYS)
+        tracer = weakref.proxy(tracer)
+        to_sun = self.to_sun
         for i, f in enumerate(self.faces):
             sun_lo, sun_hi, sky_lo, sky_hi = self._region(f)
             texel = SUN_TEXEL_IN_FOOTPRINTS * footprint_m[f.part]
@@ -376,9 +384,9 @@ class AmbientBake:
                 const = self.open_sun[i] if self.sun_e > 0 else 0.0
                 self.sun[i] = _Grid(sun_lo, sun_hi, texel, MAX_BAKE_TEXELS, const=const)
             else:  # one shadow ray per texel centre
-                def sun_fill(pts, _keys, f=f, i=i):
+                def sun_fill(pts, _keys, f=f, lit=self.open_sun[i]):
                     X = f.world(np.vstack(pts)) + eps * f.n
-                    v = np.where(tracer.sun_blocked(X, self.to_sun), 0.0, self.open_sun[i])
+                    v = np.where(tracer.sun_blocked(X, to_sun), 0.0, lit)
                     return np.split(v, np.cumsum([len(p) for p in pts])[:-1])
                 self.sun[i] = _Grid(sun_lo, sun_hi, texel, MAX_BAKE_TEXELS, fill=sun_fill)
             if self.sky_e <= 0 or open_face:
@@ -386,11 +394,11 @@ class AmbientBake:
                 self.sky[i] = _Grid(sky_lo, sky_hi, SKY_TEXEL_M, MAX_BAKE_TEXELS, const=const,
                                     tile=SKY_TILE)
             else:  # the horizon term minus the cosine-weighted occlusion
-                def sky_fill(pts, keys, f=f, i=i):
+                def sky_fill(pts, keys, f=f, i=i, open_sky=self.open_sky[i]):
                     X = f.world(np.vstack(pts)) + eps * f.n
                     shifts = np.vstack([np.random.default_rng(
                         seed_sequence(seed, i, k)).random((len(p), 2)) for p, k in zip(pts, keys)])
-                    v = self.open_sky[i] - tracer.sky_blocked(X, f.e1, f.e2, f.n, lattice, shifts)
+                    v = open_sky - tracer.sky_blocked(X, f.e1, f.e2, f.n, lattice, shifts)
                     return np.split(v, np.cumsum([len(p) for p in pts])[:-1])
                 self.sky[i] = _Grid(sky_lo, sky_hi, SKY_TEXEL_M, MAX_BAKE_TEXELS, fill=sky_fill,
                                     tile=SKY_TILE)
