@@ -63,10 +63,14 @@ detector's background (cell means, median, cv2's fixed-point INTER_LINEAR up-sam
 bit, in 32-bit integer lanes) and the difference detector's dilation and subtraction are
 computed in the same pass as the tile maxima and the noise histogram (interleaved copies), the
 signal itself only inside the windows, and the floor medians of the automatic threshold's
-headroom cap from compiled histograms, only where the cap can bind. The difference detector's
-registration is the one change of method: phase correlation at 1/8, a compiled Lucas-Kanade
-refinement at 1/4 and a compiled bilinear shift of the off frame (within 1 DN of
-cv2.warpAffine at under 2 % of the pixels, tests/test_detection_fast.py).
+headroom cap (exact: a sparse sample's median gives a window of five values, one vectorised
+pass counts the frame at or below each, the whole histogram only where the window misses;
+:func:`._detect_kernels.frame_median`) only where the cap can bind, on the background or
+dilated off frame that the pass wrote. The difference detector's registration is the one
+change of method: phase correlation at 1/8, a compiled Lucas-Kanade refinement at 1/4 and a
+compiled bilinear shift of the off frame (within 1 DN of cv2.warpAffine at under 2 % of the
+pixels, tests/test_detection_fast.py), made row by row inside the difference pass (the shifted
+frame is not stored; the same bytes as :func:`align_off_frame`'s).
 scripts/bench_detection.py times each detector beside the old code and raw OpenCV.
 
 Band-pass operation
