@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Dataset throughput and its scaling with workers (local process pool, local Ray), as a table.
 
-    .venv/bin/python scripts/bench_dataset.py                    # 4 sequences x 6 frames
+    .venv/bin/python scripts/bench_dataset.py                    # 8 sequences x 12 frames
     .venv/bin/python scripts/bench_dataset.py --sequences 2 --frames 4 --csv build/b.csv
 
 Every configuration builds the same spec (default renderer quality, 752 x 480, indoor) into a
@@ -184,8 +184,10 @@ def main(argv=None) -> int:
 
     cores = available_cores()
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--sequences", type=int, default=4)
-    ap.add_argument("--frames", type=int, default=6, help="frames per sequence")
+    # a build of about 5 s: the scaling is not lost in a second of fixed costs (index,
+    # manifests, dispatch) and the tail (the last sequence runs alone)
+    ap.add_argument("--sequences", type=int, default=8)
+    ap.add_argument("--frames", type=int, default=12, help="frames per sequence")
     ap.add_argument("--workers", type=int, default=cores,
                     help="workers of the parallel rows (default: the cores, %(default)s)")
     ap.add_argument("--spp", type=int, default=4)
