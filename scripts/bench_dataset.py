@@ -38,6 +38,11 @@ The honest comparison on a machine of C cores: N workers of 1 thread each agains
   the pool's) when Ray is installed (``pip install 'laserbench[ray]'``); ``start-up`` is
   ``ray.init`` plus the warm-up.
 
+The last line measures this machine's own ceiling in the same run: ``N`` copies of a
+compute-bound Python loop and of a memory-bound numpy job (float32 passes over 16 MB arrays,
+as the renderer's whole-frame warps and read-out), side by side in a warm pool against one
+after another.
+
 ``CPU s/frame`` counts the CPU time of this process and all its descendants (pool workers;
 Ray's raylet, GCS and workers) per frame; on a loaded machine it moves less than the wall time,
 and its ratio to the 1 x 1 row says how much work parallel execution adds (at 1.00, N workers on
@@ -156,6 +161,48 @@ def on_one_core():
                 os.sched_setaffinity(int(t.name), saved.get(int(t.name), saved[os.getpid()]))
             except OSError:  # ended meanwhile
                 pass
+
+
+def _python_loop(n: int = 12_000_000) -> int:
+    """A compute-bound job (no memory traffic)."""
+    s = 0
+    for i in range(n):
+        s += i * i
+    return 0
+
+
+def _memory_streams(n: int = 250) -> int:
+    """A memory-bound job: float32 passes over 16 MB arrays (larger than the caches), like the
+    renderer's warps and read-out over whole frames."""
+    import numpy as np
+
+    a = np.ones(4_000_000, np.float32)
+    b = np.empty_like(a)
+    for _ in range(n):
+        np.multiply(a, 1.0, out=b)
+        a, b = b, a
+    return 0
+
+
+def machine_scaling(n: int) -> dict[str, float]:
+    """This machine's own speed-up from running ``n`` copies of a job side by side instead of
+    one after another, in a warm pool of ``n`` processes: the ceiling the hardware sets for
+    the dataset rows (shared memory bandwidth and caches; a hypervisor's CPU share)."""
+    import multiprocessing
+
+    out = {}
+    with multiprocessing.get_context("spawn").Pool(n) as pool:
+        pool.starmap(_python_loop, [(1,)] * n, chunksize=1)  # started
+        for name, job in (("compute-bound Python loop", _python_loop),
+                          ("memory-bound numpy passes", _memory_streams)):
+            t0 = time.perf_counter()
+            for _ in range(n):
+                pool.apply(job)
+            serial = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            pool.starmap(job, [()] * n, chunksize=1)
+            out[name] = serial / (time.perf_counter() - t0)
+    return out
 
 
 def spec_toml(raw: dict) -> str:
@@ -299,6 +346,10 @@ def main(argv=None) -> int:
                      f"{r['speedup_core']:.2f} | {r['met_core']} | {r['goal_text']} | "
                      f"{r['cpu_per_frame']:.2f} | {r['cpu_per_frame'] / cpu_base:.2f} | "
                      f"{su} | {'yes' if r['same_bytes'] else 'NO'} |")
+    ceiling = machine_scaling(n)
+    lines.append(f"this machine, {n} copies of a job side by side against one after another "
+                 "(the same run's ceiling for the rows above): " + "; ".join(
+                     f"{k} {v:.2f}x" for k, v in ceiling.items()))
     print("\n".join(lines))
     if args.csv:
         buf = io.StringIO()
