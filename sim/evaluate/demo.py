@@ -30,7 +30,7 @@ frames_per_sequence = 8
 name = "demo"
 
 [scene]
-altitude = 0.8            # m, about the paper's hover altitude (1.6 cm = 2.1 % of 0.76 m)
+altitude_m = 0.8          # m, about the paper's hover altitude (1.6 cm = 2.1 % of 0.76 m)
 texture = "concrete"
 laser_off_frames = true   # modulated lasers: one exposure with, one without (difference method)
 
