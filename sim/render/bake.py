@@ -287,7 +287,8 @@ class AmbientBake:
     tracer : the ray tests against the ambient scene: ``sun_blocked(X (m, 3), to_sun (3,))``
         -> (m,) bool and ``sky_blocked(X, e1, e2, n, lattice (r, 2), shifts (m, 2))`` -> (m,)
         the fraction of r cosine-weighted rays about n (lattice points shifted per point,
-        concentric map) that leave above the horizon and hit something.
+        concentric map) that leave above the horizon and hit something. Held weakly (the
+        renderer that owns the bake is the tracer): it must outlive the bake's last fill.
     footprint_m : per part a pixel's footprint at the nominal distance, m (the sun bake's
         texel is :data:`SUN_TEXEL_IN_FOOTPRINTS` of it).
     ss : regular sub-samples per pixel axis.
