@@ -341,8 +341,7 @@ class AmbientBake:
     def _open(self, f: Face) -> bool:
         """Nothing of the scene lies on the outer side of face ``f``'s plane (the board's top):
         its sun visibility is 1 and its sky the horizon term alone, without rays."""
-        v = np.vstack([p.vertices for p in self.parts])
-        return bool(np.all((v - f.origin) @ f.n <= 1e-9))
+        return _inside(np.vstack([p.vertices for p in self.parts]), f)
 
     def _sun_open(self, f: Face) -> bool:
         """No part can shadow face ``f`` from the sun (its sun visibility is 1, without rays).
@@ -356,10 +355,10 @@ class AmbientBake:
         X = f.world(f.polygon)
         for p in range(len(self.parts)):
             v = np.asarray(self.parts[p].vertices, float)
-            if np.all((v - f.origin) @ f.n <= 1e-9):
+            if _inside(v, f):
                 continue
             planes = [g for g in self.faces if g.part == p]
-            convex = planes and all(np.all((v - g.origin) @ g.n <= 1e-9) for g in planes)
+            convex = planes and all(_inside(v, g) for g in planes)
             if not convex or not any(float(g.n @ self.to_sun) > 1e-9 and
                                      float(np.min((X - g.origin) @ g.n)) >= -1e-9
                                      for g in planes):
@@ -381,7 +380,8 @@ class AmbientBake:
             sun_lo, sun_hi, sky_lo, sky_hi = self._region(f)
             texel = SUN_TEXEL_IN_FOOTPRINTS * footprint_m[f.part]
             open_face = self._open(f)
-            if self.sun_e <= 0 or self.open_sun[i] <= 0 or open_face or self._sun_open(f):
+            # (an open face is one _sun_open passes)
+            if self.sun_e <= 0 or self.open_sun[i] <= 0 or self._sun_open(f):
                 const = self.open_sun[i] if self.sun_e > 0 else 0.0
                 self.sun[i] = _Grid(sun_lo, sun_hi, texel, MAX_BAKE_TEXELS, const=const)
             else:  # one shadow ray per texel centre
@@ -579,6 +579,11 @@ class AmbientBake:
         shift = np.array([[1, 0, -w * math.floor(c[0] / w)], [0, 1, -h * math.floor(c[1] / h)],
                           [0, 0, 1.0]])
         return a, shift, cv2.BORDER_WRAP
+
+
+def _inside(v: np.ndarray, f: Face) -> bool:
+    """Every point ``v`` (m, 3) lies on the inner side of face ``f``'s plane (or on it)."""
+    return bool(np.all((v - f.origin) @ f.n <= 1e-9))
 
 
 def _offset(x0: int, y0: int) -> np.ndarray:
