@@ -36,6 +36,15 @@ def _max_row(buf, row):
         buf[i] = a if a > b else b
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _max_of(buf):
+    """The largest of ``buf`` (1-D) and 0."""
+    m = 0
+    for i in range(buf.shape[0]):
+        m = max(m, buf[i])
+    return m
+
+
 @_jit
 def band_max(x):
     """(ceil(H / 8), W) column maxima of ``x`` (H, W) over bands of 8 rows (the last may be
@@ -482,10 +491,7 @@ def background_stats(image, rows, yi0, yi1, yb0, yb1, B):
             m = bmax[i]
             bmax[i] = m if m > b else b
         _band_and_histogram(bands, hist, y, sig)
-    m = 0
-    for i in range(W):
-        m = max(m, bmax[i])
-    return bands, _histogram_total(hist), m
+    return bands, _histogram_total(hist), _max_of(bmax)
 
 
 @_jit
@@ -622,10 +628,7 @@ def difference_stats(on, off, du, dv, shifted, r, m, dil):
                 sig[i] = 0
         _max_row(fmax, drow)
         _band_and_histogram(bands, hist, y, sig)
-    mx = 0
-    for i in range(W):
-        mx = max(mx, fmax[i])
-    return bands, _histogram_total(hist), mx
+    return bands, _histogram_total(hist), _max_of(fmax)
 
 
 @_jit

@@ -324,7 +324,8 @@ def main(argv=None) -> int:
             with RayExecutor(num_cpus=n, preload=WORKER_PRELOAD) as ex:
                 run(f"Ray {n} CPUs, warm", ex, n, "1 each", ex.start(warm), True)
 
-    base, cpu_base, base_core = rows[0]["fps"], rows[0]["cpu_per_frame"], rows[1]["fps"]
+    base, cpu_base = rows[0]["fps"], rows[0]["cpu_per_frame"]
+    base_core = next(r["fps"] for r in rows if r["cores"] == 1)  # the pinned row
     load = os.getloadavg()
     lines = [f"{len(spec.sequences)} sequences x {args.frames} frames, 752 x 480, spp "
              f"{args.spp}, indoor; {cores} cores, load average {load[0]:.2f} {load[1]:.2f} "
