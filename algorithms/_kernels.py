@@ -48,7 +48,7 @@ __all__ = ["camera_params", "project_rows", "tangent_basis3", "lm_solve", "solut
            "beam_terms", "group_test", "nearest_d2", "assign_distances", "triangulate_rows", "plane_fit", "matched_fit", "ray_line_rows",
            "beam_rows", "noise_scale", "drift_scale", "annealed_keep",
            "gate_round", "information_ok", "ray_rows", "labelled_rows", "angles3",
-           "covariance_angles3", "fit_summary", "seen_pairs", "int_range"]
+           "covariance_angles3", "fit_summary", "seen_pairs", "int_range", "labelled_fit", "blob_frames"]
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy")  # x / 0 -> inf or NaN, as numpy
 #: per-dot helpers called in the loops: inlined into their callers (a call would pass the
@@ -1163,3 +1163,86 @@ def seen_pairs(frame, laser, used, m, n):
                 fi[t], lj[t] = f, j
                 t += 1
     return explained, fi, lj
+
+
+@numba.njit(**_JIT)
+def labelled_fit(counts, laser, uv, Rf, r, l, fx, fy, cx, cy, xy, cam, kind, k, w, max_iter, tol,
+                 sigma_px, gate_sigma, chi2_isf, mad_to_sigma, group_isf, group_effect,
+                 group_share):
+    """estimation.estimate on m frames whose dots are all labelled, in one call where the first
+    gated fit is final (the common case): :func:`labelled_rows` (dots, beam rows, closed-form
+    start), :func:`lm_solve` from the start's plane, one :func:`gate_round` with every dot
+    kept and no laser excluded (not cluttered), then :func:`fit_summary` and
+    :func:`seen_pairs` of that fit. The same calls, in the same order and on the same
+    arguments, as ``estimation._labelled_rows``, ``_gated_fit``'s first round and
+    ``_explained`` make one by one, so the same bits.
+
+    Parameters: those of :func:`labelled_rows`, then cam, kind, k (:func:`camera_params`),
+    w = 1 / sigma_px^2, max_iter, tol (:func:`lm_solve`), and sigma_px .. group_share
+    (:func:`gate_round`'s, ``cluttered`` False).
+
+    Returns
+    -------
+    (final, fi (K,), R (K, 3, 3), h, p3 (3,), iterations, converged, B (3, 2), res (K, 2),
+    keep (K,) bool, scale, drift, summary (the 8 values of :func:`fit_summary`, at
+    info = w J^T J), explained, fi_unseen, lj_unseen (:func:`seen_pairs` over the m frames)).
+    final is False where that first fit is not the answer: no plane through the triangulated
+    points, a start outside the model's domain, a gate that drops a dot or a laser that fails
+    the group test (``estimation`` then takes its stage-by-stage path); nothing after it is
+    meaningful then.
+    """
+    m, n, K = len(counts), r.shape[0], len(laser)
+    fi, R, rr, ll, Rr, Rl, u, v, _, ok, h, p3 = labelled_rows(counts, laser, uv, Rf, r, l, fx, fy,
+                                                              cx, cy, xy)
+    keep = np.ones(K, np.bool_)
+    summary = (False, np.empty((3, 3)), np.empty((3, 3)), math.nan, math.nan, math.nan, 0, 0)
+    no_pairs = np.empty(0, np.int64)
+    B, res = np.empty((3, 2)), np.empty((0, 2))
+    if not ok:
+        return (False, fi, R, h, p3, 0, False, B, res, keep, math.nan, math.nan, summary, 0,
+                no_pairs, no_pairs)
+    status, h, p3, it, converged, B, JtJ, Pl, G, res = lm_solve(h, p3, rr, ll, Rr, Rl, u, v, cam,
+                                                                kind, k, w, max_iter, tol)
+    if status < 0:
+        return (False, fi, R, h, p3, it, converged, B, res, keep, math.nan, math.nan, summary,
+                0, no_pairs, no_pairs)
+    status, scale, drift, new_keep, n_new, stable, worst = gate_round(
+        h, Pl, G, res, res, np.empty((0, 2)), laser, keep, np.zeros(n, np.bool_), sigma_px,
+        False, gate_sigma, chi2_isf, mad_to_sigma, group_isf, group_effect, group_share)
+    if status != 0 or n_new < 3 or not stable or worst >= 0:
+        return (False, fi, R, h, p3, it, converged, B, res, keep, scale, drift, summary, 0,
+                no_pairs, no_pairs)
+    info = np.empty((3, 3))
+    for a in range(3):
+        for b in range(3):
+            info[a, b] = w * JtJ[a, b]
+    summary = fit_summary(info, h, p3, B, res, laser, keep, n)
+    explained, fi_unseen, lj_unseen = seen_pairs(fi, laser, keep, m, n)
+    return (True, fi, R, h, p3, it, converged, B, res, keep, scale, drift, summary, explained,
+            fi_unseen, lj_unseen)
+
+
+@numba.njit(**_JIT)
+def blob_frames(counts, laser, flood_blobs, clutter_blobs):
+    """estimation.estimate's per-frame test of m frames (counts (m,) blobs each, their labels
+    laser (K,)): a frame with some unlabelled blob is flooded with counts >= flood_blobs, and
+    cluttered, when not flooded, with counts > clutter_blobs.
+
+    Returns (flooded (m,) bool, frames flooded, their blobs, frames cluttered)."""
+    m = len(counts)
+    flooded = np.zeros(m, np.bool_)
+    n_flooded, blobs_flooded, n_cluttered = 0, 0, 0
+    q = 0
+    for f in range(m):
+        unlabelled = False
+        for _ in range(counts[f]):
+            if laser[q] < 0:
+                unlabelled = True
+            q += 1
+        if unlabelled and counts[f] >= flood_blobs:
+            flooded[f] = True
+            n_flooded += 1
+            blobs_flooded += counts[f]
+        elif unlabelled and counts[f] > clutter_blobs:
+            n_cluttered += 1
+    return flooded, n_flooded, blobs_flooded, n_cluttered

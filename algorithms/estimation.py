@@ -56,24 +56,29 @@ def _frame_arrays(frames: Sequence[MeasurementFrame]):
     """The dots of m frames flattened, one pass: counts (m,), laser (K,) int, uv (K, 2) px and
     the frames' attitudes R (m, 3, 3).
 
-    Where every frame holds C-contiguous int64 labels and float64 uv and R, the arrays are
-    joined as bytes (a third of ``np.concatenate``'s cost on 100 small arrays); anything else
-    goes through ``np.concatenate`` and ``np.array``."""
+    :class:`MeasurementFrame` stores its arrays as C-contiguous int64 labels and float64 uv
+    and R (checked at construction), so a list of them alone is joined as bytes (a third of
+    ``np.concatenate``'s cost on 100 small arrays) without looking at each array. Anything else
+    (other frame types, lists, views) goes through ``np.concatenate`` and ``np.array``, as do
+    byte counts that do not add up (an array of another item size or shape put in a frame
+    behind the frozen dataclass's back with ``object.__setattr__``; one of the same item size
+    and another kind is not seen)."""
     labs = [f.laser for f in frames]
     uvs = [f.uv for f in frames]
     Rs = [f.R for f in frames]
     m = len(frames)
     counts = np.fromiter(map(len, labs), np.int64, m)
-    try:
-        if ({a.dtype for a in labs} == _INT64 and {a.dtype for a in uvs} == _FLOAT64
-                and {a.dtype for a in Rs} == _FLOAT64):
-            lab = np.frombuffer(_JOIN(labs), np.int64)
-            uv = np.frombuffer(_JOIN(uvs), float)
-            R = np.frombuffer(_JOIN(Rs), float)
-            if uv.size == 2 * len(lab) and R.size == 9 * m:
-                return counts, lab, uv.reshape(-1, 2), R.reshape(-1, 3, 3)
-    except (AttributeError, BufferError, TypeError):  # lists, views: the general path
-        pass
+    if set(map(type, frames)) == _FRAME_TYPE:
+        try:
+            lab, uv, R = _JOIN(labs), _JOIN(uvs), _JOIN(Rs)
+        except (BufferError, TypeError):  # lists, non-contiguous views: the general path
+            pass
+        else:
+            K = _kernels.int_range(counts)[2]
+            if len(lab) == 8 * K and len(uv) == 16 * K and len(R) == 72 * m:
+                return (counts, np.frombuffer(lab, np.int64),
+                        np.frombuffer(uv, float).reshape(K, 2),
+                        np.frombuffer(R, float).reshape(m, 3, 3))
     lab = np.concatenate(labs).astype(np.int64, copy=False)
     uv = np.concatenate(uvs).reshape(-1, 2)
     R = np.concatenate(Rs).reshape(-1, 3, 3)  # a third of np.array's cost on 100 (3, 3)
@@ -82,7 +87,7 @@ def _frame_arrays(frames: Sequence[MeasurementFrame]):
     return counts, lab, uv, R
 
 
-_INT64, _FLOAT64 = {np.dtype(np.int64)}, {np.dtype(np.float64)}
+_FRAME_TYPE = {MeasurementFrame}
 _JOIN = bytearray().join  # writable, so the arrays over it are as np.concatenate's
 
 
@@ -388,8 +393,12 @@ class _Beams:
         return self.r, self.l, self.Rr, self.Rl, self.u, self.v, self.cam, self.kind, self.k
 
 
+#: :func:`solve`'s step tolerance (relative in h, rad in t).
+SOLVE_TOL = 1e-9
+
+
 def solve(rig: Rig, dots: LabelledDots, h0: float, p30: np.ndarray, sigma_px: float = 0.3,
-          max_iter: int = 50, tol: float = 1e-9, beams: _Beams | None = None) -> _Solve:
+          max_iter: int = 50, tol: float = SOLVE_TOL, beams: _Beams | None = None) -> _Solve:
     """Levenberg-Marquardt-damped Gauss-Newton, Eq. (27), on (h, p3) in the tangent plane.
 
     Each iteration forms the normal equations from the Jacobian's rank-one rows: every plane
@@ -517,7 +526,12 @@ def _chi2_table(p: float, n: int) -> np.ndarray:
     """Chi-square quantiles exceeded with probability ``p``, by degrees of freedom: entry k is
     ``chdtri(k, p)`` for k = 1 .. at least n (entry 0 is NaN). Read-only, cached per p and
     power-of-two length, so the gates index it instead of calling scipy."""
-    return _chi2_table_sized(float(p), 1 << max(6, int(n).bit_length()))
+    return _chi2_table_sized(float(p), _chi2_size(n))
+
+
+def _chi2_size(n: int) -> int:
+    """The length of :func:`_chi2_table`'s table for n degrees of freedom."""
+    return 1 << max(6, int(n).bit_length())
 
 
 @functools.lru_cache(maxsize=64)
@@ -905,22 +919,30 @@ def _check_fit(rig: Rig, dots: LabelledDots, fit: _GatedFit, max_iter: int, min_
     NoAnswer : fewer than half the dots (or 3) kept, an information matrix that does not
         determine (h, theta, phi), no convergence, or too few dots or lasers to check the answer.
     """
-    sol, h, p3 = fit.sol, fit.h, fit.p3
-    info_ok, _, _, _, _, rms, n_kept, n_lasers_used = fit.summary
+    _refuse(rig, dots, fit.h, fit.p3, fit.summary, fit.sol.converged, fit.rejected, max_iter,
+            min_lasers, cluttered)
+
+
+def _refuse(rig: Rig, dots: LabelledDots, h: float, p3: np.ndarray, summary: tuple,
+            converged: bool, rejected: tuple, max_iter: int, min_lasers: int,
+            cluttered: bool) -> None:
+    """:func:`_check_fit` on the fit's pieces: its state (h, p3), ``fit_summary``'s values,
+    whether the last solve converged and the lasers rejected as a group."""
+    info_ok, _, _, _, _, rms, n_kept, n_lasers_used = summary
     if n_kept < max(3, 0.5 * dots.n):
         raise NoAnswer(f"no plane fits the dots: rms {rms:.3g} px, "
                        f"{n_kept} of {dots.n} dots within the gate")
     if not info_ok:
         raise NoAnswer(f"unobservable geometry: the {n_kept} dot(s) do not determine "
                        "the altitude and both inclination angles")
-    if not sol.converged:
+    if not converged:
         raise NoAnswer(f"Gauss-Newton did not converge in {max_iter} iterations")
     need = min_lasers
     if n_lasers_used < min_lasers and not cluttered:
         need = _lasers_needed(rig, dots, h, p3, min_lasers)
     if n_kept < min_lasers or n_lasers_used < need:
-        why = (f" (laser(s) {', '.join(map(str, fit.rejected))} rejected as "
-               "inconsistent with the others)" if fit.rejected else "")
+        why = (f" (laser(s) {', '.join(map(str, rejected))} rejected as "
+               "inconsistent with the others)" if rejected else "")
         raise NoAnswer(f"too few dots to check the answer: {n_kept} dot(s) of "
                        f"{n_lasers_used} distinct laser(s) fit, need at least {min_lasers} "
                        f"dots of {need} lasers{why}")
@@ -929,20 +951,28 @@ def _check_fit(rig: Rig, dots: LabelledDots, fit: _GatedFit, max_iter: int, min_
 def _estimate_from_fit(dots: LabelledDots, fit: _GatedFit, rejected_before: int,
                        dots_expected: int = 0, frames_flooded: int = 0,
                        frames_cluttered: int = 0) -> Estimate:
-    """The :class:`Estimate` of a checked gated fit: (h, theta, phi) by Eq. (24)'s inverse,
-    phi = 0 at the pole (sin theta < 1e-6), covariance (H^T W H)^{-1} of Eq. (27) over (h, t)
-    and mapped to (h, theta, phi) (:func:`covariance_angles`)."""
-    sol, keep = fit.sol, fit.keep
-    _, cov_t, cov, theta, phi, rms, n_used, _ = fit.summary
-    return Estimate(h=fit.h, p3=fit.p3, theta=theta, phi=phi,
-                    covariance=cov, covariance_tangent=cov_t,
-                    tangent_basis=sol.B, rms_px=rms, iterations=fit.iterations,
-                    converged=sol.converged, dots_used=n_used,
-                    dots_rejected=dots.n - n_used + rejected_before, residuals=fit.res_all,
-                    used=keep, dots=dots, noise_px=fit.scale, drift_px=fit.drift,
-                    lasers_rejected=fit.rejected,
-                    dots_expected=dots_expected, frames_flooded=frames_flooded,
-                    frames_cluttered=frames_cluttered)
+    """The :class:`Estimate` of a checked gated fit (:func:`_estimate_of`)."""
+    return _estimate_of(dots, fit.h, fit.p3, fit.summary, fit.sol.B, fit.iterations,
+                        fit.sol.converged, fit.res_all, fit.keep, fit.scale, fit.drift,
+                        fit.rejected, rejected_before, dots_expected, frames_flooded,
+                        frames_cluttered)
+
+
+def _estimate_of(dots: LabelledDots, h: float, p3: np.ndarray, summary: tuple, B: np.ndarray,
+                 iterations: int, converged: bool, res_all: np.ndarray, keep: np.ndarray,
+                 scale: float, drift: float, rejected: tuple, rejected_before: int,
+                 dots_expected: int, frames_flooded: int, frames_cluttered: int) -> Estimate:
+    """The :class:`Estimate` of a checked fit, from its pieces: (h, theta, phi) by Eq. (24)'s
+    inverse, phi = 0 at the pole (sin theta < 1e-6), covariance (H^T W H)^{-1} of Eq. (27)
+    over (h, t) and mapped to (h, theta, phi) (:func:`covariance_angles`), all in ``summary``
+    (``_kernels.fit_summary``'s values)."""
+    _, cov_t, cov, theta, phi, rms, n_used, _ = summary
+    return Estimate(h=h, p3=p3, theta=theta, phi=phi, covariance=cov, covariance_tangent=cov_t,
+                    tangent_basis=B, rms_px=rms, iterations=iterations, converged=converged,
+                    dots_used=n_used, dots_rejected=dots.n - n_used + rejected_before,
+                    residuals=res_all, used=keep, dots=dots, noise_px=scale, drift_px=drift,
+                    lasers_rejected=rejected, dots_expected=dots_expected,
+                    frames_flooded=frames_flooded, frames_cluttered=frames_cluttered)
 
 
 def estimate_labelled(rig: Rig, dots: LabelledDots, sigma_px: float = 0.3,
@@ -1007,9 +1037,15 @@ def _explained(rig: Rig, m: int, R: np.ndarray, h: float, p3: np.ndarray,
     Raises NoAnswer below ``min_explained``; else returns the count of dots expected (for
     ``Estimate.dots_expected``).
     """
-    n = rig.n
     # a used dot was seen: it counts as put on the image
-    explained, fi, lj = _kernels.seen_pairs(dots.frame, dots.laser, used, m, n)
+    return _expected(rig, R, h, p3, *_kernels.seen_pairs(dots.frame, dots.laser, used, m, rig.n),
+                     min_explained, why)
+
+
+def _expected(rig: Rig, R: np.ndarray, h: float, p3: np.ndarray, explained: int, fi: np.ndarray,
+              lj: np.ndarray, min_explained: float, why: str) -> int:
+    """:func:`_explained` from ``_kernels.seen_pairs``' count of the (frame, laser) pairs the
+    used dots explain and the pairs (fi, lj) they do not."""
     expected = explained
     if fi.size:
         pred = predict_dots(rig.camera, h, p3, R[fi], rig.r[lj], rig.l[lj])
@@ -1019,6 +1055,39 @@ def _explained(rig: Rig, m: int, R: np.ndarray, h: float, p3: np.ndarray,
                        f"image ({100 * explained / max(expected, 1):.1f} % < "
                        f"{100 * min_explained:.0f} %{why}): the dots do not determine one plane")
     return expected
+
+
+def _labelled_at_once(rig: Rig, counts: np.ndarray, labels: np.ndarray, uv: np.ndarray,
+                      R: np.ndarray, sigma_px: float, gate_sigma: float, max_iter: int,
+                      min_lasers: int, min_explained: float) -> Estimate | None:
+    """:func:`estimate` of m frames (:func:`_frame_arrays`' arrays) whose N >= 3 dots all carry
+    labels of ``rig`` (sigma_px > 0), in one compiled call
+    (:func:`laserbench.algorithms._kernels.labelled_fit`) where the first gated fit is the
+    answer: no dot gated out, no laser rejected as a group. The same kernels on the same
+    arguments as the stage-by-stage path (:func:`_labelled_rows`, :func:`_gated_fit`,
+    :func:`_explained`), so the same answer and the same refusals (:func:`_refuse`,
+    :func:`_expected`), with about 20 fewer Python calls and returned arrays. None where the
+    first fit is not final (then :func:`estimate` goes stage by stage, from the start)."""
+    cam = rig.camera
+    uv = np.ascontiguousarray(uv, float)
+    N = len(labels)
+    cp, kind, k = _kernels.camera_params(cam)
+    size = _chi2_size(N)
+    (final, fi, Rd, h, p3, iterations, converged, B, res, keep, scale, drift, summary,
+     explained, fi_unseen, lj_unseen) = _kernels.labelled_fit(
+        counts, np.ascontiguousarray(labels, np.int64), uv, np.ascontiguousarray(R, float),
+        rig.r, rig.l, float(cam.fx), float(cam.fy), float(cam.cx), float(cam.cy),
+        _undistorted_xy(cam, uv) if kind else _NO_ROWS,  # kind 0: no distortion
+        cp, kind, k, 1.0 / sigma_px**2, max_iter, SOLVE_TOL, sigma_px, gate_sigma,
+        _chi2_table_sized(1e-3, size), MAD_TO_SIGMA, _chi2_table_sized(GROUP_P, size),
+        GROUP_EFFECT, GROUP_OFFSET_SHARE)
+    if not final:
+        return None
+    dots = LabelledDots(Rd, uv, labels, fi)
+    _refuse(rig, dots, h, p3, summary, converged, (), max_iter, min_lasers, False)
+    expected = _expected(rig, R, h, p3, explained, fi_unseen, lj_unseen, min_explained, "")
+    return _estimate_of(dots, h, p3, summary, B, iterations, converged, res, keep, scale, drift,
+                        (), 0, expected, 0, 0)
 
 
 def estimate(frames: Sequence[MeasurementFrame] | StackedFrames, rig: Rig,
@@ -1071,17 +1140,21 @@ def estimate(frames: Sequence[MeasurementFrame] | StackedFrames, rig: Rig,
     flood_blobs = cam.width * cam.height / (np.pi * FLOOD_GATE_PX**2)
     lab_min, lab_max, _ = _kernels.int_range(np.ascontiguousarray(labels, np.int64))
     all_labelled = lab_min >= 0
+    if all_labelled and len(labels) >= 3 and lab_max < rig.n and sigma_px > 0:
+        est = _labelled_at_once(rig, counts, labels, uv, R, sigma_px, gate_sigma, max_iter,
+                                min_lasers, min_explained)
+        if est is not None:
+            return est
     if all_labelled:  # no frame is flooded or cluttered
-        unlabelled = is_flooded = None
-        flooded = blobs_flooded = 0
+        is_flooded = None
+        flooded = blobs_flooded = n_cluttered = 0
     else:
         if stack is not None:  # the association works on frames
             frames = stack.to_frames()
-        # per frame: has unlabelled blobs (one bincount, not a numpy call per frame)
-        unlabelled = np.bincount(np.repeat(np.arange(len(frames)), counts), weights=labels < 0,
-                                 minlength=len(frames)) > 0
-        is_flooded = unlabelled & (counts >= flood_blobs)
-        flooded, blobs_flooded = int(is_flooded.sum()), int(counts[is_flooded].sum())
+        # per frame: flooded, or cluttered (one compiled pass, not numpy calls per frame)
+        is_flooded, flooded, blobs_flooded, n_cluttered = _kernels.blob_frames(
+            counts, np.ascontiguousarray(labels, np.int64), flood_blobs,
+            math.inf if max_blobs_per_laser is None else max_blobs_per_laser * rig.n)
     if flooded and flooded == len(frames):
         raise NoAnswer(f"flooded: all {len(frames)} frame(s) have more than {flood_blobs:.0f} "
                        f"blobs (median {np.median(counts):.0f}): chance alone puts one within "
@@ -1092,8 +1165,6 @@ def estimate(frames: Sequence[MeasurementFrame] | StackedFrames, rig: Rig,
         labels = labels[np.repeat(keep, counts)]
         R = R[keep]
         m = len(frames)
-    n_cluttered = 0 if max_blobs_per_laser is None or all_labelled else int(np.sum(
-        unlabelled[~is_flooded] & (counts[~is_flooded] > max_blobs_per_laser * rig.n)))
     cluttered = n_cluttered > 0
     if len(labels) < 3:
         raise NoAnswer(f"too few dots: {len(labels)} in {m} frame(s), need at least 3")

@@ -487,7 +487,11 @@ def write_rig(path: str | os.PathLike, rig: Rig) -> None:
 
 
 # --------------------------------------------------------------------------- measurements
-@dataclass(frozen=True, eq=False)
+_FLOAT64, _INT64 = np.dtype(np.float64), np.dtype(np.int64)
+_NEW_DICT: Any = object()  # MeasurementFrame's default extra: a new {} each
+
+
+@dataclass(frozen=True, eq=False, init=False)
 class MeasurementFrame:
     """One frame of detected dots (docs/formats.md, measurements JSON Lines).
 
@@ -499,6 +503,14 @@ class MeasurementFrame:
     laser : (k,) int laser index per dot, -1 where the detector does not know (``null``).
     h, p3 : truth carried by calibration frames (m, unit (3,)), else None.
     extra : the record's other keys, kept so that tools can pass them through.
+
+    R, uv and laser are stored once at construction as C-contiguous float64 (3, 3), float64
+    (k, 2) and int64 (k,) arrays (no copy when they are so already; a frame without dots may
+    give any empty arrays), so that readers of many frames (``estimation.estimate``) can join
+    them without checking each one; a shape that does not fit is BadInput naming the field.
+    (The ``__init__`` is written out, not generated, to keep a frame's construction about as
+    cheap as the generated one without the checks: ``association`` makes two per frame and
+    estimate.)
     """
 
     frame: int
@@ -508,6 +520,35 @@ class MeasurementFrame:
     h: float | None = None
     p3: np.ndarray | None = None
     extra: dict = field(default_factory=dict)
+
+    def __init__(self, frame: int, R, uv, laser, h: float | None = None,
+                 p3: np.ndarray | None = None, extra: dict = _NEW_DICT):
+        R = np.ascontiguousarray(R, _FLOAT64)
+        uv = np.ascontiguousarray(uv, _FLOAT64)
+        laser = np.ascontiguousarray(laser, _INT64)
+        if R.shape != (3, 3):
+            raise BadInput(f"expected a (3, 3) attitude, got shape {R.shape}", field="R")
+        if uv.ndim != 2 or uv.shape[1] != 2:
+            if uv.size:
+                raise BadInput(f"expected (k, 2) pixel coordinates, got shape {uv.shape}",
+                               field="uv")
+            uv = uv.reshape(0, 2)
+        if laser.ndim != 1:
+            if laser.size:
+                raise BadInput(f"expected (k,) laser indices, got shape {laser.shape}",
+                               field="laser")
+            laser = laser.reshape(0)
+        if len(laser) != len(uv):
+            raise BadInput(f"expected one laser index per dot: {len(laser)} for {len(uv)} "
+                           "dots", field="laser")
+        put = object.__setattr__  # frozen
+        put(self, "frame", frame)
+        put(self, "R", R)
+        put(self, "uv", uv)
+        put(self, "laser", laser)
+        put(self, "h", h)
+        put(self, "p3", p3)
+        put(self, "extra", {} if extra is _NEW_DICT else extra)
 
     @property
     def labelled(self) -> bool:

@@ -267,3 +267,105 @@ def test_gate_scales_equal_the_frozen_reference(np_rng):
         d_new, d_old = drift_scale(res, J, laser, s_old), ref.drift_scale(res, J, laser, s_old)
         assert d_new == pytest.approx(d_old, rel=1e-12, abs=0)
     assert s_old > 0.3 and d_old > 0  # the last case widened both
+
+
+def test_frame_arrays_joined_as_bytes_equal_the_general_path(np_rng):
+    # frames of MeasurementFrame are joined as bytes; any other sequence of frame-like objects
+    # (and frames whose arrays were swapped behind the frozen dataclass) takes np.concatenate:
+    # the same arrays, and the same estimate
+    import dataclasses
+    from laserbench.algorithms import estimation as E
+    rig = default_rig()
+    frames = make_frames(rig, 0.9, 0.3, 0.4, random_attitudes(np_rng, 12), np_rng, 0.3)
+
+    @dataclasses.dataclass
+    class Other:  # duck-typed frames, not checked at construction
+        R: object
+        uv: object
+        laser: object
+
+    others = [Other(f.R.tolist(), f.uv.tolist(), f.laser.astype(np.int32))
+              for f in frames]
+    swapped = [MeasurementFrame(f.frame, f.R, f.uv, f.laser) for f in frames]
+    object.__setattr__(swapped[3], "laser", swapped[3].laser.astype(np.int32))
+    object.__setattr__(swapped[5], "uv", np.asfortranarray(swapped[5].uv))
+    fast = E._frame_arrays(frames)
+    for slow in (E._frame_arrays(others), E._frame_arrays(swapped)):
+        for a, b in zip(fast, slow):
+            assert a.shape == b.shape
+            np.testing.assert_array_equal(a, b)
+    a, b = estimate(frames, rig), estimate(swapped, rig)
+    assert a.h == b.h and np.array_equal(a.p3, b.p3) and np.array_equal(a.used, b.used)
+
+
+def _labelled_cases(rng):
+    """Labelled frames on which the one-call path answers or refuses (name, frames, rig, kw)."""
+    rig = default_rig()
+    dist = Rig(Camera(distortion=(-0.12, 0.03, 0.0012, -0.0009, 0.004)), rig.r, rig.l)
+    fish = Rig(Camera(distortion=(0.05, -0.02, 0.001, 0.0), model="fisheye"), rig.r, rig.l)
+    out = []
+    for h, th, ph, m in ((1.0, 20.0, 0.87, 100), (0.8, 0.0, 0.0, 20), (0.3, 12.0, 1.0, 10)):
+        out.append((f"pinhole {h} m", make_frames(rig, h, np.radians(th), ph,
+                                                  random_attitudes(rng, m), rng, 0.3), rig, {}))
+    for name, r in (("radial-tangential", dist), ("fisheye", fish)):
+        out.append((name, _model_frames(r, 0.9, p3_from_angles(0.3, 0.4),
+                                        random_attitudes(rng, 30), rng, 0.3, True, 0), r, {}))
+    frames = make_frames(rig, 1.0, 0.3, 0.2, random_attitudes(rng, 40), rng, 0.3)
+    out.append(("4 lasers", [MeasurementFrame(f.frame, f.R, f.uv[f.laser < 4],
+                                              f.laser[f.laser < 4]) for f in frames], rig, {}))
+    missing = [MeasurementFrame(f.frame, f.R, f.uv[2:], f.laser[2:]) for f in frames]
+    out.append(("2 of 8 missing, 80 % to explain", missing, rig, {"min_explained": 0.8}))
+    out.append(("2 of 8 missing", missing, rig, {}))
+    out.append(("one iteration", frames, rig, {"max_iter": 1}))
+    return out
+
+
+def test_one_call_labelled_path_is_bit_identical_to_the_stage_by_stage_path(np_rng,
+                                                                             monkeypatch):
+    # estimate's all-labelled frames go through _kernels.labelled_fit in one call where the
+    # first gated fit is final; the stage-by-stage path (what it does otherwise) must give the
+    # same bits in every field, and the same refusals
+    import dataclasses
+    from laserbench.algorithms import estimation as E
+    one_call = E._labelled_at_once
+    answered = []
+
+    def spy(*args):
+        answered.append(None)  # called (it may refuse)
+        answered[-1] = (out := one_call(*args)) is not None
+        return out
+
+    def run(frames, rig, kw):
+        try:
+            return estimate(frames, rig, **kw)
+        except NoAnswer as exc:
+            return str(exc)
+
+    for name, frames, rig, kw in _labelled_cases(np_rng):
+        monkeypatch.setattr(E, "_labelled_at_once", spy)
+        answered.clear()
+        a = run(frames, rig, kw)
+        monkeypatch.setattr(E, "_labelled_at_once", lambda *args: None)
+        b = run(frames, rig, kw)
+        assert answered, name
+        if isinstance(b, str):
+            assert a == b, name
+            continue
+        assert answered == [True], name  # the one-call path gave the answer
+        for f in dataclasses.fields(b):
+            x, y = getattr(a, f.name), getattr(b, f.name)
+            if f.name == "dots":
+                for k in ("R", "uv", "laser", "frame"):
+                    np.testing.assert_array_equal(getattr(x, k), getattr(y, k), err_msg=name)
+            else:
+                assert type(x) is type(y), (name, f.name)
+                np.testing.assert_array_equal(x, y, err_msg=f"{name}: {f.name}")
+    # a gross outlier: the first fit is not final, the stage-by-stage path answers
+    frames = make_frames(default_rig(), 1.0, 0.3, 0.2, random_attitudes(np_rng, 20), np_rng, 0.3)
+    bad = frames[3].uv.copy()
+    bad[2] += 40.0
+    frames[3] = MeasurementFrame(3, frames[3].R, bad, frames[3].laser)
+    monkeypatch.setattr(E, "_labelled_at_once", spy)
+    answered.clear()
+    e = estimate(frames, default_rig())
+    assert answered == [False] and e.dots_rejected >= 1 and not e.used[3 * 8 + 2]

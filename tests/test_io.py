@@ -149,3 +149,34 @@ def test_atomic_writes_get_the_permissions_open_would_give(tmp_path):
     os.umask(umask)
     atomic_write_text(tmp_path / "a.txt", "x")
     assert stat.S_IMODE(os.stat(tmp_path / "a.txt").st_mode) == 0o666 & ~umask
+
+
+def test_measurement_frame_stores_contiguous_float_and_int_arrays():
+    # estimate joins many frames' arrays as bytes: the frame guarantees their layout
+    uv = np.arange(12.0).reshape(6, 2)
+    lab = np.arange(6)
+    f = MeasurementFrame(0, np.eye(3), uv, lab)
+    assert f.uv is uv and f.laser is lab  # already so: no copy
+    g = MeasurementFrame(1, np.eye(3, dtype=np.float32)[::-1], np.asfortranarray(uv)[::2],
+                         [0, 2, 4])
+    for a, dtype, shape in ((g.R, np.float64, (3, 3)), (g.uv, np.float64, (3, 2)),
+                            (g.laser, np.int64, (3,))):
+        assert a.dtype == dtype and a.shape == shape and a.flags.c_contiguous
+    np.testing.assert_array_equal(g.uv, uv[::2])
+    np.testing.assert_array_equal(g.R, np.eye(3)[::-1])
+    empty = MeasurementFrame(2, np.eye(3), [], [])
+    assert empty.uv.shape == (0, 2) and empty.laser.shape == (0,)
+    import dataclasses
+    h = dataclasses.replace(f, uv=uv.tolist())  # replace goes through the same checks
+    assert h.uv.dtype == np.float64 and h.uv.flags.c_contiguous
+
+
+def test_measurement_frame_refuses_shapes_that_do_not_fit():
+    with pytest.raises(BadInput, match="field 'R': expected a \\(3, 3\\) attitude"):
+        MeasurementFrame(0, np.eye(4), np.zeros((2, 2)), np.zeros(2, int))
+    with pytest.raises(BadInput, match="field 'uv': expected \\(k, 2\\)"):
+        MeasurementFrame(0, np.eye(3), np.zeros((2, 3)), np.zeros(2, int))
+    with pytest.raises(BadInput, match="field 'laser': expected \\(k,\\)"):
+        MeasurementFrame(0, np.eye(3), np.zeros((2, 2)), np.zeros((2, 1), int))
+    with pytest.raises(BadInput, match="field 'laser': expected one laser index per dot: 3 for 2"):
+        MeasurementFrame(0, np.eye(3), np.zeros((2, 2)), np.zeros(3, int))
