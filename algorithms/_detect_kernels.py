@@ -599,14 +599,14 @@ def difference_stats(on, off, du, dv, shifted, r, m, dil):
     fmax = np.zeros(W, np.uint8)
     n = 2 * r + 1
     ring = np.empty((n, W), np.uint8)  # off' row j at j % n
-    kx, ky, fx, fy = _shift_weights(du, dv)
-    rows = np.empty((2, W), np.float32)
+    w = _shift_weights(du, dv)
+    rows = np.empty((2, W), np.uint16)
     have = np.array([-1, -1])
     made = 0  # off' rows 0 .. made - 1 are made
     for y in range(H):
         while made <= min(y + r, H - 1):
             if shifted:
-                _shifted_frame_row(off, made, kx, ky, fx, fy, rows, have, ring[made % n])
+                _shifted_frame_row(off, made, w, rows, have, ring[made % n])
             else:
                 _copy_row(ring[made % n], off[made])
             made += 1
@@ -898,73 +898,102 @@ def refine_shift(off, on, du, dv, gk, clip, iterations):
     return du, dv, True
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def _shifted_pixel(src, x, kx, fx, out):
-    W = src.shape[0]
-    a = np.float32(src[min(max(x + kx, 0), W - 1)])
-    out[x] = a + fx * (np.float32(src[min(max(x + kx + 1, 0), W - 1)]) - a)
+#: Sub-pixel steps of the off frame's shift (:func:`shift_frame`): its fractional part is rounded
+#: to 1/SHIFT_STEPS px, as in OpenCV's fixed-point warps (INTER_BITS = 5), so that the
+#: bilinear weights are small integers and a row is resampled in 16-bit lanes.
+SHIFT_STEPS = 32
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _shifted_row(src, kx, fx, out):
-    """Row ``src`` (W,) uint8 resampled at x + kx + fx (bilinear, edges replicated) into
-    ``out`` (W,) float32: a + fx (b - a), a, b the pixels x + kx and x + kx + 1."""
+def _shifted_pixel(src, x, kx, ax, bx, out):
     W = src.shape[0]
+    a = np.uint16(src[min(max(x + kx, 0), W - 1)])
+    b = np.uint16(src[min(max(x + kx + 1, 0), W - 1)])
+    out[x] = np.uint16(np.uint16(a * ax + b * bx) + np.uint16(2)) >> np.uint16(2)
+
+
+@_jit
+def _shifted_row(src, kx, ax, bx, out):
+    """Row ``src`` (W,) uint8 resampled at x + kx + bx / 32 (bilinear, edges replicated) into
+    ``out`` (W,) uint16 in units of 1/8 DN: (ax a + bx b + 2) >> 2 with ax = 32 - bx, a, b the
+    pixels x + kx and x + kx + 1 (at most 2040, so that the vertical step's products fit 16
+    bits). ``ax`` and ``bx`` are uint16: a kernel of its own, not inlined, so that LLVM runs the
+    loop in 16-bit vector lanes (inlined into a caller with wider integers, it did not)."""
+    W = src.shape[0]
+    two = np.uint16(2)
     i0, i1 = max(0, -kx), min(W, W - 1 - kx)  # x with both pixels inside the row
     if i1 > i0:
         p0, p1, o = src[i0 + kx:], src[i0 + kx + 1:], out[i0:]
         for x in range(i1 - i0):
-            a = np.float32(p0[x])
-            o[x] = a + fx * (np.float32(p1[x]) - a)
-    for x in range(0, min(i0, W)):
-        _shifted_pixel(src, x, kx, fx, out)
+            t = np.uint16(np.uint16(p0[x]) * ax + np.uint16(p1[x]) * bx)
+            o[x] = np.uint16(t + two) >> two
+    for x in range(0, min(i0, W)):  # the borders
+        _shifted_pixel(src, x, kx, ax, bx, out)
     for x in range(max(i1, i0, 0), W):
-        _shifted_pixel(src, x, kx, fx, out)
+        _shifted_pixel(src, x, kx, ax, bx, out)
+
+
+@_jit
+def _lerped_rows(t0, t1, ay, by, out):
+    """``out`` (W,) uint8 = (ay t0 + by t1 + 128) >> 8 of two :func:`_shifted_row` rows, ay = 32 -
+    by (at most 65,280: 16-bit lanes, as there; the value rounded half up)."""
+    for x in range(out.shape[0]):
+        v = np.uint16(t0[x] * ay + t1[x] * by)
+        out[x] = np.uint8(np.uint16(v + np.uint16(128)) >> np.uint16(8))
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _shift_steps(d):
+    """The whole and sub-pixel parts (k, q) of a source offset -d px: -d = k + q / SHIFT_STEPS
+    rounded to the nearest step (halves to even), 0 <= q < SHIFT_STEPS."""
+    t = np.int64(np.rint(-d * SHIFT_STEPS))
+    return t // SHIFT_STEPS, t % SHIFT_STEPS
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _shift_weights(du, dv):
     """The integer offsets and bilinear weights of a shift by (du, dv) px (:func:`shift_frame`):
-    source pixel x + kx + fx, row y + ky + fy."""
-    kx, ky = np.int64(np.floor(-du)), np.int64(np.floor(-dv))
-    return kx, ky, np.float32(-du - kx), np.float32(-dv - ky)
+    source pixel x + kx + bx / 32, row y + ky + by / 32; (kx, ky, ax, bx, ay, by) with
+    ax = 32 - bx and ay = 32 - by (int64; :func:`_shifted_frame_row` hands them on as uint16)."""
+    kx, qx = _shift_steps(du)
+    ky, qy = _shift_steps(dv)
+    return kx, ky, SHIFT_STEPS - qx, qx, SHIFT_STEPS - qy, qy
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _shifted_frame_row(img, y, kx, ky, fx, fy, rows, have, out):
-    """Row y of :func:`shift_frame` into ``out`` (W,) uint8. ``rows`` (2, W) float32 holds the
-    horizontally resampled source rows ``have`` (2,) (-1: none), source row j in slot j & 1
-    (the two rows of an output row are neighbours, or one row at a border), reused from output
-    row to output row without copies."""
+def _shifted_frame_row(img, y, w, rows, have, out):
+    """Row y of :func:`shift_frame` into ``out`` (W,) uint8, ``w`` :func:`_shift_weights`.
+    ``rows`` (2, W) uint16 holds the horizontally resampled source rows ``have`` (2,) (-1:
+    none), source row j in slot j & 1 (the two rows of an output row are neighbours, or one row
+    at a border), reused from output row to output row without copies."""
+    kx, ky, ax, bx, ay, by = w
     H = img.shape[0]
     s0, s1 = min(max(y + ky, 0), H - 1), min(max(y + ky + 1, 0), H - 1)
-    for sr in (s0, s1):
-        j = sr & 1
-        if have[j] != sr:
-            _shifted_row(img[sr], kx, fx, rows[j])
-            have[j] = sr
-    t0, t1 = rows[s0 & 1], rows[s1 & 1]
-    for x in range(out.shape[0]):
-        a = t0[x]
-        out[x] = np.uint8(np.int32(np.rint(a + fy * (t1[x] - a))))
+    if have[s0 & 1] != s0:
+        _shifted_row(img[s0], kx, np.uint16(ax), np.uint16(bx), rows[s0 & 1])
+        have[s0 & 1] = s0
+    if have[s1 & 1] != s1:
+        _shifted_row(img[s1], kx, np.uint16(ax), np.uint16(bx), rows[s1 & 1])
+        have[s1 & 1] = s1
+    _lerped_rows(rows[s0 & 1], rows[s1 & 1], np.uint16(ay), np.uint16(by), out)
 
 
 @_jit
 def shift_frame(img, du, dv):
     """The frame moved by (du, dv) px: out(x, y) = img(x - du, y - dv), bilinear, borders
     replicated (what cv2.warpAffine(img, [[1, 0, du], [0, 1, dv]], INTER_LINEAR,
-    BORDER_REPLICATE) computes; OpenCV rounds its per-pixel source coordinates to float32 and
-    interpolates with FMA, so the two differ by 1 DN at a fraction of a percent of the pixels,
-    tests/test_detection_fast.py). (H, W) uint8 in, (H, W) uint8 out. The shift is the same
-    at every pixel: one integer offset and one pair of weights for the whole frame; each source
-    row is interpolated once (vectorised float32 loops), rounded half to even."""
+    BORDER_REPLICATE) computes). (H, W) uint8 in, (H, W) uint8 out. The shift is the same at
+    every pixel: one integer offset and one pair of weights for the whole frame, its sub-pixel
+    part rounded to 1/:data:`SHIFT_STEPS` px (as in OpenCV's fixed-point warps; within 1 DN of
+    cv2.warpAffine given the rounded shift, tests/test_detection_fast.py); each source row is
+    interpolated once, in 16-bit fixed point (vectorised loops), the result rounded half up."""
     H, W = img.shape
     out = np.empty((H, W), np.uint8)
-    kx, ky, fx, fy = _shift_weights(du, dv)
-    rows = np.empty((2, W), np.float32)  # the two source rows of the current output row
+    w = _shift_weights(du, dv)
+    rows = np.empty((2, W), np.uint16)  # the two source rows of the current output row
     have = np.array([-1, -1])  # which source row each holds
     for y in range(H):
-        _shifted_frame_row(img, y, kx, ky, fx, fy, rows, have, out[y])
+        _shifted_frame_row(img, y, w, rows, have, out[y])
     return out
 
 

@@ -68,8 +68,9 @@ pass counts the frame at or below each, the whole histogram only where the windo
 :func:`._detect_kernels.frame_median`) only where the cap can bind, on the background or
 dilated off frame that the pass wrote. The difference detector's registration is the one
 change of method: phase correlation at 1/8, a compiled Lucas-Kanade refinement at 1/4 and a
-compiled bilinear shift of the off frame (within 1 DN of cv2.warpAffine at under 2 % of the
-pixels, tests/test_detection_fast.py), made row by row inside the difference pass (the shifted
+compiled bilinear shift of the off frame (its sub-pixel part rounded to 1/32 px, as in
+OpenCV's fixed-point warps, so that it runs in 16-bit lanes; within 1 DN of cv2.warpAffine given
+the same steps, tests/test_detection_fast.py), made row by row inside the difference pass (the shifted
 frame is not stored; the same bytes as :func:`align_off_frame`'s).
 scripts/bench_detection.py times each detector beside the old code and raw OpenCV.
 
@@ -742,7 +743,8 @@ def _register_shift(off: np.ndarray, on: np.ndarray) -> tuple[float, float] | No
 
 def _shift_frame(img: np.ndarray, du: float, dv: float) -> np.ndarray:
     """``img`` moved by (du, dv) px (bilinear, borders replicated), as cv2.warpAffine with the
-    matrix [[1, 0, du], [0, 1, dv]] (within 1 DN: :func:`._detect_kernels.shift_frame`)."""
+    matrix [[1, 0, du], [0, 1, dv]], the shift rounded to 1/32 px
+    (:func:`._detect_kernels.shift_frame`)."""
     return _kernels.shift_frame(img, float(du), float(dv))
 
 

@@ -6,8 +6,9 @@ frames (sim/render/spots.py) over the cases of scripts/bench_detection.py and a 
 agree on every field of :class:`Detections`: dot centres within 1e-9 px, the rest exactly.
 The one change of method, the registration of the difference detector's off frame, is tested
 against the true dot centres instead (the old detector beside it), and its compiled steps
-against the OpenCV calls they replace (the shift of the off frame within 1 DN of
-cv2.warpAffine, the Lucas-Kanade steps within 0.01 px of an OpenCV implementation).
+against the OpenCV calls they replace (the shift of the off frame, at 1/32 px steps, within
+1 DN of cv2.warpAffine given the same steps; the Lucas-Kanade steps within 0.01 px of an
+OpenCV implementation).
 """
 import cv2
 import numpy as np
@@ -46,8 +47,8 @@ def assert_same(a, b):
 def test_fast_detectors_find_the_reference_dots(np_rng, monkeypatch, case):
     # the registration of the off frame changed (coarse-to-fine Lucas-Kanade instead of phase
     # correlation, test_registered_difference_finds_the_true_dots_as_the_old_one) and so did
-    # its resampling (compiled, within 1 DN of cv2.warpAffine, test_shifted_frame_is_opencvs_
-    # warp; the new detector makes it inside its difference pass): given the old registration's
+    # its resampling (compiled, at 1/32 px steps, test_shifted_frame_is_bilinear_at_a_32nd_of_a_
+    # pixel; the new detector makes it inside its difference pass): given the old registration's
     # shift and the same resampling on both sides, everything else must be the same
     old_align = ref.align_off_frame
 
@@ -271,26 +272,50 @@ def test_local_background_is_opencvs(np_rng, shape, cell, window):
         np.testing.assert_array_equal(new.local_background(img, cell, window), want)
 
 
+def _bilinear_exact(img, du, dv):
+    """out(x, y) = img(x - du, y - dv), bilinear in float64, borders replicated (numpy)."""
+    H, W = img.shape
+    sx, sy = np.arange(W) - du, np.arange(H) - dv
+    x0, y0 = np.floor(sx).astype(int), np.floor(sy).astype(int)
+    fx, fy = sx - x0, sy - y0
+    cx = lambda i: np.clip(i, 0, W - 1)  # noqa: E731
+    cy = lambda i: np.clip(i, 0, H - 1)  # noqa: E731
+    f = img.astype(float)
+    top = f[cy(y0)][:, cx(x0)] * (1 - fx) + f[cy(y0)][:, cx(x0 + 1)] * fx
+    bot = f[cy(y0 + 1)][:, cx(x0)] * (1 - fx) + f[cy(y0 + 1)][:, cx(x0 + 1)] * fx
+    return top * (1 - fy)[:, None] + bot * fy[:, None]
+
+
+def _steps(d):
+    """A shift rounded to the compiled shift's sub-pixel steps (1/32 px)."""
+    return float(np.rint(np.float64(d) * new._kernels.SHIFT_STEPS) / new._kernels.SHIFT_STEPS)
+
+
 @pytest.mark.parametrize("shape", [(480, 752), (37, 53), (5, 6)])
-def test_shifted_frame_is_opencvs_warp(np_rng, shape):
-    # the compiled translation (one offset and one pair of weights per frame) against
-    # cv2.warpAffine: whole-pixel shifts exactly; sub-pixel ones within 1 DN (OpenCV rounds each
-    # pixel's source coordinate to float32 and interpolates with FMA), at under 2 % of pixels
+def test_shifted_frame_is_bilinear_at_a_32nd_of_a_pixel(np_rng, shape):
+    # the compiled translation (one offset and one pair of integer weights per frame): the
+    # shift rounded to 1/32 px (within 1/64 px), then the exact bilinear value within 0.5 +
+    # 1/16 DN (its one intermediate rounding, to 1/8 DN, and the final one); whole-pixel shifts
+    # exactly. Against cv2.warpAffine given the rounded shift: within 1 DN (OpenCV rounds once,
+    # in float32).
     img = np_rng.integers(0, 256, shape).astype(np.uint8)
     differ = total = 0
     for k in range(12):
         du, dv = np_rng.integers(-7, 8, 2).astype(float) if k % 3 == 0 else \
             np_rng.uniform(-9, 9, 2)
-        du, dv = float(np.float32(du)), float(np.float32(dv))  # the matrix cv2 is given
         got = new._shift_frame(img, du, dv)
-        want = _shifted(img, du, dv)
+        qu, qv = _steps(du), _steps(dv)
+        assert max(abs(qu - du), abs(qv - dv)) <= 1 / 64 + 1e-12
+        exact = _bilinear_exact(img, qu, qv)
+        assert np.abs(got - exact).max() <= 0.5 + 1 / 16 + 1e-9
+        want = _shifted(img, qu, qv)
         d = np.abs(got.astype(int) - want)
         if k % 3 == 0:
-            np.testing.assert_array_equal(got, want)
+            np.testing.assert_array_equal(got, img if (du, dv) == (0, 0) else want)
         assert d.max() <= 1
         differ += int(np.count_nonzero(d))
         total += d.size
-    assert differ < 0.02 * total
+    assert differ < 0.05 * total
 
 
 def test_compiled_registration_steps_are_opencvs(np_rng):
@@ -387,7 +412,7 @@ def test_exact_frame_median_in_every_branch(np_rng, kind):
 def test_difference_pass_shifts_the_off_frame_itself(np_rng, shape):
     # the difference pass makes the shifted off frame row by row (not stored): the same dilated
     # frame, band maxima, histogram and floor maximum as shifting it first (shift_frame, itself
-    # within 1 DN of cv2.warpAffine above) and passing the shifted frame unshifted
+    # tested above) and passing the shifted frame unshifted
     for r, (du, dv) in [(1, np_rng.uniform(-6, 6, 2)), (1, (0.5, -0.5)), (0, (0.3, 0.2)),
                         (2, (-3.7, 2.2)), (1, (0.0, 0.0))]:
         on = np_rng.integers(0, 256, shape).astype(np.uint8)
