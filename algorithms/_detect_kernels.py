@@ -18,7 +18,8 @@ __all__ = ["band_max", "tile_flags", "merge_boxes", "tile_windows", "threshold_m
            "contour_stats", "blob_sums", "cell_means", "background_rows", "background_stats",
            "background_fill", "flags_from_bands", "difference_stats", "difference_fill",
            "median_of_counts", "robust_sigma_of_counts", "blob_table",
-           "gaussian_blur", "refine_shift", "shift_frame", "frame_median", "halved_mean_free"]
+           "gaussian_blur", "refine_shift", "shift_frame", "phase_pack", "cross_power",
+           "correlation_peak", "count_at_most", "frame_median", "halved_mean_free"]
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -837,7 +838,8 @@ def refine_shift(off, on, du, dv, gk, clip, iterations):
     m = ceil(max |d|) + 2 px the gradient g = Sobel(on) / 8 (px^-1) and H = sum g g^T; each of
     ``iterations`` Gauss-Newton steps resamples the blurred off frame at x - d (bilinear, every
     sample inside the frame), takes the residual r = on - off(x - d) clipped at ``clip`` times
-    its mean magnitude and updates d <- d - H^-1 sum g r. Sums in float64. Returns (du, dv, ok):
+    its mean magnitude and updates d <- d - H^-1 sum g r. Sums over a row in float32 (vectorised),
+    over the rows in float64. Returns (du, dv, ok):
     ok False (d unchanged) where the frame is too small for the margin or has no texture."""
     H, W = on.shape
     m = np.int64(np.ceil(max(abs(du), abs(dv)))) + 2
@@ -854,14 +856,18 @@ def refine_shift(off, on, du, dv, gk, clip, iterations):
     for y in range(h):  # rows sliced so that every index is x + a constant >= 0 (vectorised)
         a0, a1, a2 = B[y + m - 1, m - 1:], B[y + m, m - 1:], B[y + m + 1, m - 1:]
         ox, oy = gx[y], gy[y]
+        sxx = sxy = syy = np.float32(0.0)  # a row's sums in float32 (8 lanes), rows in float64
         for x in range(w):
-            ox[x] = e * ((a0[x + 2] - a0[x]) + two * (a1[x + 2] - a1[x]) + (a2[x + 2] - a2[x]))
-            oy[x] = e * ((a2[x] - a0[x]) + two * (a2[x + 1] - a0[x + 1]) + (a2[x + 2] - a0[x + 2]))
-        for x in range(w):
-            u, v = np.float64(ox[x]), np.float64(oy[x])
-            hxx += u * u
-            hxy += u * v
-            hyy += v * v
+            u = e * ((a0[x + 2] - a0[x]) + two * (a1[x + 2] - a1[x]) + (a2[x + 2] - a2[x]))
+            v = e * ((a2[x] - a0[x]) + two * (a2[x + 1] - a0[x + 1]) + (a2[x + 2] - a0[x + 2]))
+            ox[x] = u
+            oy[x] = v
+            sxx += u * u
+            sxy += u * v
+            syy += v * v
+        hxx += sxx
+        hxy += sxy
+        hyy += syy
     det = hxx * hyy - hxy * hxy
     if not det > 1e-9 * max(hxx * hyy, 1e-30):
         return du, dv, False
@@ -877,25 +883,128 @@ def refine_shift(off, on, du, dv, gk, clip, iterations):
             s0, s1 = A[y + m + iy, m + ix:], A[y + m + iy + 1, m + ix:]
             b = B[y + m, m:]
             ry = r[y]
+            t = np.float32(0.0)
             for x in range(w):
                 top = gx0 * s0[x] + fx * s0[x + 1]
                 bot = gx0 * s1[x] + fx * s1[x + 1]
-                ry[x] = b[x] - (gy0 * top + fy * bot)
-            for x in range(w):
-                l1 += abs(np.float64(ry[x]))
+                q = b[x] - (gy0 * top + fy * bot)
+                ry[x] = q
+                t += abs(q)
+            l1 += t
         cmax = np.float32(clip * l1 / (h * w))
         if not cmax > 0:
             cmax = np.float32(np.inf)
         bx = by = 0.0
         for y in range(h):
             ry, ox, oy = r[y], gx[y], gy[y]
+            tx = ty = np.float32(0.0)
             for x in range(w):
                 q = min(max(ry[x], -cmax), cmax)
-                bx += np.float64(ox[x]) * q
-                by += np.float64(oy[x]) * q
+                tx += ox[x] * q
+                ty += oy[x] * q
+            bx += tx
+            by += ty
         du -= (hyy * bx - hxy * by) / det
         dv -= (hxx * by - hxy * bx) / det
     return du, dv, True
+
+
+# --------------------------------------------------------------------------- phase correlation
+@_jit
+def phase_pack(a, b, win, M, N):
+    """The two real frames ``a`` and ``b`` (h, w) float32, each times the window ``win`` (h, w),
+    as the real and imaginary parts of one complex (M, N, 2) float32 frame, zero-padded to the
+    DFT size M x N (one complex DFT then transforms both: :func:`cross_power`)."""
+    h, w = a.shape
+    z = np.zeros((M, N, 2), np.float32)
+    for y in range(h):
+        ra, rb, rw, o = a[y], b[y], win[y], z[y]
+        for x in range(w):
+            o[x, 0] = ra[x] * rw[x]
+            o[x, 1] = rb[x] * rw[x]
+    return z
+
+
+@_jit
+def cross_power(F):
+    """The normalised cross-power spectrum C = P / |P|, P = A conj(B), of the two real frames
+    packed by :func:`phase_pack`, from their joint DFT ``F`` (M, N, 2) float32: A(k) = (F(k) +
+    conj F(-k)) / 2 and B(k) = (F(k) - conj F(-k)) / 2i (cv2.phaseCorrelate's mulSpectrums,
+    magSpectrums and divSpectrums, in float32; C = 0 where P = 0, and |P| is floored at the
+    smallest normal float32). (M, N, 2) float32, Hermitian
+    by construction (its inverse DFT is real). The spectrum's planes and their mirror images
+    F(-k) are laid out first, so that the arithmetic runs in vectorised loops."""
+    M, N = F.shape[0], F.shape[1]
+    fr, fi = np.empty((M, N), np.float32), np.empty((M, N), np.float32)
+    gr, gi = np.empty((M, N), np.float32), np.empty((M, N), np.float32)
+    for k in range(M):
+        src, mir = F[k], F[(M - k) % M]
+        a, b, c, d = fr[k], fi[k], gr[k], gi[k]
+        for j in range(N):
+            a[j] = src[j, 0]
+            b[j] = src[j, 1]
+        c[0], d[0] = mir[0, 0], mir[0, 1]
+        for j in range(1, N):
+            c[j] = mir[N - j, 0]
+            d[j] = mir[N - j, 1]
+    C = np.empty((M, N, 2), np.float32)
+    pr, pi = np.empty(N, np.float32), np.empty(N, np.float32)
+    tiny = np.float32(np.finfo(np.float32).tiny)
+    for k in range(M):
+        a, b, c, d = fr[k], fi[k], gr[k], gi[k]
+        for j in range(N):  # A = ((a + c) / 2, (b - d) / 2), B = ((b + d) / 2, (c - a) / 2)
+            ar, ai = a[j] + c[j], b[j] - d[j]
+            br, bi = b[j] + d[j], c[j] - a[j]
+            u, v = ar * br + ai * bi, ai * br - ar * bi  # 4 P: the scale cancels in P / |P|
+            s = np.float32(1.0) / np.sqrt(max(u * u + v * v, tiny))  # P = 0: C = 0
+            pr[j] = u * s
+            pi[j] = v * s
+        ck = C[k]
+        for j in range(N):
+            ck[j, 0] = pr[j]
+            ck[j, 1] = pi[j]
+    return C
+
+
+@_jit
+def correlation_peak(c):
+    """cv2.phaseCorrelate's last steps on the real (M, N) correlation surface ``c`` (even M and
+    N; the unscaled inverse DFT of :func:`cross_power`): its quadrants swapped (fftShift), the
+    first maximum in row order (minMaxLoc), the weighted centroid (x, y) of the 5 x 5 window
+    around it clipped to the frame, and that window's sum (the response, before the division by
+    M N), the sums in float64."""
+    M, N = c.shape
+    ym, xm = M // 2, N // 2
+    s = np.empty((M, N), np.float32)
+    rmax = np.empty(M, np.float32)
+    for y in range(M):  # shifted row y is c's row (y + ym) % M, rolled by xm
+        src, dst = c[(y + ym) % M], s[y]
+        for x in range(N - xm):
+            dst[x] = src[x + xm]
+        for x in range(xm):
+            dst[N - xm + x] = src[x]
+        m = dst[0]
+        for x in range(N):
+            m = max(m, dst[x])
+        rmax[y] = m
+    py = 0
+    for y in range(M):
+        if rmax[y] > rmax[py]:
+            py = y
+    px = 0
+    row = s[py]
+    while row[px] != rmax[py]:
+        px += 1
+    sx = sy = tot = 0.0
+    for y in range(max(py - 2, 0), min(py + 2, M - 1) + 1):
+        row = s[y]
+        for x in range(max(px - 2, 0), min(px + 2, N - 1) + 1):
+            v = np.float64(row[x])
+            sx += x * v
+            sy += y * v
+            tot += v
+    d = tot + np.finfo(np.float64).eps
+    return sx / d, sy / d, tot
 
 
 #: Sub-pixel steps of the off frame's shift (:func:`shift_frame`): its fractional part is rounded
@@ -1055,6 +1164,17 @@ def _counts_at_most(img, thr):
                 tot[j] += c
             rows = 0
     return tot
+
+
+@_jit
+def count_at_most(img, t):
+    """#(img <= t) over the (H, W) uint8 frame (int64; t < 0: 0, t >= 255: H W): one vectorised
+    compare-and-add pass (:func:`_counts_at_most`)."""
+    if t < 0:
+        return 0
+    if t >= 255:
+        return img.size
+    return _counts_at_most(img, np.full(1, t, np.uint8))[0]
 
 
 @numba.njit(cache=True, nogil=True, inline="always")

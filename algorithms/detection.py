@@ -389,14 +389,10 @@ class _Background:
         h, w = cells.shape
         self.rows = _kernels.background_rows(cells, *_linear_taps(w, W, True))
         self.ytaps = _linear_taps(h, H, False)
-        self.B = np.empty((H, W), np.uint8)  # written by the pass, for median()
+        self.B = np.empty((H, W), np.uint8)  # written by the pass (the floor's median)
         self.bands, self.hist, bmax = _kernels.background_stats(image, self.rows, *self.ytaps,
                                                                 self.B)
         self.bmax = int(bmax)
-
-    def median(self) -> float:
-        """np.median of B over the frame (exact: :func:`._detect_kernels.frame_median`)."""
-        return float(_kernels.frame_median(self.B))
 
     def fill(self, boxes: np.ndarray, want_b: bool = False):
         """(signal (H, W) int16, B (H, W) uint8 or None) written inside ``boxes`` only (their
@@ -512,6 +508,25 @@ def _auto_threshold(noise: float, floor_dn: float, params: DetectorParams) -> fl
     return float(min(t, max(cap, params.min_threshold)))
 
 
+def _floor_threshold(noise: float, floor: np.ndarray, floor_max: float,
+                     params: DetectorParams) -> float:
+    """:func:`_auto_threshold` with the floor level the median of ``floor`` (H, W) uint8, whose
+    maximum is ``floor_max``, computed only where it matters.
+
+    The headroom cap binds only where t = max(k sigma, min_threshold) > HEADROOM_SHARE x
+    (saturation - median), i.e. where the median is above X = saturation - t / HEADROOM_SHARE.
+    The median is at most the floor's maximum; and where more than half the pixels are <= X,
+    so is the upper of its two middle values, and with it the median (one counting pass,
+    :func:`._detect_kernels.count_at_most`). Only where neither shows it is the exact median
+    (:func:`._detect_kernels.frame_median`) needed.
+    """
+    t = max(params.k_sigma * noise, params.min_threshold)
+    X = params.saturation - t / HEADROOM_SHARE
+    if floor_max <= X or 2 * _kernels.count_at_most(floor, int(np.floor(X))) > floor.size:
+        return float(t)
+    return _auto_threshold(noise, float(_kernels.frame_median(floor)), params)
+
+
 def _hysteresis_level(threshold: float, noise: float, grow: float) -> float:
     return max(grow * threshold, 3.0 * noise, 0.5)
 
@@ -618,7 +633,7 @@ _SIGNAL_VALUES.flags.writeable = False
 
 
 def _seeded_blobs(signal, bands: np.ndarray, hist: np.ndarray, floor_max: float,
-                  floor_median: Callable[[], float], image: np.ndarray, params: DetectorParams,
+                  floor: np.ndarray, image: np.ndarray, params: DetectorParams,
                   method: str) -> Detections:
     """Blobs of a background-free ``signal``: seeds above T (given, or from the robust noise
     and the median of the floor image, the background level), grown by hysteresis, weighted
@@ -627,19 +642,15 @@ def _seeded_blobs(signal, bands: np.ndarray, hist: np.ndarray, floor_max: float,
     ``signal``: an array or a function of windows (:func:`_windowed_blobs`); ``bands``: the
     signal's column maxima over bands of 8 rows; ``hist``: (511,) counts of the
     signal's values -255..255 at even rows and columns (the robust noise is that of
-    ``signal[::2, ::2]``); ``floor_max``, ``floor_median()``: the floor image's maximum and
-    median (the median is computed only where the headroom cap can bind).
+    ``signal[::2, ::2]``); ``floor``: the floor image (H, W) uint8 (the background B, the
+    dilated off frame), ``floor_max`` its maximum. Its median, which sets the headroom cap, is
+    computed only where the cap can bind.
     """
     noise = _robust_sigma_of_counts(_SIGNAL_VALUES, hist)
     if params.threshold is not None:
         T = float(params.threshold)
     else:
-        T = max(params.k_sigma * noise, params.min_threshold)
-        # the headroom cap of _auto_threshold binds only above HEADROOM_SHARE x (saturation -
-        # floor) for the floor's median, which is at most its maximum: the median (a
-        # histogram of the frame) is needed only when T exceeds that share for the maximum
-        if T > HEADROOM_SHARE * (params.saturation - floor_max):
-            T = _auto_threshold(noise, floor_median(), params)
+        T = _floor_threshold(noise, floor, floor_max, params)
     low = _hysteresis_level(T, noise, params.grow)
     return _windowed_blobs(signal, T, low, image, params, method, T, bands)
 
@@ -650,9 +661,8 @@ def detect_adaptive(image: np.ndarray, *, image_off=None, params: DetectorParams
     params = params or DEFAULT_PARAMS["adaptive"]
     image = check_image(image)
     bg = _Background(image, params.cell, params.window)
-    return _seeded_blobs(lambda boxes: bg.fill(boxes)[0], bg.bands, bg.hist, bg.bmax,
-                         bg.median, image, params,
-                         "adaptive")
+    return _seeded_blobs(lambda boxes: bg.fill(boxes)[0], bg.bands, bg.hist, bg.bmax, bg.B,
+                         image, params, "adaptive")
 
 
 #: Smallest phase-correlation peak (cv2.phaseCorrelate's response, ~0..1, of the mean-free 1/8
@@ -669,6 +679,13 @@ def _hann_window(shape: tuple[int, int]) -> np.ndarray:
     return win
 
 
+@lru_cache(maxsize=8)
+def _correlation_plan(shape: tuple[int, int]) -> tuple[int, int, np.ndarray]:
+    """The DFT size (M, N) (cv2.getOptimalDFTSize) and Hann window of :func:`_phase_correlate`
+    for (h, w) frames."""
+    return cv2.getOptimalDFTSize(shape[0]), cv2.getOptimalDFTSize(shape[1]), _hann_window(shape)
+
+
 def _area_level(img: np.ndarray, levels: int) -> np.ndarray:
     """``img`` averaged over 2^levels x 2^levels px cells: in one compiled pass where the frame
     is a whole number of cells of 4 px or more, else by successive cv2.INTER_AREA halvings."""
@@ -678,6 +695,27 @@ def _area_level(img: np.ndarray, levels: int) -> np.ndarray:
     for _ in range(levels):
         img = cv2.resize(img, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA)
     return img
+
+
+def _phase_correlate(a: np.ndarray, b: np.ndarray) -> tuple[tuple[float, float], float]:
+    """cv2.phaseCorrelate(a, b, Hann window) of two (h, w) float32 frames: the shift (du, dv) px
+    with ``b(x) = a(x - d)`` and the response (~0..1).
+
+    The same steps (window, zero padding to cv2.getOptimalDFTSize, cross-power spectrum
+    normalised to unit magnitude, inverse DFT, quadrant swap, first maximum, weighted centroid of
+    its 5 x 5 window), with the two forward DFTs made as one complex DFT of ``a + i b``
+    (:func:`._detect_kernels.phase_pack`, :func:`._detect_kernels.cross_power`,
+    :func:`._detect_kernels.correlation_peak`): within 1e-3 px and 1e-3 of OpenCV's
+    (tests/test_detection_fast.py), in about half its time. DFT sizes with an odd side, whose
+    quadrant swap OpenCV makes differently, go to cv2.phaseCorrelate itself.
+    """
+    M, N, win = _correlation_plan(a.shape)
+    if M % 2 or N % 2:
+        return cv2.phaseCorrelate(a, b, win)
+    F = cv2.dft(_kernels.phase_pack(a, b, win, M, N), flags=cv2.DFT_COMPLEX_OUTPUT)
+    c = cv2.dft(_kernels.cross_power(F), flags=cv2.DFT_INVERSE | cv2.DFT_REAL_OUTPUT)
+    x, y, response = _kernels.correlation_peak(c)
+    return (N / 2.0 - x, M / 2.0 - y), response / (M * N)
 
 
 #: Gauss-Newton steps of the Lucas-Kanade refinement of :func:`align_off_frame`.
@@ -733,7 +771,7 @@ def _register_shift(off: np.ndarray, on: np.ndarray) -> tuple[float, float] | No
         b = _area_level(fn, coarse - fine).astype(np.float32)
         a -= a.mean()
         b -= b.mean()
-    (du, dv), response = cv2.phaseCorrelate(a, b, _hann_window(a.shape))
+    (du, dv), response = _phase_correlate(a, b)
     if response < MIN_ALIGN_RESPONSE:  # nothing to lock on (a featureless floor): leave it
         return None
     d = _refine_shift(fo, fn, np.array([du, dv]) * 2.0 ** (coarse - fine))
@@ -754,7 +792,7 @@ def align_off_frame(off: np.ndarray, on: np.ndarray) -> tuple[np.ndarray, tuple[
     The two exposures are taken at different instants (half a frame period apart), and the
     hovering vehicle's motion moves the scene by a few pixels in between (3-9 px in the
     renderer's hover model at 1 m). A global translation is found coarse to fine: phase
-    correlation (cv2.phaseCorrelate, Hann window) at 1/8 resolution, which locks on from any
+    correlation (:func:`_phase_correlate`, cv2.phaseCorrelate's, Hann window) at 1/8 resolution, which locks on from any
     shift up to a quarter of the frame, then :func:`_refine_shift` (Lucas-Kanade) at 1/4
     resolution, accurate to ~0.05 px rms on textured floors (tests/test_detection.py); the laser
     dots do not bias the phase correlation and are clipped in the refinement. The frame is
@@ -807,10 +845,7 @@ def detect_difference(image: np.ndarray, *, image_off=None, params: DetectorPara
         _kernels.difference_fill(image, dil, m, boxes, D)
         return D
 
-    def floor_median() -> float:  # np.median of the dilated off frame, exactly
-        return float(_kernels.frame_median(dil))
-
-    return _seeded_blobs(signal, bands, hist, fmax, floor_median, image, params, "difference")
+    return _seeded_blobs(signal, bands, hist, fmax, dil, image, params, "difference")
 
 
 DETECTORS: dict[str, Callable[..., Detections]] = {

@@ -200,7 +200,7 @@ def breakdown(frames, repeat: int) -> list[tuple[str, str, float]]:
          best(lambda i: det._windowed_blobs(lambda bx: bgs[i].fill(bx)[0], T, low, on[i], pa,
                                             "adaptive", T, bgs[i].bands), idx)),
         ("adaptive", "median of B (bright floors: the headroom cap)",
-         best(lambda i: bgs[i].median(), idx)),
+         best(lambda i: K.frame_median(bgs[i].B), idx)),
         ("difference", "total", best(lambda f: det.detect(f.on, method="difference",
                                                           image_off=f.off, params=pd), frames)),
         ("difference", "registration: the shift's estimate (_register_shift)",

@@ -378,7 +378,7 @@ def test_frame_medians_are_numpys(np_rng):
     for shape in ((480, 752), (101, 133)):
         img = np.clip(np_rng.normal(150, 40, shape), 0, 255).astype(np.uint8)
         bg = new._Background(img, 8, 5)
-        assert bg.median() == np.median(new.local_background(img, 8, 5))
+        assert new._kernels.frame_median(bg.B) == np.median(new.local_background(img, 8, 5))
         for r in (0, 1, 2):
             want = cv2.dilate(img, np.ones((2 * r + 1, 2 * r + 1), np.uint8))
             dil = np.empty_like(img)
@@ -427,3 +427,40 @@ def test_difference_pass_shifts_the_off_frame_itself(np_rng, shape):
                                                                           np.uint8)))
         for x, y in zip(a, b):
             np.testing.assert_array_equal(x, y)
+
+
+def test_floor_threshold_is_the_capped_threshold_of_the_exact_median(np_rng):
+    # the automatic threshold skips the floor's median where a maximum or one counting pass
+    # shows that the headroom cap cannot bind: the same threshold as with np.median, for floors
+    # whose median sits at, just below and just above the level where the cap starts to bind
+    params = new.DEFAULT_PARAMS["difference"]
+    for shape in ((48, 64), (37, 53)):  # even and odd pixel counts
+        for centre in (60.0, 150.0, 170.0, 200.0, 250.0):
+            floor = np.clip(np_rng.normal(centre, 12.0, shape), 0, 255).astype(np.uint8)
+            med = float(np.median(floor))
+            for noise in np.linspace(0.5, 40.0, 60):
+                want = new._auto_threshold(noise, med, params)
+                got = new._floor_threshold(noise, floor, int(floor.max()), params)
+                assert got == want
+    for t in (-1, 0, 17, 254, 255, 300):
+        img = np_rng.integers(0, 256, (31, 45)).astype(np.uint8)
+        assert new._kernels.count_at_most(img, t) == np.count_nonzero(img <= t)
+
+
+@pytest.mark.parametrize("case", ["indoor", "bright floor", "faint", "saturated floor"])
+def test_phase_correlation_is_opencvs(np_rng, case):
+    # the registration's coarse step (one complex DFT for both frames) against
+    # cv2.phaseCorrelate on the mean-free 1/8 levels it is given: the same shift and response
+    # (OpenCV transforms the two frames apart, in float32: ~1e-7 apart); an odd DFT size goes
+    # to OpenCV itself
+    for _ in range(3):
+        f = make_frame(np_rng, random_centres(np_rng, 8), **CASES[case])
+        off = _shifted(f.off, *np_rng.uniform(-9, 9, 2))
+        a = new._kernels.halved_mean_free(new._area_level(off, 2))
+        b = new._kernels.halved_mean_free(new._area_level(f.on, 2))
+        (du, dv), resp = new._phase_correlate(a, b)
+        (wu, wv), wresp = cv2.phaseCorrelate(a, b, new._hann_window(a.shape))
+        assert abs(du - wu) < 1e-4 and abs(dv - wv) < 1e-4 and abs(resp - wresp) < 1e-4
+    a = np_rng.normal(0, 1, (25, 45)).astype(np.float32)  # DFT size 25 x 45: odd
+    b = np.roll(a, (2, -3), axis=(0, 1))
+    assert new._phase_correlate(a, b) == cv2.phaseCorrelate(a, b, new._hann_window(a.shape))
