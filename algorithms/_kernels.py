@@ -21,8 +21,11 @@ of their numpy homes, written out per dot:
   dots, their beam rows (:func:`beam_rows`) and their triangulated points
   (:func:`triangulate_rows`, rays of :func:`ray_rows`); :func:`fit_summary` is what
   ``estimation`` checks and reports of a fit (:func:`covariance_angles3` is
-  ``estimation.covariance_angles``). ``tests/test_estimation_kernels.py`` and
-  ``tests/test_estimation_fast.py`` check them against the numpy forms and the frozen estimator.
+  ``estimation.covariance_angles``). :func:`labelled_fit` chains labelled_rows, lm_solve, the
+  first gate_round, fit_summary and :func:`seen_pairs` for all-labelled frames (one call where
+  the first gated fit is final); :func:`blob_frames` is estimate's per-frame flood and clutter
+  test. ``tests/test_estimation_kernels.py`` and ``tests/test_estimation_fast.py`` check them
+  against the numpy forms, the stage-by-stage path (bit for bit) and the frozen estimator.
 
 Speed at these sizes (docs/estimation.md): loops without branches over contiguous (3, N) rows
 are vectorised by the compiler (so the model rows run in passes, and strided inputs are gathered

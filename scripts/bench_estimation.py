@@ -193,41 +193,47 @@ def bench_calibrate(repeats: int, rng: np.random.Generator) -> dict:
 def breakdown(repeats: int, seed: int) -> list[tuple[str, float]]:
     """Where the labelled estimate's time goes: each stage of ``estimate`` timed on its own
     (medians, ms, warm caches: the stages add up to less than the whole, whose data no longer
-    all sit in the cache), on the data of the first row (the same seed)."""
+    all sit in the cache), on the data of the first row (the same seed). All-labelled frames
+    take one compiled call (``_kernels.labelled_fit``) whose stages are timed one by one too."""
     from laserbench.algorithms import estimation as E
+    K = E._kernels
     rig = default_rig()
     rng = np.random.default_rng(seed)
     frames = make_frames(rig, 1.0, np.deg2rad(20.0), np.deg2rad(50.0), random_attitudes(rng, 100),
                          rng, 0.3)
-    flat = E._frame_arrays(frames)
-    dots, beams, points = E._labelled_rows(rig, *flat)
-    h, p3 = E._start_from_points(*points)
-    sol = E.solve(rig, dots, h, p3, beams=beams)
-    fit = E._gated_fit(rig, dots, h, p3, 0.3, E.GATE_SIGMA, 50, False, beams)
-    est = E._estimate_from_fit(dots, fit, 0)
-    laser = np.ascontiguousarray(dots.laser, np.int64)
-    chi2, group = E._chi2_table(1e-3, dots.n), E._chi2_table(E.GROUP_P, dots.n)
-    keep, excluded = np.ones(dots.n, bool), np.zeros(rig.n, bool)
-    Rf = flat[3]
+    counts, lab, uv, R = flat = E._frame_arrays(frames)
+    cam = rig.camera
+    cp, kind, k = K.camera_params(cam)
+    n = len(lab)
+    chi2, group = E._chi2_table(1e-3, n), E._chi2_table(E.GROUP_P, n)
+    rows_args = (counts, lab, uv, R, rig.r, rig.l, float(cam.fx), float(cam.fy), float(cam.cx),
+                 float(cam.cy), E._NO_ROWS)
+    fit_args = (*rows_args, cp, kind, k, 1 / 0.3**2, 50, E.SOLVE_TOL, 0.3, E.GATE_SIGMA, chi2,
+                E.MAD_TO_SIGMA, group, E.GROUP_EFFECT, E.GROUP_OFFSET_SHARE)
+    fi, Rd, rr, ll, Rr, Rl, u, v, _, _, h0, p30 = K.labelled_rows(*rows_args)
+    _, h, p3, _, _, B, JtJ, Pl, G, res = K.lm_solve(h0, p30, rr, ll, Rr, Rl, u, v, cp, kind, k,
+                                                    1 / 0.3**2, 50, E.SOLVE_TOL)
+    keep, excluded = np.ones(n, bool), np.zeros(rig.n, bool)
     st = StackedFrames.from_frames(frames)
     arrays = (st.R, st.counts, st.laser, st.uv)
     stages = [
         ("read the 100 frame objects (_frame_arrays)", lambda: E._frame_arrays(frames)),
-        ("dots, beam rows, triangulation (one pass)", lambda: E._labelled_rows(rig, *flat)),
-        ("plane fit (done inside the pass above)", lambda: E._start_from_points(points[0])),
-        ("Gauss-Newton, Eq. (27) (compiled loop, rows)",
-         lambda: E.solve(rig, dots, h, p3, beams=beams)),
-        ("dot gate + laser group test (compiled round)",
-         lambda: E._kernels.gate_round(sol.h, sol.Pl, sol.G, sol.res, sol.res, E._NO_ROWS, laser,
-                                       keep, excluded, 0.3, False, E.GATE_SIGMA, chi2,
-                                       E.MAD_TO_SIGMA, group, E.GROUP_EFFECT,
-                                       E.GROUP_OFFSET_SHARE)),
-        ("checks + Estimate (fit_summary, covariance)",
-         lambda: (E._kernels.fit_summary(sol.info, sol.h, sol.p3, sol.B, sol.res, laser, keep,
-                                         rig.n), E._check_fit(rig, dots, fit, 50, 5, False),
-                  E._estimate_from_fit(dots, fit, 0))),
-        ("dots the plane explains",
-         lambda: E._explained(rig, len(frames), Rf, est.h, est.p3, est.dots, est.used, 0.5)),
+        ("one compiled call (_kernels.labelled_fit):", lambda: K.labelled_fit(*fit_args)),
+        ("  dots, beam rows, triangulation, plane fit",
+         lambda: K.labelled_rows(*rows_args)),
+        ("  Gauss-Newton, Eq. (27) (lm_solve)",
+         lambda: K.lm_solve(h0, p30, rr, ll, Rr, Rl, u, v, cp, kind, k, 1 / 0.3**2, 50,
+                            E.SOLVE_TOL)),
+        ("  dot gate + laser group test (gate_round)",
+         lambda: K.gate_round(h, Pl, G, res, res, E._NO_ROWS, lab, keep, excluded, 0.3, False,
+                              E.GATE_SIGMA, chi2, E.MAD_TO_SIGMA, group, E.GROUP_EFFECT,
+                              E.GROUP_OFFSET_SHARE)),
+        ("  fit summary + dots the plane explains",
+         lambda: (K.fit_summary(JtJ / 0.3**2, h, p3, B, res, lab, keep, rig.n),
+                  K.seen_pairs(fi, lab, keep, len(counts), rig.n))),
+        ("the call + checks + Estimate (_labelled_at_once)",
+         lambda: E._labelled_at_once(rig, *flat, 0.3, E.GATE_SIGMA, 50, E.MIN_LASERS,
+                                     E.MIN_EXPLAINED)),
         ("whole estimate (frame objects)", lambda: estimate(frames, rig)),
         ("whole estimate (StackedFrames)", lambda: estimate(StackedFrames(*arrays), rig)),
     ]

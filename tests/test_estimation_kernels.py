@@ -176,3 +176,20 @@ def test_fit_summary_equals_the_numpy_formulas(np_rng):
     singular = np.diag([1.0, 1.0, 0.0])
     assert not K.fit_summary(singular, 1.0, p[5] / np.linalg.norm(p[5]), B, res, laser, keep,
                              8)[0]
+
+
+def test_blob_frames_equals_the_numpy_formulas(np_rng):
+    # estimate's per-frame flood and clutter test in one pass, against the numpy form
+    from laserbench.algorithms import _kernels
+    counts = np_rng.integers(0, 60, 200)
+    counts[:5] = 0
+    laser = np.where(np_rng.random(counts.sum()) < 0.3, -1, np_rng.integers(0, 8, counts.sum()))
+    laser[: counts[:20].sum()] = np.abs(laser[: counts[:20].sum()])  # some all-labelled frames
+    for flood, clutter in ((40.0, 32.0), (55.5, 10.0), (np.inf, np.inf), (0.0, 0.0)):
+        frame = np.repeat(np.arange(len(counts)), counts)
+        unlabelled = np.bincount(frame, weights=laser < 0, minlength=len(counts)) > 0
+        flooded = unlabelled & (counts >= flood)
+        cluttered = unlabelled & ~flooded & (counts > clutter)
+        got, n_f, blobs_f, n_c = _kernels.blob_frames(counts, laser, flood, clutter)
+        np.testing.assert_array_equal(got, flooded)
+        assert (n_f, blobs_f, n_c) == (flooded.sum(), counts[flooded].sum(), cluttered.sum())
