@@ -26,7 +26,8 @@ Each row is timed beside its baselines in the same run, on the same frames, best
 (centres within 1e-9 px); otherwise the largest centre difference of the dots both found
 within 1 px and the total difference in dot count (only the difference detector's registration
 changed method: coarse-to-fine Lucas-Kanade, and the off frame shifted by a compiled bilinear
-resampling within 1 DN of cv2.warpAffine; tests/test_detection_fast.py).
+resampling at 1/32 px steps, within 1 DN of cv2.warpAffine given the same steps;
+tests/test_detection_fast.py).
 """
 from __future__ import annotations
 
@@ -210,7 +211,9 @@ def breakdown(frames, repeat: int) -> list[tuple[str, str, float]]:
         ("difference", "  1/8 mean-free levels",
          best(lambda i: (K.halved_mean_free(quarter[i][0]), K.halved_mean_free(quarter[i][1])),
               idx)),
-        ("difference", "  phase correlation (cv2, 1/8)",
+        ("difference", "  phase correlation (1/8, one complex DFT for both frames)",
+         best(lambda i: det._phase_correlate(*eighth[i]), idx)),
+        ("difference", "  the same by cv2.phaseCorrelate",
          best(lambda i: cv2.phaseCorrelate(*eighth[i], det._hann_window(eighth[i][0].shape)),
               idx)),
         ("difference", "  Lucas-Kanade refinement (1/4)",
