@@ -688,11 +688,22 @@ def robust_sigma_of_counts(values32, counts, clip, iterations, mad_to_sigma):
     nv = values32.shape[0]
     med = np.float64(median_of_counts(values32, counts))
     m32 = np.float32(med)
+    # |v - med| in ascending order without a sort: the values are ascending, so the deviations
+    # fall to the median's place and rise after it; merge the two runs from there outwards
     dev = np.empty(nv, np.float32)
-    for i in range(nv):
-        dev[i] = abs(values32[i] - m32)
-    order = np.argsort(dev, kind="mergesort")
-    sigma = max(mad_to_sigma * np.float64(median_of_counts(dev[order], counts[order])), 0.5)
+    dcount = np.empty(nv, np.int64)
+    hi = 0
+    while hi < nv and values32[hi] < m32:
+        hi += 1
+    lo = hi - 1
+    for k in range(nv):
+        if lo >= 0 and (hi >= nv or m32 - values32[lo] <= values32[hi] - m32):
+            dev[k], dcount[k] = m32 - values32[lo], counts[lo]
+            lo -= 1
+        else:
+            dev[k], dcount[k] = values32[hi] - m32, counts[hi]
+            hi += 1
+    sigma = max(mad_to_sigma * np.float64(median_of_counts(dev, dcount)), 0.5)
     for _ in range(iterations):
         m32 = np.float32(med)
         lim = np.float32(clip * sigma)
