@@ -19,7 +19,7 @@ __all__ = ["band_max", "tile_flags", "merge_boxes", "tile_windows", "threshold_m
            "background_fill", "flags_from_bands", "difference_stats", "difference_fill",
            "median_of_counts", "robust_sigma_of_counts", "blob_table",
            "gaussian_blur", "refine_shift", "shift_frame", "phase_pack", "cross_power",
-           "correlation_peak", "count_at_most", "frame_median", "halved_mean_free"]
+           "correlation_peak", "count_at_most", "registration_levels", "frame_median", "halved_mean_free"]
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -313,14 +313,16 @@ def blob_sums(low_img, low_level, seed_img, seed_level, signal, raw, boxes, satu
     for b in range(boxes.shape[0]):
         x0, y0, x1, y1 = boxes[b, 0], boxes[b, 1], boxes[b, 2], boxes[b, 3]
         w = x1 - x0
-        seen = np.zeros((y1 - y0, w), np.uint8)
-        stack = np.empty((y1 - y0) * w, np.int64)
+        h = y1 - y0
+        seen = np.zeros((h, w), np.uint8)
+        stack_y = np.empty(h * w, np.int64)  # window coordinates of the pixels to visit
+        stack_x = np.empty(h * w, np.int64)
         for y in range(y0, y1):
             for x in range(x0, x1):
                 if seen[y - y0, x - x0] or not seed_img[y, x] > seed_level:
                     continue
                 seen[y - y0, x - x0] = 1
-                stack[0] = (y - y0) * w + (x - x0)
+                stack_y[0], stack_x[0] = y - y0, x - x0
                 n = 1
                 area = 0
                 m00 = m10 = m01 = 0
@@ -331,7 +333,7 @@ def blob_sums(low_img, low_level, seed_img, seed_level, signal, raw, boxes, satu
                 key = (y >> 1) * block_stride + (x >> 1)
                 while n:
                     n -= 1
-                    cy, cx = divmod(stack[n], w)
+                    cy, cx = stack_y[n], stack_x[n]
                     py, px = cy + y0, cx + x0
                     s = np.int64(signal[py, px])
                     r = raw[py, px]
@@ -349,13 +351,13 @@ def blob_sums(low_img, low_level, seed_img, seed_level, signal, raw, boxes, satu
                     praw = max(praw, r)
                     psig = max(psig, signal[py, px])
                     key = min(key, (py >> 1) * block_stride + (px >> 1))
-                    for ny in range(max(cy - 1, 0), min(cy + 2, y1 - y0)):
+                    for ny in range(max(cy - 1, 0), min(cy + 2, h)):
+                        srow, lrow, qrow = seen[ny], low_img[ny + y0], seed_img[ny + y0]
                         for nx in range(max(cx - 1, 0), min(cx + 2, w)):
-                            if not seen[ny, nx] and (low_img[ny + y0, nx + x0] > low_level
-                                                     or seed_img[ny + y0, nx + x0]
-                                                     > seed_level):
-                                seen[ny, nx] = 1
-                                stack[n] = ny * w + nx
+                            if not srow[nx] and (lrow[nx + x0] > low_level
+                                                 or qrow[nx + x0] > seed_level):
+                                srow[nx] = 1
+                                stack_y[n], stack_x[n] = ny, nx
                                 n += 1
                 if nb == cap:
                     cap *= 2
@@ -1265,3 +1267,14 @@ def halved_mean_free(img):
         for x in range(w):
             o[x] -= mean
     return out
+
+
+@_jit
+def registration_levels(off, on):
+    """The difference detector's registration levels of both frames (H, W) uint8, H and W
+    multiples of 8, in one call: their 1/4 levels (:func:`cell_means` of 4 x 4 px cells, for
+    the Lucas-Kanade refinement) and the mean-free halves of those (:func:`halved_mean_free`,
+    the phase correlation's 1/8 levels): (fo, fn, a, b)."""
+    fo, fn = cell_means(off, 4), cell_means(on, 4)
+    return fo, fn, halved_mean_free(fo), halved_mean_free(fn)
+

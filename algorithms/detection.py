@@ -762,15 +762,18 @@ def _register_shift(off: np.ndarray, on: np.ndarray) -> tuple[float, float] | No
     while coarse < 3 and min(off.shape) >> (coarse + 1) >= 32:
         coarse += 1
     fine = min(2, coarse)
-    fo, fn = _area_level(off, fine), _area_level(on, fine)
-    # mean-free: a flat floor would otherwise correlate through its window
-    if coarse - fine == 1 and fo.shape[0] % 2 == 0 and fo.shape[1] % 2 == 0:
-        a, b = _kernels.halved_mean_free(fo), _kernels.halved_mean_free(fn)
+    # the 1/8 levels mean-free: a flat floor would otherwise correlate through its window
+    if coarse == 3 and off.shape[0] % 8 == 0 and off.shape[1] % 8 == 0:  # a camera's frame:
+        fo, fn, a, b = _kernels.registration_levels(off, on)  # the steps below, in one call
     else:
-        a = _area_level(fo, coarse - fine).astype(np.float32)
-        b = _area_level(fn, coarse - fine).astype(np.float32)
-        a -= a.mean()
-        b -= b.mean()
+        fo, fn = _area_level(off, fine), _area_level(on, fine)
+        if coarse - fine == 1 and fo.shape[0] % 2 == 0 and fo.shape[1] % 2 == 0:
+            a, b = _kernels.halved_mean_free(fo), _kernels.halved_mean_free(fn)
+        else:
+            a = _area_level(fo, coarse - fine).astype(np.float32)
+            b = _area_level(fn, coarse - fine).astype(np.float32)
+            a -= a.mean()
+            b -= b.mean()
     (du, dv), response = _phase_correlate(a, b)
     if response < MIN_ALIGN_RESPONSE:  # nothing to lock on (a featureless floor): leave it
         return None
