@@ -19,7 +19,8 @@ __all__ = ["band_max", "tile_flags", "merge_boxes", "tile_windows", "threshold_m
            "background_fill", "flags_from_bands", "difference_stats", "difference_fill",
            "median_of_counts", "robust_sigma_of_counts", "blob_table",
            "gaussian_blur", "refine_shift", "shift_frame", "phase_pack", "cross_power",
-           "correlation_peak", "count_at_most", "registration_levels", "frame_median", "halved_mean_free"]
+           "correlation_peak", "count_at_most", "registration_levels",
+           "cell_means_pair", "frame_median", "halved_mean_free"]
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -385,51 +386,80 @@ def cell_means(image, cell):
     sums are uint16); rows summed in vectorised loops, then the cells' columns: for ``cell`` <=
     64 four neighbouring column sums at a time, read as one 64-bit word (two shifted adds sum
     its four 16-bit lanes into the lowest, which holds at most 4 x 64 x 255 < 2^16), so that no
-    loop gathers with a stride."""
+    loop gathers with a stride (:func:`_cell_row`)."""
     H, W = image.shape
-    h, w = H // cell, W // cell
+    out = np.empty((H // cell, W // cell), np.uint8)
+    scratch = _cell_scratch(W, cell)
+    for cy in range(H // cell):
+        _cell_row(image, cy, cell, scratch, out[cy])
+    return out
+
+
+@_jit
+def cell_means_pair(a, b, cell):
+    """:func:`cell_means` of two frames of one shape, their cell rows made in turn (two memory
+    streams at once: faster than one frame after the other where the frames come from memory
+    rather than the cache)."""
+    H, W = a.shape
+    oa = np.empty((H // cell, W // cell), np.uint8)
+    ob = np.empty((H // cell, W // cell), np.uint8)
+    sa, sb = _cell_scratch(W, cell), _cell_scratch(W, cell)
+    for cy in range(H // cell):
+        _cell_row(a, cy, cell, sa, oa[cy])
+        _cell_row(b, cy, cell, sb, ob[cy])
+    return oa, ob
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _cell_scratch(W, cell):
+    """The buffers of :func:`_cell_row` for a frame W px wide: the column sums (uint16, padded
+    to whole 64-bit words), the words' lane sums and the cells' sums."""
+    w = W // cell
     n = w * cell
-    out = np.empty((h, w), np.uint8)
-    acc = np.empty(n + (-n) % 4, np.uint16)
+    return np.empty(n + (-n) % 4, np.uint16), np.empty(w * max(cell // 4, 1), np.uint64), \
+        np.empty(w, np.uint32)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _cell_row(image, cy, cell, scratch, o):
+    """Cell row cy of :func:`cell_means` into ``o`` (W // cell,) uint8."""
+    acc, wsum, hs = scratch
+    W = image.shape[1]
+    w = W // cell
+    n = w * cell
     words = acc.view(np.uint64)
     q = cell // 4
-    wsum = np.empty(w * q, np.uint64)
-    hs = np.empty(w, np.uint32)
     inv = 1.0 / (cell * cell)
     s16, s32, m16 = np.uint64(16), np.uint64(32), np.uint64(0xFFFF)
-    packed = cell % 4 == 0 and cell <= 64
-    for cy in range(h):
-        y0 = cy * cell
-        _copy_row(acc[:n], image[y0, :n])
-        for y in range(y0 + 1, y0 + cell):
-            row = image[y]
-            for i in range(n):
-                acc[i] = np.uint16(acc[i] + np.uint16(row[i]))
-        if packed:
-            for j in range(w * q):
-                t = words[j]
-                t = t + (t >> s16)
-                t = t + (t >> s32)
-                wsum[j] = t & m16
-            if q == 1:  # cells of 4 px (a loop with a stride of q gathers)
-                for cx in range(w):
-                    hs[cx] = np.uint32(wsum[cx])
-            else:
-                for cx in range(w):
-                    t = np.uint32(0)
-                    for k in range(q):
-                        t += np.uint32(wsum[cx * q + k])
-                    hs[cx] = t
+    y0 = cy * cell
+    _copy_row(acc[:n], image[y0, :n])
+    for y in range(y0 + 1, y0 + cell):
+        row = image[y]
+        for i in range(n):
+            acc[i] = np.uint16(acc[i] + np.uint16(row[i]))
+    if cell % 4 == 0 and cell <= 64:
+        for j in range(w * q):
+            t = words[j]
+            t = t + (t >> s16)
+            t = t + (t >> s32)
+            wsum[j] = t & m16
+        if q == 1:  # cells of 4 px (a loop with a stride of q gathers)
+            for cx in range(w):
+                hs[cx] = np.uint32(wsum[cx])
         else:
             for cx in range(w):
-                hs[cx] = 0
-            for k in range(cell):
-                for cx in range(w):
-                    hs[cx] += acc[cx * cell + k]
-        o = out[cy]
+                t = np.uint32(0)
+                for k in range(q):
+                    t += np.uint32(wsum[cx * q + k])
+                hs[cx] = t
+    else:
         for cx in range(w):
-            o[cx] = np.uint8(np.rint(hs[cx] * inv))
-    return out
+            hs[cx] = 0
+        for k in range(cell):
+            for cx in range(w):
+                hs[cx] += acc[cx * cell + k]
+    for cx in range(w):
+        o[cx] = np.uint8(np.rint(hs[cx] * inv))
 
 
 @_jit
@@ -1275,6 +1305,6 @@ def registration_levels(off, on):
     multiples of 8, in one call: their 1/4 levels (:func:`cell_means` of 4 x 4 px cells, for
     the Lucas-Kanade refinement) and the mean-free halves of those (:func:`halved_mean_free`,
     the phase correlation's 1/8 levels): (fo, fn, a, b)."""
-    fo, fn = cell_means(off, 4), cell_means(on, 4)
+    fo, fn = cell_means_pair(off, on, 4)
     return fo, fn, halved_mean_free(fo), halved_mean_free(fn)
 
