@@ -1061,7 +1061,8 @@ def _shifted_pixel(src, x, kx, ax, bx, out):
     W = src.shape[0]
     a = np.uint16(src[min(max(x + kx, 0), W - 1)])
     b = np.uint16(src[min(max(x + kx + 1, 0), W - 1)])
-    out[x] = np.uint16(np.uint16(a * ax + b * bx) + np.uint16(2)) >> np.uint16(2)
+    out[x] = np.uint16(np.uint16((a << np.uint16(5)) + np.uint16(bx * np.uint16(b - a)))
+                       + np.uint16(2)) >> np.uint16(2)
 
 
 @_jit
@@ -1069,15 +1070,18 @@ def _shifted_row(src, kx, ax, bx, out):
     """Row ``src`` (W,) uint8 resampled at x + kx + bx / 32 (bilinear, edges replicated) into
     ``out`` (W,) uint16 in units of 1/8 DN: (ax a + bx b + 2) >> 2 with ax = 32 - bx, a, b the
     pixels x + kx and x + kx + 1 (at most 2040, so that the vertical step's products fit 16
-    bits). ``ax`` and ``bx`` are uint16: a kernel of its own, not inlined, so that LLVM runs the
-    loop in 16-bit vector lanes (inlined into a caller with wider integers, it did not)."""
+    bits), computed as 32 a + bx (b - a) in 16-bit wrap-around arithmetic (the same value: it
+    lies in 0 .. 8160; one product instead of two). ``ax`` and ``bx`` are uint16: a kernel of
+    its own, not inlined, so that LLVM runs the loop in 16-bit vector lanes (inlined into a
+    caller with wider integers, it did not)."""
     W = src.shape[0]
     two = np.uint16(2)
     i0, i1 = max(0, -kx), min(W, W - 1 - kx)  # x with both pixels inside the row
     if i1 > i0:
         p0, p1, o = src[i0 + kx:], src[i0 + kx + 1:], out[i0:]
         for x in range(i1 - i0):
-            t = np.uint16(np.uint16(p0[x]) * ax + np.uint16(p1[x]) * bx)
+            a = np.uint16(p0[x])
+            t = np.uint16((a << np.uint16(5)) + np.uint16(bx * np.uint16(np.uint16(p1[x]) - a)))
             o[x] = np.uint16(t + two) >> two
     for x in range(0, min(i0, W)):  # the borders
         _shifted_pixel(src, x, kx, ax, bx, out)
@@ -1088,9 +1092,10 @@ def _shifted_row(src, kx, ax, bx, out):
 @_jit
 def _lerped_rows(t0, t1, ay, by, out):
     """``out`` (W,) uint8 = (ay t0 + by t1 + 128) >> 8 of two :func:`_shifted_row` rows, ay = 32 -
-    by (at most 65,280: 16-bit lanes, as there; the value rounded half up)."""
+    by (at most 65,280: 16-bit lanes and one product, as there; the value rounded half up)."""
     for x in range(out.shape[0]):
-        v = np.uint16(t0[x] * ay + t1[x] * by)
+        a = t0[x]
+        v = np.uint16((a << np.uint16(5)) + np.uint16(by * np.uint16(t1[x] - a)))
         out[x] = np.uint8(np.uint16(v + np.uint16(128)) >> np.uint16(8))
 
 
