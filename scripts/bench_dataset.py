@@ -38,6 +38,11 @@ The honest comparison on a machine of C cores: N workers of 1 thread each agains
   the pool's) when Ray is installed (``pip install 'laserbench[ray]'``); ``start-up`` is
   ``ray.init`` plus the warm-up.
 
+The three rows the scaling goal compares (the pinned one-core baseline, the warm pool, Ray) are
+built ``--rounds`` times each, interleaved (pinned, pool, Ray, pinned, pool, Ray, ...), with the
+pool and Ray kept warm throughout, so that the machine's drift over the run hits them alike;
+each keeps its fastest build (``builds``). The other rows are built ``--repeat`` times.
+
 The last line measures this machine's own ceiling in the same run: ``N`` copies of a
 compute-bound Python loop and of a memory-bound numpy job (float32 passes over 16 MB arrays,
 as the renderer's whole-frame warps and read-out), side by side in a warm pool against one
@@ -62,7 +67,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from functools import partial
 from pathlib import Path
 
@@ -242,6 +247,10 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=1,
                     help="builds per row, the fastest kept (on a loaded machine: the one the "
                          "other jobs disturbed least)")
+    ap.add_argument("--rounds", type=int, default=3,
+                    help="builds of each scaling row (the pinned one-core baseline, the warm "
+                         "pool, Ray), interleaved round by round so that the machine's drift "
+                         "hits them alike; the fastest of each kept")
     ap.add_argument("--csv", default=None, help="also write the table as CSV here")
     args = ap.parse_args(argv)
     n = args.workers
@@ -270,18 +279,22 @@ def main(argv=None) -> int:
                 goal: bool, cores_used: int | None = None) -> None:
             """One row: ``executor`` builds the spec (an int: the command with that many
             --workers, in a fresh interpreter), ``--repeat`` times; the fastest build counts."""
-            best = None
-            for _ in range(args.repeat):
-                got = once(executor)
-                best = got if best is None or got[1] < best[1] else best
-            frames, wall, cpu, d = best
+            record(name, [once(executor) for _ in range(args.repeat)], workers, threads,
+                   startup, goal, cores_used)
+
+        def record(name: str, builds: list, workers: int, threads: str, startup: float | None,
+                   goal: bool, cores_used: int | None = None) -> None:
+            """The row of ``builds`` (:func:`once`'s results): the fastest counts; every
+            build's bytes must be the first row's."""
             nonlocal ref
-            ref = d if ref is None else ref
+            ref = builds[0][3] if ref is None else ref
+            frames, wall, cpu, _ = min(builds, key=lambda b: b[1])
             rows.append({"config": name, "workers": workers, "threads": threads,
                          "cores": cores_used or cores,
                          "frames": frames, "wall_s": wall, "fps": frames / wall,
                          "startup_s": startup, "cpu_per_frame": cpu / frames, "goal": goal,
-                         "same_bytes": d == ref, "load1": os.getloadavg()[0]})
+                         "same_bytes": all(b[3] == ref for b in builds),
+                         "builds": len(builds), "load1": os.getloadavg()[0]})
 
         def once(executor) -> tuple[int, float, float, dict[str, str]]:
             """(frames, wall s, CPU s, digest) of one build."""
@@ -308,21 +321,30 @@ def main(argv=None) -> int:
         warm = partial(warm_up, spec)  # a throw-away frame: imports and kernels
         warm()  # in this process, for the one-worker rows
         run("1 worker x 1 thread", LocalExecutor(1, threads=1), 1, "1", None, False)
-        with on_one_core():
-            run("1 worker x 1 thread, on 1 core", LocalExecutor(1, threads=1), 1, "1", None,
-                False, cores_used=1)
+        # the scaling rows, round by round: pinned baseline, pool, Ray, pinned, pool, ...
+        with LocalExecutor(n, preload=WORKER_PRELOAD) as pool, \
+                (RayExecutor(num_cpus=n, preload=WORKER_PRELOAD) if have_ray
+                 else nullcontext()) as rx:
+            pool_start = pool.start(warm)
+            ray_start = rx.start(warm) if have_ray else None
+            pinned, pooled, rayed = [], [], []
+            for _ in range(max(args.rounds, 1)):
+                with on_one_core():
+                    pinned.append(once(LocalExecutor(1, threads=1)))
+                pooled.append(once(pool))
+                if have_ray:
+                    rayed.append(once(rx))
+        record("1 worker x 1 thread, on 1 core", pinned, 1, "1", None, False, cores_used=1)
         with without_scene_caches():
             run(f"1 worker x {cores} threads, no scene caches (before)",
                 LocalExecutor(1, threads=cores), 1, str(cores), None, False)
         run(f"1 worker x {cores} threads", LocalExecutor(1, threads=cores), 1, str(cores),
             None, False)
-        with LocalExecutor(n, preload=WORKER_PRELOAD) as ex:
-            run(f"{n} workers, warm pool", ex, n, f"{cores // n} each", ex.start(warm), True)
+        record(f"{n} workers, warm pool", pooled, n, f"{cores // n} each", pool_start, True)
         run("command, --workers 1", 1, 1, str(cores), None, False)
         run(f"command, --workers {n}", n, n, f"{cores // n} each", None, False)
         if have_ray:
-            with RayExecutor(num_cpus=n, preload=WORKER_PRELOAD) as ex:
-                run(f"Ray {n} CPUs, warm", ex, n, "1 each", ex.start(warm), True)
+            record(f"Ray {n} CPUs, warm", rayed, n, "1 each", ray_start, True)
 
     base, cpu_base = rows[0]["fps"], rows[0]["cpu_per_frame"]
     base_core = next(r["fps"] for r in rows if r["cores"] == 1)  # the pinned row
@@ -331,10 +353,10 @@ def main(argv=None) -> int:
              f"{args.spp}, indoor; {cores} cores, load average {load[0]:.2f} {load[1]:.2f} "
              f"{load[2]:.2f}" + ("" if have_ray else "; Ray row skipped (not installed or "
                                  "--no-ray)"),
-             "| configuration | cores | threads | frames | wall (s) | frames/s | speed-up vs 1 x 1 "
-             "| met | speed-up vs 1 x 1 on 1 core | met | goal | CPU s/frame | CPU vs 1 x 1 | "
-             "start-up (s) | same bytes |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| configuration | cores | threads | builds | frames | wall (s) | frames/s | "
+             "speed-up vs 1 x 1 | met | speed-up vs 1 x 1 on 1 core | met | goal | CPU s/frame "
+             "| CPU vs 1 x 1 | start-up (s) | same bytes |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         r["speedup"], r["speedup_core"] = r["fps"] / base, r["fps"] / base_core
         goal = GOAL * r["workers"]
@@ -342,7 +364,8 @@ def main(argv=None) -> int:
         r["met"] = ("yes" if r["speedup"] >= goal else "no") if r["goal"] else "-"
         r["met_core"] = ("yes" if r["speedup_core"] >= goal else "no") if r["goal"] else "-"
         su = "-" if r["startup_s"] is None else f"{r['startup_s']:.1f}"
-        lines.append(f"| {r['config']} | {r['cores']} | {r['threads']} | {r['frames']} | "
+        lines.append(f"| {r['config']} | {r['cores']} | {r['threads']} | {r['builds']} | "
+                     f"{r['frames']} | "
                      f"{r['wall_s']:.1f} | {r['fps']:.2f} | {r['speedup']:.2f} | {r['met']} | "
                      f"{r['speedup_core']:.2f} | {r['met_core']} | {r['goal_text']} | "
                      f"{r['cpu_per_frame']:.2f} | {r['cpu_per_frame'] / cpu_base:.2f} | "
@@ -355,12 +378,13 @@ def main(argv=None) -> int:
     if args.csv:
         buf = io.StringIO()
         cw = csv.writer(buf, lineterminator="\n")
-        cw.writerow(["configuration", "workers", "cores", "threads", "frames", "wall_s",
+        cw.writerow(["configuration", "workers", "cores", "threads", "builds", "frames", "wall_s",
                      "frames_per_s", "speedup_vs_1x1", "met", "speedup_vs_1x1_on_1_core",
                      "met_vs_1_core", "goal_speedup", "cpu_s_per_frame",
                      "cpu_vs_1x1", "startup_s", "same_bytes", "load1_after_row"])
         for r in rows:
-            cw.writerow([r["config"], r["workers"], r["cores"], r["threads"], r["frames"],
+            cw.writerow([r["config"], r["workers"], r["cores"], r["threads"], r["builds"],
+                         r["frames"],
                          f"{r['wall_s']:.3f}", f"{r['fps']:.3f}", f"{r['speedup']:.3f}",
                          r["met"], f"{r['speedup_core']:.3f}", r["met_core"],
                          f"{GOAL * r['workers']:.2f}" if r["goal"] else "",
