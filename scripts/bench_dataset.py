@@ -41,7 +41,9 @@ The honest comparison on a machine of C cores: N workers of 1 thread each agains
 The three rows the scaling goal compares (the pinned one-core baseline, the warm pool, Ray) are
 built ``--rounds`` times each, interleaved (pinned, pool, Ray, pinned, pool, Ray, ...), with the
 pool and Ray kept warm throughout, so that the machine's drift over the run hits them alike;
-each keeps its fastest build (``builds``). The other rows are built ``--repeat`` times.
+each keeps its fastest build (``builds``). Before the rounds the pool and Ray each build the
+spec once, untimed: the baseline's process built it in the first row, so its frozen crop
+renders (recorded once per crop size) exist, and the workers' are recorded there too. The other rows are built ``--repeat`` times.
 
 The last line measures this machine's own ceiling in the same run: ``N`` copies of a
 compute-bound Python loop and of a memory-bound numpy job (float32 passes over 16 MB arrays,
@@ -327,6 +329,12 @@ def main(argv=None) -> int:
                  else nullcontext()) as rx:
             pool_start = pool.start(warm)
             ray_start = rx.start(warm) if have_ray else None
+            # one untimed build each first: the pinned baseline's process has built the spec
+            # (the first row), so its frozen crop renders exist for every crop size of the
+            # spec; the workers record theirs here, not in their first timed build
+            once(pool)
+            if have_ray:
+                once(rx)
             pinned, pooled, rayed = [], [], []
             for _ in range(max(args.rounds, 1)):
                 with on_one_core():
