@@ -705,9 +705,10 @@ def _phase_correlate(a: np.ndarray, b: np.ndarray) -> tuple[tuple[float, float],
     normalised to unit magnitude, inverse DFT, quadrant swap, first maximum, weighted centroid of
     its 5 x 5 window), with the two forward DFTs made as one complex DFT of ``a + i b``
     (:func:`._detect_kernels.phase_pack`, :func:`._detect_kernels.cross_power`,
-    :func:`._detect_kernels.correlation_peak`): within 1e-3 px and 1e-3 of OpenCV's
-    (tests/test_detection_fast.py), in about half its time. DFT sizes with an odd side, whose
-    quadrant swap OpenCV makes differently, go to cv2.phaseCorrelate itself.
+    :func:`._detect_kernels.correlation_peak`): within 1e-4 px and 1e-4 of OpenCV's
+    (tests/test_detection_fast.py), in about 0.8 of its time (32 against 38 us,
+    scripts/bench_detection.py --breakdown). DFT sizes with an odd side, whose quadrant swap
+    OpenCV makes differently, go to cv2.phaseCorrelate itself.
     """
     M, N, win = _correlation_plan(a.shape)
     if M % 2 or N % 2:

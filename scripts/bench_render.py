@@ -13,7 +13,11 @@ around the ray-cast dots at 16 spp):
 - ``bake 2x2 (new default)``: the ambient light baked once per renderer on the planar faces and
   warped per frame on 2 x 2 regular sub-samples per pixel (``ambient = "auto"``,
   sim/render/bake.py);
-- ``bake 3x3``: the same on 3 x 3 sub-samples.
+- ``bake 3x3``: the same on 3 x 3 sub-samples;
+- ``bake 2x2 + vehicle body``: the new default with the vehicle's body (``[vehicle] body =
+  true``), whose sun shadow and sky occlusion each frame adds in closed form
+  (sim/render/body_light.py), scored against the mean of four 64-spp traced references with
+  the body (one is noisier there: the body turns off the traced pass's analytic sky term).
 
 Frames/s counts one full exposure (truth, render, sensor read-out, PNG encoding), measured over
 ``--frames`` consecutive hover frames after one warm-up frame (which compiles the kernels and
@@ -31,7 +35,10 @@ the mean offset from the ray-cast truth its bias. The rows ``render_sequence`` t
 path (read-out and PNG writing overlapped with rendering) on an already built renderer; the two
 ``sun`` rows do so for the same scene in direct sun (the ``sun`` lighting preset:
 the bake warps a second light, and the sun's shadow bake is finer), old and new path, without
-the error columns (the goal's error criterion is scored indoors).
+the error columns (the goal's error criterion is scored indoors); the ``realistic optics``
+rows do so for ``scenes/realistic_optics.toml`` (speckle, defocus and diffraction, the
+vehicle's body, the MT9V022's timing, the elliptical beams; 20 deg board), indoors and in sun:
+the goal holds with the opt-in models on.
 ``--profile`` adds the new default's CPU ms per frame by stage.
 """
 from __future__ import annotations
@@ -47,11 +54,13 @@ import cv2
 import numpy as np
 
 from laserbench.sim.render import backend as R
-from laserbench.sim.scene.description import Scene, with_overrides
+from laserbench.sim.scene import SCENES_DIR
+from laserbench.sim.scene.description import Scene, VehicleSpec, load_scene, with_overrides
 from laserbench.sim.scene.pose import hover_poses
 from laserbench.sim.sensor import Readout
 
 GOAL_FPS, GOAL_ERR, GOAL_NOISE = 32.0, 0.003, 0.01
+REALISTIC = SCENES_DIR / "realistic_optics.toml"
 
 
 def centroid(img, uv, half=7):
@@ -154,6 +163,8 @@ def main(argv=None):
     ]
     if args.ss1:
         configs.append(("bake 1x1", replace(base, render=replace(r, bake_ss=1))))
+    # the new default with the vehicle's body (its sun shadow and the sky it hides, per frame)
+    configs.append(("bake 2x2 + vehicle body", replace(base, vehicle=VehicleSpec(body=True))))
     load0 = os.getloadavg()[0]
     poses = hover_poses(base, args.frames + 1, np.random.default_rng(0))
     runs = [Config(n, s, poses) for n, s in configs]
@@ -169,10 +180,17 @@ def main(argv=None):
     _, sid = ref_fr.surface_map(pose)
     board = cv2.erode((sid == 1).astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
     regions = (board, np.ones_like(board))
+    # the body's reference: the body turns off the traced pass's analytic sky term on the
+    # board, so one 64-spp render is noisier (~0.3 %); the mean of four (~0.15 %) is used
+    body_fr = R.FrameRenderer(replace(base, vehicle=VehicleSpec(body=True), render=replace(
+        r, ambient="trace", spp=64, sky_samples=13)))
+    body_ref = sum((q.sun.astype(np.float64) + q.sky for q in
+                    (body_fr.passes(pose, s, False) for s in (5, 6, 7, 8)))) / 4
     rows = []
     for c in runs:
         noise, bias = c.centroid_stats(args.repeats)
-        err_board, err_all = c.background_error(pose, ref, regions)
+        err_board, err_all = c.background_error(
+            pose, body_ref if c.scene.vehicle.body else ref, regions)
         rows.append({"config": c.name, "ambient": c.fr.bake is not None and "bake" or "trace",
                      "fps": args.frames / c.wall, "cpu_s_per_frame": c.cpu / args.frames,
                      "bake_s": c.bake_s if c.fr.bake is not None else 0.0,
@@ -182,6 +200,15 @@ def main(argv=None):
     seq_rows = []
     sun = [(name.replace(" (", ", sun ("), with_overrides(sc, lighting="sun"))
            for name, sc in configs[:2]]
+    # the opt-in models on (scenes/realistic_optics.toml: speckle, diffraction, the vehicle's
+    # body, the MT9V022's timing, ...), old and new ambient path, indoors and in sun
+    real = with_overrides(load_scene(REALISTIC), inclination_deg=20.0)
+    for tag, light in ((", realistic optics (", "indoor"), (", realistic optics, sun (", "sun")):
+        for name, sc in configs[:2]:
+            sc_r = replace(with_overrides(real, lighting=light), render=replace(
+                real.render, ambient=sc.render.ambient, laser_sampling=sc.render.laser_sampling,
+                laser_spp=sc.render.laser_spp))
+            sun.append((name.replace(" (", tag), sc_r))
     with tempfile.TemporaryDirectory() as tmp:
         for c in runs[:2] + [Config(n, s, poses) for n, s in sun]:
             R.render_sequence(c.scene, 1, 0, os.path.join(tmp, "warm"), renderer=c.fr)
@@ -216,10 +243,12 @@ def main(argv=None):
     print(f"new / old frames/s through render_sequence: {new['fps'] / old['fps']:.2f}x; "
           f"goal {GOAL_FPS:g} frames/s {'met' if new['fps'] >= GOAL_FPS else 'missed'} at "
           f"this load")
-    new = next(x for x in rows if x["config"] == "render_sequence, bake 2x2, sun")
-    old = next(x for x in rows if x["config"] == "render_sequence, trace 4 spp, sun")
-    print(f"in sun: new / old {new['fps'] / old['fps']:.2f}x; {new['fps']:.1f} frames/s "
-          f"({'at or above' if new['fps'] >= GOAL_FPS else 'below'} the goal's {GOAL_FPS:g})")
+    for tag in (", sun", ", realistic optics", ", realistic optics, sun"):
+        new = next(x for x in rows if x["config"] == f"render_sequence, bake 2x2{tag}")
+        old = next(x for x in rows if x["config"] == f"render_sequence, trace 4 spp{tag}")
+        print(f"{tag[2:]}: new / old {new['fps'] / old['fps']:.2f}x; {new['fps']:.1f} frames/s "
+              f"({'at or above' if new['fps'] >= GOAL_FPS else 'below'} the goal's "
+              f"{GOAL_FPS:g})")
     for row in rows:
         row.update(goal_fps=GOAL_FPS, goal_bg_err_board=GOAL_ERR, goal_noise_px=GOAL_NOISE,
                    load_before=load0, load_after=load1)

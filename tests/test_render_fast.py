@@ -80,17 +80,141 @@ def test_bake_is_noise_free_and_same_bytes():
         assert np.array_equal(x.sun, y.sun) and np.array_equal(x.sky, y.sky)
 
 
-def test_auto_bakes_where_it_can_and_traces_the_rest(capsys):
-    """``auto`` (the default) bakes the built-in scene, traces silently with a vehicle body
-    (its shadow moves), and an explicit ``bake`` says why it cannot."""
+def test_auto_bakes_where_it_can_and_traces_the_rest(capsys, tmp_path):
+    """``auto`` (the default) bakes the built-in scene, with or without the vehicle's body,
+    traces a user's platform mesh silently, and an explicit ``bake`` says why it cannot."""
+    import trimesh
+
     assert Scene().render.ambient == "auto"
     assert render.FrameRenderer(_scene("indoor")).bake is not None
     body = replace(_scene("indoor"), vehicle=VehicleSpec(body=True))
-    assert render.FrameRenderer(body).bake is None
+    assert render.FrameRenderer(body).bake is not None
+    mesh = tmp_path / "deck.obj"
+    trimesh.creation.box((0.6, 0.6, 0.02)).export(mesh)
+    sc = _scene("indoor")
+    user = replace(sc, platform=replace(sc.platform, mesh=str(mesh)))
+    assert render.FrameRenderer(user).bake is None
     assert capsys.readouterr().err == ""
-    asked = replace(body, render=replace(body.render, ambient="bake"))
+    asked = replace(user, render=replace(user.render, ambient="bake"))
     assert render.FrameRenderer(asked).bake is None
-    assert "vehicle body" in capsys.readouterr().err
+    assert "platform mesh" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("lighting", ["indoor", "sun"])
+def test_bake_with_the_vehicle_body_matches_traced_reference(lighting):
+    """With the vehicle's body (its sun shadow and the sky it hides, added per frame in closed
+    form, sim/render/body_light.py): the baked passes against the traced render of the scene
+    with the body in it, the mean of four 64-spp renders (the body turns off the traced pass's
+    analytic sky term, so one is noisier), and the body's own effect (body against no body)
+    as large in the bake as in the traced render."""
+    def scene(body, **kw):
+        return replace(_scene(lighting, **kw), vehicle=VehicleSpec(body=body))
+
+    pose = hover_poses(scene(True), 2, np.random.default_rng(0))[1]
+    tot = lambda p: p.sun.astype(np.float64) + p.sky  # noqa: E731
+    refs, sky_ref = {}, None
+    for body in (True, False):
+        ref = render.FrameRenderer(scene(body, ambient="trace", spp=64, sky_samples=13))
+        ps = [ref.passes(pose, s, False) for s in (5, 6, 7, 8)]
+        refs[body] = sum(tot(p) for p in ps) / 4
+        sky_ref = sky_ref if sky_ref is not None else sum(p.sky.astype(np.float64) for p in ps) / 4
+    fb = render.FrameRenderer(scene(True, ambient="bake"))
+    assert fb.bake is not None and fb.bake.usable(pose)
+    p_bake = fb.passes(pose, 1, False)
+    b, r = tot(p_bake), refs[True]
+    p0 = render.FrameRenderer(scene(False, ambient="bake")).passes(pose, 1, False)
+    b0 = tot(p0)
+    _, sid = ref.surface_map(pose)
+    board = cv2.erode((sid == 1).astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    assert _rms(p_bake.sky.astype(np.float64), sky_ref, board) < 0.003
+    assert abs(float(b.mean() / r.mean()) - 1.0) < 1e-3  # no bias in the light
+    # in sun the body's shadow edge crosses the board: there, as at every edge, the 2 x 2
+    # regular rule is about as good as 4 random samples (test_bake_matches_traced_reference)
+    trace = tot(render.FrameRenderer(scene(True, ambient="trace")).passes(pose, 1, False))
+    for region in (board, np.ones_like(board)):
+        assert _rms(b, r, region) < max(0.003, 1.2 * _rms(trace, r, region))
+    # the body's effect: about 3.5 % of the light under it; the same in both, within 5 %
+    effect_bake, effect_ref = 1.0 - b.mean() / b0.mean(), 1.0 - r.mean() / refs[False].mean()
+    assert effect_ref > 0.01 and abs(effect_bake / effect_ref - 1.0) < 0.05
+    if lighting == "sun":  # the body's sun shadow lands where the traced one does
+        ref_sun = render.FrameRenderer(scene(True, ambient="trace", spp=16)).passes(
+            pose, 5, False).sun
+        ref0_sun = render.FrameRenderer(scene(False, ambient="trace", spp=16)).passes(
+            pose, 5, False).sun
+        lit = ref0_sun > 0
+        in_bake = lit & (p_bake.sun < 0.5 * p0.sun)
+        in_ref = lit & (ref_sun < 0.5 * ref0_sun)
+        assert in_ref.sum() > 0.02 * lit.size  # the shadow is in the frame
+        assert (in_bake ^ in_ref).sum() < 0.05 * in_ref.sum()
+
+
+def test_body_form_factor_and_shadow_against_ray_tests():
+    """sim/render/body_light.py against independent ray tests of the box (a slab test in the
+    body's frame): the form factor against the share of 200 k cosine-weighted rays that enter
+    the box, at points under it, tilted, off to the side and with their plane cutting the box
+    (then only the part above the plane counts); the sun shadow's hull against the rays toward
+    the sun from points of the plane."""
+    from laserbench.sim.render import body_light as bl
+
+    rng = np.random.default_rng(3)
+    veh = VehicleSpec(body=True)
+    v, tris = veh.box()
+    sx, sy, sz = veh.size_m
+    lo = np.array([-sx / 2, -sy / 2, -veh.clearance_m - sz])
+    hi = np.array([sx / 2, sy / 2, -veh.clearance_m])
+    ang = np.radians([10.0, -7.0, 25.0])
+    Rb = cv2.Rodrigues(ang)[0]
+    Q = np.array([0.1, -0.05, -1.0])
+    V = bl.body_world(v, Rb, Q)
+
+    def enters(x, d):  # (m,) rays x + t d, t > 0, entering the box
+        o, db = (x - Q) @ Rb, d @ Rb
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t1, t2 = (lo - o) / db, (hi - o) / db
+        tmin = np.nanmax(np.minimum(t1, t2), 1)
+        tmax = np.nanmin(np.maximum(t1, t2), 1)
+        return tmax >= np.maximum(tmin, 0.0)
+
+    def frame(n):
+        a = np.array([1.0, 0, 0]) if abs(n[0]) < 0.9 else np.array([0, 1.0, 0])
+        e1 = np.cross(n, a)
+        e1 /= np.linalg.norm(e1)
+        return e1, np.cross(n, e1)
+
+    m = 200_000
+    cases = [((0.0, 0.0, 0.0), (0, 0, -1.0)), ((0.3, 0.2, -0.1), (0.3, 0.0, -1.0)),
+             ((0.6, -0.4, 0.2), (-0.2, 0.1, -1.0)), ((0.35, 0.0, -0.9), (-1.0, 0.0, 1.5))]
+    for k, (x, n) in enumerate(cases):
+        x, n = np.array(x), np.array(n) / np.linalg.norm(n)
+        if k == 3:  # this plane cuts the box
+            assert np.any((V - x) @ n < 0) and np.any((V - x) @ n > 0)
+        P, counts, N = bl.clip_above(V, tris, x, n)
+        F = bl.form_factor(x[None], n, P, counts, N)[0]
+        e1, e2 = frame(n)
+        u1, u2 = rng.random(m), rng.random(m)
+        r, phi = np.sqrt(u1), 2 * np.pi * u2
+        d = (r * np.cos(phi))[:, None] * e1 + (r * np.sin(phi))[:, None] * e2 \
+            + np.sqrt(1 - u1)[:, None] * n
+        share = enters(np.broadcast_to(x, (m, 3)), d).mean()
+        assert share > 0.005
+        assert abs(F - share) < 4 * np.sqrt(share / m) + 1e-4, (x, n, F, share)
+    # the sun's shadow on a tilted plane below the body
+    n = np.array([0.2, 0.1, -1.0])
+    n /= np.linalg.norm(n)
+    o = np.array([0.0, 0.0, 0.3])
+    e1, e2 = frame(n)
+    to_sun = np.array([0.4, -0.3, -1.0])
+    to_sun /= np.linalg.norm(to_sun)
+    P, counts, _ = bl.clip_above(V, tris, o, n)
+    hull = bl.sun_shadow(P, counts, o, e1, e2, n, to_sun)
+    st = rng.uniform(-1.5, 1.5, (60_000, 2))
+    X = o + st[:, :1] * e1 + st[:, 1:] * e2
+    hit = enters(X, np.broadcast_to(to_sun, X.shape))
+    inside = np.array([cv2.pointPolygonTest(hull.astype(np.float32), (float(a), float(b)), True)
+                       for a, b in st])
+    assert hit.sum() > 500
+    clear = np.abs(inside) > 1e-4  # away from the outline (float32 hull)
+    assert np.array_equal(hit[clear], (inside > 0)[clear])
 
 
 def test_uniform_bake_tiles_answer_only_when_every_texel_read_agrees():

@@ -80,6 +80,9 @@ from laserbench.sim.seeds import (BAKE_SKY, SECOND_CROP_BATCH, SEQUENCE_EXPOSURE
 #: Electron radiances are multiplied by this before they reach Mitsuba's float32 (and divided
 #: after), keeping the values near 1.
 RENDER_SCALE = 1e-18
+#: Where the vehicle's body is parked while the bake's ray tests run (world z, m; e3 is down):
+#: far below any floor (sim/render/body_light.py adds the body's light to baked frames).
+BODY_PARKED_Z = 1.0e4
 #: Largest relative error per axis of the regular laser grid's midpoint rule on the narrowest
 #: dot (:meth:`FrameRenderer.laser_samples`).
 LASER_GRID_ERROR = 1e-4
@@ -336,6 +339,9 @@ class FrameRenderer:
             self._occ_sensor_params = mi.traverse(self._occ_sensor)
         self._laser_params = self._ambient_params
         self.bake = self._make_bake()
+        self._body_parked = False
+        if sc.vehicle.body and self.bake is not None:  # until a traced frame places it
+            self._place_body(None)
         self._crop = 0
         self._dot_kernels, self._defocus_radius = [], 0.0
         if self.crop_mode:
@@ -390,7 +396,8 @@ class FrameRenderer:
             w.sun_e * RENDER_SCALE, w.sky_e * RENDER_SCALE, sc.lighting.sun_direction,
             self, [self._footprint_m(p) for p in self.parts],
             sc.render.bake_ss, BAKE_SKY,
-            top_plane=(p3, float(p3 @ np.asarray(sc.platform.top_centre, float))))
+            top_plane=(p3, float(p3 @ np.asarray(sc.platform.top_centre, float))),
+            body=sc.vehicle.box() if sc.vehicle.body else None)
 
     def sun_blocked(self, X: np.ndarray, to_sun: np.ndarray) -> np.ndarray:
         """(m,) bool: the ray from each point ``X`` (m, 3) toward ``to_sun`` (3,) hits a surface
@@ -525,17 +532,31 @@ class FrameRenderer:
         phi = self._orientation[j]
         return math.cos(phi) * ref + math.sin(phi) * np.cross(d, ref)
 
+    def _place_body(self, world: np.ndarray | None) -> None:
+        """Put the vehicle's body at ``world`` (8, 3) vertices in the ambient scene, or park it
+        (None): all its vertices at one point :data:`BODY_PARKED_Z` below the floor, where no
+        ray of the scene meets it."""
+        if world is None:
+            world = np.tile([0.0, 0.0, BODY_PARKED_Z], (len(self.scene.vehicle.box()[0]), 1))
+        self._ambient_params["vehicle.vertex_positions"] = mi.Float(
+            world.astype(np.float32).ravel())
+        self._ambient_params.update()
+        self._body_parked = bool(np.all(world[:, 2] == BODY_PARKED_Z))
+
     def _set_pose(self, pose: Pose, truth: FrameTruth | None = None,
                   camera: bool = True) -> None:
         """Place the vehicle's body, the full-frame sensors (``camera``: not needed when the
         ambient pass comes from the bake) and the lasers at ``pose``."""
         M = mi.ScalarTransform4f(world_from_camera(pose).tolist())
         if self.scene.vehicle.body:  # the body moves with the vehicle
-            v, _ = self.scene.vehicle.box()
-            world = v @ np.asarray(pose.R).T + np.asarray(pose.position)
-            self._ambient_params["vehicle.vertex_positions"] = mi.Float(
-                world.astype(np.float32).ravel())
-            self._ambient_params.update()
+            # a traced frame needs it in the scene; a baked frame (camera False) adds it in
+            # closed form (sim/render/body_light.py), and the bake's ray tests, made while
+            # planning that frame, must not see it: it is parked, a point far below the floor
+            if camera:
+                v, _ = self.scene.vehicle.box()
+                self._place_body(v @ np.asarray(pose.R).T + np.asarray(pose.position))
+            elif not self._body_parked:
+                self._place_body(None)
         if camera:
             self._sensor_params["to_world"] = M
             self._sensor_params.update()

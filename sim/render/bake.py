@@ -30,9 +30,12 @@ as the sun's visibility on a face nothing shadows, is a constant there, not warp
 box-averaged to pixels: the traced pass's box pixel filter with a regular
 ``ss x ss`` rule in place of random samples, so the pass has no sampling noise at all.
 
+The vehicle's body (``[vehicle] body = true``) moves with the pose, so it is not baked: each
+frame adds its sun shadow and the sky it hides to the faces it draws, in closed form
+(:mod:`.body_light`).
+
 Limits: faces must be planar convex polygons with affine texture coordinates (the built-in
-board, post and floor are; a user's platform mesh is not accepted), no vehicle body (its shadow
-moves with the pose), pinhole render camera (distortion is the usual radiometric remap after
+board, post and floor are; a user's platform mesh is not accepted), pinhole render camera (distortion is the usual radiometric remap after
 it). The floor's bake covers the board's and post's sun shadow and sky occlusion out to
 :data:`SKY_MARGIN_IN_HEIGHTS` times the tallest part's height; beyond it the floor is open sky
 (the occlusion left out there is below 0.1 % of the sky term for the default board).
@@ -47,6 +50,7 @@ import cv2
 import numba
 import numpy as np
 
+from laserbench.sim.render import body_light
 from laserbench.sim.seeds import seed_sequence
 
 __all__ = ["TILE", "SKY_TILE", "SUN_TEXEL_IN_FOOTPRINTS", "SKY_TEXEL_M", "SKY_RAYS", "SKY_MARGIN_IN_HEIGHTS",
@@ -72,6 +76,9 @@ TILE = 64
 #: Side of a sky bake tile, texels (24 cm at :data:`SKY_TEXEL_M`: a frame bakes about the floor
 #: it sees, at :data:`SKY_RAYS` rays per texel; 64-texel tiles were 1.9 m and baked 10 x more).
 SKY_TILE = 8
+#: Node spacing of the vehicle body's sky form factor over a rect, sub-samples (it varies over
+#: the body's distance, a metre: bilinear between nodes 16 px apart at 2 x 2 is exact to 1e-6).
+BODY_GRID = 32
 #: Largest texel count of one face's sun bake; beyond it the texel grows (said by ``texel_m``).
 MAX_BAKE_TEXELS = 24_000_000
 #: Largest albedo map tiled out for one face's warp (else OpenCV's slower wrapping border).
@@ -148,8 +155,6 @@ def unsupported_reason(scene, variant: str) -> str | None:
         return "the scalar variant has no vectorised ray tests"
     if scene.platform.mesh:
         return "a user's platform mesh (faces not known planar and convex)"
-    if scene.vehicle.body:
-        return "the vehicle body's shadow moves with the pose"
     return None
 
 
@@ -168,13 +173,19 @@ def _fib_lattice(n: int) -> np.ndarray:
 class _Draw:
     """One warp of a face over an image rect of sub-samples: the albedo's (map, matrix,
     border) and per light (channel, scale, None for a constant light or the bake's (values,
-    matrix, value outside)); ``mask`` (uint8) marks the sub-samples the face shows."""
+    matrix, value outside)); ``mask`` (uint8) marks the sub-samples the face shows. With the
+    vehicle's body (:mod:`.body_light`): ``sun_mask`` (uint8) the sub-samples the face shows
+    outside the body's sun shadow (None: no shadow in the rect), ``sky_loss`` the body's form
+    factor on a coarse grid, its (2, 3) map from rect sub-samples and the sky's scale without
+    the bake (None: no body)."""
 
     rect: tuple
     size: tuple
     mask: np.ndarray
     albedo: tuple
     light: list
+    sun_mask: np.ndarray | None = None
+    sky_loss: tuple | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -297,8 +308,12 @@ class AmbientBake:
     """
 
     def __init__(self, faces, parts, albedo, k, sun_e, sky_e, sun_dir, tracer, footprint_m, ss,
-                 seed, top_plane=None):
+                 seed, top_plane=None, body=None):
         self.faces, self.parts, self.ss = faces, parts, int(ss)
+        #: the vehicle's body: (body-frame vertices (8, 3), outward triangles (12, 3)) or None
+        self.body = body
+        #: the highest point of the faces (world up is -e3): the body must be above it
+        self.top_height = max(float(-(f.world(f.polygon)[:, 2]).min()) for f in faces)
         self.albedo = [np.ascontiguousarray(a, np.float32) for a in albedo]
         self.k = k
         self.sun_e, self.sky_e = float(sun_e), float(sky_e)
@@ -406,7 +421,12 @@ class AmbientBake:
 
     # ---------------------------------------------------------------- per frame
     def usable(self, pose) -> bool:
-        """Whether the painter's order holds at ``pose`` (camera above the board's top plane)."""
+        """Whether the painter's order holds at ``pose`` (camera above the board's top plane)
+        and the vehicle's body, if any, is above every face (above their horizon)."""
+        if self.body is not None:
+            V = body_light.body_world(self.body[0], pose.R, pose.position)
+            if float(-V[:, 2].max()) <= self.top_height + 1e-6:
+                return False
         if self.top_plane is None:
             return True
         p3, off = self.top_plane
@@ -453,6 +473,7 @@ class AmbientBake:
             y1 = int(min(math.ceil(sub[:, 1].max()) + 1, Hs))
             polys[i] = (x0, y0, x1, y1, sub)
         lights = [(c, e) for c, e in ((0, self.sun_e), (1, self.sky_e)) if e > 0]
+        V = None if self.body is None else body_light.body_world(self.body[0], R, Q)
         cover = np.zeros((Hs, Ws), bool)  # sub-samples a nearer face already owns
         draws = []
         for i, (x0, y0, x1, y1, sub) in reversed(list(polys.items())):  # nearest first
@@ -470,9 +491,10 @@ class AmbientBake:
             Hf = K @ np.column_stack([R.T @ f.e1, R.T @ f.e2, R.T @ (f.origin - Q)])
             sub_to_plane = np.linalg.inv(Hf) @ S  # sub-sample (X, Y, 1) -> (s, t, 1)
             src = self._albedo_source(f, sub_to_plane @ _offset(x0, y0), (x1 - x0, y1 - y0))
+            body = None if V is None else self._body_on(f, i, V)
             if not occluded:  # nothing nearer: one warp of the whole ROI
                 draws.append(self._warps(i, sub_to_plane, src, (x0, y0, x1, y1),
-                                         mask.view(np.uint8), lights))
+                                         mask.view(np.uint8), lights, body))
                 continue
             # else warp only the tiles of the ROI where it shows (the floor behind the board)
             for ty in range(y0, y1, CULL_TILE):
@@ -481,13 +503,58 @@ class AmbientBake:
                     if m.any():
                         rect = (tx, ty, tx + m.shape[1], ty + m.shape[0])
                         draws.append(self._warps(i, sub_to_plane, src, rect, m.view(np.uint8),
-                                                 lights))
+                                                 lights, body))
         return _Plan((H, W), ss, [c for c, _ in lights], draws)
 
-    def _warps(self, i, sub_to_plane, src, rect, mask, lights) -> "_Draw":
+    def _body_on(self, f: Face, i: int, V: np.ndarray) -> tuple:
+        """The vehicle's body (world vertices ``V``) as face ``f`` sees it: its triangles
+        clipped to the face's outer side (:func:`.body_light.clip_above`) and its sun shadow
+        on the face's plane (None where there is none)."""
+        P, counts, N = body_light.clip_above(V, self.body[1], f.origin, f.n)
+        shadow = None
+        if self.sun_e > 0 and self.open_sun[i] > 0:
+            shadow = body_light.sun_shadow(P, counts, f.origin, f.e1, f.e2, f.n, self.to_sun)
+        return P, counts, N, shadow
+
+    def _body_light(self, f: Face, body: tuple, dst_to_plane: np.ndarray, size, mask,
+                    lights) -> tuple:
+        """(sun mask, sky loss) of :class:`_Draw` for the body as face ``f`` sees it
+        (:meth:`_body_on`) over a rect of ``size`` whose sub-samples ``dst_to_plane`` maps to
+        the plane; ``mask`` the sub-samples the face shows there."""
+        P, counts, N, shadow = body
+        channels = {c for c, _ in lights}
+        sun_mask = sky_loss = None
+        if 0 in channels and shadow is not None:
+            to_rect = np.linalg.inv(dst_to_plane)
+            poly = _clip_line(shadow, *to_rect[2], 1e-9 * float(np.abs(to_rect[2]).max()))
+            if len(poly) >= 3:
+                ph = np.column_stack([poly, np.ones(len(poly))]) @ to_rect.T
+                sub = _clip_box(ph[:, :2] / ph[:, 2:], -2.0 * sum(size), 3.0 * sum(size))
+                if len(sub) >= 3:
+                    shaded = _convex_mask(sub, 0, 0, size[0], size[1])
+                    if shaded.any():
+                        sun_mask = mask & (1 - shaded)
+        if 1 in channels and len(P):
+            G = BODY_GRID
+            gx = np.arange(0, size[0] + G, G, dtype=float)[: -(-(size[0] - 1) // G) + 1]
+            gy = np.arange(0, size[1] + G, G, dtype=float)[: -(-(size[1] - 1) // G) + 1]
+            xx, yy = np.meshgrid(gx, gy)
+            h = np.stack([xx, yy, np.ones_like(xx)], -1) @ dst_to_plane.T
+            w = h[..., 2:]
+            st = h[..., :2] / np.where(np.abs(w) > 1e-12, w, 1e-12)
+            X = f.world(st.reshape(-1, 2))
+            F = body_light.form_factor(np.ascontiguousarray(X), f.n, P, counts, N)
+            F = np.where(w.reshape(-1) > 0, F, 0.0)  # beyond the horizon: not shown
+            sky_scale = float(self.k[f.part][1] * self.sky_e)  # as _warps' sky scale
+            sky_loss = (F.reshape(xx.shape).astype(np.float32),
+                        np.array([[1.0 / G, 0, 0], [0, 1.0 / G, 0]]), sky_scale)
+        return sun_mask, sky_loss
+
+    def _warps(self, i, sub_to_plane, src, rect, mask, lights, body=None) -> "_Draw":
         """Face ``i``'s warps at the sub-samples of ``rect`` = (x0, y0, x1, y1) where ``mask``
         (uint8, the rect's shape) is set, its bake tiles baked; ``sub_to_plane`` (3, 3) maps
-        sub-samples to the face's plane, ``src`` is its :meth:`_albedo_source`."""
+        sub-samples to the face's plane, ``src`` is its :meth:`_albedo_source`; ``body`` the
+        vehicle's body as the face sees it (:meth:`_body_on`) or None."""
         x0, y0, x1, y1 = rect
         f = self.faces[i]
         dst_to_plane = sub_to_plane @ _offset(x0, y0)  # rect sub-sample -> (s, t, 1)
@@ -512,7 +579,10 @@ class AmbientBake:
                 light.append((c, scale * u, None))
             else:  # the bake's values as they are now (tiles once filled never change)
                 light.append((c, scale, (g.values, g.from_plane() @ dst_to_plane, open_value)))
-        return _Draw(rect, size, mask, albedo, light)
+        if body is None:
+            return _Draw(rect, size, mask, albedo, light)
+        sun_mask, sky_loss = self._body_light(f, body, dst_to_plane, size, mask, lights)
+        return _Draw(rect, size, mask, albedo, light, sun_mask, sky_loss)
 
     @staticmethod
     def draw(plan: "_Plan") -> np.ndarray:
@@ -526,16 +596,29 @@ class AmbientBake:
             a = cv2.warpPerspective(amap, M, d.size, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                                     borderMode=border)
             for c, scale, bake in d.light:
-                if bake is None:
+                loss = None  # the body's form factor over the rect (sky only)
+                if c == 1 and d.sky_loss is not None:
+                    grid, Mg, _ = d.sky_loss
+                    loss = cv2.warpAffine(grid, Mg, d.size,
+                                          flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                          borderMode=cv2.BORDER_REPLICATE)
+                if bake is None and loss is None:
                     val = cv2.multiply(a, scale)
+                elif bake is None:  # scale = k u: a (k u - k F)
+                    loss *= np.float32(-d.sky_loss[2])
+                    loss += np.float32(scale)
+                    val = cv2.multiply(a, loss)
                 else:
                     values, Mb, outside = bake
                     b = cv2.warpPerspective(values, Mb, d.size,
                                             flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                                             borderMode=cv2.BORDER_CONSTANT,
                                             borderValue=float(outside))
+                    if loss is not None:
+                        b = cv2.subtract(b, loss)
                     val = cv2.multiply(a, b, scale=scale)
-                cv2.copyTo(val, d.mask, planes[c][y0:y1, x0:x1])
+                m = d.sun_mask if c == 0 and d.sun_mask is not None else d.mask
+                cv2.copyTo(val, m, planes[c][y0:y1, x0:x1])
         out = np.zeros((H, W, 3), np.float32)
         for c, plane in planes.items():
             out[..., c] = plane if ss == 1 else cv2.resize(plane, (W, H),
@@ -635,6 +718,20 @@ def _clip(P: np.ndarray, axis: int, bound: float, sign: float) -> np.ndarray:
         if (da >= 0) != (db >= 0):
             out.append(a + (da / (da - db)) * (b - a))
     return np.array(out).reshape(-1, P.shape[1])
+
+
+def _clip_line(P: np.ndarray, a: float, b: float, c: float, eps: float = 0.0) -> np.ndarray:
+    """Convex polygon (k, 2) clipped to a x + b y + c >= eps (Sutherland-Hodgman)."""
+    out = []
+    k = len(P)
+    for j in range(k):
+        p, q = P[j], P[(j + 1) % k]
+        dp, dq = a * p[0] + b * p[1] + c - eps, a * q[0] + b * q[1] + c - eps
+        if dp >= 0:
+            out.append(p)
+        if (dp >= 0) != (dq >= 0):
+            out.append(p + (dp / (dp - dq)) * (q - p))
+    return np.array(out).reshape(-1, 2)
 
 
 def _clip_near(P: np.ndarray, z_near: float) -> np.ndarray:
