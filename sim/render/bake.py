@@ -174,18 +174,17 @@ class _Draw:
     """One warp of a face over an image rect of sub-samples: the albedo's (map, matrix,
     border) and per light (channel, scale, None for a constant light or the bake's (values,
     matrix, value outside)); ``mask`` (uint8) marks the sub-samples the face shows. With the
-    vehicle's body (:mod:`.body_light`): ``sun_mask`` (uint8) the sub-samples the face shows
-    outside the body's sun shadow (None: no shadow in the rect), ``sky_loss`` the body's form
-    factor on a coarse grid, its (2, 3) map from rect sub-samples and the sky's scale without
-    the bake (None: no body)."""
+    vehicle's body (:mod:`.body_light`), ``body`` holds what :func:`_body_light` needs to add
+    it (the face, the body as the face sees it, the rect's map to the plane, whether the sun
+    is drawn, the sky's scale without the bake); :meth:`AmbientBake.draw` computes it, on the
+    warp threads rather than the thread that plans (numba and OpenCV release the GIL)."""
 
     rect: tuple
     size: tuple
     mask: np.ndarray
     albedo: tuple
     light: list
-    sun_mask: np.ndarray | None = None
-    sky_loss: tuple | None = None
+    body: tuple | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -516,40 +515,6 @@ class AmbientBake:
             shadow = body_light.sun_shadow(P, counts, f.origin, f.e1, f.e2, f.n, self.to_sun)
         return P, counts, N, shadow
 
-    def _body_light(self, f: Face, body: tuple, dst_to_plane: np.ndarray, size, mask,
-                    lights) -> tuple:
-        """(sun mask, sky loss) of :class:`_Draw` for the body as face ``f`` sees it
-        (:meth:`_body_on`) over a rect of ``size`` whose sub-samples ``dst_to_plane`` maps to
-        the plane; ``mask`` the sub-samples the face shows there."""
-        P, counts, N, shadow = body
-        channels = {c for c, _ in lights}
-        sun_mask = sky_loss = None
-        if 0 in channels and shadow is not None:
-            to_rect = np.linalg.inv(dst_to_plane)
-            poly = _clip_line(shadow, *to_rect[2], 1e-9 * float(np.abs(to_rect[2]).max()))
-            if len(poly) >= 3:
-                ph = np.column_stack([poly, np.ones(len(poly))]) @ to_rect.T
-                sub = _clip_box(ph[:, :2] / ph[:, 2:], -2.0 * sum(size), 3.0 * sum(size))
-                if len(sub) >= 3:
-                    shaded = _convex_mask(sub, 0, 0, size[0], size[1])
-                    if shaded.any():
-                        sun_mask = mask & (1 - shaded)
-        if 1 in channels and len(P):
-            G = BODY_GRID
-            gx = np.arange(0, size[0] + G, G, dtype=float)[: -(-(size[0] - 1) // G) + 1]
-            gy = np.arange(0, size[1] + G, G, dtype=float)[: -(-(size[1] - 1) // G) + 1]
-            xx, yy = np.meshgrid(gx, gy)
-            h = np.stack([xx, yy, np.ones_like(xx)], -1) @ dst_to_plane.T
-            w = h[..., 2:]
-            st = h[..., :2] / np.where(np.abs(w) > 1e-12, w, 1e-12)
-            X = f.world(st.reshape(-1, 2))
-            F = body_light.form_factor(np.ascontiguousarray(X), f.n, P, counts, N)
-            F = np.where(w.reshape(-1) > 0, F, 0.0)  # beyond the horizon: not shown
-            sky_scale = float(self.k[f.part][1] * self.sky_e)  # as _warps' sky scale
-            sky_loss = (F.reshape(xx.shape).astype(np.float32),
-                        np.array([[1.0 / G, 0, 0], [0, 1.0 / G, 0]]), sky_scale)
-        return sun_mask, sky_loss
-
     def _warps(self, i, sub_to_plane, src, rect, mask, lights, body=None) -> "_Draw":
         """Face ``i``'s warps at the sub-samples of ``rect`` = (x0, y0, x1, y1) where ``mask``
         (uint8, the rect's shape) is set, its bake tiles baked; ``sub_to_plane`` (3, 3) maps
@@ -581,8 +546,10 @@ class AmbientBake:
                 light.append((c, scale, (g.values, g.from_plane() @ dst_to_plane, open_value)))
         if body is None:
             return _Draw(rect, size, mask, albedo, light)
-        sun_mask, sky_loss = self._body_light(f, body, dst_to_plane, size, mask, lights)
-        return _Draw(rect, size, mask, albedo, light, sun_mask, sky_loss)
+        channels = {c for c, _ in lights}
+        sky_scale = float(self.k[f.part][1] * self.sky_e) if 1 in channels else None
+        return _Draw(rect, size, mask, albedo, light,
+                     (f, body, dst_to_plane, 0 in channels, sky_scale))
 
     @staticmethod
     def draw(plan: "_Plan") -> np.ndarray:
@@ -595,17 +562,22 @@ class AmbientBake:
             amap, M, border = d.albedo
             a = cv2.warpPerspective(amap, M, d.size, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                                     borderMode=border)
+            sun_mask = sky_loss = None
+            if d.body is not None:
+                f, body, dst_to_plane, sun, sky_scale = d.body
+                sun_mask, sky_loss = _body_light(f, body, dst_to_plane, d.size, d.mask, sun,
+                                                 sky_scale)
             for c, scale, bake in d.light:
                 loss = None  # the body's form factor over the rect (sky only)
-                if c == 1 and d.sky_loss is not None:
-                    grid, Mg, _ = d.sky_loss
+                if c == 1 and sky_loss is not None:
+                    grid, Mg, _ = sky_loss
                     loss = cv2.warpAffine(grid, Mg, d.size,
                                           flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                                           borderMode=cv2.BORDER_REPLICATE)
                 if bake is None and loss is None:
                     val = cv2.multiply(a, scale)
                 elif bake is None:  # scale = k u: a (k u - k F)
-                    loss *= np.float32(-d.sky_loss[2])
+                    loss *= np.float32(-sky_loss[2])
                     loss += np.float32(scale)
                     val = cv2.multiply(a, loss)
                 else:
@@ -617,7 +589,7 @@ class AmbientBake:
                     if loss is not None:
                         b = cv2.subtract(b, loss)
                     val = cv2.multiply(a, b, scale=scale)
-                m = d.sun_mask if c == 0 and d.sun_mask is not None else d.mask
+                m = sun_mask if c == 0 and sun_mask is not None else d.mask
                 cv2.copyTo(val, m, planes[c][y0:y1, x0:x1])
         out = np.zeros((H, W, 3), np.float32)
         for c, plane in planes.items():
@@ -662,6 +634,42 @@ class AmbientBake:
         shift = np.array([[1, 0, -w * math.floor(c[0] / w)], [0, 1, -h * math.floor(c[1] / h)],
                           [0, 0, 1.0]])
         return a, shift, cv2.BORDER_WRAP
+
+
+def _body_light(f: Face, body: tuple, dst_to_plane: np.ndarray, size, mask: np.ndarray,
+                sun: bool, sky_scale: float | None) -> tuple:
+    """(sun mask, sky loss) for the vehicle's body as face ``f`` sees it
+    (:meth:`AmbientBake._body_on`) over a rect of ``size`` whose sub-samples ``dst_to_plane``
+    maps to the plane, ``mask`` the sub-samples the face shows there: the sub-samples it shows
+    outside the body's sun shadow (None: no shadow in the rect, or ``sun`` False), and the
+    body's form factor on nodes :data:`BODY_GRID` sub-samples apart with its (2, 3) map from
+    rect sub-samples and ``sky_scale`` (None: no sky)."""
+    P, counts, N, shadow = body
+    sun_mask = sky_loss = None
+    if sun and shadow is not None:
+        to_rect = np.linalg.inv(dst_to_plane)
+        poly = _clip_line(shadow, *to_rect[2], 1e-9 * float(np.abs(to_rect[2]).max()))
+        if len(poly) >= 3:
+            ph = np.column_stack([poly, np.ones(len(poly))]) @ to_rect.T
+            sub = _clip_box(ph[:, :2] / ph[:, 2:], -2.0 * sum(size), 3.0 * sum(size))
+            if len(sub) >= 3:
+                shaded = _convex_mask(sub, 0, 0, size[0], size[1])
+                if shaded.any():
+                    sun_mask = mask & (1 - shaded)
+    if sky_scale is not None and len(P):
+        G = BODY_GRID
+        gx = np.arange(0, size[0] + G, G, dtype=float)[: -(-(size[0] - 1) // G) + 1]
+        gy = np.arange(0, size[1] + G, G, dtype=float)[: -(-(size[1] - 1) // G) + 1]
+        xx, yy = np.meshgrid(gx, gy)
+        h = np.stack([xx, yy, np.ones_like(xx)], -1) @ dst_to_plane.T
+        w = h[..., 2:]
+        st = h[..., :2] / np.where(np.abs(w) > 1e-12, w, 1e-12)
+        X = f.world(st.reshape(-1, 2))
+        F = body_light.form_factor(np.ascontiguousarray(X), f.n, P, counts, N)
+        F = np.where(w.reshape(-1) > 0, F, 0.0)  # beyond the horizon: not shown
+        sky_loss = (F.reshape(xx.shape).astype(np.float32),
+                    np.array([[1.0 / G, 0, 0], [0, 1.0 / G, 0]]), sky_scale)
+    return sun_mask, sky_loss
 
 
 def _inside(v: np.ndarray, f: Face) -> bool:
