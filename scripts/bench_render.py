@@ -38,7 +38,9 @@ the bake warps a second light, and the sun's shadow bake is finer), old and new 
 the error columns (the goal's error criterion is scored indoors); the ``realistic optics``
 rows do so for ``scenes/realistic_optics.toml`` (speckle, defocus and diffraction, the
 vehicle's body, the MT9V022's timing, the elliptical beams; 20 deg board), indoors and in sun:
-the goal holds with the opt-in models on.
+the goal holds with the opt-in models on; the ``all optics, sun`` rows add a 10 nm band-pass
+at the laser line (the filter's angle model) and a radial-tangential lens (the radiometric
+remap onto the distorted pixels) to those.
 ``--profile`` adds the new default's CPU ms per frame by stage.
 """
 from __future__ import annotations
@@ -61,6 +63,8 @@ from laserbench.sim.sensor import Readout
 
 GOAL_FPS, GOAL_ERR, GOAL_NOISE = 32.0, 0.003, 0.01
 REALISTIC = SCENES_DIR / "realistic_optics.toml"
+#: OpenCV (k1, k2, p1, p2, k3) of the ``all optics`` rows: a mild barrel lens, as the tests use
+LENS_DISTORTION = (-0.12, 0.03, 0.0012, -0.0009, 0.004)
 
 
 def centroid(img, uv, half=7):
@@ -203,11 +207,18 @@ def main(argv=None):
     # the opt-in models on (scenes/realistic_optics.toml: speckle, diffraction, the vehicle's
     # body, the MT9V022's timing, ...), old and new ambient path, indoors and in sun
     real = with_overrides(load_scene(REALISTIC), inclination_deg=20.0)
-    for tag, light in ((", realistic optics (", "indoor"), (", realistic optics, sun (", "sun")):
+    # ... and with every optics model on: a 10 nm band-pass at the laser line (its angle
+    # model) and a radial-tangential lens (the radiometric remap) as well
+    allopt = with_overrides(real, bandpass_fwhm_nm=10.0)
+    allopt = replace(allopt, rig=replace(allopt.rig, camera=replace(
+        allopt.rig.camera, distortion=LENS_DISTORTION)))
+    for tag, sc_base, light in ((", realistic optics (", real, "indoor"),
+                                (", realistic optics, sun (", real, "sun"),
+                                (", all optics, sun (", allopt, "sun")):
         for name, sc in configs[:2]:
-            sc_r = replace(with_overrides(real, lighting=light), render=replace(
-                real.render, ambient=sc.render.ambient, laser_sampling=sc.render.laser_sampling,
-                laser_spp=sc.render.laser_spp))
+            sc_r = replace(with_overrides(sc_base, lighting=light), render=replace(
+                sc_base.render, ambient=sc.render.ambient,
+                laser_sampling=sc.render.laser_sampling, laser_spp=sc.render.laser_spp))
             sun.append((name.replace(" (", tag), sc_r))
     with tempfile.TemporaryDirectory() as tmp:
         for c in runs[:2] + [Config(n, s, poses) for n, s in sun]:
@@ -243,7 +254,7 @@ def main(argv=None):
     print(f"new / old frames/s through render_sequence: {new['fps'] / old['fps']:.2f}x; "
           f"goal {GOAL_FPS:g} frames/s {'met' if new['fps'] >= GOAL_FPS else 'missed'} at "
           f"this load")
-    for tag in (", sun", ", realistic optics", ", realistic optics, sun"):
+    for tag in (", sun", ", realistic optics", ", realistic optics, sun", ", all optics, sun"):
         new = next(x for x in rows if x["config"] == f"render_sequence, bake 2x2{tag}")
         old = next(x for x in rows if x["config"] == f"render_sequence, trace 4 spp{tag}")
         print(f"{tag[2:]}: new / old {new['fps'] / old['fps']:.2f}x; {new['fps']:.1f} frames/s "

@@ -38,6 +38,7 @@ from laserbench.sim.scene import spectra
 from laserbench.sim.scene.description import LaserSpec, LightingSpec, OpticsSpec, SensorSpec
 from laserbench.sim.optics.filter import BandPass
 from laserbench.sim.poisson import fast_deviate, slow_deviate
+from laserbench.sim.resample import apply_operator, footprint_operator
 from laserbench.sim.xoshiro import next_word, seed_state
 from laserbench.sim.ziggurat import FI, KI, WI, fast_normal, slow_normal
 from laserbench.sim.scene.spectra import WAVELENGTHS_NM, integrate, photons_per_joule
@@ -559,21 +560,26 @@ class RenderCamera:
         """(H, W) render-camera v seen by each real pixel's centre (None: no resampling)."""
         return None if self.maps is None else self.maps.mean(axis=0)[..., 1]
 
+    @cached_property
+    def operator(self):
+        """The resampling as one sparse matrix (:func:`laserbench.sim.resample.footprint_operator`,
+        built on first use: ~0.2 s at 752 x 480)."""
+        return footprint_operator(self.maps, (self.camera.height, self.camera.width))
+
     def remap(self, image: np.ndarray) -> np.ndarray:
         """Mean radiance over each real pixel's footprint of a render-camera image
-        (H_r, W_r[, C]), on the real camera's pixels (H, W[, C])."""
+        (H_r, W_r[, C]) float32, on the real camera's pixels (H, W[, C]): the mean of the K
+        bilinear samples (replicated borders), as one sparse product (:attr:`operator`)."""
         if self.maps is None:
             return image
-        out = None
-        for m in self.maps:
-            r = cv2.remap(image, m[..., 0], m[..., 1], cv2.INTER_LINEAR,
-                          borderMode=cv2.BORDER_REPLICATE)
-            out = r if out is None else out + r
-        return out / np.float32(len(self.maps))
+        return apply_operator(self.operator, image, self.maps.shape[1:3])
 
 
+@lru_cache(maxsize=4)
 def render_camera_from_camera(camera: Camera) -> RenderCamera:
-    """The :class:`RenderCamera` of ``camera`` (identity when square pixels, no distortion)."""
+    """The :class:`RenderCamera` of ``camera`` (identity when square pixels, no distortion);
+    kept per camera in the process (its maps and operator take ~1 s at 752 x 480 with
+    distortion, and every renderer of a dataset's sequences has the same camera)."""
     if camera.fx == camera.fy and not camera.has_distortion:
         return RenderCamera(camera)
     xn, yn = pixel_rays(camera)

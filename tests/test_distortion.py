@@ -128,3 +128,39 @@ def test_fisheye_dot_light_is_conserved_and_centred(direction):
         assert np.linalg.norm(c - _project(cam, hit)) < 0.05, (model, c)
         totals.append(total)
     assert totals[1] == pytest.approx(totals[0], rel=0.02)
+
+
+@pytest.mark.parametrize("camera", [Camera(distortion=(-0.12, 0.03, 0.0012, -0.0009, 0.004)),
+                                    Camera(distortion=(0.05, -0.02, 0.001, 0.0), model="fisheye"),
+                                    Camera(fx=640.0, fy=660.0)])
+def test_footprint_operator_is_the_mean_of_the_bilinear_samples(np_rng, camera):
+    """RenderCamera.remap (one sparse product, sim/resample.py) against the mean over the K
+    footprint samples of a bilinear look-up written here in float64 (borders replicated), on a
+    smooth image with noise and on 2-D and 3-channel inputs; cv2.remap of the same maps agrees
+    too."""
+    from laserbench.sim.sensor import render_camera_from_camera
+
+    rc = render_camera_from_camera(camera)
+    Hr, Wr = rc.camera.height, rc.camera.width
+    img = cv2.GaussianBlur(np_rng.random((Hr, Wr, 3)).astype(np.float32), (0, 0), 3.0)
+    img += 0.1 * np_rng.random(img.shape).astype(np.float32)
+
+    def bilinear(im, x, y):
+        x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
+        ax, ay = (x - x0)[..., None], (y - y0)[..., None]
+
+        def g(yy, xx):
+            return im[np.clip(yy, 0, Hr - 1), np.clip(xx, 0, Wr - 1)].astype(np.float64)
+
+        return ((1 - ay) * ((1 - ax) * g(y0, x0) + ax * g(y0, x0 + 1))
+                + ay * ((1 - ax) * g(y0 + 1, x0) + ax * g(y0 + 1, x0 + 1)))
+
+    maps = rc.maps.astype(np.float64)
+    want = sum(bilinear(img, m[..., 0], m[..., 1]) for m in maps) / len(maps)
+    got = rc.remap(img)
+    assert got.shape == (camera.height, camera.width, 3) and got.dtype == np.float32
+    assert np.abs(got - want).max() < 1e-5 * np.abs(want).max()
+    assert np.allclose(rc.remap(np.ascontiguousarray(img[..., 1])), got[..., 1], atol=1e-6)
+    old = sum(cv2.remap(img, m[..., 0], m[..., 1], cv2.INTER_LINEAR,
+                        borderMode=cv2.BORDER_REPLICATE) for m in rc.maps) / len(rc.maps)
+    assert np.abs(old - want).max() < 1e-3 * np.abs(want).max()

@@ -234,6 +234,9 @@ def test_uniform_bake_tiles_answer_only_when_every_texel_read_agrees():
     assert grid.uniform_value(np.array([0.5, 0.1]), np.array([0.7, 0.2]), 1.0) is None  # both
     # leaving the grid: the border value counts
     assert grid.uniform_value(np.array([-0.1, 0.1]), hi, 1.0) == 1.0
+    # wholly beyond it (a wide or distorted view of the floor far from the parts): only the
+    # border value is read
+    assert grid.uniform_value(np.array([3.0, 3.0]), np.array([4.0, 4.0]), 0.25) == 0.25
     assert grid.uniform_value(np.array([-0.1, 0.1]), hi, 0.7) is None
     assert grid.uniform_value(None, None, 1.0) is None  # the whole plane: two values
 

@@ -68,7 +68,8 @@ from laserbench.sim.scene.pose import Pose  # noqa: E402
 from laserbench.sim.scene.description import Scene  # noqa: E402
 from laserbench.sim.scene.textures import prefiltered  # noqa: E402
 from laserbench.sim.sensor import (Exposure, GroupWeights, Passes, Readout,  # noqa: E402
-                                   group_weights, render_camera_from_camera, warm_up)
+                                   group_weights, render_camera_from_camera, warm_up,
+                                   DISTORTION_SUPERSAMPLE)
 from laserbench.sim.render.scene_dict import (CUTOFF_IN_ALPHA_W, PROFILE_TEXELS,  # noqa: E402
                                               frame_matrix, laser_profile, sampler_dict,
                                               sensor_dict, world_from_camera, write_ply)
@@ -395,9 +396,19 @@ class FrameRenderer:
             [tuple(w.k[p.texture.material][:2]) for p in self.parts],
             w.sun_e * RENDER_SCALE, w.sky_e * RENDER_SCALE, sc.lighting.sun_direction,
             self, [self._footprint_m(p) for p in self.parts],
-            sc.render.bake_ss, BAKE_SKY,
+            self._bake_ss(), BAKE_SKY,
             top_plane=(p3, float(p3 @ np.asarray(sc.platform.top_centre, float))),
             body=sc.vehicle.box() if sc.vehicle.body else None)
+
+    def _bake_ss(self) -> int:
+        """The bake's sub-samples per render-pixel axis: ``render.bake_ss`` counts them per
+        real pixel, and a render camera for a distorted lens (or fx != fy) already samples a
+        real pixel about DISTORTION_SUPERSAMPLE times per axis (its focal length is that much
+        longer), so it takes ceil(bake_ss / DISTORTION_SUPERSAMPLE)."""
+        ss = self.scene.render.bake_ss
+        if self.render_camera.maps is not None:
+            ss = max(1, math.ceil(ss / DISTORTION_SUPERSAMPLE))
+        return ss
 
     def sun_blocked(self, X: np.ndarray, to_sun: np.ndarray) -> np.ndarray:
         """(m,) bool: the ray from each point ``X`` (m, 3) toward ``to_sun`` (3,) hits a surface

@@ -272,7 +272,9 @@ class _Grid:
         is such a field: its warp is then a constant."""
         ty, tx, beyond = self._tiles(st_lo, st_hi)
         u = self.uniform[ty, tx]
-        if u.size == 0 or not self.done[ty, tx].all() or np.isnan(u).any():
+        if u.size == 0:  # the range lies wholly beyond the grid: the look-up reads outside
+            return float(outside)
+        if not self.done[ty, tx].all() or np.isnan(u).any():
             return None
         v = float(u.flat[0])
         return v if (u == v).all() and (not beyond or float(outside) == v) else None

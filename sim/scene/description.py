@@ -468,10 +468,10 @@ class RenderSpec:
     stratify best); ``sky_spp = 0`` traces them within the ambient pass instead, at ``spp``.
     ``ambient``: ``trace`` renders the ambient pass with Mitsuba every frame at ``spp``;
     ``bake`` bakes the static sun and sky irradiance on the planar faces once per renderer and
-    warps it per frame on ``bake_ss x bake_ss`` regular sub-samples per pixel
-    (:mod:`laserbench.sim.render.bake`; a scene it cannot take is traced, with a warning);
-    ``auto`` bakes where the scene allows and traces silently elsewhere (a vehicle body, a
-    user's mesh, the scalar variant).
+    warps it per frame on ``bake_ss x bake_ss`` regular sub-samples per pixel of the real
+    camera (:mod:`laserbench.sim.render.bake`; a scene it cannot take is traced, with a
+    warning); ``auto`` bakes where the scene allows and traces silently elsewhere (a user's
+    mesh, the scalar variant).
     ``device``: ``auto`` renders on an NVIDIA GPU (Mitsuba's CUDA variant) when one is usable,
     else on the CPU (LLVM); ``cpu`` / ``cuda`` force one.
     """
