@@ -119,6 +119,16 @@ def apply_operator(op, image: np.ndarray, out_shape: tuple[int, int]) -> np.ndar
 @numba.njit(cache=True, nogil=True)
 def _apply(indptr, cols, vals, src, out):  # pragma: no cover (compiled)
     n, C = out.shape[0], src.shape[1]
+    if C == 3:  # the passes (sun, sky, laser): one walk over the row, three sums
+        for p in range(n):
+            s0 = s1 = s2 = np.float32(0.0)
+            for q in range(indptr[p], indptr[p + 1]):
+                w, j = vals[q], cols[q]
+                s0 += w * src[j, 0]
+                s1 += w * src[j, 1]
+                s2 += w * src[j, 2]
+            out[p, 0], out[p, 1], out[p, 2] = s0, s1, s2
+        return
     for p in range(n):
         for c in range(C):
             s = np.float32(0.0)
