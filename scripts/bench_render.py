@@ -17,7 +17,10 @@ around the ray-cast dots at 16 spp):
 - ``bake 2x2 + vehicle body``: the new default with the vehicle's body (``[vehicle] body =
   true``), whose sun shadow and sky occlusion each frame adds in closed form
   (sim/render/body_light.py), scored against the mean of four 64-spp traced references with
-  the body (one is noisier there: the body turns off the traced pass's analytic sky term).
+  the body (one is noisier there: the body turns off the traced pass's analytic sky term);
+- ``bake 2x2 + lens distortion``: the new default with a radial-tangential lens
+  (:data:`LENS_DISTORTION`: the 2x render camera, its footprint resampling, sim/resample.py),
+  scored against a 64-spp traced render with the same lens.
 
 Frames/s counts one full exposure (truth, render, sensor read-out, PNG encoding), measured over
 ``--frames`` consecutive hover frames after one warm-up frame (which compiles the kernels and
@@ -169,6 +172,9 @@ def main(argv=None):
         configs.append(("bake 1x1", replace(base, render=replace(r, bake_ss=1))))
     # the new default with the vehicle's body (its sun shadow and the sky it hides, per frame)
     configs.append(("bake 2x2 + vehicle body", replace(base, vehicle=VehicleSpec(body=True))))
+    # ... and with a radial-tangential lens (the 2x render camera and its footprint resampling)
+    configs.append(("bake 2x2 + lens distortion", replace(base, rig=replace(
+        base.rig, camera=replace(base.rig.camera, distortion=LENS_DISTORTION)))))
     load0 = os.getloadavg()[0]
     poses = hover_poses(base, args.frames + 1, np.random.default_rng(0))
     runs = [Config(n, s, poses) for n, s in configs]
@@ -190,11 +196,23 @@ def main(argv=None):
         r, ambient="trace", spp=64, sky_samples=13)))
     body_ref = sum((q.sun.astype(np.float64) + q.sky for q in
                     (body_fr.passes(pose, s, False) for s in (5, 6, 7, 8)))) / 4
+    # the lens's reference: its own 64-spp traced render (2x render camera, resampled)
+    lens_sc = next(c.scene for c in runs if c.scene.rig.camera.has_distortion)
+    lens_fr = R.FrameRenderer(replace(lens_sc, render=replace(
+        r, ambient="trace", spp=64, sky_samples=13)))
+    p_lens = lens_fr.passes(pose, 5, False)
+    lens_ref = p_lens.sun.astype(np.float64) + p_lens.sky
+    _, sid_lens = lens_fr.surface_map(pose)
+    board_lens = cv2.erode((sid_lens == 1).astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
     rows = []
     for c in runs:
         noise, bias = c.centroid_stats(args.repeats)
-        err_board, err_all = c.background_error(
-            pose, body_ref if c.scene.vehicle.body else ref, regions)
+        if c.scene.rig.camera.has_distortion:
+            err_board, err_all = c.background_error(
+                pose, lens_ref, (board_lens, np.ones_like(board_lens)))
+        else:
+            err_board, err_all = c.background_error(
+                pose, body_ref if c.scene.vehicle.body else ref, regions)
         rows.append({"config": c.name, "ambient": c.fr.bake is not None and "bake" or "trace",
                      "fps": args.frames / c.wall, "cpu_s_per_frame": c.cpu / args.frames,
                      "bake_s": c.bake_s if c.fr.bake is not None else 0.0,
