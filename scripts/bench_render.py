@@ -41,7 +41,7 @@ the bake warps a second light, and the sun's shadow bake is finer), old and new 
 the error columns (the goal's error criterion is scored indoors); the ``realistic optics``
 rows do so for ``scenes/realistic_optics.toml`` (speckle, defocus and diffraction, the
 vehicle's body, the MT9V022's timing, the elliptical beams; 20 deg board), indoors and in sun:
-the goal holds with the opt-in models on; the ``all optics, sun`` rows add a 10 nm band-pass
+the goal holds with the opt-in models on; the ``all optics`` rows add a 10 nm band-pass
 at the laser line (the filter's angle model) and a radial-tangential lens (the radiometric
 remap onto the distorted pixels) to those.
 ``--profile`` adds the new default's CPU ms per frame by stage.
@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import gc
 import os
 import tempfile
 import time
@@ -232,19 +233,31 @@ def main(argv=None):
         allopt.rig.camera, distortion=LENS_DISTORTION)))
     for tag, sc_base, light in ((", realistic optics (", real, "indoor"),
                                 (", realistic optics, sun (", real, "sun"),
+                                (", all optics (", allopt, "indoor"),
                                 (", all optics, sun (", allopt, "sun")):
         for name, sc in configs[:2]:
             sc_r = replace(with_overrides(sc_base, lighting=light), render=replace(
                 sc_base.render, ambient=sc.render.ambient,
                 laser_sampling=sc.render.laser_sampling, laser_spp=sc.render.laser_spp))
             sun.append((name.replace(" (", tag), sc_r))
+    # the references' renderers are done with; each timed renderer below is built, timed and
+    # dropped in turn, so that no row pays for the others' live Mitsuba and drjit state
+    # (with a dozen renderers alive, the frozen crop render slowed by 1.5-2x and more)
+    del ref_fr, body_fr, lens_fr
+    runs = runs[:2]  # the old and new default, timed again below; the other rows are scored
+    gc.collect()
     with tempfile.TemporaryDirectory() as tmp:
-        for c in runs[:2] + [Config(n, s, poses) for n, s in sun]:
+        for item in runs[:2] + sun:
+            c = item if isinstance(item, Config) else Config(item[0], item[1], poses)
             R.render_sequence(c.scene, 1, 0, os.path.join(tmp, "warm"), renderer=c.fr)
             w0, c0 = time.perf_counter(), time.process_time()
             R.render_sequence(c.scene, args.frames, 1, os.path.join(tmp, c.name), renderer=c.fr)
-            seq_rows.append((c, args.frames / (time.perf_counter() - w0),
+            seq_rows.append((c.name, c.fr.bake is not None, c.fr.variant,
+                             args.frames / (time.perf_counter() - w0),
                              (time.process_time() - c0) / args.frames))
+            if c not in runs:
+                del c
+                gc.collect()
     load1 = os.getloadavg()[0]
     print(f"load average (1 min) before / after: {load0:.2f} / {load1:.2f} on "
           f"{os.cpu_count()} cores shared with other jobs; {args.frames} frames, "
@@ -257,13 +270,13 @@ def main(argv=None):
               f"{row['bake_s']:7.2f} {100 * row['bg_err_board']:12.3f}% "
               f"{100 * row['bg_err_frame']:12.3f}% {row['centroid_noise_px']:9.4f} "
               f"{row['centroid_bias_px']:8.4f}")
-    for c, fps, cpu in seq_rows:
-        row = next((x for x in rows if x["config"] == c.name), None)
-        label = f"render_sequence, {c.name.split(' (')[0]}"
+    for name, baked, variant, fps, cpu in seq_rows:
+        row = next((x for x in rows if x["config"] == name), None)
+        label = f"render_sequence, {name.split(' (')[0]}"
         print(f"{label:34s} {fps:9.2f} {cpu:9.3f}")
         if row is None:  # the sun rows: timing only
             row = {k: float("nan") for k in rows[0]}
-            row.update(ambient=c.fr.bake is not None and "bake" or "trace", variant=c.fr.variant)
+            row.update(ambient="bake" if baked else "trace", variant=variant)
         rows.append({**row, "config": label, "fps": fps, "cpu_s_per_frame": cpu})
     print(f"{'goal':34s} {GOAL_FPS:9.1f} {'':9s} {'':7s} {100 * GOAL_ERR:12.3f}% {'':13s} "
           f"{GOAL_NOISE:9.4f}")
@@ -272,7 +285,8 @@ def main(argv=None):
     print(f"new / old frames/s through render_sequence: {new['fps'] / old['fps']:.2f}x; "
           f"goal {GOAL_FPS:g} frames/s {'met' if new['fps'] >= GOAL_FPS else 'missed'} at "
           f"this load")
-    for tag in (", sun", ", realistic optics", ", realistic optics, sun", ", all optics, sun"):
+    for tag in (", sun", ", realistic optics", ", realistic optics, sun", ", all optics",
+                ", all optics, sun"):
         new = next(x for x in rows if x["config"] == f"render_sequence, bake 2x2{tag}")
         old = next(x for x in rows if x["config"] == f"render_sequence, trace 4 spp{tag}")
         print(f"{tag[2:]}: new / old {new['fps'] / old['fps']:.2f}x; {new['fps']:.1f} frames/s "
