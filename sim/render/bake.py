@@ -35,9 +35,10 @@ frame adds its sun shadow and the sky it hides to the faces it draws, in closed 
 (:mod:`.body_light`).
 
 Limits: faces must be planar convex polygons with affine texture coordinates (the built-in
-board, post and floor are; a user's platform mesh is not accepted), pinhole render camera (distortion is the usual radiometric remap after
-it). The floor's bake covers the board's and post's sun shadow and sky occlusion out to
-:data:`SKY_MARGIN_IN_HEIGHTS` times the tallest part's height; beyond it the floor is open sky
+board, post and floor are; a user's platform mesh is not accepted), pinhole render camera
+(distortion is the usual radiometric remap after it). The floor's bake covers the board's and
+post's sun shadow and sky occlusion out to :data:`SKY_MARGIN_IN_HEIGHTS` times the tallest
+part's height; beyond it the floor is open sky
 (the occlusion left out there is below 0.1 % of the sky term for the default board).
 """
 from __future__ import annotations
@@ -77,7 +78,8 @@ TILE = 64
 #: it sees, at :data:`SKY_RAYS` rays per texel; 64-texel tiles were 1.9 m and baked 10 x more).
 SKY_TILE = 8
 #: Node spacing of the vehicle body's sky form factor over a rect, sub-samples (it varies over
-#: the body's distance, a metre: bilinear between nodes 16 px apart at 2 x 2 is exact to 1e-6).
+#: the body's distance, a metre: bilinear between nodes 16 px apart at 2 x 2 is within 3e-5 of
+#: the exact form factor, of a sky share of 1, in the default hover frame).
 BODY_GRID = 32
 #: Largest texel count of one face's sun bake; beyond it the texel grows (said by ``texel_m``).
 MAX_BAKE_TEXELS = 24_000_000

@@ -40,7 +40,7 @@ __all__ = ["clip_above", "form_factor", "sun_shadow", "body_world"]
 
 def body_world(vertices: np.ndarray, R: np.ndarray, Q: np.ndarray) -> np.ndarray:
     """(8, 3) world vertices of the body's body-frame ``vertices`` at attitude R, position Q
-    (as the traced pass places it, :meth:`~laserbench.sim.render.backend.FrameRenderer._set_pose`)."""
+    (as the traced pass places it: ``FrameRenderer._set_pose``)."""
     return vertices @ np.asarray(R, float).T + np.asarray(Q, float)
 
 
