@@ -489,3 +489,30 @@ def test_pipelined_sequence_equals_frame_by_frame(tmp_path):
     for name in names:
         assert (Path(tmp_path / "piped" / "frames" / name).read_bytes()
                 == (serial / "frames" / name).read_bytes()), name
+
+
+def test_a_body_not_above_every_face_traces_that_frame():
+    """The closed-form body needs the body above every face (above their horizon); a pose that
+    puts its lowest point at or below the board's highest corner is not baked (``usable``) and
+    the frame is traced instead, body included; a pose above it is baked."""
+    from laserbench.sim.scene.pose import Pose
+
+    sc = replace(_scene("indoor"), vehicle=VehicleSpec(body=True))
+    fr = render.FrameRenderer(sc)
+    top = fr.bake.top_height  # world up is -e3
+    high = hover_poses(sc, 2, np.random.default_rng(0))[1]
+    assert fr.bake.usable(high)
+    # a camera above the board's top plane (so the painter's order alone would allow the
+    # bake) but at a height under the board's highest corner: its body is not above every face
+    p3, off = fr.bake.top_plane
+    z = -(top - 0.08)
+    low = None
+    for x in np.linspace(-2.0, 2.0, 401):
+        Q = np.array([x, 0.0, z])
+        if float(p3 @ Q) < off - 0.02:
+            low = Pose(np.eye(3), Q)
+            break
+    assert low is not None
+    assert not fr.bake.usable(low)
+    p = fr.begin(low, 3, False)
+    assert p.plan is None and p.ambient is not None  # traced
