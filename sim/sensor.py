@@ -575,11 +575,11 @@ class RenderCamera:
         return apply_operator(self.operator, image, self.maps.shape[1:3])
 
 
-@lru_cache(maxsize=4)
+@lru_cache(maxsize=2)
 def render_camera_from_camera(camera: Camera) -> RenderCamera:
     """The :class:`RenderCamera` of ``camera`` (identity when square pixels, no distortion);
-    kept per camera in the process (its maps and operator take ~1 s at 752 x 480 with
-    distortion, and every renderer of a dataset's sequences has the same camera)."""
+    the last two are kept in the process: with distortion their maps and operator take ~1 s and
+    ~165 MB at 752 x 480, and every renderer of a dataset's sequences has the same camera."""
     if camera.fx == camera.fy and not camera.has_distortion:
         return RenderCamera(camera)
     xn, yn = pixel_rays(camera)
