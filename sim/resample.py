@@ -70,16 +70,24 @@ def _accumulate(mx, my, p, Hr, Wr, x0, y0, w, acc):  # pragma: no cover (compile
                 acc[yy * w + xx] += wx * wy / K
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _row_weights(mx, my, p, Hr, Wr, acc):  # pragma: no cover (compiled)
+    """Row p's merged weights over its window: (acc, grown when the window needs more room,
+    x0, y0, w, h) with acc[:w h] the weights (:func:`_window`, :func:`_accumulate`)."""
+    x0, y0, w, h = _window(mx, my, p, Hr, Wr)
+    if w * h > acc.size:
+        acc = np.zeros(w * h)
+    _accumulate(mx, my, p, Hr, Wr, x0, y0, w, acc)
+    return acc, x0, y0, w, h
+
+
 @numba.njit(cache=True, nogil=True)
 def _row_counts(mx, my, Hr, Wr):  # pragma: no cover (compiled)
     n = mx.shape[1]
     out = np.zeros(n, np.int64)
     acc = np.zeros(64)
     for p in range(n):
-        x0, y0, w, h = _window(mx, my, p, Hr, Wr)
-        if w * h > acc.size:
-            acc = np.zeros(w * h)
-        _accumulate(mx, my, p, Hr, Wr, x0, y0, w, acc)
+        acc, x0, y0, w, h = _row_weights(mx, my, p, Hr, Wr, acc)
         c = 0
         for j in range(w * h):
             if acc[j] != 0.0:
@@ -93,10 +101,7 @@ def _fill_rows(mx, my, Hr, Wr, indptr, cols, vals):  # pragma: no cover (compile
     n = mx.shape[1]
     acc = np.zeros(64)
     for p in range(n):
-        x0, y0, w, h = _window(mx, my, p, Hr, Wr)
-        if w * h > acc.size:
-            acc = np.zeros(w * h)
-        _accumulate(mx, my, p, Hr, Wr, x0, y0, w, acc)
+        acc, x0, y0, w, h = _row_weights(mx, my, p, Hr, Wr, acc)
         q = indptr[p]
         for j in range(w * h):
             if acc[j] != 0.0:

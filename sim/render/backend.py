@@ -70,6 +70,7 @@ from laserbench.sim.scene.textures import prefiltered  # noqa: E402
 from laserbench.sim.sensor import (Exposure, GroupWeights, Passes, Readout,  # noqa: E402
                                    group_weights, render_camera_from_camera, warm_up,
                                    DISTORTION_SUPERSAMPLE)
+from laserbench.sim.render import body_light  # noqa: E402
 from laserbench.sim.render.scene_dict import (CUTOFF_IN_ALPHA_W, PROFILE_TEXELS,  # noqa: E402
                                               frame_matrix, laser_profile, sampler_dict,
                                               sensor_dict, world_from_camera, write_ply)
@@ -547,12 +548,12 @@ class FrameRenderer:
         """Put the vehicle's body at ``world`` (8, 3) vertices in the ambient scene, or park it
         (None): all its vertices at one point :data:`BODY_PARKED_Z` below the floor, where no
         ray of the scene meets it."""
+        self._body_parked = world is None
         if world is None:
             world = np.tile([0.0, 0.0, BODY_PARKED_Z], (len(self.scene.vehicle.box()[0]), 1))
         self._ambient_params["vehicle.vertex_positions"] = mi.Float(
             world.astype(np.float32).ravel())
         self._ambient_params.update()
-        self._body_parked = bool(np.all(world[:, 2] == BODY_PARKED_Z))
 
     def _set_pose(self, pose: Pose, truth: FrameTruth | None = None,
                   camera: bool = True) -> None:
@@ -564,8 +565,8 @@ class FrameRenderer:
             # closed form (sim/render/body_light.py), and the bake's ray tests, made while
             # planning that frame, must not see it: it is parked, a point far below the floor
             if camera:
-                v, _ = self.scene.vehicle.box()
-                self._place_body(v @ np.asarray(pose.R).T + np.asarray(pose.position))
+                self._place_body(body_light.body_world(self.scene.vehicle.box()[0], pose.R,
+                                                       pose.position))
             elif not self._body_parked:
                 self._place_body(None)
         if camera:

@@ -718,13 +718,17 @@ def _fill_convex_rows(P, x0, y0, out):  # pragma: no cover (compiled)
             out[r, c] = 1
 
 
-def _clip(P: np.ndarray, axis: int, bound: float, sign: float) -> np.ndarray:
-    """Convex polygon (k, d) clipped to sign * (x[axis] - bound) >= 0 (Sutherland-Hodgman)."""
+def _clip_half(P: np.ndarray, normal, offset: float, eps: float = 0.0) -> np.ndarray:
+    """Convex polygon (k, d) clipped to the half-space p . normal + offset >= eps
+    (Sutherland-Hodgman)."""
+    def side(p):
+        return sum(p[i] * normal[i] for i in range(len(normal))) + offset - eps
+
     out = []
     k = len(P)
     for j in range(k):
         a, b = P[j], P[(j + 1) % k]
-        da, db = sign * (a[axis] - bound), sign * (b[axis] - bound)
+        da, db = side(a), side(b)
         if da >= 0:
             out.append(a)
         if (da >= 0) != (db >= 0):
@@ -732,18 +736,16 @@ def _clip(P: np.ndarray, axis: int, bound: float, sign: float) -> np.ndarray:
     return np.array(out).reshape(-1, P.shape[1])
 
 
+def _clip(P: np.ndarray, axis: int, bound: float, sign: float) -> np.ndarray:
+    """Convex polygon (k, d) clipped to sign * (x[axis] - bound) >= 0."""
+    normal = [0.0] * P.shape[1]
+    normal[axis] = sign
+    return _clip_half(P, normal, -sign * bound)
+
+
 def _clip_line(P: np.ndarray, a: float, b: float, c: float, eps: float = 0.0) -> np.ndarray:
-    """Convex polygon (k, 2) clipped to a x + b y + c >= eps (Sutherland-Hodgman)."""
-    out = []
-    k = len(P)
-    for j in range(k):
-        p, q = P[j], P[(j + 1) % k]
-        dp, dq = a * p[0] + b * p[1] + c - eps, a * q[0] + b * q[1] + c - eps
-        if dp >= 0:
-            out.append(p)
-        if (dp >= 0) != (dq >= 0):
-            out.append(p + (dp / (dp - dq)) * (q - p))
-    return np.array(out).reshape(-1, 2)
+    """Convex polygon (k, 2) clipped to a x + b y + c >= eps."""
+    return _clip_half(P, (a, b), c, eps)
 
 
 def _clip_near(P: np.ndarray, z_near: float) -> np.ndarray:
