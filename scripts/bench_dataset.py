@@ -43,7 +43,8 @@ built ``--rounds`` times each, interleaved (pinned, pool, Ray, pinned, pool, Ray
 pool and Ray kept warm throughout, so that the machine's drift over the run hits them alike;
 each keeps its fastest build (``builds``). Before the rounds the pool and Ray each build the
 spec once, untimed: the baseline's process built it in the first row, so its frozen crop
-renders (recorded once per crop size) exist, and the workers' are recorded there too. The other rows are built ``--repeat`` times.
+renders (recorded once per crop size) exist, and the workers' are recorded there too. The
+other rows are built ``--repeat`` times.
 
 The last line measures this machine's own ceiling in the same run: ``N`` copies of a
 compute-bound Python loop and of a memory-bound numpy job (float32 passes over 16 MB arrays,

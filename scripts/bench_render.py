@@ -122,6 +122,19 @@ class Config:
         return noise, bias
 
 
+def traced_reference(scene, pose, seeds=(5,)):
+    """The ambient light (sun + sky, float64) of ``scene`` at ``pose`` traced at 64 spp with 13
+    sky rays per sample, the mean over the sampler ``seeds``, and the regions it is scored on:
+    the board eroded by 2 px and the whole frame."""
+    fr = R.FrameRenderer(replace(scene, render=replace(scene.render, ambient="trace", spp=64,
+                                                       sky_samples=13)))
+    light = sum(p.sun.astype(np.float64) + p.sky
+                for p in (fr.passes(pose, s, False) for s in seeds)) / len(seeds)
+    _, sid = fr.surface_map(pose)
+    board = cv2.erode((sid == 1).astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    return light, (board, np.ones_like(board))
+
+
 def profile(c: Config, frames: int) -> dict:
     """CPU ms per frame of each stage of config ``c`` (ambient, laser crops, read-out, PNG,
     truth), one stage at a time over ``frames`` frames."""
@@ -183,37 +196,21 @@ def main(argv=None):
         for c in runs:
             c.frame(k)
     # the 64-spp reference of the background, and the regions it is scored on
-    ref_fr = R.FrameRenderer(replace(base, render=replace(r, ambient="trace", spp=64,
-                                                          sky_samples=13)))
     pose = poses[1]
-    p_ref = ref_fr.passes(pose, 5, False)
-    ref = p_ref.sun + p_ref.sky
-    _, sid = ref_fr.surface_map(pose)
-    board = cv2.erode((sid == 1).astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
-    regions = (board, np.ones_like(board))
-    # the body's reference: the body turns off the traced pass's analytic sky term on the
-    # board, so one 64-spp render is noisier (~0.3 %); the mean of four (~0.15 %) is used
-    body_fr = R.FrameRenderer(replace(base, vehicle=VehicleSpec(body=True), render=replace(
-        r, ambient="trace", spp=64, sky_samples=13)))
-    body_ref = sum((q.sun.astype(np.float64) + q.sky for q in
-                    (body_fr.passes(pose, s, False) for s in (5, 6, 7, 8)))) / 4
-    # the lens's reference: its own 64-spp traced render (2x render camera, resampled)
-    lens_sc = next(c.scene for c in runs if c.scene.rig.camera.has_distortion)
-    lens_fr = R.FrameRenderer(replace(lens_sc, render=replace(
-        r, ambient="trace", spp=64, sky_samples=13)))
-    p_lens = lens_fr.passes(pose, 5, False)
-    lens_ref = p_lens.sun.astype(np.float64) + p_lens.sky
-    _, sid_lens = lens_fr.surface_map(pose)
-    board_lens = cv2.erode((sid_lens == 1).astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    # one reference per scene model: the default, with the body (which turns off the traced
+    # pass's analytic sky term on the board, so one 64-spp render is noisier, ~0.3 %: the mean
+    # of four, ~0.15 %, is used) and with the lens (its 2x render camera, resampled)
+    refs = {}
+    for c in runs:
+        key = (c.scene.vehicle.body, c.scene.rig.camera)
+        if key not in refs:
+            refs[key] = traced_reference(c.scene, pose, (5, 6, 7, 8) if c.scene.vehicle.body
+                                         else (5,))
     rows = []
     for c in runs:
         noise, bias = c.centroid_stats(args.repeats)
-        if c.scene.rig.camera.has_distortion:
-            err_board, err_all = c.background_error(
-                pose, lens_ref, (board_lens, np.ones_like(board_lens)))
-        else:
-            err_board, err_all = c.background_error(
-                pose, body_ref if c.scene.vehicle.body else ref, regions)
+        err_board, err_all = c.background_error(
+            pose, *refs[(c.scene.vehicle.body, c.scene.rig.camera)])
         rows.append({"config": c.name, "ambient": c.fr.bake is not None and "bake" or "trace",
                      "fps": args.frames / c.wall, "cpu_s_per_frame": c.cpu / args.frames,
                      "bake_s": c.bake_s if c.fr.bake is not None else 0.0,
@@ -221,8 +218,9 @@ def main(argv=None):
                      "centroid_noise_px": noise, "centroid_bias_px": bias,
                      "variant": c.fr.variant})
     seq_rows = []
-    sun = [(name.replace(" (", ", sun ("), with_overrides(sc, lighting="sun"))
-           for name, sc in configs[:2]]
+    # timed through render_sequence only: the old and new default in sun, and with the models
+    timed = [(name.replace(" (", ", sun ("), with_overrides(sc, lighting="sun"))
+             for name, sc in configs[:2]]
     # the opt-in models on (scenes/realistic_optics.toml: speckle, diffraction, the vehicle's
     # body, the MT9V022's timing, ...), old and new ambient path, indoors and in sun
     real = with_overrides(load_scene(REALISTIC), inclination_deg=20.0)
@@ -239,15 +237,14 @@ def main(argv=None):
             sc_r = replace(with_overrides(sc_base, lighting=light), render=replace(
                 sc_base.render, ambient=sc.render.ambient,
                 laser_sampling=sc.render.laser_sampling, laser_spp=sc.render.laser_spp))
-            sun.append((name.replace(" (", tag), sc_r))
-    # the references' renderers are done with; each timed renderer below is built, timed and
-    # dropped in turn, so that no row pays for the others' live Mitsuba and drjit state
-    # (with a dozen renderers alive, the frozen crop render slowed by 1.5-2x and more)
-    del ref_fr, body_fr, lens_fr
+            timed.append((name.replace(" (", tag), sc_r))
+    # each timed renderer below is built, timed and dropped in turn, so that no row pays for
+    # the others' live Mitsuba and drjit state (with a dozen renderers alive, the frozen crop
+    # render slowed by 1.5-2x and more)
     runs = runs[:2]  # the old and new default, timed again below; the other rows are scored
     gc.collect()
     with tempfile.TemporaryDirectory() as tmp:
-        for item in runs[:2] + sun:
+        for item in runs + timed:
             c = item if isinstance(item, Config) else Config(item[0], item[1], poses)
             R.render_sequence(c.scene, 1, 0, os.path.join(tmp, "warm"), renderer=c.fr)
             w0, c0 = time.perf_counter(), time.process_time()
@@ -255,9 +252,8 @@ def main(argv=None):
             seq_rows.append((c.name, c.fr.bake is not None, c.fr.variant,
                              args.frames / (time.perf_counter() - w0),
                              (time.process_time() - c0) / args.frames))
-            if c not in runs:
-                del c
-                gc.collect()
+            del c  # the rows built here go now (runs keeps the two it holds)
+            gc.collect()
     load1 = os.getloadavg()[0]
     print(f"load average (1 min) before / after: {load0:.2f} / {load1:.2f} on "
           f"{os.cpu_count()} cores shared with other jobs; {args.frames} frames, "
