@@ -1,10 +1,11 @@
 """The compile settings every kernel of this package shares: compiled once per machine and
-kept on disk (``cache=True``), free of the GIL (``nogil``)."""
+kept on disk (``cache=True``), free of the GIL (``nogil``), and tiered (:mod:`..core.jit`):
+a kernel runs as Python until compiling it pays."""
 from __future__ import annotations
 
-import numba
+from ...core.jit import njit
 
-__all__: list[str] = []
+__all__ = ["njit"]
 
 #: the estimator's kernels; x / 0 gives inf or NaN, as numpy
 _JIT = dict(cache=True, nogil=True, error_model="numpy")
@@ -12,4 +13,4 @@ _JIT = dict(cache=True, nogil=True, error_model="numpy")
 #: camera arrays with reference counting, ~40 ns per dot, more than the dot's arithmetic)
 _INLINE = dict(_JIT, inline="always")
 #: the detectors' kernels
-_jit = numba.njit(cache=True, nogil=True)
+_jit = njit(cache=True, nogil=True)

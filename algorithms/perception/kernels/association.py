@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
-from ._jit import _JIT
+from ._jit import _JIT, njit
 from .model import _constants, _dot_row
 from .select import median
 from .triangulation import plane_fit
@@ -16,7 +15,7 @@ __all__ = ["nearest_d2", "assign_distances", "matched_fit"]
 
 
 # --------------------------------------------------------------------------- association
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def nearest_d2(planes, sel, rows, blobs, camera):
     """Squared distance of each predicted dot to its nearest blob (association._nearest_d2).
 
@@ -55,7 +54,7 @@ def nearest_d2(planes, sel, rows, blobs, camera):
     return d2, valid
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def assign_distances(planes, idx, gate, rows, blobs, camera):
     """The distances and gated pairs of association._assign_many for C planes in frames idx.
 
@@ -134,7 +133,7 @@ def assign_distances(planes, idx, gate, rows, blobs, camera):
     return d, conflict, n_pred, ci[:t], fi[:t], ki[:t], ji[:t]
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def matched_fit(Xworld, Dline, idx, fi, ki, ji):
     """association._refine's refit: the plane (plane_fit) through the triangulated points
     Xworld[idx[fi], ki, ji] (Xworld (m, kmax, n, 3)) of M matches, and the median of their

@@ -2,10 +2,9 @@
 and the medians and robust sigma of integer histograms."""
 from __future__ import annotations
 
-import numba
 import numpy as np
 
-from ._jit import _jit
+from ._jit import _jit, njit
 from .detection_tiles import (_band_and_histogram, _copy_row, _histogram_total, _max_of,
                               _new_histogram)
 
@@ -47,7 +46,7 @@ def cell_means_pair(a, b, cell):
     return oa, ob
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _cell_scratch(W, cell):
     """The buffers of :func:`_cell_row` for a frame W px wide: the column sums (uint16, padded
     to whole 64-bit words), the words' lane sums and the cells' sums."""
@@ -57,7 +56,7 @@ def _cell_scratch(W, cell):
         np.empty(w, np.uint32)
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _cell_row(image, cy, cell, scratch, o):
     """Cell row cy of :func:`cell_means` into ``o`` (W // cell,) uint8."""
     acc, wsum, hs = scratch
@@ -123,7 +122,7 @@ def background_rows(cells, xi0, xi1, xa0, xa1):
     return out
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _background_row(rows, y, yi0, yi1, yb0, yb1, out):
     """Row y of the background (the vertical pass of cv2's INTER_LINEAR on 8-bit images:
     B = ((b0 t0) >> 16 + (b1 t1) >> 16 + 2) >> 2, t the rows' S >> 4) into ``out`` (W,).
@@ -186,7 +185,7 @@ def background_fill(image, rows, yi0, yi1, yb0, yb1, boxes, signal, B):
 
 
 # --------------------------------------------------------------------------- statistics
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _kth_of_counts(values, counts, k):
     """The k-th smallest (0-based) of the multiset of ``values`` (ascending) with ``counts``."""
     c = 0
@@ -269,7 +268,7 @@ def robust_sigma_of_counts(values32, counts, clip, iterations, mad_to_sigma):
 _MEDIAN_COPIES = 8
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _count_row(hist, row, copies):
     """Add the values of ``row`` (W,) (0..255) to ``hist`` (copies * 256,) int32, sample j in
     copy j mod copies (the copies keep equal neighbours' increments from waiting on each
@@ -283,7 +282,7 @@ def _count_row(hist, row, copies):
         hist[np.uintp(row[j])] += 1
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _median_of_copies(hist, copies):
     counts = np.zeros(256, np.int64)
     for c in range(copies):
@@ -301,7 +300,7 @@ _SAMPLE_STEP = 4
 _MEDIAN_WINDOW = 2  # values median - 2 .. median + 2 of the sample
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _counts_at_most(img, thr):
     """#(img <= t) (int64) for each threshold t of ``thr`` (k,) uint8 over the (H, W) uint8
     frame: per threshold a vectorised compare-and-add into uint8 column counters, flushed every
@@ -342,7 +341,7 @@ def count_at_most(img, t):
     return _counts_at_most(img, np.full(1, t, np.uint8))[0]
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _kth_in_window(lo, below, counts, k):
     """The k-th smallest (0-based) value when ``below`` values lie under ``lo`` and
     ``counts[j]`` values are <= lo + j; -1 when it is not in lo .. lo + len(counts) - 1."""

@@ -2,23 +2,22 @@
 subtracted) and its fill."""
 from __future__ import annotations
 
-import numba
 import numpy as np
 
-from ._jit import _jit
+from ._jit import _jit, njit
 from .detection_tiles import (_band_and_histogram, _copy_row, _histogram_total, _max_of, _max_row,
                               _new_histogram)
 
 __all__ = ["difference_stats", "difference_fill", "shift_frame"]
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _max3(u, v, w):
     m = u if u > v else v
     return m if m > w else w
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _dilated_row(img, y, r, H, col, out):
     """Row y of cv2.dilate(F, ones((2 r + 1, 2 r + 1))) of an (H, W) frame F (the maximum over
     the window's pixels inside the frame) into ``out`` (W,); ``col`` (W,) scratch. F's row j is
@@ -128,7 +127,7 @@ def difference_fill(on, dil, m, boxes, signal):
 SHIFT_STEPS = 32
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _shifted_pixel(src, x, kx, ax, bx, out):
     W = src.shape[0]
     a = np.uint16(src[min(max(x + kx, 0), W - 1)])
@@ -171,7 +170,7 @@ def _lerped_rows(t0, t1, ay, by, out):
         out[x] = np.uint8(np.uint16(v + np.uint16(128)) >> np.uint16(8))
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _shift_steps(d):
     """The whole and sub-pixel parts (k, q) of a source offset -d px: -d = k + q / SHIFT_STEPS
     rounded to the nearest step (halves to even), 0 <= q < SHIFT_STEPS."""
@@ -179,7 +178,7 @@ def _shift_steps(d):
     return t // SHIFT_STEPS, t % SHIFT_STEPS
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _shift_weights(du, dv):
     """The integer offsets and bilinear weights of a shift by (du, dv) px (:func:`shift_frame`):
     source pixel x + kx + bx / 32, row y + ky + by / 32; (kx, ky, ax, bx, ay, by) with
@@ -189,7 +188,7 @@ def _shift_weights(du, dv):
     return kx, ky, SHIFT_STEPS - qx, qx, SHIFT_STEPS - qy, qy
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _shifted_frame_row(img, y, w, rows, have, out):
     """Row y of :func:`shift_frame` into ``out`` (W,) uint8, ``w`` :func:`_shift_weights`.
     ``rows`` (2, W) uint16 holds the horizontally resampled source rows ``have`` (2,) (-1:

@@ -2,29 +2,28 @@
 maxima and flags, windows, the contour mosaic, the contour and blob sums, the blob table."""
 from __future__ import annotations
 
-import numba
 import numpy as np
 
-from ._jit import _jit
+from ._jit import _jit, njit
 
 __all__ = ["band_max", "flags_from_bands", "tile_flags", "merge_boxes", "tile_windows",
            "threshold_mosaic", "contour_stats", "blob_sums", "blob_table"]
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _copy_row(buf, row):
     for i in range(buf.shape[0]):
         buf[i] = row[i]
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _max_row(buf, row):
     for i in range(buf.shape[0]):
         a, b = buf[i], row[i]
         buf[i] = a if a > b else b
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _max_of(buf):
     """The largest of ``buf`` (1-D) and 0."""
     m = 0
@@ -56,7 +55,7 @@ _HIST_COPIES = 8
 _HIST_BINS = 512  # one copy: values -255..255 at bin value + 255, one spare
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _band_and_histogram(bands, hist, y, sig):
     """Fold row y of a signal ``sig`` (W,) int16 into the column maxima of its band of 8 rows
     and, at even rows, its even columns into ``hist`` (_HIST_COPIES * 512,) int32 (bin value +
@@ -76,12 +75,12 @@ def _band_and_histogram(bands, hist, y, sig):
             hist[np.uintp(np.int32(sig[j]) + np.int32(255))] += 1
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _new_histogram():
     return np.zeros(_HIST_COPIES * _HIST_BINS, np.int32)
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _histogram_total(hist):
     """The interleaved histograms of :func:`_band_and_histogram` summed: (511,) int64 counts of
     the values -255..255."""

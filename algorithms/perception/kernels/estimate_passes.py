@@ -5,10 +5,9 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
-from ._jit import _JIT
+from ._jit import _JIT, njit
 from .gate import gate_round
 from .gauss_newton import fit_summary, lm_solve
 from .triangulation import labelled_rows
@@ -17,7 +16,7 @@ __all__ = ["int_range", "seen_pairs", "labelled_first_round", "blob_frames"]
 
 
 # --------------------------------------------------------------------------- 3 x 3 algebra
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def int_range(a):
     """(min, max, sum) of an int array in one pass ((0, -1, 0) when empty)."""
     if len(a) == 0:
@@ -28,7 +27,7 @@ def int_range(a):
     return lo, hi, tot
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def seen_pairs(frame, laser, used, m, n):
     """estimation._explained's count: the (frame, laser) pairs of the used dots (explained, of
     m x n) and the others, (fi, lj) in np.nonzero's (row-major) order."""
@@ -52,7 +51,7 @@ def seen_pairs(frame, laser, used, m, n):
     return explained, fi, lj
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def labelled_first_round(frames, lasers, intrinsics, camera, solver, gate):
     """The first round of estimation._gated_fit on m frames whose dots all carry labels, in one
     call with the rows it needs: :func:`labelled_rows` (dots, beam rows, closed-form start),
@@ -111,7 +110,7 @@ def labelled_first_round(frames, lasers, intrinsics, camera, solver, gate):
                                                                      len(counts), n)
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def blob_frames(counts, laser, flood_blobs, clutter_blobs):
     """estimation.estimate's per-frame test of m frames (counts (m,) blobs each, their labels
     laser (K,)): a frame with some unlabelled blob is flooded with counts >= flood_blobs, and

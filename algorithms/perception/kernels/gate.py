@@ -4,17 +4,16 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
-from ._jit import _JIT
+from ._jit import _JIT, njit
 from .gauss_newton import _solve3
 from .select import median
 
 __all__ = ["beam_terms", "group_test", "noise_scale", "drift_scale", "annealed_keep", "gate_round"]
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def beam_terms(Pl, G, res):
     """estimation._beam_terms: along, across (N,), ok (N,) and g (3, N) from the rank-one
     Jacobian J_i = Pl_i G_i^T and the residuals (N, 2)."""
@@ -34,7 +33,7 @@ def beam_terms(Pl, G, res):
     return along, across, ok, g
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def group_test(a, g, laser, n_lasers, scale_px, h):
     """estimation._group_test (laser_group_test from the along-beam residuals a (N,) and the
     rows g (3, N)): (T, m, share), each (n_lasers,). The 3 x 3 systems are solved by Cramer's
@@ -112,7 +111,7 @@ _RAYLEIGH_MEDIAN = math.sqrt(2.0 * math.log(2.0))
 _DBL_MAX = float(np.finfo(np.float64).max)
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def _sum_sq_over(x, ok, scale):
     """(count, sum (x / scale)^2) over the entries where ``ok``."""
     n, ss = 0, 0.0
@@ -124,7 +123,7 @@ def _sum_sq_over(x, ok, scale):
     return n, ss
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def noise_scale(across, ok, sigma_px, chi2_isf, mad_to_sigma):
     """estimation.noise_scale from the across-beam components (N,) and ok (N,): sigma_px while
     sum (across / sigma_px)^2 over the ok dots is within ``chi2_isf[count]`` (the chi-square
@@ -143,7 +142,7 @@ def noise_scale(across, ok, sigma_px, chi2_isf, mad_to_sigma):
     return m if m > sigma_px else sigma_px
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def drift_scale(along, ok, laser, n_lasers, scale_px, chi2_isf, mad_to_sigma):
     """estimation.drift_scale from the along-beam components (N,), ok (N,) and the lasers (N,)
     (< n_lasers): 0 while sum (along / scale_px)^2 over the ok dots is within
@@ -173,7 +172,7 @@ def drift_scale(along, ok, laser, n_lasers, scale_px, chi2_isf, mad_to_sigma):
     return median(mads[:n_mads]) if n_mads else 0.0
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def annealed_keep(d, keep, excluded_dot, gate_sigma):
     """estimation's annealed gate: (new_keep (N,) bool, count), the dots with d <= gate_sigma
     max(1, spread) and not excluded, spread = median(d[keep]) / sqrt(2 ln 2) (per axis)."""
@@ -199,7 +198,7 @@ def annealed_keep(d, keep, excluded_dot, gate_sigma):
     return out, n_new
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def gate_round(h, Pl, G, res, res_all, t_all, laser, keep, excluded, gate):
     """One round of estimation._gated_fit after a solve, Eq. (27), over the kept dots: their
     beam terms (:func:`beam_terms`), the noise and drift scales (:func:`noise_scale`,

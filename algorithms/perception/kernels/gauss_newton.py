@@ -5,16 +5,16 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
-from ._jit import _JIT
+from . import lapack
+from ._jit import _JIT, njit
 from .model import _constants, _distort, _distort_jac, angles3, tangent_basis3
 
 __all__ = ["lm_solve", "solution_rows", "information_ok", "covariance_angles3", "fit_summary"]
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def _rows(h, p3, B, r, l, Rr, Rl, u, v, cam, kind, k, Pl, G, res, JtJ, Jtr, W):
     """The model at (h, p3) (estimation.solve): the residuals, the rank-one Jacobian rows
     d(u, v)/d(h, t) = Pl g^T of every dot and the Gauss-Newton sums J^T J = sum |Pl|^2 g g^T,
@@ -86,7 +86,7 @@ def _rows(h, p3, B, r, l, Rr, Rl, u, v, cam, kind, k, Pl, G, res, JtJ, Jtr, W):
     return True, c2
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def _solve3(A, g, lam, out):
     """x of (A + lam diag(A)) x = g by Cramer's rule (estimation's damped 3 x 3 step); False
     when singular or not finite."""
@@ -104,7 +104,7 @@ def _solve3(A, g, lam, out):
     return math.isfinite(out[0]) and math.isfinite(out[1]) and math.isfinite(out[2])
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def _quad3(A, x):
     s = 0.0
     for i in range(3):
@@ -113,7 +113,7 @@ def _quad3(A, x):
     return s
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def lm_solve(h, p3, beams, camera, solver):
     """Levenberg-Marquardt-damped Gauss-Newton, Eq. (27), on (h, p3) in the tangent plane (the
     loop of estimation.solve). Each trial step evaluates the model with its rows at once
@@ -196,7 +196,7 @@ def lm_solve(h, p3, beams, camera, solver):
     return 0, (h, p, it, converged), (B, JtJ, Pl, G, res)
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def solution_rows(h, p3, beams, camera):
     """(B (3, 2), JtJ (3, 3), Pl (2, N), G (3, N), res (N, 2)) at (h, p3): the tangent basis,
     J^T J and the rank-one Jacobian rows and residuals (:func:`_rows`; the model must be
@@ -211,7 +211,7 @@ def solution_rows(h, p3, beams, camera):
     return B, JtJ, Pl, G, res
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def information_ok(info, h):
     """estimation's observability test: the least eigenvalue of S info S, S = diag(h, 1, 1),
     exceeds 1e-10 times the largest, and 0."""
@@ -219,11 +219,11 @@ def information_ok(info, h):
     for a in range(3):
         for b in range(3):
             A[a, b] = info[a, b] * (h if a == 0 else 1.0) * (h if b == 0 else 1.0)
-    ev = np.linalg.eigvalsh(A)
+    ev = lapack.eigvalsh(A)
     return ev[0] > 1e-10 * ev[2] and ev[0] > 0
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def covariance_angles3(cov_t, p3, B):
     """estimation.covariance_angles: G cov_t G^T, G = d(h, theta, phi) / d(h, t1, t2) of
     estimation.angles_jacobian; NaN for theta and phi at the pole (p3_1^2 + p3_2^2 < 1e-12)."""
@@ -252,7 +252,7 @@ def covariance_angles3(cov_t, p3, B):
     return out
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def fit_summary(info, h, p3, B, res, laser, keep, n_lasers):
     """What estimation checks and reports of a gated fit: (info_ok, cov_t (3, 3), cov (3, 3),
     theta, phi, rms, n_kept, n_lasers_used).
@@ -265,7 +265,7 @@ def fit_summary(info, h, p3, B, res, laser, keep, n_lasers):
     components, and the kept dots and the distinct lasers among them.
     """
     ok = information_ok(info, h)
-    cov_t = np.linalg.inv(info) if ok else np.full((3, 3), np.nan)  # (refused when not ok)
+    cov_t = lapack.inv(info) if ok else np.full((3, 3), np.nan)  # (refused when not ok)
     theta, phi = angles3(p3)
     if math.sin(theta) < 1e-6:
         phi = 0.0

@@ -5,10 +5,9 @@ from __future__ import annotations
 import functools
 import math
 
-import numba
 import numpy as np
 
-from ._jit import _INLINE, _JIT
+from ._jit import _INLINE, _JIT, njit
 
 __all__ = ["camera_params", "project_rows", "angles3", "tangent_basis3"]
 
@@ -28,7 +27,7 @@ def camera_params(camera) -> tuple[np.ndarray, int, np.ndarray]:
 
 
 # --------------------------------------------------------------------------- lens models
-@numba.njit(**_INLINE)
+@njit(**_INLINE)
 def _distort(kind, k, x, y):
     """geometry.distort at one point: (x_d, y_d)."""
     if kind == 0:
@@ -48,7 +47,7 @@ def _distort(kind, k, x, y):
     return s * x, s * y
 
 
-@numba.njit(**_INLINE)
+@njit(**_INLINE)
 def _distort_jac(kind, k, x, y):
     """geometry.distortion_jacobian at one point: (D00, D01, D11) (D10 = D01)."""
     if kind == 1:
@@ -73,7 +72,7 @@ def _distort_jac(kind, k, x, y):
 
 
 # --------------------------------------------------------------------------- Eqs. (13)-(16)
-@numba.njit(**_INLINE)
+@njit(**_INLINE)
 def _dot(h, p0, p1, p2, r0, r1, r2, l0, l1, l2, Rr0, Rr1, Rr2, Rl0, Rl1, Rl2, cam, kind, k):
     """Eqs. (13)-(16) for one dot and one plane (h, p3 = (p0, p1, p2)): (front, s, u, v, on
     image); where not front, (u, v) is the projection of (0, 0, 1), as in predict_dots."""
@@ -94,7 +93,7 @@ def _dot(h, p0, p1, p2, r0, r1, r2, l0, l1, l2, Rr0, Rr1, Rr2, Rl0, Rl1, Rl2, ca
     return front, s, u, v, on
 
 
-@numba.njit(**_INLINE)
+@njit(**_INLINE)
 def _constants(cam, k):
     """The packed camera (6,) and lens coefficients (5,) as tuples, for the per-dot helpers:
     held in registers through a loop (array elements would be re-read at every dot, the
@@ -102,14 +101,14 @@ def _constants(cam, k):
     return (cam[0], cam[1], cam[2], cam[3], cam[4], cam[5]), (k[0], k[1], k[2], k[3], k[4])
 
 
-@numba.njit(**_INLINE)
+@njit(**_INLINE)
 def _dot_row(h, p0, p1, p2, q, r, l, Rr, Rl, cam, kind, k):
     """:func:`_dot` of row q of the stacked (N, 3) arrays r, l, R r and R l."""
     return _dot(h, p0, p1, p2, r[q, 0], r[q, 1], r[q, 2], l[q, 0], l[q, 1], l[q, 2], Rr[q, 0],
                 Rr[q, 1], Rr[q, 2], Rl[q, 0], Rl[q, 1], Rl[q, 2], cam, kind, k)
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def project_rows(h, p3, rows, camera, out):
     """Eqs. (13)-(16) for N dots and one plane (h, p3), as ``predict_dots`` (without
     Jacobians): writes uv (N, 2) px, s (N,) m and front (N,) (s > 0, finite, rho_3 > 1e-9)
@@ -134,14 +133,14 @@ def project_rows(h, p3, rows, camera, out):
     return nvalid
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def angles3(p3):
     """estimation._angles (frames.angles_from_p3, the inverse of Eq. (24)): (theta, phi), rad."""
     nrm = math.sqrt(p3[0] * p3[0] + p3[1] * p3[1] + p3[2] * p3[2])
     return math.acos(min(1.0, max(-1.0, p3[2] / nrm))), math.atan2(p3[1] / nrm, p3[0] / nrm)
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def tangent_basis3(p3):
     """estimation.tangent_basis: orthonormal (3, 2) basis perpendicular to unit p3."""
     theta, phi = angles3(p3)

@@ -2,10 +2,9 @@
 (packed DFT input, cross-power spectrum, peak) and the Lucas-Kanade refinement."""
 from __future__ import annotations
 
-import numba
 import numpy as np
 
-from ._jit import _jit
+from ._jit import _jit, njit
 from .detection_background import cell_means_pair
 
 __all__ = ["gaussian_blur", "refine_shift", "phase_pack", "cross_power", "correlation_peak",
@@ -13,7 +12,7 @@ __all__ = ["gaussian_blur", "refine_shift", "phase_pack", "cross_power", "correl
 
 
 # --------------------------------------------------------------------------- registration
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _reflect101(i, n):
     """cv2.BORDER_REFLECT_101 index of i in [0, n) (n >= 2, |overhang| < n)."""
     if i < 0:
@@ -80,7 +79,7 @@ def gaussian_blur(img, gk):
     return out
 
 
-@numba.njit(cache=True, nogil=True, fastmath={"reassoc"})
+@njit(cache=True, nogil=True, fastmath={"reassoc"}, tier="compiled")
 def refine_shift(off, on, du, dv, gk, clip, iterations):
     """Lucas-Kanade refinement of the translation (du, dv) px with ``on(x) = off(x - d)`` (the
     algorithm of ``detection._refine_shift``, in one compiled pass per step).

@@ -5,15 +5,14 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
-from ._jit import _JIT
+from ._jit import _JIT, njit
 
 __all__ = ["median"]
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def _select(s, k):
     """The k-th smallest value of ``s`` (1-D float64, reordered in place: Hoare's selection;
     afterwards every value before index k is at most it)."""
@@ -39,7 +38,7 @@ def _select(s, k):
     return s[k]
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def median(a):
     """np.median of ``a`` (M,) float64, M > 0: the middle value, or the mean of the two middle
     ones; NaN when any value is NaN (as numpy)."""

@@ -4,17 +4,17 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
-from ._jit import _JIT
+from . import lapack
+from ._jit import _JIT, njit
 
 __all__ = ["triangulate_rows", "ray_rows", "beam_rows", "labelled_rows", "plane_fit",
            "ray_line_rows"]
 
 
 # --------------------------------------------------------------------------- closed-form start
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def _rotate_cols(R9, x, out):
     """out[:, i] = R_i x_i for K attitudes R9 (9, K) (row-major R_i per column) and x (3, K)
     (a loop without branches over contiguous rows, which the compiler runs on several dots at
@@ -26,7 +26,7 @@ def _rotate_cols(R9, x, out):
         out[2, i] = R9[6, i] * x0 + R9[7, i] * x1 + R9[8, i] * x2
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def _unit_rays(x, y, d):
     """d (3, K) = (x, y, 1) / |(x, y, 1)| of the normalised image points x, y (K,)."""
     for i in range(len(x)):
@@ -34,14 +34,14 @@ def _unit_rays(x, y, d):
         d[0, i], d[1, i], d[2, i] = x[i] / n, y[i] / n, 1.0 / n
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def _normalised(u, v, fx, fy, cx, cy, x, y):
     """x, y (K,) = ((u - cx) / fx, (v - cy) / fy): pixels to the normalised image plane."""
     for i in range(len(u)):
         x[i], y[i] = (u[i] - cx) / fx, (v[i] - cy) / fy
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def _midpoints(d, rr, ll, X):
     """geometry.triangulate's point of each dot i, camera frame: the midpoint of the shortest
     segment between the camera ray t d_i (unit) and the beam rr_i + s ll_i (unit ll), into X
@@ -63,7 +63,7 @@ def _midpoints(d, rr, ll, X):
         X[2, i] = 0.5 * (t * a2 + r2 + s * l2)
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def _gather(laser, r, l, R, rr, ll, R9):
     """The rows of K dots: rr, ll (3, K) their lasers' r, l (n, 3) and, when R (K, 3, 3) has
     K attitudes, R9 (9, K) (row-major per column)."""
@@ -78,7 +78,7 @@ def _gather(laser, r, l, R, rr, ll, R9):
                     R9[3 * a + b, i] = R[i, a, b]
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def _transpose3(X):
     """(K, 3) of rows X (3, K)."""
     out = np.empty((X.shape[1], 3))
@@ -87,7 +87,7 @@ def _transpose3(X):
     return out
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def triangulate_rows(d0, d1, d2, r, l, laser, R):
     """geometry.triangulate: the midpoint of the shortest segment between the camera ray d_k
     (unit, camera frame) and the beam r_j + s l_j of laser j = ``laser[k]``, for k dots
@@ -113,7 +113,7 @@ def triangulate_rows(d0, d1, d2, r, l, laser, R):
     return _transpose3(X)
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def ray_rows(uv, fx, fy, cx, cy, xy):
     """geometry._ray_rows: the unit camera rays (x, y, 1) / |(x, y, 1)| of K pixels uv (K, 2),
     as three (K,) rows, with (x, y) = ((u - cx) / fx, (v - cy) / fy) (a camera without
@@ -132,7 +132,7 @@ def ray_rows(uv, fx, fy, cx, cy, xy):
     return d[0], d[1], d[2]
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def beam_rows(R, laser, r, l, uv):
     """estimation._Beams: r, l, Rr = R r, Rl = R l (each (3, N)) and u, v (N,) of N dots with
     attitudes R (N, 3, 3), lasers ``laser`` (N,) of the rig r, l (n, 3) and pixels uv (N, 2)
@@ -146,7 +146,7 @@ def beam_rows(R, laser, r, l, uv):
     return rr, ll, Rr, Rl, uv[:, 0].copy(), uv[:, 1].copy()
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def labelled_rows(frames, lasers, intrinsics):
     """estimation's labelled dots of m frames in one pass: every dot's frame index and
     attitude, its beam rows (as :func:`beam_rows`) and its triangulated point in world axes
@@ -195,7 +195,7 @@ def labelled_rows(frames, lasers, intrinsics):
     return (fi, R), (rr, ll, Rr, Rl, u, v), (Pw, ok, h, p3)
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def plane_fit(P):
     """geometry.fit_plane: (ok, h, p3) of the plane through points P (k, 3), world axes.
 
@@ -227,7 +227,7 @@ def plane_fit(P):
         C[1, 2] += q1 * q2
         C[2, 2] += q2 * q2
     C[1, 0], C[2, 0], C[2, 1] = C[0, 1], C[0, 2], C[1, 2]
-    ev, V = np.linalg.eigh(C)
+    ev, V = lapack.eigh(C)
     if max(ev[1], 0.0) < 1e-12 * max(ev[2], 1e-24):
         return False, math.nan, p3
     sign = -1.0 if V[2, 0] < 0 else 1.0
@@ -241,7 +241,7 @@ def plane_fit(P):
     return True, h, p3
 
 
-@numba.njit(**_JIT)
+@njit(**_JIT)
 def ray_line_rows(d, r, l, fxy, R):
     """geometry.ray_line_distance: for every dot k (unit camera ray d[k], (K, 3)) and laser j
     (r, l (n, 3)) the closest points of the ray t d and the beam r + s l, and the distance of
