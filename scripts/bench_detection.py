@@ -47,6 +47,8 @@ import cv2
 import numpy as np
 
 
+# these time the compiled loops in their steady state (a first run's tiers: cold_start.py)
+os.environ.setdefault("LASERBENCH_KERNELS", "compiled")
 from laserbench.algorithms.perception.detection import default_params, detect
 from laserbench.sim.render_plan.spots import SpotFrame, make_frame, random_centres
 

@@ -64,6 +64,8 @@ def _test_helper(name: str):
 
 _synth = _test_helper("_estimation_synth")
 make_frames, random_attitudes = _synth.make_frames, _synth.random_attitudes
+# these time the compiled loops in their steady state (a first run's tiers: cold_start.py)
+os.environ.setdefault("LASERBENCH_KERNELS", "compiled")
 from laserbench.algorithms.perception.calibration import calibrate, nominal_rig  # noqa: E402
 from laserbench.algorithms.perception.estimation import (LabelledDots, StackedFrames, estimate,  # noqa: E402
                                               initial_guess)

@@ -1,5 +1,6 @@
 """Every compiled kernel is cached on disk and nothing compiles at import: a job compiles (or
-loads from the cache) only the kernels it calls (docs/reliability.md, 'The first run')."""
+loads from the cache) only kernels it calls (docs/reliability.md, 'The first run'; which of
+them it compiles: tests/test_kernel_tiers.py)."""
 import importlib
 import json
 import subprocess

@@ -10,11 +10,13 @@ from Python pick a tier, in this order:
 1. **compiled** where this process already compiled it or the disk cache holds it for these
    argument types (loaded, never recompiled);
 2. **compiled** where an argument holds at least :data:`LARGE_ELEMENTS` array elements (a
-   frame's pixels): one call's Python run would cost more than compiling;
+   4-megapixel frame): one call's Python run would cost about a compile;
 3. **Python** (``py_func``, the same source) otherwise, timing every call; once the kernel has
-   spent :data:`PYTHON_BUDGET_S` running as Python in this process it is compiled (and cached)
-   at its next call. This is the ski-rental rule: the time lost to Python is at most about
-   what the compile costs, and a kernel that never gets hot is never compiled.
+   spent as long running as Python in this process as compiling it is estimated to take
+   (:func:`compile_estimate_s`, from its bytecode) it is compiled (and cached) at its next
+   call. This is the ski-rental rule: the time lost to Python is at most about what the
+   compile costs, so a job pays at most about twice the better of the two choices made in
+   hindsight, and a kernel that never gets hot is never compiled.
 
 Inside compiled code nothing changes: a kernel calls its helpers compiled (and ``inline`` ones
 are inlined), because the dispatcher is numba's own. The Python tier keeps numba's semantics
@@ -46,20 +48,58 @@ import numpy as np
 from numba.core.compiler_lock import global_compiler_lock
 from numba.core.registry import CPUDispatcher
 
-__all__ = ["njit", "TieredDispatcher", "TierMismatch", "LARGE_ELEMENTS", "PYTHON_BUDGET_S",
-           "tier_stats"]
+__all__ = ["njit", "TieredDispatcher", "TierMismatch", "LARGE_ELEMENTS", "COMPILE_S",
+           "bytecode_bytes", "compile_estimate_s", "tier_stats"]
 
-#: array elements in one argument from which a call is compiled at once (2^16: a 256 x 256
-#: image; a frame's dots and rows are some 10^2-10^4)
-LARGE_ELEMENTS = 1 << 16
-#: seconds a kernel may run as Python in one process before it is compiled: about the median
-#: compile time of one kernel with its helpers on the reference 2-core machine (0.2-4 s)
-PYTHON_BUDGET_S = 0.5
+#: array elements in one argument from which a call is compiled at once: 2^22 (a 4-megapixel
+#: frame), where one per-pixel pass as Python takes about as long as a compile (the detector's
+#: tile pass, ``tile_flags``, runs 0.18 s as Python on a 752 x 480 frame); below it the budget
+#: decides, after at most one call past it
+LARGE_ELEMENTS = 1 << 22
+#: a kernel's compile time, estimated as ``s0 + s_per_byte * bytes``, bytes being the Python
+#: bytecode of the kernel and of the tiered kernels it calls (transitively): the least-squares
+#: line through the compile times of the 16 kernels a gate calls on the reference 2-core
+#: machine (0.2-5.1 s; correlation 0.92; scripts/kernel_compile_costs.py and its CSV)
+COMPILE_S = (0.41, 4.9e-4)
 _MODES = ("tiered", "compiled", "check")
 _ENV = "LASERBENCH_KERNELS"
 #: how deep this thread is in Python-tier kernels: a kernel called from one runs as Python
 #: directly (its caller times it, undoes it and checks it)
 _inside = threading.local()
+
+
+def _code_bytes(code, seen: set) -> int:
+    n = len(code.co_code)
+    for c in code.co_consts:  # nested functions and comprehensions
+        if hasattr(c, "co_code"):
+            n += _code_bytes(c, seen)
+    return n
+
+
+def bytecode_bytes(kernel, seen: set | None = None) -> int:
+    """Bytes of Python bytecode in ``kernel`` and the tiered kernels it calls, each counted once:
+    what numba types and lowers when it compiles ``kernel`` (:data:`COMPILE_S`)."""
+    seen = set() if seen is None else seen
+    if id(kernel) in seen:
+        return 0
+    seen.add(id(kernel))
+    code = kernel.py_func.__code__
+    n = _code_bytes(code, seen)
+    names = set(code.co_names)
+    for c in code.co_consts:
+        if hasattr(c, "co_names"):
+            names.update(c.co_names)
+    for name in sorted(names):
+        v = kernel.py_func.__globals__.get(name)
+        if isinstance(v, TieredDispatcher):
+            n += bytecode_bytes(v, seen)
+    return n
+
+
+def compile_estimate_s(kernel) -> float:
+    """The estimated compile time of ``kernel`` with its helpers, s (:data:`COMPILE_S`)."""
+    s0, per_byte = COMPILE_S
+    return s0 + per_byte * bytecode_bytes(kernel)
 
 
 class TierMismatch(AssertionError):
@@ -127,23 +167,24 @@ def _same(a, b) -> bool:
     return a == b and type(_boxed(a)) is type(_boxed(b))
 
 
-def _first_difference(a, b, path="[]"):
+def _first_difference(a, b, path=()):
     """Where two results first differ (an index path and the two values), or None."""
     if isinstance(a, tuple) and isinstance(b, tuple) and len(a) == len(b):
         for i, (x, y) in enumerate(zip(a, b)):
-            where = _first_difference(x, y, f"{path[:-1]}{i}, ]" if path != "[]" else f"[{i}]")
+            where = _first_difference(x, y, (*path, i))
             if where is not None:
                 return where
         return None
+    at = f"[{', '.join(map(str, path))}]"
     if _same(a, b):
         return None
     if isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.shape == b.shape:
         bad = np.argwhere(~((a == b) | (np.isnan(a) & np.isnan(b)) if a.dtype.kind == "f"
                             else a != b))
         if len(bad):
-            i = tuple(bad[0])
-            return f"{path} element {i}: {a[i]!r} (Python) vs {b[i]!r} (compiled)"
-    return f"{path}: {a!r} (Python) vs {b!r} (compiled)"
+            i = tuple(int(x) for x in bad[0])
+            return f"{at} element {i}: {a[i]!r} (Python) vs {b[i]!r} (compiled)"
+    return f"{at}: {a!r} (Python) vs {b!r} (compiled)"
 
 
 class TieredDispatcher(CPUDispatcher):
@@ -154,6 +195,7 @@ class TieredDispatcher(CPUDispatcher):
     _tier_mode = None  # "tiered", "compiled" or "check": resolved at the first call
     _python_s = 0.0  # seconds run as Python in this process
     _python_calls = 0
+    _budget_s = None  # seconds it may run as Python: its estimated compile time
 
     def _load_cached(self, args) -> bool:
         """Whether compiled code for these argument types is in memory or loaded now from the
@@ -199,7 +241,9 @@ class TieredDispatcher(CPUDispatcher):
         finally:  # the Python time, less that of compiled kernels it called (and compiled)
             self._python_s += time.perf_counter() - t0 - _inside.compiled_s
             self._python_calls += 1
-        if self._python_s >= PYTHON_BUDGET_S:
+        if self._budget_s is None:
+            self._budget_s = compile_estimate_s(self)
+        if self._python_s >= self._budget_s:
             self._tier_mode = "compiled"
         return _boxed(out), True
 
@@ -230,8 +274,10 @@ class TieredDispatcher(CPUDispatcher):
         return out if ok else super().__call__(*args)
 
     def _checked(self, args):
-        """Both tiers on the same inputs; TierMismatch where the results or the arrays they
-        wrote differ."""
+        """Both tiers on the same inputs (those the tiered mode may run as Python: none with a
+        large argument); TierMismatch where the results or the arrays they wrote differ."""
+        if _largest(args) >= LARGE_ELEMENTS:
+            return super().__call__(*args)  # never run as Python in the tiered mode
         copies = _copied(args)
         try:
             py_out = _boxed(self._run_python(copies))
@@ -274,5 +320,6 @@ def njit(fn=None, *, cache: bool = True, tier: str = "tiered", **options):
 def tier_stats(dispatchers) -> dict[str, dict]:
     """For each kernel (name -> dispatcher): its tier now, its Python calls and seconds."""
     return {name: {"tier": d._tier_mode, "python_calls": d._python_calls,
-                   "python_s": d._python_s, "compiled": len(d.overloads)}
+                   "python_s": d._python_s, "compiled": len(d.overloads),
+                   "budget_s": d._budget_s}
             for name, d in dispatchers.items() if isinstance(d, TieredDispatcher)}

@@ -8,8 +8,9 @@ results are those of the whole-frame OpenCV / numpy code they replace (tests/tes
 compares with that code's dots, kept in tests/data/golden): every sum
 here is of integers (pixel coordinates and integer signals), so it is exact in any order.
 
-All kernels are ``numba.njit(cache=True, nogil=True)``: compiled once per machine (the cache
-lives next to their modules), and free of the GIL so that detector threads overlap.
+All kernels are two-tier dispatchers (:mod:`laserbench.algorithms.core.jit`, ``cache=True,
+nogil=True``): a call on a whole frame is compiled at once, once per machine (the cache lives
+next to their modules), and compiled code is free of the GIL so that detector threads overlap.
 """
 from __future__ import annotations
 

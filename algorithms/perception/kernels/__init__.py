@@ -8,7 +8,9 @@ blobs) and ``estimate_passes`` (passes over whole frames, the first round of the
 Detectors (re-exported by ``perception._detect_kernels``): ``detection_tiles``,
 ``detection_background``, ``detection_difference`` and ``registration``.
 
-Every kernel is compiled with ``cache=True`` (``_jit``): once per machine, kept on disk. numba
+Every kernel is a two-tier dispatcher (:mod:`laserbench.algorithms.core.jit`, made by ``_jit``):
+it runs as Python until compiling it pays, and is then compiled once per machine and kept on
+disk (``cache=True``); ``lapack`` gives both tiers the same LAPACK routines. numba
 (>= 0.68) keys a cached kernel by the content of its own file only, so a kernel that inlines a
 helper of another module here keeps the helper's old code after an edit of that module alone:
 whoever edits a helper module clears the cache (a fresh ``NUMBA_CACHE_DIR``, or delete the

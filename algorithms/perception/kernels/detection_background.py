@@ -321,7 +321,7 @@ def _counts_at_most(img, thr):
         if rows == 255 or y == H - 1:
             for j in range(k):
                 a = acc[j]
-                c = 0
+                c = np.int64(0)  # not a Python int: uint8 + int stays uint8 in numpy
                 for i in range(W):
                     c += a[i]
                     a[i] = 0

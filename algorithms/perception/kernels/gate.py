@@ -38,7 +38,7 @@ def group_test(a, g, laser, n_lasers, scale_px, h):
     """estimation._group_test (laser_group_test from the along-beam residuals a (N,) and the
     rows g (3, N)): (T, m, share), each (n_lasers,). The 3 x 3 systems are solved by Cramer's
     rule (:func:`_solve3`; the testable ones are well conditioned by the test before them)."""
-    w = 1.0 / scale_px ** 2
+    w = 1.0 / (scale_px * scale_px)
     Gj = np.zeros((n_lasers, 3, 3))
     ga, sg = np.zeros((n_lasers, 3)), np.zeros((n_lasers, 3))
     aa, m, sa = np.zeros(n_lasers), np.zeros(n_lasers), np.zeros(n_lasers)
@@ -98,7 +98,7 @@ def group_test(a, g, laser, n_lasers, scale_px, h):
             continue
         T[j] = w * (ee - (c[0] * Ginv_c[0] + c[1] * Ginv_c[1] + c[2] * Ginv_c[2]))
         se = sa[j] - (sg[j, 0] * delta[0] + sg[j, 1] * delta[1] + sg[j, 2] * delta[2])
-        share[j] = se ** 2 / max(m[j] * ee, 1e-300)
+        share[j] = se * se / max(m[j] * ee, 1e-300)
     return T, m, share
 
 
@@ -252,12 +252,13 @@ def gate_round(h, Pl, G, res, res_all, t_all, laser, keep, excluded, gate):
                 t0, t1 = t_all[i, 0], t_all[i, 1]
             else:
                 t0, t1 = G[0, i] * Pl[0, i], G[0, i] * Pl[1, i]
-            nt = math.hypot(t0, t1)
+            nt = np.hypot(t0, t1)
             f = 1.0 / nt if nt > 0 else 1.0
             u0, u1 = t0 * f, t1 * f
             ru, rv = res_all[i, 0], res_all[i, 1]
             al, ac = ru * u0 + rv * u1, rv * u0 - ru * u1
-            q = (ac / scale) ** 2 + (al / drift) ** 2
+            qa, ql = ac / scale, al / drift
+            q = qa * qa + ql * ql
             d[i] = math.sqrt(math.inf if math.isnan(q) else min(q, _DBL_MAX))
     else:
         for i in range(N):

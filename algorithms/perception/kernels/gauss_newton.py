@@ -137,10 +137,11 @@ def lm_solve(h, p3, beams, camera, solver):
     w, max_iter, tol = solver
     N = r.shape[1]
     p = p3 / math.sqrt(p3[0] * p3[0] + p3[1] * p3[1] + p3[2] * p3[2])
-    Pl, G, res = np.empty((2, N)), np.empty((3, N)), np.empty((N, 2))
+    # zeros, not empty: where the model is undefined at the start they are returned part-filled
+    Pl, G, res = np.zeros((2, N)), np.zeros((3, N)), np.zeros((N, 2))
     Pl2, G2, res2 = np.empty((2, N)), np.empty((3, N)), np.empty((N, 2))
     W = np.empty((4, N))
-    JtJ, Jtr, JtJ2, Jtr2 = np.empty((3, 3)), np.empty(3), np.empty((3, 3)), np.empty(3)
+    JtJ, Jtr, JtJ2, Jtr2 = np.zeros((3, 3)), np.empty(3), np.empty((3, 3)), np.empty(3)
     A, g, dx, p_new = np.empty((3, 3)), np.empty(3), np.empty(3), np.empty(3)
     B = tangent_basis3(p)
     ok, c2 = _rows(h, p, B, r, l, Rr, Rl, u, v, cam, kind, k, Pl, G, res, JtJ, Jtr, W)
@@ -183,7 +184,7 @@ def lm_solve(h, p3, beams, camera, solver):
             converged = _solve3(A, g, 0.0, dx) and _quad3(A, dx) < 1e-2
             break
         small = (_quad3(A, dx) < 1e-6
-                 or (abs(dx[0]) < tol * max(h, 1e-3) and math.hypot(dx[1], dx[2]) < tol))
+                 or (abs(dx[0]) < tol * max(h, 1e-3) and np.hypot(dx[1], dx[2]) < tol))
         rel = (cost - cost_new) <= 1e-15 * max(cost, 1e-300)
         h, cost, B = h_new, cost_new, B_new
         p = p_new.copy()

@@ -35,11 +35,11 @@ def _distort(kind, k, x, y):
     if kind == 1:  # OpenCV radial-tangential (geometry._model_terms)
         k1, k2, p1, p2, k3 = k[0], k[1], k[2], k[3], k[4]
         r2 = x * x + y * y
-        radial = 1 + k1 * r2 + k2 * r2 ** 2 + k3 * r2 ** 3
+        radial = 1 + k1 * r2 + k2 * (r2 * r2) + k3 * (r2 * (r2 * r2))  # x ** n as numba: core.jit
         return (x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x),
                 y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y)
     # OpenCV fisheye (fisheye.distort)
-    r = math.hypot(x, y)
+    r = np.hypot(x, y)  # libm's, as numba's math.hypot (Python's own differs)
     th = math.atan(r)
     t2 = th * th
     td = th * (1.0 + t2 * (k[0] + t2 * (k[1] + t2 * (k[2] + t2 * k[3]))))
@@ -59,7 +59,7 @@ def _distort_jac(kind, k, x, y):
                 2.0 * x * y * drad + 2.0 * p1 * x + 2.0 * p2 * y,
                 rad + 2.0 * y * y * drad + 6.0 * p1 * y + 2.0 * p2 * x)
     # fisheye.jacobian
-    r = math.hypot(x, y)
+    r = np.hypot(x, y)  # libm's, as numba's math.hypot (Python's own differs)
     th = math.atan(r)
     t2 = th * th
     td = th * (1.0 + t2 * (k[0] + t2 * (k[1] + t2 * (k[2] + t2 * k[3]))))
@@ -67,7 +67,7 @@ def _distort_jac(kind, k, x, y):
     if r < 1e-6:
         s, dsr = 1.0, 2.0 * (k[0] - 1.0 / 3.0)
     else:
-        s, dsr = td / r, (dtd / (1.0 + r * r) * r - td) / r ** 3
+        s, dsr = td / r, (dtd / (1.0 + r * r) * r - td) / (r * (r * r))
     return s + dsr * x * x, dsr * x * y, s + dsr * y * y
 
 
