@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from _small_data import tiny_dataset  # noqa: F401  (fixture)
+from conftest import LONG
 
 from laserbench.algorithms.core import jit
 from laserbench.algorithms.core.jit import LARGE_ELEMENTS, TierMismatch, njit, tier_stats
@@ -159,9 +160,11 @@ def test_a_kernel_in_the_disk_cache_is_loaded_not_run_as_python(tmp_path):
     assert third == ["2.0", "compiled"]
 
 
-# The suites that call the perception kernels most, with every small call run in both tiers:
-# the detectors' exact dots (all four methods, golden), the estimator's golden answers,
-# association, lens distortion and fisheye rigs.
+# The suites that call the perception kernels most, with their calls run in both tiers: the
+# detectors' exact dots (all four methods, golden), the estimator's golden answers,
+# association, lens distortion and fisheye rigs. The default suite checks the calls on fewer
+# than 2^16 elements (whole frames of up to 256 x 256 px; about 70 s), the long one every call
+# the tiered mode may run as Python (whole 752 x 480 frames too; about 12 min on 2 cores).
 CHECKED = ["tests/test_detection_fast.py", "tests/test_estimation_fast.py",
            "tests/test_estimation_kernels.py", "tests/test_association.py",
            "tests/test_distortion.py", "tests/test_fisheye.py"]
@@ -169,9 +172,11 @@ CHECKED = ["tests/test_detection_fast.py", "tests/test_estimation_fast.py",
 
 def test_both_tiers_agree_bit_for_bit_on_the_perception_suites(tmp_path):
     env = dict(os.environ, LASERBENCH_KERNELS="check")
+    if not LONG:
+        env["LASERBENCH_CHECK_UP_TO"] = str(1 << 16)
     r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider",
                         "-n", "0", *CHECKED], cwd=ROOT, env=env, capture_output=True,
-                       text=True, timeout=900)
+                       text=True, timeout=1800)
     assert r.returncode == 0, r.stdout[-3000:]
     assert "TierMismatch" not in r.stdout
 

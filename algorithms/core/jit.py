@@ -29,7 +29,8 @@ raises :class:`TierMismatch` on the first difference (tests/test_kernel_tiers.py
 gate, every detector and the estimator that way).
 
 ``LASERBENCH_KERNELS`` (read when a kernel is first called): ``tiered`` (the default),
-``compiled`` (numba's own behaviour: compile at the first call), ``check``. A kernel made with
+``compiled`` (numba's own behaviour: compile at the first call), ``check`` (with
+``LASERBENCH_CHECK_UP_TO=N``: only calls whose arguments hold fewer than N elements). A kernel made with
 ``tier="compiled"`` is always compiled (one whose compiled arithmetic is reassociated,
 ``fastmath``, cannot match Python's bits). ``NUMBA_DISABLE_JIT=1`` still gives plain functions.
 
@@ -111,6 +112,17 @@ def _mode() -> str:
     if mode not in _MODES:
         raise ValueError(f"{_ENV}={mode!r}: expected one of {', '.join(_MODES)}")
     return mode
+
+
+def _check_up_to() -> int:
+    """The largest argument (elements) check mode runs in both tiers: ``LASERBENCH_CHECK_UP_TO``
+    (default: every call the tiered mode may run as Python)."""
+    raw = os.environ.get("LASERBENCH_CHECK_UP_TO", "")
+    try:
+        return int(raw) if raw else LARGE_ELEMENTS
+    except ValueError:
+        raise ValueError(f"LASERBENCH_CHECK_UP_TO={raw!r}: expected a whole number of "
+                         "array elements") from None
 
 
 def _largest(args) -> int:
@@ -276,7 +288,7 @@ class TieredDispatcher(CPUDispatcher):
     def _checked(self, args):
         """Both tiers on the same inputs (those the tiered mode may run as Python: none with a
         large argument); TierMismatch where the results or the arrays they wrote differ."""
-        if _largest(args) >= LARGE_ELEMENTS:
+        if _largest(args) >= min(LARGE_ELEMENTS, _check_up_to()):
             return super().__call__(*args)  # never run as Python in the tiered mode
         copies = _copied(args)
         try:
