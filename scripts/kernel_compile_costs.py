@@ -9,7 +9,8 @@ it in a child process with an empty ``NUMBA_CACHE_DIR`` and ``LASERBENCH_KERNELS
 and records the seconds of every kernel numba compiles when Python calls it (its helpers
 included; numba's ``numba:compile`` events). Prints each kernel's bytecode bytes (it and the
 tiered kernels it calls, :func:`laserbench.algorithms.core.jit.bytecode_bytes`), the measured
-seconds and the line's estimate, then the least-squares line and the correlation, and writes
+seconds and the least-squares line's value, then the line and the correlation (and the line
+the library uses, ``COMPILE_S``, set from such a run), and writes
 scripts/kernel_compile_costs.csv. A kernel's helpers that an earlier kernel already compiled
 are not compiled again, so a measured time can be below the estimate.
 """
@@ -69,14 +70,15 @@ def main() -> int:
     for module, name, seconds in rec:
         kernel = getattr(importlib.import_module(module), name)
         rows.append({"kernel": f"{module.rsplit('.', 1)[-1]}.{name}",
-                     "bytes": jit.bytecode_bytes(kernel), "compile_s": round(seconds, 3),
-                     "estimate_s": round(jit.compile_estimate_s(kernel), 3)})
+                     "bytes": jit.bytecode_bytes(kernel), "compile_s": round(seconds, 3)})
     x = np.array([r["bytes"] for r in rows], float)
     y = np.array([r["compile_s"] for r in rows])
     (s0, per_byte), *_ = np.linalg.lstsq(np.column_stack([np.ones_like(x), x]), y, rcond=None)
-    print(f"{'kernel':<34} {'bytes':>6} {'compile s':>9} {'estimate s':>10}")
     for r in rows:
-        print(f"{r['kernel']:<34} {r['bytes']:6d} {r['compile_s']:9.2f} {r['estimate_s']:10.2f}")
+        r["line_s"] = round(s0 + per_byte * r["bytes"], 3)
+    print(f"{'kernel':<34} {'bytes':>6} {'compile s':>9} {'line s':>7}")
+    for r in rows:
+        print(f"{r['kernel']:<34} {r['bytes']:6d} {r['compile_s']:9.2f} {r['line_s']:7.2f}")
     print(f"least squares: {s0:.2f} s + {per_byte * 1e3:.3f} ms/byte over {len(rows)} kernels "
           f"(correlation {np.corrcoef(x, y)[0, 1]:.2f}); "
           f"core.jit.COMPILE_S = {jit.COMPILE_S}")

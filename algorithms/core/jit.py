@@ -60,8 +60,10 @@ LARGE_ELEMENTS = 1 << 22
 #: a kernel's compile time, estimated as ``s0 + s_per_byte * bytes``, bytes being the Python
 #: bytecode of the kernel and of the tiered kernels it calls (transitively): the least-squares
 #: line through the compile times of the 16 kernels a gate calls on the reference 2-core
-#: machine (0.2-5.1 s; correlation 0.92; scripts/kernel_compile_costs.py and its CSV)
-COMPILE_S = (0.41, 4.9e-4)
+#: machine (0.2-3.5 s; correlation 0.94; scripts/kernel_compile_costs.py and its CSV). In
+#: that machine's seconds: where compiling and Python both run k times faster, a kernel runs
+#: as Python up to k times longer than the break-even (and k times shorter on a slower host)
+COMPILE_S = (0.27, 3.6e-4)
 _MODES = ("tiered", "compiled", "check")
 _ENV = "LASERBENCH_KERNELS"
 #: how deep this thread is in Python-tier kernels: a kernel called from one runs as Python
