@@ -171,7 +171,8 @@ CHECKED = ["tests/test_detection_fast.py", "tests/test_estimation_fast.py",
 
 
 def test_both_tiers_agree_bit_for_bit_on_the_perception_suites(tmp_path):
-    env = dict(os.environ, LASERBENCH_KERNELS="check")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTEST_")}
+    env["LASERBENCH_KERNELS"] = "check"
     if not LONG:
         env["LASERBENCH_CHECK_UP_TO"] = str(1 << 16)
     r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider",
