@@ -71,11 +71,11 @@ _ENV = "LASERBENCH_KERNELS"
 _inside = threading.local()
 
 
-def _code_bytes(code, seen: set) -> int:
+def _code_bytes(code) -> int:
     n = len(code.co_code)
     for c in code.co_consts:  # nested functions and comprehensions
         if hasattr(c, "co_code"):
-            n += _code_bytes(c, seen)
+            n += _code_bytes(c)
     return n
 
 
@@ -87,7 +87,7 @@ def bytecode_bytes(kernel, seen: set | None = None) -> int:
         return 0
     seen.add(id(kernel))
     code = kernel.py_func.__code__
-    n = _code_bytes(code, seen)
+    n = _code_bytes(code)
     names = set(code.co_names)
     for c in code.co_consts:
         if hasattr(c, "co_names"):
