@@ -49,6 +49,7 @@ def _reads_a_global(a):
 def _fresh(*kernels):
     """The kernels as a new process meets them: no tier chosen, nothing compiled."""
     for k in kernels:
+        k.__class__ = jit.TieredDispatcher  # a compiled one is numba's CPUDispatcher again
         k._tier_mode, k._python_s, k._python_calls, k._budget_s = None, 0.0, 0, None
         k.overloads.clear()
         k._clear()

@@ -94,9 +94,15 @@ def bytecode_bytes(kernel, seen: set | None = None) -> int:
             names.update(c.co_names)
     for name in sorted(names):
         v = kernel.py_func.__globals__.get(name)
-        if isinstance(v, TieredDispatcher):
+        if _is_kernel(v):
             n += bytecode_bytes(v, seen)
     return n
+
+
+def _is_kernel(v) -> bool:
+    """Whether ``v`` is a kernel made by :func:`njit` (compiled for good, it is numba's own
+    CPUDispatcher again)."""
+    return isinstance(v, CPUDispatcher) and "_tier_fixed" in vars(v)
 
 
 def compile_estimate_s(kernel) -> float:
@@ -274,18 +280,23 @@ class TieredDispatcher(CPUDispatcher):
         if mode is None:
             mode = "compiled" if self._tier_fixed == "compiled" else _mode()
             self._tier_mode = mode
-        if mode == "compiled" or kws:
+        if mode == "compiled":
+            out = super().__call__(*args, **kws)
+            # for good: from now on numba's own dispatch, without this method's ~1.4 us a call
+            self.__class__ = CPUDispatcher
+            return out
+        if kws:
             return super().__call__(*args, **kws)
         if mode == "check":
             return self._checked(args)
         if self._python_calls == 0 and self._python_s == 0.0 and (
                 _largest(args) >= LARGE_ELEMENTS or self._load_cached(args)):
             self._tier_mode = "compiled"
-            return super().__call__(*args)
+            return self(*args)
         if self.overloads and self._load_cached(args):
             return super().__call__(*args)
         out, ok = self._python(args)
-        return out if ok else super().__call__(*args)
+        return out if ok else self(*args)
 
     def _checked(self, args):
         """Both tiers on the same inputs (those the tiered mode may run as Python: none with a
@@ -333,7 +344,12 @@ def njit(fn=None, *, cache: bool = True, tier: str = "tiered", **options):
 
 def tier_stats(dispatchers) -> dict[str, dict]:
     """For each kernel (name -> dispatcher): its tier now, its Python calls and seconds."""
-    return {name: {"tier": d._tier_mode, "python_calls": d._python_calls,
-                   "python_s": d._python_s, "compiled": len(d.overloads),
-                   "budget_s": d._budget_s}
-            for name, d in dispatchers.items() if isinstance(d, TieredDispatcher)}
+    out = {}
+    for name, d in dispatchers.items():
+        if _is_kernel(d):
+            state = {k: vars(d).get(k, getattr(TieredDispatcher, k)) for k in
+                     ("_tier_mode", "_python_calls", "_python_s", "_budget_s")}
+            out[name] = {"tier": state["_tier_mode"], "python_calls": state["_python_calls"],
+                         "python_s": state["_python_s"], "compiled": len(d.overloads),
+                         "budget_s": state["_budget_s"]}
+    return out
