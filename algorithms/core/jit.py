@@ -19,7 +19,8 @@ from Python pick a tier, in this order:
    hindsight, and a kernel that never gets hot is never compiled.
 
 Inside compiled code nothing changes: a kernel calls its helpers compiled (and ``inline`` ones
-are inlined), because the dispatcher is numba's own. The Python tier keeps numba's semantics
+are inlined), because the dispatcher is numba's own. A kernel compiled for good becomes a plain
+``CPUDispatcher`` again, so its calls from Python cost what numba's do. The Python tier keeps numba's semantics
 where they differ from Python's: numpy's floating-point errors are silent (``error_model``
 "numpy": x / 0 is inf), and numpy scalars in the result are returned as Python scalars, as
 numba boxes them. A Python run that raises (Python's float division by zero, say, where numba
