@@ -162,23 +162,31 @@ def test_a_kernel_in_the_disk_cache_is_loaded_not_run_as_python(tmp_path):
 
 
 # The suites that call the perception kernels most, with their calls run in both tiers: the
-# detectors' exact dots (all four methods, golden), the estimator's golden answers,
-# association, lens distortion and fisheye rigs. The default suite checks the calls on fewer
-# than 2^16 elements (whole frames of up to 256 x 256 px; about 70 s), the long one every call
-# the tiered mode may run as Python (whole 752 x 480 frames too; about 12 min on 2 cores).
+# detectors' exact dots (all four methods, golden), the estimator's golden answers and its
+# no-answer cases, association, lens distortion and fisheye rigs. The default suite checks the
+# calls on fewer than 2^16 elements (whole frames of up to 256 x 256 px; about 100 s), the long
+# one every call the tiered mode may run as Python (whole 752 x 480 frames too) and also the
+# calibration, plane filter, n-laser rig, gate, detector and budget suites.
 CHECKED = ["tests/test_detection_fast.py", "tests/test_estimation_fast.py",
            "tests/test_estimation_kernels.py", "tests/test_association.py",
-           "tests/test_distortion.py", "tests/test_fisheye.py"]
+           "tests/test_distortion.py", "tests/test_fisheye.py", "tests/test_estimation.py"]
+CHECKED_LONG = ["tests/test_estimation_robust.py", "tests/test_calibration.py",
+                "tests/test_plane_filter.py", "tests/test_plane_trackers.py",
+                "tests/test_hardware_rigs.py", "tests/test_gate.py", "tests/test_cli_estimate.py",
+                "tests/test_cli_detect.py", "tests/test_detection.py", "tests/test_sunlight.py",
+                "tests/test_hover_experiment.py", "tests/test_budget.py"]
 
 
 def test_both_tiers_agree_bit_for_bit_on_the_perception_suites(tmp_path):
     env = {k: v for k, v in os.environ.items() if not k.startswith("PYTEST_")}
     env["LASERBENCH_KERNELS"] = "check"
+    env["LASERBENCH_LONG"] = "0"  # the suites at their default size; LONG widens the check
     if not LONG:
         env["LASERBENCH_CHECK_UP_TO"] = str(1 << 16)
+    files = CHECKED + (CHECKED_LONG if LONG else [])
     r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider",
-                        "-n", "0", *CHECKED], cwd=ROOT, env=env, capture_output=True,
-                       text=True, timeout=1800)
+                        "-n", "0", *files], cwd=ROOT, env=env, capture_output=True,
+                       text=True, timeout=7200)
     assert r.returncode == 0, r.stdout[-3000:]
     assert "TierMismatch" not in r.stdout
 

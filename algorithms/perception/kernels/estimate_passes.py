@@ -85,9 +85,10 @@ def labelled_first_round(frames, lasers, intrinsics, camera, solver, gate):
     w = solver[0]
     K, n = len(laser), lasers[0].shape[0]
     keep = np.ones(K, np.bool_)
-    solution = (h, p3, 0, False, np.empty((3, 2)), np.empty((0, 2)))
+    # the placeholders of a round not made: zeros, not np.empty (no uninitialised memory out)
+    solution = (h, p3, 0, False, np.zeros((3, 2)), np.empty((0, 2)))
     round_ = (keep, math.nan, math.nan, keep, 0, False, -1)
-    summary = (False, np.empty((3, 3)), np.empty((3, 3)), math.nan, math.nan, math.nan, 0, 0)
+    summary = (False, np.zeros((3, 3)), np.zeros((3, 3)), math.nan, math.nan, math.nan, 0, 0)
     seen = (0, np.empty(0, np.int64), np.empty(0, np.int64))
     if not ok:
         return False, dots, start, solution, round_, summary, seen
