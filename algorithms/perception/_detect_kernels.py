@@ -9,8 +9,9 @@ compares with that code's dots, kept in tests/data/golden): every sum
 here is of integers (pixel coordinates and integer signals), so it is exact in any order.
 
 All kernels are two-tier dispatchers (:mod:`laserbench.algorithms.core.jit`, ``cache=True,
-nogil=True``): a call on a whole frame is compiled at once, once per machine (the cache lives
-next to their modules), and compiled code is free of the GIL so that detector threads overlap.
+nogil=True``): they run as Python until compiling pays (a frame of 4 M pixels or more is
+compiled at once), then are compiled once per machine (the cache lives next to their modules),
+and compiled code is free of the GIL so that detector threads overlap.
 """
 from __future__ import annotations
 

@@ -32,20 +32,21 @@ def inv(a: np.ndarray) -> np.ndarray:
     return lu
 
 
-def eigh(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """np.linalg.eigh of a symmetric float64 matrix (dsyevd, lower triangle), as numba's."""
-    w, v, info = lapack.dsyevd(_checked(a), compute_v=1, lower=1)
+def _syevd(a: np.ndarray, vectors: bool) -> tuple[np.ndarray, np.ndarray]:
+    w, v, info = lapack.dsyevd(_checked(a), compute_v=int(vectors), lower=1)
     if info > 0:
         raise ValueError("Internal algorithm failed to converge.")
     return w, v
 
 
+def eigh(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """np.linalg.eigh of a symmetric float64 matrix (dsyevd, lower triangle), as numba's."""
+    return _syevd(a, True)
+
+
 def eigvalsh(a: np.ndarray) -> np.ndarray:
     """np.linalg.eigvalsh of a symmetric float64 matrix (dsyevd, lower triangle), as numba's."""
-    w, _, info = lapack.dsyevd(_checked(a), compute_v=0, lower=1)
-    if info > 0:
-        raise ValueError("Internal algorithm failed to converge.")
-    return w
+    return _syevd(a, False)[0]
 
 
 @overload(inv)
